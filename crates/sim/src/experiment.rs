@@ -1,0 +1,400 @@
+//! Experiment definitions: `datasets/experiments/*.toml` (DESIGN §6, STYLE §6.6).
+//!
+//! An experiment is data, not a code path: a TOML file naming the model, the data to
+//! compare with, the time step, the target trajectory, the prescribed activations, the
+//! measurement points and the metrics. [`ExperimentDef`] is tagged by `kind`; each kind
+//! gets one runner (issue #5), and the time step has no experiment-specific branches.
+//!
+//! [`ExperimentDef::load`] parses, validates every number (finite, positive where it
+//! must be, ordered grids), resolves the referenced files relative to the experiment
+//! file and checks that they exist, so a typo fails at load time with the field named.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, SimError};
+use crate::spec::MuscleName;
+
+/// Settings of the innervation QP (paper Eq. 4–6, DESIGN §5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InnervationSettings {
+    /// Weight of the velocity-tracking term w_x [1], default 1.
+    pub w_velocity: f64,
+    /// Weight of the activation term w_a [1], default 1e-3.
+    pub w_activation: f64,
+    /// Minimal activation a0_i of every muscle in its ON range [1], default 0.05.
+    pub a0: f64,
+    /// OFF-direction velocity at which the lower bound vanishes, v_max [deg/s], default 20.
+    pub v_max_deg_s: f64,
+    /// OFF-direction position at which the lower bound vanishes, p_max [deg], default 30.
+    pub p_max_deg: f64,
+    /// Gain of the orientation-error feedback added to the target velocity [1/s].
+    pub feedback_gain_per_s: f64,
+}
+
+/// What the simulation is compared with.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Compare {
+    /// Data file, relative to the experiment file.
+    pub data: String,
+    /// Metric names computed by the runner.
+    pub metrics: Vec<String>,
+}
+
+/// Smooth pursuit with LR/MR segment strain (paper §3.1, Piccirelli et al. 2007).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PursuitDef {
+    /// Horizontal excursion: the eye moves from +amplitude (abduction) to −amplitude [deg].
+    pub amplitude_deg: f64,
+    /// Duration of the movement, half a sinusoid period [s].
+    pub duration_s: f64,
+    /// Interval between MRI frames [s] (70 ms, DERIVED from Piccirelli 2007).
+    pub frame_interval_s: f64,
+    /// Number of MRI frames (15).
+    pub n_frames: usize,
+    /// Time the eye holds the start position before the movement [s].
+    pub settle_s: f64,
+    /// Muscles whose segments are tracked.
+    pub muscles: Vec<MuscleName>,
+    /// Segment names, anterior to posterior; equal lengths split in primary position.
+    pub segments: Vec<String>,
+    /// Reference state of the stretch ratio: `"frame1"` (Wei/Piccirelli).
+    pub stretch_reference: String,
+}
+
+/// An abducting saccade driven by abducens firing (paper §3.2, Sylvestre & Cullen 1999).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SaccadeDef {
+    /// Saccade amplitude (abduction) [deg].
+    pub amplitude_deg: f64,
+    /// Start horizontal position [deg].
+    pub start_h_deg: f64,
+    /// Elevation held during the saccade [deg].
+    pub elevation_deg: f64,
+    /// Dai et al. (2016) waveform peak-velocity parameter η [deg/s] (MODELLED stand-in).
+    pub eta_deg_s: f64,
+    /// Dai et al. (2016) waveform curvature parameter c [deg].
+    pub c_deg: f64,
+    /// Velocity threshold that defines onset and offset [deg/s].
+    pub onset_threshold_deg_s: f64,
+    /// First sample relative to onset [ms].
+    pub t_start_ms: f64,
+    /// Last sample relative to onset [ms].
+    pub t_end_ms: f64,
+    /// Abducens firing-rate model FR = b + kE + rĖ: b [spikes/s].
+    pub fr_b: f64,
+    /// k [(spikes/s)/deg].
+    pub fr_k: f64,
+    /// r [(spikes/s)/(deg/s)].
+    pub fr_r: f64,
+    /// The muscle driven by the scaled firing rate in the second run.
+    pub prescribed: MuscleName,
+    /// Metric window relative to onset, `[start, end]` [ms].
+    pub metric_window_ms: [f64; 2],
+}
+
+/// A gaze grid (degrees, Fick: horizontal abduction +, vertical elevation +).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GazeGrid {
+    /// Horizontal positions [deg], strictly increasing.
+    pub h_deg: Vec<f64>,
+    /// Vertical positions [deg], strictly increasing.
+    pub v_deg: Vec<f64>,
+}
+
+/// Superior oblique palsy (paper §3.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SopDef {
+    /// Fixation grid.
+    pub grid: GazeGrid,
+    /// The palsied muscle, whose activation is set to zero.
+    pub palsied: MuscleName,
+    /// Time to let the fixation settle before and after the palsy [s].
+    pub settle_s: f64,
+}
+
+/// Static innervation maps (paper Fig. 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapsDef {
+    /// Fixation grid.
+    pub grid: GazeGrid,
+    /// Time to let each fixation settle [s].
+    pub settle_s: f64,
+}
+
+/// The experiment-specific part, tagged by `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ExperimentKind {
+    /// Smooth pursuit (§3.1).
+    Pursuit(PursuitDef),
+    /// Saccade (§3.2).
+    Saccade(SaccadeDef),
+    /// Superior oblique palsy (§3.3).
+    Sop(SopDef),
+    /// Innervation maps (Fig. 5).
+    InnervationMaps(MapsDef),
+}
+
+/// A complete experiment file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentDef {
+    /// Experiment name (used for output folders).
+    pub name: String,
+    /// One-paragraph description, with the paper section.
+    pub description: String,
+    /// Model file, relative to the experiment file.
+    pub model: String,
+    /// Time step h [s].
+    pub dt_s: f64,
+    /// Innervation solver settings.
+    pub innervation: InnervationSettings,
+    /// Data to compare with, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub compare: Option<Compare>,
+    /// The experiment itself.
+    pub experiment: ExperimentKind,
+    /// Where the definition was read from (not part of the file).
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+impl ExperimentDef {
+    /// Reads and validates an experiment file.
+    ///
+    /// # Errors
+    /// [`SimError::Io`], [`SimError::Parse`] or [`SimError::Invalid`] naming the field.
+    pub fn load(path: &Path) -> Result<ExperimentDef> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses and validates experiment text as if read from `path`.
+    ///
+    /// # Errors
+    /// As [`ExperimentDef::load`].
+    pub fn parse(path: &Path, text: &str) -> Result<ExperimentDef> {
+        let mut def: ExperimentDef = toml::from_str(text).map_err(|e| SimError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        def.path = path.to_path_buf();
+        def.validate()?;
+        Ok(def)
+    }
+
+    /// Path of the model file.
+    pub fn model_path(&self) -> PathBuf {
+        self.resolve(&self.model)
+    }
+
+    /// Path of the comparison data file, if any.
+    pub fn data_path(&self) -> Option<PathBuf> {
+        self.compare.as_ref().map(|c| self.resolve(&c.data))
+    }
+
+    fn resolve(&self, rel: &str) -> PathBuf {
+        self.path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default()
+            .join(rel)
+    }
+
+    /// A short name of the kind, e.g. `"pursuit"`.
+    pub fn kind_name(&self) -> &'static str {
+        match self.experiment {
+            ExperimentKind::Pursuit(_) => "pursuit",
+            ExperimentKind::Saccade(_) => "saccade",
+            ExperimentKind::Sop(_) => "sop",
+            ExperimentKind::InnervationMaps(_) => "innervation_maps",
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let err = |field: &str, msg: String| SimError::invalid(&self.path, field, msg);
+        let positive = |field: &str, x: f64| -> Result<()> {
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                Err(err(field, format!("{x}: expected a finite value > 0")))
+            }
+        };
+        let non_negative = |field: &str, x: f64| -> Result<()> {
+            if x.is_finite() && x >= 0.0 {
+                Ok(())
+            } else {
+                Err(err(field, format!("{x}: expected a finite value >= 0")))
+            }
+        };
+        let finite = |field: &str, x: f64| -> Result<()> {
+            if x.is_finite() {
+                Ok(())
+            } else {
+                Err(err(field, format!("{x} is not a finite number")))
+            }
+        };
+        if self.name.trim().is_empty() {
+            return Err(err("name", "must not be empty".into()));
+        }
+        positive("dt_s", self.dt_s)?;
+        if self.dt_s > 0.01 {
+            return Err(err(
+                "dt_s",
+                format!(
+                    "{} s: larger than 10 ms; the plant is validated at 1 ms",
+                    self.dt_s
+                ),
+            ));
+        }
+        let model = self.model_path();
+        if !model.is_file() {
+            return Err(err(
+                "model",
+                format!("file {} does not exist", model.display()),
+            ));
+        }
+        if let Some(c) = &self.compare {
+            let data = self.resolve(&c.data);
+            if !data.is_file() {
+                return Err(err(
+                    "compare.data",
+                    format!("file {} does not exist", data.display()),
+                ));
+            }
+            if c.metrics.is_empty() {
+                return Err(err("compare.metrics", "name at least one metric".into()));
+            }
+        }
+        let i = &self.innervation;
+        positive("innervation.w_velocity", i.w_velocity)?;
+        non_negative("innervation.w_activation", i.w_activation)?;
+        non_negative("innervation.a0", i.a0)?;
+        if i.a0 >= 1.0 {
+            return Err(err(
+                "innervation.a0",
+                format!(
+                    "{}: expected < 1 (upper bound of every activation is 1)",
+                    i.a0
+                ),
+            ));
+        }
+        positive("innervation.v_max_deg_s", i.v_max_deg_s)?;
+        positive("innervation.p_max_deg", i.p_max_deg)?;
+        non_negative("innervation.feedback_gain_per_s", i.feedback_gain_per_s)?;
+        let grid = |field: &str, g: &GazeGrid| -> Result<()> {
+            for (name, xs) in [("h_deg", &g.h_deg), ("v_deg", &g.v_deg)] {
+                if xs.is_empty() {
+                    return Err(err(&format!("{field}.{name}"), "must not be empty".into()));
+                }
+                for (k, x) in xs.iter().enumerate() {
+                    finite(&format!("{field}.{name}"), *x)?;
+                    if x.abs() > 45.0 {
+                        return Err(err(
+                            &format!("{field}.{name}"),
+                            format!("{x} deg: outside the +/-45 deg oculomotor range"),
+                        ));
+                    }
+                    if k > 0 && *x <= xs[k - 1] {
+                        return Err(err(
+                            &format!("{field}.{name}"),
+                            format!("not strictly increasing at index {k}"),
+                        ));
+                    }
+                }
+            }
+            Ok(())
+        };
+        match &self.experiment {
+            ExperimentKind::Pursuit(p) => {
+                positive("experiment.amplitude_deg", p.amplitude_deg)?;
+                positive("experiment.duration_s", p.duration_s)?;
+                positive("experiment.frame_interval_s", p.frame_interval_s)?;
+                non_negative("experiment.settle_s", p.settle_s)?;
+                if p.n_frames < 2 {
+                    return Err(err(
+                        "experiment.n_frames",
+                        format!("{}: need at least 2 frames", p.n_frames),
+                    ));
+                }
+                if p.frame_interval_s * (p.n_frames - 1) as f64 > p.duration_s + 1e-12 {
+                    return Err(err(
+                        "experiment.n_frames",
+                        format!(
+                            "{} frames every {} s run past the {} s movement",
+                            p.n_frames, p.frame_interval_s, p.duration_s
+                        ),
+                    ));
+                }
+                if p.muscles.is_empty() {
+                    return Err(err("experiment.muscles", "name at least one muscle".into()));
+                }
+                if p.segments.is_empty() {
+                    return Err(err(
+                        "experiment.segments",
+                        "name at least one segment".into(),
+                    ));
+                }
+                if p.stretch_reference != "frame1" {
+                    return Err(err(
+                        "experiment.stretch_reference",
+                        format!("`{}`: only \"frame1\" is supported", p.stretch_reference),
+                    ));
+                }
+            }
+            ExperimentKind::Saccade(s) => {
+                positive("experiment.amplitude_deg", s.amplitude_deg)?;
+                finite("experiment.start_h_deg", s.start_h_deg)?;
+                finite("experiment.elevation_deg", s.elevation_deg)?;
+                positive("experiment.eta_deg_s", s.eta_deg_s)?;
+                positive("experiment.c_deg", s.c_deg)?;
+                positive("experiment.onset_threshold_deg_s", s.onset_threshold_deg_s)?;
+                finite("experiment.t_start_ms", s.t_start_ms)?;
+                finite("experiment.t_end_ms", s.t_end_ms)?;
+                if s.t_end_ms <= s.t_start_ms {
+                    return Err(err(
+                        "experiment.t_end_ms",
+                        format!("{} <= t_start_ms {}", s.t_end_ms, s.t_start_ms),
+                    ));
+                }
+                for (name, x) in [("fr_b", s.fr_b), ("fr_k", s.fr_k), ("fr_r", s.fr_r)] {
+                    finite(&format!("experiment.{name}"), x)?;
+                }
+                if s.fr_k == 0.0 {
+                    return Err(err(
+                        "experiment.fr_k",
+                        "must not be 0: the affine scaling divides by k times the amplitude".into(),
+                    ));
+                }
+                let [a, b] = s.metric_window_ms;
+                if !(a.is_finite() && b.is_finite() && a < b) {
+                    return Err(err(
+                        "experiment.metric_window_ms",
+                        format!("[{a}, {b}]: expected finite start < end"),
+                    ));
+                }
+            }
+            ExperimentKind::Sop(s) => {
+                grid("experiment.grid", &s.grid)?;
+                positive("experiment.settle_s", s.settle_s)?;
+            }
+            ExperimentKind::InnervationMaps(m) => {
+                grid("experiment.grid", &m.grid)?;
+                positive("experiment.settle_s", m.settle_s)?;
+            }
+        }
+        Ok(())
+    }
+}

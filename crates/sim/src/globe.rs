@@ -1,0 +1,248 @@
+//! The globe: a rigid sphere on a ball-and-socket joint at its centre, suspended by the
+//! orbital tissues (paper §2.2.2, DESIGN §3).
+//!
+//! Reads the globe and tissue sections of a [`ModelSpec`] (converted to SI here, once).
+//! The joint leaves 3 rotational DOF; the velocity unknown is the spatial angular
+//! velocity ω (orbit frame). The orientation is a unit quaternion advanced by the
+//! exponential map (Rodrigues' formula) after each velocity solve. The inertia is that
+//! of a solid homogeneous sphere, I = 2/5·m·r² (isotropic, so the gyroscopic term
+//! ω × Iω vanishes).
+//!
+//! The orbital tissue is the S2 per-axis form, written as a potential on the rotation
+//! vector θ (Listing coordinates) from primary position,
+//! E(θ) = Σ ½k·θᵢ² + ¼k₃·θᵢ⁴, plus a linear damper −b·ω. The spatial torque conjugate
+//! to a spatial rotation increment δφ (θ⁺ ≈ θ + J_l⁻¹(θ)·δφ, J_l the left Jacobian of
+//! SO(3)) is τ = −J_l⁻ᵀ(θ)·∇E(θ) − b·ω, so the suspension is exactly conservative
+//! (the paper's energy test relies on it). Since J_l⁻ᵀ·θ = θ, the linear part is exactly
+//! −k·θ; only the cubic part is rotated. Its derivative with respect to δφ, needed by
+//! the linearly implicit step, is taken by central differences of this closed form
+//! (3 DOF, six evaluations), which the tests check against the energy.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+use crate::error::Result;
+use crate::spec::ModelSpec;
+use crate::units::{DEG, G, GF_MM_PER_DEG, GF_MM_PER_DEG3, GF_MM_S_PER_DEG, MM};
+
+/// Globe and orbital-tissue constants, SI.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Globe {
+    /// Radius [m], default 12 mm.
+    pub radius: f64,
+    /// Mass [kg], default 7.5 g.
+    pub mass: f64,
+    /// Isotropic moment of inertia [kg·m²], 2/5·m·r².
+    pub inertia: f64,
+    /// Linear tissue stiffness k [N·m/rad].
+    pub k_linear: f64,
+    /// Cubic tissue stiffness k₃ [N·m/rad³].
+    pub k_cubic: f64,
+    /// Tissue viscosity b [N·m·s/rad].
+    pub damping: f64,
+}
+
+/// Tissue torque and its derivatives at one state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TissueTorque {
+    /// τ [N·m], orbit frame.
+    pub torque: Vector3<f64>,
+    /// ∂τ/∂δφ for a spatial rotation increment [N·m/rad].
+    pub d_rotation: Matrix3<f64>,
+    /// ∂τ/∂ω [N·m·s/rad].
+    pub d_omega: Matrix3<f64>,
+}
+
+impl Globe {
+    /// Converts the spec's globe and tissue sections to SI.
+    ///
+    /// # Errors
+    /// None today beyond what [`ModelSpec::validate`] already checks; the `Result`
+    /// keeps the signature of every `from_spec`.
+    pub fn from_spec(spec: &ModelSpec) -> Result<Globe> {
+        let radius = MM.to_si(spec.globe.radius_mm.value);
+        let mass = G.to_si(spec.globe.mass_g.value);
+        let t = &spec.orbital_tissue;
+        Ok(Globe {
+            radius,
+            mass,
+            inertia: 0.4 * mass * radius * radius,
+            k_linear: GF_MM_PER_DEG.to_si(t.k_linear_gf_mm_per_deg.value),
+            k_cubic: GF_MM_PER_DEG3.to_si(t.k_cubic_gf_mm_per_deg3.value),
+            damping: GF_MM_S_PER_DEG.to_si(t.damping_gf_mm_s_per_deg.value),
+        })
+    }
+
+    /// Tissue torque at orientation `q` and angular velocity `omega`.
+    pub fn tissue_torque(&self, q: &UnitQuaternion<f64>, omega: &Vector3<f64>) -> TissueTorque {
+        let elastic = |q: &UnitQuaternion<f64>| {
+            let theta = q.scaled_axis();
+            let grad =
+                Vector3::from_fn(|i, _| self.k_linear * theta[i] + self.k_cubic * theta[i].powi(3));
+            -(left_jacobian_inverse(&theta).transpose() * grad)
+        };
+        // conservative spring torque plus linear damper
+        let torque = elastic(q) - self.damping * omega;
+        // stiffness with respect to a spatial increment, by central differences
+        let eps = 1e-7;
+        let mut d_rotation = Matrix3::zeros();
+        for j in 0..3 {
+            let mut d = Vector3::zeros();
+            d[j] = eps;
+            let tp = elastic(&integrate_orientation(q, &d, 1.0));
+            let tm = elastic(&integrate_orientation(q, &(-d), 1.0));
+            d_rotation.set_column(j, &((tp - tm) / (2.0 * eps)));
+        }
+        TissueTorque {
+            torque,
+            d_rotation,
+            d_omega: Matrix3::from_diagonal_element(-self.damping),
+        }
+    }
+
+    /// Tissue potential energy at `q` [J].
+    pub fn tissue_energy(&self, q: &UnitQuaternion<f64>) -> f64 {
+        let theta = q.scaled_axis();
+        theta
+            .iter()
+            .map(|x| 0.5 * self.k_linear * x * x + 0.25 * self.k_cubic * x.powi(4))
+            .sum()
+    }
+
+    /// Kinetic energy of the globe [J].
+    pub fn kinetic_energy(&self, omega: &Vector3<f64>) -> f64 {
+        0.5 * self.inertia * omega.norm_squared()
+    }
+
+    /// Orbit-frame position of a globe-body point `r_body` [m].
+    pub fn point(&self, q: &UnitQuaternion<f64>, r_body: &Vector3<f64>) -> Vector3<f64> {
+        q * r_body
+    }
+
+    /// Velocity of a globe-body point: ω × (R·r_body) [m/s].
+    pub fn point_velocity(
+        &self,
+        q: &UnitQuaternion<f64>,
+        omega: &Vector3<f64>,
+        r_body: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        omega.cross(&(q * r_body))
+    }
+}
+
+/// Advances an orientation by a spatial angular velocity over `h` seconds
+/// (exponential map, Rodrigues' formula).
+pub fn integrate_orientation(
+    q: &UnitQuaternion<f64>,
+    omega: &Vector3<f64>,
+    h: f64,
+) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_scaled_axis(omega * h) * q
+}
+
+/// Inverse of the left Jacobian of SO(3) at rotation vector θ: for a spatial increment
+/// δφ, log(exp(δφ)·exp(θ)) ≈ θ + J_l⁻¹(θ)·δφ.
+pub fn left_jacobian_inverse(theta: &Vector3<f64>) -> Matrix3<f64> {
+    let a = theta.norm();
+    let w = theta.cross_matrix();
+    if a < 1e-6 {
+        return Matrix3::identity() - 0.5 * w + w * w / 12.0;
+    }
+    let half = 0.5 * a;
+    let c = (1.0 - half / half.tan()) / (a * a);
+    Matrix3::identity() - 0.5 * w + c * w * w
+}
+
+/// Degrees of the orientation angle from primary position (for tolerances and logs).
+pub fn angle_from_primary_deg(q: &UnitQuaternion<f64>) -> f64 {
+    DEG.from_si(q.angle())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn globe() -> Globe {
+        let text = include_str!("../../../datasets/orbit/human_right.toml");
+        let spec = ModelSpec::parse(std::path::Path::new("human_right.toml"), text).unwrap();
+        Globe::from_spec(&spec).unwrap()
+    }
+
+    #[test]
+    fn constants_in_si() {
+        let g = globe();
+        assert_relative_eq!(g.radius, 0.012);
+        assert_relative_eq!(g.inertia, 4.32e-7, max_relative = 1e-3); // S2: 4.32e-7 kg m^2
+        assert_relative_eq!(g.k_linear, 2.225e-3, max_relative = 1e-3); // S2
+        assert_relative_eq!(g.damping, 2.0e-3, max_relative = 1e-3); // S2
+    }
+
+    #[test]
+    fn torque_derivatives_match_finite_differences() {
+        let g = globe();
+        let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.1, 0.4));
+        let w = Vector3::new(1.0, -2.0, 0.5);
+        let t0 = g.tissue_torque(&q, &w);
+        let eps = 1e-6;
+        for j in 0..3 {
+            let mut d = Vector3::zeros();
+            d[j] = eps;
+            let tp = g
+                .tissue_torque(&integrate_orientation(&q, &d, 1.0), &w)
+                .torque;
+            let tm = g
+                .tissue_torque(&integrate_orientation(&q, &(-d), 1.0), &w)
+                .torque;
+            let fd = (tp - tm) / (2.0 * eps);
+            assert_relative_eq!(
+                fd,
+                t0.d_rotation.column(j).into_owned(),
+                max_relative = 1e-5,
+                epsilon = 1e-10
+            );
+            let wp = w + d;
+            let wm = w - d;
+            let fd =
+                (g.tissue_torque(&q, &wp).torque - g.tissue_torque(&q, &wm).torque) / (2.0 * eps);
+            assert_relative_eq!(
+                fd,
+                t0.d_omega.column(j).into_owned(),
+                max_relative = 1e-6,
+                epsilon = 1e-12
+            );
+        }
+    }
+
+    #[test]
+    fn torque_is_minus_gradient_of_energy() {
+        let g = globe();
+        let q = UnitQuaternion::from_scaled_axis(Vector3::new(-0.2, 0.05, 0.3));
+        let tau = g.tissue_torque(&q, &Vector3::zeros()).torque;
+        let eps = 1e-6;
+        for j in 0..3 {
+            let mut d = Vector3::zeros();
+            d[j] = eps;
+            let ep = g.tissue_energy(&integrate_orientation(&q, &d, 1.0));
+            let em = g.tissue_energy(&integrate_orientation(&q, &(-d), 1.0));
+            assert_relative_eq!(-(ep - em) / (2.0 * eps), tau[j], max_relative = 1e-6);
+        }
+    }
+
+    #[test]
+    fn rodrigues_update_rotates_points_consistently() {
+        let g = globe();
+        let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.1, 0.2, -0.3));
+        let w = Vector3::new(0.0, 0.0, 2.0);
+        let r = Vector3::new(0.0, g.radius, 0.0);
+        let h = 1e-6;
+        let p1 = g.point(&integrate_orientation(&q, &w, h), &r);
+        let v = (p1 - g.point(&q, &r)) / h;
+        assert_relative_eq!(
+            v,
+            g.point_velocity(&q, &w, &r),
+            max_relative = 1e-5,
+            epsilon = 1e-9
+        );
+        assert!((integrate_orientation(&q, &w, 0.5).norm() - 1.0).abs() < 1e-14);
+    }
+}

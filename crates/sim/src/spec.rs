@@ -1,0 +1,1128 @@
+//! `ModelSpec`: the serde mirror of a model file, `datasets/orbit/*.toml` (STYLE §6.2).
+//!
+//! Field names carry their units (`radius_mm`, `max_isometric_force_gf`); conversion
+//! to SI happens only when a `Model` is compiled, through [`crate::units`]. Every
+//! number is a [`Quantity`]: a value, an optional `[min, max]` range (fitter bounds,
+//! where the reference gives one) and the key of its source in the file's `[sources]`
+//! table, so a model file documents its own provenance.
+//!
+//! [`ModelSpec::load`] parses and validates: unknown fields, missing fields, NaN or
+//! infinite numbers, negative lengths or stiffnesses, `min > max`, values outside their
+//! range, unknown source keys and unknown muscle names are all errors that name the file
+//! and the dotted field path.
+//!
+//! A fit parameter edits a `ModelSpec` (which is then recompiled); nothing else does.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, SimError};
+
+/// The six extraocular muscles, in the order used everywhere (tables, vectors, plots).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum MuscleName {
+    /// Lateral rectus (abducens nerve, VI).
+    LR,
+    /// Medial rectus (III).
+    MR,
+    /// Superior rectus (III).
+    SR,
+    /// Inferior rectus (III).
+    IR,
+    /// Superior oblique (trochlear nerve, IV).
+    SO,
+    /// Inferior oblique (III).
+    IO,
+}
+
+impl MuscleName {
+    /// All six, in canonical order.
+    pub const ALL: [MuscleName; 6] = [
+        MuscleName::LR,
+        MuscleName::MR,
+        MuscleName::SR,
+        MuscleName::IR,
+        MuscleName::SO,
+        MuscleName::IO,
+    ];
+
+    /// The abbreviation, e.g. `"LR"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            MuscleName::LR => "LR",
+            MuscleName::MR => "MR",
+            MuscleName::SR => "SR",
+            MuscleName::IR => "IR",
+            MuscleName::SO => "SO",
+            MuscleName::IO => "IO",
+        }
+    }
+
+    /// Parses an abbreviation.
+    ///
+    /// # Errors
+    /// A message listing the valid names.
+    pub fn parse(s: &str) -> std::result::Result<MuscleName, String> {
+        MuscleName::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| format!("unknown muscle `{s}`; expected one of LR, MR, SR, IR, SO, IO"))
+    }
+
+    /// Index in [`MuscleName::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// True for the four recti.
+    pub fn is_rectus(self) -> bool {
+        matches!(
+            self,
+            MuscleName::LR | MuscleName::MR | MuscleName::SR | MuscleName::IR
+        )
+    }
+}
+
+impl std::fmt::Display for MuscleName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A number (or a fixed-size array of numbers) with its range and source.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Quantity<T> {
+    /// The default value, in the unit named by the field.
+    pub value: T,
+    /// Lower bound of the plausible range (fitter bound), where a source gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min: Option<T>,
+    /// Upper bound of the plausible range (fitter bound), where a source gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max: Option<T>,
+    /// Key into the file's `[sources]` table, optionally followed by a free-text note
+    /// after `;` (e.g. `"S1a; projected radially onto the globe"`).
+    pub source: String,
+}
+
+/// A scalar quantity.
+pub type Scalar = Quantity<f64>;
+/// A 3-vector quantity (a point in the orbit frame, or a direction).
+pub type Vec3 = Quantity<[f64; 3]>;
+
+/// Access to the components of a quantity's value, for validation.
+pub trait Components {
+    /// The components, in order.
+    fn components(&self) -> Vec<f64>;
+}
+
+impl Components for f64 {
+    fn components(&self) -> Vec<f64> {
+        vec![*self]
+    }
+}
+
+impl<const N: usize> Components for [f64; N] {
+    fn components(&self) -> Vec<f64> {
+        self.to_vec()
+    }
+}
+
+impl Vec3 {
+    /// The value as a nalgebra vector (edge units).
+    pub fn vector(&self) -> Vector3<f64> {
+        Vector3::from(self.value)
+    }
+}
+
+/// Sign constraint checked for a scalar.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sign {
+    /// Any finite value.
+    Any,
+    /// Strictly positive (lengths, masses, stiffnesses that must act).
+    Positive,
+    /// Zero or positive (lengths that may vanish, optional stiffnesses).
+    NonNegative,
+}
+
+/// Provenance and file-level metadata.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Meta {
+    /// Schema version of the model file format; this crate reads version 1.
+    pub schema_version: u32,
+    /// Short model name.
+    pub name: String,
+    /// `"right"` (the left eye is the mirror image x → −x).
+    pub eye: String,
+    /// Free-text description of the frame (must be the globe-centred orbit frame).
+    pub frame: String,
+    /// Free-text description.
+    pub description: String,
+}
+
+/// The globe (paper §2.2.2): a rigid sphere with a ball-and-socket joint at its centre.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GlobeSpec {
+    /// Globe radius [mm].
+    pub radius_mm: Scalar,
+    /// Globe mass [g]; the inertia is that of a solid sphere, 2/5·m·r².
+    pub mass_g: Scalar,
+}
+
+/// Orbital (non-muscular) tissue as a rotational viscoelastic suspension (DESIGN §3):
+/// τ = −k·θ − k₃·θ³ − b·ω per rotation axis.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrbitalTissueSpec {
+    /// Linear rotational stiffness k [gf·mm/deg].
+    pub k_linear_gf_mm_per_deg: Scalar,
+    /// Cubic rotational stiffness k₃ [gf·mm/deg³].
+    pub k_cubic_gf_mm_per_deg3: Scalar,
+    /// Rotational viscosity b [gf·mm·s/deg].
+    pub damping_gf_mm_s_per_deg: Scalar,
+}
+
+/// Material constants shared by all muscles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MaterialsSpec {
+    /// Muscle density ρ [kg/m³].
+    pub muscle_density_kg_m3: Scalar,
+    /// Tendon longitudinal Young's modulus E [MPa].
+    pub tendon_youngs_modulus_mpa: Scalar,
+}
+
+/// The two rectus layers (paper §2.2.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LayersSpec {
+    /// Fraction of rectus fibres (and of F_max and area) in the orbital layer [1].
+    pub orbital_layer_fraction: Scalar,
+    /// Active-pulley hypothesis: the orbital layer inserts on its pulley instead of
+    /// the globe (default false, as in Wei 2010).
+    pub orbital_layer_inserts_on_pulley: bool,
+}
+
+/// Force–length and force–velocity model (paper Eq. 3, DESIGN §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceModelSpec {
+    /// Force–length points file, relative to the model file.
+    pub curves_file: String,
+    /// Name of the active curve in that file.
+    pub active_curve: String,
+    /// Name of the passive curve in that file.
+    pub passive_curve: String,
+    /// Optimal fibre length over the belly (SEE++ slack) length, l_opt / L0 [1]:
+    /// converts the model's belly length to the curves' normalisation.
+    pub lopt_over_belly_length: Scalar,
+    /// FL scaling: force scale of the active curve [1].
+    pub fl_active_force_scale: Scalar,
+    /// FL scaling: length scale of the active curve [1].
+    pub fl_active_length_scale: Scalar,
+    /// FL scaling: force scale of the passive curve [1].
+    pub fl_passive_force_scale: Scalar,
+    /// Force–velocity curvature constant b [m/s] (lengthening branch, paper: 0.18).
+    pub fv_curvature_m_per_s: Scalar,
+    /// Force–velocity shortening branch a/F0 [1] (ESTIMATED Hill placeholder).
+    pub fv_shortening_a_over_f0: Scalar,
+}
+
+/// The elastic IR–IO coupling strand (paper §2.2.2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingSpec {
+    /// Axial stiffness of the coupling strand [gf/mm]; to be fitted.
+    pub stiffness_gf_per_mm: Scalar,
+    /// Target ratio of the IO anteroposterior shift to the IR insertion's [1].
+    pub io_over_ir_ap_shift: Scalar,
+}
+
+/// The superior oblique's trochlea.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrochleaSpec {
+    /// Reflection angle of the SO path at the trochlea [deg] (a check on the geometry).
+    pub reflection_angle_deg: Scalar,
+}
+
+/// Numerical discretisation choices (ASSUMED; not physical parameters).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NumericsSpec {
+    /// Control points of each muscle-belly strand (≥ 4).
+    pub belly_control_points: usize,
+    /// Control points of each tendon strand (≥ 4).
+    pub tendon_control_points: usize,
+    /// Gauss–Legendre points per knot span (4 or 5).
+    pub gauss_points_per_span: usize,
+    /// Baumgarte stabilisation weight β [1] (constraint error corrected as −β/h·g).
+    pub baumgarte_beta: f64,
+}
+
+/// A cross-section profile: `[s, A/A_max]` pairs, s from 0 (origin) to 1
+/// (muscle–tendon junction).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProfileSpec {
+    /// The `[s, A/A_max]` points, s strictly increasing from 0 to 1.
+    pub points: Vec<[f64; 2]>,
+    /// Source key.
+    pub source: String,
+}
+
+/// One extraocular muscle, in primary position (orbit frame, mm).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MuscleSpec {
+    /// Innervating cranial nerve (documentation only).
+    pub innervation: String,
+    /// Anatomical origin [mm].
+    pub origin_mm: Vec3,
+    /// Pulley (functional origin) [mm]: required for the recti, optional for the IO.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pulley_mm: Option<Vec3>,
+    /// Whether the pulley is part of the path (recti: true; IO default false, as Wei).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub use_pulley: Option<bool>,
+    /// Prismatic pulley axis (unit vector, dimensionless) [1].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pulley_axis: Option<Vec3>,
+    /// Limits of prismatic pulley travel along its axis [mm], `[lower, upper]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pulley_travel_mm: Option<Quantity<[f64; 2]>>,
+    /// Trochlea (SO only) [mm].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trochlea_mm: Option<Vec3>,
+    /// Scleral insertion, on the globe sphere [mm].
+    pub insertion_mm: Vec3,
+    /// Tendon width at the insertion [mm].
+    pub insertion_width_mm: Scalar,
+    /// Belly length L0 (relaxed, denervated, without tendon) [mm].
+    pub belly_length_mm: Scalar,
+    /// Tendon length [mm] (0: no tendon strand, as the IO in Wei 2010).
+    pub tendon_length_mm: Scalar,
+    /// Maximum isometric force F_max [gf].
+    pub max_isometric_force_gf: Scalar,
+    /// Largest cross-sectional area of the belly [mm²].
+    pub csa_max_mm2: Scalar,
+    /// Cross-section profile along the belly.
+    pub csa_profile: ProfileSpec,
+    /// Tendon cross-sectional area [mm²] (absent when there is no tendon).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tendon_csa_mm2: Option<Scalar>,
+}
+
+impl MuscleSpec {
+    /// Whether the path runs through the pulley.
+    pub fn pulley_in_path(&self) -> bool {
+        self.pulley_mm.is_some() && self.use_pulley.unwrap_or(true)
+    }
+
+    /// The point the muscle pulls its insertion towards in primary position [mm]:
+    /// the trochlea for the SO, the pulley where it is in the path, else the origin.
+    pub fn functional_origin_mm(&self) -> Vector3<f64> {
+        if let Some(t) = &self.trochlea_mm {
+            t.vector()
+        } else if self.pulley_in_path() {
+            self.pulley_mm
+                .as_ref()
+                .map(Vec3::vector)
+                .unwrap_or_else(|| self.origin_mm.vector())
+        } else {
+            self.origin_mm.vector()
+        }
+    }
+
+    /// Primary-position pulling direction as a unit torque axis (insertion × functional
+    /// origin, normalised), in the orbit frame: +x elevation, +y extorsion, +z adduction
+    /// (right eye).
+    pub fn primary_torque_axis(&self) -> Vector3<f64> {
+        let r = self.insertion_mm.vector();
+        r.cross(&self.functional_origin_mm()).normalize()
+    }
+
+    /// Straight-segment path length origin → (pulley or trochlea) → insertion [mm],
+    /// a primary-position estimate for summaries (the strand path also wraps the globe).
+    pub fn polyline_length_mm(&self) -> f64 {
+        let o = self.origin_mm.vector();
+        let f = self.functional_origin_mm();
+        let i = self.insertion_mm.vector();
+        if f == o {
+            (i - o).norm()
+        } else {
+            (f - o).norm() + (i - f).norm()
+        }
+    }
+}
+
+/// The six muscles; each is required and no other name is accepted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(non_snake_case)]
+pub struct MusclesSpec {
+    /// Lateral rectus.
+    pub LR: MuscleSpec,
+    /// Medial rectus.
+    pub MR: MuscleSpec,
+    /// Superior rectus.
+    pub SR: MuscleSpec,
+    /// Inferior rectus.
+    pub IR: MuscleSpec,
+    /// Superior oblique.
+    pub SO: MuscleSpec,
+    /// Inferior oblique.
+    pub IO: MuscleSpec,
+}
+
+impl MusclesSpec {
+    /// The spec of one muscle.
+    pub fn get(&self, m: MuscleName) -> &MuscleSpec {
+        match m {
+            MuscleName::LR => &self.LR,
+            MuscleName::MR => &self.MR,
+            MuscleName::SR => &self.SR,
+            MuscleName::IR => &self.IR,
+            MuscleName::SO => &self.SO,
+            MuscleName::IO => &self.IO,
+        }
+    }
+
+    /// Mutable access (used only by the fitter's parameter map).
+    pub fn get_mut(&mut self, m: MuscleName) -> &mut MuscleSpec {
+        match m {
+            MuscleName::LR => &mut self.LR,
+            MuscleName::MR => &mut self.MR,
+            MuscleName::SR => &mut self.SR,
+            MuscleName::IR => &mut self.IR,
+            MuscleName::SO => &mut self.SO,
+            MuscleName::IO => &mut self.IO,
+        }
+    }
+}
+
+/// A complete model file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSpec {
+    /// File metadata.
+    pub meta: Meta,
+    /// Source registry: key → citation. Every `source` field refers to a key here.
+    pub sources: BTreeMap<String, String>,
+    /// The globe.
+    pub globe: GlobeSpec,
+    /// Orbital tissue suspension.
+    pub orbital_tissue: OrbitalTissueSpec,
+    /// Materials.
+    pub materials: MaterialsSpec,
+    /// Rectus layers.
+    pub layers: LayersSpec,
+    /// Force model.
+    pub force_model: ForceModelSpec,
+    /// IR–IO coupling.
+    pub ir_io_coupling: CouplingSpec,
+    /// SO trochlea.
+    pub so_trochlea: TrochleaSpec,
+    /// Discretisation.
+    pub numerics: NumericsSpec,
+    /// The six muscles.
+    pub muscle: MusclesSpec,
+    /// Where the spec was read from (not part of the file).
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+impl ModelSpec {
+    /// Reads and validates a model file.
+    ///
+    /// # Errors
+    /// [`SimError::Io`], [`SimError::Parse`] (with line and column) or
+    /// [`SimError::Invalid`] naming the field.
+    pub fn load(path: &Path) -> Result<ModelSpec> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(path, &text)
+    }
+
+    /// Parses and validates model text as if read from `path`.
+    ///
+    /// # Errors
+    /// As [`ModelSpec::load`].
+    pub fn parse(path: &Path, text: &str) -> Result<ModelSpec> {
+        let mut spec: ModelSpec = toml::from_str(text).map_err(|e| SimError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        spec.path = path.to_path_buf();
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Directory against which relative paths in the file are resolved.
+    pub fn base_dir(&self) -> PathBuf {
+        self.path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default()
+    }
+
+    /// Absolute (or working-directory-relative) path of the force–length curves file.
+    pub fn curves_path(&self) -> PathBuf {
+        self.base_dir().join(&self.force_model.curves_file)
+    }
+
+    /// Checks every value; called by [`ModelSpec::load`] and again after a fit
+    /// parameter edits the spec.
+    ///
+    /// # Errors
+    /// [`SimError::Invalid`] naming the first offending field.
+    pub fn validate(&self) -> Result<()> {
+        let v = Validator { spec: self };
+        if self.meta.schema_version != 1 {
+            return Err(v.err(
+                "meta.schema_version",
+                format!(
+                    "unsupported version {}, expected 1",
+                    self.meta.schema_version
+                ),
+            ));
+        }
+        if self.meta.eye != "right" {
+            return Err(v.err(
+                "meta.eye",
+                format!(
+                    "`{}`: only \"right\" is supported (mirror x for a left eye)",
+                    self.meta.eye
+                ),
+            ));
+        }
+        // globe
+        v.scalar("globe.radius_mm", &self.globe.radius_mm, Sign::Positive)?;
+        v.scalar("globe.mass_g", &self.globe.mass_g, Sign::Positive)?;
+        // orbital tissue
+        let t = &self.orbital_tissue;
+        v.scalar(
+            "orbital_tissue.k_linear_gf_mm_per_deg",
+            &t.k_linear_gf_mm_per_deg,
+            Sign::NonNegative,
+        )?;
+        v.scalar(
+            "orbital_tissue.k_cubic_gf_mm_per_deg3",
+            &t.k_cubic_gf_mm_per_deg3,
+            Sign::NonNegative,
+        )?;
+        v.scalar(
+            "orbital_tissue.damping_gf_mm_s_per_deg",
+            &t.damping_gf_mm_s_per_deg,
+            Sign::NonNegative,
+        )?;
+        // materials, layers
+        v.scalar(
+            "materials.muscle_density_kg_m3",
+            &self.materials.muscle_density_kg_m3,
+            Sign::Positive,
+        )?;
+        v.scalar(
+            "materials.tendon_youngs_modulus_mpa",
+            &self.materials.tendon_youngs_modulus_mpa,
+            Sign::Positive,
+        )?;
+        v.scalar(
+            "layers.orbital_layer_fraction",
+            &self.layers.orbital_layer_fraction,
+            Sign::Positive,
+        )?;
+        if self.layers.orbital_layer_fraction.value >= 1.0 {
+            return Err(v.err(
+                "layers.orbital_layer_fraction.value",
+                "must be < 1 (the global layer needs fibres too)",
+            ));
+        }
+        // force model
+        let f = &self.force_model;
+        for (name, q) in [
+            (
+                "force_model.lopt_over_belly_length",
+                &f.lopt_over_belly_length,
+            ),
+            (
+                "force_model.fl_active_force_scale",
+                &f.fl_active_force_scale,
+            ),
+            (
+                "force_model.fl_active_length_scale",
+                &f.fl_active_length_scale,
+            ),
+            (
+                "force_model.fl_passive_force_scale",
+                &f.fl_passive_force_scale,
+            ),
+            ("force_model.fv_curvature_m_per_s", &f.fv_curvature_m_per_s),
+            (
+                "force_model.fv_shortening_a_over_f0",
+                &f.fv_shortening_a_over_f0,
+            ),
+        ] {
+            v.scalar(name, q, Sign::Positive)?;
+        }
+        if f.curves_file.trim().is_empty() {
+            return Err(v.err("force_model.curves_file", "must name the force-length CSV"));
+        }
+        // coupling, trochlea
+        v.scalar(
+            "ir_io_coupling.stiffness_gf_per_mm",
+            &self.ir_io_coupling.stiffness_gf_per_mm,
+            Sign::Positive,
+        )?;
+        v.scalar(
+            "ir_io_coupling.io_over_ir_ap_shift",
+            &self.ir_io_coupling.io_over_ir_ap_shift,
+            Sign::Positive,
+        )?;
+        v.scalar(
+            "so_trochlea.reflection_angle_deg",
+            &self.so_trochlea.reflection_angle_deg,
+            Sign::Positive,
+        )?;
+        // numerics
+        let n = &self.numerics;
+        if n.belly_control_points < 4 {
+            return Err(v.err(
+                "numerics.belly_control_points",
+                format!(
+                    "{} < 4: a cubic B-spline needs at least 4 control points",
+                    n.belly_control_points
+                ),
+            ));
+        }
+        if n.tendon_control_points < 4 {
+            return Err(v.err(
+                "numerics.tendon_control_points",
+                format!(
+                    "{} < 4: a cubic B-spline needs at least 4 control points",
+                    n.tendon_control_points
+                ),
+            ));
+        }
+        if !(4..=5).contains(&n.gauss_points_per_span) {
+            return Err(v.err(
+                "numerics.gauss_points_per_span",
+                format!("{}: expected 4 or 5", n.gauss_points_per_span),
+            ));
+        }
+        if !(n.baumgarte_beta.is_finite() && n.baumgarte_beta > 0.0 && n.baumgarte_beta <= 1.0) {
+            return Err(v.err(
+                "numerics.baumgarte_beta",
+                format!("{}: expected 0 < beta <= 1", n.baumgarte_beta),
+            ));
+        }
+        // muscles
+        let radius = self.globe.radius_mm.value;
+        for m in MuscleName::ALL {
+            v.muscle(m, self.muscle.get(m), radius)?;
+        }
+        Ok(())
+    }
+}
+
+/// Field-by-field checks with error messages that name the file and field.
+struct Validator<'a> {
+    spec: &'a ModelSpec,
+}
+
+impl Validator<'_> {
+    fn err(&self, field: &str, message: impl Into<String>) -> SimError {
+        SimError::invalid(&self.spec.path, field, message)
+    }
+
+    fn source(&self, field: &str, source: &str) -> Result<()> {
+        let key = source.split(';').next().unwrap_or("").trim();
+        if key.is_empty() {
+            return Err(self.err(&format!("{field}.source"), "missing source key"));
+        }
+        if !self.spec.sources.contains_key(key) {
+            return Err(self.err(
+                &format!("{field}.source"),
+                format!("unknown source key `{key}`; add it to [sources]"),
+            ));
+        }
+        Ok(())
+    }
+
+    fn quantity<T: Components>(&self, field: &str, q: &Quantity<T>) -> Result<()> {
+        self.source(field, &q.source)?;
+        let value = q.value.components();
+        let check_finite = |part: &str, xs: &[f64]| -> Result<()> {
+            if let Some(x) = xs.iter().find(|x| !x.is_finite()) {
+                return Err(self.err(
+                    &format!("{field}.{part}"),
+                    format!("{x} is not a finite number"),
+                ));
+            }
+            Ok(())
+        };
+        check_finite("value", &value)?;
+        let min = q.min.as_ref().map(Components::components);
+        let max = q.max.as_ref().map(Components::components);
+        if let Some(lo) = &min {
+            check_finite("min", lo)?;
+        }
+        if let Some(hi) = &max {
+            check_finite("max", hi)?;
+        }
+        if let (Some(lo), Some(hi)) = (&min, &max) {
+            for (k, (a, b)) in lo.iter().zip(hi).enumerate() {
+                if a > b {
+                    return Err(self.err(
+                        &format!("{field}.min"),
+                        format!("min > max in component {k} ({a} > {b})"),
+                    ));
+                }
+            }
+        }
+        for (k, x) in value.iter().enumerate() {
+            if let Some(lo) = min.as_ref().filter(|lo| *x < lo[k]) {
+                return Err(self.err(
+                    &format!("{field}.value"),
+                    format!("component {k} = {x} is below min {}", lo[k]),
+                ));
+            }
+            if let Some(hi) = max.as_ref().filter(|hi| *x > hi[k]) {
+                return Err(self.err(
+                    &format!("{field}.value"),
+                    format!("component {k} = {x} is above max {}", hi[k]),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn scalar(&self, field: &str, q: &Scalar, sign: Sign) -> Result<()> {
+        if !q.value.is_finite() {
+            return Err(self.err(
+                &format!("{field}.value"),
+                format!("{} is not a finite number", q.value),
+            ));
+        }
+        let bad = match sign {
+            Sign::Any => false,
+            Sign::Positive => q.value <= 0.0 || q.min.is_some_and(|m| m <= 0.0),
+            Sign::NonNegative => q.value < 0.0 || q.min.is_some_and(|m| m < 0.0),
+        };
+        if bad {
+            let what = if sign == Sign::Positive {
+                "> 0"
+            } else {
+                ">= 0"
+            };
+            return Err(self.err(
+                &format!("{field}.value"),
+                format!("{} (min {:?}): must be {what}", q.value, q.min),
+            ));
+        }
+        self.quantity(field, q)
+    }
+
+    fn muscle(&self, m: MuscleName, s: &MuscleSpec, radius_mm: f64) -> Result<()> {
+        let p = |f: &str| format!("muscle.{m}.{f}");
+        self.quantity(&p("origin_mm"), &s.origin_mm)?;
+        self.quantity(&p("insertion_mm"), &s.insertion_mm)?;
+        self.scalar(
+            &p("insertion_width_mm"),
+            &s.insertion_width_mm,
+            Sign::Positive,
+        )?;
+        self.scalar(&p("belly_length_mm"), &s.belly_length_mm, Sign::Positive)?;
+        self.scalar(
+            &p("tendon_length_mm"),
+            &s.tendon_length_mm,
+            Sign::NonNegative,
+        )?;
+        self.scalar(
+            &p("max_isometric_force_gf"),
+            &s.max_isometric_force_gf,
+            Sign::Positive,
+        )?;
+        self.scalar(&p("csa_max_mm2"), &s.csa_max_mm2, Sign::Positive)?;
+        // the origin lies outside the globe, the insertion on it
+        let o = s.origin_mm.vector().norm();
+        if o <= radius_mm {
+            return Err(self.err(&p("origin_mm.value"), format!("origin is {o:.2} mm from the globe centre, inside the globe (radius {radius_mm} mm)")));
+        }
+        let r = s.insertion_mm.vector().norm();
+        if (r - radius_mm).abs() > 0.15 * radius_mm {
+            return Err(self.err(&p("insertion_mm.value"), format!("insertion is {r:.2} mm from the globe centre; expected it on the globe surface (radius {radius_mm} mm, 15 % tolerance)")));
+        }
+        // pulleys: required for the recti, with axis and travel
+        match (&s.pulley_mm, m.is_rectus()) {
+            (None, true) => {
+                return Err(self.err(&p("pulley_mm"), "missing: every rectus needs a pulley"));
+            }
+            (Some(q), _) => self.quantity(&p("pulley_mm"), q)?,
+            (None, false) => {}
+        }
+        if m.is_rectus() {
+            if s.use_pulley == Some(false) {
+                return Err(self.err(
+                    &p("use_pulley"),
+                    "a rectus path must run through its pulley",
+                ));
+            }
+            let axis = s.pulley_axis.as_ref().ok_or_else(|| {
+                self.err(
+                    &p("pulley_axis"),
+                    "missing: every rectus pulley needs a prismatic axis",
+                )
+            })?;
+            self.quantity(&p("pulley_axis"), axis)?;
+            let n = axis.vector().norm();
+            if (n - 1.0).abs() > 1e-2 {
+                return Err(self.err(
+                    &p("pulley_axis.value"),
+                    format!("norm {n:.4}: expected a unit vector (within 1e-2)"),
+                ));
+            }
+            let travel = s.pulley_travel_mm.as_ref().ok_or_else(|| {
+                self.err(
+                    &p("pulley_travel_mm"),
+                    "missing: every rectus pulley needs travel limits",
+                )
+            })?;
+            self.quantity(&p("pulley_travel_mm"), travel)?;
+            let [lo, hi] = travel.value;
+            if !(lo <= 0.0 && hi >= 0.0 && lo < hi) {
+                return Err(self.err(
+                    &p("pulley_travel_mm.value"),
+                    format!("[{lo}, {hi}]: expected lower <= 0 <= upper, lower < upper"),
+                ));
+            }
+        }
+        // trochlea: the SO and only the SO
+        match (&s.trochlea_mm, m == MuscleName::SO) {
+            (None, true) => {
+                return Err(self.err(
+                    &p("trochlea_mm"),
+                    "missing: the SO runs through the trochlea",
+                ));
+            }
+            (Some(_), false) => {
+                return Err(self.err(&p("trochlea_mm"), "only the SO has a trochlea"));
+            }
+            (Some(q), true) => self.quantity(&p("trochlea_mm"), q)?,
+            (None, false) => {}
+        }
+        // tendon cross-section where there is a tendon
+        if s.tendon_length_mm.value > 0.0 {
+            let a = s.tendon_csa_mm2.as_ref().ok_or_else(|| {
+                self.err(
+                    &p("tendon_csa_mm2"),
+                    "missing: required when tendon_length_mm > 0",
+                )
+            })?;
+            self.scalar(&p("tendon_csa_mm2"), a, Sign::Positive)?;
+        }
+        // cross-section profile
+        self.source(&p("csa_profile"), &s.csa_profile.source)?;
+        let pts = &s.csa_profile.points;
+        if pts.len() < 2 {
+            return Err(self.err(&p("csa_profile.points"), "needs at least 2 points"));
+        }
+        for (k, [sv, a]) in pts.iter().enumerate() {
+            if !(sv.is_finite() && a.is_finite() && *a > 0.0) {
+                return Err(self.err(
+                    &p("csa_profile.points"),
+                    format!("point {k} = [{sv}, {a}]: expected finite s and A/A_max > 0"),
+                ));
+            }
+            if k > 0 && *sv <= pts[k - 1][0] {
+                return Err(self.err(
+                    &p("csa_profile.points"),
+                    format!("point {k}: s = {sv} is not increasing"),
+                ));
+            }
+        }
+        if pts[0][0] != 0.0 || pts[pts.len() - 1][0] != 1.0 {
+            return Err(self.err(
+                &p("csa_profile.points"),
+                "s must run from 0 (origin) to 1 (muscle-tendon junction)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The textbook actions implied by a torque axis (orbit frame, right eye): the sign
+/// of each component, largest first. +x elevation, +y extorsion, +z adduction.
+pub fn actions_of_axis(axis: &Vector3<f64>) -> String {
+    let words = [
+        (axis.x, "elevates", "depresses"),
+        (axis.y, "extorts", "intorts"),
+        (axis.z, "adducts", "abducts"),
+    ];
+    let mut order: Vec<usize> = (0..3).collect();
+    order.sort_by(|&a, &b| words[b].0.abs().total_cmp(&words[a].0.abs()));
+    order
+        .into_iter()
+        .filter(|&k| words[k].0.abs() >= 0.05)
+        .map(|k| {
+            if words[k].0 > 0.0 {
+                words[k].1
+            } else {
+                words[k].2
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+impl ModelSpec {
+    /// A one-screen summary: globe, tissue, and per muscle the lengths, strength,
+    /// cross-section and primary-position pulling direction (torque axis).
+    pub fn summary(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "model `{}` ({} eye): {}",
+            self.meta.name,
+            self.meta.eye,
+            self.path.display()
+        );
+        let _ = writeln!(
+            s,
+            "globe: radius {} mm, mass {} g; orbital tissue k = {} gf mm/deg, b = {} gf mm s/deg",
+            self.globe.radius_mm.value,
+            self.globe.mass_g.value,
+            self.orbital_tissue.k_linear_gf_mm_per_deg.value,
+            self.orbital_tissue.damping_gf_mm_s_per_deg.value
+        );
+        let _ = writeln!(
+            s,
+            "layers: orbital fraction {}, orbital layer inserts on pulley: {}",
+            self.layers.orbital_layer_fraction.value, self.layers.orbital_layer_inserts_on_pulley
+        );
+        let _ = writeln!(
+            s,
+            "{:<4}{:>9}{:>10}{:>10}{:>8}{:>8}   {:<26}primary actions",
+            "", "belly mm", "tendon mm", "path* mm", "Fmax gf", "CSA mm2", "torque axis (x, y, z)"
+        );
+        for m in MuscleName::ALL {
+            let ms = self.muscle.get(m);
+            let a = ms.primary_torque_axis();
+            let _ = writeln!(
+                s,
+                "{:<4}{:>9.2}{:>10.2}{:>10.2}{:>8.1}{:>8.1}   ({:+.3}, {:+.3}, {:+.3})    {}",
+                m.as_str(),
+                ms.belly_length_mm.value,
+                ms.tendon_length_mm.value,
+                ms.polyline_length_mm(),
+                ms.max_isometric_force_gf.value,
+                ms.csa_max_mm2.value,
+                a.x,
+                a.y,
+                a.z,
+                actions_of_axis(&a)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "* path: straight segments origin -> pulley/trochlea -> insertion (no globe wrap)"
+        );
+        let _ = writeln!(
+            s,
+            "axes: +x elevation, +y extorsion, +z adduction (right eye, orbit frame)"
+        );
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MODEL: &str = include_str!("../../../datasets/orbit/human_right.toml");
+
+    fn parse(text: &str) -> Result<ModelSpec> {
+        ModelSpec::parse(Path::new("human_right.toml"), text)
+    }
+
+    #[test]
+    fn default_model_validates() {
+        let s = parse(MODEL).unwrap();
+        assert_eq!(s.muscle.get(MuscleName::LR).belly_length_mm.value, 37.5);
+    }
+
+    /// Primary-position pulling directions have the textbook signs and match the
+    /// reference dossier (notes-model-parameters.md §3.3, S1a) to ±0.05; the IO runs
+    /// without its pulley (Wei 2010), so it is compared to the origin-based axis ±0.1.
+    #[test]
+    fn pulling_directions_have_textbook_signs() {
+        let s = parse(MODEL).unwrap();
+        // (+x elevation, +y extorsion, +z adduction) signs per muscle
+        let signs: [(MuscleName, [i8; 3]); 6] = [
+            (MuscleName::LR, [0, 0, -1]),
+            (MuscleName::MR, [0, 0, 1]),
+            (MuscleName::SR, [1, -1, 1]),
+            (MuscleName::IR, [-1, 1, 1]),
+            (MuscleName::SO, [-1, -1, -1]),
+            (MuscleName::IO, [1, 1, -1]),
+        ];
+        let reference: [[f64; 3]; 6] = [
+            [-0.012, 0.019, -1.000],
+            [-0.017, -0.019, 1.000],
+            [0.881, -0.469, 0.058],
+            [-0.902, 0.414, 0.122],
+            [-0.644, -0.660, -0.387],
+            [0.600, 0.781, -0.173],
+        ];
+        for ((m, sg), r) in signs.iter().zip(reference) {
+            let a = s.muscle.get(*m).primary_torque_axis();
+            for k in 0..3 {
+                if sg[k] != 0 {
+                    assert_eq!(a[k].signum() as i8, sg[k], "{m} component {k}: {a:?}");
+                }
+                let tol = if *m == MuscleName::IO { 0.1 } else { 0.05 };
+                assert!(
+                    (a[k] - r[k]).abs() < tol,
+                    "{m} component {k}: {} vs {}",
+                    a[k],
+                    r[k]
+                );
+            }
+        }
+        // the words follow the signs
+        let lr = actions_of_axis(&s.muscle.get(MuscleName::LR).primary_torque_axis());
+        assert_eq!(lr, "abducts");
+        let so = actions_of_axis(&s.muscle.get(MuscleName::SO).primary_torque_axis());
+        assert!(
+            so.contains("depresses") && so.contains("intorts") && so.contains("abducts"),
+            "{so}"
+        );
+    }
+
+    fn broken(from: &str, to: &str) -> String {
+        assert!(
+            MODEL.contains(from),
+            "test setup: `{from}` not in the model file"
+        );
+        MODEL.replacen(from, to, 1)
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let cases = [
+            (
+                "belly_length_mm = { value = 37.5,",
+                "belly_length_mm = { value = -37.5,",
+                "muscle.LR.belly_length_mm.value",
+            ),
+            (
+                "radius_mm = { value = 12.0,",
+                "radius_mm = { value = nan,",
+                "globe.radius_mm.value",
+            ),
+            (
+                "min = 11.5, max = 12.5",
+                "min = 12.9, max = 12.5",
+                "globe.radius_mm.min",
+            ),
+            (
+                "belly_length_mm = { value = 31.92,",
+                "belly_length_mm = { value = 50.0,",
+                "muscle.MR.belly_length_mm.value",
+            ),
+            (
+                "source = \"S14; range ESTIMATED\"",
+                "source = \"S99\"",
+                "materials.muscle_density_kg_m3.source",
+            ),
+            (
+                "baumgarte_beta = 0.2",
+                "baumgarte_beta = 2.0",
+                "numerics.baumgarte_beta",
+            ),
+            (
+                "belly_control_points = 7",
+                "belly_control_points = 3",
+                "numerics.belly_control_points",
+            ),
+        ];
+        for (from, to, field) in cases {
+            let e = parse(&broken(from, to)).unwrap_err().to_string();
+            assert!(
+                e.contains("human_right.toml") && e.contains(field),
+                "{field}: {e}"
+            );
+        }
+        // negative stiffness
+        let e = parse(&broken(
+            "k_linear_gf_mm_per_deg = { value = 3.96, min = 1.78,",
+            "k_linear_gf_mm_per_deg = { value = -3.96, min = -1.78,",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("orbital_tissue.k_linear_gf_mm_per_deg") && e.contains(">= 0"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn schema_errors_name_the_key() {
+        // unknown muscle name
+        let e = parse(&broken("[muscle.IO]", "[muscle.XX]"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("XX") || e.contains("IO"), "{e}");
+        // unknown field
+        let e = parse(&broken("mass_g = {", "mass_kg = {"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("mass_kg"), "{e}");
+        // missing field
+        let e = parse(&broken("innervation = \"III\"\n", ""))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("innervation"), "{e}");
+    }
+
+    #[test]
+    fn geometry_errors_name_the_muscle() {
+        // a rectus without pulley axis
+        let lr_axis = "pulley_axis = { value = [0.679, 0.734, 0.021]";
+        let e = parse(&broken(
+            lr_axis,
+            "pulley_axis = { value = [0.679, 0.734, 0.5]",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("muscle.LR.pulley_axis.value") && e.contains("unit vector"),
+            "{e}"
+        );
+        // an insertion off the globe surface
+        let lr_ins =
+            "value = [10.085, 6.503, 0.0], min = [9.08, 5.5, -1.0], max = [11.445, 7.756, 1.0]";
+        let e = parse(&broken(lr_ins, "value = [5.0, 3.0, 0.0]"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("muscle.LR.insertion_mm.value") && e.contains("globe surface"),
+            "{e}"
+        );
+        // an SO without trochlea
+        let e = parse(&broken("trochlea_mm = {", "trochlea_xx = {"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("trochlea"), "{e}");
+    }
+}

@@ -1,0 +1,403 @@
+//! Tidy CSV tables: strict reading and atomic writing (DESIGN §9).
+//!
+//! Every dataset the toolkit reads goes through [`Table::read`], which checks the
+//! header against the columns the caller expects (a missing or an unexpected column is
+//! an error naming it) and gives typed, validated access to cells: a cell that is not a
+//! finite number where one is expected is an error naming the file, the data row and the
+//! column. Lines starting with `#` are comments, so every shipped CSV can carry its
+//! provenance banner (for example `# MODELLED stand-in ...`) in the file itself.
+//!
+//! `sim` reads CSV with the `csv` crate rather than polars: polars is about two thirds
+//! of a clean build (rust-stack.md §6) and the simulator's tests must start fast.
+//! `report` reads the same files with polars.
+//!
+//! Writes go through [`write_atomic`]: the bytes go to a temporary file in the same
+//! directory, which is then renamed over the target, so a crash never leaves a
+//! half-written result file.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Result, SimError};
+
+/// A CSV file held in memory with its header checked.
+#[derive(Debug, Clone)]
+pub struct Table {
+    path: PathBuf,
+    headers: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    /// Reads `path` and checks that its header holds exactly the `required` columns plus
+    /// any of the `optional` ones, in any order.
+    ///
+    /// # Errors
+    /// [`SimError::Io`] if the file cannot be read; [`SimError::Table`] for a missing,
+    /// duplicated or unexpected column, or a row with the wrong number of cells.
+    pub fn read(path: &Path, required: &[&str], optional: &[&str]) -> Result<Table> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(path, &text, required, optional)
+    }
+
+    /// Reads `path` accepting any header (for generic inspection such as collecting
+    /// the `status` column of a data file).
+    ///
+    /// # Errors
+    /// As [`Table::read`], without the column checks.
+    pub fn read_any(path: &Path) -> Result<Table> {
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse_checked(path, &text, None)
+    }
+
+    /// Parses CSV text as if it had been read from `path` (used by tests and for
+    /// embedded tables).
+    ///
+    /// # Errors
+    /// As [`Table::read`], without the I/O error.
+    pub fn parse(path: &Path, text: &str, required: &[&str], optional: &[&str]) -> Result<Table> {
+        Self::parse_checked(path, text, Some((required, optional)))
+    }
+
+    fn parse_checked(
+        path: &Path,
+        text: &str,
+        columns: Option<(&[&str], &[&str])>,
+    ) -> Result<Table> {
+        let err = |location: String, message: String| SimError::Table {
+            path: path.to_path_buf(),
+            location,
+            message,
+        };
+        let mut reader = csv::ReaderBuilder::new()
+            .comment(Some(b'#'))
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let headers: Vec<String> = reader
+            .headers()
+            .map_err(|e| err("header".into(), e.to_string()))?
+            .iter()
+            .map(str::to_string)
+            .collect();
+        if headers.is_empty() || headers.iter().all(String::is_empty) {
+            return Err(err("header".into(), "the file has no header row".into()));
+        }
+        // header: no duplicates, nothing unexpected, nothing missing
+        for (i, h) in headers.iter().enumerate() {
+            if headers[..i].contains(h) {
+                return Err(err("header".into(), format!("column `{h}` appears twice")));
+            }
+        }
+        let (required, optional) = columns.unwrap_or((&[], &[]));
+        for h in headers.iter().filter(|_| columns.is_some()) {
+            if !required.contains(&h.as_str()) && !optional.contains(&h.as_str()) {
+                let mut expected: Vec<&str> = required.to_vec();
+                expected.extend_from_slice(optional);
+                return Err(err(
+                    "header".into(),
+                    format!(
+                        "unexpected column `{h}`; expected columns: {}",
+                        expected.join(", ")
+                    ),
+                ));
+            }
+        }
+        for r in required {
+            if !headers.iter().any(|h| h == r) {
+                return Err(err("header".into(), format!("missing column `{r}`")));
+            }
+        }
+        // rows: each as wide as the header
+        let mut rows = Vec::new();
+        for (i, rec) in reader.records().enumerate() {
+            let rec = rec.map_err(|e| err(format!("row {}", i + 1), e.to_string()))?;
+            if rec.len() != headers.len() {
+                return Err(err(
+                    format!("row {}", i + 1),
+                    format!("has {} cells, the header has {}", rec.len(), headers.len()),
+                ));
+            }
+            rows.push(rec.iter().map(str::to_string).collect());
+        }
+        Ok(Table {
+            path: path.to_path_buf(),
+            headers,
+            rows,
+        })
+    }
+
+    /// The file this table came from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Number of data rows.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// True if the table has no data rows.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The header's column names, in file order.
+    pub fn headers(&self) -> &[String] {
+        &self.headers
+    }
+
+    /// The distinct values of a column, in order of first appearance.
+    ///
+    /// # Errors
+    /// [`SimError::Table`] if the column does not exist.
+    pub fn distinct(&self, col: &str) -> Result<Vec<String>> {
+        let mut out: Vec<String> = Vec::new();
+        for r in 0..self.len() {
+            let v = self.str(r, col)?;
+            if !out.iter().any(|o| o == v) {
+                out.push(v.to_string());
+            }
+        }
+        Ok(out)
+    }
+
+    /// True if the header has column `col`.
+    pub fn has_column(&self, col: &str) -> bool {
+        self.headers.iter().any(|h| h == col)
+    }
+
+    fn cell_error(&self, row: usize, col: &str, message: String) -> SimError {
+        SimError::Table {
+            path: self.path.clone(),
+            location: format!("row {}, column `{col}`", row + 1),
+            message,
+        }
+    }
+
+    /// The raw text of a cell (0-based data row).
+    ///
+    /// # Errors
+    /// [`SimError::Table`] if the column does not exist or the row is out of range.
+    pub fn str(&self, row: usize, col: &str) -> Result<&str> {
+        let j = self
+            .headers
+            .iter()
+            .position(|h| h == col)
+            .ok_or_else(|| SimError::Table {
+                path: self.path.clone(),
+                location: "header".into(),
+                message: format!("missing column `{col}`"),
+            })?;
+        self.rows
+            .get(row)
+            .map(|r| r[j].as_str())
+            .ok_or_else(|| self.cell_error(row, col, "row out of range".into()))
+    }
+
+    /// A cell parsed as a finite `f64`.
+    ///
+    /// # Errors
+    /// [`SimError::Table`] naming the row and column if the cell is empty, not a number,
+    /// NaN or infinite.
+    pub fn f64(&self, row: usize, col: &str) -> Result<f64> {
+        let s = self.str(row, col)?;
+        let x: f64 = s
+            .parse()
+            .map_err(|_| self.cell_error(row, col, format!("expected a number, got `{s}`")))?;
+        if !x.is_finite() {
+            return Err(self.cell_error(row, col, format!("expected a finite number, got `{s}`")));
+        }
+        Ok(x)
+    }
+
+    /// A cell parsed as a finite, non-negative `f64`.
+    ///
+    /// # Errors
+    /// As [`Table::f64`], and for a negative value.
+    pub fn f64_non_negative(&self, row: usize, col: &str) -> Result<f64> {
+        let x = self.f64(row, col)?;
+        if x < 0.0 {
+            return Err(self.cell_error(row, col, format!("expected a value >= 0, got {x}")));
+        }
+        Ok(x)
+    }
+
+    /// A cell parsed as an unsigned integer.
+    ///
+    /// # Errors
+    /// [`SimError::Table`] naming the row and column if it is not a non-negative integer.
+    pub fn usize(&self, row: usize, col: &str) -> Result<usize> {
+        let s = self.str(row, col)?;
+        s.parse().map_err(|_| {
+            self.cell_error(
+                row,
+                col,
+                format!("expected a non-negative integer, got `{s}`"),
+            )
+        })
+    }
+
+    /// A cell that must be one of `allowed`.
+    ///
+    /// # Errors
+    /// [`SimError::Table`] naming the row, column and the allowed values otherwise.
+    pub fn one_of<'a>(&'a self, row: usize, col: &str, allowed: &[&str]) -> Result<&'a str> {
+        let s = self.str(row, col)?;
+        if allowed.contains(&s) {
+            Ok(s)
+        } else {
+            Err(self.cell_error(
+                row,
+                col,
+                format!("`{s}` is not one of: {}", allowed.join(", ")),
+            ))
+        }
+    }
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file beside it, then a rename.
+///
+/// # Errors
+/// [`SimError::Io`] naming the path if any step fails; the target is then untouched.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let io = |source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{file_name}.{}.tmp", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(io)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        io(e)
+    })
+}
+
+/// Builds CSV text row by row: a comment banner, a header, then rows of cells.
+#[derive(Debug, Default, Clone)]
+pub struct CsvText {
+    text: String,
+}
+
+impl CsvText {
+    /// Starts a CSV with `# `-prefixed banner lines (provenance) and a header.
+    pub fn new(banner: &[&str], header: &[&str]) -> Self {
+        let mut text = String::new();
+        for line in banner {
+            text.push_str("# ");
+            text.push_str(line);
+            text.push('\n');
+        }
+        text.push_str(&header.join(","));
+        text.push('\n');
+        CsvText { text }
+    }
+
+    /// Appends one row; cells containing a comma or quote are quoted.
+    pub fn row<S: AsRef<str>>(&mut self, cells: &[S]) {
+        let mut first = true;
+        for c in cells {
+            if !first {
+                self.text.push(',');
+            }
+            first = false;
+            let c = c.as_ref();
+            if c.contains([',', '"', '\n']) {
+                self.text.push('"');
+                self.text.push_str(&c.replace('"', "\"\""));
+                self.text.push('"');
+            } else {
+                self.text.push_str(c);
+            }
+        }
+        self.text.push('\n');
+    }
+
+    /// The finished text.
+    pub fn into_string(self) -> String {
+        self.text
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Table> {
+        Table::parse(Path::new("t.csv"), text, &["a", "b"], &["c"])
+    }
+
+    #[test]
+    fn reads_comments_and_optional_columns() {
+        let t = parse("# banner\na,b\n1,2\n# mid comment\n3, 4\n").unwrap();
+        assert_eq!(t.len(), 2);
+        assert_eq!(t.f64(1, "b").unwrap(), 4.0);
+        let t = parse("b,c,a\n1,x,2\n").unwrap();
+        assert_eq!(t.f64(0, "a").unwrap(), 2.0);
+        assert_eq!(t.str(0, "c").unwrap(), "x");
+    }
+
+    #[test]
+    fn missing_and_extra_columns_are_named() {
+        let e = parse("a\n1\n").unwrap_err().to_string();
+        assert!(
+            e.contains("t.csv") && e.contains("missing column `b`"),
+            "{e}"
+        );
+        let e = parse("a,b,zz\n1,2,3\n").unwrap_err().to_string();
+        assert!(e.contains("unexpected column `zz`"), "{e}");
+        let e = parse("a,b,a\n1,2,3\n").unwrap_err().to_string();
+        assert!(e.contains("appears twice"), "{e}");
+    }
+
+    #[test]
+    fn bad_cells_name_row_and_column() {
+        let t = parse("a,b\n1,2\n1,NaN\n1,x\n1,-1\n").unwrap();
+        let e = t.f64(1, "b").unwrap_err().to_string();
+        assert!(
+            e.contains("row 2, column `b`") && e.contains("finite"),
+            "{e}"
+        );
+        let e = t.f64(2, "b").unwrap_err().to_string();
+        assert!(
+            e.contains("row 3, column `b`") && e.contains("expected a number"),
+            "{e}"
+        );
+        let e = t.f64_non_negative(3, "b").unwrap_err().to_string();
+        assert!(e.contains("row 4") && e.contains(">= 0"), "{e}");
+        let e = parse("a,b\n1,2,3\n").unwrap_err().to_string();
+        assert!(e.contains("row 1") && e.contains("3 cells"), "{e}");
+    }
+
+    #[test]
+    fn csv_text_round_trips_through_the_reader() {
+        let mut w = CsvText::new(&["MODELLED"], &["a", "b", "c"]);
+        w.row(&["1", "2", "x, y"]);
+        let t = parse(&w.into_string()).unwrap();
+        assert_eq!(t.str(0, "c").unwrap(), "x, y");
+    }
+
+    #[test]
+    fn atomic_write_replaces_and_leaves_no_temp() {
+        let dir = std::env::temp_dir().join(format!("sim-table-test-{}", std::process::id()));
+        let p = dir.join("out.csv");
+        write_atomic(&p, b"one").unwrap();
+        write_atomic(&p, b"two").unwrap();
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "two");
+        let n = std::fs::read_dir(&dir).unwrap().count();
+        assert_eq!(n, 1, "temporary file left behind");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

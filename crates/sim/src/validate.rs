@@ -1,0 +1,156 @@
+//! One-screen summaries for `sim validate` (issue #2).
+//!
+//! Reads a validated [`ModelSpec`] or [`ExperimentDef`], loads what they reference
+//! (curves, data files) so that a broken reference fails here rather than in a run,
+//! and formats what a researcher checks first: lengths, strengths, pulling directions,
+//! time step, data file and its status (MODELLED / DIGITISED / ...).
+
+use std::fmt::Write;
+
+use crate::error::Result;
+use crate::experiment::{ExperimentDef, ExperimentKind};
+use crate::spec::ModelSpec;
+use crate::table::Table;
+
+/// Summary of a model file, after checking that its curves file exists and parses.
+///
+/// # Errors
+/// Any error from loading the referenced curves file.
+pub fn model_summary(spec: &ModelSpec) -> Result<String> {
+    let mut s = spec.summary();
+    let curves = spec.curves_path();
+    let t = Table::read_any(&curves)?;
+    let names = t.distinct("curve")?;
+    for c in [
+        &spec.force_model.active_curve,
+        &spec.force_model.passive_curve,
+    ] {
+        if !names.contains(c) {
+            return Err(crate::SimError::invalid(
+                &spec.path,
+                "force_model",
+                format!(
+                    "curve `{c}` is not in {} (it has: {})",
+                    curves.display(),
+                    names.join(", ")
+                ),
+            ));
+        }
+    }
+    let status = t.distinct("status")?;
+    let _ = writeln!(
+        s,
+        "curves: {} ({} points; active `{}`, passive `{}`; status {})",
+        curves.display(),
+        t.len(),
+        spec.force_model.active_curve,
+        spec.force_model.passive_curve,
+        status.join("/")
+    );
+    Ok(s)
+}
+
+/// Summary of an experiment file and its model; the data file's `status` column is
+/// reported so a MODELLED stand-in is visible from the first command.
+///
+/// # Errors
+/// Any error from loading the model summary or the data file.
+pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<String> {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "experiment `{}` (kind {}): {}",
+        def.name,
+        def.kind_name(),
+        def.path.display()
+    );
+    let _ = writeln!(s, "{}", def.description);
+    let _ = writeln!(
+        s,
+        "model: {} (`{}`), dt = {} ms",
+        def.model_path().display(),
+        model.meta.name,
+        def.dt_s * 1e3
+    );
+    let i = &def.innervation;
+    let _ = writeln!(
+        s,
+        "innervation QP: w_x = {}, w_a = {}, a0 = {}, v_max = {} deg/s, p_max = {} deg, feedback {} /s",
+        i.w_velocity, i.w_activation, i.a0, i.v_max_deg_s, i.p_max_deg, i.feedback_gain_per_s
+    );
+    match &def.experiment {
+        ExperimentKind::Pursuit(p) => {
+            let _ = writeln!(
+                s,
+                "pursuit: +{a} -> -{a} deg in {} s, {} frames every {} ms, muscles {:?}, segments {:?}",
+                p.duration_s,
+                p.n_frames,
+                p.frame_interval_s * 1e3,
+                p.muscles,
+                p.segments,
+                a = p.amplitude_deg
+            );
+        }
+        ExperimentKind::Saccade(sc) => {
+            let _ = writeln!(
+                s,
+                "saccade: {} deg abduction from {} deg at {} deg elevation; waveform eta = {} deg/s, c = {} deg; FR = {} + {} E + {} dE/dt drives {}",
+                sc.amplitude_deg,
+                sc.start_h_deg,
+                sc.elevation_deg,
+                sc.eta_deg_s,
+                sc.c_deg,
+                sc.fr_b,
+                sc.fr_k,
+                sc.fr_r,
+                sc.prescribed
+            );
+        }
+        ExperimentKind::Sop(sop) => {
+            let _ = writeln!(
+                s,
+                "sop: {} palsied, grid {} x {} (h {:?}, v {:?}) deg",
+                sop.palsied,
+                sop.grid.h_deg.len(),
+                sop.grid.v_deg.len(),
+                sop.grid.h_deg,
+                sop.grid.v_deg
+            );
+        }
+        ExperimentKind::InnervationMaps(m) => {
+            let _ = writeln!(
+                s,
+                "innervation maps: grid {} x {} deg",
+                m.grid.h_deg.len(),
+                m.grid.v_deg.len()
+            );
+        }
+    }
+    if let (Some(c), Some(path)) = (&def.compare, def.data_path()) {
+        let t = Table::read_any(&path)?;
+        let status_col = t
+            .headers()
+            .iter()
+            .find(|h| h.starts_with("status"))
+            .cloned();
+        let status = match status_col {
+            Some(col) => t.distinct(&col)?.join("/"),
+            None => "unknown (no status column)".into(),
+        };
+        let _ = writeln!(
+            s,
+            "data: {} ({} rows, status {}), metrics {:?}",
+            path.display(),
+            t.len(),
+            status,
+            c.metrics
+        );
+        if status.contains("MODELLED") {
+            let _ = writeln!(
+                s,
+                "NOTE: the comparison data are a MODELLED stand-in, not measurements (see the data folder's README)"
+            );
+        }
+    }
+    Ok(s)
+}

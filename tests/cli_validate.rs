@@ -1,0 +1,121 @@
+//! End-to-end: `sim validate` on the shipped model and experiment files, and on broken
+//! copies (issue #2). Runs the real binary.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn sim(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_sim"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run sim");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sim-e2e-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn validate_default_model_prints_summary() {
+    let (ok, out, err) = sim(&["validate", "datasets/orbit/human_right.toml"]);
+    assert!(ok, "stdout:\n{out}\nstderr:\n{err}");
+    for m in ["LR", "MR", "SR", "IR", "SO", "IO"] {
+        assert!(
+            out.lines().any(|l| l.starts_with(m)),
+            "no row for {m}:\n{out}"
+        );
+    }
+    let lr = out.lines().find(|l| l.starts_with("LR")).unwrap();
+    assert!(lr.ends_with("abducts"), "{lr}");
+    assert!(
+        out.contains("status MODELLED"),
+        "curves status missing:\n{out}"
+    );
+}
+
+#[test]
+fn validate_broken_model_names_the_field_and_fails() {
+    let text = std::fs::read_to_string(root().join("datasets/orbit/human_right.toml")).unwrap();
+    let broken = text.replacen(
+        "tendon_youngs_modulus_mpa = { value = 500.0",
+        "tendon_youngs_modulus_mpa = { value = -500.0",
+        1,
+    );
+    assert_ne!(text, broken, "test setup");
+    let dir = scratch("broken-model");
+    let p = dir.join("broken.toml");
+    std::fs::write(&p, broken).unwrap();
+    let (ok, out, err) = sim(&["validate", p.to_str().unwrap()]);
+    assert!(!ok, "a broken model must fail:\n{out}");
+    assert!(
+        err.contains("broken.toml") && err.contains("materials.tendon_youngs_modulus_mpa"),
+        "{err}"
+    );
+    // malformed TOML names the line
+    std::fs::write(&p, "[meta\nname = 1").unwrap();
+    let (ok, _, err) = sim(&["validate", p.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("broken.toml") && err.contains("line"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn validate_every_shipped_experiment() {
+    let dir = root().join("datasets/experiments");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let p = entry.unwrap().path();
+        if p.extension().is_some_and(|e| e == "toml") {
+            let (ok, out, err) = sim(&["validate", p.to_str().unwrap()]);
+            assert!(ok, "{}:\n{out}\n{err}", p.display());
+            assert!(out.contains("experiment `"), "{out}");
+            n += 1;
+        }
+    }
+    assert_eq!(n, 6, "pursuit, saccade_10/20/30, sop, innervation_maps");
+    // the pursuit data are a MODELLED stand-in and validate says so
+    let (_, out, _) = sim(&["validate", "datasets/experiments/pursuit.toml"]);
+    assert!(out.contains("MODELLED stand-in"), "{out}");
+}
+
+#[test]
+fn validate_broken_experiment_names_the_field() {
+    // a scratch copy of the datasets layout keeps the relative model path valid
+    let dir = scratch("broken-exp");
+    for sub in ["experiments", "orbit", "curves"] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+    }
+    for f in ["orbit/human_right.toml", "curves/force_length.csv"] {
+        std::fs::copy(root().join("datasets").join(f), dir.join(f)).unwrap();
+    }
+    let text = std::fs::read_to_string(root().join("datasets/experiments/sop.toml")).unwrap();
+    let p = dir.join("experiments/broken.toml");
+    std::fs::write(&p, text.replacen("dt_s = 0.001", "dt_s = -0.001", 1)).unwrap();
+    let (ok, _, err) = sim(&["validate", p.to_str().unwrap()]);
+    std::fs::write(&p, text.replacen("palsied = \"SO\"", "palsied = \"XO\"", 1)).unwrap();
+    let (ok2, _, err2) = sim(&["validate", p.to_str().unwrap()]);
+    assert!(!ok && err.contains("dt_s"), "{err}");
+    assert!(!ok2 && err2.contains("XO"), "{err2}");
+    let q = dir.join("nomodel.toml");
+    std::fs::write(&q, text).unwrap();
+    let (ok, _, err) = sim(&["validate", q.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("field `model`") && err.contains("does not exist"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
