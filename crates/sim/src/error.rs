@@ -59,7 +59,7 @@ pub enum SimError {
     Numerical {
         /// Step index (0-based).
         step: usize,
-        /// Simulated time at the failing step [s].
+        /// Simulated time at the failing step \[s\].
         t_s: f64,
         /// The strand, muscle or constraint with the worst value.
         what: String,

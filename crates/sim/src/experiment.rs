@@ -20,17 +20,17 @@ use crate::spec::MuscleName;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InnervationSettings {
-    /// Weight of the velocity-tracking term w_x [1], default 1.
+    /// Weight of the velocity-tracking term w_x \[1\], default 1.
     pub w_velocity: f64,
-    /// Weight of the activation term w_a [1], default 1e-3.
+    /// Weight of the activation term w_a \[1\], default 1e-3.
     pub w_activation: f64,
-    /// Minimal activation a0_i of every muscle in its ON range [1], default 0.05.
+    /// Minimal activation a0_i of every muscle in its ON range \[1\], default 0.05.
     pub a0: f64,
-    /// OFF-direction velocity at which the lower bound vanishes, v_max [deg/s], default 20.
+    /// OFF-direction velocity at which the lower bound vanishes, v_max \[deg/s\], default 20.
     pub v_max_deg_s: f64,
-    /// OFF-direction position at which the lower bound vanishes, p_max [deg], default 30.
+    /// OFF-direction position at which the lower bound vanishes, p_max \[deg\], default 30.
     pub p_max_deg: f64,
-    /// Gain of the orientation-error feedback added to the target velocity [1/s].
+    /// Gain of the orientation-error feedback added to the target velocity \[1/s\].
     pub feedback_gain_per_s: f64,
 }
 
@@ -48,15 +48,15 @@ pub struct Compare {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PursuitDef {
-    /// Horizontal excursion: the eye moves from +amplitude (abduction) to −amplitude [deg].
+    /// Horizontal excursion: the eye moves from +amplitude (abduction) to −amplitude \[deg\].
     pub amplitude_deg: f64,
-    /// Duration of the movement, half a sinusoid period [s].
+    /// Duration of the movement, half a sinusoid period \[s\].
     pub duration_s: f64,
-    /// Interval between MRI frames [s] (70 ms, DERIVED from Piccirelli 2007).
+    /// Interval between MRI frames \[s\] (70 ms, DERIVED from Piccirelli 2007).
     pub frame_interval_s: f64,
     /// Number of MRI frames (15).
     pub n_frames: usize,
-    /// Time the eye holds the start position before the movement [s].
+    /// Time the eye holds the start position before the movement \[s\].
     pub settle_s: f64,
     /// Muscles whose segments are tracked.
     pub muscles: Vec<MuscleName>,
@@ -70,31 +70,31 @@ pub struct PursuitDef {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SaccadeDef {
-    /// Saccade amplitude (abduction) [deg].
+    /// Saccade amplitude (abduction) \[deg\].
     pub amplitude_deg: f64,
-    /// Start horizontal position [deg].
+    /// Start horizontal position \[deg\].
     pub start_h_deg: f64,
-    /// Elevation held during the saccade [deg].
+    /// Elevation held during the saccade \[deg\].
     pub elevation_deg: f64,
-    /// Dai et al. (2016) waveform peak-velocity parameter η [deg/s] (MODELLED stand-in).
+    /// Dai et al. (2016) waveform peak-velocity parameter η \[deg/s\] (MODELLED stand-in).
     pub eta_deg_s: f64,
-    /// Dai et al. (2016) waveform curvature parameter c [deg].
+    /// Dai et al. (2016) waveform curvature parameter c \[deg\].
     pub c_deg: f64,
-    /// Velocity threshold that defines onset and offset [deg/s].
+    /// Velocity threshold that defines onset and offset \[deg/s\].
     pub onset_threshold_deg_s: f64,
-    /// First sample relative to onset [ms].
+    /// First sample relative to onset \[ms\].
     pub t_start_ms: f64,
-    /// Last sample relative to onset [ms].
+    /// Last sample relative to onset \[ms\].
     pub t_end_ms: f64,
-    /// Abducens firing-rate model FR = b + kE + rĖ: b [spikes/s].
+    /// Abducens firing-rate model FR = b + kE + rĖ: b \[spikes/s\].
     pub fr_b: f64,
-    /// k [(spikes/s)/deg].
+    /// k \[(spikes/s)/deg\].
     pub fr_k: f64,
-    /// r [(spikes/s)/(deg/s)].
+    /// r \[(spikes/s)/(deg/s)\].
     pub fr_r: f64,
     /// The muscle driven by the scaled firing rate in the second run.
     pub prescribed: MuscleName,
-    /// Metric window relative to onset, `[start, end]` [ms].
+    /// Metric window relative to onset, `\[start, end\]` \[ms\].
     pub metric_window_ms: [f64; 2],
 }
 
@@ -102,9 +102,9 @@ pub struct SaccadeDef {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GazeGrid {
-    /// Horizontal positions [deg], strictly increasing.
+    /// Horizontal positions \[deg\], strictly increasing.
     pub h_deg: Vec<f64>,
-    /// Vertical positions [deg], strictly increasing.
+    /// Vertical positions \[deg\], strictly increasing.
     pub v_deg: Vec<f64>,
 }
 
@@ -116,7 +116,7 @@ pub struct SopDef {
     pub grid: GazeGrid,
     /// The palsied muscle, whose activation is set to zero.
     pub palsied: MuscleName,
-    /// Time to let the fixation settle before and after the palsy [s].
+    /// Time to let the fixation settle before and after the palsy \[s\].
     pub settle_s: f64,
 }
 
@@ -126,7 +126,7 @@ pub struct SopDef {
 pub struct MapsDef {
     /// Fixation grid.
     pub grid: GazeGrid,
-    /// Time to let each fixation settle [s].
+    /// Time to let each fixation settle \[s\].
     pub settle_s: f64,
 }
 
@@ -154,7 +154,7 @@ pub struct ExperimentDef {
     pub description: String,
     /// Model file, relative to the experiment file.
     pub model: String,
-    /// Time step h [s].
+    /// Time step h \[s\].
     pub dt_s: f64,
     /// Innervation solver settings.
     pub innervation: InnervationSettings,

@@ -18,11 +18,11 @@ use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 /// (extorsion +), in one named coordinate system.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EyeAngles {
-    /// Horizontal, abduction positive [deg].
+    /// Horizontal, abduction positive \[deg\].
     pub h_deg: f64,
-    /// Vertical, elevation positive [deg].
+    /// Vertical, elevation positive \[deg\].
     pub v_deg: f64,
-    /// Torsion, extorsion positive [deg].
+    /// Torsion, extorsion positive \[deg\].
     pub t_deg: f64,
 }
 

@@ -27,28 +27,28 @@ use crate::units::{DEG, G, GF_MM_PER_DEG, GF_MM_PER_DEG3, GF_MM_S_PER_DEG, MM};
 /// Globe and orbital-tissue constants, SI.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Globe {
-    /// Radius [m], default 12 mm.
+    /// Radius \[m\], default 12 mm.
     pub radius: f64,
-    /// Mass [kg], default 7.5 g.
+    /// Mass \[kg\], default 7.5 g.
     pub mass: f64,
-    /// Isotropic moment of inertia [kg·m²], 2/5·m·r².
+    /// Isotropic moment of inertia \[kg·m²\], 2/5·m·r².
     pub inertia: f64,
-    /// Linear tissue stiffness k [N·m/rad].
+    /// Linear tissue stiffness k \[N·m/rad\].
     pub k_linear: f64,
-    /// Cubic tissue stiffness k₃ [N·m/rad³].
+    /// Cubic tissue stiffness k₃ \[N·m/rad³\].
     pub k_cubic: f64,
-    /// Tissue viscosity b [N·m·s/rad].
+    /// Tissue viscosity b \[N·m·s/rad\].
     pub damping: f64,
 }
 
 /// Tissue torque and its derivatives at one state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TissueTorque {
-    /// τ [N·m], orbit frame.
+    /// τ \[N·m\], orbit frame.
     pub torque: Vector3<f64>,
-    /// ∂τ/∂δφ for a spatial rotation increment [N·m/rad].
+    /// ∂τ/∂δφ for a spatial rotation increment \[N·m/rad\].
     pub d_rotation: Matrix3<f64>,
-    /// ∂τ/∂ω [N·m·s/rad].
+    /// ∂τ/∂ω \[N·m·s/rad\].
     pub d_omega: Matrix3<f64>,
 }
 
@@ -99,7 +99,7 @@ impl Globe {
         }
     }
 
-    /// Tissue potential energy at `q` [J].
+    /// Tissue potential energy at `q` \[J\].
     pub fn tissue_energy(&self, q: &UnitQuaternion<f64>) -> f64 {
         let theta = q.scaled_axis();
         theta
@@ -108,17 +108,17 @@ impl Globe {
             .sum()
     }
 
-    /// Kinetic energy of the globe [J].
+    /// Kinetic energy of the globe \[J\].
     pub fn kinetic_energy(&self, omega: &Vector3<f64>) -> f64 {
         0.5 * self.inertia * omega.norm_squared()
     }
 
-    /// Orbit-frame position of a globe-body point `r_body` [m].
+    /// Orbit-frame position of a globe-body point `r_body` \[m\].
     pub fn point(&self, q: &UnitQuaternion<f64>, r_body: &Vector3<f64>) -> Vector3<f64> {
         q * r_body
     }
 
-    /// Velocity of a globe-body point: ω × (R·r_body) [m/s].
+    /// Velocity of a globe-body point: ω × (R·r_body) \[m/s\].
     pub fn point_velocity(
         &self,
         q: &UnitQuaternion<f64>,

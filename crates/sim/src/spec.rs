@@ -2,8 +2,8 @@
 //!
 //! Field names carry their units (`radius_mm`, `max_isometric_force_gf`); conversion
 //! to SI happens only when a `Model` is compiled, through [`crate::units`]. Every
-//! number is a [`Quantity`]: a value, an optional `[min, max]` range (fitter bounds,
-//! where the reference gives one) and the key of its source in the file's `[sources]`
+//! number is a [`Quantity`]: a value, an optional `\[min, max\]` range (fitter bounds,
+//! where the reference gives one) and the key of its source in the file's `\[sources\]`
 //! table, so a model file documents its own provenance.
 //!
 //! [`ModelSpec::load`] parses and validates: unknown fields, missing fields, NaN or
@@ -104,7 +104,7 @@ pub struct Quantity<T> {
     /// Upper bound of the plausible range (fitter bound), where a source gives one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max: Option<T>,
-    /// Key into the file's `[sources]` table, optionally followed by a free-text note
+    /// Key into the file's `\[sources\]` table, optionally followed by a free-text note
     /// after `;` (e.g. `"S1a; projected radially onto the globe"`).
     pub source: String,
 }
@@ -170,9 +170,9 @@ pub struct Meta {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GlobeSpec {
-    /// Globe radius [mm].
+    /// Globe radius \[mm\].
     pub radius_mm: Scalar,
-    /// Globe mass [g]; the inertia is that of a solid sphere, 2/5·m·r².
+    /// Globe mass \[g\]; the inertia is that of a solid sphere, 2/5·m·r².
     pub mass_g: Scalar,
 }
 
@@ -181,11 +181,11 @@ pub struct GlobeSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OrbitalTissueSpec {
-    /// Linear rotational stiffness k [gf·mm/deg].
+    /// Linear rotational stiffness k \[gf·mm/deg\].
     pub k_linear_gf_mm_per_deg: Scalar,
-    /// Cubic rotational stiffness k₃ [gf·mm/deg³].
+    /// Cubic rotational stiffness k₃ \[gf·mm/deg³\].
     pub k_cubic_gf_mm_per_deg3: Scalar,
-    /// Rotational viscosity b [gf·mm·s/deg].
+    /// Rotational viscosity b \[gf·mm·s/deg\].
     pub damping_gf_mm_s_per_deg: Scalar,
 }
 
@@ -193,9 +193,9 @@ pub struct OrbitalTissueSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialsSpec {
-    /// Muscle density ρ [kg/m³].
+    /// Muscle density ρ \[kg/m³\].
     pub muscle_density_kg_m3: Scalar,
-    /// Tendon longitudinal Young's modulus E [MPa].
+    /// Tendon longitudinal Young's modulus E \[MPa\].
     pub tendon_youngs_modulus_mpa: Scalar,
 }
 
@@ -203,7 +203,7 @@ pub struct MaterialsSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LayersSpec {
-    /// Fraction of rectus fibres (and of F_max and area) in the orbital layer [1].
+    /// Fraction of rectus fibres (and of F_max and area) in the orbital layer \[1\].
     pub orbital_layer_fraction: Scalar,
     /// Active-pulley hypothesis: the orbital layer inserts on its pulley instead of
     /// the globe (default false, as in Wei 2010).
@@ -220,18 +220,18 @@ pub struct ForceModelSpec {
     pub active_curve: String,
     /// Name of the passive curve in that file.
     pub passive_curve: String,
-    /// Optimal fibre length over the belly (SEE++ slack) length, l_opt / L0 [1]:
+    /// Optimal fibre length over the belly (SEE++ slack) length, l_opt / L0 \[1\]:
     /// converts the model's belly length to the curves' normalisation.
     pub lopt_over_belly_length: Scalar,
-    /// FL scaling: force scale of the active curve [1].
+    /// FL scaling: force scale of the active curve \[1\].
     pub fl_active_force_scale: Scalar,
-    /// FL scaling: length scale of the active curve [1].
+    /// FL scaling: length scale of the active curve \[1\].
     pub fl_active_length_scale: Scalar,
-    /// FL scaling: force scale of the passive curve [1].
+    /// FL scaling: force scale of the passive curve \[1\].
     pub fl_passive_force_scale: Scalar,
-    /// Force–velocity curvature constant b [m/s] (lengthening branch, paper: 0.18).
+    /// Force–velocity curvature constant b \[m/s\] (lengthening branch, paper: 0.18).
     pub fv_curvature_m_per_s: Scalar,
-    /// Force–velocity shortening branch a/F0 [1] (ESTIMATED Hill placeholder).
+    /// Force–velocity shortening branch a/F0 \[1\] (ESTIMATED Hill placeholder).
     pub fv_shortening_a_over_f0: Scalar,
 }
 
@@ -239,9 +239,9 @@ pub struct ForceModelSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CouplingSpec {
-    /// Axial stiffness of the coupling strand [gf/mm]; to be fitted.
+    /// Axial stiffness of the coupling strand \[gf/mm\]; to be fitted.
     pub stiffness_gf_per_mm: Scalar,
-    /// Target ratio of the IO anteroposterior shift to the IR insertion's [1].
+    /// Target ratio of the IO anteroposterior shift to the IR insertion's \[1\].
     pub io_over_ir_ap_shift: Scalar,
 }
 
@@ -249,7 +249,7 @@ pub struct CouplingSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrochleaSpec {
-    /// Reflection angle of the SO path at the trochlea [deg] (a check on the geometry).
+    /// Reflection angle of the SO path at the trochlea \[deg\] (a check on the geometry).
     pub reflection_angle_deg: Scalar,
 }
 
@@ -263,16 +263,16 @@ pub struct NumericsSpec {
     pub tendon_control_points: usize,
     /// Gauss–Legendre points per knot span (4 or 5).
     pub gauss_points_per_span: usize,
-    /// Baumgarte stabilisation weight β [1] (constraint error corrected as −β/h·g).
+    /// Baumgarte stabilisation weight β \[1\] (constraint error corrected as −β/h·g).
     pub baumgarte_beta: f64,
 }
 
-/// A cross-section profile: `[s, A/A_max]` pairs, s from 0 (origin) to 1
+/// A cross-section profile: `\[s, A/A_max\]` pairs, s from 0 (origin) to 1
 /// (muscle–tendon junction).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProfileSpec {
-    /// The `[s, A/A_max]` points, s strictly increasing from 0 to 1.
+    /// The `\[s, A/A_max\]` points, s strictly increasing from 0 to 1.
     pub points: Vec<[f64; 2]>,
     /// Source key.
     pub source: String,
@@ -284,38 +284,38 @@ pub struct ProfileSpec {
 pub struct MuscleSpec {
     /// Innervating cranial nerve (documentation only).
     pub innervation: String,
-    /// Anatomical origin [mm].
+    /// Anatomical origin \[mm\].
     pub origin_mm: Vec3,
-    /// Pulley (functional origin) [mm]: required for the recti, optional for the IO.
+    /// Pulley (functional origin) \[mm\]: required for the recti, optional for the IO.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pulley_mm: Option<Vec3>,
     /// Whether the pulley is part of the path (recti: true; IO default false, as Wei).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub use_pulley: Option<bool>,
-    /// Prismatic pulley axis (unit vector, dimensionless) [1].
+    /// Prismatic pulley axis (unit vector, dimensionless) \[1\].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pulley_axis: Option<Vec3>,
-    /// Limits of prismatic pulley travel along its axis [mm], `[lower, upper]`.
+    /// Limits of prismatic pulley travel along its axis \[mm\], `\[lower, upper\]`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pulley_travel_mm: Option<Quantity<[f64; 2]>>,
-    /// Trochlea (SO only) [mm].
+    /// Trochlea (SO only) \[mm\].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub trochlea_mm: Option<Vec3>,
-    /// Scleral insertion, on the globe sphere [mm].
+    /// Scleral insertion, on the globe sphere \[mm\].
     pub insertion_mm: Vec3,
-    /// Tendon width at the insertion [mm].
+    /// Tendon width at the insertion \[mm\].
     pub insertion_width_mm: Scalar,
-    /// Belly length L0 (relaxed, denervated, without tendon) [mm].
+    /// Belly length L0 (relaxed, denervated, without tendon) \[mm\].
     pub belly_length_mm: Scalar,
-    /// Tendon length [mm] (0: no tendon strand, as the IO in Wei 2010).
+    /// Tendon length \[mm\] (0: no tendon strand, as the IO in Wei 2010).
     pub tendon_length_mm: Scalar,
-    /// Maximum isometric force F_max [gf].
+    /// Maximum isometric force F_max \[gf\].
     pub max_isometric_force_gf: Scalar,
-    /// Largest cross-sectional area of the belly [mm²].
+    /// Largest cross-sectional area of the belly \[mm²\].
     pub csa_max_mm2: Scalar,
     /// Cross-section profile along the belly.
     pub csa_profile: ProfileSpec,
-    /// Tendon cross-sectional area [mm²] (absent when there is no tendon).
+    /// Tendon cross-sectional area \[mm²\] (absent when there is no tendon).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tendon_csa_mm2: Option<Scalar>,
 }
@@ -326,7 +326,7 @@ impl MuscleSpec {
         self.pulley_mm.is_some() && self.use_pulley.unwrap_or(true)
     }
 
-    /// The point the muscle pulls its insertion towards in primary position [mm]:
+    /// The point the muscle pulls its insertion towards in primary position \[mm\]:
     /// the trochlea for the SO, the pulley where it is in the path, else the origin.
     pub fn functional_origin_mm(&self) -> Vector3<f64> {
         if let Some(t) = &self.trochlea_mm {
@@ -349,7 +349,7 @@ impl MuscleSpec {
         r.cross(&self.functional_origin_mm()).normalize()
     }
 
-    /// Straight-segment path length origin → (pulley or trochlea) → insertion [mm],
+    /// Straight-segment path length origin → (pulley or trochlea) → insertion \[mm\],
     /// a primary-position estimate for summaries (the strand path also wraps the globe).
     pub fn polyline_length_mm(&self) -> f64 {
         let o = self.origin_mm.vector();

@@ -27,60 +27,60 @@ impl Unit {
     }
 }
 
-/// Standard gravity, used by the gram-force [m/s²] (CGPM 1901).
+/// Standard gravity, used by the gram-force \[m/s²\] (CGPM 1901).
 pub const STANDARD_GRAVITY: f64 = 9.80665;
 
-/// Millimetre [m].
+/// Millimetre \[m\].
 pub const MM: Unit = Unit {
     symbol: "mm",
     si: 1e-3,
 };
-/// Square millimetre [m²].
+/// Square millimetre \[m²\].
 pub const MM2: Unit = Unit {
     symbol: "mm2",
     si: 1e-6,
 };
-/// Gram-force [N]: 1 gf = 9.80665 mN.
+/// Gram-force \[N\]: 1 gf = 9.80665 mN.
 pub const GF: Unit = Unit {
     symbol: "gf",
     si: 1e-3 * STANDARD_GRAVITY,
 };
-/// Gram [kg].
+/// Gram \[kg\].
 pub const G: Unit = Unit {
     symbol: "g",
     si: 1e-3,
 };
-/// Degree [rad].
+/// Degree \[rad\].
 pub const DEG: Unit = Unit {
     symbol: "deg",
     si: std::f64::consts::PI / 180.0,
 };
-/// Degree per second [rad/s].
+/// Degree per second \[rad/s\].
 pub const DEG_S: Unit = Unit {
     symbol: "deg_s",
     si: std::f64::consts::PI / 180.0,
 };
-/// Millisecond [s].
+/// Millisecond \[s\].
 pub const MS: Unit = Unit {
     symbol: "ms",
     si: 1e-3,
 };
-/// Megapascal [Pa].
+/// Megapascal \[Pa\].
 pub const MPA: Unit = Unit {
     symbol: "mpa",
     si: 1e6,
 };
-/// Gram-force per millimetre [N/m] (spring stiffness).
+/// Gram-force per millimetre \[N/m\] (spring stiffness).
 pub const GF_PER_MM: Unit = Unit {
     symbol: "gf_per_mm",
     si: 1e-3 * STANDARD_GRAVITY / 1e-3,
 };
-/// Gram-force millimetre per degree [N·m/rad] (rotational stiffness).
+/// Gram-force millimetre per degree \[N·m/rad\] (rotational stiffness).
 pub const GF_MM_PER_DEG: Unit = Unit {
     symbol: "gf_mm_per_deg",
     si: 1e-3 * STANDARD_GRAVITY * 1e-3 / (std::f64::consts::PI / 180.0),
 };
-/// Gram-force millimetre per cubic degree [N·m/rad³] (cubic rotational stiffness).
+/// Gram-force millimetre per cubic degree \[N·m/rad³\] (cubic rotational stiffness).
 pub const GF_MM_PER_DEG3: Unit = Unit {
     symbol: "gf_mm_per_deg3",
     si: 1e-3 * STANDARD_GRAVITY * 1e-3
@@ -88,7 +88,7 @@ pub const GF_MM_PER_DEG3: Unit = Unit {
             * (std::f64::consts::PI / 180.0)
             * (std::f64::consts::PI / 180.0)),
 };
-/// Gram-force millimetre second per degree [N·m·s/rad] (rotational viscosity).
+/// Gram-force millimetre second per degree \[N·m·s/rad\] (rotational viscosity).
 pub const GF_MM_S_PER_DEG: Unit = Unit {
     symbol: "gf_mm_s_per_deg",
     si: 1e-3 * STANDARD_GRAVITY * 1e-3 / (std::f64::consts::PI / 180.0),

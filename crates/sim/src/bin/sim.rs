@@ -3,6 +3,8 @@
 //! `sim validate <file>` checks a model file (`datasets/orbit/*.toml`) or an
 //! experiment file (`datasets/experiments/*.toml`) and prints a one-screen summary, or
 //! the error naming the file and field, with a non-zero exit status.
+//! `sim generate pursuit|saccade` writes the shipped MODELLED stand-in data;
+//! `sim import-digitised` turns WebPlotDigitizer exports into a DIGITISED stretch table.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -30,12 +32,59 @@ enum Command {
         /// A model file (datasets/orbit/*.toml) or an experiment file (datasets/experiments/*.toml).
         file: PathBuf,
     },
+    /// Write the MODELLED stand-in data files (datasets/piccirelli2007, datasets/sylvestre_cullen1999).
+    Generate {
+        #[command(subcommand)]
+        what: Generate,
+    },
+    /// Build a DIGITISED stretch.csv from WebPlotDigitizer CSV exports listed in a manifest.
+    ImportDigitised {
+        /// Manifest TOML (x_unit, optional frames_s, one [[curve]] per muscle and segment
+        /// with its mean/upper/lower WebPlotDigitizer files and the figure it was read from).
+        manifest: PathBuf,
+        /// Output stretch table (same format as datasets/piccirelli2007/stretch.csv).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum Generate {
+    /// Pursuit protocol.csv and the MODELLED stretch.csv stand-in.
+    Pursuit {
+        /// Model file giving the globe radius and the LR/MR belly lengths.
+        #[arg(long)]
+        model: PathBuf,
+        /// Output folder (protocol.csv and stretch.csv are written there, atomically).
+        #[arg(long)]
+        out_dir: PathBuf,
+    },
+    /// A MODELLED desired saccade trace (Dai et al. 2016 waveform) with the ABN firing rate.
+    Saccade {
+        /// Amplitude of the abducting saccade [deg].
+        #[arg(long)]
+        amplitude_deg: f64,
+        /// Elevation held during the saccade [deg].
+        #[arg(long, default_value_t = 20.0)]
+        elevation_deg: f64,
+        /// Waveform peak-velocity parameter eta [deg/s].
+        #[arg(long, default_value_t = sim::waveform::DAI_ETA_DEG_S)]
+        eta_deg_s: f64,
+        /// Waveform curvature parameter c [deg].
+        #[arg(long, default_value_t = sim::waveform::DAI_C_DEG)]
+        c_deg: f64,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Validate { file } => validate(&file),
+        Command::Generate { what } => generate(what),
+        Command::ImportDigitised { manifest, out } => import_digitised(&manifest, &out),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -66,5 +115,58 @@ fn validate(path: &Path) -> Result<()> {
         );
     }
     println!("ok");
+    Ok(())
+}
+
+fn generate(what: Generate) -> Result<()> {
+    match what {
+        Generate::Pursuit { model, out_dir } => {
+            let spec = ModelSpec::load(&model)?;
+            let protocol = sim::waveform::PursuitProtocol::default();
+            let protocol_path = out_dir.join("protocol.csv");
+            sim::table::write_atomic(
+                &protocol_path,
+                sim::generate::pursuit_protocol_csv(&protocol).as_bytes(),
+            )?;
+            let stretch_path = out_dir.join("stretch.csv");
+            sim::generate::pursuit_standin(&spec, &protocol)?.write(&stretch_path)?;
+            println!(
+                "wrote {} and {} (MODELLED stand-in)",
+                protocol_path.display(),
+                stretch_path.display()
+            );
+        }
+        Generate::Saccade {
+            amplitude_deg,
+            elevation_deg,
+            eta_deg_s,
+            c_deg,
+            out,
+        } => {
+            let spec = sim::generate::SaccadeTraceSpec {
+                waveform: sim::waveform::DaiSaccade::new(amplitude_deg, eta_deg_s, c_deg, 0.0)?,
+                elevation_deg,
+                threshold_deg_s: sim::waveform::SACCADE_THRESHOLD_DEG_S,
+                t_start_ms: -50.0,
+                t_end_ms: 250.0,
+                dt_ms: 1.0,
+                abn: sim::firing_rate::AbnModel::WEI2010,
+            };
+            sim::table::write_atomic(&out, sim::generate::saccade_trace_csv(&spec)?.as_bytes())?;
+            println!("wrote {} (MODELLED)", out.display());
+        }
+    }
+    Ok(())
+}
+
+fn import_digitised(manifest: &Path, out: &Path) -> Result<()> {
+    let table = sim::stretch::import_digitised(manifest)?;
+    let banner = [
+        "DIGITISED pursuit stretch ratios (mean = mean curve, sd = half the band width) read with WebPlotDigitizer".to_string(),
+        format!("manifest: {}", manifest.display()),
+        "generator: sim import-digitised (sim::stretch::import_digitised)".to_string(),
+    ];
+    table.write(out, &banner)?;
+    println!("wrote {} ({} rows, DIGITISED)", out.display(), table.len());
     Ok(())
 }

@@ -1,0 +1,191 @@
+//! Generators of the shipped MODELLED stand-in data (issue #2, DESIGN §9).
+//!
+//! The files in `datasets/piccirelli2007/` and `datasets/sylvestre_cullen1999/` that
+//! stand in for unavailable recordings are produced by this module (through
+//! `sim generate`), never typed in: a test regenerates them and compares byte for byte,
+//! so the shipped numbers cannot drift from the stated formulas. Every generated file
+//! starts with `#` banner lines that say MODELLED and give the formula and parameters.
+
+use crate::error::Result;
+use crate::firing_rate::AbnModel;
+use crate::spec::{ModelSpec, MuscleName};
+use crate::stretch::{ModelledStretch, SegmentWeights, modelled_standin};
+use crate::table::CsvText;
+use crate::units::MM;
+use crate::waveform::{DaiSaccade, PursuitProtocol};
+
+/// Frames whose times are quoted in the Piccirelli 2007 abstract (TEXT); the others
+/// follow from the uniform 70 ms spacing (DERIVED).
+const TEXT_FRAMES: [usize; 2] = [3, 6];
+
+/// Fixed-point text with `nd` decimals and no negative zero, so files are stable.
+fn fixed(x: f64, nd: usize) -> String {
+    let s = format!("{x:.nd$}");
+    if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+        s[1..].to_string()
+    } else {
+        s
+    }
+}
+
+/// The pursuit protocol table: frame, time and the protocol's eye position/velocity.
+pub fn pursuit_protocol_csv(protocol: &PursuitProtocol) -> String {
+    let banner = [
+        "Piccirelli et al. (2007) pursuit protocol as used by Wei et al. (2010) s3.1".to_string(),
+        format!(
+            "frames every {} ms over the {} s right-to-left movement ({} frames); eye x(t) = A cos(pi t / T), A = {} deg (+ = abduction), T = {} s",
+            protocol.frame_interval_s * 1e3,
+            protocol.duration_s,
+            protocol.n_frames,
+            protocol.amplitude_deg,
+            protocol.duration_s
+        ),
+        "status_time: TEXT for frames 3 (140 ms) and 6 (350 ms) (PIC2007 abstract), DERIVED (uniform spacing) otherwise".to_string(),
+        "status_eye: MODELLED (the protocol's target trajectory, not recorded eye positions)".to_string(),
+        "generator: sim generate pursuit (sim::generate::pursuit_protocol_csv)".to_string(),
+    ];
+    let banner: Vec<&str> = banner.iter().map(String::as_str).collect();
+    let mut w = CsvText::new(
+        &banner,
+        &[
+            "frame",
+            "t_s",
+            "h_deg",
+            "h_vel_deg_s",
+            "status_time",
+            "status_eye",
+            "source_id",
+        ],
+    );
+    for (i, t) in protocol.frame_times_s().into_iter().enumerate() {
+        let frame = i + 1;
+        w.row(&[
+            frame.to_string(),
+            fixed(t, 3),
+            fixed(protocol.position_deg(t), 6),
+            fixed(protocol.velocity_deg_s(t), 6),
+            if TEXT_FRAMES.contains(&frame) {
+                "TEXT"
+            } else {
+                "DERIVED"
+            }
+            .to_string(),
+            "MODELLED".to_string(),
+            "PIC2007;WEI2010".to_string(),
+        ]);
+    }
+    w.into_string()
+}
+
+/// The MODELLED pursuit stretch stand-in for a model: globe radius and LR/MR belly
+/// lengths from the model file, default protocol and segment weights.
+///
+/// # Errors
+/// As [`modelled_standin`].
+pub fn pursuit_standin(spec: &ModelSpec, protocol: &PursuitProtocol) -> Result<ModelledStretch> {
+    let mut s = modelled_standin(
+        protocol,
+        MM.to_si(spec.globe.radius_mm.value),
+        MM.to_si(spec.muscle.get(MuscleName::LR).belly_length_mm.value),
+        MM.to_si(spec.muscle.get(MuscleName::MR).belly_length_mm.value),
+        &SegmentWeights::default(),
+    )?;
+    s.banner.push(format!(
+        "model: `{}` ({})",
+        spec.meta.name,
+        spec.path.display()
+    ));
+    Ok(s)
+}
+
+/// Parameters of a desired saccade trace.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SaccadeTraceSpec {
+    /// The Dai et al. (2016) waveform (amplitude, η, c, start position).
+    pub waveform: DaiSaccade,
+    /// Elevation held during the saccade \[deg\].
+    pub elevation_deg: f64,
+    /// Onset/offset velocity threshold \[deg/s\].
+    pub threshold_deg_s: f64,
+    /// First sample relative to onset \[ms\].
+    pub t_start_ms: f64,
+    /// Last sample relative to onset \[ms\].
+    pub t_end_ms: f64,
+    /// Sample interval \[ms\].
+    pub dt_ms: f64,
+    /// Abducens firing-rate model evaluated along the trace.
+    pub abn: AbnModel,
+}
+
+/// The MODELLED desired saccade trace as CSV text: time from onset, horizontal position
+/// and velocity, the fixed elevation, zero torsion, the first-order ABN firing rate.
+///
+/// # Errors
+/// As [`DaiSaccade::trace`].
+pub fn saccade_trace_csv(spec: &SaccadeTraceSpec) -> Result<String> {
+    let w = &spec.waveform;
+    let samples = w.trace(
+        spec.threshold_deg_s,
+        spec.t_start_ms,
+        spec.t_end_ms,
+        spec.dt_ms,
+    )?;
+    let banner = [
+        format!(
+            "MODELLED desired trace: a {} deg abduction saccade at {} deg elevation, a stand-in for the private monkey traces of Sylvestre & Cullen (1999) used by Wei et al. (2010)",
+            w.amplitude_deg, spec.elevation_deg
+        ),
+        format!(
+            "waveform: Dai et al. (2016) s(t) = c f(eta (t - t0)/c) - c f(eta (t - t0 - tau)/c) + s0, tau = A/eta, f(x) = x + exp(-2x)/4 (x >= 0), exp(2x)/4 (x < 0); A = {} deg, eta = {} deg/s, c = {} deg, s0 = {} deg",
+            w.amplitude_deg, w.eta_deg_s, w.c_deg, w.start_deg
+        ),
+        format!(
+            "t_s = 0 at the {} deg/s onset crossing; vertical fixed, torsion 0 (Listing); grid {} ms from {} to {} ms",
+            spec.threshold_deg_s, spec.dt_ms, spec.t_start_ms, spec.t_end_ms
+        ),
+        format!(
+            "fr_spikes_s = max(0, b + k E + r dE/dt), b = {}, k = {}, r = {} (TEXT, Wei 2010 s3.2; units ASSUMED)",
+            spec.abn.b, spec.abn.k, spec.abn.r
+        ),
+        "generator: sim generate saccade (sim::generate::saccade_trace_csv)".to_string(),
+    ];
+    let banner: Vec<&str> = banner.iter().map(String::as_str).collect();
+    let mut out = CsvText::new(
+        &banner,
+        &[
+            "t_s",
+            "h_deg",
+            "h_vel_deg_s",
+            "v_deg",
+            "v_vel_deg_s",
+            "torsion_deg",
+            "fr_spikes_s",
+            "status",
+        ],
+    );
+    for s in &samples {
+        out.row(&[
+            fixed(s.t_ms * 1e-3, 3),
+            fixed(s.position_deg, 6),
+            fixed(s.velocity_deg_s, 4),
+            fixed(spec.elevation_deg, 1),
+            "0.0".to_string(),
+            "0.0".to_string(),
+            fixed(spec.abn.rate(s.position_deg, s.velocity_deg_s), 3),
+            "MODELLED".to_string(),
+        ]);
+    }
+    Ok(out.into_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fixed_has_no_negative_zero() {
+        assert_eq!(fixed(-0.0000001, 3), "0.000");
+        assert_eq!(fixed(-0.0015, 3), "-0.002");
+        assert_eq!(fixed(2.5, 1), "2.5");
+    }
+}

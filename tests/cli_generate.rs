@@ -1,0 +1,148 @@
+//! End-to-end: the shipped MODELLED stand-in files are exactly what `sim generate`
+//! produces from the stated formulas (issue #2), and they load through the validating
+//! loaders. If a formula, a default or the model changes, this fails until the data
+//! are regenerated with the commands in README.md.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sim::stretch::{HorizontalRectus, Segment, StretchStatus, StretchTable};
+use sim::table::Table;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn run(args: &[&str]) {
+    let out = Command::new(env!("CARGO_BIN_EXE_sim"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "sim {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sim-gen-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn same_file(a: &Path, b: &Path) {
+    let x = std::fs::read_to_string(a).unwrap();
+    let y = std::fs::read_to_string(b).unwrap();
+    assert!(
+        x == y,
+        "{} differs from the regenerated {}; regenerate it (README)",
+        a.display(),
+        b.display()
+    );
+}
+
+#[test]
+fn pursuit_standin_is_regenerated_exactly() {
+    let dir = scratch("pursuit");
+    run(&[
+        "generate",
+        "pursuit",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--out-dir",
+        dir.to_str().unwrap(),
+    ]);
+    for f in ["protocol.csv", "stretch.csv"] {
+        same_file(
+            &root().join("datasets/piccirelli2007").join(f),
+            &dir.join(f),
+        );
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+    // the shipped table loads, says MODELLED, and has the paper's qualitative shape
+    let t = StretchTable::load(&root().join("datasets/piccirelli2007/stretch.csv")).unwrap();
+    assert_eq!(t.status(), StretchStatus::Modelled);
+    assert_eq!(t.len(), 2 * 3 * 15);
+    let last = |m, s| t.series(m, s).last().unwrap().mean;
+    assert!(last(HorizontalRectus::Lr, Segment::Middle) > 1.0);
+    assert!(last(HorizontalRectus::Mr, Segment::Middle) < 1.0);
+    let text = std::fs::read_to_string(root().join("datasets/piccirelli2007/stretch.csv")).unwrap();
+    assert!(
+        text.starts_with("# MODELLED"),
+        "the file must say MODELLED in its first line"
+    );
+}
+
+#[test]
+fn saccade_traces_are_regenerated_exactly() {
+    let dir = scratch("saccade");
+    for a in ["10", "20", "30"] {
+        let name = format!("saccade_desired_{a}.csv");
+        let out = dir.join(&name);
+        run(&[
+            "generate",
+            "saccade",
+            "--amplitude-deg",
+            a,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let shipped = root().join("datasets/sylvestre_cullen1999").join(&name);
+        same_file(&shipped, &out);
+        // the shipped trace ends at the amplitude and is labelled MODELLED on every row
+        let cols = [
+            "t_s",
+            "h_deg",
+            "h_vel_deg_s",
+            "v_deg",
+            "v_vel_deg_s",
+            "torsion_deg",
+            "fr_spikes_s",
+            "status",
+        ];
+        let t = Table::read(&shipped, &cols, &[]).unwrap();
+        assert_eq!(t.len(), 301);
+        let end = t.f64(t.len() - 1, "h_deg").unwrap();
+        assert!((end - a.parse::<f64>().unwrap()).abs() < 1e-3, "{end}");
+        assert_eq!(t.distinct("status").unwrap(), vec!["MODELLED".to_string()]);
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn import_digitised_writes_a_digitised_table() {
+    // six synthetic WebPlotDigitizer exports: constant bands around a line
+    let dir = scratch("wpd");
+    let mut manifest = String::from("x_unit = \"ms\"\n");
+    for m in ["LR", "MR"] {
+        for s in ["anterior", "middle", "posterior"] {
+            for (part, off) in [("mean", 0.0), ("upper", 0.02), ("lower", -0.02)] {
+                let rows: String = (0..=10)
+                    .map(|i| format!("{},{}\n", i * 100, 1.0 + off + 0.001 * i as f64))
+                    .collect();
+                std::fs::write(dir.join(format!("{m}_{s}_{part}.csv")), rows).unwrap();
+            }
+            manifest.push_str(&format!(
+                "[[curve]]\nmuscle = \"{m}\"\nsegment = \"{s}\"\nmean = \"{m}_{s}_mean.csv\"\nupper = \"{m}_{s}_upper.csv\"\nlower = \"{m}_{s}_lower.csv\"\nfigure = \"synthetic\"\n"
+            ));
+        }
+    }
+    std::fs::write(dir.join("manifest.toml"), manifest).unwrap();
+    let out = dir.join("stretch.csv");
+    run(&[
+        "import-digitised",
+        dir.join("manifest.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let t = StretchTable::load(&out).unwrap();
+    assert_eq!(t.status(), StretchStatus::Digitised);
+    let r = t.get(HorizontalRectus::Lr, Segment::Middle, 3).unwrap();
+    assert!(
+        (r.mean - (1.0 + 0.001 * 1.4)).abs() < 1e-9 && (r.sd - 0.02).abs() < 1e-9,
+        "{r:?}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
