@@ -1,0 +1,835 @@
+//! Muscle force curves: active force–length fl, passive force–length fp, force–velocity fv,
+//! and the FL scaling that the fitter adjusts (paper §2.2.2, Fig. 3; DESIGN §2).
+//!
+//! - fl and fp are cubic B-spline curves interpolating the `MODELLED` UPAT/OpenSim (Millard
+//!   2012) points of `datasets/curves/force_length.csv`, in the CSV's own normalisation:
+//!   x = fibre length / optimal fibre length l_opt, value = force / F_max
+//!   (`../shared/reference/force_length.md` §1). The paper's Orbit 1.8 curves are not public.
+//! - fv is the paper's lengthening branch and an **estimated** Hill placeholder for
+//!   shortening ([`ForceVelocity`]).
+//! - [`FlScaling`] is applied in [`ForceLengthCurves::fl_scaled`] and
+//!   [`ForceLengthCurves::fp_scaled`] and nowhere else.
+//!
+//! Read by [`crate::strand`] at every quadrature point; nothing here changes after loading.
+
+use std::path::Path;
+
+use nalgebra::DMatrix;
+
+use crate::error::{Result, SimError};
+use crate::spline::UniformKnots;
+use crate::table::Table;
+
+/// Curve names accepted in `force_length.csv`.
+pub const CURVE_NAMES: [&str; 3] = [
+    "active_fl_upat",
+    "passive_fl_upat",
+    "active_fl_opensim_default",
+];
+
+/// Normalised forces at or below this are treated as zero when the zero runs at the ends of
+/// a curve are trimmed (the passive point 0.825 → 1e-5 is slack), \[1\], default 1e-4.
+pub const ZERO_FORCE_TOL: f64 = 1e-4;
+
+/// How a curve continues beyond its tabulated (trimmed) range.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Beyond {
+    /// Hold the end value (zero slope).
+    Hold,
+    /// Continue linearly with the end slope.
+    Linear,
+}
+
+/// A scalar cubic B-spline y(x) on a uniform knot vector over \[x_first, x_last\],
+/// interpolating tabulated points, non-negative (clamped at 0), with a rule for x outside.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CurveSpline {
+    x_first: f64,
+    x_last: f64,
+    knots: UniformKnots,
+    ctrl: Vec<f64>,
+    below: Beyond,
+    above: Beyond,
+    end_values: [f64; 2],
+    end_slopes: [f64; 2],
+}
+
+/// End condition of an interpolating spline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum EndCondition {
+    /// dy/dx = given slope.
+    Slope(f64),
+    /// d²y/dx² = 0.
+    Natural,
+}
+
+impl CurveSpline {
+    /// Interpolates (x_j, y_j) with m = N − 1 uniform knot spans over \[x_0, x_{N-1}\] and
+    /// N + 2 control points; the two extra conditions are `start` and `end`.
+    fn interpolate(
+        what: &str,
+        xs: &[f64],
+        ys: &[f64],
+        start: EndCondition,
+        end: EndCondition,
+        below: Beyond,
+        above: Beyond,
+    ) -> Result<Self> {
+        let n_pts = xs.len();
+        if n_pts < 2 {
+            return Err(SimError::model(
+                what,
+                format!("needs at least 2 points in its support, got {n_pts}"),
+            ));
+        }
+        let n_ctrl = n_pts + 2;
+        let knots = UniformKnots::new(n_ctrl)?;
+        let (x_first, x_last) = (xs[0], xs[n_pts - 1]);
+        let width = x_last - x_first;
+        let to_u = |x: f64| ((x - x_first) / width).clamp(0.0, 1.0);
+
+        // one row per interpolation point, two rows for the end conditions
+        let mut a = DMatrix::<f64>::zeros(n_ctrl, n_ctrl);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(n_ctrl);
+        for (j, (&x, &y)) in xs.iter().zip(ys).enumerate() {
+            let b = knots.basis(to_u(x));
+            for k in 0..4 {
+                a[(j, b.first + k)] = b.n[k];
+            }
+            rhs[j] = y;
+        }
+        for (row, (u, cond)) in [(0.0, start), (1.0, end)].into_iter().enumerate() {
+            let b = knots.basis(u);
+            let r = n_pts + row;
+            match cond {
+                EndCondition::Slope(s) => {
+                    for k in 0..4 {
+                        a[(r, b.first + k)] = b.dn[k] / width;
+                    }
+                    rhs[r] = s;
+                }
+                EndCondition::Natural => {
+                    for k in 0..4 {
+                        a[(r, b.first + k)] = b.ddn[k];
+                    }
+                }
+            }
+        }
+        let ctrl = a
+            .lu()
+            .solve(&rhs)
+            .filter(|c| c.iter().all(|v| v.is_finite()))
+            .ok_or_else(|| {
+                SimError::model(
+                    what,
+                    "the interpolation system is singular (points too irregular for uniform knots)",
+                )
+            })?;
+        let mut s = CurveSpline {
+            x_first,
+            x_last,
+            knots,
+            ctrl: ctrl.iter().copied().collect(),
+            below,
+            above,
+            end_values: [0.0; 2],
+            end_slopes: [0.0; 2],
+        };
+        let (v0, d0) = s.eval_inside(x_first);
+        let (v1, d1) = s.eval_inside(x_last);
+        s.end_values = [v0.max(0.0), v1.max(0.0)];
+        s.end_slopes = [d0, d1];
+        Ok(s)
+    }
+
+    /// The raw spline value and slope at x ∈ \[x_first, x_last\].
+    #[inline]
+    fn eval_inside(&self, x: f64) -> (f64, f64) {
+        let width = self.x_last - self.x_first;
+        let b = self.knots.basis((x - self.x_first) / width);
+        let v = b.combine(&b.n, &self.ctrl);
+        let d = b.combine(&b.dn, &self.ctrl) / width;
+        (v, d)
+    }
+
+    /// Value and slope dy/dx at x.
+    #[inline]
+    pub fn eval(&self, x: f64) -> (f64, f64) {
+        if x < self.x_first {
+            match self.below {
+                Beyond::Hold => (self.end_values[0], 0.0),
+                Beyond::Linear => {
+                    let v = self.end_values[0] + self.end_slopes[0] * (x - self.x_first);
+                    if v > 0.0 {
+                        (v, self.end_slopes[0])
+                    } else {
+                        (0.0, 0.0)
+                    }
+                }
+            }
+        } else if x > self.x_last {
+            match self.above {
+                Beyond::Hold => (self.end_values[1], 0.0),
+                Beyond::Linear => {
+                    let v = self.end_values[1] + self.end_slopes[1] * (x - self.x_last);
+                    if v > 0.0 {
+                        (v, self.end_slopes[1])
+                    } else {
+                        (0.0, 0.0)
+                    }
+                }
+            }
+        } else {
+            let (v, d) = self.eval_inside(x);
+            if v > 0.0 { (v, d) } else { (0.0, 0.0) }
+        }
+    }
+
+    /// The interpolated range \[x_first, x_last\] (after trimming zero runs).
+    pub fn range(&self) -> (f64, f64) {
+        (self.x_first, self.x_last)
+    }
+}
+
+/// Which end rules a curve gets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum CurveKind {
+    Active,
+    Passive,
+}
+
+/// Builds a curve from raw points: leading and trailing zero runs are trimmed to one zero
+/// point, which gets a zero slope (so the curve joins its zero region C¹); an untrimmed end
+/// is natural. Active curves hold their end values outside (0 outside the support for the
+/// UPAT curve); passive curves are 0 below the slack point and linear above the last point.
+fn build_curve(name: &str, xs: &[f64], ys: &[f64], kind: CurveKind) -> Result<CurveSpline> {
+    let n = xs.len();
+    if n < 4 {
+        return Err(SimError::model(
+            name,
+            format!("needs at least 4 points, got {n}"),
+        ));
+    }
+    // trim zero runs
+    let first_nonzero = ys.iter().position(|&y| y > ZERO_FORCE_TOL);
+    let Some(first_nonzero) = first_nonzero else {
+        return Err(SimError::model(name, "all forces are zero"));
+    };
+    let last_nonzero = ys
+        .iter()
+        .rposition(|&y| y > ZERO_FORCE_TOL)
+        .unwrap_or(first_nonzero);
+    let lo = first_nonzero.saturating_sub(1);
+    let hi = if kind == CurveKind::Active {
+        (last_nonzero + 1).min(n - 1)
+    } else {
+        n - 1
+    };
+    let mut y: Vec<f64> = ys[lo..=hi].to_vec();
+    let x = &xs[lo..=hi];
+    let trimmed_lo = ys[lo] <= ZERO_FORCE_TOL;
+    let trimmed_hi = kind == CurveKind::Active && ys[hi] <= ZERO_FORCE_TOL;
+    if trimmed_lo {
+        y[0] = 0.0;
+    }
+    if trimmed_hi {
+        let last = y.len() - 1;
+        y[last] = 0.0;
+    }
+    let start = if trimmed_lo {
+        EndCondition::Slope(0.0)
+    } else {
+        EndCondition::Natural
+    };
+    let end = if trimmed_hi {
+        EndCondition::Slope(0.0)
+    } else {
+        EndCondition::Natural
+    };
+    let (below, above) = match kind {
+        CurveKind::Active => (Beyond::Hold, Beyond::Hold),
+        CurveKind::Passive => (
+            if trimmed_lo {
+                Beyond::Hold
+            } else {
+                Beyond::Linear
+            },
+            Beyond::Linear,
+        ),
+    };
+    CurveSpline::interpolate(name, x, &y, start, end, below, above)
+}
+
+/// FL spline scaling, a fit parameter (DESIGN §2): applied in
+/// [`ForceLengthCurves::fl_scaled`] / [`ForceLengthCurves::fp_scaled`] only.
+///
+/// fl_scaled(x) = active_force · fl(x / active_length), fp_scaled(x) = passive_force · fp(x).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlScaling {
+    /// Scale of the active curve in force \[1\], default 1.0.
+    pub active_force: f64,
+    /// Scale of the active curve in length (the peak moves to x = active_length) \[1\], default 1.0.
+    pub active_length: f64,
+    /// Scale of the passive curve in force \[1\], default 1.0.
+    pub passive_force: f64,
+}
+
+impl Default for FlScaling {
+    fn default() -> Self {
+        FlScaling {
+            active_force: 1.0,
+            active_length: 1.0,
+            passive_force: 1.0,
+        }
+    }
+}
+
+impl FlScaling {
+    /// Checks every factor is finite and > 0.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] naming the bad factor.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("active_force", self.active_force),
+            ("active_length", self.active_length),
+            ("passive_force", self.passive_force),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::model(
+                    "FL scaling",
+                    format!("`{name}` must be finite and > 0, got {v}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Force–velocity multiplier fv(V), V the lengthening velocity \[m/s\] (paper §2.2.2, Fig. 3b).
+///
+/// - Lengthening, V ≥ 0 (paper, exactly as published for b = 0.18, a = 0.5):
+///   fv = 2 − (b + a·V)/(V + b); fv(0) = 1, fv → 2 − a = 1.5 as V → ∞.
+/// - Shortening, V < 0, s = −V: **ESTIMATED placeholder** (`force_length.md` §2): the paper
+///   uses Robinson (1981), which is not public. Hill hyperbola with the same constants,
+///   fv = (b − a·s)/(s + b), clamped at 0 for s ≥ b/a (= 0.36 m/s by default).
+///
+/// Both constants are fields so the fitter can adjust them (suggested bounds: b 0.10–0.30
+/// m/s, a/F0 0.25–1.0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForceVelocity {
+    /// Hill curvature velocity b \[m/s\], default 0.18.
+    pub b: f64,
+    /// Hill constant a/F0 \[1\], default 0.5.
+    pub a_over_f0: f64,
+}
+
+impl Default for ForceVelocity {
+    fn default() -> Self {
+        ForceVelocity {
+            b: 0.18,
+            a_over_f0: 0.5,
+        }
+    }
+}
+
+impl ForceVelocity {
+    /// Checks b > 0 and 0 < a/F0 ≤ 1, both finite.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] naming the bad constant.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.b.is_finite() && self.b > 0.0) {
+            return Err(SimError::model(
+                "force-velocity",
+                format!("`b` must be finite and > 0 m/s, got {}", self.b),
+            ));
+        }
+        if !(self.a_over_f0.is_finite() && self.a_over_f0 > 0.0 && self.a_over_f0 <= 1.0) {
+            return Err(SimError::model(
+                "force-velocity",
+                format!("`a_over_f0` must be in (0, 1], got {}", self.a_over_f0),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Maximum shortening speed b / (a/F0) \[m/s\], where fv reaches 0.
+    pub fn max_shortening_speed(&self) -> f64 {
+        self.b / self.a_over_f0
+    }
+
+    /// fv(V) and dfv/dV, V the lengthening velocity \[m/s\].
+    #[inline]
+    pub fn eval(&self, v: f64) -> (f64, f64) {
+        let (a, b) = (self.a_over_f0, self.b);
+        if v >= 0.0 {
+            // lengthening (paper)
+            let d = v + b;
+            (2.0 - (b + a * v) / d, b * (1.0 - a) / (d * d))
+        } else {
+            // shortening (estimated hill placeholder)
+            let s = -v;
+            if s >= b / a {
+                (0.0, 0.0)
+            } else {
+                let d = s + b;
+                ((b - a * s) / d, b * (1.0 + a) / (d * d))
+            }
+        }
+    }
+}
+
+/// The force–length curves of `force_length.csv`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForceLengthCurves {
+    /// Active fl, `active_fl_upat` (UPAT EOM parameters).
+    pub active: CurveSpline,
+    /// Passive fp, `passive_fl_upat`.
+    pub passive: CurveSpline,
+    /// `active_fl_opensim_default` if present: a plausibility envelope, not EOM.
+    pub active_opensim_default: Option<CurveSpline>,
+}
+
+impl ForceLengthCurves {
+    /// Builds the curves from (norm_length, norm_force) points.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] for fewer than 4 points, non-increasing lengths, negative or
+    /// non-finite values.
+    pub fn from_points(active: &[(f64, f64)], passive: &[(f64, f64)]) -> Result<Self> {
+        let split = |name: &str, pts: &[(f64, f64)]| -> Result<(Vec<f64>, Vec<f64>)> {
+            for (i, &(x, y)) in pts.iter().enumerate() {
+                if !(x.is_finite() && y.is_finite() && y >= 0.0) {
+                    return Err(SimError::model(
+                        name,
+                        format!("point {i} ({x}, {y}) must be finite with force ≥ 0"),
+                    ));
+                }
+                if i > 0 && x <= pts[i - 1].0 {
+                    return Err(SimError::model(
+                        name,
+                        format!("point {i}: lengths must be strictly increasing"),
+                    ));
+                }
+            }
+            Ok(pts.iter().copied().unzip())
+        };
+        let (xa, ya) = split("active fl", active)?;
+        let (xp, yp) = split("passive fp", passive)?;
+        Ok(ForceLengthCurves {
+            active: build_curve("active fl", &xa, &ya, CurveKind::Active)?,
+            passive: build_curve("passive fp", &xp, &yp, CurveKind::Passive)?,
+            active_opensim_default: None,
+        })
+    }
+
+    /// Loads `force_length.csv` (columns `curve,norm_length,norm_force,force_g_LR,status,source_id`).
+    ///
+    /// # Errors
+    /// [`SimError::Io`]/[`SimError::Table`] naming the file (and the row) for a missing
+    /// column, an unknown curve name, a non-finite or negative number, or a norm_length
+    /// that does not increase within its curve; [`SimError::Model`] if a UPAT curve is
+    /// missing.
+    pub fn load(path: &Path) -> Result<Self> {
+        let t = Table::read(
+            path,
+            &[
+                "curve",
+                "norm_length",
+                "norm_force",
+                "force_g_LR",
+                "status",
+                "source_id",
+            ],
+            &[],
+        )?;
+        Self::from_table(&t)
+    }
+
+    /// As [`ForceLengthCurves::load`], from a table already read.
+    ///
+    /// # Errors
+    /// As [`ForceLengthCurves::load`].
+    pub fn from_table(t: &Table) -> Result<Self> {
+        let mut pts: [(Vec<f64>, Vec<f64>); 3] = Default::default();
+        for row in 0..t.len() {
+            let name = t.one_of(row, "curve", &CURVE_NAMES)?;
+            let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
+            let x = t.f64(row, "norm_length")?;
+            let y = t.f64_non_negative(row, "norm_force")?;
+            if let Some(&prev) = pts[c].0.last()
+                && x <= prev
+            {
+                return Err(SimError::Table {
+                    path: t.path().to_path_buf(),
+                    location: format!("row {}, column `norm_length`", row + 1),
+                    message: format!(
+                        "curve `{name}`: norm_length {x} does not increase (previous {prev})"
+                    ),
+                });
+            }
+            pts[c].0.push(x);
+            pts[c].1.push(y);
+        }
+        let file = t.path().display().to_string();
+        let get = |c: usize, kind| {
+            let what = format!("{file}: curve `{}`", CURVE_NAMES[c]);
+            if pts[c].0.is_empty() {
+                return Err(SimError::model(what, "missing from the file"));
+            }
+            build_curve(&what, &pts[c].0, &pts[c].1, kind)
+        };
+        Ok(ForceLengthCurves {
+            active: get(0, CurveKind::Active)?,
+            passive: get(1, CurveKind::Passive)?,
+            active_opensim_default: if pts[2].0.is_empty() {
+                None
+            } else {
+                Some(get(2, CurveKind::Active)?)
+            },
+        })
+    }
+
+    /// Unscaled active fl(x) and dfl/dx, x = length / l_opt.
+    #[inline]
+    pub fn fl(&self, x: f64) -> (f64, f64) {
+        self.active.eval(x)
+    }
+
+    /// Unscaled passive fp(x) and dfp/dx.
+    #[inline]
+    pub fn fp(&self, x: f64) -> (f64, f64) {
+        self.passive.eval(x)
+    }
+
+    /// Scaled active curve active_force · fl(x / active_length) and its x-derivative.
+    #[inline]
+    pub fn fl_scaled(&self, s: &FlScaling, x: f64) -> (f64, f64) {
+        let (v, d) = self.fl(x / s.active_length);
+        (s.active_force * v, s.active_force * d / s.active_length)
+    }
+
+    /// Scaled passive curve passive_force · fp(x) and its x-derivative.
+    #[inline]
+    pub fn fp_scaled(&self, s: &FlScaling, x: f64) -> (f64, f64) {
+        let (v, d) = self.fp(x);
+        (s.passive_force * v, s.passive_force * d)
+    }
+}
+
+/// Everything a contractile strand needs besides its geometry: the curves, their scaling
+/// and the force–velocity constants. Validated at construction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MuscleLaw {
+    curves: ForceLengthCurves,
+    scaling: FlScaling,
+    fv: ForceVelocity,
+}
+
+impl MuscleLaw {
+    /// Bundles and validates.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] for an invalid scaling or force–velocity constant.
+    pub fn new(curves: ForceLengthCurves, scaling: FlScaling, fv: ForceVelocity) -> Result<Self> {
+        scaling.validate()?;
+        fv.validate()?;
+        Ok(MuscleLaw {
+            curves,
+            scaling,
+            fv,
+        })
+    }
+
+    /// Loads the curves from `path` with default scaling and force–velocity constants.
+    ///
+    /// # Errors
+    /// As [`ForceLengthCurves::load`].
+    pub fn load_default(path: &Path) -> Result<Self> {
+        Self::new(
+            ForceLengthCurves::load(path)?,
+            FlScaling::default(),
+            ForceVelocity::default(),
+        )
+    }
+
+    /// The curves.
+    pub fn curves(&self) -> &ForceLengthCurves {
+        &self.curves
+    }
+
+    /// The FL scaling.
+    pub fn scaling(&self) -> &FlScaling {
+        &self.scaling
+    }
+
+    /// The force–velocity constants.
+    pub fn fv(&self) -> &ForceVelocity {
+        &self.fv
+    }
+
+    /// Scaled fl(λ) and dfl/dλ.
+    #[inline]
+    pub fn fl(&self, lambda: f64) -> (f64, f64) {
+        self.curves.fl_scaled(&self.scaling, lambda)
+    }
+
+    /// Scaled fp(λ) and dfp/dλ.
+    #[inline]
+    pub fn fp(&self, lambda: f64) -> (f64, f64) {
+        self.curves.fp_scaled(&self.scaling, lambda)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use std::path::PathBuf;
+
+    fn csv_path() -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../datasets/curves/force_length.csv")
+    }
+
+    fn curves() -> ForceLengthCurves {
+        ForceLengthCurves::load(&csv_path()).unwrap()
+    }
+
+    fn raw(curve: &str) -> Vec<(f64, f64)> {
+        let t = Table::read(
+            &csv_path(),
+            &[
+                "curve",
+                "norm_length",
+                "norm_force",
+                "force_g_LR",
+                "status",
+                "source_id",
+            ],
+            &[],
+        )
+        .unwrap();
+        (0..t.len())
+            .filter(|&r| t.str(r, "curve").unwrap() == curve)
+            .map(|r| {
+                (
+                    t.f64(r, "norm_length").unwrap(),
+                    t.f64(r, "norm_force").unwrap(),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn curves_reproduce_the_tabulated_points() {
+        let c = curves();
+        for (x, y) in raw("active_fl_upat") {
+            assert!(
+                (c.fl(x).0 - y).abs() < 2e-4,
+                "fl({x}) = {} vs {y}",
+                c.fl(x).0
+            );
+        }
+        for (x, y) in raw("passive_fl_upat") {
+            assert!(
+                (c.fp(x).0 - y).abs() < 2e-4,
+                "fp({x}) = {} vs {y}",
+                c.fp(x).0
+            );
+        }
+        let d = c.active_opensim_default.as_ref().unwrap();
+        for (x, y) in raw("active_fl_opensim_default") {
+            assert!((d.eval(x).0 - y).abs() < 2e-4);
+        }
+    }
+
+    #[test]
+    fn fl_peaks_at_one_and_vanishes_outside_its_support() {
+        let c = curves();
+        let (mut best_x, mut best) = (0.0, 0.0);
+        for j in 0..=20_000 {
+            let x = 0.4 + 1.6 * j as f64 / 20_000.0;
+            let v = c.fl(x).0;
+            assert!(v >= 0.0);
+            if v > best {
+                best = v;
+                best_x = x;
+            }
+        }
+        assert!((best - 1.0).abs() < 1e-2, "peak {best}");
+        assert!((best_x - 1.0).abs() < 1e-2, "peak at {best_x}");
+        for x in [0.0, 0.3, 0.5, 0.549, 1.801, 1.9, 3.0] {
+            assert_eq!(c.fl(x), (0.0, 0.0), "fl({x})");
+        }
+    }
+
+    #[test]
+    fn fp_is_zero_below_slack_and_keeps_rising() {
+        let c = curves();
+        for x in [0.0, 0.5, 0.8, 0.81, 0.82] {
+            assert_eq!(c.fp(x), (0.0, 0.0), "fp({x})");
+        }
+        // linear beyond the last point with the published slope 3.448
+        let (v1, d1) = c.fp(1.7);
+        let (v2, d2) = c.fp(2.0);
+        assert!(v2 > v1 && v1 > c.fp(1.6).0);
+        assert_relative_eq!(d1, d2, epsilon = 1e-12);
+        assert!((d1 - 3.448).abs() < 0.02, "slope {d1}");
+        // slope matches the value by central differences inside the range
+        for x in [0.9, 1.1, 1.37] {
+            let h = 1e-6;
+            let fd = (c.fp(x + h).0 - c.fp(x - h).0) / (2.0 * h);
+            assert_relative_eq!(fd, c.fp(x).1, max_relative = 1e-6);
+            let fd = (c.fl(x + h).0 - c.fl(x - h).0) / (2.0 * h);
+            assert_relative_eq!(fd, c.fl(x).1, max_relative = 1e-6);
+        }
+    }
+
+    #[test]
+    fn force_velocity_branches() {
+        let fv = ForceVelocity::default();
+        assert_eq!(fv.eval(0.0).0, 1.0);
+        assert_relative_eq!(fv.eval(1e9).0, 1.5, epsilon = 1e-8);
+        // half the eccentric rise at V = b
+        assert_relative_eq!(fv.eval(0.18).0, 1.25, epsilon = 1e-12);
+        // published slopes at V = 0: 2.78 (lengthening), 8.33 (shortening)
+        assert_relative_eq!(fv.eval(0.0).1, 0.5 / 0.18, epsilon = 1e-12);
+        assert_relative_eq!(fv.eval(-1e-12).1, 1.5 / 0.18, max_relative = 1e-9);
+        // shortening reaches zero at the max speed 0.36 m/s and stays there
+        assert_relative_eq!(fv.max_shortening_speed(), 0.36, epsilon = 1e-12);
+        assert!(fv.eval(-0.359).0 > 0.0);
+        assert_eq!(fv.eval(-0.36).0, 0.0);
+        assert_eq!(fv.eval(-1.0).0, 0.0);
+        // 900 deg/s at 12 mm (0.19 m/s shortening) gives ≈ 0.23
+        assert!((fv.eval(-0.19).0 - 0.23).abs() < 0.01);
+        // derivatives by central differences
+        for v in [-0.3, -0.1, 0.05, 0.4] {
+            let h = 1e-7;
+            let fd = (fv.eval(v + h).0 - fv.eval(v - h).0) / (2.0 * h);
+            assert_relative_eq!(fd, fv.eval(v).1, max_relative = 1e-6);
+        }
+        assert!(
+            ForceVelocity {
+                b: 0.0,
+                a_over_f0: 0.5
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(
+            ForceVelocity {
+                b: 0.18,
+                a_over_f0: f64::NAN
+            }
+            .validate()
+            .is_err()
+        );
+    }
+
+    #[test]
+    fn scaling_changes_the_curves_as_defined() {
+        let c = curves();
+        let s = FlScaling {
+            active_force: 0.8,
+            active_length: 1.1,
+            passive_force: 2.0,
+        };
+        for x in [0.7, 1.0, 1.1, 1.3] {
+            let (v, d) = c.fl_scaled(&s, x);
+            let (v0, d0) = c.fl(x / 1.1);
+            assert_relative_eq!(v, 0.8 * v0, epsilon = 1e-15);
+            assert_relative_eq!(d, 0.8 * d0 / 1.1, epsilon = 1e-15);
+            assert_relative_eq!(c.fp_scaled(&s, x).0, 2.0 * c.fp(x).0, epsilon = 1e-15);
+        }
+        // the peak moves to x = 1.1 and drops to 0.8
+        assert!((c.fl_scaled(&s, 1.1).0 - 0.8).abs() < 1e-3);
+        assert_eq!(c.fl_scaled(&FlScaling::default(), 0.93), c.fl(0.93));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(
+                FlScaling {
+                    active_length: bad,
+                    ..Default::default()
+                }
+                .validate()
+                .is_err()
+            );
+            assert!(
+                FlScaling {
+                    passive_force: bad,
+                    ..Default::default()
+                }
+                .validate()
+                .is_err()
+            );
+        }
+        assert!(
+            MuscleLaw::new(
+                c,
+                FlScaling {
+                    active_force: -1.0,
+                    ..Default::default()
+                },
+                ForceVelocity::default()
+            )
+            .is_err()
+        );
+    }
+
+    fn load_text(text: &str) -> Result<ForceLengthCurves> {
+        let dir = std::env::temp_dir().join(format!("sim-curves-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(format!("bad-{}.csv", text.len()));
+        std::fs::write(&p, text).unwrap();
+        let r = ForceLengthCurves::load(&p);
+        let _ = std::fs::remove_file(&p);
+        r
+    }
+
+    fn good_text() -> String {
+        std::fs::read_to_string(csv_path()).unwrap()
+    }
+
+    #[test]
+    fn loader_rejects_bad_files_naming_file_and_row() {
+        // missing column
+        let text = good_text()
+            .replace("force_g_LR,", "")
+            .replace(",MODELLED", "MODELLED");
+        let e = load_text(&text).unwrap_err().to_string();
+        assert!(
+            e.contains("bad-") && e.contains("missing column `force_g_LR`"),
+            "{e}"
+        );
+        // unknown curve name in data row 3
+        let mut lines: Vec<String> = good_text().lines().map(str::to_string).collect();
+        let hdr = lines.iter().position(|l| l.starts_with("curve,")).unwrap();
+        let mut bad = lines.clone();
+        bad[hdr + 3] = bad[hdr + 3].replace("active_fl_upat", "active_fl_orbit");
+        let e = load_text(&bad.join("\n")).unwrap_err().to_string();
+        assert!(
+            e.contains("bad-") && e.contains("row 3") && e.contains("active_fl_orbit"),
+            "{e}"
+        );
+        // NaN in data row 5
+        let mut bad = lines.clone();
+        bad[hdr + 5] = "active_fl_upat,0.600,NaN,10.031,MODELLED,UPAT2018".into();
+        let e = load_text(&bad.join("\n")).unwrap_err().to_string();
+        assert!(
+            e.contains("bad-") && e.contains("row 5") && e.contains("norm_force"),
+            "{e}"
+        );
+        // non-increasing length in data row 7
+        bad = lines.clone();
+        bad[hdr + 7] = "active_fl_upat,0.625,0.27298,40.948,MODELLED,UPAT2018".into();
+        let e = load_text(&bad.join("\n")).unwrap_err().to_string();
+        assert!(
+            e.contains("bad-") && e.contains("row 7") && e.contains("does not increase"),
+            "{e}"
+        );
+        // negative force
+        lines[hdr + 2] = "active_fl_upat,0.525,-0.1,0,MODELLED,UPAT2018".into();
+        let e = load_text(&lines.join("\n")).unwrap_err().to_string();
+        assert!(e.contains("row 2") && e.contains(">= 0"), "{e}");
+    }
+}

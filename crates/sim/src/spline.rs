@@ -1,0 +1,700 @@
+//! Clamped uniform cubic B-splines: the shape functions of every strand (DESIGN §2, paper §2.1).
+//!
+//! A strand with `n ≥ 4` control points q_0..q_{n-1} is the curve p(u) = Σ N_i(u) q_i,
+//! u ∈ \[0, 1\], on the clamped uniform knot vector
+//! `[0, 0, 0, 0, 1/m, 2/m, ..., (m-1)/m, 1, 1, 1, 1]` with m = n − 3 knot spans. The end
+//! knots are repeated four times, so p(0) = q_0 and p(1) = q_{n-1}. On span s (u ∈
+//! [s/m, (s+1)/m)) exactly the four functions N_s..N_{s+3} are nonzero; this is why every
+//! per-strand matrix is block-banded with bandwidth 3.
+//!
+//! Basis values come from the Cox–de Boor triangle (Piegl & Tiller, *The NURBS Book*,
+//! A2.2) and their derivatives from the knot-difference recursion
+//! N'_{i,p} = p·N_{i,p-1}/(U_{i+p} − U_i) − p·N_{i+1,p-1}/(U_{i+p+1} − U_{i+1}).
+//!
+//! Reads and writes no Model/State: pure functions of control points, used by
+//! [`crate::quadrature`], [`crate::curves`] and [`crate::strand`].
+
+use nalgebra::{DMatrix, Vector3};
+
+use crate::error::{Result, SimError};
+
+/// Polynomial degree of every spline in the crate (cubic).
+pub const DEGREE: usize = 3;
+
+/// Smallest number of control points of a clamped cubic B-spline.
+pub const MIN_CONTROL_POINTS: usize = 4;
+
+/// The clamped uniform knot vector of a cubic B-spline with `n_ctrl` control points.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct UniformKnots {
+    n_ctrl: usize,
+}
+
+/// The four nonzero basis functions at one parameter value, with their derivatives.
+///
+/// `n[k]`, `dn[k]`, `ddn[k]` belong to control point `first + k`; derivatives are with
+/// respect to u ∈ \[0, 1\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Basis {
+    /// Index of the first control point with a nonzero basis function (= the knot span).
+    pub first: usize,
+    /// Basis values N_{first+k}(u).
+    pub n: [f64; 4],
+    /// First derivatives dN/du.
+    pub dn: [f64; 4],
+    /// Second derivatives d²N/du².
+    pub ddn: [f64; 4],
+}
+
+/// Point, tangent dp/du and second derivative d²p/du² of a curve at one parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CurveSample {
+    /// p(u) \[m\].
+    pub point: Vector3<f64>,
+    /// dp/du \[m\].
+    pub tangent: Vector3<f64>,
+    /// d²p/du² \[m\].
+    pub second: Vector3<f64>,
+}
+
+/// Result of [`closest_point`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClosestPoint {
+    /// Curve parameter of the closest point, in \[0, 1\].
+    pub u: f64,
+    /// The closest point p(u) \[m\].
+    pub point: Vector3<f64>,
+    /// Distance |p(u) − x| \[m\].
+    pub distance: f64,
+    /// True if Newton–Raphson converged; false if the sampling fallback was used.
+    pub newton_converged: bool,
+}
+
+impl UniformKnots {
+    /// The knot vector for `n_ctrl` control points.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] if `n_ctrl < 4`.
+    pub fn new(n_ctrl: usize) -> Result<Self> {
+        if n_ctrl < MIN_CONTROL_POINTS {
+            return Err(SimError::model(
+                "cubic B-spline",
+                format!("needs at least {MIN_CONTROL_POINTS} control points, got {n_ctrl}"),
+            ));
+        }
+        Ok(UniformKnots { n_ctrl })
+    }
+
+    /// Number of control points.
+    pub fn n_ctrl(&self) -> usize {
+        self.n_ctrl
+    }
+
+    /// Number of knot spans m = n − 3.
+    pub fn spans(&self) -> usize {
+        self.n_ctrl - DEGREE
+    }
+
+    /// Knot U_i, i ∈ 0..n+4 (clamped: the first and last four are 0 and 1).
+    #[inline]
+    pub fn knot(&self, i: usize) -> f64 {
+        let m = self.spans() as f64;
+        ((i as f64 - DEGREE as f64) / m).clamp(0.0, 1.0)
+    }
+
+    /// Parameter interval \[u_start, u_end\] of knot span `span`.
+    pub fn span_range(&self, span: usize) -> (f64, f64) {
+        let m = self.spans() as f64;
+        (span as f64 / m, (span + 1) as f64 / m)
+    }
+
+    /// Knot span containing u (u is clamped to \[0, 1\]; u = 1 belongs to the last span).
+    #[inline]
+    pub fn find_span(&self, u: f64) -> usize {
+        let m = self.spans();
+        let s = (u.clamp(0.0, 1.0) * m as f64).floor();
+        // `as usize` saturates (NaN → 0), so this never panics
+        (s as usize).min(m - 1)
+    }
+
+    /// The nonzero basis functions and their derivatives at u.
+    #[inline]
+    pub fn basis(&self, u: f64) -> Basis {
+        self.basis_in_span(self.find_span(u), u)
+    }
+
+    /// As [`UniformKnots::basis`], with the span given (quadrature tables know it).
+    pub fn basis_in_span(&self, span: usize, u: f64) -> Basis {
+        debug_assert!(span < self.spans(), "span {span} out of range");
+        let k = span + DEGREE;
+        let knot = |i: usize| self.knot(i);
+
+        // cox–de boor triangle: nd[p][j] = N_{k-p+j, p}(u)
+        let mut nd = [[0.0_f64; 4]; 4];
+        let mut left = [0.0_f64; 4];
+        let mut right = [0.0_f64; 4];
+        nd[0][0] = 1.0;
+        for j in 1..=DEGREE {
+            left[j] = u - knot(k + 1 - j);
+            right[j] = knot(k + j) - u;
+            let mut saved = 0.0;
+            for r in 0..j {
+                let temp = nd[j - 1][r] / (right[r + 1] + left[j - r]);
+                nd[j][r] = saved + right[r + 1] * temp;
+                saved = left[j - r] * temp;
+            }
+            nd[j][j] = saved;
+        }
+
+        // derivatives by the knot-difference recursion, applied once and twice
+        let dn3 = self.differentiate(k, 3, &nd[2][..3]);
+        let dn2 = self.differentiate(k, 2, &nd[1][..2]);
+        let ddn3 = self.differentiate(k, 3, &dn2[..3]);
+        Basis {
+            first: span,
+            n: nd[3],
+            dn: dn3,
+            ddn: ddn3,
+        }
+    }
+
+    /// Maps values (or derivatives) of the degree q−1 functions N_{k-q+1..=k} to the
+    /// derivative of the degree-q functions N_{k-q..=k}.
+    fn differentiate(&self, k: usize, q: usize, lower: &[f64]) -> [f64; 4] {
+        let mut out = [0.0; 4];
+        let qf = q as f64;
+        for (j, o) in out.iter_mut().enumerate().take(q + 1) {
+            let i = k - q + j;
+            let a = if j >= 1 {
+                lower[j - 1] / (self.knot(i + q) - self.knot(i))
+            } else {
+                0.0
+            };
+            let b = if j < q {
+                lower[j] / (self.knot(i + q + 1) - self.knot(i + 1))
+            } else {
+                0.0
+            };
+            *o = qf * (a - b);
+        }
+        out
+    }
+}
+
+impl Basis {
+    /// Σ N_k c_k over the four nonzero functions, for any linear-space values `c`.
+    #[inline]
+    pub fn combine<T>(&self, w: &[f64; 4], c: &[T]) -> T
+    where
+        T: Copy + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
+    {
+        let mut acc = c[self.first] * w[0];
+        for k in 1..4 {
+            acc = acc + c[self.first + k] * w[k];
+        }
+        acc
+    }
+}
+
+/// Checks that a control polygon is usable: at least 4 points, all finite.
+fn check_ctrl(ctrl: &[Vector3<f64>]) -> Result<UniformKnots> {
+    let knots = UniformKnots::new(ctrl.len())?;
+    if let Some(i) = ctrl.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
+        return Err(SimError::model(
+            "cubic B-spline",
+            format!("control point {i} is not finite"),
+        ));
+    }
+    Ok(knots)
+}
+
+fn check_u(u: f64) -> Result<()> {
+    if u.is_finite() {
+        Ok(())
+    } else {
+        Err(SimError::model(
+            "cubic B-spline",
+            format!("parameter u = {u} is not finite"),
+        ))
+    }
+}
+
+/// Point, tangent and second derivative of the curve with control points `ctrl` at u.
+///
+/// # Errors
+/// [`SimError::Model`] for fewer than 4 control points, a non-finite control point or a
+/// non-finite u. u outside \[0, 1\] is clamped.
+pub fn evaluate(ctrl: &[Vector3<f64>], u: f64) -> Result<CurveSample> {
+    let knots = check_ctrl(ctrl)?;
+    check_u(u)?;
+    let u = u.clamp(0.0, 1.0);
+    let b = knots.basis(u);
+    Ok(CurveSample {
+        point: b.combine(&b.n, ctrl),
+        tangent: b.combine(&b.dn, ctrl),
+        second: b.combine(&b.ddn, ctrl),
+    })
+}
+
+/// The point p(u) \[m\].
+///
+/// # Errors
+/// As [`evaluate`].
+pub fn point(ctrl: &[Vector3<f64>], u: f64) -> Result<Vector3<f64>> {
+    evaluate(ctrl, u).map(|s| s.point)
+}
+
+/// The tangent dp/du \[m\].
+///
+/// # Errors
+/// As [`evaluate`].
+pub fn tangent(ctrl: &[Vector3<f64>], u: f64) -> Result<Vector3<f64>> {
+    evaluate(ctrl, u).map(|s| s.tangent)
+}
+
+/// The second derivative d²p/du² \[m\].
+///
+/// # Errors
+/// As [`evaluate`].
+pub fn second_derivative(ctrl: &[Vector3<f64>], u: f64) -> Result<Vector3<f64>> {
+    evaluate(ctrl, u).map(|s| s.second)
+}
+
+/// Least-squares fit of `n_ctrl` control points to `points` at given parameters `params`,
+/// with exact end interpolation (q_0 = first point, q_{n-1} = last point).
+///
+/// Any curve in the spline space (for example a cubic polynomial in u) sampled at enough
+/// parameters is reproduced exactly.
+///
+/// # Errors
+/// [`SimError::Model`] for `n_ctrl < 4`, fewer than 2 points, mismatched lengths,
+/// non-finite input, parameters outside \[0, 1\], or too few distinct parameters to
+/// determine the interior control points.
+pub fn fit_points(
+    points: &[Vector3<f64>],
+    params: &[f64],
+    n_ctrl: usize,
+) -> Result<Vec<Vector3<f64>>> {
+    let what = "B-spline fit";
+    let knots = UniformKnots::new(n_ctrl)?;
+    if points.len() < 2 || points.len() != params.len() {
+        return Err(SimError::model(
+            what,
+            format!(
+                "needs ≥ 2 points with one parameter each, got {} points and {} parameters",
+                points.len(),
+                params.len()
+            ),
+        ));
+    }
+    if let Some(i) = points.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
+        return Err(SimError::model(what, format!("point {i} is not finite")));
+    }
+    if let Some(i) = params.iter().position(|u| !(0.0..=1.0).contains(u)) {
+        return Err(SimError::model(
+            what,
+            format!("parameter {i} = {} is not in [0, 1]", params[i]),
+        ));
+    }
+    let first = points[0];
+    let last = points[points.len() - 1];
+    let n_free = n_ctrl - 2;
+
+    // normal equations for the interior control points, ends moved to the right-hand side
+    let mut ata = DMatrix::<f64>::zeros(n_free, n_free);
+    let mut atb = DMatrix::<f64>::zeros(n_free, 3);
+    for (x, &u) in points.iter().zip(params) {
+        let b = knots.basis(u);
+        let mut rhs = *x;
+        for k in 0..4 {
+            let i = b.first + k;
+            if i == 0 {
+                rhs -= first * b.n[k];
+            } else if i == n_ctrl - 1 {
+                rhs -= last * b.n[k];
+            }
+        }
+        for ka in 0..4 {
+            let ia = b.first + ka;
+            if ia == 0 || ia == n_ctrl - 1 {
+                continue;
+            }
+            for kb in 0..4 {
+                let ib = b.first + kb;
+                if ib == 0 || ib == n_ctrl - 1 {
+                    continue;
+                }
+                ata[(ia - 1, ib - 1)] += b.n[ka] * b.n[kb];
+            }
+            for c in 0..3 {
+                atb[(ia - 1, c)] += b.n[ka] * rhs[c];
+            }
+        }
+    }
+
+    // solve (small, dense, construction time only)
+    let chol = ata.cholesky().ok_or_else(|| {
+        SimError::model(
+            what,
+            format!("too few distinct samples to determine {n_ctrl} control points"),
+        )
+    })?;
+    let sol = chol.solve(&atb);
+    let mut ctrl = Vec::with_capacity(n_ctrl);
+    ctrl.push(first);
+    for i in 0..n_free {
+        ctrl.push(Vector3::new(sol[(i, 0)], sol[(i, 1)], sol[(i, 2)]));
+    }
+    ctrl.push(last);
+    Ok(ctrl)
+}
+
+/// Fits `n_ctrl` control points to a polyline (a muscle path from the model file), so the
+/// path becomes a strand's rest shape.
+///
+/// The polyline is parameterised by chord length (u = arc length / total length) and
+/// densified with 4·n_ctrl + 1 samples equally spaced in arc length, so a path with only
+/// a few vertices (origin, pulley, insertion) still determines every control point. The
+/// ends are interpolated exactly. A straight polyline is reproduced exactly.
+///
+/// # Errors
+/// [`SimError::Model`] for `n_ctrl < 4`, fewer than 2 points, non-finite points or a
+/// polyline of zero length.
+pub fn fit_polyline(points: &[Vector3<f64>], n_ctrl: usize) -> Result<Vec<Vector3<f64>>> {
+    let what = "polyline fit";
+    UniformKnots::new(n_ctrl)?;
+    if points.len() < 2 {
+        return Err(SimError::model(
+            what,
+            format!("needs ≥ 2 points, got {}", points.len()),
+        ));
+    }
+    if let Some(i) = points.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
+        return Err(SimError::model(what, format!("point {i} is not finite")));
+    }
+
+    // chord-length parameters of the vertices
+    let mut s = vec![0.0; points.len()];
+    for i in 1..points.len() {
+        s[i] = s[i - 1] + (points[i] - points[i - 1]).norm();
+    }
+    let total = s[points.len() - 1];
+    if total.is_nan() || total <= 0.0 {
+        return Err(SimError::model(what, "the polyline has zero length"));
+    }
+
+    // vertices plus equally spaced arc-length samples
+    let n_extra = 4 * n_ctrl + 1;
+    let mut samples = Vec::with_capacity(points.len() + n_extra);
+    let mut params = Vec::with_capacity(points.len() + n_extra);
+    for (p, si) in points.iter().zip(&s) {
+        samples.push(*p);
+        params.push((si / total).clamp(0.0, 1.0));
+    }
+    let mut seg = 0;
+    for j in 0..n_extra {
+        let target = total * j as f64 / (n_extra - 1) as f64;
+        while seg + 2 < points.len() && s[seg + 1] < target {
+            seg += 1;
+        }
+        let len = s[seg + 1] - s[seg];
+        let t = if len > 0.0 {
+            ((target - s[seg]) / len).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        samples.push(points[seg] + (points[seg + 1] - points[seg]) * t);
+        params.push((target / total).clamp(0.0, 1.0));
+    }
+    fit_points(&samples, &params, n_ctrl)
+}
+
+/// Closest point of the curve to `x`, by Newton–Raphson on g(u) = (p(u) − x)·p'(u) = 0
+/// from the start guess `u0`, with u clamped to \[0, 1\].
+///
+/// If Newton fails (non-positive g'(u), non-finite step or no convergence in 30
+/// iterations) the curve is sampled at 16 points per span and the best sample is refined by
+/// golden-section search on the neighbouring interval; `newton_converged` is then false.
+/// Newton finds the local minimum nearest `u0`, which is what a continuation (the
+/// trochlea, from the previous step's u) wants.
+///
+/// # Errors
+/// [`SimError::Model`] for fewer than 4 control points or non-finite input.
+pub fn closest_point(ctrl: &[Vector3<f64>], x: &Vector3<f64>, u0: f64) -> Result<ClosestPoint> {
+    const MAX_ITER: usize = 30;
+    const TOL_U: f64 = 1e-13;
+    let knots = check_ctrl(ctrl)?;
+    check_u(u0)?;
+    if !x.iter().all(|c| c.is_finite()) {
+        return Err(SimError::model(
+            "closest point",
+            "query point is not finite",
+        ));
+    }
+    let eval = |u: f64| {
+        let b = knots.basis(u);
+        (
+            b.combine(&b.n, ctrl),
+            b.combine(&b.dn, ctrl),
+            b.combine(&b.ddn, ctrl),
+        )
+    };
+    let done = |u: f64, newton| {
+        let (p, _, _) = eval(u);
+        ClosestPoint {
+            u,
+            point: p,
+            distance: (p - x).norm(),
+            newton_converged: newton,
+        }
+    };
+
+    // newton–raphson on the stationarity condition
+    let mut u = u0.clamp(0.0, 1.0);
+    for _ in 0..MAX_ITER {
+        let (p, d1, d2) = eval(u);
+        let r = p - x;
+        let g = r.dot(&d1);
+        let gp = d1.dot(&d1) + r.dot(&d2);
+        if gp.is_nan() || gp <= 0.0 || !g.is_finite() {
+            break;
+        }
+        let u_new = (u - g / gp).clamp(0.0, 1.0);
+        if (u_new - u).abs() < TOL_U {
+            return Ok(done(u_new, true));
+        }
+        u = u_new;
+    }
+
+    // fallback: dense sampling, then golden-section refinement around the best sample
+    let n_samples = 16 * knots.spans() + 1;
+    let dist2 = |u: f64| (eval(u).0 - x).norm_squared();
+    let step = 1.0 / (n_samples - 1) as f64;
+    let mut best = 0;
+    let mut best_d = f64::INFINITY;
+    for j in 0..n_samples {
+        let d = dist2(j as f64 * step);
+        if d < best_d {
+            best_d = d;
+            best = j;
+        }
+    }
+    let mut a = (best as f64 - 1.0).max(0.0) * step;
+    let mut b = ((best + 1) as f64 * step).min(1.0);
+    let ratio = 0.5 * (5.0_f64.sqrt() - 1.0);
+    let mut c = b - ratio * (b - a);
+    let mut d = a + ratio * (b - a);
+    while b - a > 1e-12 {
+        if dist2(c) < dist2(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+        c = b - ratio * (b - a);
+        d = a + ratio * (b - a);
+    }
+    Ok(done(0.5 * (a + b), false))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn wavy_ctrl(n: usize) -> Vec<Vector3<f64>> {
+        (0..n)
+            .map(|i| {
+                let t = i as f64;
+                Vector3::new(t, (0.7 * t).sin(), 0.3 * (0.4 * t).cos())
+            })
+            .collect()
+    }
+
+    fn us() -> Vec<f64> {
+        (0..=200).map(|j| j as f64 / 200.0).collect()
+    }
+
+    #[test]
+    fn too_few_control_points_is_an_error() {
+        assert!(UniformKnots::new(3).is_err());
+        assert!(evaluate(&wavy_ctrl(3), 0.5).is_err());
+        let mut c = wavy_ctrl(5);
+        c[2].y = f64::NAN;
+        assert!(evaluate(&c, 0.5).is_err());
+        assert!(evaluate(&wavy_ctrl(5), f64::NAN).is_err());
+    }
+
+    #[test]
+    fn partition_of_unity_and_non_negativity() {
+        for n in [4, 5, 7, 12] {
+            let k = UniformKnots::new(n).unwrap();
+            for u in us() {
+                let b = k.basis(u);
+                let sum: f64 = b.n.iter().sum();
+                assert_relative_eq!(sum, 1.0, epsilon = 1e-14);
+                assert!(
+                    b.n.iter().all(|&x| x >= -1e-15),
+                    "negative basis at u={u}: {:?}",
+                    b.n
+                );
+                // derivatives of a partition of unity sum to zero
+                assert!(b.dn.iter().sum::<f64>().abs() < 1e-10);
+                assert!(b.ddn.iter().sum::<f64>().abs() < 1e-8);
+                assert!(b.first + 3 < n);
+            }
+        }
+    }
+
+    #[test]
+    fn derivatives_match_central_differences() {
+        let n = 7;
+        let k = UniformKnots::new(n).unwrap();
+        let full = |u: f64, which: usize| {
+            let b = k.basis(u);
+            let mut v = vec![0.0; n];
+            let src = [b.n, b.dn, b.ddn][which];
+            for j in 0..4 {
+                v[b.first + j] = src[j];
+            }
+            v
+        };
+        let h = 1e-6;
+        // stay off the knots, where the second derivative jumps
+        for u in [0.03, 0.17, 0.31, 0.49, 0.66, 0.71, 0.97] {
+            for which in 0..2 {
+                let plus = full(u + h, which);
+                let minus = full(u - h, which);
+                let d = full(u, which + 1);
+                for i in 0..n {
+                    let fd = (plus[i] - minus[i]) / (2.0 * h);
+                    assert!(
+                        (fd - d[i]).abs() < 1e-5 * (1.0 + d[i].abs()),
+                        "u={u} i={i} order={} fd={fd} an={}",
+                        which + 1,
+                        d[i]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn clamped_ends_interpolate_and_tangents_point_at_neighbours() {
+        let c = wavy_ctrl(6);
+        assert_relative_eq!(point(&c, 0.0).unwrap(), c[0], epsilon = 1e-14);
+        assert_relative_eq!(point(&c, 1.0).unwrap(), c[5], epsilon = 1e-14);
+        // clamped cubic: p'(0) = 3m (q1 − q0)
+        let m = 3.0;
+        assert_relative_eq!(
+            tangent(&c, 0.0).unwrap(),
+            (c[1] - c[0]) * 3.0 * m,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            tangent(&c, 1.0).unwrap(),
+            (c[5] - c[4]) * 3.0 * m,
+            epsilon = 1e-12
+        );
+    }
+
+    #[test]
+    fn curve_derivatives_match_central_differences() {
+        let c = wavy_ctrl(8);
+        let h = 1e-6;
+        for u in [0.05, 0.33, 0.52, 0.9] {
+            let s = evaluate(&c, u).unwrap();
+            let fd1 = (point(&c, u + h).unwrap() - point(&c, u - h).unwrap()) / (2.0 * h);
+            let fd2 = (tangent(&c, u + h).unwrap() - tangent(&c, u - h).unwrap()) / (2.0 * h);
+            assert_relative_eq!(s.tangent, fd1, epsilon = 1e-7, max_relative = 1e-7);
+            assert_relative_eq!(s.second, fd2, epsilon = 1e-6, max_relative = 1e-6);
+        }
+    }
+
+    #[test]
+    fn polyline_fit_reproduces_a_straight_line() {
+        let a = Vector3::new(1.0, 2.0, 3.0);
+        let b = Vector3::new(4.0, -2.0, 7.0);
+        // unevenly spaced vertices on the segment
+        let pts: Vec<_> = [0.0, 0.1, 0.15, 0.6, 1.0]
+            .iter()
+            .map(|&t| a + (b - a) * t)
+            .collect();
+        let ctrl = fit_polyline(&pts, 7).unwrap();
+        assert_eq!(ctrl[0], a);
+        assert_eq!(ctrl[6], b);
+        for u in us() {
+            assert_relative_eq!(point(&ctrl, u).unwrap(), a + (b - a) * u, epsilon = 1e-12);
+        }
+    }
+
+    #[test]
+    fn point_fit_reproduces_a_cubic_exactly() {
+        let cubic = |u: f64| Vector3::new(u, 2.0 * u * u - u, u * u * u - 0.5 * u);
+        let params: Vec<f64> = (0..=30).map(|j| j as f64 / 30.0).collect();
+        let pts: Vec<_> = params.iter().map(|&u| cubic(u)).collect();
+        let ctrl = fit_points(&pts, &params, 6).unwrap();
+        for u in us() {
+            assert_relative_eq!(point(&ctrl, u).unwrap(), cubic(u), epsilon = 1e-12);
+        }
+        // too few samples: an error, not a panic
+        assert!(fit_points(&pts[..3], &params[..3], 8).is_err());
+        assert!(fit_polyline(&[Vector3::zeros(), Vector3::zeros()], 5).is_err());
+    }
+
+    #[test]
+    fn closest_point_matches_brute_force() {
+        let c = wavy_ctrl(7);
+        let queries = [
+            Vector3::new(2.0, 1.5, 0.0),
+            Vector3::new(4.5, -0.5, 1.0),
+            Vector3::new(-1.0, 0.0, 0.0),
+            Vector3::new(7.0, 3.0, 0.0),
+        ];
+        for x in queries {
+            let brute = (0..=100_000)
+                .map(|j| {
+                    let u = j as f64 / 100_000.0;
+                    (u, (point(&c, u).unwrap() - x).norm())
+                })
+                .fold(
+                    (0.0, f64::INFINITY),
+                    |acc, v| if v.1 < acc.1 { v } else { acc },
+                );
+            // start from the nearest control point's Greville abscissa
+            let cp = closest_point(&c, &x, brute.0 + 0.05).unwrap();
+            assert!(
+                cp.distance <= brute.1 + 1e-9,
+                "{x:?}: {} vs {}",
+                cp.distance,
+                brute.1
+            );
+            assert!(
+                (cp.u - brute.0).abs() < 1e-4,
+                "{x:?}: u {} vs {}",
+                cp.u,
+                brute.0
+            );
+            assert_relative_eq!(cp.point, point(&c, cp.u).unwrap());
+        }
+    }
+
+    #[test]
+    fn closest_point_fallback_finds_the_global_minimum() {
+        // a u-shaped curve; the query sits at the centre of curvature region where newton
+        // from a bad start can stall at g' ≤ 0
+        let c = vec![
+            Vector3::new(0.0, 0.0, 0.0),
+            Vector3::new(0.0, 1.0, 0.0),
+            Vector3::new(1.0, 1.0, 0.0),
+            Vector3::new(1.0, 0.0, 0.0),
+        ];
+        let x = Vector3::new(0.5, 0.2, 0.0);
+        let brute = (0..=100_000)
+            .map(|j| (point(&c, j as f64 / 1e5).unwrap() - x).norm())
+            .fold(f64::INFINITY, f64::min);
+        // at u0 = 0.5 the distance has a local maximum (g' < 0): newton must hand over
+        let cp = closest_point(&c, &x, 0.5).unwrap();
+        assert!(!cp.newton_converged);
+        assert!(cp.distance <= brute + 1e-9, "{} vs {brute}", cp.distance);
+    }
+}

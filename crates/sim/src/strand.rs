@@ -1,0 +1,1335 @@
+//! Strands: the B-spline bodies of muscle bellies and tendons, with their mass matrix,
+//! internal forces and stiffness (DESIGN §2, paper §2.1–2.2).
+//!
+//! A strand is p(u) = Σ N_i(u) q_i ([`crate::spline`]) with rest shape q̄. Built once
+//! (Model side) from the rest shape, per-control-point radii, density and a material kind,
+//! it precomputes at every quadrature point ([`crate::quadrature`]):
+//! - the rest length density L(u) = |p̄'(u)|;
+//! - the area A(u) = π r(u)², where r(u) = Σ N_i(u) r_i interpolates the radii with the same
+//!   B-spline basis (so r > 0 wherever every r_i > 0, and A is smooth along the strand);
+//! - the consistent mass matrix M_ij = ∫ ρ A N_i N_j L du (times I₃), stored banded.
+//!
+//! Per evaluation ([`Strand::forces_into`], reads q and q̇, writes a caller-owned
+//! [`StrandForces`] without allocating):
+//! - strain ε = |p'|/L − 1 and strain rate ε̇ = t·ṗ'/L at the quadrature points, t = p'/|p'|;
+//! - tension T(u) and the generalised force f_i = −∫ T t N_i' du (virtual work of the strain
+//!   energy ∫ W(ε) L du with W' = T);
+//! - the stiffness of the **passive/elastic part only**,
+//!   K_ij = ∂f_i/∂q_j = −∫ N_i' N_j' \[ (dT/dε)/L · t tᵀ + T/|p'| · (I − t tᵀ) \] du,
+//!   3×3 blocks, block-banded with bandwidth 3. The active term a·fl·fv is treated
+//!   explicitly by the time stepper, and is returned per unit activation so the innervation
+//!   solver sees a force affine in a: f = f_passive + a · f_active_per_unit_a.
+//!
+//! Materials ([`StrandKind`]):
+//! - contractile: T = A σ_max (a·fl(λ)·fv(V) + fp(λ)), λ = (1 + ε)·l_ratio the length
+//!   normalised by l_opt, and V = ε̇ · L_muscle a **local** lengthening velocity: the rate at
+//!   which the whole belly (rest length L_muscle) would lengthen if it strained uniformly at
+//!   the local rate (DESIGN §2);
+//! - elastic (tendons, couplings): T = E A ε for ε > 0, E A c ε for ε ≤ 0, with the small
+//!   compressive fraction c kept for stability.
+
+use nalgebra::{DMatrix, Matrix3, Vector3};
+
+use crate::curves::MuscleLaw;
+use crate::error::{Result, SimError};
+use crate::quadrature::{GaussRule, QuadratureTable};
+use crate::spline;
+
+/// Default stiffness fraction an elastic strand keeps in compression \[1\], default 1e-3.
+pub const DEFAULT_COMPRESSIVE_FRACTION: f64 = 1e-3;
+
+/// The material of a strand.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StrandKind {
+    /// A muscle belly (one per layer): σ = σ_max (a·fl·fv + fp).
+    Contractile {
+        /// Maximum isometric stress σ_max = F_layer / A_max \[Pa\].
+        sigma_max: f64,
+        /// Rest (primary-position) belly length / optimal fibre length l_opt \[1\]; λ = (1+ε)·l_ratio.
+        l_ratio: f64,
+        /// Rest length of the muscle belly L_muscle, used in V = ε̇·L_muscle \[m\].
+        muscle_rest_length: f64,
+    },
+    /// A tendon or coupling: σ = E ε in tension, c E ε in compression.
+    Elastic {
+        /// Young's modulus E \[Pa\].
+        youngs_modulus: f64,
+        /// Fraction c of E kept in compression \[1\], default [`DEFAULT_COMPRESSIVE_FRACTION`].
+        compressive_fraction: f64,
+    },
+}
+
+impl StrandKind {
+    /// An elastic kind with the default compressive fraction.
+    pub fn elastic(youngs_modulus: f64) -> Self {
+        StrandKind::Elastic {
+            youngs_modulus,
+            compressive_fraction: DEFAULT_COMPRESSIVE_FRACTION,
+        }
+    }
+
+    fn validate(&self, what: &str) -> Result<()> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(SimError::model(
+                    what,
+                    format!("`{name}` must be finite and > 0, got {v}"),
+                ))
+            }
+        };
+        match *self {
+            StrandKind::Contractile {
+                sigma_max,
+                l_ratio,
+                muscle_rest_length,
+            } => {
+                positive("sigma_max", sigma_max)?;
+                positive("l_ratio", l_ratio)?;
+                positive("muscle_rest_length", muscle_rest_length)
+            }
+            StrandKind::Elastic {
+                youngs_modulus,
+                compressive_fraction,
+            } => {
+                positive("youngs_modulus", youngs_modulus)?;
+                if !(compressive_fraction.is_finite()
+                    && (0.0..=1.0).contains(&compressive_fraction))
+                {
+                    return Err(SimError::model(
+                        what,
+                        format!(
+                            "`compressive_fraction` must be in [0, 1], got {compressive_fraction}"
+                        ),
+                    ));
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// A symmetric n×n matrix with bandwidth 3, upper band stored: `bands[i][k]` = M\[i\]\[i+k\].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandedScalar {
+    bands: Vec<[f64; 4]>,
+}
+
+impl BandedScalar {
+    /// The zero matrix of size n.
+    pub fn zeros(n: usize) -> Self {
+        BandedScalar {
+            bands: vec![[0.0; 4]; n],
+        }
+    }
+
+    /// Size n.
+    pub fn n(&self) -> usize {
+        self.bands.len()
+    }
+
+    /// Entry (i, j); zero outside the band.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        if b - a > 3 || b >= self.n() {
+            0.0
+        } else {
+            self.bands[a][b - a]
+        }
+    }
+
+    /// The stored upper band, row by row: `bands()[i][k]` = M\[i\]\[i+k\] (k ≤ 3).
+    pub fn bands(&self) -> &[[f64; 4]] {
+        &self.bands
+    }
+
+    /// Calls `visit(i, j, m_ij)` for every stored entry with j ≥ i.
+    pub fn for_each_upper(&self, mut visit: impl FnMut(usize, usize, f64)) {
+        let n = self.n();
+        for (i, row) in self.bands.iter().enumerate() {
+            for (k, &v) in row.iter().enumerate() {
+                if i + k < n {
+                    visit(i, i + k, v);
+                }
+            }
+        }
+    }
+
+    /// out = (M ⊗ I₃) v for per-control-point vectors.
+    pub fn mul_vec3_into(&self, v: &[Vector3<f64>], out: &mut [Vector3<f64>]) {
+        debug_assert_eq!(v.len(), self.n());
+        debug_assert_eq!(out.len(), self.n());
+        out.iter_mut().for_each(|o| *o = Vector3::zeros());
+        self.for_each_upper(|i, j, m| {
+            out[i] += v[j] * m;
+            if i != j {
+                out[j] += v[i] * m;
+            }
+        });
+    }
+
+    /// Adds scale·(M ⊗ I₃) into a dense matrix at row/column `offset` (dof 3i + c).
+    pub fn add_into_dense(&self, scale: f64, offset: usize, out: &mut DMatrix<f64>) {
+        self.for_each_upper(|i, j, m| {
+            for c in 0..3 {
+                out[(offset + 3 * i + c, offset + 3 * j + c)] += scale * m;
+                if i != j {
+                    out[(offset + 3 * j + c, offset + 3 * i + c)] += scale * m;
+                }
+            }
+        });
+    }
+}
+
+/// A symmetric block matrix of n×n 3×3 blocks with block bandwidth 3, upper band stored:
+/// `blocks[i][k]` = K_{i,i+k}; K_{j,i} = K_{i,j}ᵀ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandedBlocks {
+    blocks: Vec<[Matrix3<f64>; 4]>,
+}
+
+impl BandedBlocks {
+    /// The zero matrix with n block rows.
+    pub fn zeros(n: usize) -> Self {
+        BandedBlocks {
+            blocks: vec![[Matrix3::zeros(); 4]; n],
+        }
+    }
+
+    /// Number of block rows n.
+    pub fn n(&self) -> usize {
+        self.blocks.len()
+    }
+
+    /// Sets every block to zero.
+    pub fn fill_zero(&mut self) {
+        self.blocks
+            .iter_mut()
+            .for_each(|r| *r = [Matrix3::zeros(); 4]);
+    }
+
+    /// Block (i, j); zero outside the band.
+    pub fn get(&self, i: usize, j: usize) -> Matrix3<f64> {
+        let (a, b) = if i <= j { (i, j) } else { (j, i) };
+        if b - a > 3 || b >= self.n() {
+            Matrix3::zeros()
+        } else if i <= j {
+            self.blocks[a][b - a]
+        } else {
+            self.blocks[a][b - a].transpose()
+        }
+    }
+
+    /// The stored upper block band: `blocks()[i][k]` = K_{i,i+k}.
+    pub fn blocks(&self) -> &[[Matrix3<f64>; 4]] {
+        &self.blocks
+    }
+
+    /// Calls `visit(i, j, K_ij)` for every stored block with j ≥ i.
+    pub fn for_each_upper(&self, mut visit: impl FnMut(usize, usize, &Matrix3<f64>)) {
+        let n = self.n();
+        for (i, row) in self.blocks.iter().enumerate() {
+            for (k, b) in row.iter().enumerate() {
+                if i + k < n {
+                    visit(i, i + k, b);
+                }
+            }
+        }
+    }
+
+    /// out = K v.
+    pub fn mul_vec3_into(&self, v: &[Vector3<f64>], out: &mut [Vector3<f64>]) {
+        debug_assert_eq!(v.len(), self.n());
+        out.iter_mut().for_each(|o| *o = Vector3::zeros());
+        self.for_each_upper(|i, j, k| {
+            out[i] += k * v[j];
+            if i != j {
+                out[j] += k.transpose() * v[i];
+            }
+        });
+    }
+
+    /// Adds scale·K into a dense matrix at row/column `offset` (dof 3i + c).
+    pub fn add_into_dense(&self, scale: f64, offset: usize, out: &mut DMatrix<f64>) {
+        self.for_each_upper(|i, j, k| {
+            for r in 0..3 {
+                for c in 0..3 {
+                    out[(offset + 3 * i + r, offset + 3 * j + c)] += scale * k[(r, c)];
+                    if i != j {
+                        out[(offset + 3 * j + c, offset + 3 * i + r)] += scale * k[(r, c)];
+                    }
+                }
+            }
+        });
+    }
+}
+
+/// Caller-owned buffers filled by [`Strand::forces_into`]; create once with
+/// [`StrandForces::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct StrandForces {
+    /// Passive (contractile: fp) or elastic generalised force per control point \[N\].
+    pub passive: Vec<Vector3<f64>>,
+    /// Active generalised force at a = 1 (includes fl·fv) \[N\]; zero for elastic strands.
+    pub active_per_unit_a: Vec<Vector3<f64>>,
+    /// passive + a · active_per_unit_a \[N\].
+    pub total: Vec<Vector3<f64>>,
+    /// ∂f_passive/∂q, block-banded \[N/m\].
+    pub stiffness: BandedBlocks,
+    /// Strain ε at each quadrature point \[1\].
+    pub strain: Vec<f64>,
+    /// Strain rate ε̇ at each quadrature point \[1/s\].
+    pub strain_rate: Vec<f64>,
+    /// Total tension T at each quadrature point (at the given activation) \[N\].
+    pub tension: Vec<f64>,
+}
+
+impl StrandForces {
+    /// Buffers sized for `strand`.
+    pub fn new(strand: &Strand) -> Self {
+        let n = strand.n_ctrl();
+        let nq = strand.quadrature().len();
+        StrandForces {
+            passive: vec![Vector3::zeros(); n],
+            active_per_unit_a: vec![Vector3::zeros(); n],
+            total: vec![Vector3::zeros(); n],
+            stiffness: BandedBlocks::zeros(n),
+            strain: vec![0.0; nq],
+            strain_rate: vec![0.0; nq],
+            tension: vec![0.0; nq],
+        }
+    }
+}
+
+/// A strand: geometry, material and everything precomputed from its rest shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Strand {
+    name: String,
+    kind: StrandKind,
+    density: f64,
+    rest: Vec<Vector3<f64>>,
+    radii: Vec<f64>,
+    quad: QuadratureTable,
+    rest_len: Vec<f64>,
+    area: Vec<f64>,
+    mass: BandedScalar,
+}
+
+impl Strand {
+    /// Builds a strand from its rest control points and per-control-point radii.
+    ///
+    /// # Units
+    /// `rest` \[m\], `radii` \[m\], `density` \[kg/m³\] (muscle ≈ 1060).
+    ///
+    /// # Errors
+    /// [`SimError::Model`] naming the strand for fewer than 4 control points, radii of the
+    /// wrong count, a non-finite control point, a non-positive or non-finite radius,
+    /// density or material constant, or a zero-length rest tangent.
+    pub fn new(
+        name: &str,
+        rest: Vec<Vector3<f64>>,
+        radii: Vec<f64>,
+        density: f64,
+        kind: StrandKind,
+        rule: GaussRule,
+    ) -> Result<Self> {
+        let what = format!("strand `{name}`");
+        let err = |m: String| SimError::model(what.clone(), m);
+        let n = rest.len();
+        let quad = QuadratureTable::new(n, rule)
+            .map_err(|_| err(format!("needs at least 4 control points, got {n}")))?;
+        if let Some(i) = rest.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
+            return Err(err(format!("rest control point {i} is not finite")));
+        }
+        if radii.len() != n {
+            return Err(err(format!("{} radii for {n} control points", radii.len())));
+        }
+        if let Some(i) = radii.iter().position(|r| !(r.is_finite() && *r > 0.0)) {
+            return Err(err(format!(
+                "radius {i} must be finite and > 0 m, got {}",
+                radii[i]
+            )));
+        }
+        if !(density.is_finite() && density > 0.0) {
+            return Err(err(format!(
+                "density must be finite and > 0 kg/m³, got {density}"
+            )));
+        }
+        kind.validate(&what)?;
+
+        // rest length density and area at every quadrature point
+        let mut rest_len = Vec::with_capacity(quad.len());
+        let mut area = Vec::with_capacity(quad.len());
+        for p in quad.points() {
+            let d: Vector3<f64> = (0..4).map(|k| rest[p.span + k] * p.dn[k]).sum();
+            rest_len.push(d.norm());
+            let r: f64 = (0..4).map(|k| radii[p.span + k] * p.n[k]).sum();
+            area.push(std::f64::consts::PI * r * r);
+        }
+        let l_max = rest_len.iter().copied().fold(0.0, f64::max);
+        if let Some(k) = rest_len
+            .iter()
+            .position(|&l| !l.is_finite() || l <= 1e-9 * l_max)
+        {
+            return Err(err(format!(
+                "zero-length rest tangent at u = {:.6}",
+                quad.points()[k].u
+            )));
+        }
+
+        // consistent mass matrix, upper band
+        let mut mass = BandedScalar::zeros(n);
+        for (k, p) in quad.points().iter().enumerate() {
+            let c = p.weight * density * area[k] * rest_len[k];
+            for a in 0..4 {
+                for b in a..4 {
+                    mass.bands[p.span + a][b - a] += c * p.n[a] * p.n[b];
+                }
+            }
+        }
+        Ok(Strand {
+            name: name.to_string(),
+            kind,
+            density,
+            rest,
+            radii,
+            quad,
+            rest_len,
+            area,
+            mass,
+        })
+    }
+
+    /// Builds a strand whose rest shape is fitted to a polyline ([`spline::fit_polyline`]).
+    ///
+    /// # Errors
+    /// As [`spline::fit_polyline`] and [`Strand::new`].
+    pub fn from_polyline(
+        name: &str,
+        path: &[Vector3<f64>],
+        n_ctrl: usize,
+        radii: Vec<f64>,
+        density: f64,
+        kind: StrandKind,
+        rule: GaussRule,
+    ) -> Result<Self> {
+        let rest = spline::fit_polyline(path, n_ctrl)
+            .map_err(|e| SimError::model(format!("strand `{name}`"), e.to_string()))?;
+        Self::new(name, rest, radii, density, kind, rule)
+    }
+
+    /// Name used in error messages.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Material.
+    pub fn kind(&self) -> &StrandKind {
+        &self.kind
+    }
+
+    /// Number of control points n.
+    pub fn n_ctrl(&self) -> usize {
+        self.rest.len()
+    }
+
+    /// Rest control points q̄ \[m\].
+    pub fn rest(&self) -> &[Vector3<f64>] {
+        &self.rest
+    }
+
+    /// Per-control-point radii \[m\].
+    pub fn radii(&self) -> &[f64] {
+        &self.radii
+    }
+
+    /// Density ρ \[kg/m³\].
+    pub fn density(&self) -> f64 {
+        self.density
+    }
+
+    /// The quadrature table.
+    pub fn quadrature(&self) -> &QuadratureTable {
+        &self.quad
+    }
+
+    /// Rest length density L = |p̄'| at each quadrature point \[m\].
+    pub fn rest_length_density(&self) -> &[f64] {
+        &self.rest_len
+    }
+
+    /// Cross-section area A at each quadrature point \[m²\].
+    pub fn areas(&self) -> &[f64] {
+        &self.area
+    }
+
+    /// Largest cross-section area at a quadrature point \[m²\].
+    pub fn max_area(&self) -> f64 {
+        self.area.iter().copied().fold(0.0, f64::max)
+    }
+
+    /// Rest length ∫ L du \[m\].
+    pub fn rest_length(&self) -> f64 {
+        self.quad
+            .points()
+            .iter()
+            .zip(&self.rest_len)
+            .map(|(p, l)| p.weight * l)
+            .sum()
+    }
+
+    /// The consistent mass matrix (scalar part; the full matrix is M ⊗ I₃) \[kg\].
+    pub fn mass(&self) -> &BandedScalar {
+        &self.mass
+    }
+
+    /// Total mass Σ_ij M_ij = ρ ∫ A L du (since Σ N_i = 1) \[kg\].
+    pub fn total_mass(&self) -> f64 {
+        let mut s = 0.0;
+        self.mass
+            .for_each_upper(|i, j, m| s += if i == j { m } else { 2.0 * m });
+        s
+    }
+
+    fn check_state(&self, q: &[Vector3<f64>], q_dot: Option<&[Vector3<f64>]>) -> Result<()> {
+        let n = self.n_ctrl();
+        let err = |m: String| SimError::model(format!("strand `{}`", self.name), m);
+        if q.len() != n || q_dot.is_some_and(|v| v.len() != n) {
+            return Err(err(format!(
+                "expected {n} control points and velocities, got {} and {}",
+                q.len(),
+                q_dot.map_or(n, <[_]>::len)
+            )));
+        }
+        if let Some(i) = q.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
+            return Err(err(format!("control point {i} is not finite")));
+        }
+        if let Some(i) = q_dot.and_then(|v| v.iter().position(|x| !x.iter().all(|c| c.is_finite())))
+        {
+            return Err(err(format!("control point velocity {i} is not finite")));
+        }
+        Ok(())
+    }
+
+    /// Strain ε at each quadrature point into `out` (length = quadrature points).
+    ///
+    /// # Errors
+    /// [`SimError::Model`] for a wrong length, non-finite q or a zero-length tangent.
+    pub fn strains_into(&self, q: &[Vector3<f64>], out: &mut [f64]) -> Result<()> {
+        self.check_state(q, None)?;
+        for (k, p) in self.quad.points().iter().enumerate() {
+            let d: Vector3<f64> = (0..4).map(|a| q[p.span + a] * p.dn[a]).sum();
+            out[k] = d.norm() / self.rest_len[k] - 1.0;
+        }
+        Ok(())
+    }
+
+    /// Fills `out` with the forces and passive stiffness at (q, q̇) and activation a ∈ \[0, 1\].
+    /// Does not allocate.
+    ///
+    /// # Units
+    /// q \[m\], q̇ \[m/s\]; forces \[N\], stiffness \[N/m\].
+    ///
+    /// # Errors
+    /// [`SimError::Model`] naming the strand for wrong lengths, non-finite q or q̇, an
+    /// activation outside \[0, 1\], a zero-length tangent |p'| = 0 (t undefined), or `out`
+    /// built for another strand.
+    pub fn forces_into(
+        &self,
+        q: &[Vector3<f64>],
+        q_dot: &[Vector3<f64>],
+        activation: f64,
+        law: &MuscleLaw,
+        out: &mut StrandForces,
+    ) -> Result<()> {
+        self.check_state(q, Some(q_dot))?;
+        if !(0.0..=1.0).contains(&activation) {
+            return Err(SimError::model(
+                format!("strand `{}`", self.name),
+                format!("activation must be in [0, 1], got {activation}"),
+            ));
+        }
+        // buffers must come from StrandForces::new(self)
+        let n = self.n_ctrl();
+        let sized = |v: usize, want: usize| v == want;
+        if !(sized(out.passive.len(), n)
+            && sized(out.active_per_unit_a.len(), n)
+            && sized(out.total.len(), n)
+            && sized(out.stiffness.n(), n)
+            && sized(out.strain.len(), self.quad.len())
+            && sized(out.strain_rate.len(), self.quad.len())
+            && sized(out.tension.len(), self.quad.len()))
+        {
+            return Err(SimError::model(
+                format!("strand `{}`", self.name),
+                "StrandForces buffers were built for another strand",
+            ));
+        }
+
+        // clear the outputs
+        out.passive.iter_mut().for_each(|f| *f = Vector3::zeros());
+        out.active_per_unit_a
+            .iter_mut()
+            .for_each(|f| *f = Vector3::zeros());
+        out.stiffness.fill_zero();
+
+        for (k, p) in self.quad.points().iter().enumerate() {
+            // tangent, its rate, strain and strain rate
+            let mut d = Vector3::zeros();
+            let mut d_dot = Vector3::zeros();
+            for a in 0..4 {
+                d += q[p.span + a] * p.dn[a];
+                d_dot += q_dot[p.span + a] * p.dn[a];
+            }
+            let len = d.norm();
+            if len.is_nan() || len <= 0.0 {
+                return Err(SimError::model(
+                    format!("strand `{}`", self.name),
+                    format!("zero-length tangent at u = {:.6}", p.u),
+                ));
+            }
+            let t = d / len;
+            let l = self.rest_len[k];
+            let area = self.area[k];
+            let eps = len / l - 1.0;
+            let eps_dot = t.dot(&d_dot) / l;
+
+            // tension: passive part with its strain derivative, active part per unit a
+            let (t_passive, dt_passive, t_active) = match self.kind {
+                StrandKind::Contractile {
+                    sigma_max,
+                    l_ratio,
+                    muscle_rest_length,
+                } => {
+                    let lambda = (1.0 + eps) * l_ratio;
+                    let (fl, _) = law.fl(lambda);
+                    let (fp, dfp) = law.fp(lambda);
+                    let (fv, _) = law.fv().eval(eps_dot * muscle_rest_length);
+                    let s = area * sigma_max;
+                    (s * fp, s * dfp * l_ratio, s * fl * fv)
+                }
+                StrandKind::Elastic {
+                    youngs_modulus,
+                    compressive_fraction,
+                } => {
+                    let ea =
+                        youngs_modulus * area * if eps > 0.0 { 1.0 } else { compressive_fraction };
+                    (ea * eps, ea, 0.0)
+                }
+            };
+            out.strain[k] = eps;
+            out.strain_rate[k] = eps_dot;
+            out.tension[k] = t_passive + activation * t_active;
+
+            // generalised forces f_i = −∫ T t N_i' du
+            let wp = -p.weight * t_passive;
+            let wa = -p.weight * t_active;
+            for a in 0..4 {
+                out.passive[p.span + a] += t * (wp * p.dn[a]);
+                out.active_per_unit_a[p.span + a] += t * (wa * p.dn[a]);
+            }
+
+            // passive stiffness: D = (dT/dε)/L · t tᵀ + T/|p'| · (I − t tᵀ)
+            let tt = t * t.transpose();
+            let geo = t_passive / len;
+            let dmat = tt * (dt_passive / l - geo) + Matrix3::identity() * geo;
+            for a in 0..4 {
+                for b in a..4 {
+                    out.stiffness.blocks[p.span + a][b - a] -=
+                        dmat * (p.weight * p.dn[a] * p.dn[b]);
+                }
+            }
+        }
+
+        // total at the given activation
+        for ((f, fp), fa) in out
+            .total
+            .iter_mut()
+            .zip(&out.passive)
+            .zip(&out.active_per_unit_a)
+        {
+            *f = fp + fa * activation;
+        }
+        Ok(())
+    }
+
+    /// Elastic strain energy V(q) = ∫ W(ε) L du, W = ½ E A ε² in tension and ½ c E A ε² in
+    /// compression, so that the elastic force is −∇V \[J\].
+    ///
+    /// # Errors
+    /// [`SimError::Model`] for a contractile strand (its passive energy, the integral of fp,
+    /// is not implemented: TODO(#strand-energy)), or as [`Strand::strains_into`].
+    pub fn energy(&self, q: &[Vector3<f64>]) -> Result<f64> {
+        let StrandKind::Elastic {
+            youngs_modulus,
+            compressive_fraction,
+        } = self.kind
+        else {
+            return Err(SimError::model(
+                format!("strand `{}`", self.name),
+                "energy is implemented for elastic strands only",
+            ));
+        };
+        self.check_state(q, None)?;
+        let mut v = 0.0;
+        for (k, p) in self.quad.points().iter().enumerate() {
+            let d: Vector3<f64> = (0..4).map(|a| q[p.span + a] * p.dn[a]).sum();
+            let l = self.rest_len[k];
+            let eps = d.norm() / l - 1.0;
+            let c = if eps > 0.0 { 1.0 } else { compressive_fraction };
+            v += p.weight * 0.5 * youngs_modulus * self.area[k] * c * eps * eps * l;
+        }
+        Ok(v)
+    }
+}
+
+/// Reusable consistency checks shared by the tests and `examples/strand_check.rs`:
+/// mass vs an independent integral, forces and stiffness vs finite differences, and a
+/// static Newton solve for an end load.
+pub mod check {
+    use nalgebra::{DMatrix, DVector, Vector3};
+
+    use super::{Strand, StrandForces, StrandKind};
+    use crate::curves::MuscleLaw;
+    use crate::error::{Result, SimError};
+    use crate::spline::UniformKnots;
+
+    /// Relative error of the strand's total mass against ρ ∫ π r(u)² |p̄'(u)| du by composite
+    /// Simpson with `intervals_per_span` (even) intervals on every knot span, evaluated
+    /// directly from the spline (not from the quadrature table).
+    ///
+    /// # Errors
+    /// [`SimError::Model`] if `intervals_per_span` is zero or odd.
+    pub fn mass_rel_err(strand: &Strand, intervals_per_span: usize) -> Result<f64> {
+        if intervals_per_span == 0 || intervals_per_span % 2 == 1 {
+            return Err(SimError::model(
+                "mass check",
+                "intervals_per_span must be even and > 0",
+            ));
+        }
+        let knots = UniformKnots::new(strand.n_ctrl())?;
+        let (rest, radii) = (strand.rest(), strand.radii());
+        let f = |u: f64| {
+            let b = knots.basis(u);
+            let r = b.combine(&b.n, radii);
+            std::f64::consts::PI * r * r * b.combine(&b.dn, rest).norm()
+        };
+        let mut integral = 0.0;
+        for span in 0..knots.spans() {
+            let (a, b) = knots.span_range(span);
+            let h = (b - a) / intervals_per_span as f64;
+            // stay inside the span at its ends so the basis of this span is used
+            let g = |u: f64| f(u.clamp(a, b - 1e-15 * (b - a)));
+            let mut s = g(a) + g(b);
+            for j in 1..intervals_per_span {
+                s += if j % 2 == 1 { 4.0 } else { 2.0 } * g(a + j as f64 * h);
+            }
+            integral += s * h / 3.0;
+        }
+        let reference = strand.density() * integral;
+        Ok((strand.total_mass() - reference).abs() / reference)
+    }
+
+    fn passive_force(
+        strand: &Strand,
+        q: &[Vector3<f64>],
+        law: &MuscleLaw,
+        buf: &mut StrandForces,
+    ) -> Result<Vec<Vector3<f64>>> {
+        let zero = vec![Vector3::zeros(); q.len()];
+        strand.forces_into(q, &zero, 0.0, law, buf)?;
+        Ok(buf.passive.clone())
+    }
+
+    fn max_abs(v: impl Iterator<Item = f64>) -> f64 {
+        v.fold(0.0, |m, x| m.max(x.abs()))
+    }
+
+    /// max |f − (−∇V)_FD| / max |f| for an elastic strand at q, with central differences of
+    /// [`Strand::energy`] and step `h` \[m\].
+    ///
+    /// # Errors
+    /// [`SimError::Model`] for a contractile strand, or as [`Strand::forces_into`].
+    pub fn force_fd_rel_err(
+        strand: &Strand,
+        q: &[Vector3<f64>],
+        law: &MuscleLaw,
+        h: f64,
+    ) -> Result<f64> {
+        if !matches!(strand.kind(), StrandKind::Elastic { .. }) {
+            return Err(SimError::model(
+                "force check",
+                "needs an elastic strand (energy)",
+            ));
+        }
+        let mut buf = StrandForces::new(strand);
+        let f = passive_force(strand, q, law, &mut buf)?;
+        let mut qp = q.to_vec();
+        let mut err: f64 = 0.0;
+        for i in 0..q.len() {
+            for c in 0..3 {
+                qp[i][c] = q[i][c] + h;
+                let vp = strand.energy(&qp)?;
+                qp[i][c] = q[i][c] - h;
+                let vm = strand.energy(&qp)?;
+                qp[i][c] = q[i][c];
+                let fd = -(vp - vm) / (2.0 * h);
+                err = err.max((fd - f[i][c]).abs());
+            }
+        }
+        Ok(err / max_abs(f.iter().flat_map(|v| v.iter().copied())))
+    }
+
+    /// Central-difference Jacobian ∂f_passive/∂q at q with step `h` (dense 3n × 3n).
+    ///
+    /// # Errors
+    /// As [`Strand::forces_into`].
+    pub fn fd_passive_jacobian(
+        strand: &Strand,
+        q: &[Vector3<f64>],
+        law: &MuscleLaw,
+        h: f64,
+    ) -> Result<DMatrix<f64>> {
+        fd_jacobian(strand, q, law, h, |f| &f.passive)
+    }
+
+    fn fd_jacobian(
+        strand: &Strand,
+        q: &[Vector3<f64>],
+        law: &MuscleLaw,
+        h: f64,
+        pick: impl Fn(&StrandForces) -> &Vec<Vector3<f64>>,
+    ) -> Result<DMatrix<f64>> {
+        let n = q.len();
+        let zero = vec![Vector3::zeros(); n];
+        let mut buf = StrandForces::new(strand);
+        let mut jac = DMatrix::zeros(3 * n, 3 * n);
+        let mut qp = q.to_vec();
+        for j in 0..n {
+            for c in 0..3 {
+                qp[j][c] = q[j][c] + h;
+                strand.forces_into(&qp, &zero, 0.0, law, &mut buf)?;
+                let fp = pick(&buf).clone();
+                qp[j][c] = q[j][c] - h;
+                strand.forces_into(&qp, &zero, 0.0, law, &mut buf)?;
+                let fm = pick(&buf);
+                qp[j][c] = q[j][c];
+                for i in 0..n {
+                    for r in 0..3 {
+                        jac[(3 * i + r, 3 * j + c)] = (fp[i][r] - fm[i][r]) / (2.0 * h);
+                    }
+                }
+            }
+        }
+        Ok(jac)
+    }
+
+    /// max |K − J_FD| / max |K|, K the assembled passive stiffness at q (activation 0) and
+    /// J_FD the central-difference Jacobian of the passive force with step `h` \[m\].
+    ///
+    /// # Errors
+    /// As [`Strand::forces_into`].
+    pub fn stiffness_fd_rel_err(
+        strand: &Strand,
+        q: &[Vector3<f64>],
+        law: &MuscleLaw,
+        h: f64,
+    ) -> Result<f64> {
+        let n = q.len();
+        let mut buf = StrandForces::new(strand);
+        strand.forces_into(q, &vec![Vector3::zeros(); n], 0.0, law, &mut buf)?;
+        let mut k = DMatrix::zeros(3 * n, 3 * n);
+        buf.stiffness.add_into_dense(1.0, 0, &mut k);
+        let j = fd_passive_jacobian(strand, q, law, h)?;
+        Ok((&k - &j).abs().max() / k.abs().max())
+    }
+
+    /// Options of [`solve_end_load`].
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct NewtonOptions {
+        /// Stop when |residual| ≤ tol · |load| \[1\], default 1e-12.
+        pub tol: f64,
+        /// Iteration limit, default 50.
+        pub max_iter: usize,
+        /// Finite-difference step for the active stiffness \[m\], default 1e-9.
+        pub fd_step: f64,
+    }
+
+    impl Default for NewtonOptions {
+        fn default() -> Self {
+            NewtonOptions {
+                tol: 1e-12,
+                max_iter: 50,
+                fd_step: 1e-9,
+            }
+        }
+    }
+
+    /// A static equilibrium found by [`solve_end_load`].
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct EndLoadSolution {
+        /// Equilibrium control points \[m\].
+        pub q: Vec<Vector3<f64>>,
+        /// Newton iterations used.
+        pub iterations: usize,
+        /// Final residual norm |f(q) + F_ext| on the free control points \[N\].
+        pub residual: f64,
+        /// Forces, strain and tension at the equilibrium.
+        pub forces: StrandForces,
+    }
+
+    /// Control points of the rest shape stretched by `factor` about q̄_0 (a starting guess
+    /// with positive tension everywhere).
+    pub fn stretched_rest(strand: &Strand, factor: f64) -> Vec<Vector3<f64>> {
+        let r = strand.rest();
+        r.iter().map(|q| r[0] + (q - r[0]) * factor).collect()
+    }
+
+    /// Static equilibrium with q_0 fixed at `q_init[0]` and a load `load` \[N\] on the free end
+    /// q_{n-1} (= p(1), the clamped end point), at constant activation and zero velocity.
+    ///
+    /// Newton on f(q) + F_ext = 0 over the free control points with the assembled passive
+    /// stiffness; for a contractile strand with a > 0 the active stiffness (not assembled by
+    /// the library, see the module docs) is added by central differences. Backtracking on
+    /// the residual norm.
+    ///
+    /// # Errors
+    /// [`SimError::Numerical`] (with `step` = Newton iteration, `t_s` = 0) if the Jacobian is
+    /// singular or Newton does not converge;
+    /// as [`Strand::forces_into`].
+    pub fn solve_end_load(
+        strand: &Strand,
+        law: &MuscleLaw,
+        activation: f64,
+        load: Vector3<f64>,
+        q_init: &[Vector3<f64>],
+        opts: NewtonOptions,
+    ) -> Result<EndLoadSolution> {
+        let n = strand.n_ctrl();
+        let nf = 3 * (n - 1);
+        let zero = vec![Vector3::zeros(); n];
+        let mut buf = StrandForces::new(strand);
+        let fail = |it: usize, m: String| SimError::Numerical {
+            step: it,
+            t_s: 0.0,
+            what: format!("strand `{}` static solve", strand.name()),
+            message: m,
+        };
+        let residual = |q: &[Vector3<f64>], buf: &mut StrandForces| -> Result<DVector<f64>> {
+            strand.forces_into(q, &zero, activation, law, buf)?;
+            let mut r = DVector::zeros(nf);
+            for i in 1..n {
+                let f = buf.total[i] + if i == n - 1 { load } else { Vector3::zeros() };
+                for c in 0..3 {
+                    r[3 * (i - 1) + c] = f[c];
+                }
+            }
+            Ok(r)
+        };
+        let scale = load.norm().max(f64::MIN_POSITIVE);
+        let mut q = q_init.to_vec();
+        let mut r = residual(&q, &mut buf)?;
+        for it in 0..opts.max_iter {
+            if r.norm() <= opts.tol * scale {
+                return Ok(EndLoadSolution {
+                    residual: r.norm(),
+                    q,
+                    iterations: it,
+                    forces: buf,
+                });
+            }
+            // jacobian on the free dofs
+            let mut k = DMatrix::zeros(3 * n, 3 * n);
+            buf.stiffness.add_into_dense(1.0, 0, &mut k);
+            if activation > 0.0 && matches!(strand.kind(), StrandKind::Contractile { .. }) {
+                let ka = super::check::fd_jacobian(strand, &q, law, opts.fd_step, |f| {
+                    &f.active_per_unit_a
+                })?;
+                k += ka * activation;
+            }
+            let kf = k.view((3, 3), (nf, nf)).into_owned();
+            let dq = kf
+                .lu()
+                .solve(&(-&r))
+                .ok_or_else(|| fail(it, "singular stiffness".into()))?;
+
+            // backtracking line search on |r|
+            let r0 = r.norm();
+            let mut alpha = 1.0;
+            loop {
+                let mut trial = q.clone();
+                for i in 1..n {
+                    for c in 0..3 {
+                        trial[i][c] += alpha * dq[3 * (i - 1) + c];
+                    }
+                }
+                let rt = residual(&trial, &mut buf);
+                if let Ok(rt) = rt
+                    && (rt.norm() < r0 || alpha < 1e-4)
+                {
+                    q = trial;
+                    r = rt;
+                    break;
+                }
+                alpha *= 0.5;
+                if alpha < 1e-6 {
+                    return Err(fail(it, "line search failed".into()));
+                }
+            }
+        }
+        // make sure buf holds the final state
+        r = residual(&q, &mut buf)?;
+        if r.norm() <= opts.tol * scale {
+            return Ok(EndLoadSolution {
+                residual: r.norm(),
+                q,
+                iterations: opts.max_iter,
+                forces: buf,
+            });
+        }
+        Err(fail(
+            opts.max_iter,
+            format!("no convergence: |r| = {:.3e} N", r.norm()),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::check::*;
+    use super::*;
+    use crate::curves::{FlScaling, ForceLengthCurves, ForceVelocity};
+    use approx::assert_relative_eq;
+    use std::path::PathBuf;
+
+    pub(crate) fn law() -> MuscleLaw {
+        let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/curves/force_length.csv");
+        MuscleLaw::new(
+            ForceLengthCurves::load(&p).unwrap(),
+            FlScaling::default(),
+            ForceVelocity::default(),
+        )
+        .unwrap()
+    }
+
+    fn curved_rest(n: usize) -> Vec<Vector3<f64>> {
+        (0..n)
+            .map(|i| {
+                let t = i as f64 / (n - 1) as f64;
+                Vector3::new(0.03 * t, 0.004 * (3.0 * t).sin(), 0.002 * t * t)
+            })
+            .collect()
+    }
+
+    fn elastic(rest: Vec<Vector3<f64>>, radii: Vec<f64>) -> Strand {
+        Strand::new(
+            "tendon",
+            rest,
+            radii,
+            1100.0,
+            StrandKind::elastic(2e6),
+            GaussRule::Four,
+        )
+        .unwrap()
+    }
+
+    fn contractile(rest: Vec<Vector3<f64>>, radii: Vec<f64>) -> Strand {
+        let kind = StrandKind::Contractile {
+            sigma_max: 1.0e5,
+            l_ratio: 0.9,
+            muscle_rest_length: 0.035,
+        };
+        Strand::new("belly", rest, radii, 1060.0, kind, GaussRule::Four).unwrap()
+    }
+
+    fn radii(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| 1e-3 * (1.0 + 0.8 * (std::f64::consts::PI * i as f64 / (n - 1) as f64).sin()))
+            .collect()
+    }
+
+    /// deterministic perturbation of a stretched rest shape
+    fn deformed(strand: &Strand, stretch: f64, amp: f64) -> Vec<Vector3<f64>> {
+        stretched_rest(strand, stretch)
+            .iter()
+            .enumerate()
+            .map(|(i, q)| {
+                q + Vector3::new(
+                    (1.3 * i as f64).sin(),
+                    (0.7 * i as f64).cos(),
+                    (2.1 * i as f64).sin(),
+                ) * amp
+            })
+            .collect()
+    }
+
+    #[test]
+    fn bad_input_is_an_error_not_a_panic() {
+        let k = StrandKind::elastic(1e6);
+        let r = GaussRule::Four;
+        let rest = curved_rest(5);
+        assert!(Strand::new("s", rest[..3].to_vec(), vec![1e-3; 3], 1000.0, k, r).is_err());
+        assert!(
+            Strand::new(
+                "s",
+                rest.clone(),
+                vec![1e-3, 1e-3, 0.0, 1e-3, 1e-3],
+                1000.0,
+                k,
+                r
+            )
+            .is_err()
+        );
+        assert!(
+            Strand::new(
+                "s",
+                rest.clone(),
+                vec![1e-3, 1e-3, -1e-3, 1e-3, 1e-3],
+                1000.0,
+                k,
+                r
+            )
+            .is_err()
+        );
+        assert!(Strand::new("s", rest.clone(), vec![1e-3; 4], 1000.0, k, r).is_err());
+        let mut bad = rest.clone();
+        bad[2].x = f64::NAN;
+        let e = Strand::new("s", bad, vec![1e-3; 5], 1000.0, k, r)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("strand `s`") && e.contains("not finite"), "{e}");
+        assert!(Strand::new("s", rest.clone(), vec![1e-3; 5], 0.0, k, r).is_err());
+        assert!(
+            Strand::new(
+                "s",
+                rest.clone(),
+                vec![1e-3; 5],
+                1000.0,
+                StrandKind::elastic(-1.0),
+                r
+            )
+            .is_err()
+        );
+        let c = StrandKind::Contractile {
+            sigma_max: 0.0,
+            l_ratio: 0.9,
+            muscle_rest_length: 0.03,
+        };
+        assert!(Strand::new("s", rest.clone(), vec![1e-3; 5], 1000.0, c, r).is_err());
+        let e = Strand::new("s", vec![Vector3::zeros(); 5], vec![1e-3; 5], 1000.0, k, r)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("zero-length rest tangent"), "{e}");
+        // bad state at evaluation time
+        let s = elastic(rest.clone(), vec![1e-3; 5]);
+        let mut out = StrandForces::new(&s);
+        let mut q = rest.clone();
+        q[1].y = f64::INFINITY;
+        assert!(s.forces_into(&q, &rest, 0.0, &law(), &mut out).is_err());
+        assert!(s.forces_into(&rest, &rest, 1.5, &law(), &mut out).is_err());
+        assert!(
+            s.forces_into(&rest[..4], &rest, 0.0, &law(), &mut out)
+                .is_err()
+        );
+        assert!(
+            s.forces_into(&[Vector3::zeros(); 5], &rest, 0.0, &law(), &mut out)
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn mass_matrix_is_banded_spd_and_has_the_right_total() {
+        let s = contractile(curved_rest(9), radii(9));
+        let n = s.n_ctrl();
+        let m = s.mass();
+        // band structure: only |i − j| ≤ 3 is stored
+        assert_eq!(m.bands().len(), n);
+        for i in 0..n {
+            for j in 0..n {
+                if i.abs_diff(j) > 3 {
+                    assert_eq!(m.get(i, j), 0.0);
+                } else {
+                    assert_eq!(m.get(i, j), m.get(j, i));
+                }
+            }
+            assert!(m.get(i, i) > 0.0);
+        }
+        // the last rows' out-of-range band slots stay zero
+        assert_eq!(m.bands()[n - 1][1..], [0.0; 3]);
+        // spd: cholesky of the dense copy (test only)
+        let mut dense = DMatrix::zeros(3 * n, 3 * n);
+        m.add_into_dense(1.0, 0, &mut dense);
+        assert_relative_eq!(dense.clone(), dense.transpose());
+        assert!(dense.clone().cholesky().is_some());
+        // m · v agrees with the dense product
+        let v: Vec<Vector3<f64>> = (0..n)
+            .map(|i| Vector3::new(i as f64, 1.0, -(i as f64).sqrt()))
+            .collect();
+        let mut mv = vec![Vector3::zeros(); n];
+        m.mul_vec3_into(&v, &mut mv);
+        let vd = nalgebra::DVector::from_iterator(3 * n, v.iter().flat_map(|x| x.iter().copied()));
+        let dv = &dense * vd;
+        for i in 0..n {
+            for c in 0..3 {
+                assert_relative_eq!(mv[i][c], dv[3 * i + c], max_relative = 1e-12);
+            }
+        }
+        // total mass vs an independent fine integral
+        let err = mass_rel_err(&s, 400).unwrap();
+        assert!(err < 1e-6, "mass rel err {err}");
+        // and a gross check: ρ · A · L for a uniform straight strand
+        let straight: Vec<_> = (0..7)
+            .map(|i| Vector3::new(0.005 * i as f64, 0.0, 0.0))
+            .collect();
+        let u = elastic(straight, vec![2e-3; 7]);
+        assert_relative_eq!(
+            u.total_mass(),
+            1100.0 * std::f64::consts::PI * 4e-6 * 0.03,
+            max_relative = 1e-12
+        );
+    }
+
+    #[test]
+    fn elastic_force_is_minus_energy_gradient() {
+        let s = elastic(curved_rest(7), radii(7));
+        // stretched everywhere, and a case with some compressed points
+        for (stretch, amp) in [(1.05, 3e-4), (0.995, 2e-4)] {
+            let q = deformed(&s, stretch, amp);
+            let err = force_fd_rel_err(&s, &q, &law(), 1e-8).unwrap();
+            assert!(err < 1e-6, "force fd rel err {err} at stretch {stretch}");
+        }
+    }
+
+    #[test]
+    fn stiffness_matches_fd_jacobian() {
+        let law = law();
+        let s = elastic(curved_rest(7), radii(7));
+        let q = deformed(&s, 1.05, 3e-4);
+        let err = stiffness_fd_rel_err(&s, &q, &law, 1e-8).unwrap();
+        assert!(err < 1e-6, "elastic stiffness rel err {err}");
+        // passive part of a contractile strand, stretched into the passive range (λ ≈ 1.0)
+        let c = contractile(curved_rest(7), radii(7));
+        let q = deformed(&c, 1.11, 3e-4);
+        let err = stiffness_fd_rel_err(&c, &q, &law, 1e-8).unwrap();
+        assert!(err < 1e-6, "contractile passive stiffness rel err {err}");
+        // stiffness blocks are symmetric and the band is block-banded
+        let mut out = StrandForces::new(&c);
+        c.forces_into(&q, &[Vector3::zeros(); 7], 0.5, &law, &mut out)
+            .unwrap();
+        for i in 0..7_usize {
+            for j in 0..7_usize {
+                if i.abs_diff(j) > 3 {
+                    assert_eq!(out.stiffness.get(i, j), Matrix3::zeros());
+                }
+                assert_relative_eq!(out.stiffness.get(i, j), out.stiffness.get(j, i).transpose());
+            }
+        }
+    }
+
+    #[test]
+    fn active_force_is_affine_in_activation() {
+        let law = law();
+        let c = contractile(curved_rest(7), radii(7));
+        let q = deformed(&c, 1.08, 2e-4);
+        let q_dot: Vec<_> = (0..7)
+            .map(|i| Vector3::new(0.01 * i as f64, 0.0, 0.0))
+            .collect();
+        let mut f0 = StrandForces::new(&c);
+        let mut f1 = StrandForces::new(&c);
+        c.forces_into(&q, &q_dot, 0.0, &law, &mut f0).unwrap();
+        c.forces_into(&q, &q_dot, 0.7, &law, &mut f1).unwrap();
+        assert_eq!(f0.passive, f1.passive);
+        assert_eq!(f0.stiffness, f1.stiffness);
+        for i in 0..7 {
+            assert_relative_eq!(
+                f1.total[i],
+                f0.passive[i] + f0.active_per_unit_a[i] * 0.7,
+                epsilon = 1e-14
+            );
+        }
+        assert!(f0.active_per_unit_a.iter().any(|f| f.norm() > 1e-6));
+        // lengthening raises the active force (fv > 1)
+        let mut fs = StrandForces::new(&c);
+        c.forces_into(&q, &[Vector3::zeros(); 7], 0.0, &law, &mut fs)
+            .unwrap();
+        assert!(f0.active_per_unit_a[6].norm() > fs.active_per_unit_a[6].norm());
+        // elastic strands have no active part
+        let e = elastic(curved_rest(7), radii(7));
+        let mut fe = StrandForces::new(&e);
+        e.forces_into(&q, &q_dot, 1.0, &law, &mut fe).unwrap();
+        assert!(fe.active_per_unit_a.iter().all(|f| *f == Vector3::zeros()));
+    }
+
+    #[test]
+    fn uniform_stretch_gives_uniform_strain() {
+        let law = law();
+        // any rest shape scaled by 1.05 has ε = 0.05 everywhere
+        let s = elastic(curved_rest(8), radii(8));
+        let q = stretched_rest(&s, 1.05);
+        let mut out = StrandForces::new(&s);
+        s.forces_into(&q, &[Vector3::zeros(); 8], 0.0, &law, &mut out)
+            .unwrap();
+        for e in &out.strain {
+            assert_relative_eq!(*e, 0.05, epsilon = 1e-12);
+        }
+        // uniform straight strand: interior forces vanish, ends carry ∓ E A ε t
+        let straight: Vec<_> = (0..7)
+            .map(|i| Vector3::new(0.005 * i as f64, 0.0, 0.0))
+            .collect();
+        let u = elastic(straight, vec![1e-3; 7]);
+        let q = stretched_rest(&u, 1.02);
+        let mut out = StrandForces::new(&u);
+        u.forces_into(&q, &[Vector3::zeros(); 7], 0.0, &law, &mut out)
+            .unwrap();
+        let t = 2e6 * std::f64::consts::PI * 1e-6 * 0.02;
+        assert_relative_eq!(
+            out.passive[6],
+            Vector3::new(-t, 0.0, 0.0),
+            max_relative = 1e-10
+        );
+        assert_relative_eq!(
+            out.passive[0],
+            Vector3::new(t, 0.0, 0.0),
+            max_relative = 1e-10
+        );
+        for f in &out.passive[1..6] {
+            assert!(f.norm() < 1e-12 * t, "{f:?}");
+        }
+    }
+
+    #[test]
+    fn thicker_middle_strains_less() {
+        let law = law();
+        let straight: Vec<_> = (0..7)
+            .map(|i| Vector3::new(0.005 * i as f64, 0.0, 0.0))
+            .collect();
+        let r = vec![1e-3, 1e-3, 1.5e-3, 2e-3, 1.5e-3, 1e-3, 1e-3];
+        let s = elastic(straight, r);
+        let sol = solve_end_load(
+            &s,
+            &law,
+            0.0,
+            Vector3::new(0.1, 0.0, 0.0),
+            &stretched_rest(&s, 1.01),
+            NewtonOptions::default(),
+        )
+        .unwrap();
+        let strain = &sol.forces.strain;
+        let us: Vec<f64> = s.quadrature().points().iter().map(|p| p.u).collect();
+        let nearest = |u0: f64| {
+            (0..us.len())
+                .min_by(|&a, &b| (us[a] - u0).abs().total_cmp(&(us[b] - u0).abs()))
+                .unwrap()
+        };
+        let mid = strain[nearest(0.5)];
+        assert!(mid > 0.0);
+        assert!(
+            mid < 0.5 * strain[nearest(0.02)],
+            "{mid} vs {}",
+            strain[nearest(0.02)]
+        );
+        assert!(mid < 0.5 * strain[nearest(0.98)]);
+    }
+}
