@@ -4,7 +4,7 @@
 //! - fl and fp are cubic B-spline curves interpolating the `MODELLED` UPAT/OpenSim (Millard
 //!   2012) points of `datasets/curves/force_length.csv`, in the CSV's own normalisation:
 //!   x = fibre length / optimal fibre length l_opt, value = force / F_max
-//!   (`../shared/reference/force_length.md` §1). The paper's Orbit 1.8 curves are not public.
+//!   (`datasets/curves/README.md`). The paper's Orbit 1.8 curves are not public.
 //! - fv is the paper's lengthening branch and an **estimated** Hill placeholder for
 //!   shortening ([`ForceVelocity`]).
 //! - [`FlScaling`] is applied in [`ForceLengthCurves::fl_scaled`] and
@@ -525,6 +525,7 @@ pub struct MuscleLaw {
     curves: ForceLengthCurves,
     scaling: FlScaling,
     fv: ForceVelocity,
+    passive_viscosity: f64,
 }
 
 impl MuscleLaw {
@@ -539,6 +540,7 @@ impl MuscleLaw {
             curves,
             scaling,
             fv,
+            passive_viscosity: 0.0,
         })
     }
 
@@ -552,6 +554,27 @@ impl MuscleLaw {
             FlScaling::default(),
             ForceVelocity::default(),
         )
+    }
+
+    /// With a passive viscosity η \[s/m\]: a contractile strand adds the viscous stress
+    /// σ_max·η·V (V the local lengthening rate, as in fv) to its passive stress.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] for a negative or non-finite η.
+    pub fn with_passive_viscosity(mut self, eta: f64) -> Result<Self> {
+        if !(eta.is_finite() && eta >= 0.0) {
+            return Err(SimError::model(
+                "muscle law",
+                format!("passive viscosity must be finite and >= 0 s/m, got {eta}"),
+            ));
+        }
+        self.passive_viscosity = eta;
+        Ok(self)
+    }
+
+    /// Passive viscosity η \[s/m\], default 0.
+    pub fn passive_viscosity(&self) -> f64 {
+        self.passive_viscosity
     }
 
     /// The curves.

@@ -23,6 +23,8 @@
 //! - Errors: [`error::SimError`], one enum for the crate.
 #![warn(missing_docs)]
 
+pub mod boxqp;
+pub mod constraint;
 pub mod curves;
 pub mod error;
 pub mod experiment;
@@ -30,16 +32,21 @@ pub mod firing_rate;
 pub mod frame;
 pub mod generate;
 pub mod globe;
+pub mod kkt;
+pub mod model;
 pub mod muscle;
 pub mod path;
 pub mod quadrature;
 pub mod spec;
 pub mod spline;
+pub mod state;
+pub mod step;
 pub mod strand;
 pub mod stretch;
 pub mod table;
 pub mod units;
 pub mod validate;
 pub mod waveform;
+pub mod workspace;
 
 pub use error::{Result, SimError};

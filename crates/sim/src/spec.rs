@@ -233,6 +233,8 @@ pub struct ForceModelSpec {
     pub fv_curvature_m_per_s: Scalar,
     /// Force–velocity shortening branch a/F0 \[1\] (ESTIMATED Hill placeholder).
     pub fv_shortening_a_over_f0: Scalar,
+    /// Passive viscosity of the bellies η \[s/m\]: viscous stress σ_max·η·V.
+    pub passive_viscosity_s_per_m: Scalar,
 }
 
 /// The elastic IR–IO coupling strand (paper §2.2.2).

@@ -277,12 +277,28 @@ pub struct StrandForces {
     pub total: Vec<Vector3<f64>>,
     /// ∂f_passive/∂q, block-banded \[N/m\].
     pub stiffness: BandedBlocks,
+    /// ∂f_active/∂q̇ per unit activation (the force–velocity slope), block-banded
+    /// \[N·s/m\]; zero for elastic strands. The time step treats this damping linearly
+    /// implicitly with the previous step's activation, so the new velocity stays affine in
+    /// the current activation.
+    pub active_damping_per_unit_a: BandedBlocks,
+    /// ∂f_active/∂q per unit activation (length slope of fl and the geometric term of
+    /// the active tension), block-banded \[N/m\]; zero for elastic strands. Also lagged
+    /// in the time step.
+    pub active_stiffness_per_unit_a: BandedBlocks,
+    /// ∂f_passive/∂q̇ (the passive viscosity of contractile strands), block-banded
+    /// \[N·s/m\].
+    pub damping: BandedBlocks,
     /// Strain ε at each quadrature point \[1\].
     pub strain: Vec<f64>,
     /// Strain rate ε̇ at each quadrature point \[1/s\].
     pub strain_rate: Vec<f64>,
     /// Total tension T at each quadrature point (at the given activation) \[N\].
     pub tension: Vec<f64>,
+    /// Drop the geometric stiffness where the tension is negative (default true): the
+    /// time step needs a positive-definite M̃, and a compressed string's geometric term
+    /// (buckling) would break it. `false` gives the exact Jacobian (checks and tests).
+    pub clamp_compression: bool,
 }
 
 impl StrandForces {
@@ -295,6 +311,10 @@ impl StrandForces {
             active_per_unit_a: vec![Vector3::zeros(); n],
             total: vec![Vector3::zeros(); n],
             stiffness: BandedBlocks::zeros(n),
+            active_damping_per_unit_a: BandedBlocks::zeros(n),
+            active_stiffness_per_unit_a: BandedBlocks::zeros(n),
+            damping: BandedBlocks::zeros(n),
+            clamp_compression: true,
             strain: vec![0.0; nq],
             strain_rate: vec![0.0; nq],
             tension: vec![0.0; nq],
@@ -399,6 +419,45 @@ impl Strand {
             area,
             mass,
         })
+    }
+
+    /// Replaces the rest length density L(u) at the quadrature points, keeping the rest
+    /// shape and the mass matrix. The strain at the rest shape becomes |p̄'|/L − 1: this
+    /// is how the plant pre-strains tendons and bellies so that they carry the
+    /// primary-position tension in equilibrium (DESIGN §3).
+    ///
+    /// # Errors
+    /// [`SimError::Model`] for a wrong count or a non-finite or non-positive value.
+    pub fn with_rest_length_density(mut self, rest_len: Vec<f64>) -> Result<Self> {
+        if rest_len.len() != self.rest_len.len() {
+            return Err(SimError::model(
+                format!("strand `{}`", self.name),
+                format!(
+                    "{} rest lengths for {} quadrature points",
+                    rest_len.len(),
+                    self.rest_len.len()
+                ),
+            ));
+        }
+        if let Some(k) = rest_len.iter().position(|l| !(l.is_finite() && *l > 0.0)) {
+            return Err(SimError::model(
+                format!("strand `{}`", self.name),
+                format!(
+                    "rest length density {} at quadrature point {k} must be finite and > 0",
+                    rest_len[k]
+                ),
+            ));
+        }
+        self.rest_len = rest_len;
+        Ok(self)
+    }
+
+    /// Replaces the kind (material) keeping the geometry (used to set a contractile
+    /// strand's normalisation after its rest shape is known).
+    pub fn with_kind(mut self, kind: StrandKind) -> Result<Self> {
+        kind.validate(&format!("strand `{}`", self.name))?;
+        self.kind = kind;
+        Ok(self)
     }
 
     /// Builds a strand whose rest shape is fitted to a polyline ([`spline::fit_polyline`]).
@@ -557,6 +616,9 @@ impl Strand {
             && sized(out.active_per_unit_a.len(), n)
             && sized(out.total.len(), n)
             && sized(out.stiffness.n(), n)
+            && sized(out.active_damping_per_unit_a.n(), n)
+            && sized(out.active_stiffness_per_unit_a.n(), n)
+            && sized(out.damping.n(), n)
             && sized(out.strain.len(), self.quad.len())
             && sized(out.strain_rate.len(), self.quad.len())
             && sized(out.tension.len(), self.quad.len()))
@@ -573,6 +635,9 @@ impl Strand {
             .iter_mut()
             .for_each(|f| *f = Vector3::zeros());
         out.stiffness.fill_zero();
+        out.active_damping_per_unit_a.fill_zero();
+        out.active_stiffness_per_unit_a.fill_zero();
+        out.damping.fill_zero();
 
         for (k, p) in self.quad.points().iter().enumerate() {
             // tangent, its rate, strain and strain rate
@@ -596,18 +661,29 @@ impl Strand {
             let eps_dot = t.dot(&d_dot) / l;
 
             // tension: passive part with its strain derivative, active part per unit a
-            let (t_passive, dt_passive, t_active) = match self.kind {
+            let (t_passive, dt_passive, t_active, dta_deps_dot, dta_deps, dtp_deps_dot) = match self
+                .kind
+            {
                 StrandKind::Contractile {
                     sigma_max,
                     l_ratio,
                     muscle_rest_length,
                 } => {
                     let lambda = (1.0 + eps) * l_ratio;
-                    let (fl, _) = law.fl(lambda);
+                    let (fl, dfl) = law.fl(lambda);
                     let (fp, dfp) = law.fp(lambda);
-                    let (fv, _) = law.fv().eval(eps_dot * muscle_rest_length);
+                    let (fv, dfv) = law.fv().eval(eps_dot * muscle_rest_length);
                     let s = area * sigma_max;
-                    (s * fp, s * dfp * l_ratio, s * fl * fv)
+                    // passive viscous stress σ_max·η·V joins the passive stress
+                    let eta = law.passive_viscosity() * muscle_rest_length;
+                    (
+                        s * (fp + eta * eps_dot),
+                        s * dfp * l_ratio,
+                        s * fl * fv,
+                        s * fl * dfv * muscle_rest_length,
+                        s * dfl * l_ratio * fv,
+                        s * eta,
+                    )
                 }
                 StrandKind::Elastic {
                     youngs_modulus,
@@ -615,7 +691,7 @@ impl Strand {
                 } => {
                     let ea =
                         youngs_modulus * area * if eps > 0.0 { 1.0 } else { compressive_fraction };
-                    (ea * eps, ea, 0.0)
+                    (ea * eps, ea, 0.0, 0.0, 0.0, 0.0)
                 }
             };
             out.strain[k] = eps;
@@ -631,13 +707,57 @@ impl Strand {
             }
 
             // passive stiffness: D = (dT/dε)/L · t tᵀ + T/|p'| · (I − t tᵀ)
+            // the geometric term of a compressed strand is dropped: it would make the
+            // linearly implicit step's M̃ indefinite (buckling); the force is unchanged
             let tt = t * t.transpose();
-            let geo = t_passive / len;
+            let geo = if out.clamp_compression {
+                t_passive.max(0.0)
+            } else {
+                t_passive
+            } / len;
             let dmat = tt * (dt_passive / l - geo) + Matrix3::identity() * geo;
             for a in 0..4 {
                 for b in a..4 {
                     out.stiffness.blocks[p.span + a][b - a] -=
                         dmat * (p.weight * p.dn[a] * p.dn[b]);
+                }
+            }
+
+            // active stiffness per unit a, like the passive one
+            if t_active != 0.0 || dta_deps != 0.0 {
+                let geo_a = if out.clamp_compression {
+                    t_active.max(0.0)
+                } else {
+                    t_active
+                } / len;
+                let amat = tt * (dta_deps / l - geo_a) + Matrix3::identity() * geo_a;
+                for a in 0..4 {
+                    for b in a..4 {
+                        out.active_stiffness_per_unit_a.blocks[p.span + a][b - a] -=
+                            amat * (p.weight * p.dn[a] * p.dn[b]);
+                    }
+                }
+            }
+
+            // passive damping from the viscosity
+            if dtp_deps_dot != 0.0 {
+                let cmat = tt * (dtp_deps_dot / l);
+                for a in 0..4 {
+                    for b in a..4 {
+                        out.damping.blocks[p.span + a][b - a] -=
+                            cmat * (p.weight * p.dn[a] * p.dn[b]);
+                    }
+                }
+            }
+
+            // active damping per unit a: ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
+            if dta_deps_dot != 0.0 {
+                let cmat = tt * (dta_deps_dot / l);
+                for a in 0..4 {
+                    for b in a..4 {
+                        out.active_damping_per_unit_a.blocks[p.span + a][b - a] -=
+                            cmat * (p.weight * p.dn[a] * p.dn[b]);
+                    }
                 }
             }
         }
@@ -838,6 +958,7 @@ pub mod check {
     ) -> Result<f64> {
         let n = q.len();
         let mut buf = StrandForces::new(strand);
+        buf.clamp_compression = false;
         strand.forces_into(q, &vec![Vector3::zeros(); n], 0.0, law, &mut buf)?;
         let mut k = DMatrix::zeros(3 * n, 3 * n);
         buf.stiffness.add_into_dense(1.0, 0, &mut k);

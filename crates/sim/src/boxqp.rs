@@ -1,0 +1,217 @@
+//! A small dense box-constrained QP: min ½xᵀPx + qᵀx subject to l ≤ x ≤ u, P symmetric
+//! positive definite (DESIGN §5).
+//!
+//! Projected Newton with an active set: at each iteration the variables at a bound whose
+//! gradient pushes outward are held, a Newton step is taken on the free ones (Cholesky of
+//! P_FF), and a projected backtracking line search keeps the iterate feasible. For a
+//! strictly convex problem it ends at the exact KKT point (up to rounding), which is what
+//! finite-difference gradients of a fit objective need; an interior-point solver would
+//! leave a 1e-5-level wobble at active bounds (rust-stack.md §4.1). Used for the
+//! primary-position activations and by the innervation solver; clarabel is its test
+//! oracle there.
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::error::{Result, SimError};
+
+/// Solver report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxQpReport {
+    /// Newton iterations taken.
+    pub iterations: usize,
+    /// Largest KKT violation at the end: max over free variables of |gradient|.
+    pub kkt_residual: f64,
+}
+
+/// Solves the QP, warm-started from `x` (clamped into the box first); the solution is
+/// written to `x`.
+///
+/// # Errors
+/// [`SimError::Model`] for mismatched sizes, l > u, non-finite data, or a P that is not
+/// positive definite on the free set.
+pub fn solve(
+    p: &DMatrix<f64>,
+    q: &DVector<f64>,
+    l: &DVector<f64>,
+    u: &DVector<f64>,
+    x: &mut DVector<f64>,
+) -> Result<BoxQpReport> {
+    let n = q.len();
+    let err = |m: String| SimError::model("box QP", m);
+    if p.nrows() != n || p.ncols() != n || l.len() != n || u.len() != n || x.len() != n {
+        return Err(err("size mismatch".into()));
+    }
+    if !(p.iter().chain(q.iter()).all(|v| v.is_finite())) {
+        return Err(err("non-finite P or q".into()));
+    }
+    for i in 0..n {
+        if l[i].is_nan() || u[i].is_nan() || l[i] > u[i] {
+            return Err(err(format!("bounds of variable {i}: {} > {}", l[i], u[i])));
+        }
+        x[i] = if x[i].is_finite() {
+            x[i].clamp(l[i], u[i])
+        } else {
+            l[i]
+        };
+    }
+    if p.clone().cholesky().is_none() {
+        return Err(err("P is not symmetric positive definite".into()));
+    }
+    let f = |x: &DVector<f64>| 0.5 * x.dot(&(p * x)) + q.dot(x);
+    let tol = 1e-13 * (1.0 + p.amax()) * (1.0 + q.amax());
+    let mut iterations = 0;
+    loop {
+        let g = p * &*x + q;
+        // free set: not held at a bound by an outward gradient
+        let free: Vec<usize> = (0..n)
+            .filter(|&i| !((x[i] <= l[i] && g[i] > 0.0) || (x[i] >= u[i] && g[i] < 0.0)))
+            .collect();
+        let kkt = free.iter().map(|&i| g[i].abs()).fold(0.0, f64::max);
+        if kkt <= tol || iterations >= 100 {
+            return Ok(BoxQpReport {
+                iterations,
+                kkt_residual: kkt,
+            });
+        }
+        iterations += 1;
+        // newton step on the free variables
+        let m = free.len();
+        let pff = DMatrix::from_fn(m, m, |a, b| p[(free[a], free[b])]);
+        let gf = DVector::from_fn(m, |a, _| g[free[a]]);
+        let chol = pff
+            .cholesky()
+            .ok_or_else(|| err("P is not positive definite on the free set".into()))?;
+        let d = -chol.solve(&gf);
+        // projected backtracking line search
+        let f0 = f(x);
+        let mut t = 1.0;
+        loop {
+            let mut trial = x.clone();
+            for (a, &i) in free.iter().enumerate() {
+                trial[i] = (x[i] + t * d[a]).clamp(l[i], u[i]);
+            }
+            let decrease = g.dot(&(&*x - &trial));
+            if f(&trial) <= f0 - 1e-4 * decrease || t < 1e-12 {
+                *x = trial;
+                break;
+            }
+            t *= 0.5;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64) / ((1u64 << 53) as f64) * 2.0 - 1.0
+        }
+    }
+
+    /// The solution satisfies the KKT conditions of the box QP and is no worse than every
+    /// vertex-face candidate found by brute force over the 3^n active sets.
+    #[test]
+    fn matches_brute_force_on_random_problems() {
+        let mut r = Lcg(7);
+        for _ in 0..50 {
+            let n = 6;
+            let a = DMatrix::from_fn(3, n, |_, _| r.next());
+            let p = a.transpose() * &a * 2.0 + DMatrix::identity(n, n) * 1e-2;
+            let q = DVector::from_fn(n, |_, _| r.next());
+            let l = DVector::from_fn(n, |_, _| 0.05 * (r.next() + 1.0));
+            let u = DVector::from_element(n, 1.0);
+            let mut x = DVector::zeros(n);
+            solve(&p, &q, &l, &u, &mut x).unwrap();
+            let g = &p * &x + &q;
+            for i in 0..n {
+                assert!(x[i] >= l[i] && x[i] <= u[i]);
+                if x[i] > l[i] + 1e-12 && x[i] < u[i] - 1e-12 {
+                    assert!(g[i].abs() < 1e-9, "free gradient {}", g[i]);
+                } else if x[i] <= l[i] + 1e-12 {
+                    assert!(g[i] >= -1e-9);
+                } else {
+                    assert!(g[i] <= 1e-9);
+                }
+            }
+            // brute force over active sets
+            let f = |x: &DVector<f64>| 0.5 * x.dot(&(&p * x)) + q.dot(x);
+            let fx = f(&x);
+            for code in 0..3usize.pow(n as u32) {
+                let mut c = code;
+                let mut y = DVector::zeros(n);
+                let mut fr = Vec::new();
+                for i in 0..n {
+                    match c % 3 {
+                        0 => y[i] = l[i],
+                        1 => y[i] = u[i],
+                        _ => fr.push(i),
+                    }
+                    c /= 3;
+                }
+                if !fr.is_empty() {
+                    let pff = DMatrix::from_fn(fr.len(), fr.len(), |a, b| p[(fr[a], fr[b])]);
+                    let rhs = DVector::from_fn(fr.len(), |a, _| {
+                        -q[fr[a]]
+                            - (0..n)
+                                .filter(|j| !fr.contains(j))
+                                .map(|j| p[(fr[a], j)] * y[j])
+                                .sum::<f64>()
+                    });
+                    let z = pff.cholesky().unwrap().solve(&rhs);
+                    for (a, &i) in fr.iter().enumerate() {
+                        y[i] = z[a];
+                    }
+                }
+                if (0..n).all(|i| y[i] >= l[i] - 1e-12 && y[i] <= u[i] + 1e-12) {
+                    assert!(fx <= f(&y) + 1e-10, "brute force found a better point");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let p = DMatrix::identity(2, 2);
+        let q = DVector::from_vec(vec![1.0, f64::NAN]);
+        let mut x = DVector::zeros(2);
+        assert!(
+            solve(
+                &p,
+                &q,
+                &DVector::zeros(2),
+                &DVector::from_element(2, 1.0),
+                &mut x
+            )
+            .is_err()
+        );
+        let q = DVector::zeros(2);
+        assert!(
+            solve(
+                &p,
+                &q,
+                &DVector::from_element(2, 2.0),
+                &DVector::from_element(2, 1.0),
+                &mut x
+            )
+            .is_err()
+        );
+        let neg = -DMatrix::<f64>::identity(2, 2);
+        assert!(
+            solve(
+                &neg,
+                &q,
+                &DVector::from_element(2, -1.0),
+                &DVector::from_element(2, 1.0),
+                &mut x
+            )
+            .is_err()
+        );
+    }
+}

@@ -1,0 +1,327 @@
+//! Velocity-level constraints with Baumgarte stabilisation: G·Φ⁺ = −(β/h)·g
+//! (paper §2.2.1, DESIGN §3).
+//!
+//! Each constraint contributes a fixed number of rows; each row touches a fixed set of
+//! scalar velocity unknowns (its *pattern*), decided once in `Model::compile`, so the
+//! KKT sparsity never changes. Per step, [`Constraint::eval_into`] writes the row
+//! coefficients (in pattern order) and the position error g of each row. Unknowns are
+//! ordered Φ = (ω, q̇ of strand 0, q̇ of strand 1, ...): scalar index 0..3 for ω, then
+//! 3 + 3·(control-point offset) + k.
+//!
+//! Kinds: attachments to the orbit (origins) and to the globe (insertions, moving with
+//! R(t)); strand-to-strand joints (belly–tendon junctions, coupling-strand ends); sliding
+//! points that keep a tendon on the globe surface; unilateral contact candidates (active
+//! set, switched off by the step without changing the pattern); prismatic pulleys; the
+//! trochlea, through which the SO tendon slides at a tracked parameter u*; and a globe
+//! lock (ω = 0) used only while settling a fixation.
+
+use nalgebra::Vector3;
+
+use crate::spline::{Basis, UniformKnots};
+
+/// A point of a strand: a control point, or a material point at a fixed parameter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StrandPoint {
+    /// Control point `ctrl` of strand `strand`.
+    Ctrl {
+        /// Strand index.
+        strand: usize,
+        /// Control point index within the strand.
+        ctrl: usize,
+    },
+    /// Material point p(u) of strand `strand`.
+    Material {
+        /// Strand index.
+        strand: usize,
+        /// Curve parameter in \[0, 1\].
+        u: f64,
+    },
+}
+
+/// What a constraint ties.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ConstraintKind {
+    /// A strand point fixed to an orbit point (3 rows): p − x = 0.
+    Fixed {
+        /// The strand point.
+        at: StrandPoint,
+        /// The orbit point \[m\].
+        point: Vector3<f64>,
+    },
+    /// Two strand points coincide (3 rows): p_a − p_b = 0.
+    Joint {
+        /// First point.
+        a: StrandPoint,
+        /// Second point.
+        b: StrandPoint,
+    },
+    /// A strand point fixed to a globe-body point (3 rows): p − R·r = 0.
+    Insertion {
+        /// The strand point.
+        at: StrandPoint,
+        /// The globe-body point \[m\].
+        r_body: Vector3<f64>,
+    },
+    /// A material point stays on the globe surface (1 row): |p| − R = 0; sliding is free.
+    Slide {
+        /// The material point.
+        at: StrandPoint,
+    },
+    /// A material point may not enter the globe (1 row, active set): |p| − R ≥ 0.
+    Contact {
+        /// The material point.
+        at: StrandPoint,
+    },
+    /// A material point moves only along a line (2 rows): e_iᵀ(p − c) = 0.
+    Pulley {
+        /// The material point.
+        at: StrandPoint,
+        /// A point on the axis \[m\].
+        point: Vector3<f64>,
+        /// Unit axis.
+        axis: Vector3<f64>,
+        /// Two unit vectors perpendicular to the axis and to each other.
+        normals: [Vector3<f64>; 2],
+    },
+    /// A strand slides through a fixed point (2 rows at the tracked parameter u*).
+    Trochlea {
+        /// Strand index.
+        strand: usize,
+        /// The fixed point \[m\].
+        point: Vector3<f64>,
+        /// Index of u* in `State::trochlea_u`.
+        slot: usize,
+    },
+    /// The globe does not rotate (3 rows): ω = 0. Inactive unless the step asks for it.
+    GlobeLock,
+}
+
+/// A named constraint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Constraint {
+    /// Name used in errors and reports, e.g. `LR origin (orbital)`.
+    pub name: String,
+    /// What it ties.
+    pub kind: ConstraintKind,
+}
+
+/// Geometry a constraint needs besides its own data, borrowed from the model and state.
+pub struct ConstraintContext<'a> {
+    /// Control points of every strand, one slice per strand (orbit frame) \[m\].
+    pub q: Vec<&'a [Vector3<f64>]>,
+    /// Knot vectors of every strand.
+    pub knots: &'a [UniformKnots],
+    /// First scalar unknown of each strand's velocities.
+    pub dof_offset: &'a [usize],
+    /// Globe orientation.
+    pub globe_q: nalgebra::UnitQuaternion<f64>,
+    /// Globe radius \[m\].
+    pub radius: f64,
+    /// Tracked trochlea parameters.
+    pub trochlea_u: &'a [f64],
+}
+
+/// Row coefficients written by [`Constraint::eval_into`]: one value per pattern entry.
+pub struct RowsOut<'a> {
+    /// Values, concatenated row after row in pattern order.
+    pub values: &'a mut [f64],
+    /// Position error per row \[m\] (or \[rad\] for the lock).
+    pub g: &'a mut [f64],
+}
+
+impl Constraint {
+    /// Number of rows.
+    pub fn n_rows(&self) -> usize {
+        match self.kind {
+            ConstraintKind::Fixed { .. }
+            | ConstraintKind::Joint { .. }
+            | ConstraintKind::Insertion { .. }
+            | ConstraintKind::GlobeLock => 3,
+            ConstraintKind::Slide { .. } | ConstraintKind::Contact { .. } => 1,
+            ConstraintKind::Pulley { .. } | ConstraintKind::Trochlea { .. } => 2,
+        }
+    }
+
+    /// True for unilateral (active-set) rows.
+    pub fn is_unilateral(&self) -> bool {
+        matches!(self.kind, ConstraintKind::Contact { .. })
+    }
+
+    /// The scalar unknowns each row touches, in the order [`Constraint::eval_into`]
+    /// writes their coefficients. `n_ctrl[s]` is the control-point count of strand s.
+    pub fn pattern(&self, knots: &[UniformKnots], dof_offset: &[usize]) -> Vec<Vec<usize>> {
+        // the scalar columns of the control points a strand point depends on, per axis
+        let point_cols = |p: &StrandPoint, axis: usize| -> Vec<usize> {
+            match *p {
+                StrandPoint::Ctrl { strand, ctrl } => vec![dof_offset[strand] + 3 * ctrl + axis],
+                StrandPoint::Material { strand, u } => {
+                    let first = knots[strand].find_span(u);
+                    (0..4)
+                        .map(|k| dof_offset[strand] + 3 * (first + k) + axis)
+                        .collect()
+                }
+            }
+        };
+        let point_all = |p: &StrandPoint| -> Vec<usize> {
+            let mut v: Vec<usize> = (0..3).flat_map(|axis| point_cols(p, axis)).collect();
+            v.sort_unstable();
+            v
+        };
+        match &self.kind {
+            ConstraintKind::Fixed { at, .. } => (0..3).map(|axis| point_cols(at, axis)).collect(),
+            ConstraintKind::Joint { a, b } => (0..3)
+                .map(|axis| {
+                    let mut v = point_cols(a, axis);
+                    v.extend(point_cols(b, axis));
+                    v
+                })
+                .collect(),
+            ConstraintKind::Insertion { at, .. } => (0..3)
+                .map(|axis| {
+                    let mut v = vec![0, 1, 2];
+                    v.extend(point_cols(at, axis));
+                    v
+                })
+                .collect(),
+            ConstraintKind::Slide { at } | ConstraintKind::Contact { at } => vec![point_all(at)],
+            ConstraintKind::Pulley { at, .. } => vec![point_all(at), point_all(at)],
+            ConstraintKind::Trochlea { strand, .. } => {
+                let n = knots[*strand].n_ctrl();
+                let cols: Vec<usize> = (0..3 * n).map(|k| dof_offset[*strand] + k).collect();
+                vec![cols.clone(), cols]
+            }
+            ConstraintKind::GlobeLock => vec![vec![0], vec![1], vec![2]],
+        }
+    }
+
+    /// Writes row coefficients (pattern order) and position errors.
+    pub fn eval_into(&self, ctx: &ConstraintContext<'_>, out: RowsOut<'_>) {
+        let RowsOut { values, g } = out;
+        match &self.kind {
+            ConstraintKind::Fixed { at, point } => {
+                let (p, w) = strand_point(ctx, at);
+                let mut k = 0;
+                for axis in 0..3 {
+                    for wi in &w {
+                        values[k] = *wi;
+                        k += 1;
+                    }
+                    g[axis] = p[axis] - point[axis];
+                }
+            }
+            ConstraintKind::Joint { a, b } => {
+                let (pa, wa) = strand_point(ctx, a);
+                let (pb, wb) = strand_point(ctx, b);
+                let mut k = 0;
+                for axis in 0..3 {
+                    for wi in &wa {
+                        values[k] = *wi;
+                        k += 1;
+                    }
+                    for wi in &wb {
+                        values[k] = -*wi;
+                        k += 1;
+                    }
+                    g[axis] = pa[axis] - pb[axis];
+                }
+            }
+            ConstraintKind::Insertion { at, r_body } => {
+                // d/dt (p − R r) = ṗ − ω × (R r) = ṗ + [R r]× ω
+                let (p, w) = strand_point(ctx, at);
+                let r = ctx.globe_q * r_body;
+                let rx = r.cross_matrix();
+                let mut k = 0;
+                for axis in 0..3 {
+                    for j in 0..3 {
+                        values[k] = rx[(axis, j)];
+                        k += 1;
+                    }
+                    for wi in &w {
+                        values[k] = *wi;
+                        k += 1;
+                    }
+                    g[axis] = p[axis] - r[axis];
+                }
+            }
+            ConstraintKind::Slide { at } | ConstraintKind::Contact { at } => {
+                // outward normal of the sphere at the point; the sphere turns in place
+                let (p, w) = strand_point(ctx, at);
+                let n = p.normalize();
+                write_projected(values, &w, &n, at);
+                g[0] = p.norm() - ctx.radius;
+            }
+            ConstraintKind::Pulley {
+                at, point, normals, ..
+            } => {
+                let (p, w) = strand_point(ctx, at);
+                let half = values.len() / 2;
+                for (i, e) in normals.iter().enumerate() {
+                    write_projected(&mut values[i * half..(i + 1) * half], &w, e, at);
+                    g[i] = e.dot(&(p - point));
+                }
+            }
+            ConstraintKind::Trochlea {
+                strand,
+                point,
+                slot,
+            } => {
+                // the two directions perpendicular to the tangent at u*
+                let q = ctx.q[*strand];
+                let b = ctx.knots[*strand].basis(ctx.trochlea_u[*slot]);
+                let p = b.combine(&b.n, q);
+                let t = b.combine(&b.dn, q).normalize();
+                let (e1, e2) = perpendiculars(&t);
+                let n = q.len();
+                for (i, e) in [e1, e2].iter().enumerate() {
+                    let row = &mut values[i * 3 * n..(i + 1) * 3 * n];
+                    row.iter_mut().for_each(|v| *v = 0.0);
+                    for k in 0..4 {
+                        for axis in 0..3 {
+                            row[3 * (b.first + k) + axis] = e[axis] * b.n[k];
+                        }
+                    }
+                    g[i] = e.dot(&(p - point));
+                }
+            }
+            ConstraintKind::GlobeLock => {
+                values[..3].iter_mut().for_each(|v| *v = 1.0);
+                g.iter_mut().for_each(|x| *x = 0.0);
+            }
+        }
+    }
+}
+
+/// Position of a strand point and its weights on the control points it depends on.
+fn strand_point(ctx: &ConstraintContext<'_>, at: &StrandPoint) -> (Vector3<f64>, Vec<f64>) {
+    match *at {
+        StrandPoint::Ctrl { strand, ctrl } => (ctx.q[strand][ctrl], vec![1.0]),
+        StrandPoint::Material { strand, u } => {
+            let b: Basis = ctx.knots[strand].basis(u);
+            (b.combine(&b.n, ctx.q[strand]), b.n.to_vec())
+        }
+    }
+}
+
+/// Coefficients of eᵀ·ṗ for a strand point, in the sorted pattern order of
+/// [`Constraint::pattern`] (control point major, axis minor).
+fn write_projected(values: &mut [f64], w: &[f64], e: &Vector3<f64>, at: &StrandPoint) {
+    // the sorted pattern is (ctrl0: x, y, z), (ctrl1: x, y, z), ...
+    let _ = at;
+    for (k, wk) in w.iter().enumerate() {
+        for axis in 0..3 {
+            values[3 * k + axis] = wk * e[axis];
+        }
+    }
+}
+
+/// Two unit vectors perpendicular to unit `t` and to each other.
+pub fn perpendiculars(t: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let helper = if t.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = t.cross(&helper).normalize();
+    let e2 = t.cross(&e1);
+    (e1, e2)
+}

@@ -1,0 +1,1181 @@
+//! Sparse KKT solver for the velocity step (paper Eq. 2, §2.2; DESIGN §4).
+//!
+//! Solves the symmetric quasi-definite system
+//!
+//! ```text
+//! [ M̃  Gᵀ ] [ Φ⁺ ]   [ r_p ]
+//! [ G  −D ] [ −λ ] = [ r_d ]
+//! ```
+//!
+//! with M̃ (`n_p × n_p`) symmetric positive definite, G (`n_d × n_p`) and D ≥ 0 diagonal
+//! (usually 0). A constraint row is switched off without changing the pattern by zeroing
+//! its G row and setting its D entry to 1: the row then reads `λ_k = r_d,k` (give it
+//! `r_d,k = 0`) and decouples from the rest.
+//!
+//! The sparsity pattern is fixed for the life of a model. [`KktPattern`] collects it once,
+//! [`KktPattern::finish`] does the symbolic analysis (AMD ordering for LDLᵀ, COLAMD for LU)
+//! and allocates every buffer, and each step only refills the values
+//! ([`KktSolver::values_mut`]), calls [`KktSolver::factor`] once and
+//! [`KktSolver::solve_in_place`] as many times as there are right-hand sides (the
+//! innervation solver needs 7, DESIGN §5). Solving never allocates and never refactors.
+//!
+//! # Method
+//! - [`KktMethod::Ldlt`] (default): sparse LDLᵀ of the quasi-definite matrix, as Clarabel
+//!   and OSQP do. The dual diagonal gets a static regularisation −δ with
+//!   δ = [`STATIC_REG_REL`] · s, where s is the largest |M̃ᵢᵢ| (1 if that is 0), and faer's
+//!   dynamic regularisation enforces the pivot signs +1 (primal) / −1 (dual).
+//! - [`KktMethod::Lu`]: sparse LU with partial pivoting of the full matrix with the same
+//!   static −δ (so a rank-deficient G behaves as with LDLᵀ); about 5× slower
+//!   (rust-stack §3), kept as a fallback and for comparison.
+//!
+//! Both follow each solve with [`REFINEMENT_STEPS`] steps of iterative refinement against
+//! the exact matrix (a copy of the unregularised values, multiplied with the symmetric upper
+//! storage), which removes the O(δ) error of the regularisation, and then check the
+//! relative residual against [`RESIDUAL_TOL_REL`]: a singular or contradictory
+//! system is an error, never a silent wrong answer.
+//!
+//! Reads: nothing of `Model`/`State` directly; the caller (`step.rs`) fills the values.
+//! Writes: only its own buffers (it is the KKT part of the `Workspace`, STYLE §6.2).
+//! Everything runs with `Par::Seq` (one simulation is single-threaded).
+#![allow(non_snake_case)]
+
+use std::collections::HashMap;
+use std::fmt;
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
+use faer::sparse::linalg::cholesky::{
+    LdltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
+use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu, factorize_symbolic_lu};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::{Conj, MatMut, Par, Side};
+
+use crate::{Result, SimError};
+
+/// Static regularisation of the dual diagonal, relative to the largest |M̃ᵢᵢ| \[1\].
+pub const STATIC_REG_REL: f64 = 1e-10;
+
+/// Pivot threshold of faer's dynamic regularisation, relative to the same scale \[1\].
+pub const DYNAMIC_EPS_REL: f64 = 1e-13;
+
+/// Value a wrong-signed or tiny pivot is replaced by (±), relative to the same scale \[1\].
+pub const DYNAMIC_DELTA_REL: f64 = 1e-8;
+
+/// Iterative-refinement steps against the exact matrix after each solve.
+pub const REFINEMENT_STEPS: usize = 2;
+
+/// Largest accepted relative residual ‖Kx − b‖∞ / ‖b‖∞ of a solve (after refinement) \[1\].
+///
+/// Above it [`KktSolver::solve_in_place`] returns an error instead of a wrong answer
+/// (e.g. contradictory duplicate constraint rows: the regularised solve then returns a
+/// huge λ that still leaves an O(1) residual). A solve with refinement reaches about
+/// `f64::EPSILON · cond(K)`, so this only trips for cond(K) ≳ 1e10 or a singular K.
+pub const RESIDUAL_TOL_REL: f64 = 1e-4;
+
+/// Which sparse factorisation [`KktSolver`] uses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum KktMethod {
+    /// Quasi-definite LDLᵀ with sign-based regularisation (fast; the default).
+    #[default]
+    Ldlt,
+    /// LU with partial pivoting of the exact matrix (about 5× slower; the fallback).
+    Lu,
+}
+
+/// The fixed sparsity pattern of a KKT matrix, collected once per model.
+///
+/// Rows and columns `0..n_p` are primal (Φ), `n_p..n_p + n_d` dual (−λ). Entries may be
+/// given in either triangle; only the upper triangle is stored, so `(i, j)` and `(j, i)`
+/// are the same entry. Adding an entry twice returns the **same slot**: the caller adds
+/// all contributions into that one value.
+#[derive(Clone, Debug)]
+pub struct KktPattern {
+    n_p: usize,
+    n_d: usize,
+    /// upper-triangle (row, col) -> slot
+    slot_of: HashMap<(usize, usize), usize>,
+    /// slot -> upper-triangle (row, col)
+    entries: Vec<(usize, usize)>,
+}
+
+impl KktPattern {
+    /// Starts an empty pattern for `n_p` primal and `n_d` dual unknowns.
+    pub fn new(n_p: usize, n_d: usize) -> Self {
+        Self {
+            n_p,
+            n_d,
+            slot_of: HashMap::new(),
+            entries: Vec::new(),
+        }
+    }
+
+    /// Total dimension `n_p + n_d`.
+    pub fn dim(&self) -> usize {
+        self.n_p + self.n_d
+    }
+
+    /// Adds entry `(row, col)` (either triangle) and returns its value slot.
+    ///
+    /// A repeated entry, or its transpose, returns the slot it already has.
+    ///
+    /// # Panics
+    /// If `row` or `col` is not below [`KktPattern::dim`] (a bug in the caller's index
+    /// tables, not bad input).
+    pub fn add(&mut self, row: usize, col: usize) -> usize {
+        let n = self.dim();
+        assert!(
+            row < n && col < n,
+            "KKT entry ({row}, {col}) outside a {n}×{n} matrix"
+        );
+        let key = (row.min(col), row.max(col));
+        let next = self.entries.len();
+        *self.slot_of.entry(key).or_insert_with(|| {
+            self.entries.push(key);
+            next
+        })
+    }
+
+    /// Builds the solver: adds the missing diagonal entries, does the symbolic analysis
+    /// once and allocates the numeric storage, the scratch memory and the vectors.
+    ///
+    /// The diagonal slots that were not added explicitly get slots after the caller's.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] if faer's symbolic analysis fails (it only can on overflow or
+    /// exhausted memory).
+    pub fn finish(mut self, method: KktMethod) -> Result<KktSolver> {
+        let n = self.dim();
+        // every row needs its diagonal: regularisation and D live there
+        for i in 0..n {
+            self.add(i, i);
+        }
+        let n_slots = self.entries.len();
+
+        // upper CSC: sort the entries by (col, row) and remember each slot's position
+        let mut order: Vec<usize> = (0..n_slots).collect();
+        order.sort_unstable_by_key(|&s| (self.entries[s].1, self.entries[s].0));
+        let mut col_ptr = vec![0usize; n + 1];
+        let mut row_idx = Vec::with_capacity(n_slots);
+        let mut slot_to_upper = vec![0usize; n_slots];
+        for (pos, &s) in order.iter().enumerate() {
+            let (i, j) = self.entries[s];
+            col_ptr[j + 1] += 1;
+            row_idx.push(i);
+            slot_to_upper[s] = pos;
+        }
+        for j in 0..n {
+            col_ptr[j + 1] += col_ptr[j];
+        }
+        let diag_upper: Vec<usize> = (0..n)
+            .map(|i| slot_to_upper[self.slot_of[&(i, i)]])
+            .collect();
+        let upper = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
+
+        let what = |m: String| SimError::model("KKT symbolic analysis", m);
+        let mut factor_req = StackReq::EMPTY;
+        let factor = match method {
+            KktMethod::Ldlt => {
+                // AMD ordering + elimination tree, once for the life of the model
+                let sym = factorize_symbolic_cholesky(
+                    upper.as_ref(),
+                    Side::Upper,
+                    SymmetricOrdering::Amd,
+                    Default::default(),
+                )
+                .map_err(|e| what(format!("{e:?}")))?;
+                factor_req = StackReq::any_of(&[
+                    sym.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
+                    sym.solve_in_place_scratch::<f64>(1, Par::Seq),
+                ]);
+                let signs = (0..n)
+                    .map(|i| if i < self.n_p { 1i8 } else { -1i8 })
+                    .collect();
+                Factor::Ldlt {
+                    l_values: vec![0.0; sym.len_val()],
+                    reg_values: vec![0.0; n_slots],
+                    signs,
+                    sym,
+                }
+            }
+            KktMethod::Lu => {
+                // full pattern: mirror every off-diagonal entry
+                let mut full: Vec<(usize, usize, usize, bool)> = Vec::with_capacity(2 * n_slots);
+                for (s, &(i, j)) in self.entries.iter().enumerate() {
+                    full.push((j, i, s, false));
+                    if i != j {
+                        full.push((i, j, s, true));
+                    }
+                }
+                full.sort_unstable_by_key(|&(col, row, _, _)| (col, row));
+                let mut fcol_ptr = vec![0usize; n + 1];
+                let mut frow_idx = Vec::with_capacity(full.len());
+                let mut slot_to_full = vec![[usize::MAX; 2]; n_slots];
+                for (pos, &(col, row, s, mirror)) in full.iter().enumerate() {
+                    fcol_ptr[col + 1] += 1;
+                    frow_idx.push(row);
+                    slot_to_full[s][usize::from(mirror)] = pos;
+                }
+                for j in 0..n {
+                    fcol_ptr[j + 1] += fcol_ptr[j];
+                }
+                let full_sym = SymbolicSparseColMat::new_checked(n, n, fcol_ptr, None, frow_idx);
+                // COLAMD ordering + symbolic LU, once
+                let sym = factorize_symbolic_lu(full_sym.as_ref(), Default::default())
+                    .map_err(|e| what(format!("{e:?}")))?;
+                factor_req = StackReq::any_of(&[
+                    factor_req,
+                    sym.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
+                    sym.solve_in_place_scratch::<f64>(1, Par::Seq),
+                ]);
+                let diag_full = (self.n_p..n)
+                    .map(|i| slot_to_full[self.slot_of[&(i, i)]][0])
+                    .collect();
+                Factor::Lu {
+                    diag_full,
+                    full_values: vec![0.0; full.len()],
+                    full_sym,
+                    slot_to_full,
+                    num: Box::new(NumericLu::new()),
+                    sym,
+                }
+            }
+        };
+
+        Ok(KktSolver {
+            n_p: self.n_p,
+            n_d: self.n_d,
+            method,
+            entries: self.entries,
+            slot_of: self.slot_of,
+            values: vec![0.0; n_slots],
+            exact_upper: vec![0.0; n_slots],
+            slot_to_upper,
+            diag_upper,
+            upper,
+            factor,
+            mem: MemBuffer::new(factor_req),
+            rhs: vec![0.0; n],
+            corr: vec![0.0; n],
+            factored: false,
+            delta: 0.0,
+        })
+    }
+}
+
+/// Numeric factor storage, one variant per [`KktMethod`].
+enum Factor {
+    Ldlt {
+        sym: SymbolicCholesky<usize>,
+        /// L and D of the last factorisation
+        l_values: Vec<f64>,
+        /// regularised matrix values, in upper-CSC order
+        reg_values: Vec<f64>,
+        /// +1 primal, −1 dual
+        signs: Vec<i8>,
+    },
+    Lu {
+        sym: SymbolicLu<usize>,
+        num: Box<NumericLu<usize, f64>>,
+        full_sym: SymbolicSparseColMat<usize>,
+        /// exact values of the full (both triangles) matrix
+        full_values: Vec<f64>,
+        /// slot -> [position, mirrored position or usize::MAX]
+        slot_to_full: Vec<[usize; 2]>,
+        /// position of each dual diagonal entry in the full storage
+        diag_full: Vec<usize>,
+    },
+}
+
+/// A sparse KKT solver with a fixed pattern: refill values, [`factor`](Self::factor),
+/// then [`solve_in_place`](Self::solve_in_place) any number of right-hand sides.
+pub struct KktSolver {
+    n_p: usize,
+    n_d: usize,
+    method: KktMethod,
+    /// slot -> upper-triangle (row, col)
+    entries: Vec<(usize, usize)>,
+    slot_of: HashMap<(usize, usize), usize>,
+    /// caller's values, slot-indexed
+    values: Vec<f64>,
+    /// exact values of the last factorisation, upper-CSC order (for refinement)
+    exact_upper: Vec<f64>,
+    slot_to_upper: Vec<usize>,
+    /// position of each diagonal entry in upper-CSC order
+    diag_upper: Vec<usize>,
+    upper: SymbolicSparseColMat<usize>,
+    factor: Factor,
+    mem: MemBuffer,
+    /// copy of the right-hand side during a solve
+    rhs: Vec<f64>,
+    /// residual and correction during refinement
+    corr: Vec<f64>,
+    factored: bool,
+    delta: f64,
+}
+
+impl fmt::Debug for KktSolver {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("KktSolver")
+            .field("n_p", &self.n_p)
+            .field("n_d", &self.n_d)
+            .field("method", &self.method)
+            .field("n_slots", &self.entries.len())
+            .field("factored", &self.factored)
+            .field("delta", &self.delta)
+            .finish_non_exhaustive()
+    }
+}
+
+impl KktSolver {
+    /// Number of primal unknowns (rows of M̃).
+    pub fn n_p(&self) -> usize {
+        self.n_p
+    }
+
+    /// Number of dual unknowns (rows of G).
+    pub fn n_d(&self) -> usize {
+        self.n_d
+    }
+
+    /// Total dimension `n_p + n_d`.
+    pub fn dim(&self) -> usize {
+        self.n_p + self.n_d
+    }
+
+    /// The factorisation chosen at [`KktPattern::finish`].
+    pub fn method(&self) -> KktMethod {
+        self.method
+    }
+
+    /// Number of value slots (the caller's entries plus the automatic diagonals).
+    pub fn n_slots(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// Upper-triangle `(row, col)` of every slot (`row ≤ col`), slot-indexed.
+    pub fn entries(&self) -> &[(usize, usize)] {
+        &self.entries
+    }
+
+    /// The slot of entry `(row, col)` (either triangle), if it is in the pattern.
+    pub fn slot(&self, row: usize, col: usize) -> Option<usize> {
+        self.slot_of.get(&(row.min(col), row.max(col))).copied()
+    }
+
+    /// The slot-indexed values; the caller zeroes and accumulates them before
+    /// [`factor`](Self::factor). Write G into the upper triangle as Gᵀ (rows `< n_p`,
+    /// columns `≥ n_p`), which is the same slot as G, and −D on the dual diagonal.
+    pub fn values_mut(&mut self) -> &mut [f64] {
+        &mut self.values
+    }
+
+    /// The slot-indexed values (read only).
+    pub fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// Sets every value to zero.
+    pub fn set_zero(&mut self) {
+        self.values.fill(0.0);
+    }
+
+    /// Adds `v` to the value in `slot`.
+    ///
+    /// # Panics
+    /// If `slot` is not below [`n_slots`](Self::n_slots).
+    pub fn add_value(&mut self, slot: usize, v: f64) {
+        self.values[slot] += v;
+    }
+
+    /// Static dual regularisation δ of the last factorisation \[units of M̃\].
+    pub fn static_regularization(&self) -> f64 {
+        self.delta
+    }
+
+    /// Stored values of the LDLᵀ factor L (fill-in diagnostic); `None` for LU.
+    pub fn ldlt_factor_len(&self) -> Option<usize> {
+        match &self.factor {
+            Factor::Ldlt { l_values, .. } => Some(l_values.len()),
+            Factor::Lu { .. } => None,
+        }
+    }
+
+    /// Names KKT row `i` as primal or dual, for error messages.
+    pub fn row_name(&self, i: usize) -> String {
+        if i < self.n_p {
+            format!("KKT primal row {i}")
+        } else {
+            format!("KKT dual row {} (KKT row {i})", i - self.n_p)
+        }
+    }
+
+    fn numerical(&self, row: usize, message: String) -> SimError {
+        // step and time are unknown here: the caller (`step.rs`) fills them in
+        SimError::Numerical {
+            step: 0,
+            t_s: 0.0,
+            what: self.row_name(row),
+            message,
+        }
+    }
+
+    /// Factors the current values (numeric factorisation only; the pattern's symbolic
+    /// analysis is reused).
+    ///
+    /// Both methods factor the matrix with −δ added to each dual diagonal (δ =
+    /// [`STATIC_REG_REL`] · max |M̃ᵢᵢ|); LDLᵀ adds sign-based dynamic regularisation
+    /// (+1 primal, −1 dual). The exact values are kept for the refinement in
+    /// [`solve_in_place`](Self::solve_in_place).
+    ///
+    /// # Errors
+    /// [`SimError::Numerical`] (with `step = 0`, `t_s = 0`, for the caller to fill in)
+    /// naming the row of the first non-finite value, or the row where the factorisation
+    /// broke down (mapped back through the fill-reducing ordering; approximate for LU).
+    pub fn factor(&mut self) -> Result<()> {
+        self.factored = false;
+        // non-finite values: name the row of the worst entry
+        if let Some(s) = self.values.iter().position(|v| !v.is_finite()) {
+            let (i, j) = self.entries[s];
+            // j ≥ i: a G entry names its dual row, an M̃ entry its primal row
+            return Err(self.numerical(
+                j,
+                format!("non-finite KKT value {} at ({i}, {j})", self.values[s]),
+            ));
+        }
+        // exact copy in upper-CSC order, for refinement
+        for (s, &v) in self.values.iter().enumerate() {
+            self.exact_upper[self.slot_to_upper[s]] = v;
+        }
+        let scale = self.diag_upper[..self.n_p]
+            .iter()
+            .map(|&p| self.exact_upper[p].abs())
+            .fold(0.0, f64::max);
+        let scale = if scale > 0.0 { scale } else { 1.0 };
+        let delta = STATIC_REG_REL * scale;
+        self.delta = delta;
+
+        let result = match &mut self.factor {
+            Factor::Ldlt {
+                sym,
+                l_values,
+                reg_values,
+                signs,
+            } => {
+                // static regularisation −δ on the dual diagonal
+                reg_values.copy_from_slice(&self.exact_upper);
+                for &p in &self.diag_upper[self.n_p..] {
+                    reg_values[p] -= delta;
+                }
+                let a = SparseColMatRef::new(self.upper.as_ref(), reg_values);
+                let reg = LdltRegularization {
+                    dynamic_regularization_signs: Some(signs),
+                    dynamic_regularization_delta: DYNAMIC_DELTA_REL * scale,
+                    dynamic_regularization_epsilon: DYNAMIC_EPS_REL * scale,
+                };
+                match sym.factorize_numeric_ldlt(
+                    l_values,
+                    a,
+                    Side::Upper,
+                    reg,
+                    Par::Seq,
+                    MemStack::new(&mut self.mem),
+                    Default::default(),
+                ) {
+                    Ok(_) => Ok(()),
+                    Err(e) => {
+                        let faer::linalg::cholesky::ldlt::factor::LdltError::ZeroPivot { index } =
+                            e;
+                        let k = index.min(self.n_p + self.n_d - 1);
+                        let row = sym.perm().map_or(k, |p| p.arrays().0[k]);
+                        Err((row, format!("LDLᵀ factorisation failed ({e:?})")))
+                    }
+                }
+            }
+            Factor::Lu {
+                sym,
+                num,
+                full_sym,
+                full_values,
+                slot_to_full,
+                diag_full,
+            } => {
+                for (s, &v) in self.values.iter().enumerate() {
+                    let [p, q] = slot_to_full[s];
+                    full_values[p] = v;
+                    if q != usize::MAX {
+                        full_values[q] = v;
+                    }
+                }
+                // the same static regularisation −δ on the dual diagonal
+                for &p in diag_full.iter() {
+                    full_values[p] -= delta;
+                }
+                let a = SparseColMatRef::new(full_sym.as_ref(), full_values);
+                match sym.factorize_numeric_lu(
+                    num,
+                    a,
+                    Par::Seq,
+                    MemStack::new(&mut self.mem),
+                    Default::default(),
+                ) {
+                    Ok(_) => Ok(()),
+                    Err(e) => {
+                        let row = match e {
+                            faer::sparse::linalg::LuError::SymbolicSingular { index } => {
+                                index.min(self.n_p + self.n_d - 1)
+                            }
+                            _ => self.n_p + self.n_d - 1,
+                        };
+                        Err((row, format!("LU factorisation failed ({e:?})")))
+                    }
+                }
+            }
+        };
+        if let Err((row, msg)) = result {
+            return Err(self.numerical(row, msg));
+        }
+        self.factored = true;
+        Ok(())
+    }
+
+    /// Solves K x = b in place: on entry `rhs_and_x` is `b = (r_p, r_d)`, on exit
+    /// `x = (Φ⁺, −λ)`. Runs [`REFINEMENT_STEPS`] refinement steps against the exact
+    /// matrix. Allocates nothing and may be called many times per factorisation.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] if [`factor`](Self::factor) has not succeeded since the last
+    /// value change or `rhs_and_x` has the wrong length; [`SimError::Numerical`] naming the
+    /// row of a non-finite right-hand side or solution entry, or the row of the largest
+    /// residual if the relative residual exceeds [`RESIDUAL_TOL_REL`] (singular K with an
+    /// inconsistent right-hand side, e.g. contradictory duplicate constraints).
+    pub fn solve_in_place(&mut self, rhs_and_x: &mut [f64]) -> Result<()> {
+        let n = self.dim();
+        if !self.factored {
+            return Err(SimError::model(
+                "KKT solve",
+                "solve_in_place called without a successful factor()",
+            ));
+        }
+        if rhs_and_x.len() != n {
+            return Err(SimError::model(
+                "KKT solve",
+                format!(
+                    "right-hand side has {} entries, expected {n}",
+                    rhs_and_x.len()
+                ),
+            ));
+        }
+        if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
+            return Err(self.numerical(i, format!("non-finite right-hand side {}", rhs_and_x[i])));
+        }
+        self.rhs.copy_from_slice(rhs_and_x);
+        // first solve with the (regularised) factor
+        self.apply_inverse(rhs_and_x, false);
+        // iterative refinement: x += K_reg⁻¹ (b − K x) with the exact K
+        for _ in 0..REFINEMENT_STEPS {
+            symv_upper(
+                self.upper.col_ptr(),
+                self.upper.row_idx(),
+                &self.exact_upper,
+                rhs_and_x,
+                &mut self.corr,
+            );
+            for (c, b) in self.corr.iter_mut().zip(&self.rhs) {
+                *c = b - *c;
+            }
+            self.apply_inverse(rhs_and_x, true);
+        }
+        if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
+            return Err(self.numerical(
+                i,
+                format!(
+                    "non-finite KKT solution {} (singular matrix?)",
+                    rhs_and_x[i]
+                ),
+            ));
+        }
+        // residual check: a wrong answer is an error, named by its worst row
+        symv_upper(
+            self.upper.col_ptr(),
+            self.upper.row_idx(),
+            &self.exact_upper,
+            rhs_and_x,
+            &mut self.corr,
+        );
+        let (mut worst, mut r_inf) = (0, 0.0);
+        for (i, (kx, b)) in self.corr.iter().zip(&self.rhs).enumerate() {
+            let r = (kx - b).abs();
+            if r > r_inf {
+                (worst, r_inf) = (i, r);
+            }
+        }
+        let b_inf = max_abs(&self.rhs);
+        // floor at rounding level: 1e3·ε·‖K‖∞‖x‖∞ (a converged system with a tiny rhs
+        // is fine; contradictory rows still fail because their residual stays O(‖b‖))
+        let k_inf = self.exact_upper.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let floor = 1e3 * f64::EPSILON * k_inf * max_abs(rhs_and_x);
+        if r_inf > RESIDUAL_TOL_REL * b_inf + floor {
+            return Err(self.numerical(
+                worst,
+                format!(
+                    "KKT residual {r_inf:e} > {RESIDUAL_TOL_REL:e} · ‖b‖∞ = {:e}; \
+                     singular or contradictory constraints?",
+                    RESIDUAL_TOL_REL * b_inf
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Applies the factor's inverse: to `x` itself (`correction == false`), or to the
+    /// residual in `self.corr`, which is then added to `x`.
+    fn apply_inverse(&mut self, x: &mut [f64], correction: bool) {
+        let n = self.n_p + self.n_d;
+        let target: &mut [f64] = if correction { &mut self.corr } else { x };
+        let stack = MemStack::new(&mut self.mem);
+        let mat = MatMut::from_column_major_slice_mut(target, n, 1);
+        match &self.factor {
+            Factor::Ldlt { sym, l_values, .. } => {
+                LdltRef::new(sym, l_values).solve_in_place_with_conj(
+                    Conj::No,
+                    mat,
+                    Par::Seq,
+                    stack,
+                );
+            }
+            Factor::Lu { sym, num, .. } => {
+                LuRef::new_unchecked(sym, num).solve_in_place_with_conj(
+                    Conj::No,
+                    mat,
+                    Par::Seq,
+                    stack,
+                );
+            }
+        }
+        if correction {
+            for (xi, ci) in x.iter_mut().zip(&self.corr) {
+                *xi += ci;
+            }
+        }
+    }
+
+    /// ‖K x − b‖∞ with the exact matrix of the last [`factor`](Self::factor) call.
+    ///
+    /// Allocates one vector; meant for tests and diagnostics, not the hot loop.
+    ///
+    /// # Panics
+    /// If `x` or `rhs` does not have [`dim`](Self::dim) entries.
+    pub fn residual_inf(&self, x: &[f64], rhs: &[f64]) -> f64 {
+        let n = self.dim();
+        assert!(
+            x.len() == n && rhs.len() == n,
+            "residual_inf: wrong lengths"
+        );
+        let mut y = vec![0.0; n];
+        symv_upper(
+            self.upper.col_ptr(),
+            self.upper.row_idx(),
+            &self.exact_upper,
+            x,
+            &mut y,
+        );
+        y.iter()
+            .zip(rhs)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    }
+}
+
+/// ‖v‖∞.
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0, |m: f64, x| m.max(x.abs()))
+}
+
+/// y = K x for a symmetric K stored as its upper triangle in CSC form.
+fn symv_upper(col_ptr: &[usize], row_idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
+    y.fill(0.0);
+    for j in 0..x.len() {
+        let (xj, mut yj) = (x[j], 0.0);
+        for p in col_ptr[j]..col_ptr[j + 1] {
+            let (i, a) = (row_idx[p], val[p]);
+            y[i] += a * xj;
+            if i != j {
+                yj += a * x[i];
+            }
+        }
+        y[j] += yj;
+    }
+}
+
+/// Dense reference solver and random test systems (for tests and benches).
+#[doc(hidden)]
+pub mod reference {
+    use nalgebra::{DMatrix, DVector};
+
+    /// Dense LU solve of the KKT system given as `(row, col)` entries (either triangle,
+    /// mirrored to both; repeated entries are summed) with `values`, for comparison.
+    ///
+    /// Returns NaNs if the dense matrix is singular.
+    pub fn solve_dense(
+        n_p: usize,
+        n_d: usize,
+        entries: &[(usize, usize)],
+        values: &[f64],
+        rhs: &[f64],
+    ) -> Vec<f64> {
+        let n = n_p + n_d;
+        let mut k = DMatrix::<f64>::zeros(n, n);
+        for (&(i, j), &v) in entries.iter().zip(values) {
+            k[(i, j)] += v;
+            if i != j {
+                k[(j, i)] += v;
+            }
+        }
+        let b = DVector::from_column_slice(rhs);
+        match k.lu().solve(&b) {
+            Some(x) => x.as_slice().to_vec(),
+            None => vec![f64::NAN; n],
+        }
+    }
+
+    /// A seeded xorshift64* generator (no `rand` dependency).
+    #[derive(Clone, Debug)]
+    pub struct XorShift(u64);
+
+    impl XorShift {
+        /// Starts from `seed` (0 is replaced by a fixed non-zero seed).
+        pub fn new(seed: u64) -> Self {
+            Self(if seed == 0 {
+                0x9E37_79B9_7F4A_7C15
+            } else {
+                seed
+            })
+        }
+
+        /// Next raw 64-bit value.
+        pub fn next_u64(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+        }
+
+        /// Uniform in [0, 1).
+        pub fn uniform(&mut self) -> f64 {
+            (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+        }
+
+        /// Uniform in [lo, hi).
+        pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.uniform()
+        }
+
+        /// Uniform integer in 0..n.
+        pub fn index(&mut self, n: usize) -> usize {
+            (self.next_u64() % n as u64) as usize
+        }
+    }
+
+    /// A random strand-like KKT system: block-tridiagonal SPD M̃ with 3×3 blocks and a G
+    /// with 3 nonzeros per row, D = 0. Entries are upper-triangle triplets.
+    #[derive(Clone, Debug)]
+    pub struct RandomKkt {
+        /// Primal dimension (a multiple of 3).
+        pub n_p: usize,
+        /// Dual dimension.
+        pub n_d: usize,
+        /// `(row, col, value)`, upper triangle, no repeats.
+        pub triplets: Vec<(usize, usize, f64)>,
+        /// Right-hand side `(r_p, r_d)`.
+        pub rhs: Vec<f64>,
+    }
+
+    impl RandomKkt {
+        /// Generates a system with `n_p` (rounded up to a multiple of 3) and `n_d` rows.
+        pub fn new(n_p: usize, n_d: usize, seed: u64) -> Self {
+            let mut rng = XorShift::new(seed);
+            let n_p = n_p.div_ceil(3) * 3;
+            let nb = n_p / 3;
+            let mut m = std::collections::BTreeMap::<(usize, usize), f64>::new();
+            let mut row_abs = vec![0.0; n_p];
+            // symmetric 3×3 diagonal blocks and random coupling blocks to the next strand node
+            for b in 0..nb {
+                for r in 0..3 {
+                    for c in r + 1..3 {
+                        let v = rng.range(-0.5, 0.5);
+                        m.insert((3 * b + r, 3 * b + c), v);
+                        row_abs[3 * b + r] += v.abs();
+                        row_abs[3 * b + c] += v.abs();
+                    }
+                }
+                if b + 1 < nb {
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            let v = rng.range(-0.5, 0.5);
+                            m.insert((3 * b + r, 3 * (b + 1) + c), v);
+                            row_abs[3 * b + r] += v.abs();
+                            row_abs[3 * (b + 1) + c] += v.abs();
+                        }
+                    }
+                }
+            }
+            // diagonal dominance makes M̃ SPD
+            for (i, a) in row_abs.iter().enumerate() {
+                m.insert((i, i), a + rng.range(0.5, 1.5));
+            }
+            // G: 3 distinct columns per row, stored as Gᵀ in the upper triangle
+            for k in 0..n_d {
+                let mut cols: Vec<usize> = Vec::with_capacity(3);
+                while cols.len() < 3 {
+                    let c = rng.index(n_p);
+                    if !cols.contains(&c) {
+                        cols.push(c);
+                    }
+                }
+                for c in cols {
+                    let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+                    m.insert((c, n_p + k), sign * rng.range(0.5, 1.5));
+                }
+            }
+            let triplets = m.into_iter().map(|((i, j), v)| (i, j, v)).collect();
+            let rhs = (0..n_p + n_d).map(|_| rng.range(-1.0, 1.0)).collect();
+            Self {
+                n_p,
+                n_d,
+                triplets,
+                rhs,
+            }
+        }
+
+        /// The `(row, col)` entries.
+        pub fn entries(&self) -> Vec<(usize, usize)> {
+            self.triplets.iter().map(|&(i, j, _)| (i, j)).collect()
+        }
+
+        /// The values, in `triplets` order.
+        pub fn values(&self) -> Vec<f64> {
+            self.triplets.iter().map(|&(_, _, v)| v).collect()
+        }
+
+        /// Builds a solver for this pattern and returns it with the slot of each triplet.
+        pub fn build(
+            &self,
+            method: super::KktMethod,
+        ) -> crate::Result<(super::KktSolver, Vec<usize>)> {
+            let mut pattern = super::KktPattern::new(self.n_p, self.n_d);
+            let slots = self
+                .triplets
+                .iter()
+                .map(|&(i, j, _)| pattern.add(i, j))
+                .collect();
+            Ok((pattern.finish(method)?, slots))
+        }
+
+        /// Writes `values` (triplet order) into `solver` through `slots`.
+        pub fn load(solver: &mut super::KktSolver, slots: &[usize], values: &[f64]) {
+            solver.set_zero();
+            for (&s, &v) in slots.iter().zip(values) {
+                solver.add_value(s, v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::reference::{RandomKkt, solve_dense};
+    use super::*;
+
+    const METHODS: [KktMethod; 2] = [KktMethod::Ldlt, KktMethod::Lu];
+
+    fn max_abs(v: &[f64]) -> f64 {
+        v.iter().fold(0.0, |a, b| a.max(b.abs()))
+    }
+
+    fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+        let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+        max_abs(&d) / max_abs(b).max(1e-300)
+    }
+
+    /// factors `sys` with `method` and solves its right-hand side
+    fn solve_sparse(sys: &RandomKkt, method: KktMethod) -> (KktSolver, Vec<f64>) {
+        let (mut solver, slots) = sys.build(method).unwrap();
+        RandomKkt::load(&mut solver, &slots, &sys.values());
+        solver.factor().unwrap();
+        let mut x = sys.rhs.clone();
+        solver.solve_in_place(&mut x).unwrap();
+        (solver, x)
+    }
+
+    /// block residuals ‖M̃Φ + Gᵀ(−λ) − r_p‖∞ and ‖GΦ − D(−λ) − r_d‖∞ from the triplets
+    fn block_residuals(sys: &RandomKkt, x: &[f64]) -> (f64, f64) {
+        let mut y = vec![0.0; sys.n_p + sys.n_d];
+        for &(i, j, v) in &sys.triplets {
+            y[i] += v * x[j];
+            if i != j {
+                y[j] += v * x[i];
+            }
+        }
+        let r: Vec<f64> = y.iter().zip(&sys.rhs).map(|(a, b)| a - b).collect();
+        (max_abs(&r[..sys.n_p]), max_abs(&r[sys.n_p..]))
+    }
+
+    #[test]
+    fn ldlt_and_lu_match_dense() {
+        for (n_p, n_d, seed) in [(300, 150, 1), (300, 180, 2), (30, 12, 3)] {
+            let sys = RandomKkt::new(n_p, n_d, seed);
+            let dense = solve_dense(sys.n_p, sys.n_d, &sys.entries(), &sys.values(), &sys.rhs);
+            for method in METHODS {
+                let (solver, x) = solve_sparse(&sys, method);
+                let rel = rel_diff(&x, &dense);
+                assert!(
+                    rel < 1e-9,
+                    "{method:?} n_p={n_p} n_d={n_d}: rel diff {rel:e}"
+                );
+                let (rp, rd) = block_residuals(&sys, &x);
+                assert!(
+                    rp < 1e-10 && rd < 1e-10,
+                    "{method:?}: residuals {rp:e} {rd:e}"
+                );
+                assert!(solver.residual_inf(&x, &sys.rhs) < 1e-10);
+                if let Some(len) = solver.ldlt_factor_len() {
+                    eprintln!(
+                        "n_p={n_p} n_d={n_d}: nnz(K upper)={} nnz(L)={len}",
+                        solver.n_slots()
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn diagonals_are_added_and_duplicates_share_a_slot() {
+        let mut p = KktPattern::new(2, 1);
+        let a = p.add(0, 2);
+        assert_eq!(p.add(2, 0), a);
+        assert_eq!(p.add(0, 2), a);
+        let s = p.finish(KktMethod::Ldlt).unwrap();
+        assert_eq!(s.n_slots(), 4);
+        for i in 0..3 {
+            assert!(s.slot(i, i).is_some());
+        }
+        assert_eq!(s.slot(2, 0), Some(a));
+        assert_eq!(s.slot(0, 1), None);
+    }
+
+    #[test]
+    fn refactor_with_new_values_reuses_the_pattern() {
+        let sys = RandomKkt::new(300, 150, 7);
+        for method in METHODS {
+            let (mut solver, slots) = sys.build(method).unwrap();
+            for round in 0..3 {
+                // new values on the same pattern: scale M̃, perturb G
+                let vals: Vec<f64> = sys
+                    .triplets
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &(_, j, v))| {
+                        if j >= sys.n_p {
+                            v * (1.0 + 0.1 * round as f64) + 0.01 * (k % 7) as f64
+                        } else {
+                            v * (1.0 + round as f64)
+                        }
+                    })
+                    .collect();
+                RandomKkt::load(&mut solver, &slots, &vals);
+                solver.factor().unwrap();
+                let mut x = sys.rhs.clone();
+                solver.solve_in_place(&mut x).unwrap();
+                let dense = solve_dense(sys.n_p, sys.n_d, &sys.entries(), &vals, &sys.rhs);
+                let rel = rel_diff(&x, &dense);
+                assert!(rel < 1e-9, "{method:?} round {round}: rel diff {rel:e}");
+            }
+        }
+    }
+
+    /// The workspace must never change a result (STYLE §6.2): a reused solver gives the
+    /// same bits as a fresh one.
+    #[test]
+    fn reused_solver_matches_fresh_bit_for_bit() {
+        let sys = RandomKkt::new(300, 150, 21);
+        let other = RandomKkt::new(300, 150, 22);
+        for method in METHODS {
+            let (_, fresh) = solve_sparse(&sys, method);
+            let (mut solver, slots) = sys.build(method).unwrap();
+            // factor and solve another right-hand side first
+            RandomKkt::load(&mut solver, &slots, &sys.values());
+            solver.factor().unwrap();
+            let mut junk = other.rhs.clone();
+            solver.solve_in_place(&mut junk).unwrap();
+            RandomKkt::load(&mut solver, &slots, &sys.values());
+            solver.factor().unwrap();
+            let mut x = sys.rhs.clone();
+            solver.solve_in_place(&mut x).unwrap();
+            assert!(
+                x.iter()
+                    .zip(&fresh)
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{method:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn deactivated_dual_row_gives_zero_lambda_and_leaves_the_rest() {
+        let sys = RandomKkt::new(300, 150, 11);
+        let k = 40;
+        let col_k = sys.n_p + k;
+        // same pattern, row k switched off: G row zero, D = 1 (−D on the diagonal), r_d,k = 0
+        let mut off = sys.clone();
+        for t in &mut off.triplets {
+            if t.1 == col_k && t.0 < sys.n_p {
+                t.2 = 0.0;
+            }
+        }
+        off.triplets.push((col_k, col_k, -1.0));
+        off.rhs[col_k] = 0.0;
+        // the system without row k
+        let mut small = RandomKkt {
+            n_p: sys.n_p,
+            n_d: sys.n_d - 1,
+            triplets: Vec::new(),
+            rhs: Vec::new(),
+        };
+        let shrink = |i: usize| if i > col_k { i - 1 } else { i };
+        for &(i, j, v) in &sys.triplets {
+            if i != col_k && j != col_k {
+                small.triplets.push((shrink(i), shrink(j), v));
+            }
+        }
+        small.rhs = sys
+            .rhs
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != col_k)
+            .map(|(_, &v)| v)
+            .collect();
+        for method in METHODS {
+            let (_, x_off) = solve_sparse(&off, method);
+            let (_, x_small) = solve_sparse(&small, method);
+            assert!(
+                x_off[col_k].abs() < 1e-14,
+                "{method:?}: λ_k = {:e}",
+                x_off[col_k]
+            );
+            let rest: Vec<f64> = x_off
+                .iter()
+                .enumerate()
+                .filter(|&(i, _)| i != col_k)
+                .map(|(_, &v)| v)
+                .collect();
+            let rel = rel_diff(&rest, &x_small);
+            assert!(rel < 1e-10, "{method:?}: rel diff {rel:e}");
+        }
+    }
+
+    #[test]
+    fn multiple_right_hand_sides_after_one_factorisation() {
+        let sys = RandomKkt::new(300, 150, 5);
+        let entries = sys.entries();
+        let vals = sys.values();
+        let mut rng = super::reference::XorShift::new(99);
+        for method in METHODS {
+            let (mut solver, slots) = sys.build(method).unwrap();
+            RandomKkt::load(&mut solver, &slots, &vals);
+            solver.factor().unwrap();
+            for _ in 0..7 {
+                let b: Vec<f64> = (0..solver.dim()).map(|_| rng.range(-1.0, 1.0)).collect();
+                let mut x = b.clone();
+                solver.solve_in_place(&mut x).unwrap();
+                let dense = solve_dense(sys.n_p, sys.n_d, &entries, &vals, &b);
+                assert!(rel_diff(&x, &dense) < 1e-9, "{method:?}");
+                assert!(solver.residual_inf(&x, &b) < 1e-10);
+            }
+        }
+    }
+
+    #[test]
+    fn nan_value_or_rhs_is_an_error_not_a_panic() {
+        let sys = RandomKkt::new(30, 12, 4);
+        for method in METHODS {
+            let (mut solver, slots) = sys.build(method).unwrap();
+            let mut vals = sys.values();
+            // a NaN in a G entry names its dual row
+            let t = sys
+                .triplets
+                .iter()
+                .position(|&(_, j, _)| j == sys.n_p + 5)
+                .unwrap();
+            vals[t] = f64::NAN;
+            RandomKkt::load(&mut solver, &slots, &vals);
+            let err = solver.factor().unwrap_err().to_string();
+            assert!(err.contains("dual row 5"), "{err}");
+            // solving after a failed factorisation is an error too
+            let mut x = sys.rhs.clone();
+            assert!(solver.solve_in_place(&mut x).is_err());
+            // a NaN in M̃ names a primal row
+            let mut vals = sys.values();
+            vals[0] = f64::INFINITY;
+            RandomKkt::load(&mut solver, &slots, &vals);
+            let err = solver.factor().unwrap_err().to_string();
+            assert!(err.contains("primal row"), "{err}");
+            // a NaN right-hand side
+            RandomKkt::load(&mut solver, &slots, &sys.values());
+            solver.factor().unwrap();
+            x[sys.n_p + 2] = f64::NAN;
+            let err = solver.solve_in_place(&mut x).unwrap_err().to_string();
+            assert!(err.contains("dual row 2"), "{err}");
+            // wrong length
+            assert!(solver.solve_in_place(&mut [0.0; 3]).is_err());
+        }
+    }
+
+    /// Two identical constraint rows make the exact KKT matrix singular. Both methods
+    /// still factor (the −δ dual regularisation makes the matrix quasi-definite). For a
+    /// consistent right-hand side (equal r_d) they return the least-norm split λ₀ = λ₁
+    /// (LDLᵀ to 1e-6; LU only to ~1e-5, its round-off in the null direction λ₀ − λ₁ being
+    /// amplified by 1/δ) with both block residuals at round-off level; for contradictory r_d the solve
+    /// reports an error naming the offending row instead of a wrong answer.
+    #[test]
+    fn rank_deficient_g() {
+        let mut sys = RandomKkt::new(300, 150, 13);
+        let (c0, c1) = (sys.n_p, sys.n_p + 1);
+        // copy dual row 0 onto dual row 1
+        sys.triplets.retain(|t| t.1 != c1 || t.0 >= sys.n_p);
+        let row0: Vec<(usize, usize, f64)> = sys
+            .triplets
+            .iter()
+            .filter(|t| t.1 == c0 && t.0 < sys.n_p)
+            .map(|&(i, _, v)| (i, c1, v))
+            .collect();
+        sys.triplets.extend(row0);
+        sys.rhs[c1] = sys.rhs[c0];
+        for method in METHODS {
+            let (mut solver, x) = solve_sparse(&sys, method);
+            let (rp, rd) = block_residuals(&sys, &x);
+            assert!(
+                rp < 1e-9 && rd < 1e-9,
+                "{method:?}: residuals {rp:e} {rd:e}"
+            );
+            let split = (x[c0] - x[c1]).abs() / x[c0].abs().max(1e-12);
+            // LU's round-off in the null direction is amplified by 1/δ: split only ≈ equal
+            let split_tol = if method == KktMethod::Ldlt {
+                1e-6
+            } else {
+                1e-3
+            };
+            assert!(
+                split < split_tol,
+                "{method:?}: λ₀ = {:e}, λ₁ = {:e}",
+                x[c0],
+                x[c1]
+            );
+            // contradictory duplicate rows: an error, not a wrong answer
+            let mut b = sys.rhs.clone();
+            b[c1] += 0.5;
+            let err = solver.solve_in_place(&mut b).unwrap_err().to_string();
+            assert!(err.contains("dual row"), "{method:?}: {err}");
+        }
+    }
+}

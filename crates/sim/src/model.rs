@@ -1,0 +1,1013 @@
+//! `Model`: the compiled, immutable, SI plant built from a [`ModelSpec`] (DESIGN §3,
+//! STYLE §6.2).
+//!
+//! `Model::compile` validates the spec and builds, once:
+//! - the globe and tissue constants ([`Globe`]) and the muscle law ([`MuscleLaw`]);
+//! - each muscle's primary-position path ([`PrimaryPath`]: origin → pulley or trochlea →
+//!   tangent point → arc on the globe → insertion) and its strands fitted to it: each
+//!   rectus has an orbital-layer and a global-layer belly in parallel and a tendon in
+//!   series; the SO a belly and a tendon through the trochlea; the IO one belly; plus the
+//!   elastic IR–IO coupling strand between the closest points of the IR and IO paths;
+//! - the primary-position activations, from the torque balance of the primary-position
+//!   tensions (a small bounded minimum-norm problem), and pre-strained rest lengths so that
+//!   at primary position with those activations every belly carries one uniform tension
+//!   and every tendon carries its belly's tension (the plant starts near equilibrium);
+//! - every constraint, with its fixed sparsity pattern, and the flat index tables.
+//!
+//! Choices written down here (the paper is silent):
+//! - insertions are projected radially onto the single globe sphere;
+//! - both rectus layers share the path; each gets the layer fraction of F_max and of the
+//!   cross-section, so σ_max is the same in both;
+//! - the normalised fibre length is λ·(belly path length / l_opt), l_opt =
+//!   `lopt_over_belly_length` × `belly_length_mm`;
+//! - sliding points: up to 3 material points of each tendon (and of the IO's distal part)
+//!   whose rest position lies on the globe; contact candidates: 4 points on a distal strand
+//!   without sliding points, and 2 on the distal belly of each muscle with a tendon;
+//! - the IR–IO coupling strand is a straight elastic strand of axial stiffness k, attached to
+//!   the nearest IR strand (global belly or tendon) and to the IO at their closest points.
+
+use nalgebra::Vector3;
+
+use crate::constraint::{Constraint, ConstraintKind, StrandPoint, perpendiculars};
+use crate::curves::{FlScaling, ForceLengthCurves, ForceVelocity, MuscleLaw};
+use crate::error::{Result, SimError};
+use crate::globe::Globe;
+use crate::path::PrimaryPath;
+use crate::quadrature::GaussRule;
+use crate::spec::{ModelSpec, MuscleName, MuscleSpec};
+use crate::spline::{self, UniformKnots};
+use crate::state::State;
+use crate::step::{StepInput, project_positions, step};
+use crate::strand::{Strand, StrandKind};
+use crate::units::{GF, GF_PER_MM, MM, MM2, MPA};
+use crate::workspace::Workspace;
+
+/// Radius of the coupling strand's cross-section \[m\] (its E is chosen to give the
+/// stiffness k, so only E·A matters), 0.5 mm.
+const COUPLING_RADIUS: f64 = 0.5e-3;
+/// Pre-tension of the IR–IO coupling strand in primary position \[N\], 0.5 gf (ASSUMED).
+const COUPLING_PRETENSION: f64 = 0.5 * 9.80665e-3;
+/// Lower bound of every primary-position activation \[1\], 0.05 (all EOMs are innervated
+/// in primary position, Collins 1975; the innervation solver's default a0).
+pub const PRIMARY_MIN_ACTIVATION: f64 = 0.05;
+/// Control points of the SO tendon, which must bend by about 54° at the trochlea and
+/// slide through it: a coarse spline cannot carry a uniform tension around that corner.
+const SO_TENDON_CONTROL_POINTS: usize = 16;
+/// Polyline spacing of the primary paths \[m\], 0.25 mm.
+const PATH_SPACING: f64 = 0.25e-3;
+
+/// Step options (the `mjOption` of this model).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOptions {
+    /// Time step h \[s\], default 1 ms.
+    pub h: f64,
+    /// Baumgarte weight β \[1\] (from the model file).
+    pub beta: f64,
+    /// Contact rows activate when a candidate point is closer than this to the globe \[m\].
+    pub contact_margin: f64,
+    /// Maximum active-set passes per step (each pass refactors), default 3.
+    pub max_active_set_passes: usize,
+    /// Scale of the constraint rows in the KKT matrix \[√kg\]: rows of G and their
+    /// right-hand sides are multiplied by it (the multipliers divide by it), which
+    /// balances G against the tiny strand masses. Changes conditioning, not the solution.
+    pub row_scale: f64,
+}
+
+/// What part of a muscle a strand is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// Rectus orbital-layer belly (contractile).
+    OrbitalBelly,
+    /// Rectus global-layer belly (contractile).
+    GlobalBelly,
+    /// Oblique belly (contractile).
+    Belly,
+    /// Tendon (elastic).
+    Tendon,
+    /// IR–IO coupling strand (elastic).
+    Coupling,
+}
+
+/// How a strand is pre-strained in primary position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Prestrain {
+    /// Contractile: rest lengths giving one uniform tension at an activation.
+    UniformTension {
+        /// Activation \[1\].
+        activation: f64,
+        /// Tension \[N\].
+        tension: f64,
+    },
+    /// Elastic: a uniform strain.
+    Strain(f64),
+}
+
+/// One strand of the plant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StrandInfo {
+    /// The strand.
+    pub strand: Strand,
+    /// Owning muscle (`None` for the coupling strand).
+    pub muscle: Option<MuscleName>,
+    /// Its role.
+    pub role: Role,
+    /// Offset of its first control point in the flat control-point arrays.
+    pub ctrl_offset: usize,
+    /// Its knot vector.
+    pub knots: UniformKnots,
+    /// Its primary-position pre-strain.
+    pub prestrain: Prestrain,
+}
+
+/// A rectus pulley (prismatic joint).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PulleyInfo {
+    /// Axis point (the pulley location in primary position) \[m\].
+    pub point: Vector3<f64>,
+    /// Unit axis.
+    pub axis: Vector3<f64>,
+    /// Travel limits along the axis \[m\] (reported, not enforced).
+    pub travel: [f64; 2],
+    /// The constrained material points: (strand index, u).
+    pub points: Vec<(usize, f64)>,
+}
+
+/// One muscle of the plant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MuscleInfo {
+    /// Name.
+    pub name: MuscleName,
+    /// Maximum isometric force F_max \[N\].
+    pub f_max: f64,
+    /// Optimal fibre length l_opt \[m\].
+    pub l_opt: f64,
+    /// Primary path.
+    pub path: PrimaryPath,
+    /// Indices of its contractile strands.
+    pub bellies: Vec<usize>,
+    /// Index of its tendon strand, if any.
+    pub tendon: Option<usize>,
+    /// The pulley, for the recti.
+    pub pulley: Option<PulleyInfo>,
+    /// Insertion in the globe body frame \[m\].
+    pub insertion_body: Vector3<f64>,
+    /// Primary-position tension (all layers) at the primary activation \[N\].
+    pub primary_tension: f64,
+}
+
+/// The compiled plant.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    /// Globe and tissue.
+    pub globe: Globe,
+    /// Curves, FL scaling and force–velocity.
+    pub law: MuscleLaw,
+    /// All strands; muscles' strands first, in muscle order, then the coupling strand.
+    pub strands: Vec<StrandInfo>,
+    /// The six muscles, in [`MuscleName::ALL`] order.
+    pub muscles: Vec<MuscleInfo>,
+    /// All constraints.
+    pub constraints: Vec<Constraint>,
+    /// Total number of control points.
+    pub n_ctrl: usize,
+    /// First scalar velocity unknown of each strand (ω takes 0..3).
+    pub dof_offset: Vec<usize>,
+    /// Knot vector of each strand (a copy of `strands[s].knots`, for the constraints).
+    pub knots: Vec<UniformKnots>,
+    /// Number of scalar velocity unknowns, 3 + 3·n_ctrl.
+    pub n_dof: usize,
+    /// Number of constraint rows.
+    pub n_rows: usize,
+    /// First row of each constraint.
+    pub row_offset: Vec<usize>,
+    /// Number of tracked trochlea parameters.
+    pub n_trochlea: usize,
+    /// Initial trochlea parameters (closest point on the rest shape).
+    pub trochlea_u0: Vec<f64>,
+    /// Primary-position activations, [`MuscleName::ALL`] order \[1\]: they hold the
+    /// globe in primary position once the strands have settled.
+    pub primary_activation: [f64; 6],
+    /// Settled primary-position control points (the start of [`State::primary`]) \[m\].
+    pub primary_q: Vec<Vector3<f64>>,
+    /// Net torque the settled plant still exerts on the globe at primary position with the
+    /// primary activations \[N·m\] (what the settling could not remove).
+    pub primary_residual_torque: Vector3<f64>,
+    /// Step options.
+    pub opt: StepOptions,
+    /// Length scale for tolerances: the globe radius \[m\].
+    pub length_scale: f64,
+    /// Model name (from the file).
+    pub name: String,
+}
+
+/// Everything a muscle needs before strands are built.
+struct MuscleGeometry {
+    path: PrimaryPath,
+    s_junction: f64,
+    l_ratio: f64,
+    l_opt: f64,
+    f_max: f64,
+    torque_dir: Vector3<f64>,
+}
+
+impl Model {
+    /// Compiles a validated spec (its curves file is read here).
+    ///
+    /// # Errors
+    /// [`SimError`] from validation, the curves file, or an inconsistent geometry.
+    pub fn compile(spec: &ModelSpec) -> Result<Model> {
+        spec.validate()?;
+        let globe = Globe::from_spec(spec)?;
+        let radius = globe.radius;
+        let fm = &spec.force_model;
+        let curves = ForceLengthCurves::load(&spec.curves_path())?;
+        let law = MuscleLaw::new(
+            curves,
+            FlScaling {
+                active_force: fm.fl_active_force_scale.value,
+                active_length: fm.fl_active_length_scale.value,
+                passive_force: fm.fl_passive_force_scale.value,
+            },
+            ForceVelocity {
+                b: fm.fv_curvature_m_per_s.value,
+                a_over_f0: fm.fv_shortening_a_over_f0.value,
+            },
+        )?
+        .with_passive_viscosity(fm.passive_viscosity_s_per_m.value)?;
+        let rule = if spec.numerics.gauss_points_per_span == 5 {
+            GaussRule::Five
+        } else {
+            GaussRule::Four
+        };
+
+        // paths, normalisation and pulling directions of the six muscles
+        let mut geo = Vec::with_capacity(6);
+        for m in MuscleName::ALL {
+            geo.push(muscle_geometry(spec, m, radius)?);
+        }
+
+        // primary-position activations from the torque balance
+        let a0 =
+            primary_activations(&law, &geo).map_err(|e| SimError::model("primary position", e))?;
+
+        // strands
+        let frac = spec.layers.orbital_layer_fraction.value;
+        let rho = spec.materials.muscle_density_kg_m3.value;
+        let e_tendon = MPA.to_si(spec.materials.tendon_youngs_modulus_mpa.value);
+        let n_belly = spec.numerics.belly_control_points;
+        let n_tendon = spec.numerics.tendon_control_points;
+        let active_pulley = spec.layers.orbital_layer_inserts_on_pulley;
+        let mut strands: Vec<StrandInfo> = Vec::new();
+        let mut muscles = Vec::with_capacity(6);
+        let mut ctrl_offset = 0;
+        let mut push = |strands: &mut Vec<StrandInfo>,
+                        strand: Strand,
+                        muscle: Option<MuscleName>,
+                        role: Role,
+                        prestrain: Prestrain|
+         -> Result<usize> {
+            let knots = UniformKnots::new(strand.n_ctrl())?;
+            let n = strand.n_ctrl();
+            let strand = apply_prestrain(strand, &law, prestrain)?;
+            strands.push(StrandInfo {
+                strand,
+                muscle,
+                role,
+                ctrl_offset,
+                knots,
+                prestrain,
+            });
+            ctrl_offset += n;
+            Ok(strands.len() - 1)
+        };
+        for (mi, m) in MuscleName::ALL.into_iter().enumerate() {
+            let ms = spec.muscle.get(m);
+            let g = &geo[mi];
+            let a = a0[mi];
+            let t_total = g.f_max * (a * law.fl(g.l_ratio).0 + law.fp(g.l_ratio).0);
+            let belly_path = g.path.sub_path(0.0, g.s_junction);
+            let layers: Vec<(Role, f64)> = if m.is_rectus() {
+                vec![(Role::OrbitalBelly, frac), (Role::GlobalBelly, 1.0 - frac)]
+            } else {
+                vec![(Role::Belly, 1.0)]
+            };
+            let mut bellies = Vec::new();
+            for (role, f) in &layers {
+                let name = format!("{m} {}", role_name(*role));
+                // the orbital layer ends on its pulley under the active-pulley hypothesis
+                let path_pts = if active_pulley && *role == Role::OrbitalBelly {
+                    let s_via = g
+                        .path
+                        .s_via
+                        .ok_or_else(|| SimError::model(&name, "active pulley needs a pulley"))?;
+                    g.path.sub_path(0.0, s_via)
+                } else {
+                    belly_path.clone()
+                };
+                let radii = belly_radii(ms, *f, n_belly);
+                let a_max = MM2.to_si(ms.csa_max_mm2.value) * f;
+                let sigma_max = g.f_max * f / a_max;
+                let kind = StrandKind::Contractile {
+                    sigma_max,
+                    l_ratio: g.l_ratio,
+                    muscle_rest_length: g.s_junction,
+                };
+                let strand =
+                    Strand::from_polyline(&name, &path_pts, n_belly, radii, rho, kind, rule)?;
+                // pre-strain: one uniform tension f·T along the belly at the primary activation
+                let pre = Prestrain::UniformTension {
+                    activation: a,
+                    tension: t_total * f,
+                };
+                bellies.push(push(&mut strands, strand, Some(m), *role, pre)?);
+            }
+            let tendon = if ms.tendon_length_mm.value > 0.0 {
+                let name = format!("{m} tendon");
+                let area = MM2.to_si(ms.tendon_csa_mm2.as_ref().map(|q| q.value).unwrap_or(1.0));
+                let r = (area / std::f64::consts::PI).sqrt();
+                let pts = g.path.sub_path(g.s_junction, g.path.length());
+                let n = if m == MuscleName::SO {
+                    SO_TENDON_CONTROL_POINTS
+                } else {
+                    n_tendon
+                };
+                let strand = Strand::from_polyline(
+                    &name,
+                    &pts,
+                    n,
+                    vec![r; n],
+                    rho,
+                    StrandKind::elastic(e_tendon),
+                    rule,
+                )?;
+                // pre-strain carrying the belly tension
+                let pre = Prestrain::Strain(t_total / (e_tendon * area));
+                Some(push(&mut strands, strand, Some(m), Role::Tendon, pre)?)
+            } else {
+                None
+            };
+            let insertion = *g.path.points.last().unwrap_or(&Vector3::zeros());
+            muscles.push(MuscleInfo {
+                name: m,
+                f_max: g.f_max,
+                l_opt: g.l_opt,
+                path: g.path.clone(),
+                bellies,
+                tendon,
+                pulley: None,
+                insertion_body: insertion,
+                primary_tension: t_total,
+            });
+        }
+
+        // ir–io coupling strand between the closest points of the two muscles
+        let coupling = coupling_strand(spec, &strands, &muscles, rho, rule)?;
+        let (cpl_strand, ir_at, io_at, cpl_pre) = coupling;
+        let cpl = push(&mut strands, cpl_strand, None, Role::Coupling, cpl_pre)?;
+        let n_ctrl = ctrl_offset;
+
+        // constraints
+        let mut constraints = Vec::new();
+        let mut n_trochlea = 0;
+        let mut trochlea_u0 = Vec::new();
+        let ctrl = |s: usize, c: usize| StrandPoint::Ctrl { strand: s, ctrl: c };
+        let last = |strands: &[StrandInfo], s: usize| strands[s].strand.n_ctrl() - 1;
+        for (mi, m) in MuscleName::ALL.into_iter().enumerate() {
+            let ms = spec.muscle.get(m);
+            let info = muscles[mi].clone();
+            let origin = info.path.points[0];
+            // origins
+            for &b in &info.bellies {
+                constraints.push(Constraint {
+                    name: format!("{} origin", strands[b].strand.name()),
+                    kind: ConstraintKind::Fixed {
+                        at: ctrl(b, 0),
+                        point: origin,
+                    },
+                });
+            }
+            // belly–tendon junctions (the orbital layer joins its pulley point instead under the active-pulley hypothesis)
+            if let Some(t) = info.tendon {
+                for &b in &info.bellies {
+                    if active_pulley && strands[b].role == Role::OrbitalBelly {
+                        continue;
+                    }
+                    constraints.push(Constraint {
+                        name: format!("{} junction", strands[b].strand.name()),
+                        kind: ConstraintKind::Joint {
+                            a: ctrl(b, last(&strands, b)),
+                            b: ctrl(t, 0),
+                        },
+                    });
+                }
+            }
+            // insertion
+            let distal = info.tendon.unwrap_or(info.bellies[0]);
+            constraints.push(Constraint {
+                name: format!("{m} insertion"),
+                kind: ConstraintKind::Insertion {
+                    at: ctrl(distal, last(&strands, distal)),
+                    r_body: info.insertion_body,
+                },
+            });
+            // pulleys
+            if m.is_rectus() {
+                let p = ms
+                    .pulley_mm
+                    .as_ref()
+                    .map(|q| q.vector() * MM.to_si(1.0))
+                    .unwrap_or_default();
+                let axis = ms
+                    .pulley_axis
+                    .as_ref()
+                    .map(|q| q.vector().normalize())
+                    .unwrap_or_else(Vector3::y);
+                let (e1, e2) = perpendiculars(&axis);
+                let travel = ms
+                    .pulley_travel_mm
+                    .as_ref()
+                    .map(|q| [MM.to_si(q.value[0]), MM.to_si(q.value[1])])
+                    .unwrap_or([0.0, 0.0]);
+                let mut points = Vec::new();
+                for &b in &info.bellies {
+                    let rest = strands[b].strand.rest();
+                    let u = spline::closest_point(rest, &p, 0.8)?.u;
+                    if active_pulley && strands[b].role == Role::OrbitalBelly {
+                        // the orbital layer's end pulls the global layer's pulley point
+                        let gl = info.bellies[1];
+                        let ug = spline::closest_point(strands[gl].strand.rest(), &p, 0.8)?.u;
+                        constraints.push(Constraint {
+                            name: format!("{} on pulley", strands[b].strand.name()),
+                            kind: ConstraintKind::Joint {
+                                a: ctrl(b, last(&strands, b)),
+                                b: StrandPoint::Material { strand: gl, u: ug },
+                            },
+                        });
+                        continue;
+                    }
+                    constraints.push(Constraint {
+                        name: format!("{} pulley", strands[b].strand.name()),
+                        kind: ConstraintKind::Pulley {
+                            at: StrandPoint::Material { strand: b, u },
+                            point: p,
+                            axis,
+                            normals: [e1, e2],
+                        },
+                    });
+                    points.push((b, u));
+                }
+                muscles[mi].pulley = Some(PulleyInfo {
+                    point: p,
+                    axis,
+                    travel,
+                    points,
+                });
+            }
+            // trochlea
+            if m == MuscleName::SO {
+                let t = info.tendon.ok_or_else(|| {
+                    SimError::model("SO", "the SO needs a tendon through the trochlea")
+                })?;
+                let p = ms
+                    .trochlea_mm
+                    .as_ref()
+                    .map(|q| q.vector() * MM.to_si(1.0))
+                    .unwrap_or_default();
+                let u = spline::closest_point(strands[t].strand.rest(), &p, 0.2)?.u;
+                constraints.push(Constraint {
+                    name: "SO trochlea".into(),
+                    kind: ConstraintKind::Trochlea {
+                        strand: t,
+                        point: p,
+                        slot: n_trochlea,
+                    },
+                });
+                trochlea_u0.push(u);
+                n_trochlea += 1;
+            }
+            // sliding points and contact candidates on the distal strand
+            let (slides, contacts) = surface_points(&strands[distal].strand, radius);
+            for u in slides {
+                constraints.push(Constraint {
+                    name: format!("{m} slide u={u:.2}"),
+                    kind: ConstraintKind::Slide {
+                        at: StrandPoint::Material { strand: distal, u },
+                    },
+                });
+            }
+            for u in contacts {
+                constraints.push(Constraint {
+                    name: format!("{m} contact u={u:.2}"),
+                    kind: ConstraintKind::Contact {
+                        at: StrandPoint::Material { strand: distal, u },
+                    },
+                });
+            }
+            // contact candidates on the distal belly of muscles with a tendon
+            if info.tendon.is_some() {
+                for &b in &info.bellies {
+                    for u in [0.85, 0.95] {
+                        constraints.push(Constraint {
+                            name: format!("{} contact u={u:.2}", strands[b].strand.name()),
+                            kind: ConstraintKind::Contact {
+                                at: StrandPoint::Material { strand: b, u },
+                            },
+                        });
+                    }
+                }
+            }
+        }
+        // coupling strand ends
+        let lc = last(&strands, cpl);
+        constraints.push(Constraint {
+            name: "IR-IO coupling (IR end)".into(),
+            kind: ConstraintKind::Joint {
+                a: ctrl(cpl, 0),
+                b: ir_at,
+            },
+        });
+        constraints.push(Constraint {
+            name: "IR-IO coupling (IO end)".into(),
+            kind: ConstraintKind::Joint {
+                a: ctrl(cpl, lc),
+                b: io_at,
+            },
+        });
+        constraints.push(Constraint {
+            name: "globe lock".into(),
+            kind: ConstraintKind::GlobeLock,
+        });
+
+        // index tables
+        let dof_offset: Vec<usize> = strands.iter().map(|s| 3 + 3 * s.ctrl_offset).collect();
+        let mut row_offset = Vec::with_capacity(constraints.len());
+        let mut n_rows = 0;
+        for c in &constraints {
+            row_offset.push(n_rows);
+            n_rows += c.n_rows();
+        }
+        // typical mass per control point sets the constraint-row scale
+        let mass_total: f64 = strands.iter().map(|s| s.strand.total_mass()).sum();
+        let row_scale = (mass_total / n_ctrl as f64).sqrt();
+        let mut primary_activation = [0.0; 6];
+        primary_activation.copy_from_slice(&a0);
+        let knots = strands.iter().map(|s| s.knots).collect();
+        let mut model = Model {
+            globe,
+            law,
+            strands,
+            muscles,
+            constraints,
+            n_ctrl,
+            knots,
+            dof_offset,
+            n_dof: 3 + 3 * n_ctrl,
+            n_rows,
+            row_offset,
+            n_trochlea,
+            trochlea_u0,
+            primary_activation,
+            primary_q: Vec::new(),
+            primary_residual_torque: Vector3::zeros(),
+            opt: StepOptions {
+                h: 1e-3,
+                beta: spec.numerics.baumgarte_beta,
+                contact_margin: 0.0,
+                max_active_set_passes: 3,
+                row_scale,
+            },
+            length_scale: radius,
+            name: spec.meta.name.clone(),
+        };
+        model.make_consistent(rule)?;
+        model.settle_primary(&geo)?;
+        Ok(model)
+    }
+
+    /// Projects the fitted rest shapes onto the constraints (pulleys, trochlea, sliding
+    /// points, joints; the fitted splines round the corners of the primary path) and
+    /// rebuilds every strand on the projected shape with its pre-strain, so that the
+    /// primary state satisfies every constraint.
+    fn make_consistent(&mut self, rule: GaussRule) -> Result<()> {
+        let mut state = State::primary(self);
+        let mut ws = Workspace::new(self)?;
+        let violation = project_positions(self, &mut state, &mut ws, 10)?;
+        if violation > 1e-9 {
+            return Err(SimError::model(
+                "primary position",
+                format!(
+                    "the constraints cannot all be met: {:.3e} mm left after projection",
+                    violation * 1e3
+                ),
+            ));
+        }
+        for info in &mut self.strands {
+            let n = info.strand.n_ctrl();
+            let rest = state.q[info.ctrl_offset..info.ctrl_offset + n].to_vec();
+            let s = &info.strand;
+            let rebuilt = Strand::new(
+                s.name(),
+                rest,
+                s.radii().to_vec(),
+                s.density(),
+                *s.kind(),
+                rule,
+            )?;
+            info.strand = apply_prestrain(rebuilt, &self.law, info.prestrain)?;
+        }
+        self.trochlea_u0 = state.trochlea_u;
+        self.primary_q = self
+            .strands
+            .iter()
+            .flat_map(|s| s.strand.rest().to_vec())
+            .collect();
+        Ok(())
+    }
+
+    /// Settles the strands with the globe held at primary position and corrects the
+    /// activations until the plant holds the globe by itself: each round runs
+    /// `SETTLE_STEPS` steps with the globe locked, reads the torque the lock supplies, and
+    /// changes the activations by the smallest amount that cancels it (box QP with the
+    /// approximate torque-per-activation F_i·fl_i·d_i of the compile-time balance).
+    fn settle_primary(&mut self, geo: &[MuscleGeometry]) -> Result<()> {
+        use nalgebra::{DMatrix, DVector};
+        const SETTLE_ROUNDS: usize = 12;
+        const SETTLE_STEPS: usize = 150;
+        let mut b = DMatrix::zeros(3, 6);
+        for (i, g) in geo.iter().enumerate() {
+            b.set_column(i, &(g.torque_dir * (g.f_max * self.law.fl(g.l_ratio).0)));
+        }
+        let lock = self
+            .constraint_index("globe lock")
+            .ok_or_else(|| SimError::model("primary position", "no globe lock"))?;
+        let lock_row = self.n_dof + self.row_offset[lock];
+        let mut state = State::primary(self);
+        let mut ws = Workspace::new(self)?;
+        let mut a = DVector::from_column_slice(&self.primary_activation);
+        let mut tau = Vector3::zeros();
+        let scale = b.amax().max(1e-12);
+        for _ in 0..SETTLE_ROUNDS {
+            let mut act = [0.0; 6];
+            act.copy_from_slice(a.as_slice());
+            let input = StepInput {
+                activation: act,
+                lock_globe: true,
+            };
+            for _ in 0..SETTLE_STEPS {
+                step(self, &mut state, &mut ws, &input)?;
+            }
+            // the lock's impulse per step, as a torque on the globe
+            tau = Vector3::from_fn(|k, _| -ws.x[lock_row + k] * self.opt.row_scale / self.opt.h);
+            if tau.norm() < 1e-9 * scale {
+                break;
+            }
+            // smallest activation change whose torque replaces the lock: B·Δa = τ_lock
+            let w = 1e8 / (scale * scale);
+            let target = &b * &a + DVector::from_column_slice(tau.as_slice());
+            let p = (b.transpose() * &b) * (2.0 * w) + DMatrix::identity(6, 6) * 2.0;
+            let q = -(b.transpose() * target) * (2.0 * w) - &a * 2.0;
+            let lo = DVector::from_element(6, PRIMARY_MIN_ACTIVATION);
+            let hi = DVector::from_element(6, 1.0);
+            crate::boxqp::solve(&p, &q, &lo, &hi, &mut a)?;
+        }
+        self.primary_activation.copy_from_slice(a.as_slice());
+        self.primary_q = state.q.clone();
+        self.trochlea_u0 = state.trochlea_u.clone();
+        self.primary_residual_torque = tau;
+        Ok(())
+    }
+
+    /// The model with a different time step.
+    ///
+    /// # Errors
+    /// [`SimError::Model`] if `h` is not finite and positive.
+    pub fn with_time_step(mut self, h: f64) -> Result<Model> {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(SimError::model(
+                "time step",
+                format!("h = {h} s must be finite and > 0"),
+            ));
+        }
+        self.opt.h = h;
+        Ok(self)
+    }
+
+    /// Index of the constraint named `name`.
+    pub fn constraint_index(&self, name: &str) -> Option<usize> {
+        self.constraints.iter().position(|c| c.name == name)
+    }
+
+    /// The muscle of a strand's activation (`None` for elastic strands).
+    pub fn strand_activation_index(&self, s: usize) -> Option<usize> {
+        let info = &self.strands[s];
+        match info.role {
+            Role::OrbitalBelly | Role::GlobalBelly | Role::Belly => {
+                info.muscle.map(MuscleName::index)
+            }
+            Role::Tendon | Role::Coupling => None,
+        }
+    }
+}
+
+/// Human-readable role name.
+pub fn role_name(r: Role) -> &'static str {
+    match r {
+        Role::OrbitalBelly => "orbital layer",
+        Role::GlobalBelly => "global layer",
+        Role::Belly => "belly",
+        Role::Tendon => "tendon",
+        Role::Coupling => "coupling",
+    }
+}
+
+fn muscle_geometry(spec: &ModelSpec, m: MuscleName, radius: f64) -> Result<MuscleGeometry> {
+    let ms = spec.muscle.get(m);
+    let mm = MM.to_si(1.0);
+    let origin = ms.origin_mm.vector() * mm;
+    let insertion = ms.insertion_mm.vector().normalize() * radius;
+    let via = if let Some(t) = &ms.trochlea_mm {
+        Some(t.vector() * mm)
+    } else if ms.pulley_in_path() {
+        ms.pulley_mm.as_ref().map(|p| p.vector() * mm)
+    } else {
+        None
+    };
+    let path = PrimaryPath::new(m.as_str(), origin, via, insertion, radius, PATH_SPACING)?;
+    let tendon = MM.to_si(ms.tendon_length_mm.value);
+    let s_junction = path.length() - tendon;
+    let min_belly = 0.3 * path.length();
+    if s_junction < min_belly || s_junction < path.s_via.unwrap_or(0.0) - 1e-9 && m.is_rectus() {
+        return Err(SimError::invalid(
+            &spec.path,
+            format!("muscle.{m}.tendon_length_mm"),
+            format!(
+                "{} mm leaves too short a belly on the {:.2} mm primary path",
+                ms.tendon_length_mm.value,
+                path.length() * 1e3
+            ),
+        ));
+    }
+    let l_opt = spec.force_model.lopt_over_belly_length.value * MM.to_si(ms.belly_length_mm.value);
+    let l_ratio = s_junction / l_opt;
+    // tension pulls the insertion back along the path
+    let n = path.points.len();
+    let t = (path.points[n - 2] - path.points[n - 1]).normalize();
+    Ok(MuscleGeometry {
+        torque_dir: insertion.cross(&t),
+        path,
+        s_junction,
+        l_ratio,
+        l_opt,
+        f_max: GF.to_si(ms.max_isometric_force_gf.value),
+    })
+}
+
+/// Radii of a belly's control points: A(s) = A_max·profile(s)·fraction, r = √(A/π).
+fn belly_radii(ms: &MuscleSpec, fraction: f64, n: usize) -> Vec<f64> {
+    let a_max = MM2.to_si(ms.csa_max_mm2.value) * fraction;
+    let pts = &ms.csa_profile.points;
+    (0..n)
+        .map(|i| {
+            let s = i as f64 / (n - 1) as f64;
+            let k = pts.partition_point(|p| p[0] < s).clamp(1, pts.len() - 1);
+            let (s0, s1) = (pts[k - 1][0], pts[k][0]);
+            let w = if s1 > s0 {
+                ((s - s0) / (s1 - s0)).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let frac = pts[k - 1][1] * (1.0 - w) + pts[k][1] * w;
+            (a_max * frac / std::f64::consts::PI).sqrt()
+        })
+        .collect()
+}
+
+/// Primary-position activations: the activations closest to a_min (least squares) whose
+/// primary-position tensions balance the globe, τ_i = F_i·(a_i·fl(λ_i) + fp(λ_i))·d_i with
+/// d_i the unit-tension torque at the insertion, a_min ≤ a_i ≤ 1. Solved as a box QP with a
+/// heavy weight on the torque balance: min w‖Σ τ_i‖² + ‖a − a_min‖².
+fn primary_activations(
+    law: &MuscleLaw,
+    geo: &[MuscleGeometry],
+) -> std::result::Result<Vec<f64>, String> {
+    use nalgebra::{DMatrix, DVector};
+    let n = geo.len();
+    let mut tau_p = Vector3::zeros();
+    let mut b = DMatrix::zeros(3, n);
+    for (i, g) in geo.iter().enumerate() {
+        tau_p += g.torque_dir * (g.f_max * law.fp(g.l_ratio).0);
+        b.set_column(i, &(g.torque_dir * (g.f_max * law.fl(g.l_ratio).0)));
+    }
+    // scale the balance so the weight is dimensionless
+    let scale = b.amax().max(1e-12);
+    let w = 1e8 / (scale * scale);
+    let tau_p = DVector::from_column_slice(tau_p.as_slice());
+    let p = (b.transpose() * &b) * (2.0 * w) + DMatrix::identity(n, n) * 2.0;
+    let q = (b.transpose() * tau_p) * (2.0 * w)
+        - DVector::from_element(n, 2.0 * PRIMARY_MIN_ACTIVATION);
+    let lo = DVector::from_element(n, PRIMARY_MIN_ACTIVATION);
+    let hi = DVector::from_element(n, 1.0);
+    let mut a = lo.clone();
+    crate::boxqp::solve(&p, &q, &lo, &hi, &mut a).map_err(|e| e.to_string())?;
+    Ok(a.iter().copied().collect())
+}
+
+/// Applies a pre-strain to a freshly built strand.
+fn apply_prestrain(strand: Strand, law: &MuscleLaw, pre: Prestrain) -> Result<Strand> {
+    match pre {
+        Prestrain::UniformTension {
+            activation,
+            tension,
+        } => uniform_tension_rest(strand, law, activation, tension),
+        Prestrain::Strain(eps0) => {
+            let rest: Vec<f64> = strand
+                .rest_length_density()
+                .iter()
+                .map(|l| l / (1.0 + eps0))
+                .collect();
+            strand.with_rest_length_density(rest)
+        }
+    }
+}
+
+/// Rest length density giving one uniform tension `t` along a contractile strand at
+/// activation `a` in its rest shape: at each quadrature point solve
+/// A·σ_max·(a·fl(λ·l_r) + fp(λ·l_r)) = t for λ by bisection, then L = |p̄'|/λ.
+fn uniform_tension_rest(strand: Strand, law: &MuscleLaw, a: f64, t: f64) -> Result<Strand> {
+    let StrandKind::Contractile {
+        sigma_max, l_ratio, ..
+    } = *strand.kind()
+    else {
+        return Ok(strand);
+    };
+    let tension = |area: f64, lambda: f64| {
+        area * sigma_max * (a * law.fl(lambda * l_ratio).0 + law.fp(lambda * l_ratio).0)
+    };
+    let mut rest = Vec::with_capacity(strand.areas().len());
+    for (area, l) in strand.areas().iter().zip(strand.rest_length_density()) {
+        let (mut lo, mut hi) = (0.7, 1.8);
+        if tension(*area, hi) < t {
+            return Err(SimError::model(
+                strand.name(),
+                format!(
+                    "cannot carry the primary tension {:.3} gf at its thinnest section",
+                    GF.from_si(t)
+                ),
+            ));
+        }
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if tension(*area, mid) < t {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        rest.push(l / (0.5 * (lo + hi)));
+    }
+    strand.with_rest_length_density(rest)
+}
+
+/// Sliding points (up to 3, on the globe in the rest shape, away from the ends, at least
+/// 0.2 apart in u) and
+/// contact candidates (4, only on a distal strand without sliding points).
+fn surface_points(strand: &Strand, radius: f64) -> (Vec<f64>, Vec<f64>) {
+    let rest = strand.rest();
+    // on-sphere samples away from the ends, picked from the insertion end backwards at
+    // least 0.2 apart in u (closer rows would be nearly parallel: an ill-conditioned G)
+    let on: Vec<f64> = (2..=18)
+        .rev()
+        .map(|k| k as f64 / 20.0)
+        .filter(|&u| {
+            spline::point(rest, u)
+                .map(|p| (p.norm() - radius).abs() < 0.1e-3)
+                .unwrap_or(false)
+        })
+        .collect();
+    // at most n − 3 rows: more normal rows than free control points make G rank-deficient
+    let max_slides = 3.min(strand.n_ctrl().saturating_sub(3));
+    let mut slides: Vec<f64> = Vec::new();
+    for u in on {
+        if slides.len() < max_slides && slides.iter().all(|s| (s - u).abs() >= 0.2 - 1e-9) {
+            slides.push(u);
+        }
+    }
+    slides.reverse();
+    // contact candidates only where no sliding point already holds the strand on the globe
+    // (more normal rows than the strand's free control points would make G rank-deficient)
+    let contacts = if slides.is_empty() {
+        (1..=4).map(|k| k as f64 / 5.0).collect()
+    } else {
+        Vec::new()
+    };
+    (slides, contacts)
+}
+
+/// The IR–IO coupling strand and its two attachment points.
+fn coupling_strand(
+    spec: &ModelSpec,
+    strands: &[StrandInfo],
+    muscles: &[MuscleInfo],
+    rho: f64,
+    rule: GaussRule,
+) -> Result<(Strand, StrandPoint, StrandPoint, Prestrain)> {
+    let ir = &muscles[MuscleName::IR.index()];
+    let io = &muscles[MuscleName::IO.index()];
+    let mut candidates: Vec<usize> = ir
+        .bellies
+        .iter()
+        .copied()
+        .filter(|&b| strands[b].role == Role::GlobalBelly)
+        .collect();
+    candidates.extend(ir.tendon);
+    let io_s = io.bellies[0];
+    let mut best = (f64::INFINITY, 0, 0.0, 0.0);
+    let samples = 200;
+    for &s in &candidates {
+        for i in 0..=samples {
+            let u = i as f64 / samples as f64;
+            let p = spline::point(strands[s].strand.rest(), u)?;
+            for j in 0..=samples {
+                let v = j as f64 / samples as f64;
+                let q = spline::point(strands[io_s].strand.rest(), v)?;
+                let d = (p - q).norm();
+                if d < best.0 {
+                    best = (d, s, u, v);
+                }
+            }
+        }
+    }
+    let (d, s, u, v) = best;
+    if d < 0.2e-3 {
+        return Err(SimError::model(
+            "IR-IO coupling",
+            format!(
+                "the IR and IO paths are only {:.3} mm apart: no room for a coupling strand",
+                d * 1e3
+            ),
+        ));
+    }
+    let p = spline::point(strands[s].strand.rest(), u)?;
+    let q = spline::point(strands[io_s].strand.rest(), v)?;
+    // a straight elastic strand with E·A/L = k
+    let k = GF_PER_MM.to_si(spec.ir_io_coupling.stiffness_gf_per_mm.value);
+    let area = std::f64::consts::PI * COUPLING_RADIUS * COUPLING_RADIUS;
+    let e = k * d / area;
+    let pts: Vec<Vector3<f64>> = (0..=8).map(|i| p + (q - p) * (i as f64 / 8.0)).collect();
+    let strand = Strand::from_polyline(
+        "IR-IO coupling",
+        &pts,
+        4,
+        vec![COUPLING_RADIUS; 4],
+        rho,
+        StrandKind::elastic(e),
+        rule,
+    )?;
+    // a small pre-tension keeps the strand off its slack kink, where the linearly implicit
+    // step would otherwise rattle between the tension and compression stiffness
+    let pre = Prestrain::Strain(COUPLING_PRETENSION / (e * area));
+    Ok((
+        strand,
+        StrandPoint::Material { strand: s, u },
+        StrandPoint::Material { strand: io_s, u: v },
+        pre,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn default_model() -> Model {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/orbit/human_right.toml");
+        Model::compile(&ModelSpec::load(&path).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn default_model_compiles_with_sane_tables() {
+        let m = default_model();
+        assert_eq!(m.muscles.len(), 6);
+        assert_eq!(m.strands.len(), 4 * 3 + 2 + 1 + 1);
+        assert_eq!(m.n_dof, 3 + 3 * m.n_ctrl);
+        // primary activations within bounds
+        for a in m.primary_activation {
+            assert!((PRIMARY_MIN_ACTIVATION - 1e-12..=1.0).contains(&a), "{a}");
+        }
+        // torque balance of the primary tensions (the activations' defining property)
+        let mut tau = Vector3::zeros();
+        for mi in &m.muscles {
+            let n = mi.path.points.len();
+            let t = (mi.path.points[n - 2] - mi.path.points[n - 1]).normalize();
+            tau += mi.insertion_body.cross(&t) * mi.primary_tension;
+        }
+        assert!(tau.norm() < 1e-6 * 0.012 * 1.5, "{tau:?}"); // < 1e-6 of F_max x radius
+        // every rectus has a pulley on both layers, the SO a trochlea
+        for mi in &m.muscles[..4] {
+            assert_eq!(mi.pulley.as_ref().unwrap().points.len(), 2);
+        }
+        assert_eq!(m.n_trochlea, 1);
+        let e = m.strands.iter().find(|s| s.role == Role::Coupling).unwrap();
+        assert!(e.strand.rest_length() > 0.2e-3);
+    }
+}

@@ -1,0 +1,535 @@
+//! One time step: the pipeline, top to bottom (paper Eq. 2, DESIGN §4).
+//!
+//! Reads the `Model` and the `State`, writes the `Workspace`, then advances the state.
+//! Passive and elastic forces (strand passive stress, tendons, coupling, orbital tissue)
+//! are linearly implicit, M̃ = M − h·∂f/∂v − h²·∂f/∂q; the active force a·f_a stays
+//! explicit, so the new velocities are affine in the activations (the innervation solver
+//! relies on that). The KKT system
+//!
+//! ```text
+//! [ M̃  Gᵀ ] [ Φ⁺ ]   [ (M − h·∂f/∂v)·Φ + h·f ]
+//! [ G   0 ] [ −λ ] = [ −(β/h)·g               ]
+//! ```
+//!
+//! is assembled into the fixed pattern of the workspace and factored with faer's sparse
+//! LDLᵀ; contact rows follow an active set (on when a candidate point reaches the globe,
+//! off when its multiplier would pull), refactoring at most
+//! `StepOptions::max_active_set_passes` times. Then the orientation is advanced by
+//! Rodrigues' formula, the control points by q⁺ = q + h·q̇⁺, and the trochlea contact
+//! parameter by a Newton closest-point search.
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+
+use crate::constraint::{ConstraintContext, ConstraintKind, RowsOut};
+use crate::error::{Result, SimError};
+use crate::globe::integrate_orientation;
+use crate::model::Model;
+use crate::spec::MuscleName;
+use crate::spline;
+use crate::state::State;
+use crate::workspace::Workspace;
+
+/// What drives one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInput {
+    /// Activation of each muscle, [`MuscleName::ALL`] order, in \[0, 1\].
+    pub activation: [f64; 6],
+    /// Hold the globe still (ω = 0): used to settle fixations.
+    pub lock_globe: bool,
+}
+
+/// What one step did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepReport {
+    /// Wall time of force and matrix assembly \[s\].
+    pub assembly_s: f64,
+    /// Wall time of the numeric factorisations \[s\].
+    pub factor_s: f64,
+    /// Wall time of the solves \[s\].
+    pub solve_s: f64,
+    /// Active-set passes (factorisations) taken.
+    pub passes: usize,
+    /// Active contact rows at the end of the step.
+    pub active_contacts: usize,
+    /// Largest constraint violation after the step \[m\].
+    pub max_violation: f64,
+    /// The constraint with the largest violation.
+    pub worst_constraint: String,
+}
+
+/// Advances `state` by one step of `model.opt.h`.
+///
+/// # Errors
+/// [`SimError::Numerical`] naming the step, the time and the muscle, strand or
+/// constraint concerned, for a non-finite or out-of-range activation, a non-finite state,
+/// a failed factorisation, or a constraint violation larger than half the globe radius
+/// (divergence).
+pub fn step(
+    model: &Model,
+    state: &mut State,
+    ws: &mut Workspace,
+    input: &StepInput,
+) -> Result<StepReport> {
+    let mut report = StepReport::default();
+    let h = model.opt.h;
+    let (step0, t0_s) = (state.step, state.t);
+    let numerical = move |what: String, message: String| SimError::Numerical {
+        step: step0,
+        t_s: t0_s,
+        what,
+        message,
+    };
+    for (i, a) in input.activation.iter().enumerate() {
+        if !(a.is_finite() && (0.0..=1.0).contains(a)) {
+            return Err(numerical(
+                format!("{} activation", MuscleName::ALL[i]),
+                format!("{a} is not in [0, 1]"),
+            ));
+        }
+    }
+
+    // assemble_forces: strand passive and active forces, passive stiffness, tissue torque
+    let t0 = Instant::now();
+    for (s, info) in model.strands.iter().enumerate() {
+        let range = info.ctrl_offset..info.ctrl_offset + info.strand.n_ctrl();
+        let a = model
+            .strand_activation_index(s)
+            .map_or(0.0, |i| input.activation[i]);
+        info.strand
+            .forces_into(
+                &state.q[range.clone()],
+                &state.q_dot[range],
+                a,
+                &model.law,
+                &mut ws.forces[s],
+            )
+            .map_err(|e| numerical(info.strand.name().to_string(), e.to_string()))?;
+    }
+    let tissue = model.globe.tissue_torque(&state.globe_q, &state.omega);
+
+    // assemble_mass: M̃ = M − h ∂f/∂v − h² ∂f/∂q into the fixed pattern
+    ws.kkt.set_zero();
+    let inertia = model.globe.inertia;
+    let k_rot = 0.5 * (tissue.d_rotation + tissue.d_rotation.transpose());
+    for &(i, j, slot) in &ws.globe_slots {
+        let m = if i == j { inertia } else { 0.0 };
+        ws.kkt
+            .add_value(slot, m - h * tissue.d_omega[(i, j)] - h * h * k_rot[(i, j)]);
+    }
+    // the active force's damping (force–velocity slope) and stiffness (length slope and
+    // geometric term) use the previous step's activation (lagged), so that the new
+    // velocities stay affine in the current activation
+    for (s, info) in model.strands.iter().enumerate() {
+        let mass = info.strand.mass();
+        let k = &ws.forces[s].stiffness;
+        let c = &ws.forces[s].active_damping_per_unit_a;
+        let a_lag = model
+            .strand_activation_index(s)
+            .map_or(0.0, |i| state.activation[i]);
+        for &(r, col, slot) in &ws.strand_slots[s] {
+            let (a, b) = (r / 3, col / 3);
+            let (i, j) = (r % 3, col % 3);
+            let m = if i == j { mass.get(a, b) } else { 0.0 };
+            let ka = ws.forces[s].active_stiffness_per_unit_a.get(a, b)[(i, j)];
+            let cp = ws.forces[s].damping.get(a, b)[(i, j)];
+            ws.kkt.add_value(
+                slot,
+                m - h * (cp + a_lag * c.get(a, b)[(i, j)])
+                    - h * h * (k.get(a, b)[(i, j)] + a_lag * ka),
+            );
+        }
+    }
+
+    // assemble_rhs: (M − h ∂f/∂v)Φ + h f without activation, and per muscle ∂/∂a_i
+    let n_p = model.n_dof;
+    ws.rhs.iter_mut().for_each(|v| *v = 0.0);
+    ws.x_active
+        .iter_mut()
+        .for_each(|x| x.iter_mut().for_each(|v| *v = 0.0));
+    let tau_el = tissue.torque - tissue.d_omega * state.omega;
+    for i in 0..3 {
+        ws.rhs[i] = inertia * state.omega[i] + h * tau_el[i];
+    }
+    for (s, info) in model.strands.iter().enumerate() {
+        let off = model.dof_offset[s];
+        let n = info.strand.n_ctrl();
+        let qd = &state.q_dot[info.ctrl_offset..info.ctrl_offset + n];
+        let mass = info.strand.mass();
+        let f = &ws.forces[s];
+        let muscle = model.strand_activation_index(s);
+        let a_lag = muscle.map_or(0.0, |i| state.activation[i]);
+        let c = &f.active_damping_per_unit_a;
+        for a in 0..n {
+            // (M − h·(C_p + a_lag·C_a))·q̇
+            let mut mv = Vector3::zeros();
+            for b in a.saturating_sub(3)..(a + 4).min(n) {
+                mv += qd[b] * mass.get(a, b)
+                    - (f.damping.get(a, b) + c.get(a, b) * a_lag) * qd[b] * h;
+            }
+            for i in 0..3 {
+                ws.rhs[off + 3 * a + i] = mv[i] + h * f.passive[a][i];
+                if let Some(mi) = muscle {
+                    ws.x_active[mi][off + 3 * a + i] = h * f.active_per_unit_a[a][i];
+                }
+            }
+        }
+    }
+    report.assembly_s += t0.elapsed().as_secs_f64();
+
+    // assemble_constraints, factor_kkt, solve_velocities: repeat while the active set changes
+    loop {
+        let t1 = Instant::now();
+        assemble_constraints(model, state, ws, input);
+        for (r, active) in ws.row_active.iter().enumerate() {
+            let slot = ws.dual_diag_slots[r];
+            ws.kkt.values_mut()[slot] = if *active { 0.0 } else { -1.0 };
+            ws.rhs[n_p + r] = if *active {
+                -(model.opt.beta / h) * ws.g[r] * model.opt.row_scale
+            } else {
+                0.0
+            };
+        }
+        report.assembly_s += t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        ws.kkt.factor().map_err(|e| renamed(e, model, state))?;
+        report.factor_s += t2.elapsed().as_secs_f64();
+        report.passes += 1;
+        let t3 = Instant::now();
+        for (x, r) in ws.x.iter_mut().zip(&ws.rhs) {
+            *x = *r;
+        }
+        for (mi, a) in input.activation.iter().enumerate() {
+            for (x, d) in ws.x.iter_mut().zip(&ws.x_active[mi]) {
+                *x += a * d;
+            }
+        }
+        ws.kkt
+            .solve_in_place(&mut ws.x)
+            .map_err(|e| renamed(e, model, state))?;
+        report.solve_s += t3.elapsed().as_secs_f64();
+        // release contacts whose multiplier pulls (x holds −λ)
+        let mut changed = false;
+        for (ci, c) in model.constraints.iter().enumerate() {
+            if matches!(c.kind, ConstraintKind::Contact { .. }) && state.contact_active[ci] {
+                let lambda = -ws.x[n_p + model.row_offset[ci]];
+                if lambda < 0.0 {
+                    state.contact_active[ci] = false;
+                    changed = true;
+                }
+            }
+        }
+        if !changed || report.passes >= model.opt.max_active_set_passes {
+            break;
+        }
+    }
+
+    // integrate: Rodrigues for the globe, explicit positions for the strands
+    if let Some(k) = ws.x[..n_p].iter().position(|v| !v.is_finite()) {
+        return Err(numerical(
+            dof_name(model, k),
+            "non-finite velocity after the solve".into(),
+        ));
+    }
+    state.omega = Vector3::new(ws.x[0], ws.x[1], ws.x[2]);
+    state.globe_q = integrate_orientation(&state.globe_q, &state.omega, h);
+    for (s, info) in model.strands.iter().enumerate() {
+        let off = model.dof_offset[s];
+        for a in 0..info.strand.n_ctrl() {
+            let v = Vector3::new(
+                ws.x[off + 3 * a],
+                ws.x[off + 3 * a + 1],
+                ws.x[off + 3 * a + 2],
+            );
+            state.q_dot[info.ctrl_offset + a] = v;
+            state.q[info.ctrl_offset + a] += v * h;
+        }
+    }
+    state.activation = input.activation;
+    state.t += h;
+    state.step += 1;
+
+    // track the trochlea contact parameter
+    for c in &model.constraints {
+        if let ConstraintKind::Trochlea {
+            strand,
+            point,
+            slot,
+        } = &c.kind
+        {
+            let q = state.strand_q(model, *strand);
+            let cp = spline::closest_point(q, point, state.trochlea_u[*slot])
+                .map_err(|e| numerical(c.name.clone(), e.to_string()))?;
+            state.trochlea_u[*slot] = cp.u;
+        }
+    }
+
+    // measure the constraint error after the step
+    assemble_constraints(model, state, ws, input);
+    let (worst, violation) = worst_violation(model, state, ws);
+    report.max_violation = violation;
+    report.worst_constraint = worst;
+    report.active_contacts = state.n_active_contacts(model);
+    if !(violation.is_finite() && violation < 0.5 * model.length_scale) {
+        return Err(SimError::Numerical {
+            step: state.step - 1,
+            t_s: state.t - h,
+            what: report.worst_constraint.clone(),
+            message: format!(
+                "constraint violation {:.3} mm: the simulation diverged",
+                violation * 1e3
+            ),
+        });
+    }
+    Ok(report)
+}
+
+/// Moves the control points to satisfy every bilateral constraint (globe held still):
+/// Gauss–Newton on the mass-weighted least change, min ‖Δq‖_M s.t. G·Δq = −g, repeated
+/// `iterations` times. Used by `Model::compile` to make the fitted rest shapes consistent
+/// with the pulleys, the trochlea and the sliding points before the strands are rebuilt on
+/// them. Returns the largest remaining violation \[m\].
+///
+/// # Errors
+/// As [`step`] for a failed factorisation.
+pub fn project_positions(
+    model: &Model,
+    state: &mut State,
+    ws: &mut Workspace,
+    iterations: usize,
+) -> Result<f64> {
+    let n_p = model.n_dof;
+    let input = StepInput {
+        activation: state.activation,
+        lock_globe: true,
+    };
+    for _ in 0..iterations {
+        // stop once converged: a solve with a right-hand side at rounding level is noise
+        assemble_constraints(model, state, ws, &input);
+        if worst_violation(model, state, ws).1 < 1e-12 {
+            break;
+        }
+        // mass-only primal block
+        ws.kkt.set_zero();
+        for &(i, j, slot) in &ws.globe_slots {
+            ws.kkt
+                .add_value(slot, if i == j { model.globe.inertia } else { 0.0 });
+        }
+        for (s, info) in model.strands.iter().enumerate() {
+            let mass = info.strand.mass();
+            for &(r, c, slot) in &ws.strand_slots[s] {
+                if r % 3 == c % 3 {
+                    ws.kkt.add_value(slot, mass.get(r / 3, c / 3));
+                }
+            }
+        }
+        assemble_constraints(model, state, ws, &input);
+        ws.rhs.iter_mut().for_each(|v| *v = 0.0);
+        for (r, active) in ws.row_active.iter().enumerate() {
+            let slot = ws.dual_diag_slots[r];
+            ws.kkt.values_mut()[slot] = if *active { 0.0 } else { -1.0 };
+            ws.rhs[n_p + r] = if *active {
+                -ws.g[r] * model.opt.row_scale
+            } else {
+                0.0
+            };
+        }
+        ws.kkt.factor().map_err(|e| renamed(e, model, state))?;
+        ws.x.copy_from_slice(&ws.rhs);
+        ws.kkt
+            .solve_in_place(&mut ws.x)
+            .map_err(|e| renamed(e, model, state))?;
+        for (s, info) in model.strands.iter().enumerate() {
+            let off = model.dof_offset[s];
+            for a in 0..info.strand.n_ctrl() {
+                state.q[info.ctrl_offset + a] += Vector3::new(
+                    ws.x[off + 3 * a],
+                    ws.x[off + 3 * a + 1],
+                    ws.x[off + 3 * a + 2],
+                );
+            }
+        }
+        for c in &model.constraints {
+            if let ConstraintKind::Trochlea {
+                strand,
+                point,
+                slot,
+            } = &c.kind
+            {
+                let q = state.strand_q(model, *strand);
+                state.trochlea_u[*slot] =
+                    spline::closest_point(q, point, state.trochlea_u[*slot])?.u;
+            }
+        }
+    }
+    assemble_constraints(model, state, ws, &input);
+    let (_, worst) = worst_violation(model, state, ws);
+    Ok(worst)
+}
+
+/// The error of every constraint in the current state (largest row, \[m\]); contact
+/// candidates report their penetration (0 when outside the globe).
+pub fn constraint_errors(model: &Model, state: &State, ws: &mut Workspace) -> Vec<(String, f64)> {
+    let mut s = state.clone();
+    assemble_constraints(
+        model,
+        &mut s,
+        ws,
+        &StepInput {
+            activation: state.activation,
+            lock_globe: false,
+        },
+    );
+    model
+        .constraints
+        .iter()
+        .enumerate()
+        .map(|(ci, c)| {
+            let r0 = model.row_offset[ci];
+            let e = match c.kind {
+                ConstraintKind::GlobeLock => 0.0,
+                ConstraintKind::Contact { .. } => (-ws.g[r0]).max(0.0),
+                _ => ws.g[r0..r0 + c.n_rows()]
+                    .iter()
+                    .map(|g| g.abs())
+                    .fold(0.0, f64::max),
+            };
+            (c.name.clone(), e)
+        })
+        .collect()
+}
+
+/// Evaluates every constraint row (coefficients into the KKT values, errors into `ws.g`)
+/// and decides which rows are active this step.
+fn assemble_constraints(model: &Model, state: &mut State, ws: &mut Workspace, input: &StepInput) {
+    let knots: Vec<_> = model.strands.iter().map(|s| &s.knots).collect();
+    let q: Vec<&[nalgebra::Vector3<f64>]> = (0..model.strands.len())
+        .map(|s| state.strand_q(model, s))
+        .collect();
+    let knots_owned: Vec<_> = knots.iter().map(|k| (*k).clone()).collect();
+    let ctx = ConstraintContext {
+        q,
+        knots: &knots_owned,
+        dof_offset: &model.dof_offset,
+        globe_q: state.globe_q,
+        radius: model.globe.radius,
+        trochlea_u: &state.trochlea_u,
+    };
+    let mut newly_active = Vec::new();
+    for (ci, c) in model.constraints.iter().enumerate() {
+        let r0 = model.row_offset[ci];
+        let nr = c.n_rows();
+        c.eval_into(
+            &ctx,
+            RowsOut {
+                values: &mut ws.row_values[ci],
+                g: &mut ws.g[r0..r0 + nr],
+            },
+        );
+        let active = match c.kind {
+            ConstraintKind::Contact { .. } => {
+                let on = state.contact_active[ci] || ws.g[r0] < model.opt.contact_margin;
+                if on && !state.contact_active[ci] {
+                    newly_active.push(ci);
+                }
+                on
+            }
+            ConstraintKind::GlobeLock => input.lock_globe,
+            _ => true,
+        };
+        for r in 0..nr {
+            ws.row_active[r0 + r] = active;
+        }
+        for (k, slot) in ws.g_slots[ci].iter().enumerate() {
+            ws.kkt.values_mut()[*slot] = if active {
+                ws.row_values[ci][k] * model.opt.row_scale
+            } else {
+                0.0
+            };
+        }
+    }
+    for ci in newly_active {
+        state.contact_active[ci] = true;
+    }
+}
+
+/// The largest error of an active bilateral row or a penetrating contact.
+fn worst_violation(model: &Model, state: &State, ws: &Workspace) -> (String, f64) {
+    let mut worst = (String::new(), 0.0);
+    for (ci, c) in model.constraints.iter().enumerate() {
+        let r0 = model.row_offset[ci];
+        let e = match c.kind {
+            ConstraintKind::GlobeLock => 0.0,
+            ConstraintKind::Contact { .. } => (-ws.g[r0]).max(0.0),
+            _ => ws.g[r0..r0 + c.n_rows()]
+                .iter()
+                .map(|g| g.abs())
+                .fold(0.0, f64::max),
+        };
+        let _ = state;
+        if e > worst.1 || !e.is_finite() {
+            worst = (c.name.clone(), e);
+        }
+    }
+    worst
+}
+
+/// Names a scalar unknown: `globe ω` or `<strand> control point k`.
+fn dof_name(model: &Model, k: usize) -> String {
+    if k < 3 {
+        return "globe angular velocity".into();
+    }
+    for (s, info) in model.strands.iter().enumerate() {
+        let off = model.dof_offset[s];
+        if k >= off && k < off + 3 * info.strand.n_ctrl() {
+            return format!("{} control point {}", info.strand.name(), (k - off) / 3);
+        }
+    }
+    format!("unknown {k}")
+}
+
+/// Names a KKT row: an unknown, or a constraint.
+fn row_name(model: &Model, row: usize) -> String {
+    if row < model.n_dof {
+        return dof_name(model, row);
+    }
+    let r = row - model.n_dof;
+    let ci = model
+        .row_offset
+        .partition_point(|&o| o <= r)
+        .saturating_sub(1);
+    model
+        .constraints
+        .get(ci)
+        .map_or_else(|| format!("row {row}"), |c| c.name.clone())
+}
+
+/// Fills the step, time and names into an error from the KKT solver.
+fn renamed(e: SimError, model: &Model, state: &State) -> SimError {
+    match e {
+        SimError::Numerical { what, message, .. } => {
+            let named = what
+                .split_whitespace()
+                .find_map(|w| {
+                    w.trim_matches(|c: char| !c.is_ascii_digit())
+                        .parse::<usize>()
+                        .ok()
+                })
+                .map(|row| row_name(model, row))
+                .unwrap_or(what);
+            SimError::Numerical {
+                step: state.step,
+                t_s: state.t,
+                what: named,
+                message,
+            }
+        }
+        other => SimError::Numerical {
+            step: state.step,
+            t_s: state.t,
+            what: "KKT".into(),
+            message: other.to_string(),
+        },
+    }
+}

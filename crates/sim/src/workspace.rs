@@ -1,0 +1,128 @@
+//! `Workspace`: everything a step computes and reuses, allocated once per model (STYLE
+//! §6.2): the KKT pattern and its value slots, the factorisation, per-strand force
+//! buffers, constraint rows, right-hand sides and solutions. It never changes a result:
+//! a fresh workspace and a reused one give the same numbers (tested in the pipeline
+//! tests).
+
+use crate::error::Result;
+use crate::kkt::{KktMethod, KktPattern, KktSolver};
+use crate::model::Model;
+use crate::strand::StrandForces;
+
+/// Scratch of one model.
+pub struct Workspace {
+    /// The KKT solver (pattern, values, factorisation).
+    pub kkt: KktSolver,
+    /// Value slots of the globe's 3×3 block, upper triangle, row-major (i ≤ j).
+    pub globe_slots: Vec<(usize, usize, usize)>,
+    /// Value slots of each strand's block band: (strand, scalar row, scalar col, slot),
+    /// rows and cols relative to the strand's first unknown, upper triangle.
+    pub strand_slots: Vec<Vec<(usize, usize, usize)>>,
+    /// Scalar columns of each constraint's rows.
+    pub patterns: Vec<Vec<Vec<usize>>>,
+    /// KKT value slot of each constraint row entry, concatenated per constraint.
+    pub g_slots: Vec<Vec<usize>>,
+    /// Slot of each dual row's diagonal.
+    pub dual_diag_slots: Vec<usize>,
+    /// Row coefficient values, per constraint, in pattern order.
+    pub row_values: Vec<Vec<f64>>,
+    /// Position error per row \[m\].
+    pub g: Vec<f64>,
+    /// Whether each row is active this step.
+    pub row_active: Vec<bool>,
+    /// Strand force buffers.
+    pub forces: Vec<StrandForces>,
+    /// Right-hand side without activation; then the solution.
+    pub x: Vec<f64>,
+    /// Per-muscle right-hand-side columns (∂rhs/∂a_i); then their solutions.
+    pub x_active: Vec<Vec<f64>>,
+    /// Right-hand side kept for residual checks.
+    pub rhs: Vec<f64>,
+}
+
+impl Workspace {
+    /// Allocates the workspace and does the KKT symbolic analysis.
+    ///
+    /// # Errors
+    /// As [`KktPattern::finish`].
+    pub fn new(model: &Model) -> Result<Workspace> {
+        Self::with_method(model, KktMethod::Ldlt)
+    }
+
+    /// As [`Workspace::new`] with a chosen factorisation.
+    ///
+    /// # Errors
+    /// As [`KktPattern::finish`].
+    pub fn with_method(model: &Model, method: KktMethod) -> Result<Workspace> {
+        let n_p = model.n_dof;
+        let n_d = model.n_rows;
+        let mut pat = KktPattern::new(n_p, n_d);
+        // globe block
+        let mut globe_slots = Vec::new();
+        for i in 0..3 {
+            for j in i..3 {
+                globe_slots.push((i, j, pat.add(i, j)));
+            }
+        }
+        // strand bands: 3x3 blocks for control points within 3 of each other
+        let mut strand_slots = Vec::with_capacity(model.strands.len());
+        for (s, info) in model.strands.iter().enumerate() {
+            let off = model.dof_offset[s];
+            let n = info.strand.n_ctrl();
+            let mut slots = Vec::new();
+            for a in 0..n {
+                for b in a..(a + 4).min(n) {
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            let (r, c) = (3 * a + i, 3 * b + j);
+                            if r <= c {
+                                slots.push((r, c, pat.add(off + r, off + c)));
+                            }
+                        }
+                    }
+                }
+            }
+            strand_slots.push(slots);
+        }
+        // constraint rows
+        let mut patterns = Vec::with_capacity(model.constraints.len());
+        let mut g_slots = Vec::with_capacity(model.constraints.len());
+        let mut row_values = Vec::with_capacity(model.constraints.len());
+        let mut dual_diag_slots = vec![0; n_d];
+        for (ci, c) in model.constraints.iter().enumerate() {
+            let rows = c.pattern(&model.knots, &model.dof_offset);
+            let mut slots = Vec::new();
+            for (r, cols) in rows.iter().enumerate() {
+                let row = n_p + model.row_offset[ci] + r;
+                for &col in cols {
+                    slots.push(pat.add(row, col));
+                }
+                dual_diag_slots[model.row_offset[ci] + r] = pat.add(row, row);
+            }
+            row_values.push(vec![0.0; slots.len()]);
+            g_slots.push(slots);
+            patterns.push(rows);
+        }
+        let kkt = pat.finish(method)?;
+        let dim = n_p + n_d;
+        Ok(Workspace {
+            kkt,
+            globe_slots,
+            strand_slots,
+            patterns,
+            g_slots,
+            dual_diag_slots,
+            row_values,
+            g: vec![0.0; n_d],
+            row_active: vec![true; n_d],
+            forces: model
+                .strands
+                .iter()
+                .map(|s| StrandForces::new(&s.strand))
+                .collect(),
+            x: vec![0.0; dim],
+            x_active: vec![vec![0.0; dim]; 6],
+            rhs: vec![0.0; dim],
+        })
+    }
+}
