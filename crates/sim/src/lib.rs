@@ -37,6 +37,7 @@ pub mod model;
 pub mod muscle;
 pub mod path;
 pub mod quadrature;
+pub mod simulate;
 pub mod spec;
 pub mod spline;
 pub mod state;

@@ -189,6 +189,8 @@ pub struct Model {
     pub primary_activation: [f64; 6],
     /// Settled primary-position control points (the start of [`State::primary`]) \[m\].
     pub primary_q: Vec<Vector3<f64>>,
+    /// Contact active set of the settled primary position.
+    pub primary_contact_active: Vec<bool>,
     /// Net torque the settled plant still exerts on the globe at primary position with the
     /// primary activations \[N·m\] (what the settling could not remove).
     pub primary_residual_torque: Vector3<f64>,
@@ -568,6 +570,7 @@ impl Model {
             trochlea_u0,
             primary_activation,
             primary_q: Vec::new(),
+            primary_contact_active: Vec::new(),
             primary_residual_torque: Vector3::zeros(),
             opt: StepOptions {
                 h: 1e-3,
@@ -672,6 +675,7 @@ impl Model {
         }
         self.primary_activation.copy_from_slice(a.as_slice());
         self.primary_q = state.q.clone();
+        self.primary_contact_active = state.contact_active.clone();
         self.trochlea_u0 = state.trochlea_u.clone();
         self.primary_residual_torque = tau;
         Ok(())

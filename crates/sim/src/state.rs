@@ -37,7 +37,7 @@ pub struct State {
 impl State {
     /// Primary position at rest: the model's settled primary-position control points
     /// (the rest shapes before settling), identity orientation, zero velocities, the
-    /// primary-position activations, contacts inactive.
+    /// primary-position activations and the settled contact set.
     pub fn primary(model: &Model) -> State {
         let q: Vec<Vector3<f64>> = if model.primary_q.len() == model.n_ctrl {
             model.primary_q.clone()
@@ -56,7 +56,11 @@ impl State {
             q_dot: vec![Vector3::zeros(); q.len()],
             q,
             activation: model.primary_activation,
-            contact_active: model.constraints.iter().map(|_| false).collect(),
+            contact_active: if model.primary_contact_active.len() == model.constraints.len() {
+                model.primary_contact_active.clone()
+            } else {
+                vec![false; model.constraints.len()]
+            },
             trochlea_u: model.trochlea_u0.clone(),
         }
     }

@@ -164,9 +164,9 @@ pub fn step(
         for a in 0..n {
             // (M − h·(C_p + a_lag·C_a))·q̇
             let mut mv = Vector3::zeros();
-            for b in a.saturating_sub(3)..(a + 4).min(n) {
-                mv += qd[b] * mass.get(a, b)
-                    - (f.damping.get(a, b) + c.get(a, b) * a_lag) * qd[b] * h;
+            let lo = a.saturating_sub(3);
+            for (b, v) in qd.iter().enumerate().take((a + 4).min(n)).skip(lo) {
+                mv += v * mass.get(a, b) - (f.damping.get(a, b) + c.get(a, b) * a_lag) * v * h;
             }
             for i in 0..3 {
                 ws.rhs[off + 3 * a + i] = mv[i] + h * f.passive[a][i];
@@ -265,8 +265,8 @@ pub fn step(
         }
     }
 
-    // measure the constraint error after the step
-    assemble_constraints(model, state, ws, input);
+    // measure the constraint error after the step (the kkt values stay as factored)
+    evaluate_constraints(model, state, ws, input, false);
     let (worst, violation) = worst_violation(model, state, ws);
     report.max_violation = violation;
     report.worst_constraint = worst;
@@ -403,14 +403,24 @@ pub fn constraint_errors(model: &Model, state: &State, ws: &mut Workspace) -> Ve
 /// Evaluates every constraint row (coefficients into the KKT values, errors into `ws.g`)
 /// and decides which rows are active this step.
 fn assemble_constraints(model: &Model, state: &mut State, ws: &mut Workspace, input: &StepInput) {
-    let knots: Vec<_> = model.strands.iter().map(|s| &s.knots).collect();
+    evaluate_constraints(model, state, ws, input, true);
+}
+
+/// Evaluates the constraint rows and errors; with `write_kkt` also writes the active
+/// rows' coefficients into the KKT values (a measurement after the step does not).
+fn evaluate_constraints(
+    model: &Model,
+    state: &mut State,
+    ws: &mut Workspace,
+    input: &StepInput,
+    write_kkt: bool,
+) {
     let q: Vec<&[nalgebra::Vector3<f64>]> = (0..model.strands.len())
         .map(|s| state.strand_q(model, s))
         .collect();
-    let knots_owned: Vec<_> = knots.iter().map(|k| (*k).clone()).collect();
     let ctx = ConstraintContext {
         q,
-        knots: &knots_owned,
+        knots: &model.knots,
         dof_offset: &model.dof_offset,
         globe_q: state.globe_q,
         radius: model.globe.radius,
@@ -440,6 +450,9 @@ fn assemble_constraints(model: &Model, state: &mut State, ws: &mut Workspace, in
         };
         for r in 0..nr {
             ws.row_active[r0 + r] = active;
+        }
+        if !write_kkt {
+            continue;
         }
         for (k, slot) in ws.g_slots[ci].iter().enumerate() {
             ws.kkt.values_mut()[*slot] = if active {

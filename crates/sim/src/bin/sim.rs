@@ -37,6 +37,28 @@ enum Command {
         #[command(subcommand)]
         what: Generate,
     },
+    /// Simulate the plant with prescribed activations; writes trajectory.csv and summary.json.
+    Simulate {
+        /// Model file.
+        #[arg(long)]
+        model: PathBuf,
+        /// Activations: a CSV with t_s and one column per muscle (LR, MR, SR, IR, SO, IO),
+        /// linear in time, or `primary` for the model's primary-position activations.
+        #[arg(long)]
+        activations: String,
+        /// Simulated time [s].
+        #[arg(long)]
+        duration: f64,
+        /// Time step [s].
+        #[arg(long, default_value_t = 1e-3)]
+        dt: f64,
+        /// Record every N steps.
+        #[arg(long, default_value_t = 1)]
+        every: usize,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Build a DIGITISED stretch.csv from WebPlotDigitizer CSV exports listed in a manifest.
     ImportDigitised {
         /// Manifest TOML (x_unit, optional frames_s, one [[curve]] per muscle and segment
@@ -85,6 +107,14 @@ fn main() -> ExitCode {
         Command::Validate { file } => validate(&file),
         Command::Generate { what } => generate(what),
         Command::ImportDigitised { manifest, out } => import_digitised(&manifest, &out),
+        Command::Simulate {
+            model,
+            activations,
+            duration,
+            dt,
+            every,
+            out,
+        } => simulate(&model, &activations, duration, dt, every, &out),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -168,5 +198,48 @@ fn import_digitised(manifest: &Path, out: &Path) -> Result<()> {
     ];
     table.write(out, &banner)?;
     println!("wrote {} ({} rows, DIGITISED)", out.display(), table.len());
+    Ok(())
+}
+
+fn simulate(
+    model: &Path,
+    activations: &str,
+    duration: f64,
+    dt: f64,
+    every: usize,
+    out: &Path,
+) -> Result<()> {
+    let spec = ModelSpec::load(model)?;
+    let m = sim::model::Model::compile(&spec)?.with_time_step(dt)?;
+    let schedule = if activations == "primary" {
+        sim::simulate::ActivationSchedule::constant(m.primary_activation)
+    } else {
+        sim::simulate::ActivationSchedule::load(Path::new(activations))?
+    };
+    let traj = sim::simulate::simulate(&m, &schedule, duration, every)?;
+    sim::table::write_atomic(&out.join("trajectory.csv"), traj.csv.as_bytes())?;
+    let summary = serde_json::json!({
+        "model": model.display().to_string(),
+        "activations": activations,
+        "dt_s": dt,
+        "duration_s": duration,
+        "steps": traj.steps,
+        "wall_time_s": traj.wall_s,
+        "steps_per_second": traj.steps as f64 / traj.wall_s.max(1e-12),
+        "max_violation_mm": traj.max_violation * 1e3,
+        "primary_activation": m.primary_activation,
+        "code_version": env!("CARGO_PKG_VERSION"),
+    });
+    sim::table::write_atomic(
+        &out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    )?;
+    println!(
+        "wrote {} and {} ({} steps, {:.0} steps/s)",
+        out.join("trajectory.csv").display(),
+        out.join("summary.json").display(),
+        traj.steps,
+        traj.steps as f64 / traj.wall_s.max(1e-12)
+    );
     Ok(())
 }

@@ -1,0 +1,57 @@
+//! Bench `step`: one full step of the default model at h = 1 ms, one thread (issue #4),
+//! with the stages reported by `StepReport` printed once beside the divan timings.
+//! `cargo bench -p sim --bench step`
+
+use std::path::Path;
+
+use sim::model::Model;
+use sim::spec::{ModelSpec, MuscleName};
+use sim::state::State;
+use sim::step::{StepInput, step};
+use sim::workspace::Workspace;
+
+fn main() {
+    divan::main();
+}
+
+fn setup() -> (Model, State, Workspace, StepInput) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/orbit/human_right.toml");
+    let m = Model::compile(&ModelSpec::load(&path).unwrap()).unwrap();
+    let s = State::primary(&m);
+    let ws = Workspace::new(&m).unwrap();
+    let mut a = m.primary_activation;
+    a[MuscleName::LR.index()] = 0.2;
+    (
+        m,
+        s,
+        ws,
+        StepInput {
+            activation: a,
+            lock_globe: false,
+        },
+    )
+}
+
+#[divan::bench(sample_count = 200)]
+fn full_step(bencher: divan::Bencher) {
+    let (m, mut s, mut ws, input) = setup();
+    // stage split over 500 steps, printed once
+    let mut sums = [0.0; 3];
+    for _ in 0..500 {
+        let r = step(&m, &mut s, &mut ws, &input).unwrap();
+        sums[0] += r.assembly_s;
+        sums[1] += r.factor_s;
+        sums[2] += r.solve_s;
+    }
+    eprintln!(
+        "dof {}, constraint rows {}, KKT {}x{}: mean per step assembly {:.1} us, factorisation {:.1} us, solve {:.1} us",
+        m.n_dof,
+        m.n_rows,
+        m.n_dof + m.n_rows,
+        m.n_dof + m.n_rows,
+        sums[0] / 500.0 * 1e6,
+        sums[1] / 500.0 * 1e6,
+        sums[2] / 500.0 * 1e6
+    );
+    bencher.bench_local(|| step(&m, &mut s, &mut ws, &input).unwrap());
+}

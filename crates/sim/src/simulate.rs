@@ -1,0 +1,224 @@
+//! Forward simulation with prescribed activations: what `sim simulate` runs (issue #4).
+//!
+//! Reads a compiled [`Model`] and an [`ActivationSchedule`] (piecewise-linear in time,
+//! from a CSV with `t_s` and one column per muscle, or the model's primary-position
+//! activations), steps the plant, and records a tidy trajectory: time, eye position in
+//! Fick coordinates, angular velocity, each muscle's force at its insertion, each
+//! rectus's pulley displacement along its axis and the largest constraint violation.
+
+use std::path::Path;
+use std::time::Instant;
+
+use crate::error::{Result, SimError};
+use crate::frame::to_fick;
+use crate::model::Model;
+use crate::spec::MuscleName;
+use crate::spline;
+use crate::state::State;
+use crate::step::{StepInput, step};
+use crate::table::{CsvText, Table};
+use crate::units::{DEG, GF, MM};
+use crate::workspace::Workspace;
+
+/// Activations over time, linear between samples and held beyond the ends.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActivationSchedule {
+    /// Sample times \[s\], strictly increasing.
+    pub t_s: Vec<f64>,
+    /// Activations at each sample, [`MuscleName::ALL`] order \[1\].
+    pub a: Vec<[f64; 6]>,
+}
+
+impl ActivationSchedule {
+    /// A constant schedule.
+    pub fn constant(a: [f64; 6]) -> Self {
+        ActivationSchedule {
+            t_s: vec![0.0],
+            a: vec![a],
+        }
+    }
+
+    /// Reads a CSV with columns `t_s, LR, MR, SR, IR, SO, IO`.
+    ///
+    /// # Errors
+    /// [`SimError::Table`] naming the file, row and column for a missing or extra column,
+    /// a non-finite value, an activation outside \[0, 1\] or non-increasing times.
+    pub fn load(path: &Path) -> Result<Self> {
+        let mut cols = vec!["t_s"];
+        cols.extend(MuscleName::ALL.iter().map(|m| m.as_str()));
+        let t = Table::read(path, &cols, &[])?;
+        if t.is_empty() {
+            return Err(SimError::Table {
+                path: path.to_path_buf(),
+                location: "row 1".into(),
+                message: "no data rows".into(),
+            });
+        }
+        let mut out = ActivationSchedule {
+            t_s: Vec::new(),
+            a: Vec::new(),
+        };
+        for r in 0..t.len() {
+            let ts = t.f64(r, "t_s")?;
+            if let Some(&prev) = out.t_s.last().filter(|&&prev| ts <= prev) {
+                return Err(SimError::Table {
+                    path: path.to_path_buf(),
+                    location: format!("row {}, column `t_s`", r + 1),
+                    message: format!("{ts} is not after the previous time {prev}"),
+                });
+            }
+            let mut a = [0.0; 6];
+            for m in MuscleName::ALL {
+                let v = t.f64(r, m.as_str())?;
+                if !(0.0..=1.0).contains(&v) {
+                    return Err(SimError::Table {
+                        path: path.to_path_buf(),
+                        location: format!("row {}, column `{m}`", r + 1),
+                        message: format!("activation {v} is not in [0, 1]"),
+                    });
+                }
+                a[m.index()] = v;
+            }
+            out.t_s.push(ts);
+            out.a.push(a);
+        }
+        Ok(out)
+    }
+
+    /// Activations at time `t`.
+    pub fn at(&self, t: f64) -> [f64; 6] {
+        let k = self.t_s.partition_point(|&x| x <= t);
+        if k == 0 {
+            return self.a[0];
+        }
+        if k >= self.t_s.len() {
+            return self.a[self.a.len() - 1];
+        }
+        let w = (t - self.t_s[k - 1]) / (self.t_s[k] - self.t_s[k - 1]);
+        let mut out = [0.0; 6];
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self.a[k - 1][i] * (1.0 - w) + self.a[k][i] * w;
+        }
+        out
+    }
+}
+
+/// What a simulation produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trajectory {
+    /// The trajectory table as CSV text.
+    pub csv: String,
+    /// Steps taken.
+    pub steps: usize,
+    /// Wall time of the stepping \[s\].
+    pub wall_s: f64,
+    /// Largest constraint violation over the run \[m\].
+    pub max_violation: f64,
+}
+
+/// Simulates `duration_s` from the primary state, recording every `record_every` steps.
+///
+/// # Errors
+/// As [`step`] (non-finite state, failed factorisation, divergence), naming the step.
+pub fn simulate(
+    model: &Model,
+    schedule: &ActivationSchedule,
+    duration_s: f64,
+    record_every: usize,
+) -> Result<Trajectory> {
+    if !(duration_s.is_finite() && duration_s > 0.0) {
+        return Err(SimError::model(
+            "simulate",
+            format!("duration {duration_s} s must be finite and > 0"),
+        ));
+    }
+    let mut state = State::primary(model);
+    let mut ws = Workspace::new(model)?;
+    let mut header = vec![
+        "t_s".to_string(),
+        "h_fick_deg".into(),
+        "v_fick_deg".into(),
+        "t_fick_deg".into(),
+        "omega_x_deg_s".into(),
+        "omega_y_deg_s".into(),
+        "omega_z_deg_s".into(),
+    ];
+    for m in MuscleName::ALL {
+        header.push(format!("force_{m}_gf"));
+    }
+    for m in &model.muscles {
+        if m.pulley.is_some() {
+            header.push(format!("pulley_{}_mm", m.name));
+        }
+    }
+    header.push("max_violation_mm".into());
+    let header_refs: Vec<&str> = header.iter().map(String::as_str).collect();
+    let banner = [format!(
+        "sim simulate: model `{}`, h = {} s; eye position in Fick coordinates (abduction, elevation, extorsion +); omega in the orbit frame; force = tension at the insertion; pulley = displacement along its axis from primary",
+        model.name, model.opt.h
+    )];
+    let banner_refs: Vec<&str> = banner.iter().map(String::as_str).collect();
+    let mut csv = CsvText::new(&banner_refs, &header_refs);
+    let n = (duration_s / model.opt.h).round() as usize;
+    let every = record_every.max(1);
+    let t0 = Instant::now();
+    let mut max_violation = 0.0_f64;
+    // pulley positions along their axes in the primary state, the zero of the column
+    let pulley_x0: Vec<f64> = model
+        .muscles
+        .iter()
+        .filter_map(|m| m.pulley.as_ref())
+        .map(|p| {
+            let (strand, u) = p.points.last().copied().unwrap_or((0, 0.5));
+            spline::point(state.strand_q(model, strand), u).map(|x| (x - p.point).dot(&p.axis))
+        })
+        .collect::<Result<_>>()?;
+    let mut record = |state: &State, ws: &Workspace, violation: f64| -> Result<()> {
+        let f = to_fick(&state.globe_q);
+        let mut row = vec![
+            format!("{:.4}", state.t),
+            format!("{:.5}", f.h_deg),
+            format!("{:.5}", f.v_deg),
+            format!("{:.5}", f.t_deg),
+        ];
+        for k in 0..3 {
+            row.push(format!("{:.4}", DEG.from_si(state.omega[k])));
+        }
+        for m in &model.muscles {
+            let distal = m.tendon.unwrap_or(m.bellies[0]);
+            let tension = ws.forces[distal].tension.last().copied().unwrap_or(0.0);
+            row.push(format!("{:.4}", GF.from_si(tension)));
+        }
+        for (p, x0) in model
+            .muscles
+            .iter()
+            .filter_map(|m| m.pulley.as_ref())
+            .zip(&pulley_x0)
+        {
+            let (strand, u) = p.points.last().copied().unwrap_or((0, 0.5));
+            let x = spline::point(state.strand_q(model, strand), u)? - p.point;
+            row.push(format!("{:.5}", MM.from_si(x.dot(&p.axis) - x0)));
+        }
+        row.push(format!("{:.3e}", MM.from_si(violation)));
+        csv.row(&row);
+        Ok(())
+    };
+    for k in 0..n {
+        let input = StepInput {
+            activation: schedule.at(state.t),
+            lock_globe: false,
+        };
+        let r = step(model, &mut state, &mut ws, &input)?;
+        max_violation = max_violation.max(r.max_violation);
+        if (k + 1) % every == 0 || k + 1 == n {
+            record(&state, &ws, r.max_violation)?;
+        }
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    Ok(Trajectory {
+        csv: csv.into_string(),
+        steps: n,
+        wall_s,
+        max_violation,
+    })
+}

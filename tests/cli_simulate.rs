@@ -1,0 +1,158 @@
+//! End-to-end: `sim simulate` on the shipped model (issue #4): files, columns, the
+//! physics of a prescribed LR step, and a clear error for a bad activation file.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sim::table::Table;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sim-simulate-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn sim(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_sim"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+const COLS: [&str; 18] = [
+    "t_s",
+    "h_fick_deg",
+    "v_fick_deg",
+    "t_fick_deg",
+    "omega_x_deg_s",
+    "omega_y_deg_s",
+    "omega_z_deg_s",
+    "force_LR_gf",
+    "force_MR_gf",
+    "force_SR_gf",
+    "force_IR_gf",
+    "force_SO_gf",
+    "force_IO_gf",
+    "pulley_LR_mm",
+    "pulley_MR_mm",
+    "pulley_SR_mm",
+    "pulley_IR_mm",
+    "max_violation_mm",
+];
+
+#[test]
+fn an_lr_step_abducts_and_the_outputs_are_complete() {
+    let dir = scratch("lr");
+    // primary activations, then the LR raised to 0.3 at 50 ms
+    let (ok, err) = sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        "primary",
+        "--duration",
+        "0.01",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let a0: Vec<f64> = summary["primary_activation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let mut csv = String::from("t_s,LR,MR,SR,IR,SO,IO\n");
+    let row = |t: f64, lr: f64| {
+        format!(
+            "{t},{lr},{},{},{},{},{}\n",
+            a0[1], a0[2], a0[3], a0[4], a0[5]
+        )
+    };
+    csv.push_str(&row(0.0, a0[0]));
+    csv.push_str(&row(0.05, a0[0]));
+    csv.push_str(&row(0.051, 0.3));
+    let acts = dir.join("acts.csv");
+    std::fs::write(&acts, csv).unwrap();
+    let (ok, err) = sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        acts.to_str().unwrap(),
+        "--duration",
+        "0.3",
+        "--every",
+        "10",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let t = Table::read(&dir.join("trajectory.csv"), &COLS, &[]).unwrap();
+    assert_eq!(t.len(), 30);
+    let last = t.len() - 1;
+    assert!(
+        t.f64(last, "h_fick_deg").unwrap() > 2.0,
+        "LR step did not abduct"
+    );
+    assert!(t.f64(last, "force_LR_gf").unwrap() > t.f64(0, "force_LR_gf").unwrap() + 5.0);
+    // during the movement the SO trochlea row lags by up to ~0.15 mm (issue #4 note)
+    assert!(t.f64(last, "max_violation_mm").unwrap() < 0.5);
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["steps"], 300);
+    assert!(summary["steps_per_second"].as_f64().unwrap() > 0.0);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_bad_activation_file_is_named_and_nothing_is_written() {
+    let dir = scratch("bad");
+    let acts = dir.join("acts.csv");
+    std::fs::write(&acts, "t_s,LR,MR,SR,IR,SO\n0,0.1,0.1,0.1,0.1,0.1\n").unwrap();
+    let out = dir.join("out");
+    let (ok, err) = sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        acts.to_str().unwrap(),
+        "--duration",
+        "0.01",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("acts.csv") && err.contains("missing column `IO`"),
+        "{err}"
+    );
+    assert!(!out.join("trajectory.csv").exists());
+    std::fs::write(&acts, "t_s,LR,MR,SR,IR,SO,IO\n0,0.1,0.1,0.1,0.1,0.1,1.7\n").unwrap();
+    let (ok, err) = sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        acts.to_str().unwrap(),
+        "--duration",
+        "0.01",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("row 1, column `IO`") && err.contains("[0, 1]"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
