@@ -788,7 +788,7 @@ impl Strand {
         else {
             return Err(SimError::model(
                 format!("strand `{}`", self.name),
-                "energy is implemented for elastic strands only",
+                "energy without a muscle law is implemented for elastic strands only; use passive_energy",
             ));
         };
         self.check_state(q, None)?;
@@ -799,6 +799,47 @@ impl Strand {
             let eps = d.norm() / l - 1.0;
             let c = if eps > 0.0 { 1.0 } else { compressive_fraction };
             v += p.weight * 0.5 * youngs_modulus * self.area[k] * c * eps * eps * l;
+        }
+        Ok(v)
+    }
+
+    /// Stored passive energy \[J\]: the elastic energy for elastic strands; for contractile
+    /// strands ∫ W(ε) L du with W(ε) = A·σ_max·∫₀^ε fp((1+e)·l_r) de, the work of the passive
+    /// force–length curve from the rest shape (64-interval Simpson per quadrature point;
+    /// for energy checks, not for the time step). The viscous part is dissipative and has
+    /// no energy.
+    ///
+    /// # Errors
+    /// As [`Strand::strains_into`].
+    pub fn passive_energy(&self, q: &[Vector3<f64>], law: &MuscleLaw) -> Result<f64> {
+        let StrandKind::Contractile {
+            sigma_max, l_ratio, ..
+        } = self.kind
+        else {
+            return self.energy(q);
+        };
+        self.check_state(q, None)?;
+        let mut v = 0.0;
+        for (k, p) in self.quad.points().iter().enumerate() {
+            let d: Vector3<f64> = (0..4).map(|a| q[p.span + a] * p.dn[a]).sum();
+            let l = self.rest_len[k];
+            let eps = d.norm() / l - 1.0;
+            // simpson on [0, ε] of fp((1 + e)·l_r)
+            let n = 64;
+            let hstep = eps / n as f64;
+            let mut acc = 0.0;
+            for i in 0..=n {
+                let w = if i == 0 || i == n {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
+                acc += w * law.fp((1.0 + i as f64 * hstep) * l_ratio).0;
+            }
+            let work = acc * hstep / 3.0;
+            v += p.weight * self.area[k] * sigma_max * work * l;
         }
         Ok(v)
     }
@@ -1321,6 +1362,37 @@ mod tests {
             let err = force_fd_rel_err(&s, &q, &law(), 1e-8).unwrap();
             assert!(err < 1e-6, "force fd rel err {err} at stretch {stretch}");
         }
+    }
+
+    /// The contractile passive energy's gradient is minus the passive force (a = 0, no
+    /// viscosity at rest): the energy used by the plant's energy test is the right one.
+    #[test]
+    fn contractile_passive_energy_gradient_is_the_passive_force() {
+        let law = law();
+        let c = contractile(curved_rest(7), radii(7));
+        let q = deformed(&c, 1.11, 3e-4);
+        let mut out = StrandForces::new(&c);
+        c.forces_into(&q, &[Vector3::zeros(); 7], 0.0, &law, &mut out)
+            .unwrap();
+        let h = 1e-8;
+        let mut worst: f64 = 0.0;
+        let scale = out.passive.iter().map(|f| f.norm()).fold(0.0, f64::max);
+        for i in 0..7 {
+            for k in 0..3 {
+                let mut qp = q.clone();
+                let mut qm = q.clone();
+                qp[i][k] += h;
+                qm[i][k] -= h;
+                let g = (c.passive_energy(&qp, &law).unwrap()
+                    - c.passive_energy(&qm, &law).unwrap())
+                    / (2.0 * h);
+                worst = worst.max((-g - out.passive[i][k]).abs());
+            }
+        }
+        assert!(
+            worst < 1e-4 * scale,
+            "energy gradient vs force: {worst:e} (force scale {scale:e})"
+        );
     }
 
     #[test]

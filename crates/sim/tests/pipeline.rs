@@ -347,3 +347,89 @@ fn bad_activation_is_an_error() {
     assert!(e.contains("IR activation"), "{e}");
     assert!(m.clone().with_time_step(-1.0).is_err());
 }
+
+/// Total mechanical energy (kinetic + stored passive + orbital tissue) never increases
+/// with all activations zero: the passive viscosity, the tissue damping and implicit
+/// Euler dissipate; a sign error in a force or its linearisation would pump energy in.
+#[test]
+fn energy_never_increases_without_activation() {
+    let m = model();
+    let mut s = State::primary(&m);
+    let mut ws = Workspace::new(&m).unwrap();
+    let energy = |s: &State| -> f64 {
+        let mut e = m.globe.kinetic_energy(&s.omega) + m.globe.tissue_energy(&s.globe_q);
+        for (k, info) in m.strands.iter().enumerate() {
+            let q = s.strand_q(&m, k);
+            e += info.strand.passive_energy(q, &m.law).unwrap();
+            // kinetic: ½ q̇ᵀ M q̇ with the banded scalar mass
+            let qd = &s.q_dot[info.ctrl_offset..info.ctrl_offset + info.strand.n_ctrl()];
+            let mut mv = vec![Vector3::zeros(); qd.len()];
+            info.strand.mass().mul_vec3_into(qd, &mut mv);
+            e += 0.5 * qd.iter().zip(&mv).map(|(a, b)| a.dot(b)).sum::<f64>();
+        }
+        e
+    };
+    let input = StepInput {
+        activation: [0.0; 6],
+        lock_globe: false,
+    };
+    let mut e_prev = energy(&s);
+    let e0 = e_prev;
+    let mut worst_rise = 0.0_f64;
+    for _ in 0..400 {
+        step(&m, &mut s, &mut ws, &input).unwrap();
+        let e = energy(&s);
+        worst_rise = worst_rise.max(e - e_prev);
+        e_prev = e;
+    }
+    assert!(e_prev < e0, "energy did not decrease: {e0:e} -> {e_prev:e}");
+    // allow rounding-level rises only (relative to the stored energy)
+    assert!(
+        worst_rise <= 1e-9 * e0,
+        "energy rose by {worst_rise:e} J in one step (E0 = {e0:e} J)"
+    );
+}
+
+/// A corrupted state (NaN control point) and an absurd time step are reported as errors
+/// naming the step and the strand or constraint, or run on with finite numbers; never a
+/// panic and never a silently non-finite state.
+#[test]
+fn diverging_or_corrupt_states_are_errors() {
+    let m = model();
+    let mut s = State::primary(&m);
+    let mut ws = Workspace::new(&m).unwrap();
+    s.q[5].x = f64::NAN;
+    let input = StepInput {
+        activation: m.primary_activation,
+        lock_globe: false,
+    };
+    let e = step(&m, &mut s, &mut ws, &input).unwrap_err().to_string();
+    assert!(e.contains("step 0") && e.contains("strand"), "{e}");
+    // a 100 ms step with a large activation change
+    let big = m.clone().with_time_step(0.1).unwrap();
+    let mut s = State::primary(&big);
+    let mut ws = Workspace::new(&big).unwrap();
+    let mut a = big.primary_activation;
+    a[MuscleName::LR.index()] = 1.0;
+    for _ in 0..20 {
+        match step(
+            &big,
+            &mut s,
+            &mut ws,
+            &StepInput {
+                activation: a,
+                lock_globe: false,
+            },
+        ) {
+            Ok(_) => assert!(
+                s.q.iter().all(|p| p.iter().all(|x| x.is_finite()))
+                    && s.omega.iter().all(|x| x.is_finite())
+            ),
+            Err(e) => {
+                let msg = e.to_string();
+                assert!(msg.contains("step "), "{msg}");
+                break;
+            }
+        }
+    }
+}
