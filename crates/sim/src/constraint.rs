@@ -202,7 +202,7 @@ impl Constraint {
                 let (p, w) = strand_point(ctx, at);
                 let mut k = 0;
                 for axis in 0..3 {
-                    for wi in &w {
+                    for wi in w.iter() {
                         values[k] = *wi;
                         k += 1;
                     }
@@ -214,11 +214,11 @@ impl Constraint {
                 let (pb, wb) = strand_point(ctx, b);
                 let mut k = 0;
                 for axis in 0..3 {
-                    for wi in &wa {
+                    for wi in wa.iter() {
                         values[k] = *wi;
                         k += 1;
                     }
-                    for wi in &wb {
+                    for wi in wb.iter() {
                         values[k] = -*wi;
                         k += 1;
                     }
@@ -236,7 +236,7 @@ impl Constraint {
                         values[k] = rx[(axis, j)];
                         k += 1;
                     }
-                    for wi in &w {
+                    for wi in w.iter() {
                         values[k] = *wi;
                         k += 1;
                     }
@@ -247,7 +247,7 @@ impl Constraint {
                 // outward normal of the sphere at the point; the sphere turns in place
                 let (p, w) = strand_point(ctx, at);
                 let n = p.normalize();
-                write_projected(values, &w, &n, at);
+                write_projected(values, &w, &n);
                 g[0] = p.norm() - ctx.radius;
             }
             ConstraintKind::Pulley {
@@ -256,7 +256,7 @@ impl Constraint {
                 let (p, w) = strand_point(ctx, at);
                 let half = values.len() / 2;
                 for (i, e) in normals.iter().enumerate() {
-                    write_projected(&mut values[i * half..(i + 1) * half], &w, e, at);
+                    write_projected(&mut values[i * half..(i + 1) * half], &w, e);
                     g[i] = e.dot(&(p - point));
                 }
             }
@@ -292,21 +292,40 @@ impl Constraint {
 }
 
 /// Position of a strand point and its weights on the control points it depends on.
-fn strand_point(ctx: &ConstraintContext<'_>, at: &StrandPoint) -> (Vector3<f64>, Vec<f64>) {
+fn strand_point(ctx: &ConstraintContext<'_>, at: &StrandPoint) -> (Vector3<f64>, Weights) {
     match *at {
-        StrandPoint::Ctrl { strand, ctrl } => (ctx.q[strand][ctrl], vec![1.0]),
+        StrandPoint::Ctrl { strand, ctrl } => (
+            ctx.q[strand][ctrl],
+            Weights {
+                w: [1.0, 0.0, 0.0, 0.0],
+                len: 1,
+            },
+        ),
         StrandPoint::Material { strand, u } => {
             let b: Basis = ctx.knots[strand].basis(u);
-            (b.combine(&b.n, ctx.q[strand]), b.n.to_vec())
+            (b.combine(&b.n, ctx.q[strand]), Weights { w: b.n, len: 4 })
         }
+    }
+}
+
+/// Weights of a strand point on its control points (1 for a control point, 4 for a
+/// material point), without allocation.
+struct Weights {
+    w: [f64; 4],
+    len: usize,
+}
+
+impl std::ops::Deref for Weights {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        &self.w[..self.len]
     }
 }
 
 /// Coefficients of eᵀ·ṗ for a strand point, in the sorted pattern order of
 /// [`Constraint::pattern`] (control point major, axis minor).
-fn write_projected(values: &mut [f64], w: &[f64], e: &Vector3<f64>, at: &StrandPoint) {
+fn write_projected(values: &mut [f64], w: &[f64], e: &Vector3<f64>) {
     // the sorted pattern is (ctrl0: x, y, z), (ctrl1: x, y, z), ...
-    let _ = at;
     for (k, wk) in w.iter().enumerate() {
         for axis in 0..3 {
             values[3 * k + axis] = wk * e[axis];

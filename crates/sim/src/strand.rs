@@ -1395,6 +1395,80 @@ mod tests {
         );
     }
 
+    /// The lagged linearisation terms of the time step are the Jacobians of the forces
+    /// they linearise: the active force per unit activation w.r.t. q (length slope and
+    /// geometric term; checked at q̇ = 0, because the stiffness omits the q-dependence of
+    /// the strain rate inside fv, a velocity-proportional term) and w.r.t. q̇
+    /// (force–velocity slope), and the passive force w.r.t. q̇ (viscosity), the latter two
+    /// while every point lengthens, away from fv's kink at V = 0.
+    #[test]
+    fn active_and_viscous_linearisations_match_finite_differences() {
+        let law = law().with_passive_viscosity(1.0).unwrap();
+        let c = contractile(curved_rest(7), radii(7));
+        let q = deformed(&c, 1.02, 2e-4);
+        // lengthening everywhere: velocity proportional to the distance along x
+        let qd: Vec<Vector3<f64>> = q
+            .iter()
+            .map(|p| Vector3::new(p.x * 2.0, 0.0, 0.0))
+            .collect();
+        let mut out = StrandForces::new(&c);
+        out.clamp_compression = false;
+        c.forces_into(&q, &qd, 1.0, &law, &mut out).unwrap();
+        let mut at_rest = StrandForces::new(&c);
+        at_rest.clamp_compression = false;
+        c.forces_into(&q, &[Vector3::zeros(); 7], 1.0, &law, &mut at_rest)
+            .unwrap();
+        let eval = |q: &[Vector3<f64>], qd: &[Vector3<f64>]| {
+            let mut o = StrandForces::new(&c);
+            c.forces_into(q, qd, 1.0, &law, &mut o).unwrap();
+            (o.active_per_unit_a, o.passive)
+        };
+        let h = 1e-9;
+        let (mut e_ka, mut e_ca, mut e_cp) = (0.0_f64, 0.0_f64, 0.0_f64);
+        let (mut s_ka, mut s_ca, mut s_cp) = (0.0_f64, 0.0_f64, 0.0_f64);
+        for j in 0..7 {
+            for k in 0..3 {
+                let (mut qp, mut qm) = (q.clone(), q.clone());
+                qp[j][k] += h;
+                qm[j][k] -= h;
+                let still = vec![Vector3::zeros(); 7];
+                let (ap, _) = eval(&qp, &still);
+                let (am, _) = eval(&qm, &still);
+                let (mut vp, mut vm) = (qd.clone(), qd.clone());
+                vp[j][k] += h;
+                vm[j][k] -= h;
+                let (avp, pvp) = eval(&q, &vp);
+                let (avm, pvm) = eval(&q, &vm);
+                for i in 0..7 {
+                    let fd_ka = (ap[i] - am[i]) / (2.0 * h);
+                    let fd_ca = (avp[i] - avm[i]) / (2.0 * h);
+                    let fd_cp = (pvp[i] - pvm[i]) / (2.0 * h);
+                    let ka = at_rest
+                        .active_stiffness_per_unit_a
+                        .get(i, j)
+                        .column(k)
+                        .into_owned();
+                    let ca = out
+                        .active_damping_per_unit_a
+                        .get(i, j)
+                        .column(k)
+                        .into_owned();
+                    let cp = out.damping.get(i, j).column(k).into_owned();
+                    e_ka = e_ka.max((fd_ka - ka).amax());
+                    e_ca = e_ca.max((fd_ca - ca).amax());
+                    e_cp = e_cp.max((fd_cp - cp).amax());
+                    s_ka = s_ka.max(ka.amax());
+                    s_ca = s_ca.max(ca.amax());
+                    s_cp = s_cp.max(cp.amax());
+                }
+            }
+        }
+        assert!(s_ka > 0.0 && s_ca > 0.0 && s_cp > 0.0);
+        assert!(e_ka < 1e-5 * s_ka, "active stiffness: {e_ka:e} vs {s_ka:e}");
+        assert!(e_ca < 1e-5 * s_ca, "active damping: {e_ca:e} vs {s_ca:e}");
+        assert!(e_cp < 1e-5 * s_cp, "passive damping: {e_cp:e} vs {s_cp:e}");
+    }
+
     #[test]
     fn stiffness_matches_fd_jacobian() {
         let law = law();
