@@ -20,7 +20,7 @@
 
 use std::time::Instant;
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3x6, Vector3};
 
 use crate::constraint::{ConstraintContext, ConstraintKind, RowsOut};
 use crate::error::{Result, SimError};
@@ -59,6 +59,20 @@ pub struct StepReport {
     pub worst_constraint: String,
 }
 
+/// The step's velocities as an affine function of the activations, at the globe:
+/// ω⁺ = v_f + H_x·a (paper Eq. 4), from the step's one factorisation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sensitivity {
+    /// Globe angular velocity after the step with all activations zero \[rad/s\].
+    pub v_f: Vector3<f64>,
+    /// Column i: the change of ω⁺ per unit activation of muscle i \[rad/s\].
+    pub h_x: Matrix3x6<f64>,
+}
+
+/// Chooses the step's activations from its [`Sensitivity`] and the state at the start
+/// of the step (the innervation solver).
+pub type ActivationChooser<'a> = dyn FnMut(&Sensitivity, &State) -> Result<[f64; 6]> + 'a;
+
 /// Advances `state` by one step of `model.opt.h`.
 ///
 /// # Errors
@@ -71,6 +85,25 @@ pub fn step(
     state: &mut State,
     ws: &mut Workspace,
     input: &StepInput,
+) -> Result<StepReport> {
+    step_driven(model, state, ws, input, None)
+}
+
+/// As [`step`], but when `chooser` is given the activations are not taken from `input`:
+/// after the factorisation, 7 solves give v_f and the six columns of H_x, the chooser
+/// returns the activations, and the velocities are combined from those solves
+/// (no further factorisation). `input.activation` then only sets the force buffers'
+/// reported tensions.
+///
+/// # Errors
+/// As [`step`], plus whatever the chooser returns, and an activation outside \[0, 1\]
+/// returned by it.
+pub fn step_driven(
+    model: &Model,
+    state: &mut State,
+    ws: &mut Workspace,
+    input: &StepInput,
+    mut chooser: Option<&mut ActivationChooser<'_>>,
 ) -> Result<StepReport> {
     let mut report = StepReport::default();
     let h = model.opt.h;
@@ -145,7 +178,7 @@ pub fn step(
     // assemble_rhs: (M − h ∂f/∂v)Φ + h f without activation, and per muscle ∂/∂a_i
     let n_p = model.n_dof;
     ws.rhs.iter_mut().for_each(|v| *v = 0.0);
-    ws.x_active
+    ws.rhs_active
         .iter_mut()
         .for_each(|x| x.iter_mut().for_each(|v| *v = 0.0));
     let tau_el = tissue.torque - tissue.d_omega * state.omega;
@@ -171,7 +204,7 @@ pub fn step(
             for i in 0..3 {
                 ws.rhs[off + 3 * a + i] = mv[i] + h * f.passive[a][i];
                 if let Some(mi) = muscle {
-                    ws.x_active[mi][off + 3 * a + i] = h * f.active_per_unit_a[a][i];
+                    ws.rhs_active[mi][off + 3 * a + i] = h * f.active_per_unit_a[a][i];
                 }
             }
         }
@@ -179,6 +212,7 @@ pub fn step(
     report.assembly_s += t0.elapsed().as_secs_f64();
 
     // assemble_constraints, factor_kkt, solve_velocities: repeat while the active set changes
+    let mut applied = input.activation;
     loop {
         let t1 = Instant::now();
         assemble_constraints(model, state, ws, input);
@@ -197,17 +231,52 @@ pub fn step(
         report.factor_s += t2.elapsed().as_secs_f64();
         report.passes += 1;
         let t3 = Instant::now();
-        for (x, r) in ws.x.iter_mut().zip(&ws.rhs) {
-            *x = *r;
-        }
-        for (mi, a) in input.activation.iter().enumerate() {
-            for (x, d) in ws.x.iter_mut().zip(&ws.x_active[mi]) {
-                *x += a * d;
+        ws.x.copy_from_slice(&ws.rhs);
+        if let Some(choose) = chooser.as_deref_mut() {
+            // solve_innervation: v_f and the columns of H_x from one factorisation
+            ws.kkt
+                .solve_in_place(&mut ws.x)
+                .map_err(|e| renamed(e, model, state))?;
+            let mut h_x = Matrix3x6::zeros();
+            for mi in 0..6 {
+                ws.sol_active[mi].copy_from_slice(&ws.rhs_active[mi]);
+                ws.kkt
+                    .solve_in_place(&mut ws.sol_active[mi])
+                    .map_err(|e| renamed(e, model, state))?;
+                for k in 0..3 {
+                    h_x[(k, mi)] = ws.sol_active[mi][k];
+                }
             }
+            let sens = Sensitivity {
+                v_f: Vector3::new(ws.x[0], ws.x[1], ws.x[2]),
+                h_x,
+            };
+            let a = choose(&sens, state)?;
+            for (i, ai) in a.iter().enumerate() {
+                if !(ai.is_finite() && (0.0..=1.0).contains(ai)) {
+                    return Err(numerical(
+                        format!("{} activation", MuscleName::ALL[i]),
+                        format!("the innervation solver returned {ai}, not in [0, 1]"),
+                    ));
+                }
+            }
+            for (mi, ai) in a.iter().enumerate() {
+                for (x, d) in ws.x.iter_mut().zip(&ws.sol_active[mi]) {
+                    *x += ai * d;
+                }
+            }
+            applied = a;
+        } else {
+            // solve_velocities with the given activations
+            for (mi, a) in input.activation.iter().enumerate() {
+                for (x, d) in ws.x.iter_mut().zip(&ws.rhs_active[mi]) {
+                    *x += a * d;
+                }
+            }
+            ws.kkt
+                .solve_in_place(&mut ws.x)
+                .map_err(|e| renamed(e, model, state))?;
         }
-        ws.kkt
-            .solve_in_place(&mut ws.x)
-            .map_err(|e| renamed(e, model, state))?;
         report.solve_s += t3.elapsed().as_secs_f64();
         // release contacts whose multiplier pulls (x holds −λ)
         let mut changed = false;
@@ -246,7 +315,7 @@ pub fn step(
             state.q[info.ctrl_offset + a] += v * h;
         }
     }
-    state.activation = input.activation;
+    state.activation = applied;
     state.t += h;
     state.step += 1;
 

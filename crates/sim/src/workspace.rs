@@ -34,8 +34,10 @@ pub struct Workspace {
     pub forces: Vec<StrandForces>,
     /// Right-hand side without activation; then the solution.
     pub x: Vec<f64>,
-    /// Per-muscle right-hand-side columns (∂rhs/∂a_i); then their solutions.
-    pub x_active: Vec<Vec<f64>>,
+    /// Per-muscle right-hand-side columns ∂rhs/∂a_i (primal rows only).
+    pub rhs_active: Vec<Vec<f64>>,
+    /// Their solutions ∂(Φ⁺, −λ)/∂a_i, when the step solves for the activations.
+    pub sol_active: Vec<Vec<f64>>,
     /// Right-hand side kept for residual checks.
     pub rhs: Vec<f64>,
 }
@@ -121,7 +123,8 @@ impl Workspace {
                 .map(|s| StrandForces::new(&s.strand))
                 .collect(),
             x: vec![0.0; dim],
-            x_active: vec![vec![0.0; dim]; 6],
+            rhs_active: vec![vec![0.0; dim]; 6],
+            sol_active: vec![vec![0.0; dim]; 6],
             rhs: vec![0.0; dim],
         })
     }

@@ -65,7 +65,7 @@ fn sparse_and_dense_kkt_agree() {
     // re-solve the last system both ways
     let mut rhs = ws.rhs.clone();
     for (mi, ai) in a.iter().enumerate() {
-        for (r, d) in rhs.iter_mut().zip(&ws.x_active[mi]) {
+        for (r, d) in rhs.iter_mut().zip(&ws.rhs_active[mi]) {
             *r += ai * d;
         }
     }
@@ -431,5 +431,43 @@ fn diverging_or_corrupt_states_are_errors() {
                 break;
             }
         }
+    }
+}
+
+/// The new velocities are affine in the activations (paper Eq. 4): the step driven by a
+/// chooser, which combines v_f and the columns of H_x from 7 solves, lands where the
+/// plain step with the same activations lands, and ω⁺ = v_f + H_x·a.
+#[test]
+fn velocities_are_affine_in_the_activations() {
+    let m = model();
+    let mut a = m.primary_activation;
+    a[MuscleName::SR.index()] = 0.35;
+    a[MuscleName::LR.index()] = 0.2;
+    let input = StepInput {
+        activation: a,
+        lock_globe: false,
+    };
+    let mut s1 = State::primary(&m);
+    let mut ws1 = Workspace::new(&m).unwrap();
+    let mut s2 = s1.clone();
+    let mut ws2 = Workspace::new(&m).unwrap();
+    for _ in 0..20 {
+        step(&m, &mut s1, &mut ws1, &input).unwrap();
+        let mut predicted = Vector3::zeros();
+        let mut choose = |sens: &sim::step::Sensitivity, _: &State| {
+            predicted = sens.v_f + sens.h_x * nalgebra::Vector6::from_column_slice(&a);
+            Ok(a)
+        };
+        sim::step::step_driven(&m, &mut s2, &mut ws2, &input, Some(&mut choose)).unwrap();
+        let scale = s1.omega.norm().max(1e-6);
+        assert!(
+            (s1.omega - s2.omega).norm() < 1e-9 * scale,
+            "{} vs {}",
+            s1.omega,
+            s2.omega
+        );
+        assert!((predicted - s2.omega).norm() < 1e-12 * scale.max(1.0));
+        // keep the two runs on the same trajectory
+        s2 = s1.clone();
     }
 }
