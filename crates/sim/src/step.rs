@@ -320,19 +320,7 @@ pub fn step_driven(
     state.step += 1;
 
     // track the trochlea contact parameter
-    for c in &model.constraints {
-        if let ConstraintKind::Trochlea {
-            strand,
-            point,
-            slot,
-        } = &c.kind
-        {
-            let q = state.strand_q(model, *strand);
-            let cp = spline::closest_point(q, point, state.trochlea_u[*slot])
-                .map_err(|e| numerical(c.name.clone(), e.to_string()))?;
-            state.trochlea_u[*slot] = cp.u;
-        }
-    }
+    track_trochlea(model, state).map_err(|e| numerical("SO trochlea".into(), e.to_string()))?;
 
     // measure the constraint error after the step (the kkt values stay as factored)
     evaluate_constraints(model, state, ws, input, false);
@@ -419,22 +407,28 @@ pub fn project_positions(
                 );
             }
         }
-        for c in &model.constraints {
-            if let ConstraintKind::Trochlea {
-                strand,
-                point,
-                slot,
-            } = &c.kind
-            {
-                let q = state.strand_q(model, *strand);
-                state.trochlea_u[*slot] =
-                    spline::closest_point(q, point, state.trochlea_u[*slot])?.u;
-            }
-        }
+        track_trochlea(model, state)?;
     }
     assemble_constraints(model, state, ws, &input);
     let (_, worst) = worst_violation(model, state, ws);
     Ok(worst)
+}
+
+/// Moves every tracked trochlea parameter u* to the closest point of its strand to the
+/// trochlea (Newton–Raphson from the previous u*).
+fn track_trochlea(model: &Model, state: &mut State) -> Result<()> {
+    for c in &model.constraints {
+        if let ConstraintKind::Trochlea {
+            strand,
+            point,
+            slot,
+        } = &c.kind
+        {
+            let q = state.strand_q(model, *strand);
+            state.trochlea_u[*slot] = spline::closest_point(q, point, state.trochlea_u[*slot])?.u;
+        }
+    }
+    Ok(())
 }
 
 /// The error of every constraint in the current state (largest row, \[m\]); contact

@@ -336,6 +336,16 @@ pub struct Strand {
     mass: BandedScalar,
 }
 
+/// Subtracts w·N'_a·N'_b·D from the blocks (a, b ≥ a) of one quadrature point's span:
+/// the shape every linearisation term (−∫ N'_i N'_j D du) shares.
+fn subtract_band(blocks: &mut BandedBlocks, span: usize, w: f64, dn: &[f64; 4], d: &Matrix3<f64>) {
+    for a in 0..4 {
+        for b in a..4 {
+            blocks.blocks[span + a][b - a] -= d * (w * dn[a] * dn[b]);
+        }
+    }
+}
+
 impl Strand {
     /// Builds a strand from its rest control points and per-control-point radii.
     ///
@@ -716,12 +726,7 @@ impl Strand {
                 t_passive
             } / len;
             let dmat = tt * (dt_passive / l - geo) + Matrix3::identity() * geo;
-            for a in 0..4 {
-                for b in a..4 {
-                    out.stiffness.blocks[p.span + a][b - a] -=
-                        dmat * (p.weight * p.dn[a] * p.dn[b]);
-                }
-            }
+            subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, &dmat);
 
             // active stiffness per unit a, like the passive one
             if t_active != 0.0 || dta_deps != 0.0 {
@@ -731,34 +736,31 @@ impl Strand {
                     t_active
                 } / len;
                 let amat = tt * (dta_deps / l - geo_a) + Matrix3::identity() * geo_a;
-                for a in 0..4 {
-                    for b in a..4 {
-                        out.active_stiffness_per_unit_a.blocks[p.span + a][b - a] -=
-                            amat * (p.weight * p.dn[a] * p.dn[b]);
-                    }
-                }
+                subtract_band(
+                    &mut out.active_stiffness_per_unit_a,
+                    p.span,
+                    p.weight,
+                    &p.dn,
+                    &amat,
+                );
             }
 
             // passive damping from the viscosity
             if dtp_deps_dot != 0.0 {
                 let cmat = tt * (dtp_deps_dot / l);
-                for a in 0..4 {
-                    for b in a..4 {
-                        out.damping.blocks[p.span + a][b - a] -=
-                            cmat * (p.weight * p.dn[a] * p.dn[b]);
-                    }
-                }
+                subtract_band(&mut out.damping, p.span, p.weight, &p.dn, &cmat);
             }
 
             // active damping per unit a: ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
             if dta_deps_dot != 0.0 {
                 let cmat = tt * (dta_deps_dot / l);
-                for a in 0..4 {
-                    for b in a..4 {
-                        out.active_damping_per_unit_a.blocks[p.span + a][b - a] -=
-                            cmat * (p.weight * p.dn[a] * p.dn[b]);
-                    }
-                }
+                subtract_band(
+                    &mut out.active_damping_per_unit_a,
+                    p.span,
+                    p.weight,
+                    &p.dn,
+                    &cmat,
+                );
             }
         }
 
