@@ -9,6 +9,8 @@
 //! must be, ordered grids), resolves the referenced files relative to the experiment
 //! file and checks that they exist, so a typo fails at load time with the field named.
 
+pub mod maps;
+
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};

@@ -28,6 +28,9 @@
 //!   constraints → [`kkt`] (faer sparse LDLᵀ, refinement) → active set → integrate →
 //!   trochlea tracking. [`simulate`] runs a prescribed-activation simulation (`sim
 //!   simulate`); [`boxqp`] is the small exact box-constrained QP used for activations.
+//! - Activations: [`innervation`] (the per-step QP of paper Eq. 4–6 on v_f and H_x, its
+//!   lower bounds and target velocity), [`fixation`] (static activations holding a gaze),
+//!   [`experiment::maps`] (the innervation-maps runner, `sim run`).
 //! - Errors: [`error::SimError`], one enum for the crate.
 #![warn(missing_docs)]
 
@@ -37,9 +40,11 @@ pub mod curves;
 pub mod error;
 pub mod experiment;
 pub mod firing_rate;
+pub mod fixation;
 pub mod frame;
 pub mod generate;
 pub mod globe;
+pub mod innervation;
 pub mod kkt;
 pub mod model;
 pub mod muscle;

@@ -1,0 +1,83 @@
+//! Runner of the innervation-maps experiment (paper Fig. 5): the static activation of every
+//! muscle holding each gaze of a grid.
+//!
+//! Reads a [`MapsDef`] and its model; each grid gaze is fixated from primary position with
+//! the innervation QP ([`crate::fixation::fixate`]) for `settle_s`; writes one tidy row per
+//! gaze: `h_deg, v_deg` (Fick, abduction and elevation +), the six activations, and the
+//! fixation error and final speed, so a badly settled point is visible.
+
+use crate::error::Result;
+use crate::experiment::{ExperimentDef, MapsDef};
+use crate::fixation::fixate;
+use crate::model::Model;
+use crate::spec::MuscleName;
+use crate::state::State;
+use crate::table::CsvText;
+use crate::workspace::Workspace;
+
+/// One grid gaze.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapPoint {
+    /// Horizontal gaze, abduction + \[deg\].
+    pub h_deg: f64,
+    /// Vertical gaze, elevation + \[deg\].
+    pub v_deg: f64,
+    /// Static activations \[1\].
+    pub activation: [f64; 6],
+    /// Fixation error at the end \[deg\].
+    pub error_deg: f64,
+    /// Angular speed at the end \[deg/s\].
+    pub speed_deg_s: f64,
+}
+
+/// Fixates every gaze of the grid (vertical-major order).
+///
+/// # Errors
+/// As [`fixate`].
+pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<MapPoint>> {
+    let mut ws = Workspace::new(model)?;
+    let start = State::primary(model);
+    let mut out = Vec::with_capacity(maps.grid.h_deg.len() * maps.grid.v_deg.len());
+    for &v in &maps.grid.v_deg {
+        for &h in &maps.grid.h_deg {
+            let f = fixate(
+                model,
+                &mut ws,
+                &def.innervation,
+                &start,
+                (h, v),
+                maps.settle_s,
+                &[None; 6],
+            )?;
+            out.push(MapPoint {
+                h_deg: h,
+                v_deg: v,
+                activation: f.activation,
+                error_deg: f.error_deg,
+                speed_deg_s: f.speed_deg_s,
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The tidy `maps.csv` table.
+pub fn to_csv(points: &[MapPoint]) -> String {
+    let mut header = vec!["h_deg", "v_deg"];
+    header.extend(MuscleName::ALL.iter().map(|m| m.as_str()));
+    header.extend(["fixation_error_deg", "final_speed_deg_s"]);
+    let mut w = CsvText::new(
+        &[
+            "innervation maps (Wei 2010 Fig. 5): static activations holding each Fick gaze (abduction, elevation +), Listing's law",
+        ],
+        &header,
+    );
+    for p in points {
+        let mut row = vec![format!("{}", p.h_deg), format!("{}", p.v_deg)];
+        row.extend(p.activation.iter().map(|a| format!("{a:.6}")));
+        row.push(format!("{:.4}", p.error_deg));
+        row.push(format!("{:.4}", p.speed_deg_s));
+        w.row(&row);
+    }
+    w.into_string()
+}
