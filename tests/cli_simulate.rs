@@ -116,40 +116,35 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// 10 ms of `sim simulate` with an activation file.
+fn simulate_short(acts: &Path, out: &Path) -> (bool, String) {
+    sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        acts.to_str().unwrap(),
+        "--duration",
+        "0.01",
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 #[test]
 fn a_bad_activation_file_is_named_and_nothing_is_written() {
     let dir = scratch("bad");
     let acts = dir.join("acts.csv");
     std::fs::write(&acts, "t_s,LR,MR,SR,IR,SO\n0,0.1,0.1,0.1,0.1,0.1\n").unwrap();
     let out = dir.join("out");
-    let (ok, err) = sim(&[
-        "simulate",
-        "--model",
-        "datasets/orbit/human_right.toml",
-        "--activations",
-        acts.to_str().unwrap(),
-        "--duration",
-        "0.01",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (ok, err) = simulate_short(&acts, &out);
     assert!(
         !ok && err.contains("acts.csv") && err.contains("missing column `IO`"),
         "{err}"
     );
     assert!(!out.join("trajectory.csv").exists());
     std::fs::write(&acts, "t_s,LR,MR,SR,IR,SO,IO\n0,0.1,0.1,0.1,0.1,0.1,1.7\n").unwrap();
-    let (ok, err) = sim(&[
-        "simulate",
-        "--model",
-        "datasets/orbit/human_right.toml",
-        "--activations",
-        acts.to_str().unwrap(),
-        "--duration",
-        "0.01",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (ok, err) = simulate_short(&acts, &out);
     assert!(
         !ok && err.contains("row 1, column `IO`") && err.contains("[0, 1]"),
         "{err}"

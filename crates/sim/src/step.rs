@@ -324,7 +324,7 @@ pub fn step_driven(
 
     // measure the constraint error after the step (the kkt values stay as factored)
     evaluate_constraints(model, state, ws, input, false);
-    let (worst, violation) = worst_violation(model, state, ws);
+    let (worst, violation) = worst_violation(model, ws);
     report.max_violation = violation;
     report.worst_constraint = worst;
     report.active_contacts = state.n_active_contacts(model);
@@ -364,7 +364,7 @@ pub fn project_positions(
     for _ in 0..iterations {
         // stop once converged: a solve with a right-hand side at rounding level is noise
         assemble_constraints(model, state, ws, &input);
-        if worst_violation(model, state, ws).1 < 1e-12 {
+        if worst_violation(model, ws).1 < 1e-12 {
             break;
         }
         // mass-only primal block
@@ -410,7 +410,7 @@ pub fn project_positions(
         track_trochlea(model, state)?;
     }
     assemble_constraints(model, state, ws, &input);
-    let (_, worst) = worst_violation(model, state, ws);
+    let (_, worst) = worst_violation(model, ws);
     Ok(worst)
 }
 
@@ -448,18 +448,7 @@ pub fn constraint_errors(model: &Model, state: &State, ws: &mut Workspace) -> Ve
         .constraints
         .iter()
         .enumerate()
-        .map(|(ci, c)| {
-            let r0 = model.row_offset[ci];
-            let e = match c.kind {
-                ConstraintKind::GlobeLock => 0.0,
-                ConstraintKind::Contact { .. } => (-ws.g[r0]).max(0.0),
-                _ => ws.g[r0..r0 + c.n_rows()]
-                    .iter()
-                    .map(|g| g.abs())
-                    .fold(0.0, f64::max),
-            };
-            (c.name.clone(), e)
-        })
+        .map(|(ci, c)| (c.name.clone(), constraint_error(model, ws, ci)))
         .collect()
 }
 
@@ -530,22 +519,28 @@ fn evaluate_constraints(
     }
 }
 
-/// The largest error of an active bilateral row or a penetrating contact.
-fn worst_violation(model: &Model, state: &State, ws: &Workspace) -> (String, f64) {
+/// The error of constraint `ci` from the evaluated rows in `ws.g` \[m\]: the largest
+/// row for a bilateral constraint, the penetration for a contact candidate, 0 for the lock.
+fn constraint_error(model: &Model, ws: &Workspace, ci: usize) -> f64 {
+    let c = &model.constraints[ci];
+    let r0 = model.row_offset[ci];
+    match c.kind {
+        ConstraintKind::GlobeLock => 0.0,
+        ConstraintKind::Contact { .. } => (-ws.g[r0]).max(0.0),
+        _ => ws.g[r0..r0 + c.n_rows()]
+            .iter()
+            .map(|g| g.abs())
+            .fold(0.0, f64::max),
+    }
+}
+
+/// The constraint with the largest error (active bilateral rows and penetrating contacts).
+fn worst_violation(model: &Model, ws: &Workspace) -> (String, f64) {
     let mut worst = (String::new(), 0.0);
-    for (ci, c) in model.constraints.iter().enumerate() {
-        let r0 = model.row_offset[ci];
-        let e = match c.kind {
-            ConstraintKind::GlobeLock => 0.0,
-            ConstraintKind::Contact { .. } => (-ws.g[r0]).max(0.0),
-            _ => ws.g[r0..r0 + c.n_rows()]
-                .iter()
-                .map(|g| g.abs())
-                .fold(0.0, f64::max),
-        };
-        let _ = state;
+    for ci in 0..model.constraints.len() {
+        let e = constraint_error(model, ws, ci);
         if e > worst.1 || !e.is_finite() {
-            worst = (c.name.clone(), e);
+            worst = (model.constraints[ci].name.clone(), e);
         }
     }
     worst
