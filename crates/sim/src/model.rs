@@ -119,6 +119,48 @@ pub struct StrandInfo {
     pub prestrain: Prestrain,
 }
 
+/// The SO tendon sliding through the trochlea (a frictionless pulley).
+///
+/// A single spline tendon that keeps a ~54° corner at the trochlea while its material
+/// slides through it locks: its tension stops being uniform and the closest-point
+/// parameter barely moves (measured; [`ConstraintKind::Trochlea`] remains available). So
+/// the SO tendon is two elastic strands attached to the trochlea, one on each side, and the
+/// sliding is a generalised coordinate s of the plant: the rest lengths are L_p + s and
+/// L_d − s (factors c_p = (L_p + s)/L_p, c_d = (L_d − s)/L_d), its inertia is the tendon
+/// mass, its force is −∂V/∂s = F_c,p/L_p − F_c,d/L_d (the tension difference across the
+/// trochlea) and its stiffness couplings with both strands enter M̃ like any other
+/// stiffness, so the sliding is linearly implicit too.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrochleaSlide {
+    /// Strand from the junction to the trochlea.
+    pub proximal: usize,
+    /// Strand from the trochlea to the insertion.
+    pub distal: usize,
+    /// Rest length of the proximal strand at s = 0 \[m\].
+    pub l_proximal: f64,
+    /// Rest length of the distal strand at s = 0 \[m\].
+    pub l_distal: f64,
+    /// Inertia of the sliding coordinate: the tendon's mass \[kg\].
+    pub mass: f64,
+    /// Index of ṡ among the velocity unknowns.
+    pub dof: usize,
+}
+
+impl TrochleaSlide {
+    /// Rest-length factors (proximal, distal) at slide `s` \[m\].
+    pub fn scales(&self, s: f64) -> (f64, f64) {
+        (
+            (self.l_proximal + s) / self.l_proximal,
+            (self.l_distal - s) / self.l_distal,
+        )
+    }
+
+    /// dc/ds for (proximal, distal) \[1/m\].
+    pub fn dscale(&self) -> (f64, f64) {
+        (1.0 / self.l_proximal, -1.0 / self.l_distal)
+    }
+}
+
 /// A rectus pulley (prismatic joint).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PulleyInfo {
@@ -149,6 +191,9 @@ pub struct MuscleInfo {
     pub tendon: Option<usize>,
     /// The pulley, for the recti.
     pub pulley: Option<PulleyInfo>,
+    /// The SO's tendon strand from the junction to the trochlea (the other one, `tendon`,
+    /// runs from the trochlea to the insertion).
+    pub proximal_tendon: Option<usize>,
     /// Insertion in the globe body frame \[m\].
     pub insertion_body: Vector3<f64>,
     /// Primary-position tension (all layers) at the primary activation \[N\].
@@ -174,12 +219,14 @@ pub struct Model {
     pub dof_offset: Vec<usize>,
     /// Knot vector of each strand (a copy of `strands[s].knots`, for the constraints).
     pub knots: Vec<UniformKnots>,
-    /// Number of scalar velocity unknowns, 3 + 3·n_ctrl.
+    /// Number of scalar velocity unknowns, 3 + 3·n_ctrl (+ 1 for the SO trochlea slide).
     pub n_dof: usize,
     /// Number of constraint rows.
     pub n_rows: usize,
     /// First row of each constraint.
     pub row_offset: Vec<usize>,
+    /// The SO's sliding through the trochlea (a generalised coordinate).
+    pub trochlea_slide: Option<TrochleaSlide>,
     /// Number of tracked trochlea parameters.
     pub n_trochlea: usize,
     /// Initial trochlea parameters (closest point on the rest shape).
@@ -191,6 +238,8 @@ pub struct Model {
     pub primary_q: Vec<Vector3<f64>>,
     /// Contact active set of the settled primary position.
     pub primary_contact_active: Vec<bool>,
+    /// SO trochlea slide of the settled primary position \[m\].
+    pub primary_trochlea_slide: f64,
     /// Net torque the settled plant still exerts on the globe at primary position with the
     /// primary activations \[N·m\] (what the settling could not remove).
     pub primary_residual_torque: Vector3<f64>,
@@ -323,27 +372,39 @@ impl Model {
                 };
                 bellies.push(push(&mut strands, strand, Some(m), *role, pre)?);
             }
+            let mut proximal_tendon = None;
             let tendon = if ms.tendon_length_mm.value > 0.0 {
                 let name = format!("{m} tendon");
                 let area = MM2.to_si(ms.tendon_csa_mm2.as_ref().map(|q| q.value).unwrap_or(1.0));
                 let r = (area / std::f64::consts::PI).sqrt();
-                let pts = g.path.sub_path(g.s_junction, g.path.length());
+                let pre = Prestrain::Strain(t_total / (e_tendon * area));
+                let kind = StrandKind::elastic(e_tendon);
+                // the SO tendon is two strands meeting at the trochlea (see TrochleaSlide)
+                let s_start = match (m, g.path.s_via) {
+                    (MuscleName::SO, Some(s_t)) => {
+                        let pts = g.path.sub_path(g.s_junction, s_t);
+                        let prox = Strand::from_polyline(
+                            "SO tendon (to trochlea)",
+                            &pts,
+                            4,
+                            vec![r; 4],
+                            rho,
+                            kind,
+                            rule,
+                        )?;
+                        proximal_tendon =
+                            Some(push(&mut strands, prox, Some(m), Role::Tendon, pre)?);
+                        s_t
+                    }
+                    _ => g.s_junction,
+                };
+                let pts = g.path.sub_path(s_start, g.path.length());
                 let n = if m == MuscleName::SO {
                     SO_TENDON_CONTROL_POINTS
                 } else {
                     n_tendon
                 };
-                let strand = Strand::from_polyline(
-                    &name,
-                    &pts,
-                    n,
-                    vec![r; n],
-                    rho,
-                    StrandKind::elastic(e_tendon),
-                    rule,
-                )?;
-                // pre-strain carrying the belly tension
-                let pre = Prestrain::Strain(t_total / (e_tendon * area));
+                let strand = Strand::from_polyline(&name, &pts, n, vec![r; n], rho, kind, rule)?;
                 Some(push(&mut strands, strand, Some(m), Role::Tendon, pre)?)
             } else {
                 None
@@ -357,6 +418,7 @@ impl Model {
                 bellies,
                 tendon,
                 pulley: None,
+                proximal_tendon,
                 insertion_body: insertion,
                 primary_tension: t_total,
             });
@@ -370,8 +432,9 @@ impl Model {
 
         // constraints
         let mut constraints = Vec::new();
-        let mut n_trochlea = 0;
-        let mut trochlea_u0 = Vec::new();
+        let n_trochlea = 0;
+        let mut trochlea_slide: Option<TrochleaSlide> = None;
+        let trochlea_u0 = Vec::new();
         let ctrl = |s: usize, c: usize| StrandPoint::Ctrl { strand: s, ctrl: c };
         let last = |strands: &[StrandInfo], s: usize| strands[s].strand.n_ctrl() - 1;
         for (mi, m) in MuscleName::ALL.into_iter().enumerate() {
@@ -389,7 +452,7 @@ impl Model {
                 });
             }
             // belly–tendon junctions (the orbital layer joins its pulley point instead under the active-pulley hypothesis)
-            if let Some(t) = info.tendon {
+            if let Some(t) = info.proximal_tendon.or(info.tendon) {
                 for &b in &info.bellies {
                     if active_pulley && strands[b].role == Role::OrbitalBelly {
                         continue;
@@ -465,27 +528,42 @@ impl Model {
                     points,
                 });
             }
-            // trochlea
+            // trochlea: both SO tendon strands are attached to it; rest length moves
+            // between them through the sliding coordinate (TrochleaSlide)
             if m == MuscleName::SO {
-                let t = info.tendon.ok_or_else(|| {
-                    SimError::model("SO", "the SO needs a tendon through the trochlea")
-                })?;
+                let (Some(prox), Some(dist)) = (info.proximal_tendon, info.tendon) else {
+                    return Err(SimError::model(
+                        "SO",
+                        "the SO needs a tendon through the trochlea",
+                    ));
+                };
                 let p = ms
                     .trochlea_mm
                     .as_ref()
                     .map(|q| q.vector() * MM.to_si(1.0))
                     .unwrap_or_default();
-                let u = spline::closest_point(strands[t].strand.rest(), &p, 0.2)?.u;
                 constraints.push(Constraint {
-                    name: "SO trochlea".into(),
-                    kind: ConstraintKind::Trochlea {
-                        strand: t,
+                    name: "SO trochlea (tendon to trochlea)".into(),
+                    kind: ConstraintKind::Fixed {
+                        at: ctrl(prox, last(&strands, prox)),
                         point: p,
-                        slot: n_trochlea,
                     },
                 });
-                trochlea_u0.push(u);
-                n_trochlea += 1;
+                constraints.push(Constraint {
+                    name: "SO trochlea (tendon from trochlea)".into(),
+                    kind: ConstraintKind::Fixed {
+                        at: ctrl(dist, 0),
+                        point: p,
+                    },
+                });
+                trochlea_slide = Some(TrochleaSlide {
+                    proximal: prox,
+                    distal: dist,
+                    l_proximal: strands[prox].strand.rest_length(),
+                    l_distal: strands[dist].strand.rest_length(),
+                    mass: strands[prox].strand.total_mass() + strands[dist].strand.total_mass(),
+                    dof: 0,
+                });
             }
             // sliding points and contact candidates on the distal strand
             let (slides, contacts) = surface_points(&strands[distal].strand, radius);
@@ -554,6 +632,9 @@ impl Model {
         let mut primary_activation = [0.0; 6];
         primary_activation.copy_from_slice(&a0);
         let knots = strands.iter().map(|s| s.knots).collect();
+        if let Some(t) = trochlea_slide.as_mut() {
+            t.dof = 3 + 3 * n_ctrl;
+        }
         let mut model = Model {
             globe,
             law,
@@ -563,14 +644,16 @@ impl Model {
             n_ctrl,
             knots,
             dof_offset,
-            n_dof: 3 + 3 * n_ctrl,
+            n_dof: 3 + 3 * n_ctrl + usize::from(trochlea_slide.is_some()),
             n_rows,
             row_offset,
             n_trochlea,
             trochlea_u0,
+            trochlea_slide,
             primary_activation,
             primary_q: Vec::new(),
             primary_contact_active: Vec::new(),
+            primary_trochlea_slide: 0.0,
             primary_residual_torque: Vector3::zeros(),
             opt: StepOptions {
                 h: 1e-3,
@@ -676,6 +759,7 @@ impl Model {
         self.primary_activation.copy_from_slice(a.as_slice());
         self.primary_q = state.q.clone();
         self.primary_contact_active = state.contact_active.clone();
+        self.primary_trochlea_slide = state.trochlea_slide;
         self.trochlea_u0 = state.trochlea_u.clone();
         self.primary_residual_torque = tau;
         Ok(())
@@ -694,6 +778,15 @@ impl Model {
         }
         self.opt.h = h;
         Ok(self)
+    }
+
+    /// Rest-length factor of strand `s` in `state` (1 except for the SO tendon strands).
+    pub fn rest_scale(&self, state: &State, s: usize) -> f64 {
+        match self.trochlea_slide {
+            Some(t) if t.proximal == s => t.scales(state.trochlea_slide).0,
+            Some(t) if t.distal == s => t.scales(state.trochlea_slide).1,
+            _ => 1.0,
+        }
     }
 
     /// Index of the constraint named `name`.
@@ -992,8 +1085,10 @@ mod tests {
     fn default_model_compiles_with_sane_tables() {
         let m = default_model();
         assert_eq!(m.muscles.len(), 6);
-        assert_eq!(m.strands.len(), 4 * 3 + 2 + 1 + 1);
-        assert_eq!(m.n_dof, 3 + 3 * m.n_ctrl);
+        // 3 strands per rectus, SO belly + 2 tendon strands, IO belly, coupling
+        assert_eq!(m.strands.len(), 4 * 3 + 3 + 1 + 1);
+        // ω, control points, the SO slide
+        assert_eq!(m.n_dof, 3 + 3 * m.n_ctrl + 1);
         // primary activations within bounds
         for a in m.primary_activation {
             assert!((PRIMARY_MIN_ACTIVATION - 1e-12..=1.0).contains(&a), "{a}");
@@ -1010,7 +1105,13 @@ mod tests {
         for mi in &m.muscles[..4] {
             assert_eq!(mi.pulley.as_ref().unwrap().points.len(), 2);
         }
-        assert_eq!(m.n_trochlea, 1);
+        assert!(m.trochlea_slide.is_some());
+        // the settled primary position needs (almost) no torque from outside
+        assert!(
+            m.primary_residual_torque.norm() < 1e-8,
+            "{:?}",
+            m.primary_residual_torque
+        );
         let e = m.strands.iter().find(|s| s.role == Role::Coupling).unwrap();
         assert!(e.strand.rest_length() > 0.2e-3);
     }

@@ -32,6 +32,12 @@ pub struct State {
     pub contact_active: Vec<bool>,
     /// Tracked trochlea parameters u*.
     pub trochlea_u: Vec<f64>,
+    /// SO tendon slide through the trochlea s \[m\] ([`crate::model::TrochleaSlide`]).
+    #[serde(default)]
+    pub trochlea_slide: f64,
+    /// Its rate ṡ \[m/s\].
+    #[serde(default)]
+    pub trochlea_slide_dot: f64,
 }
 
 impl State {
@@ -62,6 +68,8 @@ impl State {
                 vec![false; model.constraints.len()]
             },
             trochlea_u: model.trochlea_u0.clone(),
+            trochlea_slide: model.primary_trochlea_slide,
+            trochlea_slide_dot: 0.0,
         }
     }
 

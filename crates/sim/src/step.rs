@@ -130,6 +130,7 @@ pub fn step_driven(
         let a = model
             .strand_activation_index(s)
             .map_or(0.0, |i| input.activation[i]);
+        ws.forces[s].rest_scale = model.rest_scale(state, s);
         info.strand
             .forces_into(
                 &state.q[range.clone()],
@@ -175,6 +176,21 @@ pub fn step_driven(
         }
     }
 
+    // the SO slide coordinate: its inertia, stiffness and couplings (TrochleaSlide)
+    let mut slide_force = 0.0;
+    if let (Some(t), Some((diag, cpl))) = (model.trochlea_slide, &ws.slide_slots) {
+        let (dp, dd) = t.dscale();
+        let (fp, fd) = (&ws.forces[t.proximal], &ws.forces[t.distal]);
+        slide_force = dp * fp.rest_force + dd * fd.rest_force;
+        let k_ss = dp * dp * fp.rest_force_dc + dd * dd * fd.rest_force_dc;
+        ws.kkt.add_value(*diag, t.mass - h * h * k_ss);
+        for &(s, k, slot) in cpl {
+            let dc = if s == t.proximal { dp } else { dd };
+            ws.kkt
+                .add_value(slot, -h * h * dc * ws.forces[s].force_dc[k / 3][k % 3]);
+        }
+    }
+
     // assemble_rhs: (M − h ∂f/∂v)Φ + h f without activation, and per muscle ∂/∂a_i
     let n_p = model.n_dof;
     ws.rhs.iter_mut().for_each(|v| *v = 0.0);
@@ -208,6 +224,9 @@ pub fn step_driven(
                 }
             }
         }
+    }
+    if let Some(t) = model.trochlea_slide {
+        ws.rhs[t.dof] = t.mass * state.trochlea_slide_dot + h * slide_force;
     }
     report.assembly_s += t0.elapsed().as_secs_f64();
 
@@ -315,6 +334,20 @@ pub fn step_driven(
             state.q[info.ctrl_offset + a] += v * h;
         }
     }
+    if let Some(t) = model.trochlea_slide {
+        state.trochlea_slide_dot = ws.x[t.dof];
+        state.trochlea_slide += h * state.trochlea_slide_dot;
+        let (cp, cd) = t.scales(state.trochlea_slide);
+        if !(cp > 0.1 && cd > 0.1) {
+            return Err(numerical(
+                "SO trochlea".into(),
+                format!(
+                    "tendon slide {:.3} mm leaves almost no tendon on one side",
+                    state.trochlea_slide * 1e3
+                ),
+            ));
+        }
+    }
     state.activation = applied;
     state.t += h;
     state.step += 1;
@@ -380,6 +413,9 @@ pub fn project_positions(
                     ws.kkt.add_value(slot, mass.get(r / 3, c / 3));
                 }
             }
+        }
+        if let (Some(t), Some((diag, _))) = (model.trochlea_slide, &ws.slide_slots) {
+            ws.kkt.add_value(*diag, t.mass);
         }
         assemble_constraints(model, state, ws, &input);
         ws.rhs.iter_mut().for_each(|v| *v = 0.0);
@@ -550,6 +586,9 @@ fn worst_violation(model: &Model, ws: &Workspace) -> (String, f64) {
 fn dof_name(model: &Model, k: usize) -> String {
     if k < 3 {
         return "globe angular velocity".into();
+    }
+    if model.trochlea_slide.is_some_and(|t| t.dof == k) {
+        return "SO trochlea slide".into();
     }
     for (s, info) in model.strands.iter().enumerate() {
         let off = model.dof_offset[s];

@@ -35,8 +35,13 @@ use crate::error::{Result, SimError};
 use crate::quadrature::{GaussRule, QuadratureTable};
 use crate::spline;
 
-/// Default stiffness fraction an elastic strand keeps in compression \[1\], default 1e-3.
-pub const DEFAULT_COMPRESSIVE_FRACTION: f64 = 1e-3;
+/// Default stiffness fraction an elastic strand keeps in compression \[1\], default 0.1.
+///
+/// Tendons are slack in compression (DESIGN §2) with a small stiffness for stability. At
+/// 1e-3 the slope ratio at the kink (1000:1) made the linearly implicit step spike when a
+/// tendon went slack (measured: an IR tendon jumped to 840 gf for one step after all
+/// muscles were relaxed); at 0.1 the same run is smooth and energy never rises.
+pub const DEFAULT_COMPRESSIVE_FRACTION: f64 = 0.1;
 
 /// The material of a strand.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -299,6 +304,15 @@ pub struct StrandForces {
     /// time step needs a positive-definite M̃, and a compressed string's geometric term
     /// (buckling) would break it. `false` gives the exact Jacobian (checks and tests).
     pub clamp_compression: bool,
+    /// Factor c on the rest length density for this evaluation (default 1): the SO tendon
+    /// strands exchange rest length at the trochlea as the tendon slides through it.
+    pub rest_scale: f64,
+    /// Elastic strands: the generalised force conjugate to c, F_c = −∂V/∂c \[N·m\].
+    pub rest_force: f64,
+    /// Elastic strands: ∂F_c/∂c \[N·m\].
+    pub rest_force_dc: f64,
+    /// Elastic strands: ∂f_i/∂c per control point (= ∂F_c/∂q_i by symmetry) \[N\].
+    pub force_dc: Vec<Vector3<f64>>,
 }
 
 impl StrandForces {
@@ -315,6 +329,10 @@ impl StrandForces {
             active_stiffness_per_unit_a: BandedBlocks::zeros(n),
             damping: BandedBlocks::zeros(n),
             clamp_compression: true,
+            rest_scale: 1.0,
+            rest_force: 0.0,
+            rest_force_dc: 0.0,
+            force_dc: vec![Vector3::zeros(); n],
             strain: vec![0.0; nq],
             strain_rate: vec![0.0; nq],
             tension: vec![0.0; nq],
@@ -629,6 +647,7 @@ impl Strand {
             && sized(out.active_damping_per_unit_a.n(), n)
             && sized(out.active_stiffness_per_unit_a.n(), n)
             && sized(out.damping.n(), n)
+            && sized(out.force_dc.len(), n)
             && sized(out.strain.len(), self.quad.len())
             && sized(out.strain_rate.len(), self.quad.len())
             && sized(out.tension.len(), self.quad.len()))
@@ -648,6 +667,10 @@ impl Strand {
         out.active_damping_per_unit_a.fill_zero();
         out.active_stiffness_per_unit_a.fill_zero();
         out.damping.fill_zero();
+        out.rest_force = 0.0;
+        out.rest_force_dc = 0.0;
+        out.force_dc.iter_mut().for_each(|f| *f = Vector3::zeros());
+        let c_rest = out.rest_scale;
 
         for (k, p) in self.quad.points().iter().enumerate() {
             // tangent, its rate, strain and strain rate
@@ -665,7 +688,7 @@ impl Strand {
                 ));
             }
             let t = d / len;
-            let l = self.rest_len[k];
+            let l = self.rest_len[k] * c_rest;
             let area = self.area[k];
             let eps = len / l - 1.0;
             let eps_dot = t.dot(&d_dot) / l;
@@ -707,6 +730,20 @@ impl Strand {
             out.strain[k] = eps;
             out.strain_rate[k] = eps_dot;
             out.tension[k] = t_passive + activation * t_active;
+
+            // elastic strands: derivatives with respect to the rest-length factor c
+            // (∂ε/∂c = −(1+ε)/c; W = ½·EA·ε² in tension, ·c_f in compression)
+            if let StrandKind::Elastic { .. } = self.kind {
+                let w_energy = 0.5 * dt_passive * eps * eps;
+                let l0 = l / c_rest;
+                out.rest_force += p.weight * l0 * (t_passive * (1.0 + eps) - w_energy);
+                out.rest_force_dc -=
+                    p.weight * l0 * dt_passive * (1.0 + eps) * (1.0 + eps) / c_rest;
+                let g = p.weight * dt_passive * (1.0 + eps) / c_rest;
+                for a in 0..4 {
+                    out.force_dc[p.span + a] += t * (g * p.dn[a]);
+                }
+            }
 
             // generalised forces f_i = −∫ T t N_i' du
             let wp = -p.weight * t_passive;
@@ -783,6 +820,14 @@ impl Strand {
     /// [`SimError::Model`] for a contractile strand (its passive energy, the integral of fp,
     /// is not implemented: TODO(#strand-energy)), or as [`Strand::strains_into`].
     pub fn energy(&self, q: &[Vector3<f64>]) -> Result<f64> {
+        self.energy_scaled(q, 1.0)
+    }
+
+    /// [`Strand::energy`] with the rest length density scaled by `rest_scale`.
+    ///
+    /// # Errors
+    /// As [`Strand::energy`].
+    pub fn energy_scaled(&self, q: &[Vector3<f64>], rest_scale: f64) -> Result<f64> {
         let StrandKind::Elastic {
             youngs_modulus,
             compressive_fraction,
@@ -797,7 +842,7 @@ impl Strand {
         let mut v = 0.0;
         for (k, p) in self.quad.points().iter().enumerate() {
             let d: Vector3<f64> = (0..4).map(|a| q[p.span + a] * p.dn[a]).sum();
-            let l = self.rest_len[k];
+            let l = self.rest_len[k] * rest_scale;
             let eps = d.norm() / l - 1.0;
             let c = if eps > 0.0 { 1.0 } else { compressive_fraction };
             v += p.weight * 0.5 * youngs_modulus * self.area[k] * c * eps * eps * l;
@@ -1469,6 +1514,40 @@ mod tests {
         assert!(e_ka < 1e-5 * s_ka, "active stiffness: {e_ka:e} vs {s_ka:e}");
         assert!(e_ca < 1e-5 * s_ca, "active damping: {e_ca:e} vs {s_ca:e}");
         assert!(e_cp < 1e-5 * s_cp, "passive damping: {e_cp:e} vs {s_cp:e}");
+    }
+
+    /// The rest-length-factor outputs are derivatives of the energy and the force: F_c =
+    /// −∂V/∂c, ∂F_c/∂c, and ∂f/∂c (the couplings of the SO sliding coordinate).
+    #[test]
+    fn rest_scale_derivatives_match_finite_differences() {
+        let law = law();
+        let s = elastic(curved_rest(7), radii(7));
+        let q = deformed(&s, 1.03, 2e-4);
+        let eval = |c: f64| {
+            let mut o = StrandForces::new(&s);
+            o.rest_scale = c;
+            s.forces_into(&q, &[Vector3::zeros(); 7], 0.0, &law, &mut o)
+                .unwrap();
+            o
+        };
+        let c = 1.01;
+        let h = 1e-7;
+        let o = eval(c);
+        let fc = -(s.energy_scaled(&q, c + h).unwrap() - s.energy_scaled(&q, c - h).unwrap())
+            / (2.0 * h);
+        assert_relative_eq!(o.rest_force, fc, max_relative = 1e-6);
+        let dfc = (eval(c + h).rest_force - eval(c - h).rest_force) / (2.0 * h);
+        assert_relative_eq!(o.rest_force_dc, dfc, max_relative = 1e-5);
+        let (op, om) = (eval(c + h), eval(c - h));
+        for i in 0..7 {
+            let fd = (op.passive[i] - om.passive[i]) / (2.0 * h);
+            assert_relative_eq!(
+                o.force_dc[i],
+                fd,
+                max_relative = 1e-5,
+                epsilon = 1e-6 * o.rest_force.abs()
+            );
+        }
     }
 
     #[test]

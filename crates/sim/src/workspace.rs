@@ -9,6 +9,10 @@ use crate::kkt::{KktMethod, KktPattern, KktSolver};
 use crate::model::Model;
 use crate::strand::StrandForces;
 
+/// A coupling slot of the SO slide coordinate: (strand, scalar index within the strand,
+/// KKT value slot).
+pub type SlideCoupling = (usize, usize, usize);
+
 /// Scratch of one model.
 pub struct Workspace {
     /// The KKT solver (pattern, values, factorisation).
@@ -18,6 +22,9 @@ pub struct Workspace {
     /// Value slots of each strand's block band: (strand, scalar row, scalar col, slot),
     /// rows and cols relative to the strand's first unknown, upper triangle.
     pub strand_slots: Vec<Vec<(usize, usize, usize)>>,
+    /// The SO slide coordinate's slots: its diagonal, and its coupling to every scalar
+    /// unknown of the two SO tendon strands: (strand, local scalar index, slot).
+    pub slide_slots: Option<(usize, Vec<SlideCoupling>)>,
     /// Scalar columns of each constraint's rows.
     pub patterns: Vec<Vec<Vec<usize>>>,
     /// KKT value slot of each constraint row entry, concatenated per constraint.
@@ -86,6 +93,17 @@ impl Workspace {
             }
             strand_slots.push(slots);
         }
+        // the SO slide coordinate: diagonal and couplings to both tendon strands
+        let slide_slots = model.trochlea_slide.map(|t| {
+            let diag = pat.add(t.dof, t.dof);
+            let mut cpl = Vec::new();
+            for s in [t.proximal, t.distal] {
+                for k in 0..3 * model.strands[s].strand.n_ctrl() {
+                    cpl.push((s, k, pat.add(model.dof_offset[s] + k, t.dof)));
+                }
+            }
+            (diag, cpl)
+        });
         // constraint rows
         let mut patterns = Vec::with_capacity(model.constraints.len());
         let mut g_slots = Vec::with_capacity(model.constraints.len());
@@ -111,6 +129,7 @@ impl Workspace {
             kkt,
             globe_slots,
             strand_slots,
+            slide_slots,
             patterns,
             g_slots,
             dual_diag_slots,

@@ -8,7 +8,6 @@
 use std::path::Path;
 
 use nalgebra::Vector3;
-use sim::constraint::ConstraintKind;
 use sim::frame::to_fick;
 use sim::model::Model;
 use sim::spec::{ModelSpec, MuscleName};
@@ -136,7 +135,7 @@ fn primary_hold_stays_in_place_and_constraints_do_not_drift() {
 
 /// A step increase of one muscle's activation rotates the eye in its textbook
 /// direction and the antagonist lengthens (paper §2.1; reference axes in the model
-/// README). Checked after 0.5 s; the SO is left out (see `so_step_depresses_and_intorts`).
+/// README). Checked after 0.5 s; the SO has its own test (`so_step_depresses_and_intorts`).
 #[test]
 fn step_increases_rotate_the_eye_in_the_textbook_directions() {
     let m = model();
@@ -144,8 +143,8 @@ fn step_increases_rotate_the_eye_in_the_textbook_directions() {
     let cases = [
         (MuscleName::LR, MuscleName::MR, [1, 0, 0]),
         (MuscleName::MR, MuscleName::LR, [-1, 0, 0]),
-        (MuscleName::SR, MuscleName::IR, [0, 1, -1]),
-        (MuscleName::IR, MuscleName::SR, [0, -1, 1]),
+        (MuscleName::SR, MuscleName::IR, [-1, 1, -1]),
+        (MuscleName::IR, MuscleName::SR, [-1, -1, 1]),
         (MuscleName::IO, MuscleName::SO, [1, 1, 1]),
     ];
     let s0 = State::primary(&m);
@@ -177,18 +176,22 @@ fn step_increases_rotate_the_eye_in_the_textbook_directions() {
     }
 }
 
-/// KNOWN FAILURE (issue #4 note): the SO tendon does not slide through the trochlea in
-/// the current discretisation (its tension locks at the corner), so an SO step barely
-/// moves the eye. Kept as an ignored test so the fix has a target.
+/// An SO step depresses, intorts and abducts the eye: the SO tendon must slide through
+/// the trochlea for its tension to reach the insertion (a locked tendon barely moves the
+/// eye, which is how the single-spline trochlea failed).
 #[test]
-#[ignore]
 fn so_step_depresses_and_intorts() {
     let m = model();
     let mut a = m.primary_activation;
     a[MuscleName::SO.index()] = 0.3;
     let (s, _) = run(&m, a, 500);
     let f = to_fick(&s.globe_q);
-    assert!(f.v_deg < -0.5 && f.t_deg < -0.5, "{f:?}");
+    assert!(f.v_deg < -0.5 && f.t_deg < -0.5 && f.h_deg > 0.5, "{f:?}");
+    assert!(
+        s.trochlea_slide.abs() > 1e-5,
+        "the tendon did not slide ({} m)",
+        s.trochlea_slide
+    );
 }
 
 /// Same inputs twice give bit-identical states, and a fresh workspace gives the same
@@ -277,30 +280,19 @@ fn pulleys_stay_on_their_axes_and_the_so_passes_the_trochlea() {
         }
     }
     assert!(moved > 1e-5, "no pulley moved along its axis ({moved:e} m)");
-    for c in &m.constraints {
-        if let ConstraintKind::Trochlea {
-            strand,
-            point,
-            slot,
-        } = &c.kind
-        {
-            let q = s.strand_q(&m, *strand);
-            let p = spline::point(q, s.trochlea_u[*slot]).unwrap();
-            // 0.1 mm: the SO tendon's tracking lags while the eye moves (see the SO note)
-            assert!(
-                (p - point).norm() < 1e-4,
-                "trochlea missed by {:.3e} mm",
-                (p - point).norm() * 1e3
-            );
-            let cp = spline::closest_point(q, point, s.trochlea_u[*slot]).unwrap();
-            assert!(
-                (cp.u - s.trochlea_u[*slot]).abs() < 1e-6,
-                "u* {} vs closest {}",
-                s.trochlea_u[*slot],
-                cp.u
-            );
-        }
-    }
+    // both SO tendon strands end on the trochlea
+    let so = &m.muscles[MuscleName::SO.index()];
+    let t = m.trochlea_slide.unwrap();
+    assert_eq!(
+        (so.proximal_tendon, so.tendon),
+        (Some(t.proximal), Some(t.distal))
+    );
+    let prox = s.strand_q(&m, t.proximal);
+    let dist = s.strand_q(&m, t.distal);
+    assert!(
+        (prox[prox.len() - 1] - dist[0]).norm() < 1e-6,
+        "the SO tendon is not continuous at the trochlea"
+    );
     let mut ws = Workspace::new(&m).unwrap();
     let worst = constraint_errors(&m, &s, &mut ws)
         .into_iter()
@@ -358,9 +350,18 @@ fn energy_never_increases_without_activation() {
     let mut ws = Workspace::new(&m).unwrap();
     let energy = |s: &State| -> f64 {
         let mut e = m.globe.kinetic_energy(&s.omega) + m.globe.tissue_energy(&s.globe_q);
+        // the SO slide coordinate's kinetic energy
+        e += m.trochlea_slide.map_or(0.0, |t| {
+            0.5 * t.mass * s.trochlea_slide_dot * s.trochlea_slide_dot
+        });
         for (k, info) in m.strands.iter().enumerate() {
             let q = s.strand_q(&m, k);
-            e += info.strand.passive_energy(q, &m.law).unwrap();
+            e += match info.strand.kind() {
+                sim::strand::StrandKind::Elastic { .. } => {
+                    info.strand.energy_scaled(q, m.rest_scale(s, k)).unwrap()
+                }
+                _ => info.strand.passive_energy(q, &m.law).unwrap(),
+            };
             // kinetic: ½ q̇ᵀ M q̇ with the banded scalar mass
             let qd = &s.q_dot[info.ctrl_offset..info.ctrl_offset + info.strand.n_ctrl()];
             let mut mv = vec![Vector3::zeros(); qd.len()];
@@ -379,6 +380,15 @@ fn energy_never_increases_without_activation() {
     for _ in 0..400 {
         step(&m, &mut s, &mut ws, &input).unwrap();
         let e = energy(&s);
+        if e - e_prev > 1e-9 * e0 {
+            eprintln!(
+                "rise {:e} at t {:.3} slide {:e} sdot {:e}",
+                e - e_prev,
+                s.t,
+                s.trochlea_slide,
+                s.trochlea_slide_dot
+            );
+        }
         worst_rise = worst_rise.max(e - e_prev);
         e_prev = e;
     }
