@@ -66,6 +66,7 @@ fn maps_runner_writes_its_table_and_metrics() {
         "IO",
         "fixation_error_deg",
         "final_speed_deg_s",
+        "status",
     ];
     let t = Table::read(&out.join("maps.csv"), &cols, &[]).unwrap();
     assert_eq!(t.len(), 2);

@@ -1,8 +1,6 @@
 //! Static fixation with the innervation QP (issue #5, partial).
 //!
-//! What holds today: fixation of horizontal abduction gazes. What does not yet: adducted
-//! and vertical gazes (the closed loop saturates and oscillates; see the issue #5 note),
-//! kept as an ignored test that states the paper's reciprocity result as the target.
+//! Fixation of single gazes and of a ±20° grid, with the paper's reciprocity result.
 
 use std::path::Path;
 
@@ -54,10 +52,9 @@ fn abduction_fixations_are_reached_and_reciprocal() {
     }
 }
 
-/// KNOWN FAILURE (issue #5 note), the target: reciprocity emerges over ±20° (paper
-/// Fig. 5): LR rises with abduction and MR falls, both nearly independent of vertical.
+/// Reciprocity emerges over ±20° without being imposed (paper Fig. 5): every gaze is
+/// held within 0.2°, LR rises with abduction and MR falls, at every elevation.
 #[test]
-#[ignore]
 fn reciprocity_over_the_grid() {
     let (m, def) = setup();
     let ExperimentKind::InnervationMaps(maps) = &def.experiment else {

@@ -262,9 +262,14 @@ fn run_experiment(path: &Path, out: &Path) -> Result<()> {
     let (metrics, tables): (serde_json::Value, Vec<(&str, String)>) = match &def.experiment {
         ExperimentKind::InnervationMaps(maps) => {
             let points = sim::experiment::maps::run(&model, &def, maps)?;
-            let worst = points.iter().map(|p| p.error_deg).fold(0.0, f64::max);
+            let worst = points
+                .iter()
+                .map(|p| p.error_deg)
+                .filter(|e| e.is_finite())
+                .fold(0.0, f64::max);
+            let failed = points.iter().filter(|p| p.status != "ok").count();
             (
-                serde_json::json!({ "grid_points": points.len(), "max_fixation_error_deg": worst }),
+                serde_json::json!({ "grid_points": points.len(), "failed_points": failed, "max_fixation_error_deg": worst }),
                 vec![("maps.csv", sim::experiment::maps::to_csv(&points))],
             )
         }

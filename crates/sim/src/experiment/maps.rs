@@ -28,19 +28,25 @@ pub struct MapPoint {
     pub error_deg: f64,
     /// Angular speed at the end \[deg/s\].
     pub speed_deg_s: f64,
+    /// `ok`, or the error that stopped this fixation (its numbers are then NaN and the
+    /// row's cells are left empty).
+    pub status: String,
 }
 
-/// Fixates every gaze of the grid (vertical-major order).
+/// Fixates every gaze of the grid (vertical-major order). A gaze whose fixation fails
+/// (for example the SO tendon sliding out of its proximal strand at an extreme gaze) is
+/// kept as a failed point with the error as its status; the others still run.
 ///
 /// # Errors
-/// As [`fixate`].
+/// As [`Workspace::new`].
 pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<MapPoint>> {
     let mut ws = Workspace::new(model)?;
     let start = State::primary(model);
     let mut out = Vec::with_capacity(maps.grid.h_deg.len() * maps.grid.v_deg.len());
     for &v in &maps.grid.v_deg {
         for &h in &maps.grid.h_deg {
-            let f = fixate(
+            // a gaze the plant cannot reach is recorded as failed, with its reason
+            let fixed = fixate(
                 model,
                 &mut ws,
                 &def.innervation,
@@ -48,13 +54,24 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
                 (h, v),
                 maps.settle_s,
                 &[None; 6],
-            )?;
-            out.push(MapPoint {
-                h_deg: h,
-                v_deg: v,
-                activation: f.activation,
-                error_deg: f.error_deg,
-                speed_deg_s: f.speed_deg_s,
+            );
+            out.push(match fixed {
+                Ok(f) => MapPoint {
+                    h_deg: h,
+                    v_deg: v,
+                    activation: f.activation,
+                    error_deg: f.error_deg,
+                    speed_deg_s: f.speed_deg_s,
+                    status: "ok".into(),
+                },
+                Err(e) => MapPoint {
+                    h_deg: h,
+                    v_deg: v,
+                    activation: [f64::NAN; 6],
+                    error_deg: f64::NAN,
+                    speed_deg_s: f64::NAN,
+                    status: format!("failed: {e}"),
+                },
             });
         }
     }
@@ -65,7 +82,7 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
 pub fn to_csv(points: &[MapPoint]) -> String {
     let mut header = vec!["h_deg", "v_deg"];
     header.extend(MuscleName::ALL.iter().map(|m| m.as_str()));
-    header.extend(["fixation_error_deg", "final_speed_deg_s"]);
+    header.extend(["fixation_error_deg", "final_speed_deg_s", "status"]);
     let mut w = CsvText::new(
         &[
             "innervation maps (Wei 2010 Fig. 5): static activations holding each Fick gaze (abduction, elevation +), Listing's law",
@@ -73,10 +90,18 @@ pub fn to_csv(points: &[MapPoint]) -> String {
         &header,
     );
     for p in points {
+        let cell = |x: f64, nd: usize| {
+            if x.is_finite() {
+                format!("{x:.nd$}")
+            } else {
+                String::new()
+            }
+        };
         let mut row = vec![format!("{}", p.h_deg), format!("{}", p.v_deg)];
-        row.extend(p.activation.iter().map(|a| format!("{a:.6}")));
-        row.push(format!("{:.4}", p.error_deg));
-        row.push(format!("{:.4}", p.speed_deg_s));
+        row.extend(p.activation.iter().map(|a| cell(*a, 6)));
+        row.push(cell(p.error_deg, 4));
+        row.push(cell(p.speed_deg_s, 4));
+        row.push(p.status.clone());
         w.row(&row);
     }
     w.into_string()
