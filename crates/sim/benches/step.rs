@@ -14,11 +14,11 @@ fn main() {
     divan::main();
 }
 
-fn setup() -> (Model, State, Workspace, StepInput) {
+fn setup_with(method: sim::kkt::KktMethod) -> (Model, State, Workspace, StepInput) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/orbit/human_right.toml");
     let m = Model::compile(&ModelSpec::load(&path).unwrap()).unwrap();
     let s = State::primary(&m);
-    let ws = Workspace::new(&m).unwrap();
+    let ws = Workspace::with_method(&m, method).unwrap();
     let mut a = m.primary_activation;
     a[MuscleName::LR.index()] = 0.2;
     (
@@ -32,9 +32,16 @@ fn setup() -> (Model, State, Workspace, StepInput) {
     )
 }
 
+/// The same step with faer's sparse LU instead of the quasi-definite LDLᵀ.
+#[divan::bench(sample_count = 100)]
+fn full_step_lu(bencher: divan::Bencher) {
+    let (m, mut s, mut ws, input) = setup_with(sim::kkt::KktMethod::Lu);
+    bencher.bench_local(|| step(&m, &mut s, &mut ws, &input).unwrap());
+}
+
 #[divan::bench(sample_count = 200)]
 fn full_step(bencher: divan::Bencher) {
-    let (m, mut s, mut ws, input) = setup();
+    let (m, mut s, mut ws, input) = setup_with(sim::kkt::KktMethod::Ldlt);
     // stage split over 500 steps, printed once
     let mut sums = [0.0; 3];
     for _ in 0..500 {
