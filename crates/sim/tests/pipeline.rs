@@ -380,15 +380,6 @@ fn energy_never_increases_without_activation() {
     for _ in 0..400 {
         step(&m, &mut s, &mut ws, &input).unwrap();
         let e = energy(&s);
-        if e - e_prev > 1e-9 * e0 {
-            eprintln!(
-                "rise {:e} at t {:.3} slide {:e} sdot {:e}",
-                e - e_prev,
-                s.t,
-                s.trochlea_slide,
-                s.trochlea_slide_dot
-            );
-        }
         worst_rise = worst_rise.max(e - e_prev);
         e_prev = e;
     }
