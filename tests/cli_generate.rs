@@ -3,33 +3,17 @@
 //! loaders. If a formula, a default or the model changes, this fails until the data
 //! are regenerated with the commands in README.md.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+use common::{root, run_sim, scratch};
+
+use std::path::Path;
 
 use sim::stretch::{HorizontalRectus, Segment, StretchStatus, StretchTable};
 use sim::table::Table;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn run(args: &[&str]) {
-    let out = Command::new(env!("CARGO_BIN_EXE_sim"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "sim {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sim-gen-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    let (ok, _, err) = run_sim(args);
+    assert!(ok, "sim {args:?}: {err}");
 }
 
 fn same_file(a: &Path, b: &Path) {
@@ -92,17 +76,7 @@ fn saccade_traces_are_regenerated_exactly() {
         let shipped = root().join("datasets/sylvestre_cullen1999").join(&name);
         same_file(&shipped, &out);
         // the shipped trace ends at the amplitude and is labelled MODELLED on every row
-        let cols = [
-            "t_s",
-            "h_deg",
-            "h_vel_deg_s",
-            "v_deg",
-            "v_vel_deg_s",
-            "torsion_deg",
-            "fr_spikes_s",
-            "status",
-        ];
-        let t = Table::read(&shipped, &cols, &[]).unwrap();
+        let t = Table::read(&shipped, &sim::generate::SACCADE_TRACE_COLUMNS, &[]).unwrap();
         assert_eq!(t.len(), 301);
         let end = t.f64(t.len() - 1, "h_deg").unwrap();
         assert!((end - a.parse::<f64>().unwrap()).abs() < 1e-3, "{end}");

@@ -1,26 +1,10 @@
 //! End-to-end: `sim run` (issue #5, partial): the innervation-maps runner writes maps.csv
 //! and metrics.json; kinds without a runner yet fail with a message saying so.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+use common::{root, sim};
 
 use sim::table::Table;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn sim(args: &[&str]) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_sim"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn maps_runner_writes_its_table_and_metrics() {

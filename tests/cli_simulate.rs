@@ -1,32 +1,12 @@
 //! End-to-end: `sim simulate` on the shipped model (issue #4): files, columns, the
 //! physics of a prescribed LR step, and a clear error for a bad activation file.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+use common::{scratch, sim};
+
+use std::path::Path;
 
 use sim::table::Table;
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sim-simulate-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn sim(args: &[&str]) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_sim"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 const COLS: [&str; 18] = [
     "t_s",

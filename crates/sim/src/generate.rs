@@ -98,6 +98,18 @@ pub fn pursuit_standin(spec: &ModelSpec, protocol: &PursuitProtocol) -> Result<M
     Ok(s)
 }
 
+/// Columns of a desired saccade trace file (`datasets/sylvestre_cullen1999/`).
+pub const SACCADE_TRACE_COLUMNS: [&str; 8] = [
+    "t_s",
+    "h_deg",
+    "h_vel_deg_s",
+    "v_deg",
+    "v_vel_deg_s",
+    "torsion_deg",
+    "fr_spikes_s",
+    "status",
+];
+
 /// Parameters of a desired saccade trace.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SaccadeTraceSpec {
@@ -150,19 +162,7 @@ pub fn saccade_trace_csv(spec: &SaccadeTraceSpec) -> Result<String> {
         "generator: sim generate saccade (sim::generate::saccade_trace_csv)".to_string(),
     ];
     let banner: Vec<&str> = banner.iter().map(String::as_str).collect();
-    let mut out = CsvText::new(
-        &banner,
-        &[
-            "t_s",
-            "h_deg",
-            "h_vel_deg_s",
-            "v_deg",
-            "v_vel_deg_s",
-            "torsion_deg",
-            "fr_spikes_s",
-            "status",
-        ],
-    );
+    let mut out = CsvText::new(&banner, &SACCADE_TRACE_COLUMNS);
     for s in &samples {
         out.row(&[
             fixed(s.t_ms * 1e-3, 3),
