@@ -1,5 +1,4 @@
-//! End-to-end: `sim run` (issue #5, partial): the innervation-maps runner writes maps.csv
-//! and metrics.json; kinds without a runner yet fail with a message saying so.
+//! End-to-end: `sim run` (issue #5): each runner writes its tables and metrics.json.
 
 mod common;
 use common::{root, sim};
@@ -70,16 +69,86 @@ fn maps_runner_writes_its_table_and_metrics() {
     ] {
         assert!(m.get(key).is_some(), "metrics.json lacks {key}");
     }
-    // a kind without a runner yet says so
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The shipped pursuit and 10 deg saccade run from the command line and write the tables
+/// and metrics keys issue #5 names, with the data status of their MODELLED inputs.
+#[test]
+fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
+    let dir = std::env::temp_dir().join(format!("sim-run-ps-{}", std::process::id()));
+    let read_json = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let out = dir.join("pursuit");
     let (ok, err) = sim(&[
         "run",
         "datasets/experiments/pursuit.toml",
         "--out",
         out.to_str().unwrap(),
     ]);
-    assert!(
-        !ok && err.contains("pursuit") && err.contains("not implemented"),
-        "{err}"
-    );
+    assert!(ok, "{err}");
+    let m = read_json(&out.join("metrics.json"));
+    assert_eq!(m["data_status"], "MODELLED");
+    for muscle in ["LR", "MR"] {
+        for seg in ["anterior", "middle", "posterior"] {
+            let v = m["mpd_percent"][muscle][seg].as_f64();
+            assert!(
+                v.is_some_and(|v| v.is_finite() && v >= 0.0),
+                "{muscle} {seg}"
+            );
+        }
+    }
+    let cols = [
+        "muscle",
+        "segment",
+        "frame",
+        "t_s",
+        "simulated",
+        "data_mean",
+        "data_sd",
+        "data_status",
+    ];
+    let t = Table::read(
+        &out.join("stretch.csv"),
+        &cols,
+        &["eye_h_deg", "target_h_deg"],
+    )
+    .unwrap();
+    assert_eq!(t.len(), 2 * 3 * 15);
+    assert!((0..t.len()).all(|r| t.str(r, "data_status").unwrap() == "MODELLED"));
+
+    let out = dir.join("saccade");
+    let (ok, err) = sim(&[
+        "run",
+        "datasets/experiments/saccade_10.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let m = read_json(&out.join("metrics.json"));
+    assert_eq!(m["data_status"], "MODELLED");
+    assert_eq!(m["amplitude_deg"], 10.0);
+    for key in [
+        "position_rmse_deg",
+        "velocity_rmse_deg_s",
+        "peak_velocity_diff_deg_s",
+        "max_torsion_error_deg",
+    ] {
+        assert!(m[key].as_f64().is_some_and(f64::is_finite), "{key}");
+    }
+    let t = Table::read_any(&out.join("trace.csv")).unwrap();
+    for c in [
+        "t_s",
+        "h_desired_deg",
+        "h_sim_deg",
+        "LR",
+        "MR",
+        "fr_scaled",
+        "torsion_sim_deg",
+    ] {
+        assert!(t.has_column(c), "trace.csv lacks {c}");
+    }
+    assert_eq!(t.len(), 301);
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -10,6 +10,10 @@
 //! file and checks that they exist, so a typo fails at load time with the field named.
 
 pub mod maps;
+pub mod pursuit;
+pub mod runner;
+pub mod saccade;
+pub mod sop;
 
 use std::path::{Path, PathBuf};
 
@@ -98,6 +102,8 @@ pub struct SaccadeDef {
     pub prescribed: MuscleName,
     /// Metric window relative to onset, `\[start, end\]` \[ms\].
     pub metric_window_ms: [f64; 2],
+    /// Time the eye fixates the trace's first sample before the saccade \[s\].
+    pub settle_s: f64,
 }
 
 /// A gaze grid (degrees, Fick: horizontal abduction +, vertical elevation +).
@@ -343,6 +349,12 @@ impl ExperimentDef {
                 if p.muscles.is_empty() {
                     return Err(err("experiment.muscles", "name at least one muscle".into()));
                 }
+                if let Some(m) = p.muscles.iter().find(|m| !m.is_rectus()) {
+                    return Err(err(
+                        "experiment.muscles",
+                        format!("{m}: only the recti have a global-layer belly to split"),
+                    ));
+                }
                 if p.segments.is_empty() {
                     return Err(err(
                         "experiment.segments",
@@ -380,6 +392,7 @@ impl ExperimentDef {
                         "must not be 0: the affine scaling divides by k times the amplitude".into(),
                     ));
                 }
+                positive("experiment.settle_s", s.settle_s)?;
                 let [a, b] = s.metric_window_ms;
                 if !(a.is_finite() && b.is_finite() && a < b) {
                     return Err(err(

@@ -2,20 +2,17 @@
 //! maps and the SOP experiment).
 //!
 //! The eye is driven from its current state towards the Listing's-law orientation of the
-//! gaze by the innervation solver ([`crate::innervation`]): each step the QP picks the
+//! gaze by the innervation solver ([`crate::track`] with a constant plan): each step the QP picks the
 //! activations whose predicted ω⁺ best matches the target velocity (feedback on the
 //! orientation error), with the paper's lower bounds. After `settle_s` the eye is at rest
 //! at the gaze and the activations are the static innervation of that gaze.
 
-use nalgebra::Vector3;
-
 use crate::error::Result;
 use crate::experiment::InnervationSettings;
 use crate::frame::{gaze_from_fick, listing_orientation};
-use crate::innervation::{InnervationQp, lower_bounds_at, target_velocity};
 use crate::model::Model;
 use crate::state::State;
-use crate::step::{Sensitivity, StepInput, step_driven};
+use crate::track::{Hold, orientation_error_deg, steps_for, track};
 use crate::workspace::Workspace;
 
 /// The result of a fixation.
@@ -35,7 +32,7 @@ pub struct Fixation {
 /// `settle_s` seconds with the innervation QP; `prescribed` muscles keep their value.
 ///
 /// # Errors
-/// As [`step_driven`] and [`InnervationQp`].
+/// As [`crate::track::track`].
 pub fn fixate(
     model: &Model,
     ws: &mut Workspace,
@@ -45,27 +42,15 @@ pub fn fixate(
     settle_s: f64,
     prescribed: &[Option<f64>; 6],
 ) -> Result<Fixation> {
-    let desired = listing_orientation(&gaze_from_fick(gaze_deg.0, gaze_deg.1));
-    let mut qp = InnervationQp::new(settings)?;
+    let plan = Hold {
+        orientation: listing_orientation(&gaze_from_fick(gaze_deg.0, gaze_deg.1)),
+        prescribed: *prescribed,
+    };
     let mut state = start.clone();
-    let mut warm = state.activation;
-    let n = (settle_s / model.opt.h).round().max(1.0) as usize;
-    let gain = settings.feedback_gain_per_s;
-    for _ in 0..n {
-        let mut choose = |sens: &Sensitivity, s: &State| -> Result<[f64; 6]> {
-            let v_x = target_velocity(&s.globe_q, &desired, &Vector3::zeros(), gain);
-            let lower = lower_bounds_at(settings, &s.globe_q, &s.omega);
-            qp.solve(&sens.h_x, &sens.v_f, &v_x, &lower, prescribed, &mut warm)?;
-            Ok(warm)
-        };
-        let input = StepInput {
-            activation: state.activation,
-            lock_globe: false,
-        };
-        step_driven(model, &mut state, ws, &input, Some(&mut choose))?;
-    }
+    let n = steps_for(model, settle_s);
+    track(model, ws, settings, &mut state, &plan, n, |_, _| Ok(()))?;
     Ok(Fixation {
-        error_deg: (desired * state.globe_q.inverse()).angle().to_degrees(),
+        error_deg: orientation_error_deg(&state, &plan.orientation),
         speed_deg_s: state.omega.norm().to_degrees(),
         activation: state.activation,
         state,

@@ -29,8 +29,11 @@
 //!   trochlea tracking. [`simulate`] runs a prescribed-activation simulation (`sim
 //!   simulate`); [`boxqp`] is the small exact box-constrained QP used for activations.
 //! - Activations: [`innervation`] (the per-step QP of paper Eq. 4–6 on v_f and H_x, its
-//!   lower bounds and target velocity), [`fixation`] (static activations holding a gaze),
-//!   [`experiment::maps`] (the innervation-maps runner, `sim run`).
+//!   lower bounds and target velocity), [`track`] (the one tracking driver: a plan of
+//!   desired orientations and prescribed activations, the QP each step), [`fixation`]
+//!   (static activations holding a gaze).
+//! - Experiments (`sim run`, [`experiment::runner`]): [`experiment::pursuit`],
+//!   [`experiment::saccade`], [`experiment::sop`], [`experiment::maps`].
 //! - Errors: [`error::SimError`], one enum for the crate.
 #![warn(missing_docs)]
 
@@ -58,6 +61,7 @@ pub mod step;
 pub mod strand;
 pub mod stretch;
 pub mod table;
+pub mod track;
 pub mod units;
 pub mod validate;
 pub mod waveform;

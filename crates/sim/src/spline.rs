@@ -252,6 +252,42 @@ pub fn tangent(ctrl: &[Vector3<f64>], u: f64) -> Result<Vector3<f64>> {
     evaluate(ctrl, u).map(|s| s.tangent)
 }
 
+/// Arc length of the curve between parameters `u0` and `u1` \[m\] (negative if
+/// `u1 < u0`): ∫|p′(u)| du, a 5-point Gauss–Legendre rule on each knot span the interval
+/// meets, four subintervals per span (|p′| is smooth within a span).
+///
+/// # Errors
+/// As [`evaluate`].
+pub fn arc_length(ctrl: &[Vector3<f64>], u0: f64, u1: f64) -> Result<f64> {
+    let knots = check_ctrl(ctrl)?;
+    check_u(u0)?;
+    check_u(u1)?;
+    let (a, b, sign) = if u1 >= u0 {
+        (u0.clamp(0.0, 1.0), u1.clamp(0.0, 1.0), 1.0)
+    } else {
+        (u1.clamp(0.0, 1.0), u0.clamp(0.0, 1.0), -1.0)
+    };
+    let rule = crate::quadrature::GaussRule::Five;
+    let mut total = 0.0;
+    for span in knots.find_span(a)..=knots.find_span(b) {
+        let (s0, s1) = knots.span_range(span);
+        let (lo, hi) = (s0.max(a), s1.min(b));
+        if hi <= lo {
+            continue;
+        }
+        const PIECES: usize = 4;
+        let d = (hi - lo) / PIECES as f64;
+        for k in 0..PIECES {
+            let (p0, p1) = (lo + d * k as f64, lo + d * (k + 1) as f64);
+            for (u, w) in rule.mapped(p0, p1) {
+                let bs = knots.basis_in_span(span, u);
+                total += w * bs.combine(&bs.dn, ctrl).norm();
+            }
+        }
+    }
+    Ok(sign * total)
+}
+
 /// The second derivative d²p/du² \[m\].
 ///
 /// # Errors
@@ -499,6 +535,33 @@ pub fn closest_point(ctrl: &[Vector3<f64>], x: &Vector3<f64>, u0: f64) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn arc_length_of_a_straight_and_a_curved_spline() {
+        // control points on a line, spaced unevenly: the arc length is the chord
+        let line: Vec<Vector3<f64>> = [0.0, 0.5, 2.0, 2.5, 4.0, 7.0]
+            .iter()
+            .map(|&x| Vector3::new(x, 2.0 * x, 0.0))
+            .collect();
+        let full = arc_length(&line, 0.0, 1.0).unwrap();
+        assert!((full - 7.0 * 5f64.sqrt()).abs() < 1e-12, "{full}");
+        let (a, b) = (0.13, 0.71);
+        let part = arc_length(&line, a, b).unwrap();
+        let chord = (point(&line, b).unwrap() - point(&line, a).unwrap()).norm();
+        assert!((part - chord).abs() < 1e-12);
+        assert!((arc_length(&line, b, a).unwrap() + part).abs() < 1e-15);
+        // a quarter circle of radius 1 fitted by many control points
+        let n = 40;
+        let pts: Vec<Vector3<f64>> = (0..=200)
+            .map(|i| {
+                let t = std::f64::consts::FRAC_PI_2 * i as f64 / 200.0;
+                Vector3::new(t.cos(), t.sin(), 0.0)
+            })
+            .collect();
+        let arc = fit_polyline(&pts, n).unwrap();
+        let len = arc_length(&arc, 0.0, 1.0).unwrap();
+        assert!((len - std::f64::consts::FRAC_PI_2).abs() < 1e-4, "{len}");
+    }
     use approx::assert_relative_eq;
 
     fn wavy_ctrl(n: usize) -> Vec<Vector3<f64>> {

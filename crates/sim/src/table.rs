@@ -261,6 +261,16 @@ impl Table {
     }
 }
 
+/// A number as a CSV cell with `decimals` decimals, or an empty cell if it is not finite
+/// (a failed grid point's values).
+pub fn finite_cell(x: f64, decimals: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.decimals$}")
+    } else {
+        String::new()
+    }
+}
+
 /// Writes `bytes` to `path` atomically: a temporary file beside it, then a rename.
 ///
 /// # Errors

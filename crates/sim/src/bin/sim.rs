@@ -254,57 +254,18 @@ fn simulate(
 }
 
 fn run_experiment(path: &Path, out: &Path) -> Result<()> {
-    use sim::experiment::ExperimentKind;
+    use sim::experiment::runner;
     let def = ExperimentDef::load(path)?;
-    let spec = ModelSpec::load(&def.model_path())?;
-    let model = sim::model::Model::compile(&spec)?.with_time_step(def.dt_s)?;
+    let model = runner::compile_model(&def)?;
     let t0 = std::time::Instant::now();
-    let (metrics, tables): (serde_json::Value, Vec<(&str, String)>) = match &def.experiment {
-        ExperimentKind::InnervationMaps(maps) => {
-            let points = sim::experiment::maps::run(&model, &def, maps)?;
-            let worst = points
-                .iter()
-                .map(|p| p.error_deg)
-                .filter(|e| e.is_finite())
-                .fold(0.0, f64::max);
-            let failed = points.iter().filter(|p| p.status != "ok").count();
-            (
-                serde_json::json!({ "grid_points": points.len(), "failed_points": failed, "max_fixation_error_deg": worst }),
-                vec![("maps.csv", sim::experiment::maps::to_csv(&points))],
-            )
-        }
-        _ => bail!(
-            "sim run: the `{}` runner is not implemented yet (issue #5); implemented: innervation_maps",
-            def.kind_name()
-        ),
-    };
-    for (name, text) in &tables {
-        sim::table::write_atomic(&out.join(name), text.as_bytes())?;
-    }
-    let mut m = serde_json::json!({
-        "experiment": path.display().to_string(),
-        "kind": def.kind_name(),
-        "model": def.model_path().display().to_string(),
-        "data": def.data_path().map(|p| p.display().to_string()),
-        "data_status": "none (no comparison data for this experiment)",
-        "dt_s": def.dt_s,
-        "wall_time_s": t0.elapsed().as_secs_f64(),
-        "code_version": env!("CARGO_PKG_VERSION"),
-    });
-    if let (Some(obj), Some(extra)) = (m.as_object_mut(), metrics.as_object()) {
-        for (k, v) in extra {
-            obj.insert(k.clone(), v.clone());
-        }
-    }
-    sim::table::write_atomic(
-        &out.join("metrics.json"),
-        serde_json::to_string_pretty(&m)?.as_bytes(),
-    )?;
+    let output = runner::run(&model, &def)?;
+    let wall = t0.elapsed().as_secs_f64();
+    runner::write(out, &def, &output, wall)?;
     println!(
-        "wrote {} ({} tables) in {:.1} s",
+        "wrote {} ({} tables, data status {}) in {wall:.1} s",
         out.display(),
-        tables.len(),
-        t0.elapsed().as_secs_f64()
+        output.tables.len(),
+        output.data_status
     );
     Ok(())
 }

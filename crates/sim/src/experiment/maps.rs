@@ -12,7 +12,7 @@ use crate::fixation::fixate;
 use crate::model::Model;
 use crate::spec::MuscleName;
 use crate::state::State;
-use crate::table::CsvText;
+use crate::table::{CsvText, finite_cell};
 use crate::workspace::Workspace;
 
 /// One grid gaze.
@@ -90,17 +90,10 @@ pub fn to_csv(points: &[MapPoint]) -> String {
         &header,
     );
     for p in points {
-        let cell = |x: f64, nd: usize| {
-            if x.is_finite() {
-                format!("{x:.nd$}")
-            } else {
-                String::new()
-            }
-        };
         let mut row = vec![format!("{}", p.h_deg), format!("{}", p.v_deg)];
-        row.extend(p.activation.iter().map(|a| cell(*a, 6)));
-        row.push(cell(p.error_deg, 4));
-        row.push(cell(p.speed_deg_s, 4));
+        row.extend(p.activation.iter().map(|a| finite_cell(*a, 6)));
+        row.push(finite_cell(p.error_deg, 4));
+        row.push(finite_cell(p.speed_deg_s, 4));
         row.push(p.status.clone());
         w.row(&row);
     }

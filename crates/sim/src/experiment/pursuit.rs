@@ -1,0 +1,348 @@
+//! Runner of the smooth-pursuit strain experiment (paper §3.1, Piccirelli et al. 2007).
+//!
+//! 1. From primary position the eye fixates the start, +amplitude (abduction), for
+//!    `settle_s` ([`crate::fixation::fixate`]).
+//! 2. It tracks E(t) = A·cos(π t / T), zero elevation, Listing's law, for T seconds with
+//!    the innervation QP ([`crate::track`]).
+//! 3. Each tracked muscle's global-layer belly (origin to the belly–tendon junction) is
+//!    split, in primary position, into as many equal-arc-length segments as the experiment
+//!    names (anterior first). The split parameters are material points: the segment
+//!    length at a frame is the arc length between the same spline parameters, and the
+//!    stretch ratio is that length over its length at frame 1 (t = 0, the start of the
+//!    movement; `stretch_reference = "frame1"`).
+//!
+//! Comparison (`compare.data`, a [`StretchTable`]): the paper's Table 2 metric, the mean
+//! percentage difference |S_s − S_e| / S_e · 100 per segment with S the stretch ratio
+//! (Wei Fig. 7 plots stretch ratios), averaged over frames 2…N — frame 1 is the
+//! reference, where both are 1 by construction — and SD-normalised residuals
+//! (S_s − mean) / sd, the fitter's residuals.
+//!
+//! Choice written down: the global layer is the one tracked because it runs the full
+//! belly; the orbital layer ends on its pulley in the active-pulley variant.
+
+use std::collections::BTreeMap;
+
+use crate::error::{Result, SimError};
+use crate::experiment::{ExperimentDef, PursuitDef};
+use crate::fixation::fixate;
+use crate::frame::{gaze_from_fick, listing_orientation, to_fick};
+use crate::model::{Model, Role};
+use crate::spec::MuscleName;
+use crate::spline;
+use crate::state::State;
+use crate::stretch::{HorizontalRectus, Segment, StretchTable};
+use crate::table::CsvText;
+use crate::track::{Plan, steps_for, track};
+use crate::waveform::PursuitProtocol;
+use crate::workspace::Workspace;
+
+/// One simulated (muscle, segment, frame) stretch ratio, with the data beside it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StretchSample {
+    /// Muscle.
+    pub muscle: MuscleName,
+    /// Segment name (anterior first).
+    pub segment: String,
+    /// MRI frame, 1-based.
+    pub frame: usize,
+    /// Time from movement start \[s\].
+    pub t_s: f64,
+    /// Simulated stretch ratio relative to frame 1 \[1\].
+    pub simulated: f64,
+    /// Data mean and SD at this frame, if the data have it \[1\].
+    pub data: Option<(f64, f64)>,
+    /// Simulated horizontal eye position (Fick, abduction +) \[deg\].
+    pub eye_h_deg: f64,
+    /// Target horizontal eye position \[deg\].
+    pub target_h_deg: f64,
+}
+
+/// The outcome of a pursuit run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PursuitResult {
+    /// Every (muscle, segment, frame), muscle-major, then segment, then frame.
+    pub samples: Vec<StretchSample>,
+    /// Status of the comparison data (MODELLED, DIGITISED, ...), if there are data.
+    pub data_status: Option<String>,
+    /// Largest |simulated − target| horizontal position over the movement \[deg\].
+    pub max_tracking_error_deg: f64,
+}
+
+/// The pursuit target: the start position until `t0`, then the half cosine.
+struct PursuitPlan {
+    protocol: PursuitProtocol,
+    t0: f64,
+}
+
+impl PursuitPlan {
+    fn h_deg(&self, t_s: f64) -> f64 {
+        let tau = (t_s - self.t0).clamp(0.0, self.protocol.duration_s);
+        self.protocol.position_deg(tau)
+    }
+}
+
+impl Plan for PursuitPlan {
+    fn orientation(&self, t_s: f64) -> nalgebra::UnitQuaternion<f64> {
+        listing_orientation(&gaze_from_fick(self.h_deg(t_s), 0.0))
+    }
+}
+
+/// Material split points of a muscle's global belly: (strand, parameters u_0 … u_N),
+/// anterior end first.
+fn split_points(
+    model: &Model,
+    primary: &State,
+    muscle: MuscleName,
+    n: usize,
+) -> Result<(usize, Vec<f64>)> {
+    let info = &model.muscles[muscle.index()];
+    let strand = info
+        .bellies
+        .iter()
+        .copied()
+        .find(|&s| model.strands[s].role == Role::GlobalBelly)
+        .ok_or_else(|| {
+            SimError::model(
+                "pursuit",
+                format!("{muscle} has no global-layer belly strand to split into segments"),
+            )
+        })?;
+    let q = primary.strand_q(model, strand);
+    let total = spline::arc_length(q, 0.0, 1.0)?;
+    // the anterior end is the one nearer the globe centre (the origin of the frame)
+    let anterior_at_one = spline::point(q, 1.0)?.norm() < spline::point(q, 0.0)?.norm();
+    let mut u = Vec::with_capacity(n + 1);
+    for k in 0..=n {
+        let target = total * k as f64 / n as f64;
+        // arc length from the anterior end is monotone in u: bisection to 1e-12
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            let s = if anterior_at_one {
+                spline::arc_length(q, mid, 1.0)?
+            } else {
+                spline::arc_length(q, 0.0, mid)?
+            };
+            // s decreases with mid when measured from u = 1
+            let before = if anterior_at_one {
+                s > target
+            } else {
+                s < target
+            };
+            if before {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        u.push(0.5 * (lo + hi));
+    }
+    Ok((strand, u))
+}
+
+/// Segment lengths between consecutive split parameters \[m\].
+fn segment_lengths(q: &[nalgebra::Vector3<f64>], u: &[f64]) -> Result<Vec<f64>> {
+    u.windows(2)
+        .map(|w| spline::arc_length(q, w[0], w[1]).map(f64::abs))
+        .collect()
+}
+
+/// Runs the pursuit experiment.
+///
+/// # Errors
+/// [`SimError`] from loading the data, the fixation or a step (naming the step and time).
+pub fn run(model: &Model, def: &ExperimentDef, p: &PursuitDef) -> Result<PursuitResult> {
+    let data = match def.data_path() {
+        Some(path) => Some(StretchTable::load(&path)?),
+        None => None,
+    };
+    let protocol = PursuitProtocol::new(
+        p.amplitude_deg,
+        p.duration_s,
+        p.frame_interval_s,
+        p.n_frames,
+    )?;
+    let mut ws = Workspace::new(model)?;
+    let primary = State::primary(model);
+    let n_seg = p.segments.len();
+    let splits = p
+        .muscles
+        .iter()
+        .map(|&m| split_points(model, &primary, m, n_seg))
+        .collect::<Result<Vec<_>>>()?;
+
+    let start = fixate(
+        model,
+        &mut ws,
+        &def.innervation,
+        &primary,
+        (p.amplitude_deg, 0.0),
+        p.settle_s,
+        &[None; 6],
+    )?;
+    let mut state = start.state;
+    let plan = PursuitPlan {
+        protocol,
+        t0: state.t,
+    };
+    let h = model.opt.h;
+    // frame n (1-based) is recorded after step round((n-1)·Δ/h) of the movement
+    let frame_step: Vec<usize> = protocol
+        .frame_times_s()
+        .iter()
+        .map(|t| (t / h).round() as usize)
+        .collect();
+    let n_steps = steps_for(model, p.duration_s);
+
+    // lengths[muscle][frame][segment], eye position per frame
+    let mut lengths: Vec<Vec<Vec<f64>>> = vec![Vec::new(); splits.len()];
+    let mut eye = Vec::new();
+    let mut record = |state: &State| -> Result<()> {
+        for (k, (strand, u)) in splits.iter().enumerate() {
+            lengths[k].push(segment_lengths(state.strand_q(model, *strand), u)?);
+        }
+        eye.push(to_fick(&state.globe_q).h_deg);
+        Ok(())
+    };
+    record(&state)?;
+    let mut max_err: f64 = 0.0;
+    let mut done = 0usize;
+    let mut next_frame = 1;
+    track(
+        model,
+        &mut ws,
+        &def.innervation,
+        &mut state,
+        &plan,
+        n_steps,
+        |s, _| {
+            done += 1;
+            max_err = max_err.max((to_fick(&s.globe_q).h_deg - plan.h_deg(s.t)).abs());
+            if next_frame < frame_step.len() && done == frame_step[next_frame] {
+                next_frame += 1;
+                record(s)?;
+            }
+            Ok(())
+        },
+    )?;
+    if next_frame < frame_step.len() {
+        return Err(SimError::model(
+            "pursuit",
+            format!("recorded {next_frame} of {} frames", frame_step.len()),
+        ));
+    }
+
+    let mut samples = Vec::new();
+    for (k, &muscle) in p.muscles.iter().enumerate() {
+        for (j, segment) in p.segments.iter().enumerate() {
+            for (f, t) in protocol.frame_times_s().iter().enumerate() {
+                let simulated = lengths[k][f][j] / lengths[k][0][j];
+                let lookup = match (
+                    &data,
+                    HorizontalRectus::parse(muscle.as_str()),
+                    Segment::parse(segment),
+                ) {
+                    (Some(d), Some(m), Some(s)) => d.get(m, s, f + 1).map(|r| (r.mean, r.sd)),
+                    _ => None,
+                };
+                samples.push(StretchSample {
+                    muscle,
+                    segment: segment.clone(),
+                    frame: f + 1,
+                    t_s: *t,
+                    simulated,
+                    data: lookup,
+                    eye_h_deg: eye[f],
+                    target_h_deg: protocol.position_deg(*t),
+                });
+            }
+        }
+    }
+    Ok(PursuitResult {
+        samples,
+        data_status: data.map(|d| d.status().to_string()),
+        max_tracking_error_deg: max_err,
+    })
+}
+
+impl PursuitResult {
+    /// SD-normalised residuals (S_s − mean)/sd at every frame after the first that has
+    /// data, in sample order (the fitter's residual vector).
+    pub fn residuals(&self) -> Vec<f64> {
+        self.compared().map(|(s, m, sd)| (s - m) / sd).collect()
+    }
+
+    fn compared(&self) -> impl Iterator<Item = (f64, f64, f64)> + '_ {
+        self.samples
+            .iter()
+            .filter(|s| s.frame > 1)
+            .filter_map(|s| s.data.map(|(m, sd)| (s.simulated, m, sd)))
+    }
+
+    /// Mean percentage difference per muscle and segment (paper Table 2), over frames
+    /// 2…N with data.
+    pub fn mpd_percent(&self) -> BTreeMap<String, BTreeMap<String, f64>> {
+        let mut sums: BTreeMap<(String, String), (f64, usize)> = BTreeMap::new();
+        for s in self.samples.iter().filter(|s| s.frame > 1) {
+            if let Some((mean, _)) = s.data {
+                let e = sums
+                    .entry((s.muscle.as_str().to_string(), s.segment.clone()))
+                    .or_default();
+                e.0 += (s.simulated - mean).abs() / mean * 100.0;
+                e.1 += 1;
+            }
+        }
+        let mut out: BTreeMap<String, BTreeMap<String, f64>> = BTreeMap::new();
+        for ((m, seg), (sum, n)) in sums {
+            out.entry(m).or_default().insert(seg, sum / n as f64);
+        }
+        out
+    }
+
+    /// Root mean square of [`PursuitResult::residuals`] (NaN without data).
+    pub fn rms_sd_residual(&self) -> f64 {
+        let r = self.residuals();
+        (r.iter().map(|x| x * x).sum::<f64>() / r.len() as f64).sqrt()
+    }
+
+    /// The tidy `stretch.csv` table.
+    pub fn to_csv(&self) -> String {
+        let status = self.data_status.as_deref().unwrap_or("none");
+        let banner = format!(
+            "pursuit stretch ratios relative to frame 1 (Wei 2010 Fig. 7); data status: {status}"
+        );
+        let mut w = CsvText::new(
+            &[banner.as_str()],
+            &[
+                "muscle",
+                "segment",
+                "frame",
+                "t_s",
+                "simulated",
+                "data_mean",
+                "data_sd",
+                "data_status",
+                "eye_h_deg",
+                "target_h_deg",
+            ],
+        );
+        for s in &self.samples {
+            let (m, sd) = s.data.map_or((String::new(), String::new()), |(m, sd)| {
+                (format!("{m:.6}"), format!("{sd:.6}"))
+            });
+            w.row(&[
+                s.muscle.as_str().to_string(),
+                s.segment.clone(),
+                s.frame.to_string(),
+                format!("{:.3}", s.t_s),
+                format!("{:.6}", s.simulated),
+                m,
+                sd,
+                if s.data.is_some() { status } else { "" }.to_string(),
+                format!("{:.4}", s.eye_h_deg),
+                format!("{:.4}", s.target_h_deg),
+            ]);
+        }
+        w.into_string()
+    }
+}

@@ -1,0 +1,183 @@
+//! One entry point for every experiment kind (`sim run`), and the one writer of its
+//! outputs: the tidy tables and `metrics.json` with its provenance stamp.
+//!
+//! `metrics.json` always holds `experiment`, `kind`, `model`, `data`, `data_status`
+//! (MODELLED / DIGITISED / ... from the data file, or `none`), `dt_s`, `wall_time_s` and
+//! `code_version`, then the kind's own keys (issue #5):
+//! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
+//!   `max_tracking_error_deg` (tables: `stretch.csv`);
+//! - saccade: `amplitude_deg`, `position_rmse_deg`, `velocity_rmse_deg_s`,
+//!   `peak_velocity_diff_deg_s`, `max_torsion_error_deg`, `vertical_rmse_deg`, the same
+//!   for run 1 under `qp`, and `metric_window_ms` (tables: `trace.csv`);
+//! - sop: `grid` [{h_deg, v_deg, dev_h_deg, dev_v_deg, dev_t_deg}], `failed_points`,
+//!   `mean_abs_dev_deg` (tables: `sop.csv`);
+//! - innervation_maps: `grid_points`, `failed_points`, `max_fixation_error_deg`
+//!   (tables: `maps.csv`).
+
+use std::path::Path;
+
+use serde_json::{Map, Value, json};
+
+use crate::error::{Result, SimError};
+use crate::experiment::saccade::SaccadeMetrics;
+use crate::experiment::{ExperimentDef, ExperimentKind, maps, pursuit, saccade, sop};
+use crate::model::Model;
+use crate::spec::ModelSpec;
+use crate::table::write_atomic;
+
+/// What a run produced, before it is written.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunOutput {
+    /// The kind's metrics (merged into `metrics.json`).
+    pub metrics: Map<String, Value>,
+    /// Tables: file name and CSV text.
+    pub tables: Vec<(String, String)>,
+    /// Status of the comparison data, `none` without data.
+    pub data_status: String,
+}
+
+/// Loads the experiment's model and compiles it at the experiment's time step.
+///
+/// # Errors
+/// As [`ModelSpec::load`] and [`Model::compile`].
+pub fn compile_model(def: &ExperimentDef) -> Result<Model> {
+    let spec = ModelSpec::load(&def.model_path())?;
+    Model::compile(&spec)?.with_time_step(def.dt_s)
+}
+
+fn saccade_json(m: &SaccadeMetrics) -> Map<String, Value> {
+    let v = json!({
+        "position_rmse_deg": m.position_rmse_deg,
+        "vertical_rmse_deg": m.vertical_rmse_deg,
+        "velocity_rmse_deg_s": m.velocity_rmse_deg_s,
+        "peak_velocity_diff_deg_s": m.peak_velocity_diff_deg_s,
+        "max_torsion_error_deg": m.max_torsion_error_deg,
+    });
+    match v {
+        Value::Object(o) => o,
+        _ => Map::new(),
+    }
+}
+
+/// Runs `def` on `model`.
+///
+/// # Errors
+/// Whatever the kind's runner returns.
+pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
+    let mut metrics = Map::new();
+    let (tables, data_status) = match &def.experiment {
+        ExperimentKind::Pursuit(p) => {
+            let r = pursuit::run(model, def, p)?;
+            metrics.insert("mpd_percent".into(), json!(r.mpd_percent()));
+            metrics.insert("rms_sd_residual".into(), json!(r.rms_sd_residual()));
+            metrics.insert(
+                "max_tracking_error_deg".into(),
+                json!(r.max_tracking_error_deg),
+            );
+            let status = r.data_status.clone().unwrap_or_else(|| "none".into());
+            (vec![("stretch.csv".to_string(), r.to_csv())], status)
+        }
+        ExperimentKind::Saccade(s) => {
+            let r = saccade::run(model, def, s)?;
+            metrics.insert("amplitude_deg".into(), json!(s.amplitude_deg));
+            metrics.extend(saccade_json(&r.metrics_of(&r.driven)));
+            metrics.insert(
+                "qp".into(),
+                Value::Object(saccade_json(&r.metrics_of(&r.qp))),
+            );
+            metrics.insert("metric_window_ms".into(), json!(s.metric_window_ms));
+            metrics.insert("prescribed".into(), json!(s.prescribed.as_str()));
+            let status = r.desired.status.clone();
+            (vec![("trace.csv".to_string(), r.to_csv())], status)
+        }
+        ExperimentKind::Sop(s) => {
+            let points = sop::run(model, def, s)?;
+            let ok: Vec<&sop::SopPoint> = points.iter().filter(|p| p.status == "ok").collect();
+            let grid: Vec<Value> = ok
+                .iter()
+                .map(|p| {
+                    json!({"h_deg": p.h_deg, "v_deg": p.v_deg, "dev_h_deg": p.dev_deg[0],
+                           "dev_v_deg": p.dev_deg[1], "dev_t_deg": p.dev_deg[2]})
+                })
+                .collect();
+            let mean_abs = |k: usize| {
+                ok.iter().map(|p| p.dev_deg[k].abs()).sum::<f64>() / ok.len().max(1) as f64
+            };
+            metrics.insert("grid".into(), Value::Array(grid));
+            metrics.insert("failed_points".into(), json!(points.len() - ok.len()));
+            metrics.insert(
+                "mean_abs_dev_deg".into(),
+                json!({"h": mean_abs(0), "v": mean_abs(1), "t": mean_abs(2)}),
+            );
+            metrics.insert("palsied".into(), json!(s.palsied.as_str()));
+            (
+                vec![(
+                    "sop.csv".to_string(),
+                    sop::to_csv(&points, s.palsied.as_str()),
+                )],
+                "none".to_string(),
+            )
+        }
+        ExperimentKind::InnervationMaps(m) => {
+            let points = maps::run(model, def, m)?;
+            let worst = points
+                .iter()
+                .map(|p| p.error_deg)
+                .filter(|e| e.is_finite())
+                .fold(0.0, f64::max);
+            let failed = points.iter().filter(|p| p.status != "ok").count();
+            metrics.insert("grid_points".into(), json!(points.len()));
+            metrics.insert("failed_points".into(), json!(failed));
+            metrics.insert("max_fixation_error_deg".into(), json!(worst));
+            (
+                vec![("maps.csv".to_string(), maps::to_csv(&points))],
+                "none".to_string(),
+            )
+        }
+    };
+    Ok(RunOutput {
+        metrics,
+        tables,
+        data_status,
+    })
+}
+
+/// Writes the tables and `metrics.json` into `out` (created if needed), each atomically;
+/// `metrics.json` is written last, so its presence means the run directory is complete.
+///
+/// # Errors
+/// [`SimError::Io`] naming the file.
+pub fn write(out: &Path, def: &ExperimentDef, output: &RunOutput, wall_time_s: f64) -> Result<()> {
+    std::fs::create_dir_all(out).map_err(|source| SimError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    for (name, text) in &output.tables {
+        write_atomic(&out.join(name), text.as_bytes())?;
+    }
+    let mut m = Map::new();
+    m.insert("experiment".into(), json!(def.path.display().to_string()));
+    m.insert("kind".into(), json!(def.kind_name()));
+    m.insert("name".into(), json!(def.name));
+    m.insert(
+        "model".into(),
+        json!(def.model_path().display().to_string()),
+    );
+    m.insert(
+        "data".into(),
+        json!(def.data_path().map(|p| p.display().to_string())),
+    );
+    m.insert("data_status".into(), json!(output.data_status));
+    m.insert("dt_s".into(), json!(def.dt_s));
+    m.insert("wall_time_s".into(), json!(wall_time_s));
+    m.insert("code_version".into(), json!(env!("CARGO_PKG_VERSION")));
+    m.insert(
+        "tables".into(),
+        json!(output.tables.iter().map(|t| &t.0).collect::<Vec<_>>()),
+    );
+    m.extend(output.metrics.clone());
+    let text = serde_json::to_string_pretty(&Value::Object(m)).map_err(|e| {
+        SimError::model("metrics.json", format!("cannot serialise the metrics: {e}"))
+    })?;
+    write_atomic(&out.join("metrics.json"), text.as_bytes())
+}

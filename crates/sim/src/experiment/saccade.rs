@@ -1,0 +1,418 @@
+//! Runner of the abducting-saccade experiment (paper §3.2, Sylvestre & Cullen 1999).
+//!
+//! The desired trace is `compare.data` (columns [`SACCADE_TRACE_COLUMNS`]; t = 0 at the
+//! onset crossing; Fick horizontal and vertical, Listing torsion), interpolated linearly
+//! in time. Then, on the experiment's time step:
+//!
+//! 1. the eye fixates the trace's first sample from primary position for `settle_s`;
+//! 2. **run 1**: the innervation QP tracks the trace with every muscle free; its LR
+//!    activation is "the computed LR innervation";
+//! 3. the firing rate FR = max(0, b + k·E + r·Ė) of the desired trace (the experiment's
+//!    b, k, r) is scaled affinely so that its first and last values equal run 1's LR
+//!    activation there ([`scale_to_activation`]);
+//! 4. **run 2**: from the same fixation, the `prescribed` muscle follows the scaled FR and
+//!    the QP solves the others.
+//!
+//! Metrics, over `metric_window_ms` (relative to onset), from run 2 (run 1's are kept
+//! beside them with a `qp_` prefix): RMSE of the horizontal position, RMSE of the
+//! horizontal velocity (central differences of the simulated Fick angle against the
+//! trace's analytic velocity), |peak simulated speed − peak desired speed|, and the
+//! largest |Listing torsion − desired torsion|. The trace status (MODELLED for the
+//! shipped Dai-waveform stand-ins) is carried into every output.
+
+use crate::error::{Result, SimError};
+use crate::experiment::{ExperimentDef, SaccadeDef};
+use crate::firing_rate::{AbnModel, scale_to_activation};
+use crate::fixation::fixate;
+use crate::frame::{gaze_from_fick, listing_orientation, to_fick, to_listing};
+use crate::generate::SACCADE_TRACE_COLUMNS;
+use crate::model::Model;
+use crate::spec::MuscleName;
+use crate::state::State;
+use crate::table::{CsvText, Table};
+use crate::track::{Plan, steps_for, track};
+use crate::workspace::Workspace;
+
+/// A desired saccade trace.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DesiredTrace {
+    /// Time from onset \[s\], strictly increasing.
+    pub t_s: Vec<f64>,
+    /// Horizontal position, abduction + \[deg\].
+    pub h_deg: Vec<f64>,
+    /// Horizontal velocity \[deg/s\].
+    pub h_vel_deg_s: Vec<f64>,
+    /// Vertical position \[deg\].
+    pub v_deg: Vec<f64>,
+    /// Torsion (Listing) \[deg\].
+    pub torsion_deg: Vec<f64>,
+    /// Provenance status of the trace (one for the file).
+    pub status: String,
+}
+
+impl DesiredTrace {
+    /// Reads a trace file.
+    ///
+    /// # Errors
+    /// [`SimError::Io`] or [`SimError::Table`] naming the file, row and column: missing
+    /// column, non-finite number, non-increasing time, fewer than 3 samples, or more than
+    /// one status.
+    pub fn load(path: &std::path::Path) -> Result<DesiredTrace> {
+        let t = Table::read(path, &SACCADE_TRACE_COLUMNS, &[])?;
+        let err = |row: usize, col: &str, message: String| SimError::Table {
+            path: path.to_path_buf(),
+            location: format!("row {}, column `{col}`", row + 1),
+            message,
+        };
+        if t.len() < 3 {
+            return Err(SimError::Table {
+                path: path.to_path_buf(),
+                location: "rows".into(),
+                message: format!("{} samples: need at least 3", t.len()),
+            });
+        }
+        let mut out = DesiredTrace {
+            t_s: Vec::with_capacity(t.len()),
+            h_deg: Vec::with_capacity(t.len()),
+            h_vel_deg_s: Vec::with_capacity(t.len()),
+            v_deg: Vec::with_capacity(t.len()),
+            torsion_deg: Vec::with_capacity(t.len()),
+            status: t.str(0, "status")?.to_string(),
+        };
+        for r in 0..t.len() {
+            let ts = t.f64(r, "t_s")?;
+            if r > 0 && ts <= out.t_s[r - 1] {
+                return Err(err(r, "t_s", format!("{ts} is not after the previous row")));
+            }
+            out.t_s.push(ts);
+            out.h_deg.push(t.f64(r, "h_deg")?);
+            out.h_vel_deg_s.push(t.f64(r, "h_vel_deg_s")?);
+            out.v_deg.push(t.f64(r, "v_deg")?);
+            out.torsion_deg.push(t.f64(r, "torsion_deg")?);
+            let st = t.str(r, "status")?;
+            if st != out.status {
+                return Err(err(
+                    r,
+                    "status",
+                    format!("`{st}` differs from the first row's `{}`", out.status),
+                ));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Linear interpolation of `ys` at `t_s`, held constant outside the trace.
+    pub fn at(&self, ys: &[f64], t_s: f64) -> f64 {
+        let n = self.t_s.len();
+        if t_s <= self.t_s[0] {
+            return ys[0];
+        }
+        if t_s >= self.t_s[n - 1] {
+            return ys[n - 1];
+        }
+        let k = self.t_s.partition_point(|&x| x <= t_s) - 1;
+        let w = (t_s - self.t_s[k]) / (self.t_s[k + 1] - self.t_s[k]);
+        ys[k] + w * (ys[k + 1] - ys[k])
+    }
+
+    /// First and last time \[s\].
+    pub fn span(&self) -> (f64, f64) {
+        (self.t_s[0], self.t_s[self.t_s.len() - 1])
+    }
+}
+
+/// One sample of a simulated saccade.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SaccadeSample {
+    /// Time from onset \[s\].
+    pub t_s: f64,
+    /// Fick horizontal and vertical, Listing torsion \[deg\].
+    pub h_deg: f64,
+    /// Vertical \[deg\].
+    pub v_deg: f64,
+    /// Listing torsion \[deg\].
+    pub torsion_deg: f64,
+    /// Horizontal velocity by central differences \[deg/s\] (one-sided at the ends).
+    pub h_vel_deg_s: f64,
+    /// Activations applied over the step that starts at this sample \[1\].
+    pub activation: [f64; 6],
+}
+
+/// Table 3 metrics of one run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SaccadeMetrics {
+    /// Horizontal position RMSE \[deg\].
+    pub position_rmse_deg: f64,
+    /// Vertical position RMSE \[deg\].
+    pub vertical_rmse_deg: f64,
+    /// Horizontal velocity RMSE \[deg/s\].
+    pub velocity_rmse_deg_s: f64,
+    /// |peak simulated − peak desired horizontal speed| \[deg/s\].
+    pub peak_velocity_diff_deg_s: f64,
+    /// Largest |torsion error| \[deg\].
+    pub max_torsion_error_deg: f64,
+}
+
+/// The outcome of a saccade run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SaccadeResult {
+    /// The desired trace.
+    pub desired: DesiredTrace,
+    /// Run 1 (QP for every muscle), one sample per step.
+    pub qp: Vec<SaccadeSample>,
+    /// Run 2 (prescribed muscle driven by the scaled FR).
+    pub driven: Vec<SaccadeSample>,
+    /// The scaled firing rate, at the samples' times \[1\].
+    pub fr_scaled: Vec<f64>,
+    /// The prescribed muscle.
+    pub prescribed: MuscleName,
+    /// Metric window \[s\].
+    pub window_s: [f64; 2],
+}
+
+/// Follows the desired trace from simulation time `t0` (= the trace's first sample).
+struct TracePlan<'a> {
+    trace: &'a DesiredTrace,
+    t0: f64,
+    h: f64,
+    prescribed: Option<(MuscleName, &'a [f64])>,
+}
+
+impl TracePlan<'_> {
+    fn trace_time(&self, t_s: f64) -> f64 {
+        self.trace.span().0 + (t_s - self.t0)
+    }
+}
+
+impl Plan for TracePlan<'_> {
+    fn orientation(&self, t_s: f64) -> nalgebra::UnitQuaternion<f64> {
+        let tt = self.trace_time(t_s);
+        listing_orientation(&gaze_from_fick(
+            self.trace.at(&self.trace.h_deg, tt),
+            self.trace.at(&self.trace.v_deg, tt),
+        ))
+    }
+
+    fn prescribed(&self, t_s: f64) -> [Option<f64>; 6] {
+        let mut p = [None; 6];
+        if let Some((m, values)) = self.prescribed {
+            let k = ((t_s - self.t0) / self.h).round().max(0.0) as usize;
+            p[m.index()] = Some(values[k.min(values.len() - 1)]);
+        }
+        p
+    }
+}
+
+/// Runs one tracking pass from `start`; returns one sample per step boundary.
+fn pass(
+    model: &Model,
+    ws: &mut Workspace,
+    def: &ExperimentDef,
+    start: &State,
+    plan: &TracePlan<'_>,
+    n_steps: usize,
+) -> Result<Vec<SaccadeSample>> {
+    let mut state = start.clone();
+    let sample = |s: &State| {
+        let fick = to_fick(&s.globe_q);
+        SaccadeSample {
+            t_s: plan.trace_time(s.t),
+            h_deg: fick.h_deg,
+            v_deg: fick.v_deg,
+            torsion_deg: to_listing(&s.globe_q).t_deg,
+            h_vel_deg_s: 0.0,
+            activation: s.activation,
+        }
+    };
+    let mut out = vec![sample(&state)];
+    track(
+        model,
+        ws,
+        &def.innervation,
+        &mut state,
+        plan,
+        n_steps,
+        |s, _| {
+            // the activation just applied belongs to the interval that began at the
+            // previous sample
+            if let Some(last) = out.last_mut() {
+                last.activation = s.activation;
+            }
+            out.push(sample(s));
+            Ok(())
+        },
+    )?;
+    let n = out.len();
+    for k in 0..n {
+        let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+        out[k].h_vel_deg_s = (out[b].h_deg - out[a].h_deg) / (out[b].t_s - out[a].t_s);
+    }
+    if let Some(last) = n.checked_sub(2).map(|k| out[k].activation) {
+        out[n - 1].activation = last;
+    }
+    Ok(out)
+}
+
+/// Runs the saccade experiment.
+///
+/// # Errors
+/// [`SimError`] from the trace file (named), an amplitude that disagrees with the
+/// experiment's, the fixation, a step, or the FR scaling.
+pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<SaccadeResult> {
+    let path = def.data_path().ok_or_else(|| {
+        SimError::invalid(
+            &def.path,
+            "compare.data",
+            "a saccade needs its desired trace",
+        )
+    })?;
+    let desired = DesiredTrace::load(&path)?;
+    let n = desired.h_deg.len();
+    let amplitude = desired.h_deg[n - 1] - desired.h_deg[0];
+    if (amplitude - s.amplitude_deg).abs() > 0.02 * s.amplitude_deg {
+        return Err(SimError::Table {
+            path,
+            location: "column `h_deg`".into(),
+            message: format!(
+                "the trace moves {amplitude:.3} deg; the experiment says amplitude_deg = {}",
+                s.amplitude_deg
+            ),
+        });
+    }
+    let mut ws = Workspace::new(model)?;
+    let fix = fixate(
+        model,
+        &mut ws,
+        &def.innervation,
+        &State::primary(model),
+        (desired.h_deg[0], desired.v_deg[0]),
+        s.settle_s,
+        &[None; 6],
+    )?;
+    let (t_first, t_last) = desired.span();
+    let n_steps = steps_for(model, t_last - t_first);
+    let h = model.opt.h;
+    let mut plan = TracePlan {
+        trace: &desired,
+        t0: fix.state.t,
+        h,
+        prescribed: None,
+    };
+    let qp = pass(model, &mut ws, def, &fix.state, &plan, n_steps)?;
+
+    let abn = AbnModel::new(s.fr_b, s.fr_k, s.fr_r)?;
+    let fr: Vec<f64> = qp
+        .iter()
+        .map(|x| {
+            abn.rate(
+                desired.at(&desired.h_deg, x.t_s),
+                desired.at(&desired.h_vel_deg_s, x.t_s),
+            )
+        })
+        .collect();
+    let i = s.prescribed.index();
+    let fr_scaled = scale_to_activation(&fr, qp[0].activation[i], qp[qp.len() - 1].activation[i])?
+        .into_iter()
+        .map(|a| a.clamp(0.0, 1.0))
+        .collect::<Vec<_>>();
+    plan.prescribed = Some((s.prescribed, &fr_scaled));
+    let driven = pass(model, &mut ws, def, &fix.state, &plan, n_steps)?;
+    Ok(SaccadeResult {
+        desired,
+        qp,
+        driven,
+        fr_scaled,
+        prescribed: s.prescribed,
+        window_s: s.metric_window_ms.map(|x| x * 1e-3),
+    })
+}
+
+impl SaccadeResult {
+    /// Table 3 metrics of a run's samples over the window.
+    pub fn metrics_of(&self, samples: &[SaccadeSample]) -> SaccadeMetrics {
+        let d = &self.desired;
+        let inside: Vec<&SaccadeSample> = samples
+            .iter()
+            .filter(|x| x.t_s >= self.window_s[0] - 1e-9 && x.t_s <= self.window_s[1] + 1e-9)
+            .collect();
+        let rms = |f: &dyn Fn(&SaccadeSample) -> f64| {
+            (inside.iter().map(|x| f(x).powi(2)).sum::<f64>() / inside.len().max(1) as f64).sqrt()
+        };
+        let peak = |f: &dyn Fn(&SaccadeSample) -> f64| {
+            inside.iter().map(|x| f(x).abs()).fold(0.0, f64::max)
+        };
+        SaccadeMetrics {
+            position_rmse_deg: rms(&|x| x.h_deg - d.at(&d.h_deg, x.t_s)),
+            vertical_rmse_deg: rms(&|x| x.v_deg - d.at(&d.v_deg, x.t_s)),
+            velocity_rmse_deg_s: rms(&|x| x.h_vel_deg_s - d.at(&d.h_vel_deg_s, x.t_s)),
+            peak_velocity_diff_deg_s: (peak(&|x| x.h_vel_deg_s)
+                - peak(&|x| d.at(&d.h_vel_deg_s, x.t_s)))
+            .abs(),
+            max_torsion_error_deg: peak(&|x| x.torsion_deg - d.at(&d.torsion_deg, x.t_s)),
+        }
+    }
+
+    /// Position and velocity residuals of run 2 over the window, normalised by
+    /// `position_scale_deg` and `velocity_scale_deg_s` (the fitter's residuals).
+    pub fn residuals(&self, position_scale_deg: f64, velocity_scale_deg_s: f64) -> Vec<f64> {
+        let d = &self.desired;
+        let inside = self
+            .driven
+            .iter()
+            .filter(|x| x.t_s >= self.window_s[0] - 1e-9 && x.t_s <= self.window_s[1] + 1e-9);
+        inside
+            .flat_map(|x| {
+                [
+                    (x.h_deg - d.at(&d.h_deg, x.t_s)) / position_scale_deg,
+                    (x.h_vel_deg_s - d.at(&d.h_vel_deg_s, x.t_s)) / velocity_scale_deg_s,
+                ]
+            })
+            .collect()
+    }
+
+    /// The tidy `trace.csv` table (run 2, with run 1's activation of the prescribed muscle).
+    pub fn to_csv(&self) -> String {
+        let d = &self.desired;
+        let banner = format!(
+            "abducting saccade (Wei 2010 s3.2): desired trace status {}; simulated = run 2, {} driven by the scaled firing rate; Fick h/v, Listing torsion",
+            d.status, self.prescribed
+        );
+        let mut header = vec![
+            "t_s",
+            "h_desired_deg",
+            "h_sim_deg",
+            "h_vel_desired_deg_s",
+            "h_vel_sim_deg_s",
+            "v_desired_deg",
+            "v_sim_deg",
+            "torsion_desired_deg",
+            "torsion_sim_deg",
+        ];
+        header.extend(MuscleName::ALL.iter().map(|m| m.as_str()));
+        header.extend(["qp_activation_prescribed", "fr_scaled", "data_status"]);
+        let mut w = CsvText::new(&[banner.as_str()], &header);
+        let i = self.prescribed.index();
+        for (k, x) in self.driven.iter().enumerate() {
+            let mut row = vec![
+                format!("{:.4}", x.t_s),
+                format!("{:.5}", d.at(&d.h_deg, x.t_s)),
+                format!("{:.5}", x.h_deg),
+                format!("{:.3}", d.at(&d.h_vel_deg_s, x.t_s)),
+                format!("{:.3}", x.h_vel_deg_s),
+                format!("{:.5}", d.at(&d.v_deg, x.t_s)),
+                format!("{:.5}", x.v_deg),
+                format!("{:.5}", d.at(&d.torsion_deg, x.t_s)),
+                format!("{:.5}", x.torsion_deg),
+            ];
+            row.extend(x.activation.iter().map(|a| format!("{a:.6}")));
+            row.push(format!("{:.6}", self.qp[k].activation[i]));
+            row.push(format!(
+                "{:.6}",
+                self.fr_scaled[k.min(self.fr_scaled.len() - 1)]
+            ));
+            row.push(d.status.clone());
+            w.row(&row);
+        }
+        w.into_string()
+    }
+}

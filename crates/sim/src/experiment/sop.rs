@@ -1,0 +1,141 @@
+//! Runner of the acute superior oblique palsy experiment (paper §3.3).
+//!
+//! For each gaze of the grid: fixate it from primary position with the innervation QP for
+//! `settle_s` ([`crate::fixation::fixate`]); then set the palsied muscle's activation to
+//! zero, keep the other five at their fixation values, and simulate without the solver for
+//! another `settle_s` ([`crate::track::hold_activations`]). The deviation is the final
+//! orientation minus the fixated one in Fick angles (horizontal abduction +, vertical
+//! elevation +, torsion extorsion +). A gaze whose fixation or palsy run fails is kept
+//! with its error as the status, as in the maps runner.
+
+use crate::error::Result;
+use crate::experiment::{ExperimentDef, SopDef};
+use crate::fixation::fixate;
+use crate::frame::to_fick;
+use crate::model::Model;
+use crate::state::State;
+use crate::table::{CsvText, finite_cell};
+use crate::track::{hold_activations, steps_for};
+use crate::workspace::Workspace;
+
+/// One grid gaze of the palsy experiment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SopPoint {
+    /// Horizontal gaze \[deg\].
+    pub h_deg: f64,
+    /// Vertical gaze \[deg\].
+    pub v_deg: f64,
+    /// Deviation after the palsy: horizontal, vertical, torsion \[deg\].
+    pub dev_deg: [f64; 3],
+    /// Fixation error before the palsy \[deg\].
+    pub fixation_error_deg: f64,
+    /// Angular speed at the end of the palsy run \[deg/s\].
+    pub final_speed_deg_s: f64,
+    /// `ok` or the error.
+    pub status: String,
+}
+
+fn one(
+    model: &Model,
+    ws: &mut Workspace,
+    def: &ExperimentDef,
+    sop: &SopDef,
+    gaze: (f64, f64),
+) -> Result<([f64; 3], f64, f64)> {
+    let fix = fixate(
+        model,
+        ws,
+        &def.innervation,
+        &State::primary(model),
+        gaze,
+        sop.settle_s,
+        &[None; 6],
+    )?;
+    let before = to_fick(&fix.state.globe_q);
+    let mut a = fix.activation;
+    a[sop.palsied.index()] = 0.0;
+    let mut state = fix.state;
+    hold_activations(
+        model,
+        ws,
+        &mut state,
+        a,
+        steps_for(model, sop.settle_s),
+        |_, _| Ok(()),
+    )?;
+    let after = to_fick(&state.globe_q);
+    Ok((
+        [
+            after.h_deg - before.h_deg,
+            after.v_deg - before.v_deg,
+            after.t_deg - before.t_deg,
+        ],
+        fix.error_deg,
+        state.omega.norm().to_degrees(),
+    ))
+}
+
+/// Runs the palsy experiment on every grid gaze (vertical-major order).
+///
+/// # Errors
+/// As [`Workspace::new`]; failures at a gaze are recorded in its status.
+pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPoint>> {
+    let mut ws = Workspace::new(model)?;
+    let mut out = Vec::new();
+    for &v in &sop.grid.v_deg {
+        for &h in &sop.grid.h_deg {
+            out.push(match one(model, &mut ws, def, sop, (h, v)) {
+                Ok((dev, err, speed)) => SopPoint {
+                    h_deg: h,
+                    v_deg: v,
+                    dev_deg: dev,
+                    fixation_error_deg: err,
+                    final_speed_deg_s: speed,
+                    status: "ok".into(),
+                },
+                Err(e) => SopPoint {
+                    h_deg: h,
+                    v_deg: v,
+                    dev_deg: [f64::NAN; 3],
+                    fixation_error_deg: f64::NAN,
+                    final_speed_deg_s: f64::NAN,
+                    status: format!("failed: {e}"),
+                },
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// The tidy `sop.csv` table.
+pub fn to_csv(points: &[SopPoint], palsied: &str) -> String {
+    let banner = format!(
+        "acute {palsied} palsy (Wei 2010 s3.3): deviation after the palsy, Fick degrees (abduction, elevation, extorsion +)"
+    );
+    let mut w = CsvText::new(
+        &[banner.as_str()],
+        &[
+            "h_deg",
+            "v_deg",
+            "dev_h_deg",
+            "dev_v_deg",
+            "dev_t_deg",
+            "fixation_error_deg",
+            "final_speed_deg_s",
+            "status",
+        ],
+    );
+    for p in points {
+        w.row(&[
+            p.h_deg.to_string(),
+            p.v_deg.to_string(),
+            finite_cell(p.dev_deg[0], 4),
+            finite_cell(p.dev_deg[1], 4),
+            finite_cell(p.dev_deg[2], 4),
+            finite_cell(p.fixation_error_deg, 4),
+            finite_cell(p.final_speed_deg_s, 4),
+            p.status.clone(),
+        ]);
+    }
+    w.into_string()
+}

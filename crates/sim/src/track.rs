@@ -1,0 +1,199 @@
+//! Trajectory tracking with the innervation solver: the one driver every experiment runs
+//! on (DESIGN §5–6).
+//!
+//! A [`Plan`] gives, as functions of the simulation time, the desired globe orientation
+//! and any prescribed activations. Each step [`track`] asks the step for its
+//! [`Sensitivity`], builds the target velocity
+//!
+//! ```text
+//! v_x = ω_d + K · log(R_d(t + h) · R⁻¹)      ω_d = log(R_d(t + h) · R_d(t)⁻¹) / h
+//! ```
+//!
+//! (ω_d is the exact angular velocity that carries the desired orientation over the step;
+//! K the experiment's `feedback_gain_per_s`), solves the QP with the paper's lower bounds
+//! and the prescribed muscles fixed, and lets the step combine the velocities. A plan with
+//! a constant orientation is a fixation ([`crate::fixation`]); pursuit and saccades pass
+//! their trajectories; the saccade's second run prescribes LR.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use crate::error::Result;
+use crate::experiment::InnervationSettings;
+use crate::innervation::{InnervationQp, lower_bounds_at, target_velocity};
+use crate::model::Model;
+use crate::state::State;
+use crate::step::{Sensitivity, StepInput, StepReport, step_driven};
+use crate::workspace::Workspace;
+
+/// What the innervation solver is asked to follow.
+pub trait Plan {
+    /// Desired globe orientation at simulation time `t_s` \[s\].
+    fn orientation(&self, t_s: f64) -> UnitQuaternion<f64>;
+
+    /// Activations fixed at time `t_s` (the step's start), [`crate::spec::MuscleName::ALL`]
+    /// order; `None` lets the QP choose. Default: none prescribed.
+    fn prescribed(&self, _t_s: f64) -> [Option<f64>; 6] {
+        [None; 6]
+    }
+}
+
+/// Holds one orientation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hold {
+    /// The orientation to hold.
+    pub orientation: UnitQuaternion<f64>,
+    /// Prescribed activations.
+    pub prescribed: [Option<f64>; 6],
+}
+
+impl Plan for Hold {
+    fn orientation(&self, _t_s: f64) -> UnitQuaternion<f64> {
+        self.orientation
+    }
+
+    fn prescribed(&self, _t_s: f64) -> [Option<f64>; 6] {
+        self.prescribed
+    }
+}
+
+/// The target velocity of one step of a plan starting at the state's time.
+fn step_target(
+    plan: &dyn Plan,
+    state: &State,
+    h: f64,
+    gain_per_s: f64,
+) -> (Vector3<f64>, UnitQuaternion<f64>) {
+    let now = plan.orientation(state.t);
+    let next = plan.orientation(state.t + h);
+    let omega_d = (next * now.inverse()).scaled_axis() / h;
+    (
+        target_velocity(&state.globe_q, &next, &omega_d, gain_per_s),
+        next,
+    )
+}
+
+/// Advances `state` by `n_steps` steps following `plan`; after each step `observe` sees
+/// the new state and the step's report (return an error to stop).
+///
+/// # Errors
+/// As [`step_driven`] and [`InnervationQp`], and whatever `observe` returns.
+pub fn track(
+    model: &Model,
+    ws: &mut Workspace,
+    settings: &InnervationSettings,
+    state: &mut State,
+    plan: &dyn Plan,
+    n_steps: usize,
+    mut observe: impl FnMut(&State, &StepReport) -> Result<()>,
+) -> Result<()> {
+    let mut qp = InnervationQp::new(settings)?;
+    let mut warm = state.activation;
+    let h = model.opt.h;
+    let gain = settings.feedback_gain_per_s;
+    for _ in 0..n_steps {
+        let prescribed = plan.prescribed(state.t);
+        let mut choose = |sens: &Sensitivity, s: &State| -> Result<[f64; 6]> {
+            let (v_x, _) = step_target(plan, s, h, gain);
+            let lower = lower_bounds_at(settings, &s.globe_q, &s.omega);
+            qp.solve(&sens.h_x, &sens.v_f, &v_x, &lower, &prescribed, &mut warm)?;
+            Ok(warm)
+        };
+        let input = StepInput {
+            activation: state.activation,
+            lock_globe: false,
+        };
+        let report = step_driven(model, state, ws, &input, Some(&mut choose))?;
+        observe(state, &report)?;
+    }
+    Ok(())
+}
+
+/// Advances `state` by `n_steps` steps with constant activations (no solver), observing
+/// each step as [`track`] does. Used to hold a static innervation or a palsy.
+///
+/// # Errors
+/// As [`crate::step::step`], and whatever `observe` returns.
+pub fn hold_activations(
+    model: &Model,
+    ws: &mut Workspace,
+    state: &mut State,
+    activation: [f64; 6],
+    n_steps: usize,
+    mut observe: impl FnMut(&State, &StepReport) -> Result<()>,
+) -> Result<()> {
+    let input = StepInput {
+        activation,
+        lock_globe: false,
+    };
+    for _ in 0..n_steps {
+        let report = crate::step::step(model, state, ws, &input)?;
+        observe(state, &report)?;
+    }
+    Ok(())
+}
+
+/// Number of steps of `model` covering `duration_s` (at least one).
+pub fn steps_for(model: &Model, duration_s: f64) -> usize {
+    (duration_s / model.opt.h).round().max(1.0) as usize
+}
+
+/// Orientation error of `state` against `desired` \[deg\].
+pub fn orientation_error_deg(state: &State, desired: &UnitQuaternion<f64>) -> f64 {
+    (desired * state.globe_q.inverse()).angle().to_degrees()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frame::{EyeAngles, from_fick};
+
+    struct Ramp;
+    impl Plan for Ramp {
+        fn orientation(&self, t_s: f64) -> UnitQuaternion<f64> {
+            from_fick(EyeAngles {
+                h_deg: 10.0 * t_s,
+                v_deg: 0.0,
+                t_deg: 0.0,
+            })
+        }
+    }
+
+    #[test]
+    fn desired_velocity_carries_the_orientation_over_the_step() {
+        // with zero feedback gain the target is exactly the ramp's rate: 10 deg/s about -z
+        let state = State {
+            t: 0.3,
+            globe_q: Ramp.orientation(0.3),
+            ..blank_state()
+        };
+        let (v, next) = step_target(&Ramp, &state, 1e-3, 0.0);
+        assert!((v - Vector3::new(0.0, 0.0, -10f64.to_radians())).norm() < 1e-9);
+        assert!((next.angle_to(&Ramp.orientation(0.301))) < 1e-12);
+        // a lagging eye gets a feedback term towards the plan
+        let behind = State {
+            globe_q: Ramp.orientation(0.2),
+            ..state
+        };
+        let (v, _) = step_target(&Ramp, &behind, 1e-3, 50.0);
+        assert!(
+            v.z < -10f64.to_radians(),
+            "feedback must speed the eye up: {v}"
+        );
+    }
+
+    fn blank_state() -> State {
+        State {
+            t: 0.0,
+            step: 0,
+            globe_q: UnitQuaternion::identity(),
+            omega: Vector3::zeros(),
+            q: vec![],
+            q_dot: vec![],
+            activation: [0.0; 6],
+            contact_active: vec![],
+            trochlea_u: vec![],
+            trochlea_slide: 0.0,
+            trochlea_slide_dot: 0.0,
+        }
+    }
+}

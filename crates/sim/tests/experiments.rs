@@ -1,0 +1,184 @@
+//! The paper's experiments at reduced resolution (issue #5): pursuit, saccade, SOP and
+//! static fixation, each checked for the qualitative result the paper reports.
+
+use std::path::Path;
+
+use sim::experiment::{ExperimentDef, ExperimentKind, pursuit, runner, saccade, sop};
+use sim::fixation::fixate;
+use sim::frame::{gaze_from_fick, listing_orientation};
+use sim::spec::MuscleName;
+use sim::state::State;
+use sim::track::{hold_activations, orientation_error_deg, steps_for};
+use sim::workspace::Workspace;
+
+fn load(name: &str) -> ExperimentDef {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    ExperimentDef::load(&root.join("datasets/experiments").join(name)).unwrap()
+}
+
+/// LR segments lengthen and MR segments shorten as the eye moves from abduction to
+/// adduction; the middle segment deforms most (paper §3.1). The anterior-vs-posterior
+/// order is not asserted: with the default parameters the model strains the posterior
+/// segment least, the data the anterior (see the crate docs and the issue note).
+#[test]
+fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
+    let def = load("pursuit.toml");
+    let ExperimentKind::Pursuit(p) = &def.experiment else {
+        panic!("not a pursuit")
+    };
+    let model = runner::compile_model(&def).unwrap();
+    let r = pursuit::run(&model, &def, p).unwrap();
+    assert_eq!(r.data_status.as_deref(), Some("MODELLED"));
+    assert!(
+        r.max_tracking_error_deg < 0.5,
+        "{}",
+        r.max_tracking_error_deg
+    );
+    let last = |m: MuscleName, seg: &str| {
+        r.samples
+            .iter()
+            .filter(|s| s.muscle == m && s.segment == seg)
+            .max_by_key(|s| s.frame)
+            .unwrap()
+            .simulated
+    };
+    for seg in ["anterior", "middle", "posterior"] {
+        assert!(last(MuscleName::LR, seg) > 1.02, "LR {seg} must lengthen");
+        assert!(last(MuscleName::MR, seg) < 0.98, "MR {seg} must shorten");
+    }
+    for m in [MuscleName::LR, MuscleName::MR] {
+        let dev = |seg| (last(m, seg) - 1.0).abs();
+        assert!(
+            dev("middle") > dev("anterior") && dev("middle") > dev("posterior"),
+            "{m}: middle must deform most"
+        );
+    }
+    // frame 1 is the reference; every segment's frame-1 ratio is exactly 1
+    assert!(
+        r.samples
+            .iter()
+            .filter(|s| s.frame == 1)
+            .all(|s| s.simulated == 1.0)
+    );
+    // the metric is the paper's: mean over frames 2.. of |S_s - S_e| / S_e * 100
+    let mpd = r.mpd_percent();
+    let lr_mid: Vec<_> = r
+        .samples
+        .iter()
+        .filter(|s| s.muscle == MuscleName::LR && s.segment == "middle" && s.frame > 1)
+        .collect();
+    let by_hand = lr_mid
+        .iter()
+        .map(|s| (s.simulated - s.data.unwrap().0).abs() / s.data.unwrap().0 * 100.0)
+        .sum::<f64>()
+        / lr_mid.len() as f64;
+    assert!((mpd["LR"]["middle"] - by_hand).abs() < 1e-12);
+    assert_eq!(r.residuals().len(), 2 * 3 * 14);
+}
+
+/// In the 10° abducting saccade the MR activation drops to its lower bound (zero) after
+/// onset, and the computed LR innervation has the pulse–slide–step shape (peak during the
+/// movement above the final level, final level above the initial).
+#[test]
+fn saccade_switches_mr_off_and_lr_has_pulse_slide_step() {
+    let def = load("saccade_10.toml");
+    let ExperimentKind::Saccade(s) = &def.experiment else {
+        panic!("not a saccade")
+    };
+    let model = runner::compile_model(&def).unwrap();
+    let r = saccade::run(&model, &def, s).unwrap();
+    assert_eq!(r.desired.status, "MODELLED");
+    let lr = |x: &saccade::SaccadeSample| x.activation[MuscleName::LR.index()];
+    let mr = |x: &saccade::SaccadeSample| x.activation[MuscleName::MR.index()];
+    let initial = lr(&r.qp[0]);
+    let last = lr(r.qp.last().unwrap());
+    let peak =
+        r.qp.iter()
+            .filter(|x| x.t_s > 0.0 && x.t_s < 0.06)
+            .map(lr)
+            .fold(0.0, f64::max);
+    assert!(peak > last + 0.1, "pulse {peak} vs step {last}");
+    assert!(last > initial + 0.02, "step {last} vs initial {initial}");
+    let mr_after_onset =
+        r.qp.iter()
+            .filter(|x| x.t_s > 0.005 && x.t_s < 0.03)
+            .map(mr)
+            .fold(0.0, f64::max);
+    assert!(
+        mr_after_onset < 1e-9,
+        "MR must switch off: {mr_after_onset}"
+    );
+    // run 2 follows the scaled firing rate exactly in its prescribed muscle
+    for (x, fr) in r.driven.iter().zip(&r.fr_scaled) {
+        assert_eq!(lr(x), *fr);
+    }
+    // and the eye really makes the saccade in the right direction
+    let end = r.driven.last().unwrap();
+    assert!(end.h_deg > 0.5 * s.amplitude_deg, "{}", end.h_deg);
+    let m = r.metrics_of(&r.driven);
+    assert!(m.position_rmse_deg.is_finite() && m.position_rmse_deg > 0.0);
+}
+
+/// With the SO activation set to zero the eye deviates upward (hypertropia) at every
+/// grid point, more in depression than in elevation (paper §3.3). Two gazes.
+#[test]
+fn sop_is_hypertropic() {
+    let mut def = load("sop.toml");
+    let ExperimentKind::Sop(s) = &mut def.experiment else {
+        panic!("not sop")
+    };
+    s.grid.h_deg = vec![-10.0];
+    s.grid.v_deg = vec![-15.0, 15.0];
+    let s = s.clone();
+    let model = runner::compile_model(&def).unwrap();
+    let points = sop::run(&model, &def, &s).unwrap();
+    assert_eq!(points.len(), 2);
+    for p in &points {
+        assert_eq!(p.status, "ok");
+        assert!(
+            p.dev_deg[1] > 0.05,
+            "({}, {}): {:?}",
+            p.h_deg,
+            p.v_deg,
+            p.dev_deg
+        );
+    }
+    assert!(points[0].dev_deg[1] > points[1].dev_deg[1]);
+}
+
+/// Static fixation activations hold their gaze within 0.2° for 1 s with the solver
+/// switched off.
+#[test]
+fn fixation_activations_hold_their_gaze_for_one_second() {
+    let def = load("sop.toml");
+    let model = runner::compile_model(&def).unwrap();
+    let mut ws = Workspace::new(&model).unwrap();
+    for gaze in [(-20.0, 0.0), (15.0, 15.0), (0.0, -20.0)] {
+        let f = fixate(
+            &model,
+            &mut ws,
+            &def.innervation,
+            &State::primary(&model),
+            gaze,
+            1.0,
+            &[None; 6],
+        )
+        .unwrap();
+        let desired = listing_orientation(&gaze_from_fick(gaze.0, gaze.1));
+        let mut state = f.state.clone();
+        let mut worst: f64 = 0.0;
+        hold_activations(
+            &model,
+            &mut ws,
+            &mut state,
+            f.activation,
+            steps_for(&model, 1.0),
+            |s, _| {
+                worst = worst.max(orientation_error_deg(s, &desired));
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert!(worst < 0.2, "{gaze:?}: drifted {worst:.3} deg");
+    }
+}
