@@ -1,61 +1,29 @@
-//! Parameter identification for the strand EOM simulator (DESIGN §7).
+//! Parameter identification for the strand EOM simulator (DESIGN §7, issue #6).
 //!
-//! Not implemented yet (issue #6): the fitter needs the orbital plant (#4) and the
-//! innervation solver with the experiment runners (#5). What exists today is the
-//! command-line surface of `fit` (see `src/bin/fit.rs`), which checks that the shipped
-//! experiment, model and data files for the requested target load and validate, and
-//! then exits with status 2 saying what is missing. No fit result is ever produced by
-//! this placeholder.
+//! The simulator is a black box: θ → [`params::apply`] (the only code that edits a model)
+//! → `sim` experiments → residuals ([`objective`]). The default optimiser is a bounded
+//! Levenberg–Marquardt written as an argmin solver whose box-constrained step is a small
+//! clarabel QP ([`lm`]); Nelder–Mead (argmin) is the derivative-free alternative. A run
+//! ([`run`]) writes a reproducible run directory with checkpoints, so `--resume` ends at
+//! the same θ as an uninterrupted run, and reports standard errors, correlations and
+//! poorly determined directions from JᵀJ at the optimum.
+//!
+//! Not done yet (see the issue note): particle swarm, per-muscle FL scaling (the model
+//! file has one shared set), an indicatif progress bar (one log line per iteration is
+//! printed instead).
 #![warn(missing_docs)]
 
+pub mod config;
+pub mod error;
+pub mod lm;
+pub mod objective;
+pub mod params;
+pub mod run;
+
+pub use config::{FitConfig, SolverKind, Target};
+pub use error::{FitError, Result};
+
 use std::path::{Path, PathBuf};
-
-/// Fit targets (DESIGN §7).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Target {
-    /// Pursuit strain (Piccirelli stand-in).
-    Pursuit,
-    /// The three saccades.
-    Saccade,
-    /// IR–IO coupling ratio.
-    Coupling,
-    /// All of the above.
-    All,
-}
-
-impl Target {
-    /// Parses a target name.
-    ///
-    /// # Errors
-    /// A message listing the valid names.
-    pub fn parse(s: &str) -> Result<Target, String> {
-        match s {
-            "pursuit" => Ok(Target::Pursuit),
-            "saccade" => Ok(Target::Saccade),
-            "coupling" => Ok(Target::Coupling),
-            "all" => Ok(Target::All),
-            _ => Err(format!(
-                "unknown target `{s}`; expected pursuit, saccade, coupling or all"
-            )),
-        }
-    }
-
-    /// Experiment files (relative to `datasets/experiments/`) the target uses.
-    pub fn experiments(self) -> &'static [&'static str] {
-        match self {
-            Target::Pursuit => &["pursuit.toml"],
-            Target::Saccade => &["saccade_10.toml", "saccade_20.toml", "saccade_30.toml"],
-            Target::Coupling => &["innervation_maps.toml"],
-            Target::All => &[
-                "pursuit.toml",
-                "saccade_10.toml",
-                "saccade_20.toml",
-                "saccade_30.toml",
-                "innervation_maps.toml",
-            ],
-        }
-    }
-}
 
 /// Locates `datasets/` from the working directory or the crate's own location.
 pub fn datasets_dir() -> PathBuf {

@@ -1,14 +1,13 @@
-//! `fit`: parameter identification (issue #6; not implemented yet).
-//!
-//! Today this checks that the target's shipped experiment, model and data files load
-//! and validate, then exits with status 2 and says which issues the fit waits for.
+//! `fit`: parameter identification (DESIGN §7). `cargo run -p fit -- --target pursuit`
+//! fits the shipped defaults (`datasets/fit/pursuit.toml`) and writes a run directory;
+//! see the `fit` crate docs for its contents.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use fit::{Target, datasets_dir};
-use sim::experiment::ExperimentDef;
-use sim::spec::ModelSpec;
+use fit::run::{RunOptions, run};
+use fit::{SolverKind, Target, datasets_dir};
 
 #[derive(Parser)]
 #[command(
@@ -20,6 +19,56 @@ struct Cli {
     /// pursuit, saccade, coupling or all.
     #[arg(long, default_value = "pursuit")]
     target: String,
+    /// Fit config (default: datasets/fit/<target>.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Run directory (default: runs/<target>-<UTC timestamp>, and runs/latest points to it).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Worker threads (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Number of starts: the config's defaults plus N-1 Latin-hypercube starts.
+    #[arg(long, default_value_t = 1)]
+    starts: usize,
+    /// Evaluation budget (overrides the config).
+    #[arg(long)]
+    max_evals: Option<usize>,
+    /// lm (default) or nelder-mead (overrides the config).
+    #[arg(long)]
+    solver: Option<String>,
+    /// Seed of the Latin-hypercube starts.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Continue the run in this directory from its checkpoints.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// No per-iteration log lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn timestamp() -> String {
+    // UTC date-time from the system clock, without a date crate: days → civil date
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}T{:02}{:02}{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
 }
 
 fn main() -> ExitCode {
@@ -31,29 +80,99 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let dir = datasets_dir().join("experiments");
-    for name in target.experiments() {
-        let path = dir.join(name);
-        let checked = ExperimentDef::load(&path)
-            .and_then(|d| ModelSpec::load(&d.model_path()).map(|m| (d, m)));
-        match checked {
-            Ok((d, m)) => eprintln!(
-                "ok: {} (model `{}`, data {:?})",
-                path.display(),
-                m.meta.name,
-                d.data_path()
-            ),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::FAILURE;
-            }
+    let solver = match cli.solver.as_deref().map(SolverKind::parse).transpose() {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    let config = cli.config.clone().unwrap_or_else(|| {
+        datasets_dir()
+            .join("fit")
+            .join(format!("{}.toml", target.as_str()))
+    });
+    let (out, default_out) = match (&cli.resume, &cli.out) {
+        (Some(dir), _) => (dir.clone(), false),
+        (None, Some(dir)) => (dir.clone(), false),
+        (None, None) => (
+            PathBuf::from("runs").join(format!("{}-{}", target.as_str(), timestamp())),
+            true,
+        ),
+    };
+    let opts = RunOptions {
+        config,
+        out: out.clone(),
+        threads: cli.threads.max(1),
+        starts: cli.starts.max(1),
+        seed: cli.seed,
+        max_evals: cli.max_evals,
+        solver,
+        quiet: cli.quiet,
+        resume: cli.resume.is_some(),
+        command_line: std::env::args().collect::<Vec<_>>().join(" "),
+    };
+    match fit::FitConfig::load(&opts.config) {
+        Ok(c) if c.target != target => {
+            eprintln!(
+                "error: {} is a `{}` config, but --target is `{}`",
+                opts.config.display(),
+                c.target.as_str(),
+                target.as_str()
+            );
+            return ExitCode::FAILURE;
+        }
+        Ok(_) => {}
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
         }
     }
-    eprintln!(
-        "fit --target {}: NOT IMPLEMENTED YET. The inputs above validate, but the fitter needs the \
-         orbital plant (issue #4), the innervation solver and experiment runners (#5) and the \
-         fitter itself (#6). No result was written.",
-        cli.target
-    );
-    ExitCode::from(2)
+    let t0 = std::time::Instant::now();
+    match run(&opts) {
+        Ok(o) => {
+            if default_out {
+                let latest = PathBuf::from("runs").join("latest");
+                let _ = std::fs::remove_file(&latest);
+                #[cfg(unix)]
+                let _ = std::os::unix::fs::symlink(out.file_name().unwrap_or_default(), &latest);
+            }
+            let names: Vec<String> = o.result["parameters"]
+                .as_array()
+                .map(|ps| {
+                    ps.iter()
+                        .map(|p| {
+                            format!(
+                                "{} = {:.4} ± {:.4} {}",
+                                p["name"].as_str().unwrap_or("?"),
+                                p["value"].as_f64().unwrap_or(f64::NAN),
+                                p["standard_error"].as_f64().unwrap_or(f64::NAN),
+                                p["unit"].as_str().unwrap_or("")
+                            )
+                        })
+                        .collect()
+                })
+                .unwrap_or_default();
+            println!(
+                "fit --target {}: cost {:.4e} -> {:.4e} in {} iterations, {} evaluations ({} failed), {:.1} s; {}",
+                target.as_str(),
+                o.best.cost_start,
+                o.best.cost,
+                o.best.iterations,
+                o.best.evaluations,
+                o.best.failures,
+                t0.elapsed().as_secs_f64(),
+                o.best.termination
+            );
+            for n in names {
+                println!("  {n}");
+            }
+            println!("wrote {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

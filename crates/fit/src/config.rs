@@ -1,0 +1,345 @@
+//! Fit configs: `datasets/fit/<target>.toml` (shipped defaults) or `--config <file>`.
+//!
+//! Paths in a config are relative to the config file. The base model is the config's
+//! `model`; the experiments supply the protocol, the data and the time step (their own
+//! `model` field is not used by the fit, so one config fits one model).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{FitError, Result};
+use crate::params::ParamConfig;
+
+/// Fit targets (DESIGN §7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Target {
+    /// Pursuit strain.
+    Pursuit,
+    /// The three saccades.
+    Saccade,
+    /// IR–IO coupling ratio.
+    Coupling,
+    /// All of the above, weighted.
+    All,
+}
+
+impl Target {
+    /// Parses a target name.
+    ///
+    /// # Errors
+    /// A message listing the valid names.
+    pub fn parse(s: &str) -> std::result::Result<Target, String> {
+        match s {
+            "pursuit" => Ok(Target::Pursuit),
+            "saccade" => Ok(Target::Saccade),
+            "coupling" => Ok(Target::Coupling),
+            "all" => Ok(Target::All),
+            _ => Err(format!(
+                "unknown target `{s}`; expected pursuit, saccade, coupling or all"
+            )),
+        }
+    }
+
+    /// The name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Target::Pursuit => "pursuit",
+            Target::Saccade => "saccade",
+            Target::Coupling => "coupling",
+            Target::All => "all",
+        }
+    }
+
+    /// Whether the target includes a part.
+    pub fn includes(self, part: Target) -> bool {
+        self == part || self == Target::All
+    }
+}
+
+/// The optimiser.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolverKind {
+    /// Bounded Levenberg–Marquardt (default).
+    Lm,
+    /// Nelder–Mead on the internal coordinates (argmin).
+    NelderMead,
+}
+
+impl SolverKind {
+    /// Parses a solver name.
+    ///
+    /// # Errors
+    /// A message listing the valid names.
+    pub fn parse(s: &str) -> std::result::Result<SolverKind, String> {
+        match s {
+            "lm" => Ok(SolverKind::Lm),
+            "nelder-mead" | "nelder_mead" => Ok(SolverKind::NelderMead),
+            _ => Err(format!("unknown solver `{s}`; expected lm or nelder-mead")),
+        }
+    }
+}
+
+/// Experiment files per part.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct Experiments {
+    /// Pursuit experiment.
+    #[serde(default)]
+    pub pursuit: Option<String>,
+    /// Saccade experiments.
+    #[serde(default)]
+    pub saccade: Vec<String>,
+    /// Experiment whose innervation settings and time step the coupling fixations use.
+    #[serde(default)]
+    pub coupling: Option<String>,
+}
+
+/// Weights of the parts in `all`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Weights {
+    /// Pursuit weight.
+    pub pursuit: f64,
+    /// Saccade weight.
+    pub saccade: f64,
+    /// Coupling weight.
+    pub coupling: f64,
+}
+
+impl Default for Weights {
+    fn default() -> Self {
+        Weights {
+            pursuit: 1.0,
+            saccade: 1.0,
+            coupling: 1.0,
+        }
+    }
+}
+
+/// Normalisation of the saccade residuals (the desired traces have no SD).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SaccadeNorm {
+    /// Position residuals are divided by this \[deg\].
+    pub position_scale_deg: f64,
+    /// Velocity residuals are divided by this \[deg/s\].
+    pub velocity_scale_deg_s: f64,
+    /// Use every n-th sample of the metric window (1 = all).
+    pub every: usize,
+}
+
+impl Default for SaccadeNorm {
+    fn default() -> Self {
+        SaccadeNorm {
+            position_scale_deg: 1.0,
+            velocity_scale_deg_s: 20.0,
+            every: 5,
+        }
+    }
+}
+
+/// The coupling target (paper §2.2.2 after Demer et al. 2003).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingTarget {
+    /// Vertical fixations (Fick, elevation +) between which the shifts are taken \[deg\].
+    pub elevations_deg: [f64; 2],
+    /// Target ratio IO anteroposterior shift / IR insertion anteroposterior travel.
+    pub target_ratio: f64,
+    /// Tolerance: the residual is (ratio − target) / tolerance.
+    pub tolerance: f64,
+    /// Fixation settle time \[s\].
+    pub settle_s: f64,
+}
+
+impl Default for CouplingTarget {
+    fn default() -> Self {
+        CouplingTarget {
+            elevations_deg: [-20.0, 20.0],
+            target_ratio: 0.5,
+            tolerance: 0.05,
+            settle_s: 0.5,
+        }
+    }
+}
+
+/// A fit config file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitConfig {
+    /// Target.
+    pub target: Target,
+    /// Base model file.
+    pub model: String,
+    /// Optimiser.
+    #[serde(default = "default_solver")]
+    pub solver: SolverKind,
+    /// Evaluation budget (simulator runs, all starts together).
+    #[serde(default = "default_max_evals")]
+    pub max_evals: usize,
+    /// Maximum optimiser iterations per start.
+    #[serde(default = "default_max_iters")]
+    pub max_iters: u64,
+    /// Finite-difference step in internal coordinates.
+    #[serde(default = "default_fd_step")]
+    pub fd_step: f64,
+    /// Stop when the relative cost decrease of an accepted step is below this.
+    #[serde(default = "default_ftol")]
+    pub ftol: f64,
+    /// Stop when the step norm (internal coordinates) is below this.
+    #[serde(default = "default_xtol")]
+    pub xtol: f64,
+    /// Experiment files.
+    #[serde(default)]
+    pub experiments: Experiments,
+    /// Weights.
+    #[serde(default)]
+    pub weights: Weights,
+    /// Saccade residual normalisation.
+    #[serde(default)]
+    pub saccade: SaccadeNorm,
+    /// Coupling target.
+    #[serde(default)]
+    pub coupling: CouplingTarget,
+    /// Parameters.
+    #[serde(rename = "parameter")]
+    pub parameters: Vec<ParamConfig>,
+    /// Where the config was read from.
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+fn default_solver() -> SolverKind {
+    SolverKind::Lm
+}
+fn default_max_evals() -> usize {
+    400
+}
+fn default_max_iters() -> u64 {
+    30
+}
+fn default_fd_step() -> f64 {
+    1e-2
+}
+fn default_ftol() -> f64 {
+    1e-4
+}
+fn default_xtol() -> f64 {
+    1e-4
+}
+
+impl FitConfig {
+    /// Reads and checks a config.
+    ///
+    /// # Errors
+    /// [`FitError::File`] for unreadable or malformed TOML (unknown keys included);
+    /// [`FitError::Config`] naming the field for a bad value or a missing file.
+    pub fn load(path: &Path) -> Result<FitConfig> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
+        let mut c: FitConfig =
+            toml::from_str(&text).map_err(|e| FitError::file(path, e.to_string()))?;
+        c.path = path.to_path_buf();
+        c.check()?;
+        Ok(c)
+    }
+
+    /// A path of the config, resolved against the config's folder.
+    pub fn resolve(&self, rel: &str) -> PathBuf {
+        self.path
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default()
+            .join(rel)
+    }
+
+    fn check(&self) -> Result<()> {
+        let bad = |field: &str, message: String| FitError::Config {
+            field: field.into(),
+            message,
+        };
+        let exists = |field: &str, rel: &str| -> Result<()> {
+            let p = self.resolve(rel);
+            if p.is_file() {
+                Ok(())
+            } else {
+                Err(bad(field, format!("file {} does not exist", p.display())))
+            }
+        };
+        exists("model", &self.model)?;
+        if self.parameters.is_empty() {
+            return Err(bad("parameter", "name at least one [[parameter]]".into()));
+        }
+        for (i, p) in self.parameters.iter().enumerate() {
+            if self.parameters[..i].iter().any(|q| q.name == p.name) {
+                return Err(bad(
+                    &format!("parameter[{i}]"),
+                    format!("`{}` is listed twice", p.name),
+                ));
+            }
+        }
+        if self.max_evals == 0 {
+            return Err(bad("max_evals", "must be at least 1".into()));
+        }
+        for (f, x) in [
+            ("fd_step", self.fd_step),
+            ("ftol", self.ftol),
+            ("xtol", self.xtol),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(bad(f, format!("{x}: expected a finite value > 0")));
+            }
+        }
+        let w = &self.weights;
+        for (f, x) in [
+            ("weights.pursuit", w.pursuit),
+            ("weights.saccade", w.saccade),
+            ("weights.coupling", w.coupling),
+        ] {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(bad(f, format!("{x}: expected a finite value >= 0")));
+            }
+        }
+        let s = &self.saccade;
+        if !(s.position_scale_deg > 0.0 && s.velocity_scale_deg_s > 0.0 && s.every >= 1) {
+            return Err(bad(
+                "saccade",
+                "position_scale_deg and velocity_scale_deg_s must be > 0, every >= 1".into(),
+            ));
+        }
+        let c = &self.coupling;
+        if !(c.tolerance > 0.0 && c.settle_s > 0.0 && c.elevations_deg[0] < c.elevations_deg[1]) {
+            return Err(bad(
+                "coupling",
+                "tolerance and settle_s must be > 0 and elevations_deg increasing".into(),
+            ));
+        }
+        let t = self.target;
+        if t.includes(Target::Pursuit) {
+            match &self.experiments.pursuit {
+                Some(p) => exists("experiments.pursuit", p)?,
+                None => return Err(bad("experiments.pursuit", "required by the target".into())),
+            }
+        }
+        if t.includes(Target::Saccade) {
+            if self.experiments.saccade.is_empty() {
+                return Err(bad("experiments.saccade", "required by the target".into()));
+            }
+            for p in &self.experiments.saccade {
+                exists("experiments.saccade", p)?;
+            }
+        }
+        if t.includes(Target::Coupling) {
+            match &self.experiments.coupling {
+                Some(p) => exists("experiments.coupling", p)?,
+                None => {
+                    return Err(bad("experiments.coupling", "required by the target".into()));
+                }
+            }
+        }
+        Ok(())
+    }
+}

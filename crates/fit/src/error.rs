@@ -1,0 +1,43 @@
+//! Errors of the fitter: one enum, each variant naming the file, field or stage.
+
+use std::path::PathBuf;
+
+/// A fitter error.
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    /// A bad fit config entry.
+    #[error("fit config: `{field}`: {message}")]
+    Config {
+        /// The field (e.g. `parameter[2] (tendon_stiffnes)`).
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// A file that cannot be read or parsed.
+    #[error("{}: {message}", path.display())]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The simulator refused a model or failed.
+    #[error(transparent)]
+    Sim(#[from] sim::SimError),
+    /// The optimiser could not proceed (e.g. no successful evaluation).
+    #[error("optimiser: {0}")]
+    Solver(String),
+}
+
+/// Result alias.
+pub type Result<T> = std::result::Result<T, FitError>;
+
+impl FitError {
+    /// A file error.
+    pub fn file(path: &std::path::Path, message: impl Into<String>) -> Self {
+        FitError::File {
+            path: path.to_path_buf(),
+            message: message.into(),
+        }
+    }
+}

@@ -1,0 +1,430 @@
+//! Bounded Levenberg–Marquardt as an argmin [`Solver`] (argmin has none), with the
+//! finite-difference Jacobian of the black-box objective.
+//!
+//! In internal coordinates x (see [`crate::params`]) with box bounds l ≤ x ≤ u, each
+//! iteration solves the damped Gauss–Newton step as a small QP with clarabel,
+//!
+//! ```text
+//! min_p ½ pᵀ(JᵀJ + μI)p + (Jᵀr)ᵀp    s.t.  l − x ≤ p ≤ u − x,
+//! ```
+//!
+//! evaluates the trial point x + p, and accepts it if the gain ratio
+//! ρ = (c(x) − c(x + p)) / (predicted decrease) exceeds 1e-4 (then μ ← μ·max(1/3,
+//! 1 − (2ρ − 1)³), Nielsen's update), otherwise rejects it and μ ← 4μ. A trial point where
+//! the simulation fails is a rejected step: it is counted, logged in the KV, and the run
+//! goes on. Stops: evaluation budget, iteration limit, relative cost decrease of an
+//! accepted step below `ftol`, step norm below `xtol`, projected gradient below 1e-10, or
+//! μ above 1e12 (no descent possible).
+//!
+//! Jacobian: central differences with step `fd_step` in x (one-sided at a bound or
+//! where one side fails); columns evaluated in parallel on the run's rayon pool, each
+//! simulation single-threaded, collected in column order, so J — and the whole run — does
+//! not depend on the thread count.
+//!
+//! Everything the next iteration needs is (x, μ): a checkpoint of those two after each
+//! iteration resumes a run exactly.
+
+use std::sync::Arc;
+
+use argmin::core::{
+    Error, IterState, KV, Problem, Solver, State, TerminationReason, TerminationStatus,
+};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SupportedConeT};
+use rayon::prelude::*;
+
+use crate::objective::Objective;
+
+/// The argmin state of this solver: param x, gradient Jᵀr, Jacobian (rows), residuals.
+pub type LmState = IterState<Vec<f64>, Vec<f64>, Vec<Vec<f64>>, (), Vec<f64>, f64>;
+
+/// What argmin's problem wraps: the objective and the pool its Jacobian runs on.
+pub struct FitProblem {
+    /// The objective.
+    pub objective: Arc<Objective>,
+    /// Pool for Jacobian columns (`None`: sequential).
+    pub pool: Option<Arc<rayon::ThreadPool>>,
+    /// Finite-difference step in x.
+    pub fd_step: f64,
+}
+
+impl FitProblem {
+    /// Residuals at x.
+    ///
+    /// # Errors
+    /// As [`Objective::residuals`], as an argmin error.
+    pub fn residuals(&self, x: &[f64]) -> Result<Vec<f64>, Error> {
+        self.objective.residuals(x).map_err(Error::from)
+    }
+
+    /// Central-difference Jacobian at x with residuals `r0` there; rows = residuals.
+    ///
+    /// # Errors
+    /// If a column cannot be formed at all (both sides and the centre fail).
+    pub fn jacobian(&self, x: &[f64], r0: &[f64]) -> Result<Vec<Vec<f64>>, Error> {
+        let (lo, hi): (Vec<f64>, Vec<f64>) = self
+            .objective
+            .params
+            .iter()
+            .map(|p| p.internal_bounds())
+            .unzip();
+        let column = |j: usize| -> Vec<f64> {
+            let h = self.fd_step;
+            let xp = (x[j] + h).min(hi[j]);
+            let xm = (x[j] - h).max(lo[j]);
+            let at = |v: f64| {
+                let mut y = x.to_vec();
+                y[j] = v;
+                self.objective.residuals(&y).ok()
+            };
+            let (rp, rm) = (at(xp), at(xm));
+            match (rp, rm) {
+                (Some(a), Some(b)) => diff(&a, &b, xp - xm),
+                (Some(a), None) => diff(&a, r0, xp - x[j]),
+                (None, Some(b)) => diff(r0, &b, x[j] - xm),
+                // both sides fail: the column carries no information
+                (None, None) => vec![0.0; r0.len()],
+            }
+        };
+        let n = x.len();
+        let cols: Vec<Vec<f64>> = match &self.pool {
+            Some(pool) => pool.install(|| (0..n).into_par_iter().map(column).collect()),
+            None => (0..n).map(column).collect(),
+        };
+        Ok((0..r0.len())
+            .map(|i| cols.iter().map(|c| c[i]).collect())
+            .collect())
+    }
+}
+
+fn diff(a: &[f64], b: &[f64], h: f64) -> Vec<f64> {
+    a.iter().zip(b).map(|(a, b)| (a - b) / h).collect()
+}
+
+fn cost(r: &[f64]) -> f64 {
+    0.5 * r.iter().map(|v| v * v).sum::<f64>()
+}
+
+/// JᵀJ (n×n, row-major) and Jᵀr.
+pub fn normal_equations(j: &[Vec<f64>], r: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut a = vec![0.0; n * n];
+    let mut g = vec![0.0; n];
+    for (row, ri) in j.iter().zip(r) {
+        for p in 0..n {
+            g[p] += row[p] * ri;
+            for q in 0..n {
+                a[p * n + q] += row[p] * row[q];
+            }
+        }
+    }
+    (a, g)
+}
+
+/// Solves the box-constrained damped step with clarabel.
+fn box_step(a: &[f64], g: &[f64], mu: f64, lo: &[f64], hi: &[f64]) -> Result<Vec<f64>, Error> {
+    let n = g.len();
+    // upper triangle of A + μI, column-major CSC
+    let mut colptr = vec![0usize];
+    let mut rowval = Vec::new();
+    let mut nzval = Vec::new();
+    for c in 0..n {
+        for r in 0..=c {
+            rowval.push(r);
+            nzval.push(a[r * n + c] + if r == c { mu } else { 0.0 });
+        }
+        colptr.push(rowval.len());
+    }
+    let p = CscMatrix::new(n, n, colptr, rowval, nzval);
+    // p ≤ hi and −p ≤ −lo
+    let ac = CscMatrix::new(
+        2 * n,
+        n,
+        (0..=n).map(|j| 2 * j).collect(),
+        (0..n).flat_map(|j| [j, n + j]).collect(),
+        (0..n).flat_map(|_| [1.0, -1.0]).collect(),
+    );
+    let b: Vec<f64> = hi.iter().copied().chain(lo.iter().map(|l| -l)).collect();
+    let cones = [SupportedConeT::NonnegativeConeT(2 * n)];
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-12)
+        .tol_gap_rel(1e-12)
+        .tol_feas(1e-12)
+        .build()
+        .map_err(|e| Error::msg(format!("clarabel settings: {e:?}")))?;
+    let mut solver = DefaultSolver::new(&p, g, &ac, &b, &cones, settings)
+        .map_err(|e| Error::msg(format!("clarabel setup: {e:?}")))?;
+    solver.solve();
+    let x = &solver.solution.x;
+    if x.len() != n || x.iter().any(|v| !v.is_finite()) {
+        return Err(Error::msg(format!(
+            "clarabel step failed: {:?}",
+            solver.solution.status
+        )));
+    }
+    // interior-point answers sit 1e-9 inside the box; clamp onto it
+    Ok((0..n).map(|i| x[i].clamp(lo[i], hi[i])).collect())
+}
+
+/// One row of the convergence trace (`trace.csv`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TraceRow {
+    /// Iteration, 1-based.
+    pub iteration: u64,
+    /// Cost ½‖r‖² at the current point after the iteration.
+    pub cost: f64,
+    /// Norm of the trial step (internal coordinates).
+    pub step_norm: f64,
+    /// Damping μ used for the step; the trust radius is ~1/√μ.
+    pub mu: f64,
+    /// Whether the step was accepted.
+    pub accepted: bool,
+    /// Simulator runs so far.
+    pub evaluations: usize,
+    /// Failed simulator runs so far.
+    pub failures: usize,
+    /// Wall time since the start (of this process) \[s\].
+    pub wall_s: f64,
+}
+
+/// Bounded Levenberg–Marquardt.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct BoundedLm {
+    /// Damping μ (None: 1e-3 · max diag JᵀJ at the first iteration).
+    pub mu: Option<f64>,
+    /// Stop on a relative cost decrease below this.
+    pub ftol: f64,
+    /// Stop on a step norm below this.
+    pub xtol: f64,
+    /// Evaluation budget (counted by the objective, Jacobians included).
+    pub max_evals: usize,
+    /// Residuals and Jacobian at the current point.
+    cache: Option<(Vec<f64>, Vec<Vec<f64>>)>,
+    /// Why the solver itself stopped.
+    pub stop: Option<String>,
+    /// The convergence trace so far.
+    pub trace: Vec<TraceRow>,
+    /// Simulator runs and failures so far (restored on resume).
+    pub counts: (usize, usize),
+    /// Cost at the start point.
+    pub cost_start: Option<f64>,
+    #[serde(skip)]
+    started: Option<std::time::Instant>,
+}
+
+impl BoundedLm {
+    /// A solver with the given tolerances and budget, μ chosen at the first iteration or
+    /// restored from a checkpoint.
+    pub fn new(mu: Option<f64>, ftol: f64, xtol: f64, max_evals: usize) -> Self {
+        BoundedLm {
+            mu,
+            ftol,
+            xtol,
+            max_evals,
+            cache: None,
+            stop: None,
+            trace: Vec::new(),
+            counts: (0, 0),
+            cost_start: None,
+            started: None,
+        }
+    }
+}
+
+impl Solver<FitProblem, LmState> for BoundedLm {
+    fn name(&self) -> &str {
+        "bounded Levenberg-Marquardt (clarabel box step)"
+    }
+
+    fn init(
+        &mut self,
+        problem: &mut Problem<FitProblem>,
+        state: LmState,
+    ) -> Result<(LmState, Option<KV>), Error> {
+        let x = state
+            .get_param()
+            .cloned()
+            .ok_or_else(|| Error::msg("no start point"))?;
+        self.started = Some(std::time::Instant::now());
+        if let Some((r, _)) = &self.cache {
+            // resumed from a checkpoint: the point's residuals and Jacobian are restored
+            let (evals, failures) = self.counts;
+            problem.problem("counts", |p| {
+                p.objective.set_counts(evals, failures);
+                Ok(())
+            })?;
+            let r = r.clone();
+            return Ok((state.cost(cost(&r)).residuals(r), None));
+        }
+        let r = problem
+            .problem("residuals", |p| p.residuals(&x))
+            .map_err(|e| Error::msg(format!("no successful evaluation at the start point: {e}")))?;
+        let j = problem.problem("jacobian", |p| p.jacobian(&x, &r))?;
+        let c = cost(&r);
+        self.cost_start = Some(c);
+        self.cache = Some((r.clone(), j));
+        self.counts = problem.problem("counts", |p| Ok(p.objective.counts()))?;
+        Ok((state.cost(c).residuals(r), None))
+    }
+
+    fn next_iter(
+        &mut self,
+        problem: &mut Problem<FitProblem>,
+        state: LmState,
+    ) -> Result<(LmState, Option<KV>), Error> {
+        let x = state
+            .get_param()
+            .cloned()
+            .ok_or_else(|| Error::msg("no current point"))?;
+        let (r, j) = self
+            .cache
+            .clone()
+            .ok_or_else(|| Error::msg("init did not run"))?;
+        let n = x.len();
+        let c = cost(&r);
+        let (a, g) = normal_equations(&j, &r, n);
+        let bounds: Vec<(f64, f64)> = problem.problem("bounds", |p| {
+            Ok(p.objective
+                .params
+                .iter()
+                .map(|q| q.internal_bounds())
+                .collect())
+        })?;
+        let lo: Vec<f64> = bounds.iter().zip(&x).map(|(b, x)| b.0 - x).collect();
+        let hi: Vec<f64> = bounds.iter().zip(&x).map(|(b, x)| b.1 - x).collect();
+        // projected gradient: zero components that push against an active bound
+        let pg = (0..n)
+            .map(|i| {
+                if (g[i] > 0.0 && lo[i] >= 0.0) || (g[i] < 0.0 && hi[i] <= 0.0) {
+                    0.0
+                } else {
+                    g[i].abs()
+                }
+            })
+            .fold(0.0, f64::max);
+        if pg < 1e-10 {
+            self.stop = Some("projected gradient below 1e-10".into());
+        }
+        let max_diag = (0..n).map(|i| a[i * n + i]).fold(0.0, f64::max).max(1e-12);
+        let mu = *self.mu.get_or_insert(1e-3 * max_diag);
+
+        let p = box_step(&a, &g, mu, &lo, &hi)?;
+        let ap: Vec<f64> = (0..n)
+            .map(|i| (0..n).map(|k| a[i * n + k] * p[k]).sum())
+            .collect();
+        let predicted = -(g.iter().zip(&p).map(|(g, p)| g * p).sum::<f64>()
+            + 0.5 * p.iter().zip(&ap).map(|(p, q)| p * q).sum::<f64>());
+        let step_norm = p.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let trial: Vec<f64> = x
+            .iter()
+            .zip(&p)
+            .zip(&bounds)
+            .map(|((x, p), b)| (x + p).clamp(b.0, b.1))
+            .collect();
+
+        let mut kv = KV::new();
+        kv.insert("mu", argmin::core::KvValue::Float(mu));
+        kv.insert("step_norm", argmin::core::KvValue::Float(step_norm));
+        let outcome = problem.problem("residuals", |pr| Ok(pr.residuals(&trial)))?;
+        let (state, accepted) = match outcome {
+            Ok(r_new) => {
+                let c_new = cost(&r_new);
+                let rho = if predicted > 0.0 {
+                    (c - c_new) / predicted
+                } else {
+                    -1.0
+                };
+                kv.insert("rho", argmin::core::KvValue::Float(rho));
+                if rho > 1e-4 {
+                    let j_new = problem.problem("jacobian", |pr| pr.jacobian(&trial, &r_new))?;
+                    self.mu = Some(mu * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3)));
+                    if (c - c_new) <= self.ftol * c {
+                        self.stop =
+                            Some(format!("relative cost decrease below ftol {}", self.ftol));
+                    }
+                    if step_norm < self.xtol {
+                        self.stop = Some(format!("step norm below xtol {}", self.xtol));
+                    }
+                    self.cache = Some((r_new.clone(), j_new));
+                    (state.param(trial).cost(c_new).residuals(r_new), true)
+                } else {
+                    self.mu = Some(4.0 * mu);
+                    (state.param(x).cost(c), false)
+                }
+            }
+            Err(e) => {
+                kv.insert("failed", argmin::core::KvValue::Str(e.to_string()));
+                self.mu = Some(4.0 * mu);
+                (state.param(x).cost(c), false)
+            }
+        };
+        kv.insert("accepted", argmin::core::KvValue::Bool(accepted));
+        let mu_next = self.mu.unwrap_or(mu);
+        kv.insert("mu_next", argmin::core::KvValue::Float(mu_next));
+        if mu_next > 1e12 {
+            self.stop = Some("damping above 1e12: no descent direction found".into());
+        }
+        self.counts = problem.problem("counts", |pr| Ok(pr.objective.counts()))?;
+        let evals = self.counts.0;
+        self.trace.push(TraceRow {
+            iteration: self.trace.len() as u64 + 1,
+            cost: state.get_cost(),
+            step_norm,
+            mu,
+            accepted,
+            evaluations: evals,
+            failures: self.counts.1,
+            wall_s: self.started.map_or(0.0, |t| t.elapsed().as_secs_f64()),
+        });
+        if evals >= self.max_evals {
+            self.stop = Some(format!("evaluation budget {} reached", self.max_evals));
+        }
+        Ok((state, Some(kv)))
+    }
+
+    fn terminate(&mut self, _state: &LmState) -> TerminationStatus {
+        match &self.stop {
+            Some(why) => TerminationStatus::Terminated(TerminationReason::SolverExit(why.clone())),
+            None => TerminationStatus::NotTerminated,
+        }
+    }
+}
+
+/// The current point's Jacobian of a finished solver (for the identifiability analysis).
+impl BoundedLm {
+    /// Residuals and Jacobian at the last accepted point.
+    pub fn last(&self) -> Option<&(Vec<f64>, Vec<Vec<f64>>)> {
+        self.cache.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The box step is the exact minimiser: unconstrained it solves (A + μI)p = −g; with a
+    /// bound active it sits on the bound and the free component is optimal.
+    #[test]
+    fn box_step_matches_the_closed_form() {
+        let a = [4.0, 1.0, 1.0, 3.0];
+        let g = [1.0, 2.0];
+        let p = box_step(&a, &g, 0.0, &[-10.0, -10.0], &[10.0, 10.0]).unwrap();
+        // (A)p = −g → p = −A⁻¹g, A⁻¹ = [3 −1; −1 4]/11
+        let want = [-(3.0 - 2.0) / 11.0, -(-1.0 + 8.0) / 11.0];
+        for i in 0..2 {
+            assert!((p[i] - want[i]).abs() < 1e-8, "{p:?} vs {want:?}");
+        }
+        // bound p1 ≥ −0.1: p1 = −0.1, p0 = −(1 + 1·(−0.1))/4
+        let p = box_step(&a, &g, 0.0, &[-10.0, -0.1], &[10.0, 10.0]).unwrap();
+        assert!((p[1] + 0.1).abs() < 1e-9);
+        assert!((p[0] + 0.9 / 4.0).abs() < 1e-8, "{p:?}");
+    }
+
+    #[test]
+    fn normal_equations_by_hand() {
+        let j = vec![vec![1.0, 2.0], vec![3.0, 4.0]];
+        let (a, g) = normal_equations(&j, &[1.0, -1.0], 2);
+        assert_eq!(a, vec![10.0, 14.0, 14.0, 20.0]);
+        assert_eq!(g, vec![-2.0, -2.0]);
+    }
+}

@@ -1,0 +1,259 @@
+//! The objective: θ → residuals r(θ), the simulator as a black box (DESIGN §7).
+//!
+//! - pursuit: (S_s − mean) / sd at every frame after the reference and every segment
+//!   ([`sim::experiment::pursuit::PursuitResult::residuals`]);
+//! - saccade: for each saccade, run 2's horizontal position and velocity errors over the
+//!   metric window, divided by `saccade.position_scale_deg` and
+//!   `saccade.velocity_scale_deg_s`, every `saccade.every`-th sample (the desired traces
+//!   have no SD, so these scales are the stated normalisation);
+//! - coupling: (ratio − target) / tolerance, ratio = the IO's anteroposterior (y) shift
+//!   at the coupling strand's IO end divided by the IR insertion's y travel between the
+//!   two vertical fixations;
+//! - all: the concatenation, each part multiplied by √weight.
+//!
+//! The cost is ½‖r‖². A failed simulation is an `Err` naming the part; the optimiser
+//! treats it as a rejected trial point and counts it.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use sim::experiment::{ExperimentDef, ExperimentKind, pursuit, saccade};
+use sim::fixation::fixate;
+use sim::model::{Model, Role};
+use sim::spec::{ModelSpec, MuscleName};
+use sim::state::State;
+use sim::workspace::Workspace;
+
+use crate::config::{FitConfig, Target};
+use crate::error::{FitError, Result};
+use crate::params::{Param, apply};
+
+/// One part of the objective.
+#[derive(Debug, Clone)]
+enum Part {
+    Pursuit(ExperimentDef),
+    Saccade(ExperimentDef),
+    Coupling(ExperimentDef),
+}
+
+/// The objective of one fit.
+#[derive(Debug)]
+pub struct Objective {
+    /// The parameters, in θ order.
+    pub params: Vec<Param>,
+    /// The base model.
+    pub base: ModelSpec,
+    config: FitConfig,
+    parts: Vec<(Part, f64)>,
+    evals: AtomicUsize,
+    failures: AtomicUsize,
+}
+
+impl Objective {
+    /// Builds the objective of a config: resolves the parameters against the base model
+    /// and loads the experiments.
+    ///
+    /// # Errors
+    /// [`FitError`] naming the config field or the file.
+    pub fn new(config: &FitConfig) -> Result<Objective> {
+        let base = ModelSpec::load(&config.resolve(&config.model))?;
+        let params = config
+            .parameters
+            .iter()
+            .enumerate()
+            .map(|(i, p)| Param::resolve(p, &base, &format!("parameter[{i}]")))
+            .collect::<Result<Vec<_>>>()?;
+        let load = |rel: &str| ExperimentDef::load(&config.resolve(rel)).map_err(FitError::from);
+        let t = config.target;
+        let w = &config.weights;
+        let mut parts = Vec::new();
+        if t.includes(Target::Pursuit)
+            && let Some(p) = &config.experiments.pursuit
+        {
+            parts.push((Part::Pursuit(load(p)?), w.pursuit));
+        }
+        if t.includes(Target::Saccade) {
+            for p in &config.experiments.saccade {
+                parts.push((Part::Saccade(load(p)?), w.saccade));
+            }
+        }
+        if t.includes(Target::Coupling)
+            && let Some(p) = &config.experiments.coupling
+        {
+            parts.push((Part::Coupling(load(p)?), w.coupling));
+        }
+        for (part, _) in &parts {
+            let (def, ok) = match part {
+                Part::Pursuit(d) => (d, matches!(d.experiment, ExperimentKind::Pursuit(_))),
+                Part::Saccade(d) => (d, matches!(d.experiment, ExperimentKind::Saccade(_))),
+                Part::Coupling(d) => (d, true),
+            };
+            if !ok {
+                return Err(FitError::Config {
+                    field: "experiments".into(),
+                    message: format!(
+                        "{} is a `{}` experiment, listed under the wrong part",
+                        def.path.display(),
+                        def.kind_name()
+                    ),
+                });
+            }
+        }
+        Ok(Objective {
+            params,
+            base,
+            config: config.clone(),
+            parts,
+            evals: AtomicUsize::new(0),
+            failures: AtomicUsize::new(0),
+        })
+    }
+
+    /// Start point in internal coordinates.
+    pub fn x0(&self) -> Vec<f64> {
+        self.params
+            .iter()
+            .map(|p| p.to_internal(p.default))
+            .collect()
+    }
+
+    /// θ of an internal point.
+    pub fn theta(&self, x: &[f64]) -> Vec<f64> {
+        self.params
+            .iter()
+            .zip(x)
+            .map(|(p, &x)| p.to_external(x))
+            .collect()
+    }
+
+    /// The model spec at an internal point.
+    ///
+    /// # Errors
+    /// As [`apply`].
+    pub fn spec_at(&self, x: &[f64]) -> Result<ModelSpec> {
+        apply(&self.params, &self.theta(x), &self.base)
+    }
+
+    /// Simulator runs so far, and how many of them failed.
+    pub fn counts(&self) -> (usize, usize) {
+        (
+            self.evals.load(Ordering::Relaxed),
+            self.failures.load(Ordering::Relaxed),
+        )
+    }
+
+    /// Sets the counters (resuming a run).
+    pub fn set_counts(&self, evals: usize, failures: usize) {
+        self.evals.store(evals, Ordering::Relaxed);
+        self.failures.store(failures, Ordering::Relaxed);
+    }
+
+    /// The experiments of the objective (for the predicted curves).
+    pub fn experiments(&self) -> Vec<&ExperimentDef> {
+        self.parts
+            .iter()
+            .filter_map(|(p, _)| match p {
+                Part::Pursuit(d) | Part::Saccade(d) => Some(d),
+                Part::Coupling(_) => None,
+            })
+            .collect()
+    }
+
+    /// Residuals at internal point `x`; one simulation per part, single-threaded.
+    ///
+    /// # Errors
+    /// [`FitError`] if the model does not validate or compile, or a simulation fails.
+    pub fn residuals(&self, x: &[f64]) -> Result<Vec<f64>> {
+        self.evals.fetch_add(1, Ordering::Relaxed);
+        let out = self.residuals_inner(x);
+        if out.is_err() {
+            self.failures.fetch_add(1, Ordering::Relaxed);
+        }
+        out
+    }
+
+    fn residuals_inner(&self, x: &[f64]) -> Result<Vec<f64>> {
+        let spec = self.spec_at(x)?;
+        let compiled = Model::compile(&spec)?;
+        let mut r = Vec::new();
+        for (part, weight) in &self.parts {
+            let w = weight.sqrt();
+            let part_r = match part {
+                Part::Pursuit(def) => {
+                    let ExperimentKind::Pursuit(p) = &def.experiment else {
+                        unreachable!("checked in new")
+                    };
+                    let model = compiled.clone().with_time_step(def.dt_s)?;
+                    pursuit::run(&model, def, p)?.residuals()
+                }
+                Part::Saccade(def) => {
+                    let ExperimentKind::Saccade(s) = &def.experiment else {
+                        unreachable!("checked in new")
+                    };
+                    let model = compiled.clone().with_time_step(def.dt_s)?;
+                    let n = &self.config.saccade;
+                    let res = saccade::run(&model, def, s)?
+                        .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
+                    res.chunks(2).step_by(n.every).flatten().copied().collect()
+                }
+                Part::Coupling(def) => {
+                    let model = compiled.clone().with_time_step(def.dt_s)?;
+                    let c = &self.config.coupling;
+                    let ratio = coupling_ratio(&model, def, c.elevations_deg, c.settle_s)?;
+                    vec![(ratio - c.target_ratio) / c.tolerance]
+                }
+            };
+            r.extend(part_r.into_iter().map(|v| v * w));
+        }
+        if let Some(i) = r.iter().position(|v| !v.is_finite()) {
+            return Err(FitError::Solver(format!(
+                "residual {i} is not finite at θ = {:?}",
+                self.theta(x)
+            )));
+        }
+        Ok(r)
+    }
+}
+
+/// IO anteroposterior shift over IR insertion anteroposterior travel between two
+/// vertical fixations (paper §2.2.2, Demer et al. 2003: about 0.5).
+///
+/// # Errors
+/// [`FitError`] if a fixation fails or the IR does not move anteroposteriorly.
+pub fn coupling_ratio(
+    model: &Model,
+    def: &ExperimentDef,
+    elevations_deg: [f64; 2],
+    settle_s: f64,
+) -> Result<f64> {
+    let cpl = model
+        .strands
+        .iter()
+        .position(|s| s.role == Role::Coupling)
+        .ok_or_else(|| FitError::Solver("the model has no IR-IO coupling strand".into()))?;
+    let mut ws = Workspace::new(model)?;
+    let ir = &model.muscles[MuscleName::IR.index()];
+    let mut y = Vec::new();
+    for v in elevations_deg {
+        let f = fixate(
+            model,
+            &mut ws,
+            &def.innervation,
+            &State::primary(model),
+            (0.0, v),
+            settle_s,
+            &[None; 6],
+        )?;
+        let q = f.state.strand_q(model, cpl);
+        // the IO end is the strand's last control point (the clamped spline's end point)
+        let io_end = q[q.len() - 1];
+        let ir_ins = f.state.globe_q * ir.insertion_body;
+        y.push((io_end.y, ir_ins.y));
+    }
+    let (d_io, d_ir) = (y[1].0 - y[0].0, y[1].1 - y[0].1);
+    if d_ir.abs() < 1e-6 {
+        return Err(FitError::Solver(format!(
+            "IR insertion moved {d_ir} m anteroposteriorly: the ratio is undefined"
+        )));
+    }
+    Ok(d_io / d_ir)
+}

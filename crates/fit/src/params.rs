@@ -1,0 +1,424 @@
+//! Fit parameters and the one mapping θ → [`ModelSpec`] (nothing else edits models).
+//!
+//! A parameter is named from a fixed catalogue; each name is one place in the model file:
+//!
+//! | name | unit | model field |
+//! |---|---|---|
+//! | `coupling_stiffness` | gf/mm | `ir_io_coupling.stiffness_gf_per_mm` |
+//! | `tendon_youngs_modulus` | MPa | `materials.tendon_youngs_modulus_mpa` (shared by every tendon) |
+//! | `fl_active_force_scale` | 1 | `force_model.fl_active_force_scale` (shared) |
+//! | `fl_active_length_scale` | 1 | `force_model.fl_active_length_scale` (shared) |
+//! | `fl_passive_force_scale` | 1 | `force_model.fl_passive_force_scale` (shared) |
+//! | `passive_viscosity` | s/m | `force_model.passive_viscosity_s_per_m` |
+//! | `orbital_stiffness` | gf·mm/deg | `orbital_tissue.k_linear_gf_mm_per_deg` |
+//! | `orbital_damping` | gf·mm·s/deg | `orbital_tissue.damping_gf_mm_s_per_deg` |
+//! | `pulley_ap_offset.<M>` | mm | `muscle.<M>.pulley_mm` y (anterior +), relative to the file |
+//! | `pulley_azimuth.<M>` | deg | `muscle.<M>.pulley_axis` turned about the orbit's z axis |
+//! | `pulley_elevation.<M>` | deg | `muscle.<M>.pulley_axis` tilted towards +z |
+//!
+//! `<M>` is a rectus (LR, MR, SR, IR). Defaults and bounds come from the model file's
+//! `{value, min, max}` unless the fit config overrides them; the pulley offsets default
+//! to 0 with bounds from the file's `pulley_mm` range (y) and the angles to 0 ± 10°
+//! (ESTIMATED: the file gives no range for the axis). The FL scalings are shared by all
+//! muscles because the model file has one set; per-muscle scaling needs a per-muscle field
+//! first.
+//!
+//! The optimiser works in internal coordinates x = T(θ) / s, T the identity or ln, s the
+//! parameter's `scale` (default: a quarter of the bound range for the identity, 1 for
+//! ln), so that unit steps in x are comparable across parameters.
+
+use nalgebra::{Rotation3, Unit, Vector3};
+use serde::{Deserialize, Serialize};
+use sim::spec::{ModelSpec, MuscleName, Scalar};
+
+use crate::error::{FitError, Result};
+
+/// How a parameter is mapped to the optimiser's coordinate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Transform {
+    /// x = θ / s.
+    Identity,
+    /// x = ln θ / s (θ > 0).
+    Log,
+}
+
+/// A parameter as written in a fit config (`[[parameter]]`); omitted fields default from
+/// the model file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParamConfig {
+    /// Catalogue name.
+    pub name: String,
+    /// Start value (default: the model file's value).
+    #[serde(default)]
+    pub default: Option<f64>,
+    /// Lower bound (default: the model file's `min`).
+    #[serde(default)]
+    pub lower: Option<f64>,
+    /// Upper bound (default: the model file's `max`).
+    #[serde(default)]
+    pub upper: Option<f64>,
+    /// Scale s of the internal coordinate.
+    #[serde(default)]
+    pub scale: Option<f64>,
+    /// Transform (default identity).
+    #[serde(default)]
+    pub transform: Option<Transform>,
+}
+
+/// Accessor of one scalar field of a model spec.
+type ScalarField = fn(&mut ModelSpec) -> &mut Scalar;
+
+/// What a catalogue name points at.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Scalar(ScalarField),
+    PulleyOffset(MuscleName),
+    PulleyAzimuth(MuscleName),
+    PulleyElevation(MuscleName),
+}
+
+/// A resolved parameter.
+#[derive(Debug, Clone, Serialize)]
+pub struct Param {
+    /// Catalogue name.
+    pub name: String,
+    /// Unit.
+    pub unit: &'static str,
+    /// Start value.
+    pub default: f64,
+    /// Lower bound.
+    pub lower: f64,
+    /// Upper bound.
+    pub upper: f64,
+    /// Scale s.
+    pub scale: f64,
+    /// Transform.
+    pub transform: Transform,
+    #[serde(skip)]
+    slot: Slot,
+}
+
+fn scalar_slot(name: &str) -> Option<(ScalarField, &'static str)> {
+    let s: (ScalarField, &'static str) = match name {
+        "coupling_stiffness" => (|m| &mut m.ir_io_coupling.stiffness_gf_per_mm, "gf/mm"),
+        "tendon_youngs_modulus" => (|m| &mut m.materials.tendon_youngs_modulus_mpa, "MPa"),
+        "fl_active_force_scale" => (|m| &mut m.force_model.fl_active_force_scale, "1"),
+        "fl_active_length_scale" => (|m| &mut m.force_model.fl_active_length_scale, "1"),
+        "fl_passive_force_scale" => (|m| &mut m.force_model.fl_passive_force_scale, "1"),
+        "passive_viscosity" => (|m| &mut m.force_model.passive_viscosity_s_per_m, "s/m"),
+        "orbital_stiffness" => (
+            |m| &mut m.orbital_tissue.k_linear_gf_mm_per_deg,
+            "gf mm/deg",
+        ),
+        "orbital_damping" => (
+            |m| &mut m.orbital_tissue.damping_gf_mm_s_per_deg,
+            "gf mm s/deg",
+        ),
+        _ => return None,
+    };
+    Some(s)
+}
+
+/// Every catalogue name (for error messages and docs).
+pub fn catalogue() -> Vec<String> {
+    let mut v: Vec<String> = [
+        "coupling_stiffness",
+        "tendon_youngs_modulus",
+        "fl_active_force_scale",
+        "fl_active_length_scale",
+        "fl_passive_force_scale",
+        "passive_viscosity",
+        "orbital_stiffness",
+        "orbital_damping",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    for kind in ["pulley_ap_offset", "pulley_azimuth", "pulley_elevation"] {
+        for m in ["LR", "MR", "SR", "IR"] {
+            v.push(format!("{kind}.{m}"));
+        }
+    }
+    v
+}
+
+impl Param {
+    /// Resolves a config entry against the base model; `field` names it in errors
+    /// (`parameter[3]`).
+    ///
+    /// # Errors
+    /// [`FitError::Config`] for an unknown name, a non-finite number, lower ≥ upper, a
+    /// default outside the bounds, a non-positive scale, or a log transform with a
+    /// non-positive lower bound.
+    pub fn resolve(cfg: &ParamConfig, base: &ModelSpec, field: &str) -> Result<Param> {
+        let bad = |m: String| FitError::Config {
+            field: format!("{field} ({})", cfg.name),
+            message: m,
+        };
+        let (slot, unit, value, min, max) = if let Some((f, unit)) = scalar_slot(&cfg.name) {
+            let mut spec = base.clone();
+            let q = f(&mut spec).clone();
+            (Slot::Scalar(f), unit, q.value, q.min, q.max)
+        } else {
+            let (kind, m) = cfg.name.split_once('.').ok_or_else(|| {
+                bad(format!(
+                    "unknown parameter; known: {}",
+                    catalogue().join(", ")
+                ))
+            })?;
+            let muscle = MuscleName::parse(m).map_err(bad)?;
+            if !muscle.is_rectus() {
+                return Err(bad(format!("{muscle} has no pulley")));
+            }
+            let spec = base.muscle.get(muscle);
+            match kind {
+                "pulley_ap_offset" => {
+                    let p = spec
+                        .pulley_mm
+                        .as_ref()
+                        .ok_or_else(|| bad(format!("{muscle} has no pulley_mm")))?;
+                    let y = p.value[1];
+                    (
+                        Slot::PulleyOffset(muscle),
+                        "mm",
+                        0.0,
+                        p.min.map(|v| v[1] - y),
+                        p.max.map(|v| v[1] - y),
+                    )
+                }
+                "pulley_azimuth" => (
+                    Slot::PulleyAzimuth(muscle),
+                    "deg",
+                    0.0,
+                    Some(-10.0),
+                    Some(10.0),
+                ),
+                "pulley_elevation" => (
+                    Slot::PulleyElevation(muscle),
+                    "deg",
+                    0.0,
+                    Some(-10.0),
+                    Some(10.0),
+                ),
+                _ => {
+                    return Err(bad(format!(
+                        "unknown parameter; known: {}",
+                        catalogue().join(", ")
+                    )));
+                }
+            }
+        };
+        let lower = cfg
+            .lower
+            .or(min)
+            .ok_or_else(|| bad("no lower bound in the config or the model file".into()))?;
+        let upper = cfg
+            .upper
+            .or(max)
+            .ok_or_else(|| bad("no upper bound in the config or the model file".into()))?;
+        let default = cfg.default.unwrap_or(value);
+        let transform = cfg.transform.unwrap_or(Transform::Identity);
+        for (what, x) in [("lower", lower), ("upper", upper), ("default", default)] {
+            if !x.is_finite() {
+                return Err(bad(format!("{what} = {x} is not finite")));
+            }
+        }
+        if lower >= upper {
+            return Err(bad(format!("lower {lower} >= upper {upper}")));
+        }
+        if !(lower..=upper).contains(&default) {
+            return Err(bad(format!("default {default} outside [{lower}, {upper}]")));
+        }
+        if transform == Transform::Log && lower <= 0.0 {
+            return Err(bad(format!("a log transform needs lower > 0, got {lower}")));
+        }
+        let scale = cfg.scale.unwrap_or(match transform {
+            Transform::Identity => (upper - lower) / 4.0,
+            Transform::Log => 1.0,
+        });
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(bad(format!("scale {scale} must be finite and > 0")));
+        }
+        Ok(Param {
+            name: cfg.name.clone(),
+            unit,
+            default,
+            lower,
+            upper,
+            scale,
+            transform,
+            slot,
+        })
+    }
+
+    /// θ → x.
+    pub fn to_internal(&self, theta: f64) -> f64 {
+        match self.transform {
+            Transform::Identity => theta / self.scale,
+            Transform::Log => theta.ln() / self.scale,
+        }
+    }
+
+    /// x → θ.
+    pub fn to_external(&self, x: f64) -> f64 {
+        match self.transform {
+            Transform::Identity => x * self.scale,
+            Transform::Log => (x * self.scale).exp(),
+        }
+    }
+
+    /// dθ/dx at x.
+    pub fn dtheta_dx(&self, x: f64) -> f64 {
+        match self.transform {
+            Transform::Identity => self.scale,
+            Transform::Log => self.scale * self.to_external(x),
+        }
+    }
+
+    /// Bounds in x.
+    pub fn internal_bounds(&self) -> (f64, f64) {
+        (self.to_internal(self.lower), self.to_internal(self.upper))
+    }
+
+    /// Writes θ into `spec`.
+    fn apply(&self, theta: f64, spec: &mut ModelSpec) -> Result<()> {
+        match self.slot {
+            Slot::Scalar(f) => f(spec).value = theta,
+            Slot::PulleyOffset(m) => {
+                if let Some(p) = spec.muscle.get_mut(m).pulley_mm.as_mut() {
+                    p.value[1] += theta;
+                }
+            }
+            Slot::PulleyAzimuth(m) | Slot::PulleyElevation(m) => {
+                let ms = spec.muscle.get_mut(m);
+                let axis = ms.pulley_axis.as_mut().ok_or_else(|| FitError::Config {
+                    field: self.name.clone(),
+                    message: format!("{m} has no pulley_axis"),
+                })?;
+                let a = Vector3::from(axis.value);
+                let turn = if let Slot::PulleyAzimuth(_) = self.slot {
+                    Vector3::z()
+                } else {
+                    // tilt towards +z: about the horizontal axis perpendicular to a
+                    let h = a.cross(&Vector3::z());
+                    if h.norm() < 1e-9 { Vector3::x() } else { -h }
+                };
+                let r = Rotation3::from_axis_angle(&Unit::new_normalize(turn), theta.to_radians());
+                axis.value = (r * a).into();
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Applies θ (one value per parameter, in order) to a copy of `base`, validates it and
+/// returns it. This is the only place a fit changes a model.
+///
+/// # Errors
+/// [`FitError::Sim`] if the modified model does not validate.
+pub fn apply(params: &[Param], theta: &[f64], base: &ModelSpec) -> Result<ModelSpec> {
+    let mut spec = base.clone();
+    for (p, &t) in params.iter().zip(theta) {
+        p.apply(t, &mut spec)?;
+    }
+    spec.validate()?;
+    Ok(spec)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn base() -> ModelSpec {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        ModelSpec::load(&root.join("datasets/orbit/human_right.toml")).unwrap()
+    }
+
+    fn cfg(name: &str) -> ParamConfig {
+        ParamConfig {
+            name: name.into(),
+            default: None,
+            lower: None,
+            upper: None,
+            scale: None,
+            transform: None,
+        }
+    }
+
+    #[test]
+    fn defaults_come_from_the_model_file() {
+        let b = base();
+        let p = Param::resolve(&cfg("tendon_youngs_modulus"), &b, "parameter[0]").unwrap();
+        assert_eq!((p.default, p.lower, p.upper), (500.0, 60.0, 1500.0));
+        let q = Param::resolve(&cfg("pulley_ap_offset.LR"), &b, "parameter[1]").unwrap();
+        assert_eq!(q.default, 0.0);
+        assert!(q.lower < 0.0 && q.upper > 0.0);
+    }
+
+    #[test]
+    fn apply_changes_exactly_the_named_field() {
+        let b = base();
+        let names = [
+            "tendon_youngs_modulus",
+            "pulley_ap_offset.MR",
+            "pulley_azimuth.LR",
+        ];
+        let ps: Vec<Param> = names
+            .iter()
+            .map(|n| Param::resolve(&cfg(n), &b, "p").unwrap())
+            .collect();
+        let s = apply(&ps, &[800.0, 1.5, 5.0], &b).unwrap();
+        assert_eq!(s.materials.tendon_youngs_modulus_mpa.value, 800.0);
+        let (y0, y1) = (
+            b.muscle.MR.pulley_mm.as_ref().unwrap().value[1],
+            s.muscle.MR.pulley_mm.as_ref().unwrap().value[1],
+        );
+        assert!((y1 - y0 - 1.5).abs() < 1e-12);
+        let a0 = Vector3::from(b.muscle.LR.pulley_axis.as_ref().unwrap().value);
+        let a1 = Vector3::from(s.muscle.LR.pulley_axis.as_ref().unwrap().value);
+        let az = |a: &Vector3<f64>| a.y.atan2(a.x).to_degrees();
+        assert!((az(&a1) - az(&a0) - 5.0).abs() < 1e-9);
+        assert!((a0.z - a1.z).abs() < 1e-12, "azimuth turns about z");
+        // everything else is untouched
+        let mut back = s.clone();
+        back.materials.tendon_youngs_modulus_mpa.value = 500.0;
+        back.muscle.MR.pulley_mm = b.muscle.MR.pulley_mm.clone();
+        back.muscle.LR.pulley_axis = b.muscle.LR.pulley_axis.clone();
+        assert_eq!(back, b);
+    }
+
+    #[test]
+    fn bad_parameters_name_the_field() {
+        let b = base();
+        let e = Param::resolve(&cfg("tendon_stiffnes"), &b, "parameter[2]").unwrap_err();
+        assert!(e.to_string().contains("parameter[2]") && e.to_string().contains("unknown"));
+        let mut c = cfg("coupling_stiffness");
+        c.lower = Some(10.0);
+        c.upper = Some(1.0);
+        let e = Param::resolve(&c, &b, "parameter[0]").unwrap_err();
+        assert!(e.to_string().contains("lower"), "{e}");
+        let mut c = cfg("coupling_stiffness");
+        c.default = Some(1000.0);
+        let e = Param::resolve(&c, &b, "parameter[0]").unwrap_err();
+        assert!(e.to_string().contains("outside"), "{e}");
+        let e = Param::resolve(&cfg("pulley_azimuth.SO"), &b, "parameter[0]").unwrap_err();
+        assert!(e.to_string().contains("no pulley"), "{e}");
+    }
+
+    #[test]
+    fn transforms_round_trip() {
+        let b = base();
+        let mut c = cfg("fl_passive_force_scale");
+        c.transform = Some(Transform::Log);
+        let p = Param::resolve(&c, &b, "p").unwrap();
+        for t in [0.3, 1.0, 3.7] {
+            assert!((p.to_external(p.to_internal(t)) - t).abs() < 1e-12);
+        }
+        let x = p.to_internal(2.0);
+        let h = 1e-6;
+        let fd = (p.to_external(x + h) - p.to_external(x - h)) / (2.0 * h);
+        assert!((fd - p.dtheta_dx(x)).abs() < 1e-6);
+    }
+}

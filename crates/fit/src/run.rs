@@ -1,0 +1,686 @@
+//! One fit run: starts, the optimiser on argmin's Executor, checkpoints, the
+//! identifiability analysis and the run directory.
+//!
+//! Run directory (`--out`, default `runs/<target>-<UTC timestamp>/`, with `runs/latest`
+//! pointing at it):
+//! - `manifest.json`: command line, config path and text, SHA-256-free content hashes
+//!   (FNV-1a 64, enough to notice a changed file) of the config, model, experiment and
+//!   data files, data status, code version, threads, starts, seed;
+//! - `checkpoint-<start>.json`: the solver (x, μ, residuals and Jacobian at x, counters,
+//!   trace) after every iteration; `--resume <dir>` continues from them and ends at the
+//!   same θ as an uninterrupted run (the iteration is a deterministic function of them);
+//! - `trace.csv`: iteration, cost, step norm, μ (trust radius ~ 1/√μ), evaluations,
+//!   failures, wall time, per start;
+//! - `result.json`: per parameter name, unit, value, bounds, standard error and 95 %
+//!   interval, the correlation matrix, cost at start and end, evaluations, iterations,
+//!   termination reason, identifiability (JᵀJ eigenvalues, poorly determined directions,
+//!   flags), per-start results;
+//! - `predicted/<experiment>/`: the experiment tables and metrics at the optimum.
+//!
+//! Every file is written atomically; `result.json` last.
+//!
+//! Threads: with one start the Jacobian columns run in parallel; with several starts the
+//! starts run in parallel and each Jacobian is sequential. Each start has its own
+//! evaluation budget (`max_evals / starts`) and counters, so results do not depend on the
+//! thread count or on scheduling.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use argmin::core::checkpointing::{Checkpoint, CheckpointingFrequency};
+use argmin::core::observers::{Observe, ObserverMode};
+use argmin::core::{CostFunction, Error, Executor, KV, State, TerminationReason};
+use argmin::solver::neldermead::NelderMead;
+use nalgebra::{DMatrix, SymmetricEigen};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use sim::table::write_atomic;
+
+use crate::config::{FitConfig, SolverKind};
+use crate::error::{FitError, Result};
+use crate::lm::{BoundedLm, FitProblem, LmState, TraceRow, normal_equations};
+use crate::objective::Objective;
+
+/// Options from the command line.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Config file.
+    pub config: PathBuf,
+    /// Run directory.
+    pub out: PathBuf,
+    /// Worker threads.
+    pub threads: usize,
+    /// Number of starts (start 0 is the config's defaults, the others Latin-hypercube).
+    pub starts: usize,
+    /// Seed of the Latin-hypercube starts.
+    pub seed: u64,
+    /// Override of the config's evaluation budget.
+    pub max_evals: Option<usize>,
+    /// Override of the config's solver.
+    pub solver: Option<SolverKind>,
+    /// One log line per iteration on stderr unless quiet.
+    pub quiet: bool,
+    /// Continue the run in `out` from its checkpoints.
+    pub resume: bool,
+    /// The command line, for the manifest.
+    pub command_line: String,
+}
+
+/// The outcome of one start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StartResult {
+    /// Start index.
+    pub start: usize,
+    /// Start point θ.
+    pub theta_start: Vec<f64>,
+    /// Final θ.
+    pub theta: Vec<f64>,
+    /// Final internal point.
+    pub x: Vec<f64>,
+    /// Cost at the start and at the end.
+    pub cost_start: f64,
+    /// Cost at the end.
+    pub cost: f64,
+    /// Iterations.
+    pub iterations: u64,
+    /// Simulator runs and failed runs.
+    pub evaluations: usize,
+    /// Failed simulator runs.
+    pub failures: usize,
+    /// Why it stopped.
+    pub termination: String,
+    /// Trace.
+    pub trace: Vec<TraceRow>,
+    /// Residuals at the end.
+    #[serde(skip)]
+    pub residuals: Vec<f64>,
+    /// Jacobian at the end (rows = residuals; LM only).
+    #[serde(skip)]
+    pub jacobian: Option<Vec<Vec<f64>>>,
+}
+
+/// FNV-1a 64 of a file's bytes (a change detector, not a cryptographic hash).
+pub fn file_hash(path: &Path) -> Result<String> {
+    let bytes =
+        std::fs::read(path).map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    Ok(format!("fnv1a64:{h:016x}"))
+}
+
+/// A small deterministic generator (xorshift64*), for the Latin-hypercube starts.
+struct Rng(u64);
+
+impl Rng {
+    fn next_f64(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let v = self.0.wrapping_mul(0x2545_F491_4F6C_DD1D);
+        (v >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Latin-hypercube points in the internal box, seeded; `n` points, one per stratum per
+/// dimension.
+pub fn latin_hypercube(bounds: &[(f64, f64)], n: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut cols: Vec<Vec<f64>> = Vec::new();
+    for &(lo, hi) in bounds {
+        let mut strata: Vec<usize> = (0..n).collect();
+        for i in (1..n).rev() {
+            let j = (rng.next_f64() * (i + 1) as f64) as usize;
+            strata.swap(i, j.min(i));
+        }
+        cols.push(
+            strata
+                .iter()
+                .map(|&k| lo + (hi - lo) * (k as f64 + rng.next_f64()) / n as f64)
+                .collect(),
+        );
+    }
+    (0..n)
+        .map(|i| cols.iter().map(|c| c[i]).collect())
+        .collect()
+}
+
+/// Saves the LM solver after every iteration (argmin's checkpoint hook).
+struct JsonCheckpoint {
+    path: PathBuf,
+}
+
+#[derive(Serialize, Deserialize)]
+struct CheckpointFile {
+    x: Vec<f64>,
+    solver: BoundedLm,
+}
+
+impl Checkpoint<BoundedLm, LmState> for JsonCheckpoint {
+    fn save(&self, solver: &BoundedLm, state: &LmState) -> std::result::Result<(), Error> {
+        let x = state.get_param().cloned().unwrap_or_default();
+        let text = serde_json::to_string(&CheckpointFile {
+            x,
+            solver: solver.clone(),
+        })?;
+        write_atomic(&self.path, text.as_bytes())?;
+        Ok(())
+    }
+
+    fn load(&self) -> std::result::Result<Option<(BoundedLm, LmState)>, Error> {
+        // resuming is done by `run_start` (it restores x, μ and the cached Jacobian)
+        Ok(None)
+    }
+
+    fn frequency(&self) -> CheckpointingFrequency {
+        CheckpointingFrequency::Always
+    }
+}
+
+/// One log line per iteration.
+struct LogLines {
+    start: usize,
+    quiet: bool,
+}
+
+impl Observe<LmState> for LogLines {
+    fn observe_iter(&mut self, state: &LmState, kv: &KV) -> std::result::Result<(), Error> {
+        if !self.quiet {
+            let f = |k: &str| kv.get(k).and_then(|v| v.get_float()).unwrap_or(f64::NAN);
+            let acc = kv
+                .get("accepted")
+                .and_then(|v| v.get_bool())
+                .unwrap_or(false);
+            eprintln!(
+                "start {} iter {:>3}  cost {:.6e}  step {:.3e}  mu {:.3e}  {}",
+                self.start,
+                state.get_iter() + 1,
+                state.get_cost(),
+                f("step_norm"),
+                f("mu"),
+                if acc { "accepted" } else { "rejected" }
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Nelder–Mead's cost: ½‖r‖² with x clamped into the box; +∞ where the simulation fails.
+struct NmProblem(FitProblem);
+
+impl CostFunction for NmProblem {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, x: &Vec<f64>) -> std::result::Result<f64, Error> {
+        let xc = clamp(&self.0.objective, x);
+        Ok(match self.0.objective.residuals(&xc) {
+            Ok(r) => 0.5 * r.iter().map(|v| v * v).sum::<f64>(),
+            Err(_) => f64::INFINITY,
+        })
+    }
+}
+
+fn clamp(obj: &Objective, x: &[f64]) -> Vec<f64> {
+    obj.params
+        .iter()
+        .zip(x)
+        .map(|(p, &v)| {
+            let (lo, hi) = p.internal_bounds();
+            v.clamp(lo, hi)
+        })
+        .collect()
+}
+
+fn reason(r: Option<&TerminationReason>) -> String {
+    match r {
+        Some(TerminationReason::SolverExit(s)) => s.clone(),
+        Some(other) => format!("{other:?}"),
+        None => "not terminated".into(),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_start(
+    config: &FitConfig,
+    opts: &RunOptions,
+    start: usize,
+    x0: Vec<f64>,
+    max_evals: usize,
+    pool: Option<Arc<rayon::ThreadPool>>,
+) -> Result<StartResult> {
+    let objective = Arc::new(Objective::new(config)?);
+    let theta_start = objective.theta(&x0);
+    let problem = FitProblem {
+        objective: objective.clone(),
+        pool,
+        fd_step: config.fd_step,
+    };
+    let solver_kind = opts.solver.unwrap_or(config.solver);
+    match solver_kind {
+        SolverKind::Lm => {
+            let ck_path = opts.out.join(format!("checkpoint-{start}.json"));
+            let mut solver = BoundedLm::new(None, config.ftol, config.xtol, max_evals);
+            let mut x = x0;
+            if opts.resume && ck_path.is_file() {
+                let text = std::fs::read_to_string(&ck_path)
+                    .map_err(|e| FitError::file(&ck_path, format!("cannot read: {e}")))?;
+                let ck: CheckpointFile = serde_json::from_str(&text)
+                    .map_err(|e| FitError::file(&ck_path, format!("not a checkpoint: {e}")))?;
+                solver = ck.solver;
+                x = ck.x;
+            }
+            let done = solver.trace.len() as u64;
+            let finished = solver.stop.is_some() || done >= config.max_iters;
+            let (solver, state) = if finished {
+                // the checkpoint is of a start that had already stopped
+                let r = solver.last().map(|c| c.0.clone()).unwrap_or_default();
+                let c = 0.5 * r.iter().map(|v| v * v).sum::<f64>();
+                let state = LmState::new().param(x).cost(c).residuals(r);
+                (solver, state)
+            } else {
+                let res = Executor::new(problem, solver)
+                    .configure(|s| s.param(x).max_iters(config.max_iters - done))
+                    .add_observer(
+                        LogLines {
+                            start,
+                            quiet: opts.quiet,
+                        },
+                        ObserverMode::Always,
+                    )
+                    .checkpointing(JsonCheckpoint { path: ck_path })
+                    .run()
+                    .map_err(|e| FitError::Solver(format!("start {start}: {e}")))?;
+                (res.solver, res.state)
+            };
+            let (r, j) = solver
+                .last()
+                .cloned()
+                .ok_or_else(|| FitError::Solver("no successful evaluation".into()))?;
+            let x = state
+                .get_param()
+                .cloned()
+                .ok_or_else(|| FitError::Solver("no final point".into()))?;
+            let cost = 0.5 * r.iter().map(|v| v * v).sum::<f64>();
+            let termination = solver
+                .stop
+                .clone()
+                .unwrap_or_else(|| reason(state.get_termination_reason()));
+            Ok(StartResult {
+                start,
+                theta_start,
+                theta: objective.theta(&x),
+                x,
+                cost_start: solver.cost_start.unwrap_or(f64::NAN),
+                cost,
+                iterations: solver.trace.len() as u64,
+                evaluations: solver.counts.0,
+                failures: solver.counts.1,
+                termination,
+                trace: solver.trace.clone(),
+                residuals: r,
+                jacobian: Some(j),
+            })
+        }
+        SolverKind::NelderMead => {
+            let n = x0.len();
+            let mut simplex = vec![x0.clone()];
+            for k in 0..n {
+                let mut v = x0.clone();
+                v[k] += 0.5;
+                simplex.push(clamp(&objective, &v));
+            }
+            let nm = NelderMead::new(simplex)
+                .with_sd_tolerance(1e-6)
+                .map_err(|e| FitError::Solver(e.to_string()))?;
+            let nm_problem = NmProblem(problem);
+            let cost_start = nm_problem
+                .cost(&x0)
+                .map_err(|e| FitError::Solver(e.to_string()))?;
+            let res = Executor::new(nm_problem, nm)
+                .configure(|s| s.max_iters(config.max_iters.max(max_evals as u64 / 2)))
+                .run()
+                .map_err(|e| FitError::Solver(format!("start {start}: {e}")))?;
+            let x = clamp(
+                &objective,
+                res.state
+                    .get_best_param()
+                    .ok_or_else(|| FitError::Solver("Nelder-Mead returned no point".into()))?,
+            );
+            let r = objective.residuals(&x)?;
+            let (evals, failures) = objective.counts();
+            Ok(StartResult {
+                start,
+                theta_start,
+                theta: objective.theta(&x),
+                x,
+                cost_start,
+                cost: res.state.get_best_cost(),
+                iterations: res.state.get_iter(),
+                evaluations: evals,
+                failures,
+                termination: reason(res.state.get_termination_reason()),
+                trace: Vec::new(),
+                residuals: r,
+                jacobian: None,
+            })
+        }
+    }
+}
+
+/// Standard errors, intervals, correlations and poorly determined directions at the
+/// optimum, from JᵀJ in internal coordinates (residuals are SD-normalised, so the
+/// covariance is (JᵀJ)⁻¹; a pseudo-inverse drops directions with eigenvalue below
+/// 1e-10 · the largest, which are then reported as unidentifiable).
+pub fn identifiability(obj: &Objective, x: &[f64], j: &[Vec<f64>], r: &[f64]) -> Value {
+    let n = x.len();
+    let (a, _) = normal_equations(j, r, n);
+    let a = DMatrix::from_row_slice(n, n, &a);
+    let eig = SymmetricEigen::new(a);
+    let lmax = eig.eigenvalues.iter().copied().fold(0.0, f64::max);
+    let mut cov = DMatrix::<f64>::zeros(n, n);
+    let mut weak = Vec::new();
+    for k in 0..n {
+        let l = eig.eigenvalues[k];
+        let v = eig.eigenvectors.column(k);
+        if l > 1e-10 * lmax && l > 0.0 {
+            cov += (v * v.transpose()) / l;
+        }
+        // a direction is poorly determined if moving 1 unit along it changes the cost by
+        // less than 1 (a 68 % change of χ²), i.e. eigenvalue below 1
+        if l < 1.0 {
+            let mut comp: Vec<(usize, f64)> = (0..n).map(|i| (i, v[i])).collect();
+            comp.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
+            weak.push(json!({
+                "eigenvalue": l,
+                "direction": comp.iter().take(3).filter(|c| c.1.abs() > 0.2)
+                    .map(|(i, c)| json!({"parameter": obj.params[*i].name, "component": c}))
+                    .collect::<Vec<_>>(),
+            }));
+        }
+    }
+    let se_x: Vec<f64> = (0..n).map(|i| cov[(i, i)].max(0.0).sqrt()).collect();
+    let mut params = Vec::new();
+    for (i, p) in obj.params.iter().enumerate() {
+        let theta = p.to_external(x[i]);
+        let se = p.dtheta_dx(x[i]).abs() * se_x[i];
+        let (lo, hi) = (
+            p.to_external(x[i] - 1.96 * se_x[i]),
+            p.to_external(x[i] + 1.96 * se_x[i]),
+        );
+        let unidentified = se_x[i] == 0.0;
+        let mut flags = Vec::new();
+        if lo <= p.lower || hi >= p.upper {
+            flags.push("interval reaches a bound");
+        }
+        if (theta - p.lower).abs() < 1e-9 * p.scale || (p.upper - theta).abs() < 1e-9 * p.scale {
+            flags.push("at a bound");
+        }
+        if unidentified {
+            flags.push("not identifiable (null direction of JᵀJ)");
+        }
+        if weak.iter().any(|w| {
+            w["direction"]
+                .as_array()
+                .is_some_and(|d| d.iter().any(|c| c["parameter"] == p.name.as_str()))
+        }) {
+            flags.push("in a poorly determined direction");
+        }
+        params.push(json!({
+            "name": p.name, "unit": p.unit, "value": theta, "lower": p.lower, "upper": p.upper,
+            "transform": p.transform, "standard_error": se,
+            "ci95": [lo.min(hi), lo.max(hi)], "flags": flags,
+        }));
+    }
+    let corr: Vec<Vec<f64>> = (0..n)
+        .map(|i| {
+            (0..n)
+                .map(|k| {
+                    let d = se_x[i] * se_x[k];
+                    if d > 0.0 { cov[(i, k)] / d } else { f64::NAN }
+                })
+                .collect()
+        })
+        .collect();
+    json!({
+        "parameters": params,
+        "correlation": corr,
+        "jtj_eigenvalues": eig.eigenvalues.iter().collect::<Vec<_>>(),
+        "poorly_determined_directions": weak,
+        "covariance": "inverse of JᵀJ in internal coordinates (residuals normalised by the data SD); intervals are x ± 1.96 se mapped through the transform",
+    })
+}
+
+fn trace_csv(starts: &[StartResult]) -> String {
+    let mut w = sim::table::CsvText::new(
+        &[
+            "fit convergence trace: cost = ½‖r‖², step norm and mu in internal coordinates (trust radius ~ 1/sqrt(mu))",
+        ],
+        &[
+            "start",
+            "iteration",
+            "cost",
+            "step_norm",
+            "trust_radius",
+            "mu",
+            "accepted",
+            "evaluations",
+            "failures",
+            "wall_s",
+        ],
+    );
+    for s in starts {
+        for t in &s.trace {
+            w.row(&[
+                s.start.to_string(),
+                t.iteration.to_string(),
+                format!("{:.9e}", t.cost),
+                format!("{:.6e}", t.step_norm),
+                format!("{:.6e}", 1.0 / t.mu.sqrt()),
+                format!("{:.6e}", t.mu),
+                t.accepted.to_string(),
+                t.evaluations.to_string(),
+                t.failures.to_string(),
+                format!("{:.3}", t.wall_s),
+            ]);
+        }
+    }
+    w.into_string()
+}
+
+fn data_files(obj: &Objective) -> Vec<(PathBuf, String)> {
+    obj.experiments()
+        .iter()
+        .flat_map(|d| {
+            let mut v = vec![d.path.clone()];
+            v.extend(d.data_path());
+            v
+        })
+        .map(|p| {
+            let status = data_status(&p);
+            (p, status)
+        })
+        .collect()
+}
+
+fn data_status(path: &Path) -> String {
+    sim::table::Table::read_any(path)
+        .ok()
+        .and_then(|t| t.distinct("status").ok())
+        .map_or_else(|| "n/a".into(), |s| s.join("+"))
+}
+
+fn write_json(path: &Path, v: &Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(v)
+        .map_err(|e| FitError::file(path, format!("cannot serialise: {e}")))?;
+    write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+/// The fit: what `fit` writes, returned for the caller.
+#[derive(Debug, Clone)]
+pub struct FitOutcome {
+    /// The best start.
+    pub best: StartResult,
+    /// All starts.
+    pub starts: Vec<StartResult>,
+    /// `result.json` content.
+    pub result: Value,
+}
+
+/// Runs a fit into `opts.out`.
+///
+/// # Errors
+/// [`FitError`] for a bad config, unreadable data, or no successful evaluation at any
+/// start.
+pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
+    let mut config = FitConfig::load(&opts.config)?;
+    if let Some(m) = opts.max_evals {
+        config.max_evals = m;
+    }
+    std::fs::create_dir_all(&opts.out)
+        .map_err(|e| FitError::file(&opts.out, format!("cannot create: {e}")))?;
+    let probe = Objective::new(&config)?;
+    let config_hash = file_hash(&opts.config)?;
+    let manifest_path = opts.out.join("manifest.json");
+    if opts.resume {
+        let text = std::fs::read_to_string(&manifest_path)
+            .map_err(|e| FitError::file(&manifest_path, format!("nothing to resume: {e}")))?;
+        let old: Value = serde_json::from_str(&text)
+            .map_err(|e| FitError::file(&manifest_path, e.to_string()))?;
+        if old["config_hash"] != config_hash.as_str() {
+            return Err(FitError::file(
+                &opts.config,
+                "the config changed since the run started; start a new run",
+            ));
+        }
+    }
+    let mut hashes = serde_json::Map::new();
+    hashes.insert(
+        opts.config.display().to_string(),
+        json!(config_hash.clone()),
+    );
+    let model_path = config.resolve(&config.model);
+    hashes.insert(
+        model_path.display().to_string(),
+        json!(file_hash(&model_path)?),
+    );
+    let mut status = serde_json::Map::new();
+    for (p, s) in data_files(&probe) {
+        hashes.insert(p.display().to_string(), json!(file_hash(&p)?));
+        if s != "n/a" {
+            status.insert(p.display().to_string(), json!(s));
+        }
+    }
+    let manifest = json!({
+        "command_line": opts.command_line,
+        "config": opts.config.display().to_string(),
+        "config_hash": config_hash,
+        "config_text": std::fs::read_to_string(&opts.config).unwrap_or_default(),
+        "target": config.target.as_str(),
+        "solver": opts.solver.unwrap_or(config.solver),
+        "file_hashes": hashes,
+        "data_status": status,
+        "code_version": env!("CARGO_PKG_VERSION"),
+        "threads": opts.threads,
+        "starts": opts.starts,
+        "seed": opts.seed,
+        "max_evals": config.max_evals,
+    });
+    write_json(&manifest_path, &manifest)?;
+
+    let pool = Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(opts.threads.max(1))
+            .build()
+            .map_err(|e| FitError::Solver(format!("thread pool: {e}")))?,
+    );
+    let bounds: Vec<(f64, f64)> = probe.params.iter().map(|p| p.internal_bounds()).collect();
+    let mut x_starts = vec![probe.x0()];
+    if opts.starts > 1 {
+        x_starts.extend(latin_hypercube(&bounds, opts.starts - 1, opts.seed));
+    }
+    let per_start = (config.max_evals / x_starts.len()).max(1);
+    let starts: Vec<Result<StartResult>> = if x_starts.len() > 1 {
+        pool.install(|| {
+            x_starts
+                .par_iter()
+                .enumerate()
+                .map(|(k, x)| run_start(&config, opts, k, x.clone(), per_start, None))
+                .collect()
+        })
+    } else {
+        vec![run_start(
+            &config,
+            opts,
+            0,
+            x_starts[0].clone(),
+            per_start,
+            Some(pool.clone()),
+        )]
+    };
+    let mut ok = Vec::new();
+    let mut errors = Vec::new();
+    for s in starts {
+        match s {
+            Ok(s) => ok.push(s),
+            Err(e) => errors.push(e.to_string()),
+        }
+    }
+    let best = ok
+        .iter()
+        .min_by(|a, b| a.cost.total_cmp(&b.cost))
+        .cloned()
+        .ok_or_else(|| {
+            FitError::Solver(format!(
+                "no start had a successful evaluation: {}",
+                errors.join("; ")
+            ))
+        })?;
+    let ident = match &best.jacobian {
+        Some(j) => identifiability(&probe, &best.x, j, &best.residuals),
+        None => json!({"note": "no Jacobian (Nelder-Mead): run the LM solver for standard errors"}),
+    };
+
+    // predicted curves at the optimum
+    let spec = probe.spec_at(&best.x)?;
+    let fitted = sim::model::Model::compile(&spec)?;
+    for def in probe.experiments() {
+        let model = fitted.clone().with_time_step(def.dt_s)?;
+        let t0 = std::time::Instant::now();
+        let output = sim::experiment::runner::run(&model, def)?;
+        sim::experiment::runner::write(
+            &opts.out.join("predicted").join(&def.name),
+            def,
+            &output,
+            t0.elapsed().as_secs_f64(),
+        )?;
+    }
+    write_atomic(&opts.out.join("trace.csv"), trace_csv(&ok).as_bytes())?;
+    let result = json!({
+        "target": config.target.as_str(),
+        "parameters": ident["parameters"],
+        "correlation": ident["correlation"],
+        "identifiability": ident,
+        "cost_start": best.cost_start,
+        "cost": best.cost,
+        "residual_count": best.residuals.len(),
+        "reduced_chi2": 2.0 * best.cost / (best.residuals.len().saturating_sub(best.x.len()).max(1)) as f64,
+        "evaluations": ok.iter().map(|s| s.evaluations).sum::<usize>(),
+        "failed_evaluations": ok.iter().map(|s| s.failures).sum::<usize>(),
+        "iterations": best.iterations,
+        "termination": best.termination,
+        "best_start": best.start,
+        "starts": ok,
+        "failed_starts": errors,
+        "data_status": manifest["data_status"],
+    });
+    write_json(&opts.out.join("result.json"), &result)?;
+    Ok(FitOutcome {
+        best,
+        starts: ok,
+        result,
+    })
+}
