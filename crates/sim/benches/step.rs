@@ -62,3 +62,25 @@ fn full_step(bencher: divan::Bencher) {
     );
     bencher.bench_local(|| step(&m, &mut s, &mut ws, &input).unwrap());
 }
+
+/// Issue #5 `step_with_innervation`: one step with the 7 solves for v_f and H_x and the
+/// innervation QP choosing the activations (holding 10° abduction), target ≤ 50 µs.
+#[divan::bench(sample_count = 200)]
+fn step_with_innervation(bencher: divan::Bencher) {
+    let (m, mut s, mut ws, _) = setup_with(sim::kkt::KktMethod::Ldlt);
+    let settings = sim::experiment::InnervationSettings {
+        w_velocity: 1.0,
+        w_activation: 1e-3,
+        a0: 0.05,
+        v_max_deg_s: 20.0,
+        p_max_deg: 30.0,
+        feedback_gain_per_s: 50.0,
+    };
+    let plan = sim::track::Hold {
+        orientation: sim::frame::listing_orientation(&sim::frame::gaze_from_fick(10.0, 0.0)),
+        prescribed: [None; 6],
+    };
+    bencher.bench_local(|| {
+        sim::track::track(&m, &mut ws, &settings, &mut s, &plan, 1, |_, _| Ok(())).unwrap()
+    });
+}
