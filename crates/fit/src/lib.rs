@@ -8,9 +8,8 @@
 //! the same θ as an uninterrupted run, and reports standard errors, correlations and
 //! poorly determined directions from JᵀJ at the optimum.
 //!
-//! Not done yet (see the issue note): particle swarm, per-muscle FL scaling (the model
-//! file has one shared set), an indicatif progress bar (one log line per iteration is
-//! printed instead).
+//! Not done yet (see the issue note): particle swarm (argmin's needs a seeded generator
+//! wired in for determinism) and per-muscle FL scaling (the model file has one shared set).
 #![warn(missing_docs)]
 
 pub mod config;

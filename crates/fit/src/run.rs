@@ -180,14 +180,39 @@ impl Checkpoint<BoundedLm, LmState> for JsonCheckpoint {
     }
 }
 
-/// One log line per iteration.
+/// Progress: an indicatif bar on a terminal, one plain log line per iteration otherwise
+/// (nightly jobs), nothing with `--quiet`.
 struct LogLines {
     start: usize,
     quiet: bool,
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl LogLines {
+    fn new(start: usize, quiet: bool, max_iters: u64) -> Self {
+        use std::io::IsTerminal;
+        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+            let b = indicatif::ProgressBar::new(max_iters);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix} [{bar:30}] {pos}/{len} iterations  {msg}  ({elapsed})",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b.set_prefix(format!("start {start}"));
+            b
+        });
+        LogLines { start, quiet, bar }
+    }
 }
 
 impl Observe<LmState> for LogLines {
     fn observe_iter(&mut self, state: &LmState, kv: &KV) -> std::result::Result<(), Error> {
+        if let Some(bar) = &self.bar {
+            bar.inc(1);
+            bar.set_message(format!("cost {:.5e}", state.get_cost()));
+            return Ok(());
+        }
         if !self.quiet {
             let f = |k: &str| kv.get(k).and_then(|v| v.get_float()).unwrap_or(f64::NAN);
             let acc = kv
@@ -203,6 +228,13 @@ impl Observe<LmState> for LogLines {
                 f("mu"),
                 if acc { "accepted" } else { "rejected" }
             );
+        }
+        Ok(())
+    }
+
+    fn observe_final(&mut self, _state: &LmState) -> std::result::Result<(), Error> {
+        if let Some(bar) = &self.bar {
+            bar.finish();
         }
         Ok(())
     }
@@ -284,10 +316,7 @@ fn run_start(
                 let res = Executor::new(problem, solver)
                     .configure(|s| s.param(x).max_iters(config.max_iters - done))
                     .add_observer(
-                        LogLines {
-                            start,
-                            quiet: opts.quiet,
-                        },
+                        LogLines::new(start, opts.quiet, config.max_iters - done),
                         ObserverMode::Always,
                     )
                     .checkpointing(JsonCheckpoint { path: ck_path })
