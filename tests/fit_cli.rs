@@ -116,6 +116,24 @@ fn twin_setup(dir: &Path, max_evals: usize, extra: &str) -> PathBuf {
             &format!("data = {:?}", data.display().to_string()),
         );
     std::fs::write(dir.join("pursuit.toml"), exp).unwrap();
+    write_config(
+        dir,
+        &model_path,
+        Path::new("pursuit.toml"),
+        max_evals,
+        extra,
+    )
+}
+
+/// A two-parameter pursuit fit config (passive FL scale in log coordinates, LR pulley
+/// offset) in `dir/fit.toml`; `extra` lines go into its top-level table.
+fn write_config(
+    dir: &Path,
+    model: &Path,
+    experiment: &Path,
+    max_evals: usize,
+    extra: &str,
+) -> PathBuf {
     let config = dir.join("fit.toml");
     std::fs::write(
         &config,
@@ -127,7 +145,7 @@ max_iters = 8
 fd_step = 0.01
 {extra}
 [experiments]
-pursuit = "pursuit.toml"
+pursuit = {experiment:?}
 
 [[parameter]]
 name = "fl_passive_force_scale"
@@ -138,7 +156,8 @@ transform = "log"
 name = "pulley_ap_offset.LR"
 default = 0.0
 "#,
-            model = model_path.display().to_string()
+            model = model.display().to_string(),
+            experiment = experiment.display().to_string(),
         ),
     )
     .unwrap();
@@ -155,6 +174,26 @@ fn fit(args: &[&str]) -> (bool, String) {
         out.status.success(),
         String::from_utf8_lossy(&out.stderr).into_owned() + &String::from_utf8_lossy(&out.stdout),
     )
+}
+
+/// Arguments of a pursuit fit with `config`, writing to (`--out`) or resuming
+/// (`--resume`) `dir`, then `rest`.
+fn pursuit_args(config: &Path, dir_flag: &str, dir: &Path, rest: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = ["--target", "pursuit", "--config"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    v.push(config.display().to_string());
+    v.push(dir_flag.to_string());
+    v.push(dir.display().to_string());
+    v.extend(rest.iter().map(|s| s.to_string()));
+    v
+}
+
+/// Runs a pursuit fit: (success, stderr + stdout).
+fn fit_pursuit(config: &Path, dir_flag: &str, dir: &Path, rest: &[&str]) -> (bool, String) {
+    let args = pursuit_args(config, dir_flag, dir, rest);
+    fit(&args.iter().map(String::as_str).collect::<Vec<_>>())
 }
 
 fn result(dir: &Path) -> serde_json::Value {
@@ -181,16 +220,7 @@ fn twin_experiment_recovers_theta_within_its_interval() {
     let dir = scratch("twin");
     let config = twin_setup(&dir, 60, "");
     let out = dir.join("run");
-    let (ok, log) = fit(&[
-        "--target",
-        "pursuit",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--threads",
-        "2",
-    ]);
+    let (ok, log) = fit_pursuit(&config, "--out", &out, &["--threads", "2"]);
     assert!(ok, "{log}");
     let r = result(&out);
     for (p, want) in r["parameters"].as_array().unwrap().iter().zip(THETA_STAR) {
@@ -231,17 +261,7 @@ fn thread_count_and_resume_do_not_change_the_result() {
     let dir = scratch("det");
     let config = twin_setup(&dir, 24, "");
     let run = |threads: &str, out: &Path| {
-        let (ok, log) = fit(&[
-            "--target",
-            "pursuit",
-            "--config",
-            config.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--threads",
-            threads,
-            "--quiet",
-        ]);
+        let (ok, log) = fit_pursuit(&config, "--out", out, &["--threads", threads, "--quiet"]);
         assert!(ok, "{log}");
         result(out)
     };
@@ -253,17 +273,12 @@ fn thread_count_and_resume_do_not_change_the_result() {
     // kill after the first checkpoint, then resume
     let killed = dir.join("killed");
     let mut child = Command::new(env!("CARGO_BIN_EXE_fit"))
-        .args([
-            "--target",
-            "pursuit",
-            "--config",
-            config.to_str().unwrap(),
+        .args(pursuit_args(
+            &config,
             "--out",
-            killed.to_str().unwrap(),
-            "--threads",
-            "2",
-            "--quiet",
-        ])
+            &killed,
+            &["--threads", "2", "--quiet"],
+        ))
         .current_dir(root())
         .spawn()
         .unwrap();
@@ -277,17 +292,7 @@ fn thread_count_and_resume_do_not_change_the_result() {
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!killed.join("result.json").exists(), "killed too late");
-    let (ok, log) = fit(&[
-        "--target",
-        "pursuit",
-        "--config",
-        config.to_str().unwrap(),
-        "--resume",
-        killed.to_str().unwrap(),
-        "--threads",
-        "2",
-        "--quiet",
-    ]);
+    let (ok, log) = fit_pursuit(&config, "--resume", &killed, &["--threads", "2", "--quiet"]);
     assert!(ok, "{log}");
     let resumed = result(&killed);
     assert_eq!(thetas(&resumed), thetas(&two));
@@ -313,15 +318,7 @@ fn failed_trial_points_do_not_abort_the_run() {
         .replace("fd_step = 0.01", "fd_step = 0.05");
     std::fs::write(&config, text).unwrap();
     let out = dir.join("run");
-    let (ok, log) = fit(&[
-        "--target",
-        "pursuit",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let (ok, log) = fit_pursuit(&config, "--out", &out, &["--quiet"]);
     assert!(ok, "{log}");
     let r = result(&out);
     assert!(
@@ -362,14 +359,7 @@ fn bad_configs_name_the_field() {
         let c = dir.join(format!("bad{i}.toml"));
         std::fs::write(&c, text).unwrap();
         let out = dir.join(format!("out{i}"));
-        let (ok, log) = fit(&[
-            "--target",
-            "pursuit",
-            "--config",
-            c.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let (ok, log) = fit_pursuit(&c, "--out", &out, &[]);
         assert!(!ok, "case {i} passed");
         assert!(log.contains(needle), "case {i}: `{needle}` not in: {log}");
         assert!(!out.join("result.json").exists());
@@ -391,31 +381,5 @@ fn twin_setup_light(dir: &Path) -> PathBuf {
         .join("datasets/experiments/pursuit.toml")
         .canonicalize()
         .unwrap();
-    let c = dir.join("fit.toml");
-    std::fs::write(
-        &c,
-        format!(
-            r#"target = "pursuit"
-model = {:?}
-max_evals = 10
-max_iters = 8
-
-[experiments]
-pursuit = {:?}
-
-[[parameter]]
-name = "fl_passive_force_scale"
-default = 1.0
-transform = "log"
-
-[[parameter]]
-name = "pulley_ap_offset.LR"
-default = 0.0
-"#,
-            model.display().to_string(),
-            exp.display().to_string()
-        ),
-    )
-    .unwrap();
-    c
+    write_config(dir, &model, &exp, 10, "")
 }

@@ -116,6 +116,16 @@ pub struct GazeGrid {
     pub v_deg: Vec<f64>,
 }
 
+impl GazeGrid {
+    /// The grid's gazes (h, v) \[deg\], vertical-major: every horizontal position of the
+    /// lowest row first (the order of every grid runner's output).
+    pub fn gazes(&self) -> impl Iterator<Item = (f64, f64)> + '_ {
+        self.v_deg
+            .iter()
+            .flat_map(|&v| self.h_deg.iter().map(move |&h| (h, v)))
+    }
+}
+
 /// Superior oblique palsy (paper §3.3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -43,37 +43,35 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
     let mut ws = Workspace::new(model)?;
     let start = State::primary(model);
     let mut out = Vec::with_capacity(maps.grid.h_deg.len() * maps.grid.v_deg.len());
-    for &v in &maps.grid.v_deg {
-        for &h in &maps.grid.h_deg {
-            // a gaze the plant cannot reach is recorded as failed, with its reason
-            let fixed = fixate(
-                model,
-                &mut ws,
-                &def.innervation,
-                &start,
-                (h, v),
-                maps.settle_s,
-                &[None; 6],
-            );
-            out.push(match fixed {
-                Ok(f) => MapPoint {
-                    h_deg: h,
-                    v_deg: v,
-                    activation: f.activation,
-                    error_deg: f.error_deg,
-                    speed_deg_s: f.speed_deg_s,
-                    status: "ok".into(),
-                },
-                Err(e) => MapPoint {
-                    h_deg: h,
-                    v_deg: v,
-                    activation: [f64::NAN; 6],
-                    error_deg: f64::NAN,
-                    speed_deg_s: f64::NAN,
-                    status: format!("failed: {e}"),
-                },
-            });
-        }
+    for (h, v) in maps.grid.gazes() {
+        // a gaze the plant cannot reach is recorded as failed, with its reason
+        let fixed = fixate(
+            model,
+            &mut ws,
+            &def.innervation,
+            &start,
+            (h, v),
+            maps.settle_s,
+            &[None; 6],
+        );
+        out.push(match fixed {
+            Ok(f) => MapPoint {
+                h_deg: h,
+                v_deg: v,
+                activation: f.activation,
+                error_deg: f.error_deg,
+                speed_deg_s: f.speed_deg_s,
+                status: "ok".into(),
+            },
+            Err(e) => MapPoint {
+                h_deg: h,
+                v_deg: v,
+                activation: [f64::NAN; 6],
+                error_deg: f64::NAN,
+                speed_deg_s: f64::NAN,
+                status: format!("failed: {e}"),
+            },
+        });
     }
     Ok(out)
 }

@@ -57,6 +57,20 @@ pub struct StretchSample {
     pub target_h_deg: f64,
 }
 
+/// Columns of the pursuit runner's `stretch.csv`, in order.
+pub const STRETCH_COLUMNS: [&str; 10] = [
+    "muscle",
+    "segment",
+    "frame",
+    "t_s",
+    "simulated",
+    "data_mean",
+    "data_sd",
+    "data_status",
+    "eye_h_deg",
+    "target_h_deg",
+];
+
 /// The outcome of a pursuit run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PursuitResult {
@@ -311,21 +325,7 @@ impl PursuitResult {
         let banner = format!(
             "pursuit stretch ratios relative to frame 1 (Wei 2010 Fig. 7); data status: {status}"
         );
-        let mut w = CsvText::new(
-            &[banner.as_str()],
-            &[
-                "muscle",
-                "segment",
-                "frame",
-                "t_s",
-                "simulated",
-                "data_mean",
-                "data_sd",
-                "data_status",
-                "eye_h_deg",
-                "target_h_deg",
-            ],
-        );
+        let mut w = CsvText::new(&[banner.as_str()], &STRETCH_COLUMNS);
         for s in &self.samples {
             let (m, sd) = s.data.map_or((String::new(), String::new()), |(m, sd)| {
                 (format!("{m:.6}"), format!("{sd:.6}"))

@@ -328,13 +328,21 @@ pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<Saccade
 }
 
 impl SaccadeResult {
+    /// The samples inside the metric window.
+    fn in_window<'a>(
+        &self,
+        samples: &'a [SaccadeSample],
+    ) -> impl Iterator<Item = &'a SaccadeSample> + 'a {
+        let [a, b] = self.window_s;
+        samples
+            .iter()
+            .filter(move |x| x.t_s >= a - 1e-9 && x.t_s <= b + 1e-9)
+    }
+
     /// Table 3 metrics of a run's samples over the window.
     pub fn metrics_of(&self, samples: &[SaccadeSample]) -> SaccadeMetrics {
         let d = &self.desired;
-        let inside: Vec<&SaccadeSample> = samples
-            .iter()
-            .filter(|x| x.t_s >= self.window_s[0] - 1e-9 && x.t_s <= self.window_s[1] + 1e-9)
-            .collect();
+        let inside: Vec<&SaccadeSample> = self.in_window(samples).collect();
         let rms = |f: &dyn Fn(&SaccadeSample) -> f64| {
             (inside.iter().map(|x| f(x).powi(2)).sum::<f64>() / inside.len().max(1) as f64).sqrt()
         };
@@ -356,11 +364,7 @@ impl SaccadeResult {
     /// `position_scale_deg` and `velocity_scale_deg_s` (the fitter's residuals).
     pub fn residuals(&self, position_scale_deg: f64, velocity_scale_deg_s: f64) -> Vec<f64> {
         let d = &self.desired;
-        let inside = self
-            .driven
-            .iter()
-            .filter(|x| x.t_s >= self.window_s[0] - 1e-9 && x.t_s <= self.window_s[1] + 1e-9);
-        inside
+        self.in_window(&self.driven)
             .flat_map(|x| {
                 [
                     (x.h_deg - d.at(&d.h_deg, x.t_s)) / position_scale_deg,

@@ -82,27 +82,25 @@ fn one(
 pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPoint>> {
     let mut ws = Workspace::new(model)?;
     let mut out = Vec::new();
-    for &v in &sop.grid.v_deg {
-        for &h in &sop.grid.h_deg {
-            out.push(match one(model, &mut ws, def, sop, (h, v)) {
-                Ok((dev, err, speed)) => SopPoint {
-                    h_deg: h,
-                    v_deg: v,
-                    dev_deg: dev,
-                    fixation_error_deg: err,
-                    final_speed_deg_s: speed,
-                    status: "ok".into(),
-                },
-                Err(e) => SopPoint {
-                    h_deg: h,
-                    v_deg: v,
-                    dev_deg: [f64::NAN; 3],
-                    fixation_error_deg: f64::NAN,
-                    final_speed_deg_s: f64::NAN,
-                    status: format!("failed: {e}"),
-                },
-            });
-        }
+    for (h, v) in sop.grid.gazes() {
+        out.push(match one(model, &mut ws, def, sop, (h, v)) {
+            Ok((dev, err, speed)) => SopPoint {
+                h_deg: h,
+                v_deg: v,
+                dev_deg: dev,
+                fixation_error_deg: err,
+                final_speed_deg_s: speed,
+                status: "ok".into(),
+            },
+            Err(e) => SopPoint {
+                h_deg: h,
+                v_deg: v,
+                dev_deg: [f64::NAN; 3],
+                fixation_error_deg: f64::NAN,
+                final_speed_deg_s: f64::NAN,
+                status: format!("failed: {e}"),
+            },
+        });
     }
     Ok(out)
 }
