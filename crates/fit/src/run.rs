@@ -3,7 +3,7 @@
 //!
 //! Run directory (`--out`, default `runs/<target>-<UTC timestamp>/`, with `runs/latest`
 //! pointing at it):
-//! - `manifest.json`: command line, config path and text, SHA-256-free content hashes
+//! - `manifest.json`: command line, config path and text, content hashes
 //!   (FNV-1a 64, enough to notice a changed file) of the config, model, experiment and
 //!   data files, data status, code version, threads, starts, seed;
 //! - `checkpoint-<start>.json`: the solver (x, μ, residuals and Jacobian at x, counters,
@@ -100,16 +100,12 @@ pub struct StartResult {
     pub jacobian: Option<Vec<Vec<f64>>>,
 }
 
-/// FNV-1a 64 of a file's bytes (a change detector, not a cryptographic hash).
+/// The content hash of a file for the manifest ([`sim::provenance::file_hash`]).
+///
+/// # Errors
+/// [`FitError::Sim`] naming the file.
 pub fn file_hash(path: &Path) -> Result<String> {
-    let bytes =
-        std::fs::read(path).map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    Ok(format!("fnv1a64:{h:016x}"))
+    Ok(sim::provenance::file_hash(path)?)
 }
 
 /// A small deterministic generator (xorshift64*), for the Latin-hypercube starts.

@@ -1,6 +1,563 @@
-//! Comparison figures and a self-contained HTML report for run directories.
+//! Comparison figures and one self-contained HTML page for a run directory (DESIGN §8,
+//! issue #7).
 //!
-//! Not implemented yet: the figures (pursuit strain bands, saccades, innervation maps,
-//! SOP deviations, fit convergence and correlations) and the HTML page are specified in
-//! issue #7, which depends on the experiment runners (#5) and the fitter (#6). This crate
-//! exists so that the workspace has its final shape; it exports nothing.
+//! `report <run dir>` reads what `sim run` or `fit` wrote and writes
+//! `<run dir>/report/index.html` with its figures beside it (PNG shown, SVG linked), plus
+//! `figures.json` (file, width, height of every PNG). The page needs no network, server or
+//! JavaScript.
+//!
+//! - A `sim run` directory (`metrics.json`): the experiment's figure and metric table,
+//!   side by side with the paper's published values where the paper has them
+//!   (`datasets/wei2010/benchmarks.csv`, labelled as the paper's).
+//! - A `fit` directory (`result.json`, `manifest.json`): fitted parameters with units,
+//!   intervals and flags, the convergence plot, the correlation heat map, then every
+//!   experiment under `predicted/` as above.
+//!
+//! Every section whose data are MODELLED carries a visible banner saying so, and the
+//! figure captions repeat the data status. A missing or unreadable file is reported in
+//! the page's "Not drawn" list (and on stderr) and the rest is still rendered.
+//!
+//! Tables are read with polars ([`data`]); figures are drawn with plotters using a font
+//! compiled into the binary ([`figures`]); iso-lines come from [`contour`].
+#![warn(missing_docs)]
+
+pub mod contour;
+pub mod data;
+pub mod figures;
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, anyhow};
+use serde_json::Value;
+
+use data::{Frame, read_json};
+use figures::Figure;
+
+/// What a render produced.
+#[derive(Debug, Clone)]
+pub struct Rendered {
+    /// The page.
+    pub index: PathBuf,
+    /// Figures written (PNG + SVG each).
+    pub figures: Vec<Figure>,
+    /// What could not be drawn, and why.
+    pub problems: Vec<String>,
+}
+
+/// HTML-escapes text.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn datasets_dir() -> PathBuf {
+    let here = Path::new("datasets");
+    if here.is_dir() {
+        return here.to_path_buf();
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets")
+}
+
+/// The paper's published values: (table, condition, metric) → (value, unit).
+struct Paper(Vec<(String, String, String, f64, String)>);
+
+impl Paper {
+    fn load() -> Result<Paper> {
+        let f = Frame::read(&datasets_dir().join("wei2010/benchmarks.csv"))?;
+        let (t, c, m, v, u) = (
+            f.strs("table")?,
+            f.strs("condition")?,
+            f.strs("metric")?,
+            f.f64s("value")?,
+            f.strs("unit")?,
+        );
+        Ok(Paper(
+            (0..f.len())
+                .map(|i| (t[i].clone(), c[i].clone(), m[i].clone(), v[i], u[i].clone()))
+                .collect(),
+        ))
+    }
+
+    fn get(&self, table: &str, condition: &str, metric_starts: &str) -> Option<(f64, String)> {
+        self.0
+            .iter()
+            .find(|r| r.0 == table && r.1 == condition && r.2.starts_with(metric_starts))
+            .map(|r| (r.3, r.4.clone()))
+    }
+}
+
+struct Page {
+    html: String,
+    figures: Vec<Figure>,
+    problems: Vec<String>,
+    out: PathBuf,
+    paper: Option<Paper>,
+}
+
+fn num(v: &Value, digits: usize) -> String {
+    v.as_f64()
+        .map_or_else(|| "n/a".into(), |x| format!("{x:.digits$}"))
+}
+
+fn is_modelled(status: &str) -> bool {
+    status.contains("MODELLED")
+}
+
+impl Page {
+    fn problem(&mut self, what: &str, e: &anyhow::Error) {
+        let msg = format!("{what}: {e:#}");
+        eprintln!("report: could not draw {msg}");
+        self.problems.push(msg);
+    }
+
+    fn banner(&mut self, status: &str) {
+        if is_modelled(status) {
+            self.html.push_str(
+                "<div class=\"banner\">MODELLED data: the comparison data of this section are a stand-in generated from stated formulas (see the data folder's README), not measurements. Agreement with them says nothing about real eyes.</div>\n",
+            );
+        }
+    }
+
+    fn figure(&mut self, fig: Result<Figure>, what: &str) {
+        match fig {
+            Ok(f) => {
+                let _ = writeln!(
+                    self.html,
+                    "<figure><img src=\"{s}.png\" width=\"{w}\" alt=\"{c}\"><figcaption>{c} <a href=\"{s}.svg\">SVG</a></figcaption></figure>",
+                    s = esc(&f.stem),
+                    w = f.size.0.min(1100),
+                    c = esc(&f.caption)
+                );
+                self.figures.push(f);
+            }
+            Err(e) => self.problem(what, &e),
+        }
+    }
+
+    fn provenance(&mut self, rows: &[(&str, String)], hashes: Option<&Value>) {
+        self.html.push_str("<table class=\"stamp\">\n");
+        for (k, v) in rows {
+            let _ = writeln!(self.html, "<tr><th>{}</th><td>{}</td></tr>", esc(k), esc(v));
+        }
+        if let Some(h) = hashes.and_then(Value::as_object) {
+            for (file, hash) in h {
+                let _ = writeln!(
+                    self.html,
+                    "<tr><th>hash</th><td><code>{}</code> {}</td></tr>",
+                    esc(hash.as_str().unwrap_or("?")),
+                    esc(file)
+                );
+            }
+        }
+        self.html.push_str("</table>\n");
+    }
+
+    /// One experiment directory (`sim run` output or `predicted/<name>`).
+    fn experiment(&mut self, dir: &Path, name: &str) {
+        let metrics = match read_json(&dir.join("metrics.json")) {
+            Ok(m) => m,
+            Err(e) => {
+                self.problem(&format!("experiment `{name}`"), &e);
+                return;
+            }
+        };
+        let kind = metrics["kind"].as_str().unwrap_or("?").to_string();
+        let status = metrics["data_status"]
+            .as_str()
+            .unwrap_or("none")
+            .to_string();
+        let _ = writeln!(
+            self.html,
+            "<section id=\"{id}\"><h2>Experiment <code>{n}</code> ({k})</h2>",
+            id = esc(name),
+            n = esc(name),
+            k = esc(&kind)
+        );
+        self.banner(&status);
+        self.provenance(
+            &[
+                (
+                    "experiment file",
+                    metrics["experiment"].as_str().unwrap_or("?").into(),
+                ),
+                ("model", metrics["model"].as_str().unwrap_or("?").into()),
+                ("data", metrics["data"].as_str().unwrap_or("none").into()),
+                ("data status", status.clone()),
+                (
+                    "run date",
+                    metrics["date"].as_str().unwrap_or("not recorded").into(),
+                ),
+                (
+                    "code version",
+                    metrics["code_version"].as_str().unwrap_or("?").into(),
+                ),
+            ],
+            metrics.get("file_hashes"),
+        );
+        match kind.as_str() {
+            "pursuit" => self.pursuit(dir, name, &metrics, &status),
+            "saccade" => self.saccade(dir, name, &metrics, &status),
+            "sop" => self.sop(dir, name, &metrics),
+            "innervation_maps" => self.maps(dir, name, &metrics),
+            other => self.problem(
+                &format!("experiment `{name}`"),
+                &anyhow!("unknown kind `{other}` in metrics.json"),
+            ),
+        }
+        self.html.push_str("</section>\n");
+    }
+
+    fn pursuit(&mut self, dir: &Path, name: &str, m: &Value, status: &str) {
+        let fig = Frame::read(&dir.join("stretch.csv"))
+            .and_then(|t| figures::pursuit(&self.out, &format!("{name}_strain"), &t, status));
+        self.figure(fig, &format!("pursuit strain of `{name}`"));
+        self.html.push_str(
+            "<h3>Mean percentage difference |S<sub>s</sub> − S<sub>e</sub>| / S<sub>e</sub> · 100 (Table 2)</h3>\n<table><tr><th>muscle</th><th>segment</th><th>this run [%]</th><th>Wei 2010 Table 2 (the paper's, against the real data) [%]</th></tr>\n",
+        );
+        for muscle in ["LR", "MR"] {
+            for seg in ["anterior", "middle", "posterior"] {
+                let paper = self
+                    .paper
+                    .as_ref()
+                    .and_then(|p| p.get("Table2", &format!("{muscle} {seg}"), "mean percentage"))
+                    .map_or("n/a".into(), |v| format!("{:.2}", v.0));
+                let _ = writeln!(
+                    self.html,
+                    "<tr><td>{muscle}</td><td>{seg}</td><td>{}</td><td>{paper}</td></tr>",
+                    num(&m["mpd_percent"][muscle][seg], 2)
+                );
+            }
+        }
+        let _ = writeln!(
+            self.html,
+            "</table>\n<p>RMS of the SD-normalised residuals: {}; largest horizontal tracking error: {} deg. This run is compared with <b>{}</b> data; the paper's column is compared with the MRI data of Piccirelli et al. (2007).</p>",
+            num(&m["rms_sd_residual"], 3),
+            num(&m["max_tracking_error_deg"], 3),
+            esc(status)
+        );
+    }
+
+    fn saccade(&mut self, dir: &Path, name: &str, m: &Value, status: &str) {
+        let fig = Frame::read(&dir.join("trace.csv"))
+            .and_then(|t| figures::saccade(&self.out, &format!("{name}_trace"), &t, name, status));
+        self.figure(fig, &format!("saccade trace of `{name}`"));
+        let amp = m["amplitude_deg"].as_f64().unwrap_or(f64::NAN);
+        let condition = format!("{amp:.0} deg abduction saccade in 20 deg elevation");
+        let _ = writeln!(
+            self.html,
+            "<h3>Saccade errors over {} ms (Table 3)</h3>\n<table><tr><th>metric</th><th>this run, run 2</th><th>run 1 (QP only)</th><th>Wei 2010 Table 3 (the paper's, against monkey data)</th></tr>",
+            esc(&m["metric_window_ms"].to_string())
+        );
+        for (key, label, paper_metric) in [
+            ("position_rmse_deg", "position RMSE [deg]", "position RMSE"),
+            (
+                "velocity_rmse_deg_s",
+                "velocity RMSE [deg/s]",
+                "velocity RMSE",
+            ),
+            (
+                "peak_velocity_diff_deg_s",
+                "peak velocity difference [deg/s]",
+                "max velocity difference",
+            ),
+            (
+                "max_torsion_error_deg",
+                "max torsional error [deg]",
+                "max torsional error",
+            ),
+        ] {
+            let paper = self
+                .paper
+                .as_ref()
+                .and_then(|p| p.get("Table3", &condition, paper_metric))
+                .map_or("n/a".into(), |v| format!("{:.2}", v.0));
+            let _ = writeln!(
+                self.html,
+                "<tr><td>{label}</td><td>{}</td><td>{}</td><td>{paper}</td></tr>",
+                num(&m[key], 3),
+                num(&m["qp"][key], 3)
+            );
+        }
+        let _ = writeln!(
+            self.html,
+            "</table>\n<p>The desired trace of this run is <b>{}</b>.</p>",
+            esc(status)
+        );
+    }
+
+    fn sop(&mut self, dir: &Path, name: &str, m: &Value) {
+        let fig = Frame::read(&dir.join("sop.csv"))
+            .and_then(|t| figures::sop(&self.out, &format!("{name}_deviation"), &t));
+        self.figure(fig, &format!("SOP deviations of `{name}`"));
+        let paper = |metric: &str| {
+            self.paper
+                .as_ref()
+                .and_then(|p| p.get("Sec3.3", "SOP vs monkey", metric))
+                .map_or("n/a".into(), |v| format!("{:.2}", v.0))
+        };
+        let (ph, pv) = (
+            paper("mean absolute difference horizontal"),
+            paper("mean absolute difference vertical"),
+        );
+        let _ = writeln!(
+            self.html,
+            "<h3>Mean absolute deviation after the palsy</h3>\n<table><tr><th></th><th>horizontal [deg]</th><th>vertical [deg]</th><th>torsional [deg]</th></tr>\n<tr><td>this run: mean |deviation|</td><td>{}</td><td>{}</td><td>{}</td></tr>\n<tr><td>Wei 2010 §3.3 (the paper's): mean |simulation − monkey|</td><td>{ph}</td><td>{pv}</td><td>n/a</td></tr></table>\n<p>The two rows measure different things: the paper compares its simulated deviations with monkey data (Shan et al. 2007), which are not public; this run reports the deviations themselves. Failed grid points: {}.</p>",
+            num(&m["mean_abs_dev_deg"]["h"], 2),
+            num(&m["mean_abs_dev_deg"]["v"], 2),
+            num(&m["mean_abs_dev_deg"]["t"], 2),
+            num(&m["failed_points"], 0)
+        );
+    }
+
+    fn maps(&mut self, dir: &Path, name: &str, m: &Value) {
+        let fig = Frame::read(&dir.join("maps.csv"))
+            .and_then(|t| figures::maps(&self.out, &format!("{name}_maps"), &t));
+        self.figure(fig, &format!("innervation maps of `{name}`"));
+        let _ = writeln!(
+            self.html,
+            "<table><tr><th>grid points</th><th>failed</th><th>largest fixation error [deg]</th></tr><tr><td>{}</td><td>{}</td><td>{}</td></tr></table>",
+            num(&m["grid_points"], 0),
+            num(&m["failed_points"], 0),
+            num(&m["max_fixation_error_deg"], 4)
+        );
+    }
+
+    /// A fit run directory.
+    fn fit(&mut self, dir: &Path) {
+        let result = match read_json(&dir.join("result.json")) {
+            Ok(r) => r,
+            Err(e) => {
+                self.problem("fit result", &e);
+                return;
+            }
+        };
+        let manifest = read_json(&dir.join("manifest.json")).unwrap_or_else(|e| {
+            self.problem("fit manifest", &e);
+            Value::Null
+        });
+        let statuses: Vec<String> = manifest["data_status"]
+            .as_object()
+            .map(|o| {
+                o.iter()
+                    .map(|(k, v)| format!("{} ({k})", v.as_str().unwrap_or("?")))
+                    .collect()
+            })
+            .unwrap_or_default();
+        let status = statuses.join("; ");
+        let _ = writeln!(
+            self.html,
+            "<section id=\"fit\"><h2>Fit <code>--target {}</code></h2>",
+            esc(result["target"].as_str().unwrap_or("?"))
+        );
+        self.banner(&status);
+        self.provenance(
+            &[
+                (
+                    "command",
+                    manifest["command_line"].as_str().unwrap_or("?").into(),
+                ),
+                ("config", manifest["config"].as_str().unwrap_or("?").into()),
+                ("data status", status.clone()),
+                (
+                    "code version",
+                    manifest["code_version"].as_str().unwrap_or("?").into(),
+                ),
+                (
+                    "threads / starts / seed",
+                    format!(
+                        "{} / {} / {}",
+                        manifest["threads"], manifest["starts"], manifest["seed"]
+                    ),
+                ),
+            ],
+            manifest.get("file_hashes"),
+        );
+        let _ = writeln!(
+            self.html,
+            "<p>Cost ½‖r‖²: {} at the start, {} at the end; {} iterations, {} evaluations ({} failed); stopped: {}.</p>",
+            num(&result["cost_start"], 4),
+            num(&result["cost"], 4),
+            num(&result["iterations"], 0),
+            num(&result["evaluations"], 0),
+            num(&result["failed_evaluations"], 0),
+            esc(result["termination"].as_str().unwrap_or("?"))
+        );
+        self.html.push_str("<h3>Fitted parameters</h3>\n<table><tr><th>parameter</th><th>value</th><th>unit</th><th>standard error</th><th>95 % interval</th><th>bounds</th><th>flags</th></tr>\n");
+        let params = result["parameters"].as_array().cloned().unwrap_or_default();
+        let mut names = Vec::new();
+        for p in &params {
+            names.push(p["name"].as_str().unwrap_or("?").to_string());
+            let flags: Vec<&str> = p["flags"]
+                .as_array()
+                .map(|f| f.iter().filter_map(Value::as_str).collect())
+                .unwrap_or_default();
+            let _ = writeln!(
+                self.html,
+                "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>[{}, {}]</td><td>[{}, {}]</td><td class=\"flags\">{}</td></tr>",
+                esc(p["name"].as_str().unwrap_or("?")),
+                num(&p["value"], 4),
+                esc(p["unit"].as_str().unwrap_or("")),
+                num(&p["standard_error"], 4),
+                num(&p["ci95"][0], 4),
+                num(&p["ci95"][1], 4),
+                num(&p["lower"], 4),
+                num(&p["upper"], 4),
+                esc(&flags.join("; "))
+            );
+        }
+        self.html.push_str("</table>\n");
+        if let Some(weak) = result["identifiability"]["poorly_determined_directions"].as_array() {
+            if weak.is_empty() {
+                self.html.push_str(
+                    "<p>No poorly determined direction (every JᵀJ eigenvalue ≥ 1).</p>\n",
+                );
+            } else {
+                self.html
+                    .push_str("<p>Poorly determined directions (JᵀJ eigenvalue < 1):</p><ul>\n");
+                for w in weak {
+                    let _ = writeln!(
+                        self.html,
+                        "<li>eigenvalue {}: {}</li>",
+                        num(&w["eigenvalue"], 4),
+                        esc(&w["direction"].to_string())
+                    );
+                }
+                self.html.push_str("</ul>\n");
+            }
+        }
+        let fig = Frame::read(&dir.join("trace.csv"))
+            .and_then(|t| figures::fit_cost(&self.out, "fit_cost", &t));
+        self.figure(fig, "fit convergence");
+        let corr: Vec<Vec<f64>> = result["correlation"]
+            .as_array()
+            .map(|rows| {
+                rows.iter()
+                    .map(|r| {
+                        r.as_array()
+                            .map(|c| c.iter().map(|v| v.as_f64().unwrap_or(f64::NAN)).collect())
+                            .unwrap_or_default()
+                    })
+                    .collect()
+            })
+            .unwrap_or_default();
+        if corr.len() == names.len() && !names.is_empty() {
+            let fig = figures::correlation(&self.out, "fit_correlation", &names, &corr);
+            self.figure(fig, "parameter correlations");
+        } else {
+            self.problem(
+                "parameter correlations",
+                &anyhow!("result.json has no correlation matrix matching its parameters"),
+            );
+        }
+        self.html.push_str("</section>\n");
+        // the experiments at the optimum
+        let predicted = dir.join("predicted");
+        let mut subdirs: Vec<PathBuf> = std::fs::read_dir(&predicted)
+            .map(|rd| {
+                rd.filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.is_dir())
+                    .collect()
+            })
+            .unwrap_or_default();
+        subdirs.sort();
+        if subdirs.is_empty() {
+            self.problem(
+                "predicted curves",
+                &anyhow!("{} has no experiment folders", predicted.display()),
+            );
+        }
+        for d in subdirs {
+            let name = d
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_default();
+            self.experiment(&d, &name);
+        }
+    }
+}
+
+const STYLE: &str = "body{font-family:'DejaVu Sans',Verdana,sans-serif;max-width:1150px;margin:2em auto;color:#1e1e1e;line-height:1.4}
+h1{font-size:1.6em}h2{border-bottom:2px solid #0072b2;padding-bottom:.2em;margin-top:2em}
+table{border-collapse:collapse;margin:.8em 0}td,th{border:1px solid #bbb;padding:.25em .6em;text-align:left}
+th{background:#eef4f8}.stamp th{background:#f4f4f4;font-weight:normal;color:#555}
+.banner{background:#fff3cd;border:2px solid #e69f00;padding:.6em 1em;margin:1em 0;font-weight:bold}
+figure{margin:1em 0}img{max-width:100%;height:auto;border:1px solid #ddd}figcaption{font-size:.9em;color:#444}
+.flags{color:#d55e00}.problems{background:#fde2e2;border:1px solid #d55e00;padding:.5em 1em}";
+
+/// Renders `run_dir`.
+///
+/// # Errors
+/// If `run_dir` is neither a `sim run` nor a `fit` directory, the report folder cannot
+/// be written, or nothing at all could be drawn.
+pub fn render(run_dir: &Path) -> Result<Rendered> {
+    let out = run_dir.join("report");
+    std::fs::create_dir_all(&out).map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
+    let mut page = Page {
+        html: String::new(),
+        figures: Vec::new(),
+        problems: Vec::new(),
+        out: out.clone(),
+        paper: None,
+    };
+    match Paper::load() {
+        Ok(p) => page.paper = Some(p),
+        Err(e) => page.problem("the paper's values (columns marked n/a)", &e),
+    }
+    let is_fit = run_dir.join("result.json").is_file() || run_dir.join("manifest.json").is_file();
+    let title = if is_fit {
+        page.fit(run_dir);
+        "Fit report"
+    } else if run_dir.join("metrics.json").is_file() {
+        let name = run_dir
+            .file_name()
+            .map_or("run".into(), |n| n.to_string_lossy().into_owned());
+        page.experiment(run_dir, &name);
+        "Experiment report"
+    } else {
+        return Err(anyhow!(
+            "{}: neither a `sim run` directory (metrics.json) nor a `fit` directory (result.json, manifest.json)",
+            run_dir.display()
+        ));
+    };
+    if page.figures.is_empty() {
+        return Err(anyhow!(
+            "nothing could be drawn from {}: {}",
+            run_dir.display(),
+            page.problems.join("; ")
+        ));
+    }
+    let mut html = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}: {dir}</title><style>{STYLE}</style></head><body>\n<h1>{title}: <code>{dir}</code></h1>\n<p>Generated {date} by <code>report</code> {version}. Coordinates: right eye, Fick angles, abduction, elevation and extorsion positive. Values attributed to Wei 2010 are quoted from the paper's text and were obtained against data this project does not have.</p>\n",
+        dir = esc(&run_dir.display().to_string()),
+        date = sim::provenance::utc_now(),
+        version = env!("CARGO_PKG_VERSION"),
+    );
+    if !page.problems.is_empty() {
+        html.push_str("<div class=\"problems\"><h2>Not drawn</h2><ul>\n");
+        for p in &page.problems {
+            let _ = writeln!(html, "<li>{}</li>", esc(p));
+        }
+        html.push_str("</ul></div>\n");
+    }
+    html.push_str(&page.html);
+    html.push_str("</body></html>\n");
+    let index = out.join("index.html");
+    sim::table::write_atomic(&index, html.as_bytes())?;
+    let list: Vec<Value> = page
+        .figures
+        .iter()
+        .map(|f| serde_json::json!({"png": format!("{}.png", f.stem), "svg": format!("{}.svg", f.stem), "width": f.size.0, "height": f.size.1}))
+        .collect();
+    sim::table::write_atomic(
+        &out.join("figures.json"),
+        serde_json::to_string_pretty(&list)?.as_bytes(),
+    )?;
+    Ok(Rendered {
+        index,
+        figures: page.figures,
+        problems: page.problems,
+    })
+}

@@ -34,6 +34,8 @@
 //!   (static activations holding a gaze).
 //! - Experiments (`sim run`, [`experiment::runner`]): [`experiment::pursuit`],
 //!   [`experiment::saccade`], [`experiment::sop`], [`experiment::maps`].
+//! - Run directories: [`provenance`] (file hashes and UTC stamps shared with `fit` and
+//!   `report`).
 //! - Errors: [`error::SimError`], one enum for the crate.
 #![warn(missing_docs)]
 
@@ -52,6 +54,7 @@ pub mod kkt;
 pub mod model;
 pub mod muscle;
 pub mod path;
+pub mod provenance;
 pub mod quadrature;
 pub mod simulate;
 pub mod spec;

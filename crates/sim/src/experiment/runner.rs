@@ -2,8 +2,8 @@
 //! outputs: the tidy tables and `metrics.json` with its provenance stamp.
 //!
 //! `metrics.json` always holds `experiment`, `kind`, `model`, `data`, `data_status`
-//! (MODELLED / DIGITISED / ... from the data file, or `none`), `dt_s`, `wall_time_s` and
-//! `code_version`, then the kind's own keys (issue #5):
+//! (MODELLED / DIGITISED / ... from the data file, or `none`), `dt_s`, `wall_time_s`,
+//! `code_version`, `date` and `file_hashes` (experiment, model, data), then the kind's own keys (issue #5):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
 //!   `max_tracking_error_deg` (tables: `stretch.csv`);
 //! - saccade: `amplitude_deg`, `position_rmse_deg`, `velocity_rmse_deg_s`,
@@ -171,6 +171,22 @@ pub fn write(out: &Path, def: &ExperimentDef, output: &RunOutput, wall_time_s: f
     m.insert("dt_s".into(), json!(def.dt_s));
     m.insert("wall_time_s".into(), json!(wall_time_s));
     m.insert("code_version".into(), json!(env!("CARGO_PKG_VERSION")));
+    let mut hashes = Map::new();
+    for p in [
+        Some(def.path.clone()),
+        Some(def.model_path()),
+        def.data_path(),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        hashes.insert(
+            p.display().to_string(),
+            json!(crate::provenance::file_hash(&p)?),
+        );
+    }
+    m.insert("file_hashes".into(), Value::Object(hashes));
+    m.insert("date".into(), json!(crate::provenance::utc_now()));
     m.insert(
         "tables".into(),
         json!(output.tables.iter().map(|t| &t.0).collect::<Vec<_>>()),

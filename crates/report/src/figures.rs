@@ -1,0 +1,627 @@
+//! The figures, drawn with plotters into a PNG and an SVG of the same size.
+//!
+//! Text uses DejaVu Sans compiled into the binary (`assets/`, Bitstream Vera licence), so
+//! nothing depends on the fonts installed. Colours are the Okabe–Ito palette
+//! (colour-blind safe). Axes state their units and the coordinate convention (Fick angles,
+//! abduction / elevation / extorsion positive, right eye).
+
+use std::path::Path;
+use std::sync::Once;
+
+use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+use crate::contour;
+use crate::data::Frame;
+
+/// Okabe–Ito colours.
+pub const BLUE: RGBColor = RGBColor(0, 114, 178);
+/// Vermillion.
+pub const VERMILLION: RGBColor = RGBColor(213, 94, 0);
+/// Bluish green.
+pub const GREEN: RGBColor = RGBColor(0, 158, 115);
+/// Orange.
+pub const ORANGE: RGBColor = RGBColor(230, 159, 0);
+/// Sky blue.
+pub const SKY: RGBColor = RGBColor(86, 180, 233);
+/// Reddish purple.
+pub const PURPLE: RGBColor = RGBColor(204, 121, 167);
+/// Near-black.
+pub const INK: RGBColor = RGBColor(30, 30, 30);
+
+const FONT: &str = "sans-serif";
+static FONT_ONCE: Once = Once::new();
+
+fn register_font() {
+    FONT_ONCE.call_once(|| {
+        // the bytes are a valid TrueType font compiled in; a failure would leave text blank,
+        // which the report tests (PNG not blank, browser screenshot) would see
+        let _ = plotters::style::register_font(
+            FONT,
+            FontStyle::Normal,
+            include_bytes!("../assets/DejaVuSans.ttf"),
+        );
+    });
+}
+
+fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+    anyhow!("drawing failed: {e:?}")
+}
+
+/// A written figure: file stem, size in pixels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// File name without extension (`<stem>.png`, `<stem>.svg`).
+    pub stem: String,
+    /// Width and height \[px\].
+    pub size: (u32, u32),
+    /// Caption for the page.
+    pub caption: String,
+}
+
+/// Draws `draw` into `<dir>/<stem>.png` and `<dir>/<stem>.svg`.
+fn both(
+    dir: &Path,
+    stem: &str,
+    size: (u32, u32),
+    caption: String,
+    draw_png: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
+    draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>,
+) -> Result<Figure> {
+    register_font();
+    let png = dir.join(format!("{stem}.png"));
+    let svg = dir.join(format!("{stem}.svg"));
+    // draw to temporary names, then rename: no half-written figure is left behind
+    let (png_tmp, svg_tmp) = (
+        dir.join(format!(".{stem}.png.tmp.png")),
+        dir.join(format!(".{stem}.svg.tmp")),
+    );
+    {
+        let area = BitMapBackend::new(&png_tmp, size).into_drawing_area();
+        area.fill(&WHITE).map_err(err)?;
+        draw_png(&area)?;
+        area.present().map_err(err)?;
+    }
+    {
+        let area = SVGBackend::new(&svg_tmp, size).into_drawing_area();
+        area.fill(&WHITE).map_err(err)?;
+        draw_svg(&area)?;
+        area.present().map_err(err)?;
+    }
+    std::fs::rename(&png_tmp, &png)?;
+    std::fs::rename(&svg_tmp, &svg)?;
+    Ok(Figure {
+        stem: stem.to_string(),
+        size,
+        caption,
+    })
+}
+
+/// Calls `both` with one generic drawing function.
+macro_rules! figure {
+    ($dir:expr, $stem:expr, $size:expr, $caption:expr, $f:expr) => {
+        both($dir, $stem, $size, $caption, |a| $f(a), |a| $f(a))
+    };
+}
+
+fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
+    let (lo, hi) = vals
+        .into_iter()
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let span = (hi - lo).max(1e-9);
+    (lo - pad * span, hi + pad * span)
+}
+
+/// Pursuit strain (paper Fig. 7): LR and MR × anterior/middle/posterior, simulated
+/// stretch vs time over the data's mean ± SD band.
+pub fn pursuit(dir: &Path, stem: &str, table: &Frame, status: &str) -> Result<Figure> {
+    let muscle = table.strs("muscle")?;
+    let segment = table.strs("segment")?;
+    let t = table.f64s("t_s")?;
+    let sim = table.f64s("simulated")?;
+    let mean = table.f64s("data_mean")?;
+    let sd = table.f64s("data_sd")?;
+    let muscles = ["LR", "MR"];
+    let segments = ["anterior", "middle", "posterior"];
+    let band_label = format!("data mean ± SD ({status})");
+    figure!(
+        dir,
+        stem,
+        (1200, 720),
+        format!(
+            "Pursuit strain (cf. Wei 2010 Fig. 7): simulated stretch ratio relative to frame 1 over the data band; data status {status}."
+        ),
+        |root: &DrawingArea<_, Shift>| -> Result<()> {
+            let panels = root.split_evenly((2, 3));
+            for (k, area) in panels.iter().enumerate() {
+                let (m, s) = (muscles[k / 3], segments[k % 3]);
+                let rows: Vec<usize> = (0..t.len())
+                    .filter(|&i| muscle[i] == m && segment[i] == s)
+                    .collect();
+                let (y0, y1) = finite_range(
+                    rows.iter()
+                        .flat_map(|&i| [sim[i], mean[i] - sd[i], mean[i] + sd[i]]),
+                    0.05,
+                );
+                let (x0, x1) = finite_range(rows.iter().map(|&i| t[i]), 0.0);
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("{m} {s}"), (FONT, 18))
+                    .margin(8)
+                    .x_label_area_size(34)
+                    .y_label_area_size(52)
+                    .build_cartesian_2d(x0..x1, y0..y1)
+                    .map_err(err)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("time from movement start [s]")
+                    .y_desc("stretch ratio [1]")
+                    .label_style((FONT, 13))
+                    .axis_desc_style((FONT, 13))
+                    .draw()
+                    .map_err(err)?;
+                let band: Vec<(f64, f64)> = rows
+                    .iter()
+                    .filter(|&&i| mean[i].is_finite())
+                    .map(|&i| (t[i], mean[i] + sd[i]))
+                    .chain(
+                        rows.iter()
+                            .rev()
+                            .filter(|&&i| mean[i].is_finite())
+                            .map(|&i| (t[i], mean[i] - sd[i])),
+                    )
+                    .collect();
+                if !band.is_empty() {
+                    chart
+                        .draw_series(std::iter::once(Polygon::new(band, SKY.mix(0.35).filled())))
+                        .map_err(err)?
+                        .label(band_label.clone())
+                        .legend(|(x, y)| {
+                            Rectangle::new([(x, y - 5), (x + 16, y + 5)], SKY.filled())
+                        });
+                    chart
+                        .draw_series(LineSeries::new(
+                            rows.iter()
+                                .filter(|&&i| mean[i].is_finite())
+                                .map(|&i| (t[i], mean[i])),
+                            SKY.stroke_width(1),
+                        ))
+                        .map_err(err)?;
+                }
+                chart
+                    .draw_series(LineSeries::new(
+                        rows.iter().map(|&i| (t[i], sim[i])),
+                        BLUE.stroke_width(3),
+                    ))
+                    .map_err(err)?
+                    .label("simulated")
+                    .legend(|(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 16, y)], BLUE.stroke_width(3))
+                    });
+                if k == 0 {
+                    chart
+                        .configure_series_labels()
+                        .background_style(WHITE.mix(0.85))
+                        .border_style(INK)
+                        .label_font((FONT, 12))
+                        .position(SeriesLabelPosition::UpperLeft)
+                        .draw()
+                        .map_err(err)?;
+                }
+            }
+            Ok(())
+        }
+    )
+}
+
+/// One line of a panel: label, values, colour, stroke width.
+type Line<'a> = (&'a str, &'a Vec<f64>, RGBColor, u32);
+
+/// Saccade (paper Figs. 8–10): position and velocity, desired vs simulated; LR and MR
+/// activations with the scaled firing rate; torsion.
+pub fn saccade(dir: &Path, stem: &str, table: &Frame, title: &str, status: &str) -> Result<Figure> {
+    let t: Vec<f64> = table.f64s("t_s")?.iter().map(|t| t * 1e3).collect();
+    let series = |c: &str| table.f64s(c);
+    let (h_des, h_sim) = (series("h_desired_deg")?, series("h_sim_deg")?);
+    let (v_des, v_sim) = (series("h_vel_desired_deg_s")?, series("h_vel_sim_deg_s")?);
+    let (lr, mr, fr) = (series("LR")?, series("MR")?, series("fr_scaled")?);
+    let qp = series("qp_activation_prescribed")?;
+    let (t_des, t_sim) = (series("torsion_desired_deg")?, series("torsion_sim_deg")?);
+    let desired_label = format!("desired ({status})");
+    let panels: Vec<(&str, &str, Vec<Line<'_>>)> = vec![
+        (
+            "horizontal position",
+            "abduction + [deg]",
+            vec![
+                (desired_label.as_str(), &h_des, INK, 1),
+                ("simulated (run 2)", &h_sim, BLUE, 3),
+            ],
+        ),
+        (
+            "horizontal velocity",
+            "[deg/s]",
+            vec![
+                ("desired", &v_des, INK, 1),
+                ("simulated (run 2)", &v_sim, BLUE, 3),
+            ],
+        ),
+        (
+            "innervation",
+            "activation [1]",
+            vec![
+                ("LR, run 2 (= scaled FR)", &lr, VERMILLION, 3),
+                ("LR computed by the QP (run 1)", &qp, ORANGE, 1),
+                ("scaled firing rate", &fr, PURPLE, 1),
+                ("MR, run 2", &mr, GREEN, 3),
+            ],
+        ),
+        (
+            "torsion (Listing)",
+            "extorsion + [deg]",
+            vec![
+                ("desired", &t_des, INK, 1),
+                ("simulated (run 2)", &t_sim, BLUE, 3),
+            ],
+        ),
+    ];
+    figure!(
+        dir,
+        stem,
+        (1200, 820),
+        format!(
+            "{title} (cf. Wei 2010 Figs. 8-10): desired trace status {status}; run 2 drives LR with the scaled firing rate."
+        ),
+        |root: &DrawingArea<_, Shift>| -> Result<()> {
+            let areas = root.split_evenly((2, 2));
+            for (area, (name, unit, lines)) in areas.iter().zip(&panels) {
+                let (y0, y1) = finite_range(lines.iter().flat_map(|l| l.1.iter().copied()), 0.05);
+                let (x0, x1) = finite_range(t.iter().copied(), 0.0);
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("{title}: {name}"), (FONT, 17))
+                    .margin(8)
+                    .x_label_area_size(34)
+                    .y_label_area_size(56)
+                    .build_cartesian_2d(x0..x1, y0..y1)
+                    .map_err(err)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("time from onset [ms]")
+                    .y_desc(*unit)
+                    .label_style((FONT, 13))
+                    .axis_desc_style((FONT, 13))
+                    .draw()
+                    .map_err(err)?;
+                for (label, ys, colour, w) in lines {
+                    let c = *colour;
+                    let w = *w;
+                    chart
+                        .draw_series(LineSeries::new(
+                            t.iter()
+                                .zip(ys.iter())
+                                .map(|(a, b)| (*a, *b))
+                                .filter(|p| p.1.is_finite()),
+                            c.stroke_width(w),
+                        ))
+                        .map_err(err)?
+                        .label(*label)
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(w))
+                        });
+                }
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.85))
+                    .border_style(INK)
+                    .label_font((FONT, 12))
+                    .position(SeriesLabelPosition::LowerRight)
+                    .draw()
+                    .map_err(err)?;
+            }
+            Ok(())
+        }
+    )
+}
+
+/// Iso-innervation contours of LR and MR over the gaze grid (paper Fig. 5).
+pub fn maps(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
+    let h = table.f64s("h_deg")?;
+    let v = table.f64s("v_deg")?;
+    let mut xs: Vec<f64> = h.clone();
+    xs.sort_by(f64::total_cmp);
+    xs.dedup();
+    let mut ys: Vec<f64> = v.clone();
+    ys.sort_by(f64::total_cmp);
+    ys.dedup();
+    let grid_of = |col: &[f64]| -> Vec<Vec<f64>> {
+        ys.iter()
+            .map(|&y| {
+                xs.iter()
+                    .map(|&x| {
+                        (0..h.len())
+                            .find(|&i| h[i] == x && v[i] == y)
+                            .map_or(f64::NAN, |i| col[i])
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let lr = grid_of(&table.f64s("LR")?);
+    let mr = grid_of(&table.f64s("MR")?);
+    figure!(
+        dir,
+        stem,
+        (1200, 560),
+        "Innervation maps (cf. Wei 2010 Fig. 5): iso-activation lines of LR and MR over the gaze grid (Listing's law); large red circles are gazes the plant could not fixate.".to_string(),
+        |root: &DrawingArea<_, Shift>| -> Result<()> {
+            let areas = root.split_evenly((1, 2));
+            for (area, (name, z, colour)) in areas.iter().zip([("LR", &lr, VERMILLION), ("MR", &mr, BLUE)])
+            {
+                let (x0, x1) = finite_range(xs.iter().copied(), 0.02);
+                let (y0, y1) = finite_range(ys.iter().copied(), 0.02);
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("{name} static activation"), (FONT, 18))
+                    .margin(10)
+                    .x_label_area_size(36)
+                    .y_label_area_size(46)
+                    .build_cartesian_2d(x0..x1, y0..y1)
+                    .map_err(err)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("horizontal gaze, abduction + [deg Fick]")
+                    .y_desc("vertical gaze, elevation + [deg]")
+                    .label_style((FONT, 13))
+                    .axis_desc_style((FONT, 13))
+                    .draw()
+                    .map_err(err)?;
+                for level in contour::levels(z, 8) {
+                    let segs = contour::contour(&xs, &ys, z, level);
+                    chart
+                        .draw_series(
+                            segs.iter()
+                                .map(|s| PathElement::new(vec![s[0], s[1]], colour.stroke_width(2))),
+                        )
+                        .map_err(err)?;
+                    // label each level once, where it crosses the middle of the vertical range
+                    let mid = 0.5 * (y0 + y1);
+                    if let Some(s) = segs
+                        .iter()
+                        .min_by(|a, b| (a[0].1 - mid).abs().total_cmp(&(b[0].1 - mid).abs()))
+                    {
+                        chart
+                            .draw_series(std::iter::once(Text::new(
+                                format!("{level:.2}"),
+                                s[0],
+                                (FONT, 12).into_font().color(&INK),
+                            )))
+                            .map_err(err)?;
+                    }
+                }
+                // grid points; failed ones as crosses
+                chart
+                    .draw_series(ys.iter().enumerate().flat_map(|(j, &y)| {
+                        xs.iter().enumerate().map(move |(i, &x)| {
+                            let ok = z[j][i].is_finite();
+                            EmptyElement::at((x, y))
+                                + Circle::new((0, 0), if ok { 2 } else { 5 }, if ok { INK.filled() } else { VERMILLION.stroke_width(2) })
+                        })
+                    }))
+                    .map_err(err)?;
+            }
+            Ok(())
+        }
+    )
+}
+
+/// SOP deviations (paper Fig. 11): at each grid gaze a cross displaced by the deviation
+/// (×`gain`) and tilted by the torsional deviation.
+pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
+    let h = table.f64s("h_deg")?;
+    let v = table.f64s("v_deg")?;
+    let dh = table.f64s("dev_h_deg")?;
+    let dv = table.f64s("dev_v_deg")?;
+    let dt = table.f64s("dev_t_deg")?;
+    let gain = 1.0;
+    figure!(
+        dir,
+        stem,
+        (900, 820),
+        "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (counter-clockwise = extorsion, right eye).".to_string(),
+        |root: &DrawingArea<_, Shift>| -> Result<()> {
+            let (x0, x1) = finite_range(h.iter().chain(&h).copied().chain(h.iter().zip(&dh).map(|(a, b)| a + gain * b)), 0.12);
+            let (y0, y1) = finite_range(v.iter().copied().chain(v.iter().zip(&dv).map(|(a, b)| a + gain * b)), 0.12);
+            let mut chart = ChartBuilder::on(root)
+                .caption("Superior oblique palsy: deviation at each gaze", (FONT, 18))
+                .margin(12)
+                .x_label_area_size(38)
+                .y_label_area_size(48)
+                .build_cartesian_2d(x0..x1, y0..y1)
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc("horizontal, abduction + [deg Fick]")
+                .y_desc("vertical, elevation + [deg]")
+                .label_style((FONT, 13))
+                .axis_desc_style((FONT, 13))
+                .draw()
+                .map_err(err)?;
+            let arm = 1.5;
+            for i in 0..h.len() {
+                if !(dh[i].is_finite() && dv[i].is_finite() && dt[i].is_finite()) {
+                    chart
+                        .draw_series(std::iter::once(Text::new("failed", (h[i], v[i]), (FONT, 12).into_font().color(&VERMILLION))))
+                        .map_err(err)?;
+                    continue;
+                }
+                let (cx, cy) = (h[i] + gain * dh[i], v[i] + gain * dv[i]);
+                let a = dt[i].to_radians();
+                let (c, s) = (a.cos(), a.sin());
+                let arms = [
+                    vec![(cx - arm * c, cy - arm * s), (cx + arm * c, cy + arm * s)],
+                    vec![(cx + arm * s, cy - arm * c), (cx - arm * s, cy + arm * c)],
+                ];
+                chart
+                    .draw_series(std::iter::once(PathElement::new(vec![(h[i], v[i]), (cx, cy)], SKY.stroke_width(1))))
+                    .map_err(err)?;
+                chart
+                    .draw_series(arms.into_iter().map(|p| PathElement::new(p, BLUE.stroke_width(3))))
+                    .map_err(err)?;
+                chart
+                    .draw_series(std::iter::once(Circle::new((h[i], v[i]), 2, INK.filled())))
+                    .map_err(err)?;
+            }
+            Ok(())
+        }
+    )
+}
+
+/// Fit convergence: cost vs iteration (log scale), one line per start.
+pub fn fit_cost(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
+    let start = trace.f64s("start")?;
+    let it = trace.f64s("iteration")?;
+    let cost = trace.f64s("cost")?;
+    let accepted = trace.strs("accepted")?;
+    let mut starts: Vec<f64> = start.clone();
+    starts.sort_by(f64::total_cmp);
+    starts.dedup();
+    let palette = [BLUE, VERMILLION, GREEN, ORANGE, PURPLE, SKY, INK];
+    figure!(
+        dir,
+        stem,
+        (900, 560),
+        "Cost after each iteration (filled = step accepted, open = rejected).".to_string(),
+        |root: &DrawingArea<_, Shift>| -> Result<()> {
+            let (c0, c1) = finite_range(cost.iter().copied().filter(|c| *c > 0.0), 0.0);
+            let (c0, c1) = (c0.max(1e-12) * 0.8, c1 * 1.25);
+            let (x0, x1) = finite_range(it.iter().copied(), 0.02);
+            let mut chart = ChartBuilder::on(root)
+                .caption("Fit convergence", (FONT, 18))
+                .margin(12)
+                .x_label_area_size(38)
+                .y_label_area_size(70)
+                .build_cartesian_2d(x0..x1, (c0..c1).log_scale())
+                .map_err(err)?;
+            chart
+                .configure_mesh()
+                .x_desc("iteration")
+                .y_desc("cost ½‖r‖² [1] (log)")
+                .label_style((FONT, 13))
+                .axis_desc_style((FONT, 13))
+                .draw()
+                .map_err(err)?;
+            for (k, s) in starts.iter().enumerate() {
+                let colour = palette[k % palette.len()];
+                let rows: Vec<usize> = (0..it.len()).filter(|&i| start[i] == *s).collect();
+                chart
+                    .draw_series(LineSeries::new(
+                        rows.iter().map(|&i| (it[i], cost[i])),
+                        colour.stroke_width(2),
+                    ))
+                    .map_err(err)?
+                    .label(format!("start {s}"))
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 16, y)], colour.stroke_width(2))
+                    });
+                chart
+                    .draw_series(rows.iter().map(|&i| {
+                        let ok = accepted[i] == "true";
+                        Circle::new(
+                            (it[i], cost[i]),
+                            4,
+                            if ok {
+                                colour.filled()
+                            } else {
+                                colour.stroke_width(1)
+                            },
+                        )
+                    }))
+                    .map_err(err)?;
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(INK)
+                .label_font((FONT, 12))
+                .draw()
+                .map_err(err)?;
+            Ok(())
+        }
+    )
+}
+
+/// The parameter correlation matrix as a heat map (blue −1 … white 0 … vermillion +1);
+/// rows carry the names, columns their numbers.
+pub fn correlation(dir: &Path, stem: &str, names: &[String], corr: &[Vec<f64>]) -> Result<Figure> {
+    let n = names.len();
+    let colour = |c: f64| -> RGBColor {
+        if !c.is_finite() {
+            return RGBColor(200, 200, 200);
+        }
+        let (base, t) = if c >= 0.0 {
+            (VERMILLION, c.min(1.0))
+        } else {
+            (BLUE, (-c).min(1.0))
+        };
+        let mix = |a: u8| (255.0 + (f64::from(a) - 255.0) * t).round() as u8;
+        RGBColor(mix(base.0), mix(base.1), mix(base.2))
+    };
+    figure!(
+        dir,
+        stem,
+        (900, 820),
+        "Correlation of the fitted parameters from (JᵀJ)⁻¹ at the optimum; grey = not identifiable (zero standard error). Column k is the parameter of row k.".to_string(),
+        |root: &DrawingArea<_, Shift>| -> Result<()> {
+            let nf = n.max(1) as f64;
+            let mut chart = ChartBuilder::on(root)
+                .caption("Parameter correlations at the optimum", (FONT, 18))
+                .margin(12)
+                .margin_left(240)
+                .margin_bottom(40)
+                .build_cartesian_2d(0.0..nf, 0.0..nf)
+                .map_err(err)?;
+            for i in 0..n {
+                for j in 0..n {
+                    let c = corr.get(i).and_then(|r| r.get(j)).copied().unwrap_or(f64::NAN);
+                    // row 0 at the top
+                    let (x, y) = (j as f64, (n - 1 - i) as f64);
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(x, y), (x + 1.0, y + 1.0)],
+                            colour(c).filled(),
+                        )))
+                        .map_err(err)?;
+                    let text = if c.is_finite() { format!("{c:.2}") } else { "n/a".into() };
+                    let style = TextStyle::from((FONT, 14).into_font())
+                        .color(&INK)
+                        .pos(Pos::new(HPos::Center, VPos::Center));
+                    chart
+                        .draw_series(std::iter::once(Text::new(text, (x + 0.5, y + 0.5), style)))
+                        .map_err(err)?;
+                }
+            }
+            // names left of the rows and numbers under the columns, on the root area
+            // (outside the plot, where the chart would clip them)
+            for (i, name) in names.iter().enumerate() {
+                let (px, py) = chart.backend_coord(&(0.0, (n - 1 - i) as f64 + 0.5));
+                let left = TextStyle::from((FONT, 13).into_font())
+                    .color(&INK)
+                    .pos(Pos::new(HPos::Right, VPos::Center));
+                root.draw(&Text::new(format!("{} {name}", i + 1), (px - 8, py), left))
+                    .map_err(err)?;
+                let (qx, qy) = chart.backend_coord(&(i as f64 + 0.5, 0.0));
+                let below = TextStyle::from((FONT, 13).into_font())
+                    .color(&INK)
+                    .pos(Pos::new(HPos::Center, VPos::Top));
+                root.draw(&Text::new(format!("{}", i + 1), (qx, qy + 8), below))
+                    .map_err(err)?;
+            }
+            Ok(())
+        }
+    )
+}

@@ -1,0 +1,90 @@
+//! Provenance stamps shared by every writer of run directories (`sim run`, `fit`,
+//! `report`): a content hash of an input file and the UTC time, without extra crates.
+
+use std::path::Path;
+
+use crate::error::{Result, SimError};
+
+/// FNV-1a 64 of a file's bytes, as `fnv1a64:<16 hex digits>` (a change detector for
+/// manifests, not a cryptographic hash).
+///
+/// # Errors
+/// [`SimError::Io`] naming the file.
+pub fn file_hash(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(format!("fnv1a64:{:016x}", fnv1a64(&bytes)))
+}
+
+/// FNV-1a 64 of bytes.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Civil UTC date and time (year, month, day, hour, minute, second) of a Unix time.
+pub fn civil_utc(unix_s: i64) -> (i64, u32, u32, u32, u32, u32) {
+    let (days, rem) = (unix_s.div_euclid(86_400), unix_s.rem_euclid(86_400));
+    // days since 1970-01-01 to the proleptic Gregorian calendar (Hinnant's algorithm)
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    (
+        y,
+        m,
+        d,
+        (rem / 3600) as u32,
+        (rem % 3600 / 60) as u32,
+        (rem % 60) as u32,
+    )
+}
+
+fn now_unix() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() as i64)
+}
+
+/// The current UTC time as `YYYYMMDDTHHMMSSZ` (for folder names).
+pub fn utc_stamp() -> String {
+    let (y, m, d, hh, mm, ss) = civil_utc(now_unix());
+    format!("{y:04}{m:02}{d:02}T{hh:02}{mm:02}{ss:02}Z")
+}
+
+/// The current UTC time as `YYYY-MM-DD HH:MM:SS UTC` (for reports).
+pub fn utc_now() -> String {
+    let (y, m, d, hh, mm, ss) = civil_utc(now_unix());
+    format!("{y:04}-{m:02}-{d:02} {hh:02}:{mm:02}:{ss:02} UTC")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn civil_dates() {
+        assert_eq!(civil_utc(0), (1970, 1, 1, 0, 0, 0));
+        // 2000-02-29 12:34:56 UTC = 951827696
+        assert_eq!(civil_utc(951_827_696), (2000, 2, 29, 12, 34, 56));
+        // 2026-12-12 00:00:00 UTC = 1797033600
+        assert_eq!(civil_utc(1_797_033_600), (2026, 12, 12, 0, 0, 0));
+    }
+
+    #[test]
+    fn fnv_reference_values() {
+        assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+    }
+}

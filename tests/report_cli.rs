@@ -1,0 +1,264 @@
+//! End-to-end tests of `report` (issue #7) on run directories produced by the real
+//! runners and the real fitter at reduced resolution.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use sim::experiment::{ExperimentDef, ExperimentKind, runner};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("report-e2e-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs a shipped experiment (optionally on a smaller grid) into `out`.
+fn run_experiment(name: &str, out: &Path, grid: Option<(Vec<f64>, Vec<f64>)>) {
+    let mut def = ExperimentDef::load(&root().join("datasets/experiments").join(name)).unwrap();
+    if let Some((h, v)) = grid {
+        match &mut def.experiment {
+            ExperimentKind::Sop(s) => (s.grid.h_deg, s.grid.v_deg) = (h, v),
+            ExperimentKind::InnervationMaps(m) => (m.grid.h_deg, m.grid.v_deg) = (h, v),
+            _ => panic!("{name} has no grid"),
+        }
+    }
+    let model = runner::compile_model(&def).unwrap();
+    let output = runner::run(&model, &def).unwrap();
+    runner::write(out, &def, &output, 0.0).unwrap();
+}
+
+fn report(dir: &Path) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_report"))
+        .arg(dir)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr),
+    )
+}
+
+/// Every PNG listed decodes with the stated size and is not blank; every SVG parses as
+/// XML; every `src`/`href` of the page names an existing file. Returns the page.
+fn check_report(dir: &Path) -> String {
+    let rep = dir.join("report");
+    let list: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep.join("figures.json")).unwrap()).unwrap();
+    let figs = list.as_array().unwrap();
+    assert!(!figs.is_empty());
+    for f in figs {
+        let png = rep.join(f["png"].as_str().unwrap());
+        let img = image::open(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+        assert_eq!(
+            (u64::from(img.width()), u64::from(img.height())),
+            (f["width"].as_u64().unwrap(), f["height"].as_u64().unwrap()),
+            "{}",
+            png.display()
+        );
+        let rgb = img.to_rgb8();
+        let inked = rgb.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+        assert!(
+            inked * 50 > rgb.len() / 3,
+            "{} is nearly blank",
+            png.display()
+        );
+        let svg = rep.join(f["svg"].as_str().unwrap());
+        let text = std::fs::read_to_string(&svg).unwrap();
+        let doc = roxmltree::Document::parse(&text)
+            .unwrap_or_else(|e| panic!("{} is not XML: {e}", svg.display()));
+        assert_eq!(doc.root_element().tag_name().name(), "svg");
+        // text is drawn as text, with the embedded font family
+        assert!(text.contains("<text"), "{} has no text", svg.display());
+    }
+    let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
+    for attr in ["src=\"", "href=\""] {
+        for part in html.split(attr).skip(1) {
+            let target = &part[..part.find('"').unwrap()];
+            assert!(!target.contains("://"), "external reference {target}");
+            assert!(
+                rep.join(target).is_file(),
+                "{target} referenced but missing"
+            );
+        }
+    }
+    assert!(html.starts_with("<!DOCTYPE html>") && html.trim_end().ends_with("</html>"));
+    html
+}
+
+/// The four experiment kinds render with their figure, their metric table beside the
+/// paper's values, and a MODELLED banner exactly where the data are MODELLED.
+#[test]
+fn experiment_reports_have_valid_figures_tables_and_banners() {
+    let dir = scratch("exp");
+    let runs = [
+        ("pursuit.toml", "pursuit", None),
+        ("saccade_10.toml", "saccade_10", None),
+        ("sop.toml", "sop", Some((vec![-10.0, 10.0], vec![-10.0]))),
+        (
+            "innervation_maps.toml",
+            "maps",
+            Some((vec![-10.0, 0.0, 10.0], vec![-10.0, 0.0, 10.0])),
+        ),
+    ];
+    for (file, name, grid) in runs {
+        let out = dir.join(name);
+        run_experiment(file, &out, grid);
+        let (ok, log) = report(&out);
+        assert!(ok, "{name}: {log}");
+        let html = check_report(&out);
+        let banner = html.contains("class=\"banner\"");
+        match name {
+            "pursuit" => {
+                assert!(banner);
+                assert!(
+                    html.contains("Table 2") && html.contains("9.50"),
+                    "paper's LR middle MPD"
+                );
+                assert!(html.contains("pursuit_strain.png"));
+            }
+            "saccade_10" => {
+                assert!(banner);
+                assert!(
+                    html.contains("Table 3") && html.contains("34.31"),
+                    "paper's velocity RMSE"
+                );
+            }
+            "sop" => {
+                assert!(!banner, "SOP has no MODELLED data");
+                assert!(html.contains("2.50"), "paper's vertical SOP difference");
+                assert!(html.contains("sop_deviation.png"));
+            }
+            _ => {
+                assert!(!banner);
+                assert!(html.contains("maps_maps.png"));
+            }
+        }
+        assert!(!html.contains("Not drawn"), "{name}: {html}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+fn tiny_fit(dir: &Path) -> PathBuf {
+    let out = dir.join("fit");
+    let opts = fit::run::RunOptions {
+        config: root().join("datasets/fit/coupling.toml"),
+        out: out.clone(),
+        threads: 2,
+        starts: 1,
+        seed: 1,
+        max_evals: Some(3),
+        solver: None,
+        quiet: true,
+        resume: false,
+        command_line: "report test: fit --target coupling --max-evals 3".into(),
+    };
+    fit::run::run(&opts).unwrap();
+    out
+}
+
+/// A fit directory renders its parameter table, convergence plot and correlation map;
+/// deleting a file it needs is reported on the page while the rest still renders.
+#[test]
+fn fit_report_renders_and_survives_a_missing_file() {
+    let dir = scratch("fit");
+    let out = tiny_fit(&dir);
+    let (ok, log) = report(&out);
+    assert!(ok, "{log}");
+    let html = check_report(&out);
+    assert!(html.contains("Fitted parameters") && html.contains("coupling_stiffness"));
+    assert!(html.contains("fit_cost.png") && html.contains("fit_correlation.png"));
+    assert!(html.contains("fnv1a64:"), "provenance hashes");
+    // the coupling target has no experiment curves: said, not hidden
+    assert!(html.contains("Not drawn") && html.contains("predicted"));
+
+    std::fs::remove_file(out.join("trace.csv")).unwrap();
+    std::fs::remove_dir_all(out.join("report")).unwrap();
+    let (ok, log) = report(&out);
+    assert!(ok, "{log}");
+    assert!(
+        log.contains("trace.csv"),
+        "the message names the missing file: {log}"
+    );
+    let html = check_report(&out);
+    assert!(html.contains("trace.csv does not exist"));
+    assert!(html.contains("fit_correlation.png") && !html.contains("fit_cost.png"));
+
+    // not a run directory at all
+    let (ok, log) = report(&dir.join("nothing-here"));
+    assert!(!ok && log.contains("neither"), "{log}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Headless Chromium renders the page to a screenshot that is not blank. `.ci/run`
+/// installs Debian's chromium and sets REPORT_REQUIRE_BROWSER=1; elsewhere the test is
+/// skipped (with a message) when no browser is installed.
+#[test]
+fn browser_renders_the_page() {
+    let browser = ["/usr/bin/chromium", "/usr/bin/chromium-browser"]
+        .into_iter()
+        .map(PathBuf::from)
+        .find(|p| p.is_file());
+    let Some(browser) = browser else {
+        assert!(
+            std::env::var("REPORT_REQUIRE_BROWSER").is_err(),
+            "REPORT_REQUIRE_BROWSER is set but chromium is not installed"
+        );
+        eprintln!("skipped: no chromium (apt-get install chromium; .ci/run does)");
+        return;
+    };
+    let dir = scratch("browser");
+    let out = dir.join("sop");
+    run_experiment("sop.toml", &out, Some((vec![0.0], vec![-10.0])));
+    let (ok, log) = report(&out);
+    assert!(ok, "{log}");
+    let shot = dir.join("shot.png");
+    let status = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--window-size=1200,1600",
+        ])
+        .arg(format!("--user-data-dir={}", dir.join("profile").display()))
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(format!(
+            "file://{}",
+            out.join("report/index.html")
+                .canonicalize()
+                .unwrap()
+                .display()
+        ))
+        .output()
+        .unwrap();
+    assert!(
+        shot.is_file(),
+        "no screenshot: {}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let img = image::open(&shot).unwrap().to_rgb8();
+    let inked = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+    let mut colours: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+    colours.sort_unstable();
+    colours.dedup();
+    assert!(
+        inked * 20 > img.len() / 3,
+        "screenshot nearly blank ({inked} inked pixels)"
+    );
+    assert!(
+        colours.len() > 50,
+        "screenshot has only {} colours",
+        colours.len()
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
