@@ -157,6 +157,7 @@ fn tiny_fit(dir: &Path) -> PathBuf {
         quiet: true,
         resume: false,
         command_line: "report test: fit --target coupling --max-evals 3".into(),
+        max_wall_s: None,
     };
     fit::run::run(&opts).unwrap();
     out
@@ -260,5 +261,70 @@ fn browser_renders_the_page() {
         "screenshot has only {} colours",
         colours.len()
     );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// `scripts/nightly` (on a small target): a dated run directory with its report, a
+/// one-line summary comparing with the previous night, a flagged regression when the
+/// previous night was better, and a non-zero exit when a stage fails.
+#[test]
+fn nightly_script_compares_with_the_previous_night() {
+    let bin = Path::new(env!("CARGO_BIN_EXE_report"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    if !bin.join("fit").is_file() {
+        // `cargo nextest run --workspace` (the README's command) builds every binary
+        eprintln!("skipped: no fit binary beside report in {}", bin.display());
+        return;
+    }
+    let dir = scratch("nightly");
+    let night = |day: &str, target: &str| {
+        let out = Command::new("bash")
+            .arg(root().join("scripts/nightly"))
+            .env("NIGHTLY_DIR", &dir)
+            .env("NIGHTLY_TARGET", target)
+            .env("NIGHTLY_MAX_EVALS", "3")
+            .env("NIGHTLY_DATE", day)
+            .env("NIGHTLY_BIN_DIR", &bin)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stdout).trim().to_string(),
+        )
+    };
+    let (code, line) = night("2026-01-01", "coupling");
+    assert_eq!(code, Some(0), "{line}");
+    assert!(
+        line.starts_with("nightly 2026-01-01:") && line.contains("no previous run"),
+        "{line}"
+    );
+    assert!(dir.join("2026-01-01/report/index.html").is_file());
+
+    let (code, line) = night("2026-01-02", "coupling");
+    assert_eq!(code, Some(0), "{line}");
+    assert!(line.contains("vs") && line.contains("2026-01-01"), "{line}");
+    assert!(line.contains("no regression"), "{line}");
+    assert_eq!(line.lines().count(), 1);
+
+    // make the previous night look better: tonight's unchanged cost is then a regression
+    let prev = dir.join("2026-01-02/result.json");
+    let mut r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&prev).unwrap()).unwrap();
+    let cost = r["cost"].as_f64().unwrap();
+    r["cost"] = serde_json::json!(cost * 0.5);
+    std::fs::write(&prev, r.to_string()).unwrap();
+    let (code, line) = night("2026-01-03", "coupling");
+    assert_eq!(code, Some(0), "{line}");
+    assert!(
+        line.contains("REGRESSION") && line.contains("cost"),
+        "{line}"
+    );
+
+    // a failing stage: an unknown target makes the fit fail
+    let (code, line) = night("2026-01-04", "no-such-target");
+    assert_eq!(code, Some(2), "{line}");
+    assert!(line.contains("FAILED at fit"), "{line}");
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -14,7 +14,8 @@
 //! the simulation fails is a rejected step: it is counted, logged in the KV, and the run
 //! goes on. Stops: evaluation budget, iteration limit, relative cost decrease of an
 //! accepted step below `ftol`, step norm below `xtol`, projected gradient below 1e-10, or
-//! μ above 1e12 (no descent possible).
+//! μ above 1e12 (no descent possible), and, when a wall-time budget is set, the first
+//! iteration that ends past it (the one non-deterministic stop, for nightly jobs).
 //!
 //! Jacobian: central differences with step `fd_step` in x (one-sided at a bound or
 //! where one side fails); columns evaluated in parallel on the run's rayon pool, each
@@ -210,6 +211,10 @@ pub struct BoundedLm {
     pub cost_start: Option<f64>,
     #[serde(skip)]
     started: Option<std::time::Instant>,
+    /// Stop after the first iteration that ends past this wall-clock time (nightly jobs;
+    /// not part of the deterministic state, so it is not checkpointed).
+    #[serde(skip)]
+    pub deadline: Option<std::time::Instant>,
 }
 
 impl BoundedLm {
@@ -227,6 +232,7 @@ impl BoundedLm {
             counts: (0, 0),
             cost_start: None,
             started: None,
+            deadline: None,
         }
     }
 }
@@ -378,6 +384,12 @@ impl Solver<FitProblem, LmState> for BoundedLm {
         });
         if evals >= self.max_evals {
             self.stop = Some(format!("evaluation budget {} reached", self.max_evals));
+        }
+        if self
+            .deadline
+            .is_some_and(|d| std::time::Instant::now() >= d)
+        {
+            self.stop = Some("wall-time budget reached".into());
         }
         Ok((state, Some(kv)))
     }

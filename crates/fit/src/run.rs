@@ -65,6 +65,8 @@ pub struct RunOptions {
     pub resume: bool,
     /// The command line, for the manifest.
     pub command_line: String,
+    /// Wall-time budget \[s\]: each start stops after the iteration that ends past it.
+    pub max_wall_s: Option<f64>,
 }
 
 /// The outcome of one start.
@@ -300,6 +302,9 @@ fn run_start(
                 solver = ck.solver;
                 x = ck.x;
             }
+            solver.deadline = opts.max_wall_s.map(|s| {
+                std::time::Instant::now() + std::time::Duration::from_secs_f64(s.max(0.0))
+            });
             let done = solver.trace.len() as u64;
             let finished = solver.stop.is_some() || done >= config.max_iters;
             let (solver, state) = if finished {
@@ -364,8 +369,12 @@ fn run_start(
             let cost_start = nm_problem
                 .cost(&x0)
                 .map_err(|e| FitError::Solver(e.to_string()))?;
-            let res = Executor::new(nm_problem, nm)
-                .configure(|s| s.max_iters(config.max_iters.max(max_evals as u64 / 2)))
+            let mut exec = Executor::new(nm_problem, nm)
+                .configure(|s| s.max_iters(config.max_iters.max(max_evals as u64 / 2)));
+            if let Some(s) = opts.max_wall_s {
+                exec = exec.timeout(std::time::Duration::from_secs_f64(s.max(0.0)));
+            }
+            let res = exec
                 .run()
                 .map_err(|e| FitError::Solver(format!("start {start}: {e}")))?;
             let x = clamp(
@@ -613,6 +622,7 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
         "starts": opts.starts,
         "seed": opts.seed,
         "max_evals": config.max_evals,
+        "max_wall_s": opts.max_wall_s,
     });
     write_json(&manifest_path, &manifest)?;
 

@@ -17,6 +17,10 @@
 //! figure captions repeat the data status. A missing or unreadable file is reported in
 //! the page's "Not drawn" list (and on stderr) and the rest is still rendered.
 //!
+//! [`compare`] turns two run directories into the one-line regression check of the nightly
+//! job (`scripts/nightly`): every score is lower-is-better (fit cost, RMSEs, MPDs) and a
+//! score regresses when it is worse than the previous run's by more than the tolerance.
+//!
 //! Tables are read with polars ([`data`]); figures are drawn with plotters using a font
 //! compiled into the binary ([`figures`]); iso-lines come from [`contour`].
 #![warn(missing_docs)]
@@ -559,5 +563,135 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
         index,
         figures: page.figures,
         problems: page.problems,
+    })
+}
+
+/// Lower-is-better numbers of a run directory, by name: a fit's `cost`, and every error
+/// metric of its experiments (or of a `sim run` directory's `metrics.json`).
+pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
+    const ERRORS: [&str; 6] = [
+        "position_rmse_deg",
+        "velocity_rmse_deg_s",
+        "peak_velocity_diff_deg_s",
+        "max_torsion_error_deg",
+        "rms_sd_residual",
+        "max_fixation_error_deg",
+    ];
+    let mut out = Vec::new();
+    let mut from_metrics = |prefix: &str, m: &Value| {
+        for k in ERRORS {
+            if let Some(v) = m[k].as_f64() {
+                out.push((format!("{prefix}{k}"), v));
+            }
+        }
+        if let Some(mpd) = m["mpd_percent"].as_object() {
+            for (muscle, segs) in mpd {
+                for (seg, v) in segs.as_object().into_iter().flatten() {
+                    if let Some(v) = v.as_f64() {
+                        out.push((format!("{prefix}mpd_percent.{muscle}.{seg}"), v));
+                    }
+                }
+            }
+        }
+    };
+    if run_dir.join("result.json").is_file() {
+        let r = read_json(&run_dir.join("result.json"))?;
+        let cost = r["cost"]
+            .as_f64()
+            .ok_or_else(|| anyhow!("{}: result.json has no cost", run_dir.display()))?;
+        let mut dirs: Vec<PathBuf> = std::fs::read_dir(run_dir.join("predicted"))
+            .map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).collect())
+            .unwrap_or_default();
+        dirs.sort();
+        for d in dirs {
+            if let Ok(m) = read_json(&d.join("metrics.json")) {
+                let name = d.file_name().map(|n| n.to_string_lossy().into_owned());
+                from_metrics(&format!("{}.", name.unwrap_or_default()), &m);
+            }
+        }
+        out.insert(0, ("cost".to_string(), cost));
+    } else {
+        from_metrics("", &read_json(&run_dir.join("metrics.json"))?);
+    }
+    Ok(out)
+}
+
+/// A one-line comparison of a run with a previous one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Comparison {
+    /// The line to print.
+    pub line: String,
+    /// The scores that got worse by more than the tolerance: (name, previous, now).
+    pub regressions: Vec<(String, f64, f64)>,
+}
+
+/// Compares the scores of `run_dir` with those of `previous`: a score regresses when it
+/// exceeds the previous value by more than `tolerance` (relative) — all scores are
+/// lower-is-better.
+///
+/// # Errors
+/// If either directory has no readable scores.
+pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Result<Comparison> {
+    let now = scores(run_dir)?;
+    let first = now
+        .first()
+        .map_or_else(String::new, |(k, v)| format!("{k} {v:.6}"));
+    let Some(prev_dir) = previous else {
+        return Ok(Comparison {
+            line: format!(
+                "{}: {first}; {} scores; no previous run to compare with",
+                run_dir.display(),
+                now.len()
+            ),
+            regressions: Vec::new(),
+        });
+    };
+    let before = scores(prev_dir)?;
+    let mut regressions = Vec::new();
+    let mut compared = 0;
+    for (k, v) in &now {
+        if let Some((_, p)) = before.iter().find(|(q, _)| q == k) {
+            compared += 1;
+            if *v > p + tolerance * p.abs() + 1e-12 {
+                regressions.push((k.clone(), *p, *v));
+            }
+        }
+    }
+    let head = match (
+        now.first(),
+        before
+            .iter()
+            .find(|(k, _)| Some(k) == now.first().map(|f| &f.0)),
+    ) {
+        (Some((k, v)), Some((_, p))) => format!(
+            "{k} {v:.6} (previous {p:.6}, {:+.1} %)",
+            if *p != 0.0 {
+                (v - p) / p.abs() * 100.0
+            } else {
+                0.0
+            }
+        ),
+        _ => first,
+    };
+    let tail = if regressions.is_empty() {
+        format!("no regression beyond {:.0} %", tolerance * 100.0)
+    } else {
+        format!(
+            "REGRESSION beyond {:.0} %: {}",
+            tolerance * 100.0,
+            regressions
+                .iter()
+                .map(|(k, p, v)| format!("{k} {p:.4} -> {v:.4}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    Ok(Comparison {
+        line: format!(
+            "{} vs {}: {head}; {compared} scores compared; {tail}",
+            run_dir.display(),
+            prev_dir.display()
+        ),
+        regressions,
     })
 }

@@ -46,6 +46,10 @@ struct Cli {
     /// No per-iteration log lines.
     #[arg(long)]
     quiet: bool,
+    /// Wall-time budget [s]: stop after the iteration that ends past it (nightly jobs; the
+    /// result then depends on the machine's speed).
+    #[arg(long)]
+    max_wall_s: Option<f64>,
 }
 
 fn main() -> ExitCode {
@@ -92,6 +96,7 @@ fn main() -> ExitCode {
         quiet: cli.quiet,
         resume: cli.resume.is_some(),
         command_line: std::env::args().collect::<Vec<_>>().join(" "),
+        max_wall_s: cli.max_wall_s,
     };
     match fit::FitConfig::load(&opts.config) {
         Ok(c) if c.target != target => {

@@ -14,6 +14,16 @@ use clap::Parser;
 struct Cli {
     /// A `sim run --out` or `fit --out` directory.
     run_dir: PathBuf,
+    /// Also print a one-line comparison of the scores (fit cost, error metrics) with this
+    /// earlier run directory (the nightly job's regression check).
+    #[arg(long)]
+    compare_with: Option<PathBuf>,
+    /// Print the one-line score summary even without an earlier run.
+    #[arg(long)]
+    summary: bool,
+    /// Relative worsening of a score that counts as a regression.
+    #[arg(long, default_value_t = 0.05)]
+    tolerance: f64,
 }
 
 fn main() -> ExitCode {
@@ -30,6 +40,15 @@ fn main() -> ExitCode {
                     format!(", {} parts not drawn: see the page", r.problems.len())
                 }
             );
+            if cli.summary || cli.compare_with.is_some() {
+                match report::compare(&cli.run_dir, cli.compare_with.as_deref(), cli.tolerance) {
+                    Ok(c) => println!("{}", c.line),
+                    Err(e) => {
+                        eprintln!("error: comparison failed: {e:#}");
+                        return ExitCode::FAILURE;
+                    }
+                }
+            }
             ExitCode::SUCCESS
         }
         Err(e) => {
