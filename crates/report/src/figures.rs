@@ -10,6 +10,7 @@ use std::sync::Once;
 
 use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -120,6 +121,36 @@ fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
     (lo - pad * span, hi + pad * span)
 }
 
+/// A chart with linear f64 axes, its caption, and a mesh with both axis descriptions,
+/// in the report's font and sizes: `sizes` = (caption font, margin, y label area) \[px\],
+/// `desc` = (x description, y description).
+fn panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: impl AsRef<str>,
+    caption_px: u32,
+    margin: u32,
+    y_label_px: u32,
+    range: (std::ops::Range<f64>, std::ops::Range<f64>),
+    desc: (&str, &str),
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption.as_ref(), (FONT, caption_px))
+        .margin(margin)
+        .x_label_area_size(36)
+        .y_label_area_size(y_label_px)
+        .build_cartesian_2d(range.0, range.1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(desc.0)
+        .y_desc(desc.1)
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 13))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
 /// Pursuit strain (paper Fig. 7): LR and MR × anterior/middle/posterior, simulated
 /// stretch vs time over the data's mean ± SD band.
 pub fn pursuit(dir: &Path, stem: &str, table: &Frame, status: &str) -> Result<Figure> {
@@ -152,21 +183,15 @@ pub fn pursuit(dir: &Path, stem: &str, table: &Frame, status: &str) -> Result<Fi
                     0.05,
                 );
                 let (x0, x1) = finite_range(rows.iter().map(|&i| t[i]), 0.0);
-                let mut chart = ChartBuilder::on(area)
-                    .caption(format!("{m} {s}"), (FONT, 18))
-                    .margin(8)
-                    .x_label_area_size(34)
-                    .y_label_area_size(52)
-                    .build_cartesian_2d(x0..x1, y0..y1)
-                    .map_err(err)?;
-                chart
-                    .configure_mesh()
-                    .x_desc("time from movement start [s]")
-                    .y_desc("stretch ratio [1]")
-                    .label_style((FONT, 13))
-                    .axis_desc_style((FONT, 13))
-                    .draw()
-                    .map_err(err)?;
+                let mut chart = panel(
+                    area,
+                    format!("{m} {s}"),
+                    18,
+                    8,
+                    52,
+                    (x0..x1, y0..y1),
+                    ("time from movement start [s]", "stretch ratio [1]"),
+                )?;
                 let band: Vec<(f64, f64)> = rows
                     .iter()
                     .filter(|&&i| mean[i].is_finite())
@@ -283,21 +308,15 @@ pub fn saccade(dir: &Path, stem: &str, table: &Frame, title: &str, status: &str)
             for (area, (name, unit, lines)) in areas.iter().zip(&panels) {
                 let (y0, y1) = finite_range(lines.iter().flat_map(|l| l.1.iter().copied()), 0.05);
                 let (x0, x1) = finite_range(t.iter().copied(), 0.0);
-                let mut chart = ChartBuilder::on(area)
-                    .caption(format!("{title}: {name}"), (FONT, 17))
-                    .margin(8)
-                    .x_label_area_size(34)
-                    .y_label_area_size(56)
-                    .build_cartesian_2d(x0..x1, y0..y1)
-                    .map_err(err)?;
-                chart
-                    .configure_mesh()
-                    .x_desc("time from onset [ms]")
-                    .y_desc(*unit)
-                    .label_style((FONT, 13))
-                    .axis_desc_style((FONT, 13))
-                    .draw()
-                    .map_err(err)?;
+                let mut chart = panel(
+                    area,
+                    format!("{title}: {name}"),
+                    17,
+                    8,
+                    56,
+                    (x0..x1, y0..y1),
+                    ("time from onset [ms]", *unit),
+                )?;
                 for (label, ys, colour, w) in lines {
                     let c = *colour;
                     let w = *w;
@@ -365,21 +384,7 @@ pub fn maps(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
             {
                 let (x0, x1) = finite_range(xs.iter().copied(), 0.02);
                 let (y0, y1) = finite_range(ys.iter().copied(), 0.02);
-                let mut chart = ChartBuilder::on(area)
-                    .caption(format!("{name} static activation"), (FONT, 18))
-                    .margin(10)
-                    .x_label_area_size(36)
-                    .y_label_area_size(46)
-                    .build_cartesian_2d(x0..x1, y0..y1)
-                    .map_err(err)?;
-                chart
-                    .configure_mesh()
-                    .x_desc("horizontal gaze, abduction + [deg Fick]")
-                    .y_desc("vertical gaze, elevation + [deg]")
-                    .label_style((FONT, 13))
-                    .axis_desc_style((FONT, 13))
-                    .draw()
-                    .map_err(err)?;
+                let mut chart = panel(area, format!("{name} static activation"), 18, 10, 46, (x0..x1, y0..y1), ("horizontal gaze, abduction + [deg Fick]", "vertical gaze, elevation + [deg]"))?;
                 for level in contour::levels(z, 8) {
                     let segs = contour::contour(&xs, &ys, z, level);
                     chart
@@ -436,21 +441,7 @@ pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (x0, x1) = finite_range(h.iter().chain(&h).copied().chain(h.iter().zip(&dh).map(|(a, b)| a + gain * b)), 0.12);
             let (y0, y1) = finite_range(v.iter().copied().chain(v.iter().zip(&dv).map(|(a, b)| a + gain * b)), 0.12);
-            let mut chart = ChartBuilder::on(root)
-                .caption("Superior oblique palsy: deviation at each gaze", (FONT, 18))
-                .margin(12)
-                .x_label_area_size(38)
-                .y_label_area_size(48)
-                .build_cartesian_2d(x0..x1, y0..y1)
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("horizontal, abduction + [deg Fick]")
-                .y_desc("vertical, elevation + [deg]")
-                .label_style((FONT, 13))
-                .axis_desc_style((FONT, 13))
-                .draw()
-                .map_err(err)?;
+            let mut chart = panel(root, "Superior oblique palsy: deviation at each gaze", 18, 12, 48, (x0..x1, y0..y1), ("horizontal, abduction + [deg Fick]", "vertical, elevation + [deg]"))?;
             let arm = 1.5;
             for i in 0..h.len() {
                 if !(dh[i].is_finite() && dv[i].is_finite() && dt[i].is_finite()) {
