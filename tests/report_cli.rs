@@ -173,7 +173,14 @@ fn fit_report_renders_and_survives_a_missing_file() {
     assert!(ok, "{log}");
     let html = check_report(&out);
     assert!(html.contains("Fitted parameters") && html.contains("coupling_stiffness"));
-    assert!(html.contains("fit_cost.png") && html.contains("fit_correlation.png"));
+    for f in [
+        "fit_cost",
+        "fit_correlation",
+        "fit_parameters",
+        "fit_residuals",
+    ] {
+        assert!(html.contains(&format!("{f}.png")), "{f} missing");
+    }
     assert!(html.contains("fnv1a64:"), "provenance hashes");
     // the coupling target has no experiment curves: said, not hidden
     assert!(html.contains("Not drawn") && html.contains("predicted"));
@@ -188,7 +195,8 @@ fn fit_report_renders_and_survives_a_missing_file() {
     );
     let html = check_report(&out);
     assert!(html.contains("trace.csv does not exist"));
-    assert!(html.contains("fit_correlation.png") && !html.contains("fit_cost.png"));
+    assert!(html.contains("fit_correlation.png") && html.contains("fit_residuals.png"));
+    assert!(!html.contains("fit_cost.png") && !html.contains("fit_parameters.png"));
 
     // not a run directory at all
     let (ok, log) = report(&dir.join("nothing-here"));

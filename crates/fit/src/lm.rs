@@ -186,6 +186,8 @@ pub struct TraceRow {
     pub failures: usize,
     /// Wall time since the start (of this process) \[s\].
     pub wall_s: f64,
+    /// The current point after the iteration (internal coordinates).
+    pub x: Vec<f64>,
 }
 
 /// Bounded Levenberg–Marquardt.
@@ -381,6 +383,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
             evaluations: evals,
             failures: self.counts.1,
             wall_s: self.started.map_or(0.0, |t| t.elapsed().as_secs_f64()),
+            x: state.get_param().cloned().unwrap_or_default(),
         });
         if evals >= self.max_evals {
             self.stop = Some(format!("evaluation budget {} reached", self.max_evals));

@@ -46,6 +46,9 @@ pub struct Objective {
     parts: Vec<(Part, f64)>,
     evals: AtomicUsize,
     failures: AtomicUsize,
+    /// (part name, residual count) of the last successful evaluation (the same for
+    /// every evaluation of one config).
+    part_lengths: std::sync::Mutex<Vec<(String, usize)>>,
 }
 
 impl Objective {
@@ -105,6 +108,7 @@ impl Objective {
             parts,
             evals: AtomicUsize::new(0),
             failures: AtomicUsize::new(0),
+            part_lengths: std::sync::Mutex::new(Vec::new()),
         })
     }
 
@@ -147,6 +151,25 @@ impl Objective {
         self.failures.store(failures, Ordering::Relaxed);
     }
 
+    /// The part (experiment name or `coupling`) of each of `n` residuals, from the last
+    /// successful evaluation; `?` if that evaluation had a different length.
+    pub fn residual_parts(&self, n: usize) -> Vec<String> {
+        let lengths = self
+            .part_lengths
+            .lock()
+            .map(|l| l.clone())
+            .unwrap_or_default();
+        let labels: Vec<String> = lengths
+            .iter()
+            .flat_map(|(name, k)| std::iter::repeat_n(name.clone(), *k))
+            .collect();
+        if labels.len() == n {
+            labels
+        } else {
+            vec!["?".to_string(); n]
+        }
+    }
+
     /// The experiments of the objective (for the predicted curves).
     pub fn experiments(&self) -> Vec<&ExperimentDef> {
         self.parts
@@ -175,6 +198,7 @@ impl Objective {
         let spec = self.spec_at(x)?;
         let compiled = Model::compile(&spec)?;
         let mut r = Vec::new();
+        let mut lengths = Vec::new();
         for (part, weight) in &self.parts {
             let w = weight.sqrt();
             let part_r = match part {
@@ -202,6 +226,11 @@ impl Objective {
                     vec![(ratio - c.target_ratio) / c.tolerance]
                 }
             };
+            let name = match part {
+                Part::Pursuit(d) | Part::Saccade(d) => d.name.clone(),
+                Part::Coupling(_) => "coupling".to_string(),
+            };
+            lengths.push((name, part_r.len()));
             r.extend(part_r.into_iter().map(|v| v * w));
         }
         if let Some(i) = r.iter().position(|v| !v.is_finite()) {
@@ -209,6 +238,9 @@ impl Objective {
                 "residual {i} is not finite at θ = {:?}",
                 self.theta(x)
             )));
+        }
+        if let Ok(mut l) = self.part_lengths.lock() {
+            *l = lengths;
         }
         Ok(r)
     }

@@ -100,6 +100,9 @@ pub struct StartResult {
     /// Jacobian at the end (rows = residuals; LM only).
     #[serde(skip)]
     pub jacobian: Option<Vec<Vec<f64>>>,
+    /// The part each residual belongs to.
+    #[serde(skip)]
+    pub parts: Vec<String>,
 }
 
 /// The content hash of a file for the manifest ([`sim::provenance::file_hash`]).
@@ -350,6 +353,7 @@ fn run_start(
                 failures: solver.counts.1,
                 termination,
                 trace: solver.trace.clone(),
+                parts: objective.residual_parts(r.len()),
                 residuals: r,
                 jacobian: Some(j),
             })
@@ -397,6 +401,7 @@ fn run_start(
                 failures,
                 termination: reason(res.state.get_termination_reason()),
                 trace: Vec::new(),
+                parts: objective.residual_parts(r.len()),
                 residuals: r,
                 jacobian: None,
             })
@@ -487,38 +492,50 @@ pub fn identifiability(obj: &Objective, x: &[f64], j: &[Vec<f64>], r: &[f64]) ->
     })
 }
 
-fn trace_csv(starts: &[StartResult]) -> String {
+fn trace_csv(obj: &Objective, starts: &[StartResult]) -> String {
+    let mut header: Vec<String> = [
+        "start",
+        "iteration",
+        "cost",
+        "step_norm",
+        "trust_radius",
+        "mu",
+        "accepted",
+        "evaluations",
+        "failures",
+        "wall_s",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    // the parameter values after each iteration, in their own units
+    header.extend(obj.params.iter().map(|p| format!("theta.{}", p.name)));
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
     let mut w = sim::table::CsvText::new(
         &[
-            "fit convergence trace: cost = ½‖r‖², step norm and mu in internal coordinates (trust radius ~ 1/sqrt(mu))",
+            "fit convergence trace: cost = ½‖r‖², step norm and mu in internal coordinates (trust radius ~ 1/sqrt(mu)); theta.<name> = the parameter after the iteration",
         ],
-        &[
-            "start",
-            "iteration",
-            "cost",
-            "step_norm",
-            "trust_radius",
-            "mu",
-            "accepted",
-            "evaluations",
-            "failures",
-            "wall_s",
-        ],
+        &header,
     );
     for s in starts {
         for t in &s.trace {
-            w.row(&[
-                s.start.to_string(),
-                t.iteration.to_string(),
-                format!("{:.9e}", t.cost),
-                format!("{:.6e}", t.step_norm),
-                format!("{:.6e}", 1.0 / t.mu.sqrt()),
-                format!("{:.6e}", t.mu),
-                t.accepted.to_string(),
-                t.evaluations.to_string(),
-                t.failures.to_string(),
-                format!("{:.3}", t.wall_s),
-            ]);
+            w.row(
+                &[
+                    s.start.to_string(),
+                    t.iteration.to_string(),
+                    format!("{:.9e}", t.cost),
+                    format!("{:.6e}", t.step_norm),
+                    format!("{:.6e}", 1.0 / t.mu.sqrt()),
+                    format!("{:.6e}", t.mu),
+                    t.accepted.to_string(),
+                    t.evaluations.to_string(),
+                    t.failures.to_string(),
+                    format!("{:.3}", t.wall_s),
+                ]
+                .into_iter()
+                .chain(obj.theta(&t.x).iter().map(|v| format!("{v:.9e}")))
+                .collect::<Vec<_>>(),
+            );
         }
     }
     w.into_string()
@@ -693,7 +710,23 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
             t0.elapsed().as_secs_f64(),
         )?;
     }
-    write_atomic(&opts.out.join("trace.csv"), trace_csv(&ok).as_bytes())?;
+    write_atomic(
+        &opts.out.join("trace.csv"),
+        trace_csv(&probe, &ok).as_bytes(),
+    )?;
+    let mut res = sim::table::CsvText::new(
+        &[
+            "residuals r_i of the best start at the optimum (normalised: by the data SD, or by the stated scales)",
+        ],
+        &["index", "part", "residual"],
+    );
+    for (i, (r, part)) in best.residuals.iter().zip(&best.parts).enumerate() {
+        res.row(&[i.to_string(), part.clone(), format!("{r:.9e}")]);
+    }
+    write_atomic(
+        &opts.out.join("residuals.csv"),
+        res.into_string().as_bytes(),
+    )?;
     let result = json!({
         "target": config.target.as_str(),
         "parameters": ident["parameters"],

@@ -47,6 +47,15 @@ impl Frame {
         self.len() == 0
     }
 
+    /// Column names, in order.
+    pub fn columns(&self) -> Vec<String> {
+        self.df
+            .get_column_names()
+            .iter()
+            .map(|c| c.to_string())
+            .collect()
+    }
+
     /// Whether the column exists.
     pub fn has(&self, col: &str) -> bool {
         self.df.column(col).is_ok()

@@ -546,6 +546,123 @@ pub fn fit_cost(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
     )
 }
 
+/// Parameter trajectories: each `theta.<name>` column of a fit trace against the
+/// iteration, one panel per parameter, one line per start.
+pub fn fit_params(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
+    let names: Vec<String> = trace
+        .columns()
+        .into_iter()
+        .filter(|c| c.starts_with("theta."))
+        .collect();
+    if names.is_empty() {
+        return Err(anyhow!("the fit trace has no theta.<name> columns"));
+    }
+    let start = trace.f64s("start")?;
+    let it = trace.f64s("iteration")?;
+    let values = names
+        .iter()
+        .map(|n| trace.f64s(n))
+        .collect::<Result<Vec<_>>>()?;
+    let mut starts = start.clone();
+    starts.sort_by(f64::total_cmp);
+    starts.dedup();
+    let cols = names.len().min(3);
+    let rows = names.len().div_ceil(cols);
+    let palette = [BLUE, VERMILLION, GREEN, ORANGE, PURPLE, SKY, INK];
+    figure!(
+        dir,
+        stem,
+        (1200, 300 * rows as u32),
+        "Parameter values after each iteration (one line per start).".to_string(),
+        |root: &DrawingArea<_, Shift>| -> Result<()> {
+            let areas = root.split_evenly((rows, cols));
+            for (k, (name, ys)) in names.iter().zip(&values).enumerate() {
+                let (x0, x1) = finite_range(it.iter().copied(), 0.02);
+                let (y0, y1) = finite_range(ys.iter().copied(), 0.08);
+                let mut chart = panel(
+                    &areas[k],
+                    name.trim_start_matches("theta."),
+                    15,
+                    8,
+                    70,
+                    (x0..x1, y0..y1),
+                    ("iteration", "value"),
+                )?;
+                for (j, s) in starts.iter().enumerate() {
+                    let c = palette[j % palette.len()];
+                    chart
+                        .draw_series(LineSeries::new(
+                            (0..it.len())
+                                .filter(|&i| start[i] == *s)
+                                .map(|i| (it[i], ys[i])),
+                            c.stroke_width(2),
+                        ))
+                        .map_err(err)?;
+                }
+            }
+            Ok(())
+        }
+    )
+}
+
+/// Residuals at the optimum against their index, coloured by part, with the ±1 and ±2
+/// bands of SD-normalised residuals.
+pub fn fit_residuals(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
+    let idx = table.f64s("index")?;
+    let r = table.f64s("residual")?;
+    let part = table.strs("part")?;
+    let mut parts = part.clone();
+    parts.dedup();
+    let palette = [BLUE, VERMILLION, GREEN, ORANGE, PURPLE, SKY, INK];
+    figure!(
+        dir,
+        stem,
+        (1200, 460),
+        "Normalised residuals at the optimum (simulated − data, over the data SD or the stated scale), by part; grey lines at ±1 and ±2.".to_string(),
+        |root: &DrawingArea<_, Shift>| -> Result<()> {
+            let (x0, x1) = finite_range(idx.iter().copied(), 0.02);
+            let (y0, y1) = finite_range(r.iter().copied().chain([-2.5, 2.5]), 0.05);
+            let mut chart = panel(
+                root,
+                "Residuals at the optimum",
+                18,
+                12,
+                50,
+                (x0..x1, y0..y1),
+                ("residual index", "normalised residual [1]"),
+            )?;
+            for level in [-2.0, -1.0, 1.0, 2.0] {
+                chart
+                    .draw_series(LineSeries::new(
+                        [(x0, level), (x1, level)],
+                        RGBColor(170, 170, 170).stroke_width(1),
+                    ))
+                    .map_err(err)?;
+            }
+            for (k, p) in parts.iter().enumerate() {
+                let c = palette[k % palette.len()];
+                chart
+                    .draw_series(
+                        (0..idx.len())
+                            .filter(|&i| part[i] == *p)
+                            .map(|i| Circle::new((idx[i], r[i]), 3, c.filled())),
+                    )
+                    .map_err(err)?
+                    .label(p.clone())
+                    .legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
+            }
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.85))
+                .border_style(INK)
+                .label_font((FONT, 12))
+                .draw()
+                .map_err(err)?;
+            Ok(())
+        }
+    )
+}
+
 /// The parameter correlation matrix as a heat map (blue −1 … white 0 … vermillion +1);
 /// rows carry the names, columns their numbers.
 pub fn correlation(dir: &Path, stem: &str, names: &[String], corr: &[Vec<f64>]) -> Result<Figure> {

@@ -432,9 +432,18 @@ impl Page {
                 self.html.push_str("</ul>\n");
             }
         }
-        let fig = Frame::read(&dir.join("trace.csv"))
-            .and_then(|t| figures::fit_cost(&self.out, "fit_cost", &t));
-        self.figure(fig, "fit convergence");
+        match Frame::read(&dir.join("trace.csv")) {
+            Ok(trace) => {
+                let fig = figures::fit_cost(&self.out, "fit_cost", &trace);
+                self.figure(fig, "fit convergence");
+                let fig = figures::fit_params(&self.out, "fit_parameters", &trace);
+                self.figure(fig, "parameter trajectories");
+            }
+            Err(e) => self.problem("fit convergence and parameter trajectories", &e),
+        }
+        let fig = Frame::read(&dir.join("residuals.csv"))
+            .and_then(|t| figures::fit_residuals(&self.out, "fit_residuals", &t));
+        self.figure(fig, "residuals at the optimum");
         let corr: Vec<Vec<f64>> = result["correlation"]
             .as_array()
             .map(|rows| {
