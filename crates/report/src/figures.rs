@@ -107,6 +107,14 @@ macro_rules! figure {
     };
 }
 
+/// The distinct values of `v`, ascending.
+fn distinct_sorted(v: &[f64]) -> Vec<f64> {
+    let mut out = v.to_vec();
+    out.sort_by(f64::total_cmp);
+    out.dedup();
+    out
+}
+
 fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
     let (lo, hi) = vals
         .into_iter()
@@ -352,12 +360,8 @@ pub fn saccade(dir: &Path, stem: &str, table: &Frame, title: &str, status: &str)
 pub fn maps(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
     let h = table.f64s("h_deg")?;
     let v = table.f64s("v_deg")?;
-    let mut xs: Vec<f64> = h.clone();
-    xs.sort_by(f64::total_cmp);
-    xs.dedup();
-    let mut ys: Vec<f64> = v.clone();
-    ys.sort_by(f64::total_cmp);
-    ys.dedup();
+    let xs = distinct_sorted(&h);
+    let ys = distinct_sorted(&v);
     let grid_of = |col: &[f64]| -> Vec<Vec<f64>> {
         ys.iter()
             .map(|&y| {
@@ -425,22 +429,21 @@ pub fn maps(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
 }
 
 /// SOP deviations (paper Fig. 11): at each grid gaze a cross displaced by the deviation
-/// (×`gain`) and tilted by the torsional deviation.
+/// (to scale) and tilted by the torsional deviation.
 pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
     let h = table.f64s("h_deg")?;
     let v = table.f64s("v_deg")?;
     let dh = table.f64s("dev_h_deg")?;
     let dv = table.f64s("dev_v_deg")?;
     let dt = table.f64s("dev_t_deg")?;
-    let gain = 1.0;
     figure!(
         dir,
         stem,
         (900, 820),
         "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (counter-clockwise = extorsion, right eye).".to_string(),
         |root: &DrawingArea<_, Shift>| -> Result<()> {
-            let (x0, x1) = finite_range(h.iter().chain(&h).copied().chain(h.iter().zip(&dh).map(|(a, b)| a + gain * b)), 0.12);
-            let (y0, y1) = finite_range(v.iter().copied().chain(v.iter().zip(&dv).map(|(a, b)| a + gain * b)), 0.12);
+            let (x0, x1) = finite_range(h.iter().copied().chain(h.iter().zip(&dh).map(|(a, b)| a + b)), 0.12);
+            let (y0, y1) = finite_range(v.iter().copied().chain(v.iter().zip(&dv).map(|(a, b)| a + b)), 0.12);
             let mut chart = panel(root, "Superior oblique palsy: deviation at each gaze", 18, 12, 48, (x0..x1, y0..y1), ("horizontal, abduction + [deg Fick]", "vertical, elevation + [deg]"))?;
             let arm = 1.5;
             for i in 0..h.len() {
@@ -450,7 +453,7 @@ pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
                         .map_err(err)?;
                     continue;
                 }
-                let (cx, cy) = (h[i] + gain * dh[i], v[i] + gain * dv[i]);
+                let (cx, cy) = (h[i] + dh[i], v[i] + dv[i]);
                 let a = dt[i].to_radians();
                 let (c, s) = (a.cos(), a.sin());
                 let arms = [
@@ -478,9 +481,7 @@ pub fn fit_cost(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
     let it = trace.f64s("iteration")?;
     let cost = trace.f64s("cost")?;
     let accepted = trace.strs("accepted")?;
-    let mut starts: Vec<f64> = start.clone();
-    starts.sort_by(f64::total_cmp);
-    starts.dedup();
+    let starts = distinct_sorted(&start);
     let palette = [BLUE, VERMILLION, GREEN, ORANGE, PURPLE, SKY, INK];
     figure!(
         dir,
@@ -563,9 +564,7 @@ pub fn fit_params(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
         .iter()
         .map(|n| trace.f64s(n))
         .collect::<Result<Vec<_>>>()?;
-    let mut starts = start.clone();
-    starts.sort_by(f64::total_cmp);
-    starts.dedup();
+    let starts = distinct_sorted(&start);
     let cols = names.len().min(3);
     let rows = names.len().div_ceil(cols);
     let palette = [BLUE, VERMILLION, GREEN, ORANGE, PURPLE, SKY, INK];
