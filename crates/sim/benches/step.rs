@@ -32,42 +32,61 @@ fn setup_with(method: sim::kkt::KktMethod) -> (Model, State, Workspace, StepInpu
     )
 }
 
-/// The same step with faer's sparse LU instead of the quasi-definite LDLᵀ.
-#[divan::bench(sample_count = 100)]
-fn full_step_lu(bencher: divan::Bencher) {
-    let (m, mut s, mut ws, input) = setup_with(sim::kkt::KktMethod::Lu);
-    bencher.bench_local(|| step(&m, &mut s, &mut ws, &input).unwrap());
-}
-
-#[divan::bench(sample_count = 200)]
-fn full_step(bencher: divan::Bencher) {
-    let (m, mut s, mut ws, input) = setup_with(sim::kkt::KktMethod::Ldlt);
-    // stage split over 500 steps, printed once
+/// Mean per-step stage times over 500 steps, printed once beside the divan timings.
+fn print_stages(method: sim::kkt::KktMethod) {
+    let (m, mut s, mut ws, input) = setup_with(method);
     let mut sums = [0.0; 3];
+    let mut passes = 0;
     for _ in 0..500 {
         let r = step(&m, &mut s, &mut ws, &input).unwrap();
         sums[0] += r.assembly_s;
         sums[1] += r.factor_s;
         sums[2] += r.solve_s;
+        passes += r.passes;
     }
     eprintln!(
-        "dof {}, constraint rows {}, KKT {}x{}: mean per step assembly {:.1} us, factorisation {:.1} us, solve {:.1} us",
+        "{method:?}: dof {}, constraint rows {}, KKT {n}x{n}, stored L {}: mean per step \
+         assembly {:.1} us, factorisation {:.1} us, solve {:.1} us, {:.2} passes",
         m.n_dof,
         m.n_rows,
-        m.n_dof + m.n_rows,
-        m.n_dof + m.n_rows,
+        ws.kkt.ldlt_factor_len().unwrap_or(0),
         sums[0] / 500.0 * 1e6,
         sums[1] / 500.0 * 1e6,
-        sums[2] / 500.0 * 1e6
+        sums[2] / 500.0 * 1e6,
+        passes as f64 / 500.0,
+        n = m.n_dof + m.n_rows,
     );
+}
+
+fn bench_step(bencher: divan::Bencher, method: sim::kkt::KktMethod) {
+    print_stages(method);
+    let (m, mut s, mut ws, input) = setup_with(method);
     bencher.bench_local(|| step(&m, &mut s, &mut ws, &input).unwrap());
+}
+
+/// The default: sparse LDLᵀ with the elimination planned once.
+#[divan::bench(sample_count = 200)]
+fn full_step(bencher: divan::Bencher) {
+    bench_step(bencher, sim::kkt::KktMethod::Scheduled);
+}
+
+/// The same step with faer's generic sparse LDLᵀ (AMD), the tested reference.
+#[divan::bench(sample_count = 200)]
+fn full_step_faer_ldlt(bencher: divan::Bencher) {
+    bench_step(bencher, sim::kkt::KktMethod::Ldlt);
+}
+
+/// The same step with faer's sparse LU.
+#[divan::bench(sample_count = 100)]
+fn full_step_lu(bencher: divan::Bencher) {
+    bench_step(bencher, sim::kkt::KktMethod::Lu);
 }
 
 /// Issue #5 `step_with_innervation`: one step with the 7 solves for v_f and H_x and the
 /// innervation QP choosing the activations (holding 10° abduction), target ≤ 50 µs.
 #[divan::bench(sample_count = 200)]
 fn step_with_innervation(bencher: divan::Bencher) {
-    let (m, mut s, mut ws, _) = setup_with(sim::kkt::KktMethod::Ldlt);
+    let (m, mut s, mut ws, _) = setup_with(sim::kkt::KktMethod::Scheduled);
     let settings = sim::experiment::InnervationSettings {
         w_velocity: 1.0,
         w_activation: 1e-3,

@@ -52,6 +52,10 @@ pub struct CurveSpline {
     above: Beyond,
     end_values: [f64; 2],
     end_slopes: [f64; 2],
+    /// per knot span, the same cubic in power form: y = c₀ + c₁t + c₂t² + c₃t³ with t
+    /// the spline parameter from the span's start (evaluated by Horner: no basis
+    /// recursion per call, which the time step makes millions of)
+    poly: Vec<[f64; 4]>,
 }
 
 /// End condition of an interpolating spline.
@@ -134,7 +138,20 @@ impl CurveSpline {
             above,
             end_values: [0.0; 2],
             end_slopes: [0.0; 2],
+            poly: Vec::new(),
         };
+        s.poly = (0..s.knots.spans())
+            .map(|span| {
+                let (u0, u1) = s.knots.span_range(span);
+                let b0 = s.knots.basis_in_span(span, u0);
+                let b1 = s.knots.basis_in_span(span, u1);
+                let v = b0.combine(&b0.n, &s.ctrl);
+                let d = b0.combine(&b0.dn, &s.ctrl);
+                let dd0 = b0.combine(&b0.ddn, &s.ctrl);
+                let dd1 = b1.combine(&b1.ddn, &s.ctrl);
+                [v, d, 0.5 * dd0, (dd1 - dd0) / (6.0 * (u1 - u0))]
+            })
+            .collect();
         let (v0, d0) = s.eval_inside(x_first);
         let (v1, d1) = s.eval_inside(x_last);
         s.end_values = [v0.max(0.0), v1.max(0.0)];
@@ -146,9 +163,12 @@ impl CurveSpline {
     #[inline]
     fn eval_inside(&self, x: f64) -> (f64, f64) {
         let width = self.x_last - self.x_first;
-        let b = self.knots.basis((x - self.x_first) / width);
-        let v = b.combine(&b.n, &self.ctrl);
-        let d = b.combine(&b.dn, &self.ctrl) / width;
+        let u = (x - self.x_first) / width;
+        let span = self.knots.find_span(u);
+        let [c0, c1, c2, c3] = self.poly[span];
+        let t = u - self.knots.span_range(span).0;
+        let v = c0 + t * (c1 + t * (c2 + t * c3));
+        let d = (c1 + t * (2.0 * c2 + t * (3.0 * c3))) / width;
         (v, d)
     }
 
@@ -664,6 +684,26 @@ mod tests {
         let d = c.active_opensim_default.as_ref().unwrap();
         for (x, y) in raw("active_fl_opensim_default") {
             assert!((d.eval(x).0 - y).abs() < 2e-4);
+        }
+    }
+
+    /// The power-form evaluation is the same cubic as the B-spline basis combination.
+    #[test]
+    fn power_form_matches_the_basis_combination() {
+        let c = curves();
+        let s = &c.active;
+        let width = s.x_last - s.x_first;
+        for k in 0..=1000 {
+            let x = s.x_first + width * k as f64 / 1000.0;
+            let b = s.knots.basis((x - s.x_first) / width);
+            let v = b.combine(&b.n, &s.ctrl);
+            let d = b.combine(&b.dn, &s.ctrl) / width;
+            let (pv, pd) = s.eval_inside(x);
+            assert!((pv - v).abs() < 1e-12, "value at {x}: {pv} vs {v}");
+            assert!(
+                (pd - d).abs() < 1e-9 * d.abs().max(1.0),
+                "slope at {x}: {pd} vs {d}"
+            );
         }
     }
 

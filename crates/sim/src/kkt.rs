@@ -53,6 +53,9 @@ use faer::{Conj, MatMut, Par, Side};
 
 use crate::{Result, SimError};
 
+mod scheduled;
+use scheduled::Scheduled;
+
 /// Static regularisation of the dual diagonal, relative to the largest |M̃ᵢᵢ| \[1\].
 pub const STATIC_REG_REL: f64 = 1e-10;
 
@@ -63,7 +66,7 @@ pub const DYNAMIC_EPS_REL: f64 = 1e-13;
 pub const DYNAMIC_DELTA_REL: f64 = 1e-8;
 
 /// Iterative-refinement steps against the exact matrix after each solve.
-pub const REFINEMENT_STEPS: usize = 2;
+pub const REFINEMENT_STEPS: usize = 1;
 
 /// Largest accepted relative residual ‖Kx − b‖∞ / ‖b‖∞ of a solve (after refinement) \[1\].
 ///
@@ -76,8 +79,14 @@ pub const RESIDUAL_TOL_REL: f64 = 1e-4;
 /// Which sparse factorisation [`KktSolver`] uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum KktMethod {
-    /// Quasi-definite LDLᵀ with sign-based regularisation (fast; the default).
+    /// Quasi-definite sparse LDLᵀ in faer's AMD order with the whole elimination
+    /// (pattern of L, row patterns, update positions) planned once, and the same
+    /// regularisation as [`KktMethod::Ldlt`] (the default; about 4× faster per
+    /// factorisation on the plant's matrix).
     #[default]
+    Scheduled,
+    /// Quasi-definite sparse LDLᵀ by faer (AMD ordering) with sign-based regularisation
+    /// (the generic reference).
     Ldlt,
     /// LU with partial pivoting of the exact matrix (about 5× slower; the fallback).
     Lu,
@@ -175,6 +184,22 @@ impl KktPattern {
         let what = |m: String| SimError::model("KKT symbolic analysis", m);
         let mut factor_req = StackReq::EMPTY;
         let factor = match method {
+            KktMethod::Scheduled => {
+                // faer's AMD order, then the elimination planned once
+                let sym = factorize_symbolic_cholesky(
+                    upper.as_ref(),
+                    Side::Upper,
+                    SymmetricOrdering::Amd,
+                    Default::default(),
+                )
+                .map_err(|e| what(format!("{e:?}")))?;
+                let perm = sym
+                    .perm()
+                    .map_or_else(|| (0..n).collect(), |p| p.arrays().0.to_vec());
+                Factor::Scheduled {
+                    plan: Scheduled::new(n, self.n_p, upper.col_ptr(), upper.row_idx(), perm),
+                }
+            }
             KktMethod::Ldlt => {
                 // AMD ordering + elimination tree, once for the life of the model
                 let sym = factorize_symbolic_cholesky(
@@ -259,12 +284,16 @@ impl KktPattern {
             corr: vec![0.0; n],
             factored: false,
             delta: 0.0,
+            k_inf: 0.0,
         })
     }
 }
 
 /// Numeric factor storage, one variant per [`KktMethod`].
 enum Factor {
+    Scheduled {
+        plan: Scheduled,
+    },
     Ldlt {
         sym: SymbolicCholesky<usize>,
         /// L and D of the last factorisation
@@ -312,6 +341,8 @@ pub struct KktSolver {
     corr: Vec<f64>,
     factored: bool,
     delta: f64,
+    /// largest |K_ij| of the last factorisation (the residual check's rounding floor)
+    k_inf: f64,
 }
 
 impl fmt::Debug for KktSolver {
@@ -397,6 +428,7 @@ impl KktSolver {
     pub fn ldlt_factor_len(&self) -> Option<usize> {
         match &self.factor {
             Factor::Ldlt { l_values, .. } => Some(l_values.len()),
+            Factor::Scheduled { plan, .. } => Some(plan.len()),
             Factor::Lu { .. } => None,
         }
     }
@@ -434,18 +466,25 @@ impl KktSolver {
     /// broke down (mapped back through the fill-reducing ordering; approximate for LU).
     pub fn factor(&mut self) -> Result<()> {
         self.factored = false;
-        // non-finite values: name the row of the worst entry
-        if let Some(s) = self.values.iter().position(|v| !v.is_finite()) {
+        // exact copy in upper-CSC order, for refinement, with ‖K‖max; v·0 is NaN for
+        // every non-finite v, so `poison` flags them in the same pass
+        let (mut k_inf, mut poison) = (0.0_f64, 0.0_f64);
+        for (&v, &p) in self.values.iter().zip(&self.slot_to_upper) {
+            self.exact_upper[p] = v;
+            k_inf = k_inf.max(v.abs());
+            poison += v * 0.0;
+        }
+        // non-finite values: name the row of the first one
+        if let Some(s) = (!poison.is_finite())
+            .then(|| self.values.iter().position(|v| !v.is_finite()))
+            .flatten()
+        {
             let (i, j) = self.entries[s];
             // j ≥ i: a G entry names its dual row, an M̃ entry its primal row
             return Err(self.numerical(
                 j,
                 format!("non-finite KKT value {} at ({i}, {j})", self.values[s]),
             ));
-        }
-        // exact copy in upper-CSC order, for refinement
-        for (s, &v) in self.values.iter().enumerate() {
-            self.exact_upper[self.slot_to_upper[s]] = v;
         }
         let scale = self.diag_upper[..self.n_p]
             .iter()
@@ -454,8 +493,24 @@ impl KktSolver {
         let scale = if scale > 0.0 { scale } else { 1.0 };
         let delta = STATIC_REG_REL * scale;
         self.delta = delta;
+        self.k_inf = k_inf;
 
         let result = match &mut self.factor {
+            Factor::Scheduled { plan } => {
+                // the plan subtracts δ from the dual pivots itself
+                plan.factor(
+                    &self.exact_upper,
+                    delta,
+                    DYNAMIC_EPS_REL * scale,
+                    DYNAMIC_DELTA_REL * scale,
+                )
+                .map_err(|f| {
+                    (
+                        f.row,
+                        "LDLᵀ factorisation failed (non-finite pivot)".to_string(),
+                    )
+                })
+            }
             Factor::Ldlt {
                 sym,
                 l_values,
@@ -570,10 +625,10 @@ impl KktSolver {
             return Err(self.numerical(i, format!("non-finite right-hand side {}", rhs_and_x[i])));
         }
         self.rhs.copy_from_slice(rhs_and_x);
-        // first solve with the (regularised) factor
+        // first solve with the (regularised) factor, then refinement against the exact
+        // K: x += K_reg⁻¹ (b − K x); the residual of the last iterate is checked below
         self.apply_inverse(rhs_and_x, false);
-        // iterative refinement: x += K_reg⁻¹ (b − K x) with the exact K
-        for _ in 0..REFINEMENT_STEPS {
+        for step in 0..=REFINEMENT_STEPS {
             symv_upper(
                 self.upper.col_ptr(),
                 self.upper.row_idx(),
@@ -581,6 +636,9 @@ impl KktSolver {
                 rhs_and_x,
                 &mut self.corr,
             );
+            if step == REFINEMENT_STEPS {
+                break;
+            }
             for (c, b) in self.corr.iter_mut().zip(&self.rhs) {
                 *c = b - *c;
             }
@@ -595,14 +653,8 @@ impl KktSolver {
                 ),
             ));
         }
-        // residual check: a wrong answer is an error, named by its worst row
-        symv_upper(
-            self.upper.col_ptr(),
-            self.upper.row_idx(),
-            &self.exact_upper,
-            rhs_and_x,
-            &mut self.corr,
-        );
+        // residual check (self.corr holds K x): a wrong answer is an error, named by its
+        // worst row
         let (mut worst, mut r_inf) = (0, 0.0);
         for (i, (kx, b)) in self.corr.iter().zip(&self.rhs).enumerate() {
             let r = (kx - b).abs();
@@ -613,8 +665,7 @@ impl KktSolver {
         let b_inf = max_abs(&self.rhs);
         // floor at rounding level: 1e3·ε·‖K‖∞‖x‖∞ (a converged system with a tiny rhs
         // is fine; contradictory rows still fail because their residual stays O(‖b‖))
-        let k_inf = self.exact_upper.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        let floor = 1e3 * f64::EPSILON * k_inf * max_abs(rhs_and_x);
+        let floor = 1e3 * f64::EPSILON * self.k_inf * max_abs(rhs_and_x);
         if r_inf > RESIDUAL_TOL_REL * b_inf + floor {
             return Err(self.numerical(
                 worst,
@@ -634,12 +685,12 @@ impl KktSolver {
         let n = self.n_p + self.n_d;
         let target: &mut [f64] = if correction { &mut self.corr } else { x };
         let stack = MemStack::new(&mut self.mem);
-        let mat = MatMut::from_column_major_slice_mut(target, n, 1);
-        match &self.factor {
+        match &mut self.factor {
+            Factor::Scheduled { plan, .. } => plan.solve_in_place(target),
             Factor::Ldlt { sym, l_values, .. } => {
                 LdltRef::new(sym, l_values).solve_in_place_with_conj(
                     Conj::No,
-                    mat,
+                    MatMut::from_column_major_slice_mut(target, n, 1),
                     Par::Seq,
                     stack,
                 );
@@ -647,7 +698,7 @@ impl KktSolver {
             Factor::Lu { sym, num, .. } => {
                 LuRef::new_unchecked(sym, num).solve_in_place_with_conj(
                     Conj::No,
-                    mat,
+                    MatMut::from_column_major_slice_mut(target, n, 1),
                     Par::Seq,
                     stack,
                 );
@@ -692,17 +743,17 @@ fn max_abs(v: &[f64]) -> f64 {
     v.iter().fold(0.0, |m: f64, x| m.max(x.abs()))
 }
 
-/// y = K x for a symmetric K stored as its upper triangle in CSC form.
+/// y = K x for a symmetric K stored as its upper triangle in CSC form, rows sorted within
+/// each column and every diagonal present (so it is each column's last entry).
 fn symv_upper(col_ptr: &[usize], row_idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
     y.fill(0.0);
-    for j in 0..x.len() {
-        let (xj, mut yj) = (x[j], 0.0);
-        for p in col_ptr[j]..col_ptr[j + 1] {
-            let (i, a) = (row_idx[p], val[p]);
+    for (j, &xj) in x.iter().enumerate() {
+        let (lo, diag) = (col_ptr[j], col_ptr[j + 1] - 1);
+        debug_assert_eq!(row_idx[diag], j, "column {j} lacks its diagonal");
+        let mut yj = val[diag] * xj;
+        for (&i, &a) in row_idx[lo..diag].iter().zip(&val[lo..diag]) {
             y[i] += a * xj;
-            if i != j {
-                yj += a * x[i];
-            }
+            yj += a * x[i];
         }
         y[j] += yj;
     }
@@ -887,7 +938,7 @@ mod tests {
     use super::reference::{RandomKkt, solve_dense};
     use super::*;
 
-    const METHODS: [KktMethod; 2] = [KktMethod::Ldlt, KktMethod::Lu];
+    const METHODS: [KktMethod; 3] = [KktMethod::Scheduled, KktMethod::Ldlt, KktMethod::Lu];
 
     fn max_abs(v: &[f64]) -> f64 {
         v.iter().fold(0.0, |a, b| a.max(b.abs()))
@@ -922,7 +973,7 @@ mod tests {
     }
 
     #[test]
-    fn ldlt_and_lu_match_dense() {
+    fn every_method_matches_dense() {
         for (n_p, n_d, seed) in [(300, 150, 1), (300, 180, 2), (30, 12, 3)] {
             let sys = RandomKkt::new(n_p, n_d, seed);
             let dense = solve_dense(sys.n_p, sys.n_d, &sys.entries(), &sys.values(), &sys.rhs);
@@ -1160,11 +1211,7 @@ mod tests {
             );
             let split = (x[c0] - x[c1]).abs() / x[c0].abs().max(1e-12);
             // LU's round-off in the null direction is amplified by 1/δ: split only ≈ equal
-            let split_tol = if method == KktMethod::Ldlt {
-                1e-6
-            } else {
-                1e-3
-            };
+            let split_tol = if method != KktMethod::Lu { 1e-6 } else { 1e-3 };
             assert!(
                 split < split_tol,
                 "{method:?}: λ₀ = {:e}, λ₁ = {:e}",

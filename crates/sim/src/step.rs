@@ -29,7 +29,7 @@ use crate::model::Model;
 use crate::spec::MuscleName;
 use crate::spline;
 use crate::state::State;
-use crate::workspace::Workspace;
+use crate::workspace::{NO_SLOT, Workspace};
 
 /// What drives one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -90,9 +90,9 @@ pub fn step(
 }
 
 /// As [`step`], but when `chooser` is given the activations are not taken from `input`:
-/// after the factorisation, 7 solves give v_f and the six columns of H_x, the chooser
-/// returns the activations, and the velocities are combined from those solves
-/// (no further factorisation). `input.activation` then only sets the force buffers'
+/// after the factorisation, three adjoint solves (the globe rows of K⁻¹) give v_f and the
+/// six columns of H_x, the chooser returns the activations, and one more solve with those
+/// activations gives the velocities (no further factorisation). `input.activation` then only sets the force buffers'
 /// reported tensions.
 ///
 /// # Errors
@@ -131,6 +131,12 @@ pub fn step_driven(
             .strand_activation_index(s)
             .map_or(0.0, |i| input.activation[i]);
         ws.forces[s].rest_scale = model.rest_scale(state, s);
+        // the active stiffness and damping enter M̃ at the previous step's activation
+        ws.forces[s].lagged_activation = Some(
+            model
+                .strand_activation_index(s)
+                .map_or(0.0, |i| state.activation[i]),
+        );
         info.strand
             .forces_into(
                 &state.q[range.clone()],
@@ -153,26 +159,23 @@ pub fn step_driven(
             .add_value(slot, m - h * tissue.d_omega[(i, j)] - h * h * k_rot[(i, j)]);
     }
     // the active force's damping (force–velocity slope) and stiffness (length slope and
-    // geometric term) use the previous step's activation (lagged), so that the new
-    // velocities stay affine in the current activation
+    // geometric term) use the previous step's activation (lagged, folded into the strand
+    // forces' stiffness and damping), so that the new velocities stay affine in the
+    // current activation
     for (s, info) in model.strands.iter().enumerate() {
-        let mass = info.strand.mass();
-        let k = &ws.forces[s].stiffness;
-        let c = &ws.forces[s].active_damping_per_unit_a;
-        let a_lag = model
-            .strand_activation_index(s)
-            .map_or(0.0, |i| state.activation[i]);
-        for &(r, col, slot) in &ws.strand_slots[s] {
-            let (a, b) = (r / 3, col / 3);
-            let (i, j) = (r % 3, col % 3);
-            let m = if i == j { mass.get(a, b) } else { 0.0 };
-            let ka = ws.forces[s].active_stiffness_per_unit_a.get(a, b)[(i, j)];
-            let cp = ws.forces[s].damping.get(a, b)[(i, j)];
-            ws.kkt.add_value(
-                slot,
-                m - h * (cp + a_lag * c.get(a, b)[(i, j)])
-                    - h * h * (k.get(a, b)[(i, j)] + a_lag * ka),
-            );
+        let mass = info.strand.mass().bands();
+        let k = ws.forces[s].stiffness.blocks();
+        let c = ws.forces[s].damping.blocks();
+        for blk in &ws.strand_slots[s] {
+            let (kb, cb, m) = (&k[blk.a][blk.k], &c[blk.a][blk.k], mass[blk.a][blk.k]);
+            for (e, &slot) in blk.slots.iter().enumerate() {
+                if slot != NO_SLOT {
+                    let (i, j) = (e / 3, e % 3);
+                    let mij = if i == j { m } else { 0.0 };
+                    ws.kkt
+                        .add_value(slot, mij - h * cb[(i, j)] - h * h * kb[(i, j)]);
+                }
+            }
         }
     }
 
@@ -205,22 +208,28 @@ pub fn step_driven(
         let off = model.dof_offset[s];
         let n = info.strand.n_ctrl();
         let qd = &state.q_dot[info.ctrl_offset..info.ctrl_offset + n];
-        let mass = info.strand.mass();
         let f = &ws.forces[s];
-        let muscle = model.strand_activation_index(s);
-        let a_lag = muscle.map_or(0.0, |i| state.activation[i]);
-        let c = &f.active_damping_per_unit_a;
-        for a in 0..n {
-            // (M − h·(C_p + a_lag·C_a))·q̇
-            let mut mv = Vector3::zeros();
-            let lo = a.saturating_sub(3);
-            for (b, v) in qd.iter().enumerate().take((a + 4).min(n)).skip(lo) {
-                mv += v * mass.get(a, b) - (f.damping.get(a, b) + c.get(a, b) * a_lag) * v * h;
+        // (M − h·C)·q̇, C the damping with the lagged active part
+        let mv = &mut ws.band_product[..n];
+        info.strand.mass().mul_vec3_into(qd, mv);
+        for (a, row) in f.damping.blocks().iter().enumerate() {
+            for (k, cb) in row.iter().enumerate().take(n - a) {
+                let b = a + k;
+                mv[a] -= cb * qd[b] * h;
+                if k > 0 {
+                    mv[b] -= cb.transpose() * qd[a] * h;
+                }
             }
-            for i in 0..3 {
-                ws.rhs[off + 3 * a + i] = mv[i] + h * f.passive[a][i];
-                if let Some(mi) = muscle {
-                    ws.rhs_active[mi][off + 3 * a + i] = h * f.active_per_unit_a[a][i];
+        }
+        let muscle = model.strand_activation_index(s);
+        for (a, (m, fp)) in mv.iter().zip(&f.passive).enumerate() {
+            let r = off + 3 * a;
+            for (i, v) in (m + fp * h).iter().enumerate() {
+                ws.rhs[r + i] = *v;
+            }
+            if let Some(mi) = muscle {
+                for (i, v) in (f.active_per_unit_a[a] * h).iter().enumerate() {
+                    ws.rhs_active[mi][r + i] = *v;
                 }
             }
         }
@@ -252,24 +261,25 @@ pub fn step_driven(
         let t3 = Instant::now();
         ws.x.copy_from_slice(&ws.rhs);
         if let Some(choose) = chooser.as_deref_mut() {
-            // solve_innervation: v_f and the columns of H_x from one factorisation
-            ws.kkt
-                .solve_in_place(&mut ws.x)
-                .map_err(|e| renamed(e, model, state))?;
-            let mut h_x = Matrix3x6::zeros();
-            for mi in 0..6 {
-                ws.sol_active[mi].copy_from_slice(&ws.rhs_active[mi]);
+            // solve_innervation: K is symmetric, so the globe rows of K⁻¹ (three adjoint
+            // solves, y_k = K⁻¹ e_k) give v_f and every column of H_x as dot products with
+            // the right-hand sides; one more solve then gives the velocities
+            let mut sens = Sensitivity {
+                v_f: Vector3::zeros(),
+                h_x: Matrix3x6::zeros(),
+            };
+            for k in 0..3 {
+                let y = &mut ws.adjoint[k];
+                y.fill(0.0);
+                y[k] = 1.0;
                 ws.kkt
-                    .solve_in_place(&mut ws.sol_active[mi])
+                    .solve_in_place(y)
                     .map_err(|e| renamed(e, model, state))?;
-                for k in 0..3 {
-                    h_x[(k, mi)] = ws.sol_active[mi][k];
+                sens.v_f[k] = dot(y, &ws.rhs);
+                for mi in 0..6 {
+                    sens.h_x[(k, mi)] = dot(y, &ws.rhs_active[mi]);
                 }
             }
-            let sens = Sensitivity {
-                v_f: Vector3::new(ws.x[0], ws.x[1], ws.x[2]),
-                h_x,
-            };
             let a = choose(&sens, state)?;
             for (i, ai) in a.iter().enumerate() {
                 if !(ai.is_finite() && (0.0..=1.0).contains(ai)) {
@@ -279,23 +289,17 @@ pub fn step_driven(
                     ));
                 }
             }
-            for (mi, ai) in a.iter().enumerate() {
-                for (x, d) in ws.x.iter_mut().zip(&ws.sol_active[mi]) {
-                    *x += ai * d;
-                }
-            }
             applied = a;
-        } else {
-            // solve_velocities with the given activations
-            for (mi, a) in input.activation.iter().enumerate() {
-                for (x, d) in ws.x.iter_mut().zip(&ws.rhs_active[mi]) {
-                    *x += a * d;
-                }
-            }
-            ws.kkt
-                .solve_in_place(&mut ws.x)
-                .map_err(|e| renamed(e, model, state))?;
         }
+        // solve_velocities with the applied activations
+        for (mi, a) in applied.iter().enumerate() {
+            for (x, d) in ws.x.iter_mut().zip(&ws.rhs_active[mi]) {
+                *x += a * d;
+            }
+        }
+        ws.kkt
+            .solve_in_place(&mut ws.x)
+            .map_err(|e| renamed(e, model, state))?;
         report.solve_s += t3.elapsed().as_secs_f64();
         // release contacts whose multiplier pulls (x holds −λ)
         let mut changed = false;
@@ -408,9 +412,12 @@ pub fn project_positions(
         }
         for (s, info) in model.strands.iter().enumerate() {
             let mass = info.strand.mass();
-            for &(r, c, slot) in &ws.strand_slots[s] {
-                if r % 3 == c % 3 {
-                    ws.kkt.add_value(slot, mass.get(r / 3, c / 3));
+            for blk in &ws.strand_slots[s] {
+                for i in 0..3 {
+                    let slot = blk.slots[4 * i];
+                    if slot != NO_SLOT {
+                        ws.kkt.add_value(slot, mass.bands()[blk.a][blk.k]);
+                    }
                 }
             }
         }
@@ -580,6 +587,11 @@ fn worst_violation(model: &Model, ws: &Workspace) -> (String, f64) {
         }
     }
     worst
+}
+
+/// Σ aᵢ·bᵢ in index order.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// Names a scalar unknown: `globe ω` or `<strand> control point k`.

@@ -313,6 +313,12 @@ pub struct StrandForces {
     pub rest_force_dc: f64,
     /// Elastic strands: ∂f_i/∂c per control point (= ∂F_c/∂q_i by symmetry) \[N\].
     pub force_dc: Vec<Vector3<f64>>,
+    /// Input (default `None`): with `Some(a)`, the active stiffness and damping per unit
+    /// activation are folded, times `a`, into [`stiffness`](Self::stiffness) and
+    /// [`damping`](Self::damping), and the two per-unit-a matrices are left zero. The
+    /// time step does this with the previous step's activation (its lagged linearisation),
+    /// which halves the banded work per quadrature point.
+    pub lagged_activation: Option<f64>,
 }
 
 impl StrandForces {
@@ -333,6 +339,7 @@ impl StrandForces {
             rest_force: 0.0,
             rest_force_dc: 0.0,
             force_dc: vec![Vector3::zeros(); n],
+            lagged_activation: None,
             strain: vec![0.0; nq],
             strain_rate: vec![0.0; nq],
             tension: vec![0.0; nq],
@@ -762,8 +769,7 @@ impl Strand {
             } else {
                 t_passive
             } / len;
-            let dmat = tt * (dt_passive / l - geo) + Matrix3::identity() * geo;
-            subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, &dmat);
+            let mut dmat = tt * (dt_passive / l - geo) + Matrix3::identity() * geo;
 
             // active stiffness per unit a, like the passive one
             if t_active != 0.0 || dta_deps != 0.0 {
@@ -773,24 +779,31 @@ impl Strand {
                     t_active
                 } / len;
                 let amat = tt * (dta_deps / l - geo_a) + Matrix3::identity() * geo_a;
-                subtract_band(
-                    &mut out.active_stiffness_per_unit_a,
-                    p.span,
-                    p.weight,
-                    &p.dn,
-                    &amat,
-                );
+                match out.lagged_activation {
+                    Some(a_lag) => dmat += amat * a_lag,
+                    None => subtract_band(
+                        &mut out.active_stiffness_per_unit_a,
+                        p.span,
+                        p.weight,
+                        &p.dn,
+                        &amat,
+                    ),
+                }
             }
+            subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, &dmat);
 
-            // passive damping from the viscosity
-            if dtp_deps_dot != 0.0 {
-                let cmat = tt * (dtp_deps_dot / l);
+            // passive damping from the viscosity, and the active damping per unit a:
+            // ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
+            let (c_passive, c_active) = match out.lagged_activation {
+                Some(a_lag) => (dtp_deps_dot + a_lag * dta_deps_dot, 0.0),
+                None => (dtp_deps_dot, dta_deps_dot),
+            };
+            if c_passive != 0.0 {
+                let cmat = tt * (c_passive / l);
                 subtract_band(&mut out.damping, p.span, p.weight, &p.dn, &cmat);
             }
-
-            // active damping per unit a: ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
-            if dta_deps_dot != 0.0 {
-                let cmat = tt * (dta_deps_dot / l);
+            if c_active != 0.0 {
+                let cmat = tt * (c_active / l);
                 subtract_band(
                     &mut out.active_damping_per_unit_a,
                     p.span,

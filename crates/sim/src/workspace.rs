@@ -13,15 +13,30 @@ use crate::strand::StrandForces;
 /// KKT value slot).
 pub type SlideCoupling = (usize, usize, usize);
 
+/// The KKT value slots of one stored 3×3 block (a, a + k) of a strand's band: entry
+/// (i, j) of the block at `slots[3·i + j]`, [`NO_SLOT`] for the lower triangle of a
+/// diagonal block (stored once, as its transpose).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BlockSlots {
+    /// Block row (control point).
+    pub a: usize,
+    /// Block offset: the block column is `a + k`, k ≤ 3.
+    pub k: usize,
+    /// The nine value slots.
+    pub slots: [usize; 9],
+}
+
+/// Marks an entry of [`BlockSlots`] without a slot of its own.
+pub const NO_SLOT: usize = usize::MAX;
+
 /// Scratch of one model.
 pub struct Workspace {
     /// The KKT solver (pattern, values, factorisation).
     pub kkt: KktSolver,
     /// Value slots of the globe's 3×3 block, upper triangle, row-major (i ≤ j).
     pub globe_slots: Vec<(usize, usize, usize)>,
-    /// Value slots of each strand's block band: (strand, scalar row, scalar col, slot),
-    /// rows and cols relative to the strand's first unknown, upper triangle.
-    pub strand_slots: Vec<Vec<(usize, usize, usize)>>,
+    /// Value slots of each strand's block band, block by block (upper triangle).
+    pub strand_slots: Vec<Vec<BlockSlots>>,
     /// The SO slide coordinate's slots: its diagonal, and its coupling to every scalar
     /// unknown of the two SO tendon strands: (strand, local scalar index, slot).
     pub slide_slots: Option<(usize, Vec<SlideCoupling>)>,
@@ -43,8 +58,11 @@ pub struct Workspace {
     pub x: Vec<f64>,
     /// Per-muscle right-hand-side columns ∂rhs/∂a_i (primal rows only).
     pub rhs_active: Vec<Vec<f64>>,
-    /// Their solutions ∂(Φ⁺, −λ)/∂a_i, when the step solves for the activations.
-    pub sol_active: Vec<Vec<f64>>,
+    /// The globe rows of K⁻¹ (y_k = K⁻¹ e_k, k = 0..3), when the step solves for the
+    /// activations: v_f and H_x are their dot products with the right-hand sides.
+    pub adjoint: Vec<Vec<f64>>,
+    /// Per-strand scratch for the banded products of the right-hand side.
+    pub band_product: Vec<nalgebra::Vector3<f64>>,
     /// Right-hand side kept for residual checks.
     pub rhs: Vec<f64>,
 }
@@ -55,7 +73,7 @@ impl Workspace {
     /// # Errors
     /// As [`KktPattern::finish`].
     pub fn new(model: &Model) -> Result<Workspace> {
-        Self::with_method(model, KktMethod::Ldlt)
+        Self::with_method(model, KktMethod::default())
     }
 
     /// As [`Workspace::new`] with a chosen factorisation.
@@ -81,14 +99,20 @@ impl Workspace {
             let mut slots = Vec::new();
             for a in 0..n {
                 for b in a..(a + 4).min(n) {
+                    let mut blk = BlockSlots {
+                        a,
+                        k: b - a,
+                        slots: [NO_SLOT; 9],
+                    };
                     for i in 0..3 {
                         for j in 0..3 {
                             let (r, c) = (3 * a + i, 3 * b + j);
                             if r <= c {
-                                slots.push((r, c, pat.add(off + r, off + c)));
+                                blk.slots[3 * i + j] = pat.add(off + r, off + c);
                             }
                         }
                     }
+                    slots.push(blk);
                 }
             }
             strand_slots.push(slots);
@@ -143,7 +167,16 @@ impl Workspace {
                 .collect(),
             x: vec![0.0; dim],
             rhs_active: vec![vec![0.0; dim]; 6],
-            sol_active: vec![vec![0.0; dim]; 6],
+            adjoint: vec![vec![0.0; dim]; 3],
+            band_product: vec![
+                nalgebra::Vector3::zeros();
+                model
+                    .strands
+                    .iter()
+                    .map(|s| s.strand.n_ctrl())
+                    .max()
+                    .unwrap_or(0)
+            ],
             rhs: vec![0.0; dim],
         })
     }
