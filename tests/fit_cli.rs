@@ -330,6 +330,43 @@ fn failed_trial_points_do_not_abort_the_run() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// The particle swarm (argmin's, with the seeded generator): identical on 1 and 2
+/// threads, never worse than its start (one particle starts there), and inside the
+/// bounds.
+#[test]
+fn particle_swarm_is_seeded_and_thread_independent() {
+    let dir = scratch("pso");
+    let config = twin_setup(&dir, 20, "particles = 4");
+    let run = |threads: &str, out: &Path| {
+        let (ok, log) = fit_pursuit(
+            &config,
+            "--out",
+            out,
+            &[
+                "--solver",
+                "particle-swarm",
+                "--threads",
+                threads,
+                "--quiet",
+            ],
+        );
+        assert!(ok, "{log}");
+        result(out)
+    };
+    let one = run("1", &dir.join("t1"));
+    let two = run("2", &dir.join("t2"));
+    assert_eq!(thetas(&one), thetas(&two));
+    assert_eq!(one["cost"], two["cost"]);
+    let cost = one["cost"].as_f64().unwrap();
+    assert!(cost <= one["cost_start"].as_f64().unwrap());
+    assert!(one["evaluations"].as_u64().unwrap() >= 16);
+    for p in one["parameters"].as_array().unwrap() {
+        let v = p["value"].as_f64().unwrap();
+        assert!(v >= p["lower"].as_f64().unwrap() && v <= p["upper"].as_f64().unwrap());
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 /// Bad configs and targets fail with a message naming the field, and write no result.
 #[test]
 fn bad_configs_name_the_field() {
@@ -353,6 +390,10 @@ fn bad_configs_name_the_field() {
         (
             base.replace("max_iters = 8", "max_iters = 8\nbogus = 1"),
             "bogus",
+        ),
+        (
+            base.replace("max_iters = 8", "max_iters = 8\nparticles = 1"),
+            "particles",
         ),
     ];
     for (i, (text, needle)) in cases.iter().enumerate() {

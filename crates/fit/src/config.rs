@@ -66,6 +66,9 @@ pub enum SolverKind {
     Lm,
     /// Nelder–Mead on the internal coordinates (argmin).
     NelderMead,
+    /// Particle swarm on the internal box (argmin), seeded; one particle starts at the
+    /// start point, the others at Latin-hypercube points.
+    ParticleSwarm,
 }
 
 impl SolverKind {
@@ -77,7 +80,10 @@ impl SolverKind {
         match s {
             "lm" => Ok(SolverKind::Lm),
             "nelder-mead" | "nelder_mead" => Ok(SolverKind::NelderMead),
-            _ => Err(format!("unknown solver `{s}`; expected lm or nelder-mead")),
+            "pso" | "particle-swarm" | "particle_swarm" => Ok(SolverKind::ParticleSwarm),
+            _ => Err(format!(
+                "unknown solver `{s}`; expected lm, nelder-mead or particle-swarm"
+            )),
         }
     }
 }
@@ -192,6 +198,10 @@ pub struct FitConfig {
     /// Stop when the step norm (internal coordinates) is below this.
     #[serde(default = "default_xtol")]
     pub xtol: f64,
+    /// Particle swarm: number of particles (each iteration costs this many evaluations,
+    /// run in parallel on `--threads`).
+    #[serde(default = "default_particles")]
+    pub particles: usize,
     /// Experiment files.
     #[serde(default)]
     pub experiments: Experiments,
@@ -223,6 +233,9 @@ fn default_max_iters() -> u64 {
 }
 fn default_fd_step() -> f64 {
     1e-2
+}
+fn default_particles() -> usize {
+    12
 }
 fn default_ftol() -> f64 {
     1e-4
@@ -280,6 +293,12 @@ impl FitConfig {
                     format!("`{}` is listed twice", p.name),
                 ));
             }
+        }
+        if self.particles < 2 {
+            return Err(bad(
+                "particles",
+                format!("must be at least 2, got {}", self.particles),
+            ));
         }
         if self.max_evals == 0 {
             return Err(bad("max_evals", "must be at least 1".into()));

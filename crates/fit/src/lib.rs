@@ -3,13 +3,16 @@
 //! The simulator is a black box: θ → [`params::apply`] (the only code that edits a model)
 //! → `sim` experiments → residuals ([`objective`]). The default optimiser is a bounded
 //! Levenberg–Marquardt written as an argmin solver whose box-constrained step is a small
-//! clarabel QP ([`lm`]); Nelder–Mead (argmin) is the derivative-free alternative. A run
+//! clarabel QP ([`lm`]); Nelder–Mead and particle swarm (argmin's, drawing from a seeded
+//! xoshiro256++ so a run is reproducible, its swarm evaluated on the fit's thread pool in
+//! input order so the thread count does not change it) are the derivative-free
+//! alternatives. A run
 //! ([`run`]) writes a reproducible run directory with checkpoints, so `--resume` ends at
 //! the same θ as an uninterrupted run, and reports standard errors, correlations and
 //! poorly determined directions from JᵀJ at the optimum.
 //!
-//! Not done yet (see the issue note): particle swarm (argmin's needs a seeded generator
-//! wired in for determinism) and per-muscle FL scaling (the model file has one shared set).
+//! Not done yet (see the issue note): per-muscle FL scaling (the model file has one shared
+//! set).
 #![warn(missing_docs)]
 
 pub mod config;

@@ -69,29 +69,40 @@ impl FitProblem {
             .iter()
             .map(|p| p.internal_bounds())
             .unzip();
-        let column = |j: usize| -> Vec<f64> {
-            let h = self.fd_step;
-            let xp = (x[j] + h).min(hi[j]);
-            let xm = (x[j] - h).max(lo[j]);
-            let at = |v: f64| {
-                let mut y = x.to_vec();
-                y[j] = v;
-                self.objective.residuals(&y).ok()
-            };
-            let (rp, rm) = (at(xp), at(xm));
-            match (rp, rm) {
-                (Some(a), Some(b)) => diff(&a, &b, xp - xm),
-                (Some(a), None) => diff(&a, r0, xp - x[j]),
-                (None, Some(b)) => diff(r0, &b, x[j] - xm),
-                // both sides fail: the column carries no information
-                (None, None) => vec![0.0; r0.len()],
-            }
-        };
+        // the 2n trial points are independent jobs (not n columns of two): with 2 threads
+        // and an odd n, columns would leave one thread idle for a whole simulation
+        let h = self.fd_step;
         let n = x.len();
-        let cols: Vec<Vec<f64>> = match &self.pool {
-            Some(pool) => pool.install(|| (0..n).into_par_iter().map(column).collect()),
-            None => (0..n).map(column).collect(),
+        let side = |k: usize| -> (f64, Option<Vec<f64>>) {
+            let j = k / 2;
+            let v = if k.is_multiple_of(2) {
+                (x[j] + h).min(hi[j])
+            } else {
+                (x[j] - h).max(lo[j])
+            };
+            let mut y = x.to_vec();
+            y[j] = v;
+            (v, self.objective.residuals(&y).ok())
         };
+        let trials: Vec<(f64, Option<Vec<f64>>)> = match &self.pool {
+            Some(pool) => pool.install(|| (0..2 * n).into_par_iter().map(side).collect()),
+            None => (0..2 * n).map(side).collect(),
+        };
+        let cols: Vec<Vec<f64>> = trials
+            .chunks(2)
+            .enumerate()
+            .map(|(j, pair)| {
+                let ((xp, rp), (xm, rm)) = (&pair[0], &pair[1]);
+                match (rp, rm) {
+                    (Some(a), Some(b)) => diff(a, b, xp - xm),
+                    (Some(a), None) => diff(a, r0, xp - x[j]),
+                    (None, Some(b)) => diff(r0, b, x[j] - xm),
+                    // both sides fail: the column carries no information (identifiability
+                    // flags a zero column)
+                    (None, None) => vec![0.0; r0.len()],
+                }
+            })
+            .collect();
         Ok((0..r0.len())
             .map(|i| cols.iter().map(|c| c[i]).collect())
             .collect())

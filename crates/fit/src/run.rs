@@ -31,7 +31,11 @@ use argmin::core::checkpointing::{Checkpoint, CheckpointingFrequency};
 use argmin::core::observers::{Observe, ObserverMode};
 use argmin::core::{CostFunction, Error, Executor, KV, State, TerminationReason};
 use argmin::solver::neldermead::NelderMead;
+use argmin::solver::particleswarm::{Particle, ParticleSwarm};
+use argmin_math::ArgminRandom;
 use nalgebra::{DMatrix, SymmetricEigen};
+use rand_xoshiro::Xoshiro256PlusPlus;
+use rand_xoshiro::rand_core::SeedableRng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -241,10 +245,13 @@ impl Observe<LmState> for LogLines {
     }
 }
 
-/// Nelder–Mead's cost: ½‖r‖² with x clamped into the box; +∞ where the simulation fails.
-struct NmProblem(FitProblem);
+/// The cost ½‖r‖² for the derivative-free solvers, at the point clamped into the box; a
+/// failed simulation costs +∞ (rejected, counted, never fatal). Bulk evaluations (the
+/// particle swarm's) run on the fit's thread pool and come back in input order, so the
+/// result does not depend on the thread count.
+struct CostProblem(FitProblem);
 
-impl CostFunction for NmProblem {
+impl CostFunction for CostProblem {
     type Param = Vec<f64>;
     type Output = f64;
     fn cost(&self, x: &Vec<f64>) -> std::result::Result<f64, Error> {
@@ -253,6 +260,19 @@ impl CostFunction for NmProblem {
             Ok(r) => 0.5 * r.iter().map(|v| v * v).sum::<f64>(),
             Err(_) => f64::INFINITY,
         })
+    }
+
+    fn bulk_cost<P>(&self, params: &[P]) -> std::result::Result<Vec<f64>, Error>
+    where
+        P: std::borrow::Borrow<Vec<f64>> + Sync,
+    {
+        let all = || -> std::result::Result<Vec<f64>, Error> {
+            params.par_iter().map(|x| self.cost(x.borrow())).collect()
+        };
+        match &self.0.pool {
+            Some(pool) => pool.install(all),
+            None => params.iter().map(|x| self.cost(x.borrow())).collect(),
+        }
     }
 }
 
@@ -369,11 +389,11 @@ fn run_start(
             let nm = NelderMead::new(simplex)
                 .with_sd_tolerance(1e-6)
                 .map_err(|e| FitError::Solver(e.to_string()))?;
-            let nm_problem = NmProblem(problem);
-            let cost_start = nm_problem
+            let cost_problem = CostProblem(problem);
+            let cost_start = cost_problem
                 .cost(&x0)
                 .map_err(|e| FitError::Solver(e.to_string()))?;
-            let mut exec = Executor::new(nm_problem, nm)
+            let mut exec = Executor::new(cost_problem, nm)
                 .configure(|s| s.max_iters(config.max_iters.max(max_evals as u64 / 2)));
             if let Some(s) = opts.max_wall_s {
                 exec = exec.timeout(std::time::Duration::from_secs_f64(s.max(0.0)));
@@ -381,32 +401,101 @@ fn run_start(
             let res = exec
                 .run()
                 .map_err(|e| FitError::Solver(format!("start {start}: {e}")))?;
-            let x = clamp(
+            let best = res
+                .state
+                .get_best_param()
+                .ok_or_else(|| FitError::Solver("Nelder-Mead returned no point".into()))?;
+            let (iters, why) = (res.state.get_iter(), res.state.get_termination_reason());
+            derivative_free_result(&objective, start, theta_start, best, cost_start, iters, why)
+        }
+        SolverKind::ParticleSwarm => {
+            // particle 0 at the start point, the others at Latin-hypercube points of the
+            // internal box, velocities from the seeded generator (as argmin draws them)
+            let bounds: Vec<(f64, f64)> = objective
+                .params
+                .iter()
+                .map(|p| p.internal_bounds())
+                .collect();
+            let (lo, hi): (Vec<f64>, Vec<f64>) = bounds.iter().copied().unzip();
+            let n_particles = config.particles;
+            let seed = opts.seed ^ (start as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+            let mut positions = vec![x0.clone()];
+            positions.extend(latin_hypercube(&bounds, n_particles - 1, seed));
+            let span: Vec<f64> = lo.iter().zip(&hi).map(|(l, h)| h - l).collect();
+            let neg: Vec<f64> = span.iter().map(|d| -d).collect();
+            let cost_problem = CostProblem(problem);
+            let costs = cost_problem
+                .bulk_cost(&positions)
+                .map_err(|e| FitError::Solver(e.to_string()))?;
+            let cost_start = costs[0];
+            let population: Vec<Particle<Vec<f64>, f64>> = positions
+                .into_iter()
+                .zip(costs)
+                .map(|(x, c)| {
+                    Particle::new(x, c, Vec::<f64>::rand_from_range(&neg, &span, &mut rng))
+                })
+                .collect();
+            let pso = ParticleSwarm::new((lo, hi), n_particles).with_rng_generator(rng);
+            // the budget: this start's evaluations, one swarm per iteration
+            let iters = ((max_evals.saturating_sub(n_particles)) / n_particles).max(1) as u64;
+            let mut exec = Executor::new(cost_problem, pso)
+                .configure(|s| s.population(population).max_iters(iters));
+            if let Some(s) = opts.max_wall_s {
+                exec = exec.timeout(std::time::Duration::from_secs_f64(s.max(0.0)));
+            }
+            let res = exec
+                .run()
+                .map_err(|e| FitError::Solver(format!("start {start}: {e}")))?;
+            let best = res
+                .state
+                .get_best_param()
+                .map(|p| p.position.clone())
+                .ok_or_else(|| FitError::Solver("particle swarm returned no point".into()))?;
+            let (iters, why) = (res.state.get_iter(), res.state.get_termination_reason());
+            derivative_free_result(
                 &objective,
-                res.state
-                    .get_best_param()
-                    .ok_or_else(|| FitError::Solver("Nelder-Mead returned no point".into()))?,
-            );
-            let r = objective.residuals(&x)?;
-            let (evals, failures) = objective.counts();
-            Ok(StartResult {
                 start,
                 theta_start,
-                theta: objective.theta(&x),
-                x,
+                &best,
                 cost_start,
-                cost: res.state.get_best_cost(),
-                iterations: res.state.get_iter(),
-                evaluations: evals,
-                failures,
-                termination: reason(res.state.get_termination_reason()),
-                trace: Vec::new(),
-                parts: objective.residual_parts(r.len()),
-                residuals: r,
-                jacobian: None,
-            })
+                iters,
+                why,
+            )
         }
     }
+}
+
+/// The start's result for a derivative-free solver: the residuals re-evaluated at its
+/// best point (clamped into the box), no Jacobian and no per-iteration trace.
+fn derivative_free_result(
+    objective: &Objective,
+    start: usize,
+    theta_start: Vec<f64>,
+    best: &[f64],
+    cost_start: f64,
+    iterations: u64,
+    why: Option<&TerminationReason>,
+) -> Result<StartResult> {
+    let x = clamp(objective, best);
+    let r = objective.residuals(&x)?;
+    let (evaluations, failures) = objective.counts();
+    Ok(StartResult {
+        start,
+        theta_start,
+        theta: objective.theta(&x),
+        x,
+        cost_start,
+        cost: 0.5 * r.iter().map(|v| v * v).sum::<f64>(),
+        iterations,
+        evaluations,
+        failures,
+        termination: reason(why),
+        trace: Vec::new(),
+        parts: objective.residual_parts(r.len()),
+        residuals: r,
+        jacobian: None,
+    })
 }
 
 /// Standard errors, intervals, correlations and poorly determined directions at the
@@ -451,6 +540,14 @@ pub fn identifiability(obj: &Objective, x: &[f64], j: &[Vec<f64>], r: &[f64]) ->
         );
         let unidentified = se_x[i] == 0.0;
         let mut flags = Vec::new();
+        // a column that is exactly zero carries no information at all: both trial
+        // simulations of its finite difference failed, or no residual depends on it
+        if j.iter().all(|row| row[i] == 0.0) {
+            flags.push(
+                "zero Jacobian column (both finite-difference simulations failed, \
+                 or no residual depends on it)",
+            );
+        }
         if lo <= p.lower || hi >= p.upper {
             flags.push("interval reaches a bound");
         }
@@ -467,10 +564,16 @@ pub fn identifiability(obj: &Objective, x: &[f64], j: &[Vec<f64>], r: &[f64]) ->
         }) {
             flags.push("in a poorly determined direction");
         }
+        // an unidentified parameter has no standard error (not 0): the data bound it
+        // only by the box
+        let (se, ci) = if unidentified {
+            (Value::Null, json!([p.lower, p.upper]))
+        } else {
+            (json!(se), json!([lo.min(hi), lo.max(hi)]))
+        };
         params.push(json!({
             "name": p.name, "unit": p.unit, "value": theta, "lower": p.lower, "upper": p.upper,
-            "transform": p.transform, "standard_error": se,
-            "ci95": [lo.min(hi), lo.max(hi)], "flags": flags,
+            "transform": p.transform, "standard_error": se, "ci95": ci, "flags": flags,
         }));
     }
     let corr: Vec<Vec<f64>> = (0..n)
@@ -691,10 +794,24 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
                 errors.join("; ")
             ))
         })?;
-    let ident = match &best.jacobian {
-        Some(j) => identifiability(&probe, &best.x, j, &best.residuals),
-        None => json!({"note": "no Jacobian (Nelder-Mead): run the LM solver for standard errors"}),
+    // the derivative-free solvers get one finite-difference Jacobian at their optimum,
+    // so every solver reports standard errors and correlations the same way
+    let jacobian = match &best.jacobian {
+        Some(j) => j.clone(),
+        None => FitProblem {
+            objective: Arc::new(Objective::new(&config)?),
+            pool: Some(pool.clone()),
+            fd_step: config.fd_step,
+        }
+        .jacobian(&best.x, &best.residuals)
+        .map_err(|e| FitError::Solver(format!("Jacobian at the optimum: {e}")))?,
     };
+    let mut ident = identifiability(&probe, &best.x, &jacobian, &best.residuals);
+    ident["jacobian"] = json!(if best.jacobian.is_some() {
+        "the solver's last finite-difference Jacobian"
+    } else {
+        "one finite-difference Jacobian at the optimum, after the solver (2 evaluations per parameter, not counted in `evaluations`)"
+    });
 
     // predicted curves at the optimum
     let spec = probe.spec_at(&best.x)?;

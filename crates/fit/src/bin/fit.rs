@@ -34,7 +34,7 @@ struct Cli {
     /// Evaluation budget (overrides the config).
     #[arg(long)]
     max_evals: Option<usize>,
-    /// lm (default) or nelder-mead (overrides the config).
+    /// lm (default), nelder-mead or particle-swarm (overrides the config).
     #[arg(long)]
     solver: Option<String>,
     /// Seed of the Latin-hypercube starts.
