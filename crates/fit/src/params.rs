@@ -74,6 +74,8 @@ type ScalarField = fn(&mut ModelSpec) -> &mut Scalar;
 #[derive(Debug, Clone, Copy)]
 enum Slot {
     Scalar(ScalarField),
+    /// One of the muscle's `factors` (FL scalings, tendon modulus).
+    MuscleFactor(MuscleName, FactorField),
     PulleyOffset(MuscleName),
     PulleyAzimuth(MuscleName),
     PulleyElevation(MuscleName),
@@ -99,6 +101,26 @@ pub struct Param {
     #[serde(skip)]
     slot: Slot,
 }
+
+/// Access to one field of a muscle's `factors`.
+type FactorField = fn(&mut sim::spec::MuscleFactors) -> &mut f64;
+
+/// Per-muscle factor parameters: `<name>.<MUSCLE>`, dimensionless, default 1, on top of
+/// the shared value of the same curve or modulus.
+fn factor_slot(kind: &str) -> Option<FactorField> {
+    let f: FactorField = match kind {
+        "fl_active_force_factor" => |f| &mut f.fl_active_force,
+        "fl_active_length_factor" => |f| &mut f.fl_active_length,
+        "fl_passive_force_factor" => |f| &mut f.fl_passive_force,
+        "tendon_stiffness_factor" => |f| &mut f.tendon_youngs_modulus,
+        _ => return None,
+    };
+    Some(f)
+}
+
+/// Default bounds of a per-muscle factor when the config gives none (the model file has
+/// no range for them): a factor of two either way (ASSUMED, the tool's choice).
+const FACTOR_BOUNDS: (f64, f64) = (0.5, 2.0);
 
 fn scalar_slot(name: &str) -> Option<(ScalarField, &'static str)> {
     let s: (ScalarField, &'static str) = match name {
@@ -141,6 +163,18 @@ pub fn catalogue() -> Vec<String> {
             v.push(format!("{kind}.{m}"));
         }
     }
+    for kind in [
+        "fl_active_force_factor",
+        "fl_active_length_factor",
+        "fl_passive_force_factor",
+    ] {
+        for m in MuscleName::ALL {
+            v.push(format!("{kind}.{m}"));
+        }
+    }
+    for m in MuscleName::ALL.into_iter().filter(|m| *m != MuscleName::IO) {
+        v.push(format!("tendon_stiffness_factor.{m}"));
+    }
     v
 }
 
@@ -169,44 +203,58 @@ impl Param {
                 ))
             })?;
             let muscle = MuscleName::parse(m).map_err(bad)?;
-            if !muscle.is_rectus() {
-                return Err(bad(format!("{muscle} has no pulley")));
-            }
             let spec = base.muscle.get(muscle);
-            match kind {
-                "pulley_ap_offset" => {
-                    let p = spec
-                        .pulley_mm
-                        .as_ref()
-                        .ok_or_else(|| bad(format!("{muscle} has no pulley_mm")))?;
-                    let y = p.value[1];
-                    (
-                        Slot::PulleyOffset(muscle),
-                        "mm",
-                        0.0,
-                        p.min.map(|v| v[1] - y),
-                        p.max.map(|v| v[1] - y),
-                    )
+            if let Some(f) = factor_slot(kind) {
+                if kind == "tendon_stiffness_factor" && spec.tendon_length_mm.value <= 0.0 {
+                    return Err(bad(format!("{muscle} has no tendon")));
                 }
-                "pulley_azimuth" => (
-                    Slot::PulleyAzimuth(muscle),
-                    "deg",
-                    0.0,
-                    Some(-10.0),
-                    Some(10.0),
-                ),
-                "pulley_elevation" => (
-                    Slot::PulleyElevation(muscle),
-                    "deg",
-                    0.0,
-                    Some(-10.0),
-                    Some(10.0),
-                ),
-                _ => {
-                    return Err(bad(format!(
-                        "unknown parameter; known: {}",
-                        catalogue().join(", ")
-                    )));
+                let mut factors = spec.factors;
+                let v = *f(&mut factors);
+                (
+                    Slot::MuscleFactor(muscle, f),
+                    "1",
+                    v,
+                    Some(FACTOR_BOUNDS.0),
+                    Some(FACTOR_BOUNDS.1),
+                )
+            } else if !muscle.is_rectus() {
+                return Err(bad(format!("{muscle} has no pulley")));
+            } else {
+                match kind {
+                    "pulley_ap_offset" => {
+                        let p = spec
+                            .pulley_mm
+                            .as_ref()
+                            .ok_or_else(|| bad(format!("{muscle} has no pulley_mm")))?;
+                        let y = p.value[1];
+                        (
+                            Slot::PulleyOffset(muscle),
+                            "mm",
+                            0.0,
+                            p.min.map(|v| v[1] - y),
+                            p.max.map(|v| v[1] - y),
+                        )
+                    }
+                    "pulley_azimuth" => (
+                        Slot::PulleyAzimuth(muscle),
+                        "deg",
+                        0.0,
+                        Some(-10.0),
+                        Some(10.0),
+                    ),
+                    "pulley_elevation" => (
+                        Slot::PulleyElevation(muscle),
+                        "deg",
+                        0.0,
+                        Some(-10.0),
+                        Some(10.0),
+                    ),
+                    _ => {
+                        return Err(bad(format!(
+                            "unknown parameter; known: {}",
+                            catalogue().join(", ")
+                        )));
+                    }
                 }
             }
         };
@@ -286,6 +334,7 @@ impl Param {
     fn apply(&self, theta: f64, spec: &mut ModelSpec) -> Result<()> {
         match self.slot {
             Slot::Scalar(f) => f(spec).value = theta,
+            Slot::MuscleFactor(m, f) => *f(&mut spec.muscle.get_mut(m).factors) = theta,
             Slot::PulleyOffset(m) => {
                 if let Some(p) = spec.muscle.get_mut(m).pulley_mm.as_mut() {
                     p.value[1] += theta;
@@ -355,6 +404,21 @@ mod tests {
         let q = Param::resolve(&cfg("pulley_ap_offset.LR"), &b, "parameter[1]").unwrap();
         assert_eq!(q.default, 0.0);
         assert!(q.lower < 0.0 && q.upper > 0.0);
+    }
+
+    #[test]
+    fn per_muscle_factors_resolve_and_apply() {
+        let b = base();
+        let p = Param::resolve(&cfg("fl_active_force_factor.LR"), &b, "p").unwrap();
+        assert_eq!((p.default, p.lower, p.upper, p.unit), (1.0, 0.5, 2.0, "1"));
+        let q = Param::resolve(&cfg("tendon_stiffness_factor.SO"), &b, "p").unwrap();
+        let s = apply(&[p, q], &[1.3, 0.7], &b).unwrap();
+        assert_eq!(s.muscle.LR.factors.fl_active_force, 1.3);
+        assert_eq!(s.muscle.SO.factors.tendon_youngs_modulus, 0.7);
+        assert_eq!(s.muscle.MR.factors, b.muscle.MR.factors);
+        let e = Param::resolve(&cfg("tendon_stiffness_factor.IO"), &b, "p").unwrap_err();
+        assert!(e.to_string().contains("no tendon"), "{e}");
+        assert!(catalogue().contains(&"fl_passive_force_factor.IO".to_string()));
     }
 
     #[test]

@@ -205,8 +205,9 @@ pub struct MuscleInfo {
 pub struct Model {
     /// Globe and tissue.
     pub globe: Globe,
-    /// Curves, FL scaling and force–velocity.
-    pub law: MuscleLaw,
+    /// Curves, FL scaling and force–velocity of each muscle, [`MuscleName::ALL`] order:
+    /// the shared `force_model` scalings times the muscle's `factors`.
+    pub laws: Vec<MuscleLaw>,
     /// All strands; muscles' strands first, in muscle order, then the coupling strand.
     pub strands: Vec<StrandInfo>,
     /// The six muscles, in [`MuscleName::ALL`] order.
@@ -272,19 +273,25 @@ impl Model {
         let radius = globe.radius;
         let fm = &spec.force_model;
         let curves = ForceLengthCurves::load(&spec.curves_path())?;
-        let law = MuscleLaw::new(
-            curves,
-            FlScaling {
-                active_force: fm.fl_active_force_scale.value,
-                active_length: fm.fl_active_length_scale.value,
-                passive_force: fm.fl_passive_force_scale.value,
-            },
-            ForceVelocity {
-                b: fm.fv_curvature_m_per_s.value,
-                a_over_f0: fm.fv_shortening_a_over_f0.value,
-            },
-        )?
-        .with_passive_viscosity(fm.passive_viscosity_s_per_m.value)?;
+        let laws = MuscleName::ALL
+            .into_iter()
+            .map(|m| {
+                let f = &spec.muscle.get(m).factors;
+                MuscleLaw::new(
+                    curves.clone(),
+                    FlScaling {
+                        active_force: fm.fl_active_force_scale.value * f.fl_active_force,
+                        active_length: fm.fl_active_length_scale.value * f.fl_active_length,
+                        passive_force: fm.fl_passive_force_scale.value * f.fl_passive_force,
+                    },
+                    ForceVelocity {
+                        b: fm.fv_curvature_m_per_s.value,
+                        a_over_f0: fm.fv_shortening_a_over_f0.value,
+                    },
+                )?
+                .with_passive_viscosity(fm.passive_viscosity_s_per_m.value)
+            })
+            .collect::<Result<Vec<_>>>()?;
         let rule = if spec.numerics.gauss_points_per_span == 5 {
             GaussRule::Five
         } else {
@@ -299,7 +306,7 @@ impl Model {
 
         // primary-position activations from the torque balance
         let a0 =
-            primary_activations(&law, &geo).map_err(|e| SimError::model("primary position", e))?;
+            primary_activations(&laws, &geo).map_err(|e| SimError::model("primary position", e))?;
 
         // strands
         let frac = spec.layers.orbital_layer_fraction.value;
@@ -319,7 +326,9 @@ impl Model {
          -> Result<usize> {
             let knots = UniformKnots::new(strand.n_ctrl())?;
             let n = strand.n_ctrl();
-            let strand = apply_prestrain(strand, &law, prestrain)?;
+            // strands without a muscle (the coupling) are elastic: no law is read
+            let law = &laws[muscle.map_or(0, MuscleName::index)];
+            let strand = apply_prestrain(strand, law, prestrain)?;
             strands.push(StrandInfo {
                 strand,
                 muscle,
@@ -335,7 +344,9 @@ impl Model {
             let ms = spec.muscle.get(m);
             let g = &geo[mi];
             let a = a0[mi];
+            let law = &laws[mi];
             let t_total = g.f_max * (a * law.fl(g.l_ratio).0 + law.fp(g.l_ratio).0);
+            let e_tendon = e_tendon * ms.factors.tendon_youngs_modulus;
             let belly_path = g.path.sub_path(0.0, g.s_junction);
             let layers: Vec<(Role, f64)> = if m.is_rectus() {
                 vec![(Role::OrbitalBelly, frac), (Role::GlobalBelly, 1.0 - frac)]
@@ -637,7 +648,7 @@ impl Model {
         }
         let mut model = Model {
             globe,
-            law,
+            laws,
             strands,
             muscles,
             constraints,
@@ -699,7 +710,8 @@ impl Model {
                 *s.kind(),
                 rule,
             )?;
-            info.strand = apply_prestrain(rebuilt, &self.law, info.prestrain)?;
+            let law = &self.laws[info.muscle.map_or(0, MuscleName::index)];
+            info.strand = apply_prestrain(rebuilt, law, info.prestrain)?;
         }
         self.trochlea_u0 = state.trochlea_u;
         self.primary_q = self
@@ -721,7 +733,10 @@ impl Model {
         const SETTLE_STEPS: usize = 150;
         let mut b = DMatrix::zeros(3, 6);
         for (i, g) in geo.iter().enumerate() {
-            b.set_column(i, &(g.torque_dir * (g.f_max * self.law.fl(g.l_ratio).0)));
+            b.set_column(
+                i,
+                &(g.torque_dir * (g.f_max * self.laws[i].fl(g.l_ratio).0)),
+            );
         }
         let lock = self
             .constraint_index("globe lock")
@@ -792,6 +807,12 @@ impl Model {
     /// Index of the constraint named `name`.
     pub fn constraint_index(&self, name: &str) -> Option<usize> {
         self.constraints.iter().position(|c| c.name == name)
+    }
+
+    /// The muscle law strand `s` reads: its muscle's; strands without a muscle (the
+    /// coupling strand) are elastic and read none, they get the first.
+    pub fn strand_law(&self, s: usize) -> &MuscleLaw {
+        &self.laws[self.strands[s].muscle.map_or(0, MuscleName::index)]
     }
 
     /// The muscle of a strand's activation (`None` for elastic strands).
@@ -884,14 +905,14 @@ fn belly_radii(ms: &MuscleSpec, fraction: f64, n: usize) -> Vec<f64> {
 /// d_i the unit-tension torque at the insertion, a_min ≤ a_i ≤ 1. Solved as a box QP with a
 /// heavy weight on the torque balance: min w‖Σ τ_i‖² + ‖a − a_min‖².
 fn primary_activations(
-    law: &MuscleLaw,
+    laws: &[MuscleLaw],
     geo: &[MuscleGeometry],
 ) -> std::result::Result<Vec<f64>, String> {
     use nalgebra::{DMatrix, DVector};
     let n = geo.len();
     let mut tau_p = Vector3::zeros();
     let mut b = DMatrix::zeros(3, n);
-    for (i, g) in geo.iter().enumerate() {
+    for (i, (g, law)) in geo.iter().zip(laws).enumerate() {
         tau_p += g.torque_dir * (g.f_max * law.fp(g.l_ratio).0);
         b.set_column(i, &(g.torque_dir * (g.f_max * law.fl(g.l_ratio).0)));
     }
@@ -1079,6 +1100,48 @@ mod tests {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../../datasets/orbit/human_right.toml");
         Model::compile(&ModelSpec::load(&path).unwrap()).unwrap()
+    }
+
+    /// A muscle's factors scale only that muscle's law and tendon; a bad factor is an
+    /// error naming the field.
+    #[test]
+    fn muscle_factors_scale_one_muscle() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/orbit/human_right.toml");
+        let base = ModelSpec::load(&path).unwrap();
+        let m0 = Model::compile(&base).unwrap();
+        let mut spec = base.clone();
+        spec.muscle.get_mut(MuscleName::LR).factors.fl_passive_force = 1.5;
+        spec.muscle
+            .get_mut(MuscleName::LR)
+            .factors
+            .tendon_youngs_modulus = 2.0;
+        let m1 = Model::compile(&spec).unwrap();
+        let (lr, mr) = (MuscleName::LR.index(), MuscleName::MR.index());
+        for x in [1.0, 1.1, 1.2] {
+            let (p0, p1) = (m0.laws[lr].fp(x).0, m1.laws[lr].fp(x).0);
+            assert!(
+                (p1 - 1.5 * p0).abs() <= 1e-12 * p0.abs().max(1.0),
+                "{p1} vs 1.5·{p0}"
+            );
+            assert_eq!(m1.laws[mr].fp(x), m0.laws[mr].fp(x));
+        }
+        let tendon_e = |m: &Model, muscle: MuscleName| {
+            let s = m.muscles[muscle.index()].tendon.unwrap();
+            match m.strands[s].strand.kind() {
+                crate::strand::StrandKind::Elastic { youngs_modulus, .. } => *youngs_modulus,
+                k => panic!("tendon is {k:?}"),
+            }
+        };
+        assert_eq!(
+            tendon_e(&m1, MuscleName::LR),
+            2.0 * tendon_e(&m0, MuscleName::LR)
+        );
+        assert_eq!(tendon_e(&m1, MuscleName::MR), tendon_e(&m0, MuscleName::MR));
+
+        spec.muscle.get_mut(MuscleName::SR).factors.fl_active_force = -1.0;
+        let e = Model::compile(&spec).unwrap_err().to_string();
+        assert!(e.contains("muscle.SR.factors.fl_active_force"), "{e}");
     }
 
     #[test]

@@ -320,6 +320,53 @@ pub struct MuscleSpec {
     /// Tendon cross-sectional area \[mm²\] (absent when there is no tendon).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tendon_csa_mm2: Option<Scalar>,
+    /// This muscle's factors on the shared FL scalings and tendon modulus (default 1,
+    /// i.e. the shared values). They let a fit scale one muscle's curves or tendon.
+    #[serde(default, skip_serializing_if = "MuscleFactors::is_identity")]
+    pub factors: MuscleFactors,
+}
+
+/// Per-muscle multiplicative factors \[1\] on the shared `force_model` FL scalings and
+/// `materials.tendon_youngs_modulus_mpa`; each defaults to 1.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MuscleFactors {
+    /// Factor on `fl_active_force_scale` \[1\].
+    pub fl_active_force: f64,
+    /// Factor on `fl_active_length_scale` \[1\].
+    pub fl_active_length: f64,
+    /// Factor on `fl_passive_force_scale` \[1\].
+    pub fl_passive_force: f64,
+    /// Factor on the tendon Young's modulus \[1\].
+    pub tendon_youngs_modulus: f64,
+}
+
+impl Default for MuscleFactors {
+    fn default() -> Self {
+        MuscleFactors {
+            fl_active_force: 1.0,
+            fl_active_length: 1.0,
+            fl_passive_force: 1.0,
+            tendon_youngs_modulus: 1.0,
+        }
+    }
+}
+
+impl MuscleFactors {
+    /// All factors 1.
+    pub fn is_identity(&self) -> bool {
+        *self == MuscleFactors::default()
+    }
+
+    /// (field name, value) of every factor.
+    pub fn fields(&self) -> [(&'static str, f64); 4] {
+        [
+            ("fl_active_force", self.fl_active_force),
+            ("fl_active_length", self.fl_active_length),
+            ("fl_passive_force", self.fl_passive_force),
+            ("tendon_youngs_modulus", self.tendon_youngs_modulus),
+        ]
+    }
 }
 
 impl MuscleSpec {
@@ -755,6 +802,14 @@ impl Validator<'_> {
             Sign::Positive,
         )?;
         self.scalar(&p("csa_max_mm2"), &s.csa_max_mm2, Sign::Positive)?;
+        for (f, v) in s.factors.fields() {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(self.err(
+                    &p(&format!("factors.{f}")),
+                    format!("must be a finite number > 0, got {v}"),
+                ));
+            }
+        }
         // the origin lies outside the globe, the insertion on it
         let o = s.origin_mm.vector().norm();
         if o <= radius_mm {

@@ -142,7 +142,7 @@ pub fn step_driven(
                 &state.q[range.clone()],
                 &state.q_dot[range],
                 a,
-                &model.law,
+                model.strand_law(s),
                 &mut ws.forces[s],
             )
             .map_err(|e| numerical(info.strand.name().to_string(), e.to_string()))?;

@@ -360,7 +360,7 @@ fn energy_never_increases_without_activation() {
                 sim::strand::StrandKind::Elastic { .. } => {
                     info.strand.energy_scaled(q, m.rest_scale(s, k)).unwrap()
                 }
-                _ => info.strand.passive_energy(q, &m.law).unwrap(),
+                _ => info.strand.passive_energy(q, m.strand_law(k)).unwrap(),
             };
             // kinetic: ½ q̇ᵀ M q̇ with the banded scalar mass
             let qd = &s.q_dot[info.ctrl_offset..info.ctrl_offset + info.strand.n_ctrl()];
