@@ -91,21 +91,36 @@ impl FitProblem {
         let cols: Vec<Vec<f64>> = trials
             .chunks(2)
             .enumerate()
-            .map(|(j, pair)| {
-                let ((xp, rp), (xm, rm)) = (&pair[0], &pair[1]);
-                match (rp, rm) {
-                    (Some(a), Some(b)) => diff(a, b, xp - xm),
-                    (Some(a), None) => diff(a, r0, xp - x[j]),
-                    (None, Some(b)) => diff(r0, b, x[j] - xm),
-                    // both sides fail: the column carries no information (identifiability
-                    // flags a zero column)
-                    (None, None) => vec![0.0; r0.len()],
-                }
-            })
+            .map(|(j, pair)| fd_column(x[j], h, &pair[0], &pair[1], r0))
             .collect();
         Ok((0..r0.len())
             .map(|i| cols.iter().map(|c| c[i]).collect())
             .collect())
+    }
+}
+
+/// One finite-difference column from the trial points (x_j + , x_j −), each with its
+/// residuals or `None` where the simulation failed: central where both exist, one-sided
+/// against r0 where only one does, zero where neither gives a usable difference.
+///
+/// A one-sided fallback needs at least half a step between its points: at a bound the
+/// clamped side sits on x_j itself, and dividing by that spacing (zero, or rounding-sized)
+/// would put an absurd slope into J.
+fn fd_column(
+    xj: f64,
+    h: f64,
+    (xp, rp): &(f64, Option<Vec<f64>>),
+    (xm, rm): &(f64, Option<Vec<f64>>),
+    r0: &[f64],
+) -> Vec<f64> {
+    let (up, down) = (xp - xj, xj - xm);
+    match (rp, rm) {
+        (Some(a), Some(b)) if xp > xm => diff(a, b, xp - xm),
+        (Some(a), None) if up >= 0.5 * h => diff(a, r0, up),
+        (None, Some(b)) if down >= 0.5 * h => diff(r0, b, down),
+        // no usable difference: the column carries no information (identifiability
+        // flags a zero column)
+        _ => vec![0.0; r0.len()],
     }
 }
 
@@ -427,6 +442,31 @@ impl BoundedLm {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// r(x) = (2x, x²) around x = 1 with h = 0.1: central and one-sided columns are the
+    /// difference quotients; at a bound (the clamped side on x itself) with the other side
+    /// failed the column is zero, never a quotient over a rounding-sized spacing.
+    #[test]
+    fn fd_columns_use_only_usable_spacings() {
+        let r = |x: f64| Some(vec![2.0 * x, x * x]);
+        let (x, h) = (1.0, 0.1);
+        let r0 = r(x).unwrap();
+        let c = fd_column(x, h, &(x + h, r(x + h)), &(x - h, r(x - h)), &r0);
+        assert!(
+            (c[0] - 2.0).abs() < 1e-12 && (c[1] - 2.0).abs() < 1e-12,
+            "{c:?}"
+        );
+        let c = fd_column(x, h, &(x + h, r(x + h)), &(x - h, None), &r0);
+        assert!((c[1] - 2.1).abs() < 1e-12, "{c:?}");
+        let c = fd_column(x, h, &(x + h, None), &(x - h, r(x - h)), &r0);
+        assert!((c[1] - 1.9).abs() < 1e-12, "{c:?}");
+        // x on its lower bound up to rounding: the minus side is clamped onto it
+        let xm = x - 2e-16;
+        let c = fd_column(x, h, &(x + h, None), &(xm, r(xm)), &r0);
+        assert_eq!(c, vec![0.0, 0.0]);
+        let c = fd_column(x, h, &(x + h, None), &(x - h, None), &r0);
+        assert_eq!(c, vec![0.0, 0.0]);
+    }
 
     /// The box step is the exact minimiser: unconstrained it solves (A + μI)p = −g; with a
     /// bound active it sits on the bound and the free component is optimal.

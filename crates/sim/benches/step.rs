@@ -82,9 +82,15 @@ fn full_step_lu(bencher: divan::Bencher) {
     bench_step(bencher, sim::kkt::KktMethod::Lu);
 }
 
-/// Issue #5 `step_with_innervation`: one step with the 7 solves for v_f and H_x and the
-/// innervation QP choosing the activations (holding 10° abduction), target ≤ 50 µs.
-#[divan::bench(sample_count = 200)]
+/// Steps per sample of [`step_with_innervation`]: one `track` call of this many steps (as
+/// an experiment makes), so the per-step time is the median divided by this.
+const TRACK_STEPS: usize = 20;
+
+/// Issue #5 `step_with_innervation`: steps holding 10° abduction, each with the three
+/// adjoint solves for v_f and H_x, the innervation QP choosing the activations and the
+/// velocity solve; after 500 steps of settling onto the hold (steady state). One sample is
+/// [`TRACK_STEPS`] steps: divide the median by 20. Target ≤ 50 µs per step.
+#[divan::bench(sample_count = 100)]
 fn step_with_innervation(bencher: divan::Bencher) {
     let (m, mut s, mut ws, _) = setup_with(sim::kkt::KktMethod::Scheduled);
     let settings = sim::experiment::InnervationSettings {
@@ -99,7 +105,26 @@ fn step_with_innervation(bencher: divan::Bencher) {
         orientation: sim::frame::listing_orientation(&sim::frame::gaze_from_fick(10.0, 0.0)),
         prescribed: [None; 6],
     };
+    let mut passes = 0;
+    sim::track::track(&m, &mut ws, &settings, &mut s, &plan, 500, |_, r| {
+        passes += r.passes;
+        Ok(())
+    })
+    .unwrap();
+    eprintln!(
+        "step_with_innervation: {:.2} active-set passes per step while settling",
+        passes as f64 / 500.0
+    );
     bencher.bench_local(|| {
-        sim::track::track(&m, &mut ws, &settings, &mut s, &plan, 1, |_, _| Ok(())).unwrap()
+        sim::track::track(
+            &m,
+            &mut ws,
+            &settings,
+            &mut s,
+            &plan,
+            TRACK_STEPS,
+            |_, _| Ok(()),
+        )
+        .unwrap()
     });
 }

@@ -284,7 +284,6 @@ impl KktPattern {
             corr: vec![0.0; n],
             factored: false,
             delta: 0.0,
-            k_inf: 0.0,
         })
     }
 }
@@ -341,8 +340,6 @@ pub struct KktSolver {
     corr: Vec<f64>,
     factored: bool,
     delta: f64,
-    /// largest |K_ij| of the last factorisation (the residual check's rounding floor)
-    k_inf: f64,
 }
 
 impl fmt::Debug for KktSolver {
@@ -466,16 +463,12 @@ impl KktSolver {
     /// broke down (mapped back through the fill-reducing ordering; approximate for LU).
     pub fn factor(&mut self) -> Result<()> {
         self.factored = false;
-        // exact copy in upper-CSC order, for refinement, with ‖K‖max; v·0 is NaN for
-        // every non-finite v, so `poison` flags them in the same pass
-        let (mut k_inf, mut poison) = (0.0_f64, 0.0_f64);
+        // exact copy in upper-CSC order, for refinement
         for (&v, &p) in self.values.iter().zip(&self.slot_to_upper) {
             self.exact_upper[p] = v;
-            k_inf = k_inf.max(v.abs());
-            poison += v * 0.0;
         }
         // non-finite values: name the row of the first one
-        if let Some(s) = (!poison.is_finite())
+        if let Some(s) = (!self.values.iter().all(|v| v.is_finite()))
             .then(|| self.values.iter().position(|v| !v.is_finite()))
             .flatten()
         {
@@ -493,7 +486,6 @@ impl KktSolver {
         let scale = if scale > 0.0 { scale } else { 1.0 };
         let delta = STATIC_REG_REL * scale;
         self.delta = delta;
-        self.k_inf = k_inf;
 
         let result = match &mut self.factor {
             Factor::Scheduled { plan } => {
@@ -605,25 +597,7 @@ impl KktSolver {
     /// residual if the relative residual exceeds [`RESIDUAL_TOL_REL`] (singular K with an
     /// inconsistent right-hand side, e.g. contradictory duplicate constraints).
     pub fn solve_in_place(&mut self, rhs_and_x: &mut [f64]) -> Result<()> {
-        let n = self.dim();
-        if !self.factored {
-            return Err(SimError::model(
-                "KKT solve",
-                "solve_in_place called without a successful factor()",
-            ));
-        }
-        if rhs_and_x.len() != n {
-            return Err(SimError::model(
-                "KKT solve",
-                format!(
-                    "right-hand side has {} entries, expected {n}",
-                    rhs_and_x.len()
-                ),
-            ));
-        }
-        if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
-            return Err(self.numerical(i, format!("non-finite right-hand side {}", rhs_and_x[i])));
-        }
+        self.check_rhs(rhs_and_x)?;
         self.rhs.copy_from_slice(rhs_and_x);
         // first solve with the (regularised) factor, then refinement against the exact
         // K: x += K_reg⁻¹ (b − K x); the residual of the last iterate is checked below
@@ -665,8 +639,12 @@ impl KktSolver {
         let b_inf = max_abs(&self.rhs);
         // floor at rounding level: 1e3·ε·‖K‖∞‖x‖∞ (a converged system with a tiny rhs
         // is fine; contradictory rows still fail because their residual stays O(‖b‖))
-        let floor = 1e3 * f64::EPSILON * self.k_inf * max_abs(rhs_and_x);
-        if r_inf > RESIDUAL_TOL_REL * b_inf + floor {
+        // the floor (‖K‖max needs a pass over K) only matters when the plain test fails
+        let fails = r_inf > RESIDUAL_TOL_REL * b_inf && {
+            let floor = 1e3 * f64::EPSILON * max_abs(&self.exact_upper) * max_abs(rhs_and_x);
+            r_inf > RESIDUAL_TOL_REL * b_inf + floor
+        };
+        if fails {
             return Err(self.numerical(
                 worst,
                 format!(
@@ -675,6 +653,53 @@ impl KktSolver {
                     RESIDUAL_TOL_REL * b_inf
                 ),
             ));
+        }
+        Ok(())
+    }
+
+    /// Solves K x ≈ b in place with one application of the regularised factor: no
+    /// refinement and no residual check. For sensitivities whose accuracy only steers a
+    /// choice (the innervation solver's adjoint rows, good to about δ = [`STATIC_REG_REL`]
+    /// relative); anything that updates the state must use
+    /// [`solve_in_place`](Self::solve_in_place), which also checks the matrix.
+    ///
+    /// # Errors
+    /// As [`solve_in_place`](Self::solve_in_place), except the residual check.
+    pub fn solve_unrefined_in_place(&mut self, rhs_and_x: &mut [f64]) -> Result<()> {
+        self.check_rhs(rhs_and_x)?;
+        self.apply_inverse(rhs_and_x, false);
+        if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
+            return Err(self.numerical(
+                i,
+                format!(
+                    "non-finite KKT solution {} (singular matrix?)",
+                    rhs_and_x[i]
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// The checks every solve starts with: factored, right length, finite.
+    fn check_rhs(&self, rhs_and_x: &[f64]) -> Result<()> {
+        let n = self.dim();
+        if !self.factored {
+            return Err(SimError::model(
+                "KKT solve",
+                "solve_in_place called without a successful factor()",
+            ));
+        }
+        if rhs_and_x.len() != n {
+            return Err(SimError::model(
+                "KKT solve",
+                format!(
+                    "right-hand side has {} entries, expected {n}",
+                    rhs_and_x.len()
+                ),
+            ));
+        }
+        if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
+            return Err(self.numerical(i, format!("non-finite right-hand side {}", rhs_and_x[i])));
         }
         Ok(())
     }

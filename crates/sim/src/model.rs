@@ -727,10 +727,25 @@ impl Model {
     /// `SETTLE_STEPS` steps with the globe locked, reads the torque the lock supplies, and
     /// changes the activations by the smallest amount that cancels it (box QP with the
     /// approximate torque-per-activation F_i·fl_i·d_i of the compile-time balance).
+    ///
+    /// The settling steps use [`SETTLE_H_S`] instead of the model's step: the end state is
+    /// the static equilibrium (rest, constraints satisfied), which does not depend on h,
+    /// and the linearly implicit step damps towards it faster with a longer step. Measured
+    /// on the default model: 12 rounds × 60 steps of 5 ms leave max |q̇| at 5e-11 m/s
+    /// against 1.7e-8 m/s for the former 12 × 150 steps of 1 ms, and change the saccade_20
+    /// metrics only in the tenth digit, at 40 % of the steps (compile ≈ 2.5× faster).
     fn settle_primary(&mut self, geo: &[MuscleGeometry]) -> Result<()> {
+        let h = self.opt.h;
+        self.opt.h = SETTLE_H_S;
+        let settled = self.settle_rounds(geo);
+        self.opt.h = h;
+        settled
+    }
+
+    fn settle_rounds(&mut self, geo: &[MuscleGeometry]) -> Result<()> {
         use nalgebra::{DMatrix, DVector};
         const SETTLE_ROUNDS: usize = 12;
-        const SETTLE_STEPS: usize = 150;
+        const SETTLE_STEPS: usize = 60;
         let mut b = DMatrix::zeros(3, 6);
         for (i, g) in geo.iter().enumerate() {
             b.set_column(
@@ -899,6 +914,9 @@ fn belly_radii(ms: &MuscleSpec, fraction: f64, n: usize) -> Vec<f64> {
         })
         .collect()
 }
+
+/// Time step of the primary-position settling \[s\] (numerics, see `settle_primary`).
+pub const SETTLE_H_S: f64 = 5e-3;
 
 /// Primary-position activations: the activations closest to a_min (least squares) whose
 /// primary-position tensions balance the globe, τ_i = F_i·(a_i·fl(λ_i) + fp(λ_i))·d_i with

@@ -272,8 +272,10 @@ pub fn step_driven(
                 let y = &mut ws.adjoint[k];
                 y.fill(0.0);
                 y[k] = 1.0;
+                // the rows only steer the QP's choice: one unrefined solve each (the
+                // velocity solve below is refined and checked)
                 ws.kkt
-                    .solve_in_place(y)
+                    .solve_unrefined_in_place(y)
                     .map_err(|e| renamed(e, model, state))?;
                 sens.v_f[k] = dot(y, &ws.rhs);
                 for mi in 0..6 {

@@ -436,8 +436,8 @@ fn diverging_or_corrupt_states_are_errors() {
 }
 
 /// The new velocities are affine in the activations (paper Eq. 4): the step driven by a
-/// chooser, which combines v_f and the columns of H_x from 7 solves, lands where the
-/// plain step with the same activations lands, and ω⁺ = v_f + H_x·a.
+/// chooser, which gets v_f and the columns of H_x from the adjoint rows of K⁻¹, lands where
+/// the plain step with the same activations lands, and ω⁺ = v_f + H_x·a.
 #[test]
 fn velocities_are_affine_in_the_activations() {
     let m = model();
@@ -467,7 +467,13 @@ fn velocities_are_affine_in_the_activations() {
             s1.omega,
             s2.omega
         );
-        assert!((predicted - s2.omega).norm() < 1e-12 * scale.max(1.0));
+        // the prediction uses the unrefined adjoint rows of K⁻¹ (measured 2.7e-8
+        // relative), the velocity the refined solve
+        let err = (predicted - s2.omega).norm();
+        assert!(
+            err < 1e-7 * scale.max(1.0),
+            "affine prediction error {err:e}"
+        );
         // keep the two runs on the same trajectory
         s2 = s1.clone();
     }
