@@ -289,3 +289,39 @@ pub fn coupling_ratio(
     }
     Ok(d_io / d_ir)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point the `all` fit reached (fl_passive_force_scale and the MR offset on their
+    /// bounds) where single-step refinement of an ill-conditioned KKT solve used to fail
+    /// the residual check: it must evaluate.
+    #[test]
+    fn ill_conditioned_point_of_the_all_fit_evaluates() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit/all.toml");
+        let mut config = FitConfig::load(&path).unwrap();
+        config.experiments.saccade.clear();
+        config.experiments.coupling = None;
+        config.target = crate::config::Target::Pursuit;
+        let obj = Objective::new(&config).unwrap();
+        let theta = [
+            0.16455680987293042,
+            253.0729146411724,
+            3.9999999999547704,
+            1.9999999999999842,
+            0.17800000000002525,
+            2.250218594748226,
+            1.4999999999990976,
+        ];
+        let x: Vec<f64> = obj
+            .params
+            .iter()
+            .zip(theta)
+            .map(|(p, t)| p.to_internal(t))
+            .collect();
+        let r = obj.residuals(&x);
+        assert!(r.is_ok(), "{:?}", r.err());
+    }
+}

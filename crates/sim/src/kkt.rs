@@ -28,7 +28,8 @@
 //!   static −δ (so a rank-deficient G behaves as with LDLᵀ); about 5× slower
 //!   (rust-stack §3), kept as a fallback and for comparison.
 //!
-//! Both follow each solve with [`REFINEMENT_STEPS`] steps of iterative refinement against
+//! Both follow each solve with iterative refinement ([`MIN_REFINEMENT_STEPS`] to
+//! [`MAX_REFINEMENT_STEPS`] steps, until [`REFINE_TOL_REL`]) against
 //! the exact matrix (a copy of the unregularised values, multiplied with the symmetric upper
 //! storage), which removes the O(δ) error of the regularisation, and then check the
 //! relative residual against [`RESIDUAL_TOL_REL`]: a singular or contradictory
@@ -65,8 +66,15 @@ pub const DYNAMIC_EPS_REL: f64 = 1e-13;
 /// Value a wrong-signed or tiny pivot is replaced by (±), relative to the same scale \[1\].
 pub const DYNAMIC_DELTA_REL: f64 = 1e-8;
 
-/// Iterative-refinement steps against the exact matrix after each solve.
-pub const REFINEMENT_STEPS: usize = 1;
+/// Iterative-refinement steps against the exact matrix every solve takes.
+pub const MIN_REFINEMENT_STEPS: usize = 1;
+
+/// Largest number of refinement steps of a solve.
+pub const MAX_REFINEMENT_STEPS: usize = 4;
+
+/// Refinement continues past [`MIN_REFINEMENT_STEPS`] while the relative residual
+/// ‖Kx − b‖∞ / ‖b‖∞ is above this \[1\].
+pub const REFINE_TOL_REL: f64 = 1e-10;
 
 /// Largest accepted relative residual ‖Kx − b‖∞ / ‖b‖∞ of a solve (after refinement) \[1\].
 ///
@@ -587,7 +595,7 @@ impl KktSolver {
     }
 
     /// Solves K x = b in place: on entry `rhs_and_x` is `b = (r_p, r_d)`, on exit
-    /// `x = (Φ⁺, −λ)`. Runs [`REFINEMENT_STEPS`] refinement steps against the exact
+    /// `x = (Φ⁺, −λ)`. Refines against the exact
     /// matrix. Allocates nothing and may be called many times per factorisation.
     ///
     /// # Errors
@@ -599,10 +607,16 @@ impl KktSolver {
     pub fn solve_in_place(&mut self, rhs_and_x: &mut [f64]) -> Result<()> {
         self.check_rhs(rhs_and_x)?;
         self.rhs.copy_from_slice(rhs_and_x);
+        let b_inf = max_abs(&self.rhs);
         // first solve with the (regularised) factor, then refinement against the exact
-        // K: x += K_reg⁻¹ (b − K x); the residual of the last iterate is checked below
+        // K, x += K_reg⁻¹ (b − K x): at least MIN_REFINEMENT_STEPS, then more while the
+        // residual is above REFINE_TOL_REL·‖b‖ (ill-conditioned systems, such as the
+        // mass-only projection with a nearly converged right-hand side), up to
+        // MAX_REFINEMENT_STEPS; the residual of the last iterate is checked below
         self.apply_inverse(rhs_and_x, false);
-        for step in 0..=REFINEMENT_STEPS {
+        let (mut worst, mut r_inf);
+        let mut steps = 0;
+        loop {
             symv_upper(
                 self.upper.col_ptr(),
                 self.upper.row_idx(),
@@ -610,13 +624,19 @@ impl KktSolver {
                 rhs_and_x,
                 &mut self.corr,
             );
-            if step == REFINEMENT_STEPS {
+            (worst, r_inf) = (0, 0.0);
+            for (i, (c, b)) in self.corr.iter_mut().zip(&self.rhs).enumerate() {
+                *c = b - *c;
+                if c.abs() > r_inf {
+                    (worst, r_inf) = (i, c.abs());
+                }
+            }
+            let converged = steps >= MIN_REFINEMENT_STEPS && r_inf <= REFINE_TOL_REL * b_inf;
+            if converged || steps >= MAX_REFINEMENT_STEPS || !r_inf.is_finite() {
                 break;
             }
-            for (c, b) in self.corr.iter_mut().zip(&self.rhs) {
-                *c = b - *c;
-            }
             self.apply_inverse(rhs_and_x, true);
+            steps += 1;
         }
         if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
             return Err(self.numerical(
@@ -627,19 +647,10 @@ impl KktSolver {
                 ),
             ));
         }
-        // residual check (self.corr holds K x): a wrong answer is an error, named by its
-        // worst row
-        let (mut worst, mut r_inf) = (0, 0.0);
-        for (i, (kx, b)) in self.corr.iter().zip(&self.rhs).enumerate() {
-            let r = (kx - b).abs();
-            if r > r_inf {
-                (worst, r_inf) = (i, r);
-            }
-        }
-        let b_inf = max_abs(&self.rhs);
-        // floor at rounding level: 1e3·ε·‖K‖∞‖x‖∞ (a converged system with a tiny rhs
-        // is fine; contradictory rows still fail because their residual stays O(‖b‖))
-        // the floor (‖K‖max needs a pass over K) only matters when the plain test fails
+        // residual check: a wrong answer is an error, named by its worst row. Floor at
+        // rounding level, 1e3·ε·‖K‖∞‖x‖∞ (a converged system with a tiny rhs is fine;
+        // contradictory rows still fail because their residual stays O(‖b‖)); the floor
+        // needs a pass over K, so it is only computed when the plain test fails
         let fails = r_inf > RESIDUAL_TOL_REL * b_inf && {
             let floor = 1e3 * f64::EPSILON * max_abs(&self.exact_upper) * max_abs(rhs_and_x);
             r_inf > RESIDUAL_TOL_REL * b_inf + floor
