@@ -319,6 +319,9 @@ pub struct StrandForces {
     /// time step does this with the previous step's activation (its lagged linearisation),
     /// which halves the banded work per quadrature point.
     pub lagged_activation: Option<f64>,
+    /// whether the per-unit-a matrices may hold values (a lagged evaluation leaves them
+    /// zero, so the next lagged one need not clear them again)
+    per_unit_a_written: bool,
 }
 
 impl StrandForces {
@@ -340,6 +343,7 @@ impl StrandForces {
             rest_force_dc: 0.0,
             force_dc: vec![Vector3::zeros(); n],
             lagged_activation: None,
+            per_unit_a_written: true,
             strain: vec![0.0; nq],
             strain_rate: vec![0.0; nq],
             tension: vec![0.0; nq],
@@ -671,8 +675,11 @@ impl Strand {
             .iter_mut()
             .for_each(|f| *f = Vector3::zeros());
         out.stiffness.fill_zero();
-        out.active_damping_per_unit_a.fill_zero();
-        out.active_stiffness_per_unit_a.fill_zero();
+        if out.per_unit_a_written {
+            out.active_damping_per_unit_a.fill_zero();
+            out.active_stiffness_per_unit_a.fill_zero();
+        }
+        out.per_unit_a_written = out.lagged_activation.is_none();
         out.damping.fill_zero();
         out.rest_force = 0.0;
         out.rest_force_dc = 0.0;
