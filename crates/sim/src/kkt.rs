@@ -290,6 +290,7 @@ impl KktPattern {
             mem: MemBuffer::new(factor_req),
             rhs: vec![0.0; n],
             corr: vec![0.0; n],
+            many: Vec::new(),
             factored: false,
             delta: 0.0,
         })
@@ -346,6 +347,8 @@ pub struct KktSolver {
     rhs: Vec<f64>,
     /// residual and correction during refinement
     corr: Vec<f64>,
+    /// side-by-side right-hand sides of [`KktSolver::solve_unrefined_many`]
+    many: Vec<[f64; 3]>,
     factored: bool,
     delta: f64,
 }
@@ -691,6 +694,35 @@ impl KktSolver {
         Ok(())
     }
 
+    /// [`solve_unrefined_in_place`](Self::solve_unrefined_in_place) for three
+    /// right-hand sides (each of [`dim`](Self::dim) entries; the innervation solver's
+    /// globe rows) at once: the scheduled factorisation makes one pass over L for all of
+    /// them, the others solve them in turn.
+    ///
+    /// # Errors
+    /// As [`solve_unrefined_in_place`](Self::solve_unrefined_in_place).
+    pub fn solve_unrefined_many(&mut self, xs: &mut [Vec<f64>; 3]) -> Result<()> {
+        for x in xs.iter() {
+            self.check_rhs(x)?;
+        }
+        if let Factor::Scheduled { plan } = &self.factor {
+            plan.solve_many_in_place(xs, &mut self.many);
+        } else {
+            for x in xs.iter_mut() {
+                self.apply_inverse(x, false);
+            }
+        }
+        for x in xs.iter() {
+            if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+                return Err(self.numerical(
+                    i,
+                    format!("non-finite KKT solution {} (singular matrix?)", x[i]),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The checks every solve starts with: factored, right length, finite.
     fn check_rhs(&self, rhs_and_x: &[f64]) -> Result<()> {
         let n = self.dim();
@@ -1032,6 +1064,33 @@ mod tests {
                         solver.n_slots()
                     );
                 }
+            }
+        }
+    }
+
+    /// Several right-hand sides in one pass give what one-at-a-time solves give.
+    #[test]
+    fn many_right_hand_sides_match_single_solves() {
+        let sys = RandomKkt::new(120, 50, 11);
+        for method in METHODS {
+            let (mut solver, slots) = sys.build(method).unwrap();
+            RandomKkt::load(&mut solver, &slots, &sys.values());
+            solver.factor().unwrap();
+            let n = solver.dim();
+            let mut cols: [Vec<f64>; 3] = std::array::from_fn(|k| {
+                (0..n)
+                    .map(|i| ((i * 7 + k * 13) % 11) as f64 - 5.0)
+                    .collect()
+            });
+            cols[1].iter_mut().for_each(|v| *v = 0.0);
+            cols[1][4] = 1.0;
+            let mut one = cols.clone();
+            for c in &mut one {
+                solver.solve_unrefined_in_place(c).unwrap();
+            }
+            solver.solve_unrefined_many(&mut cols).unwrap();
+            for (a, b) in cols.iter().zip(&one) {
+                assert!(rel_diff(a, b) < 1e-12, "{method:?}: {:e}", rel_diff(a, b));
             }
         }
     }

@@ -268,15 +268,16 @@ pub fn step_driven(
                 v_f: Vector3::zeros(),
                 h_x: Matrix3x6::zeros(),
             };
-            for k in 0..3 {
-                let y = &mut ws.adjoint[k];
+            for (k, y) in ws.adjoint.iter_mut().enumerate() {
                 y.fill(0.0);
                 y[k] = 1.0;
-                // the rows only steer the QP's choice: one unrefined solve each (the
-                // velocity solve below is refined and checked)
-                ws.kkt
-                    .solve_unrefined_in_place(y)
-                    .map_err(|e| renamed(e, model, state))?;
+            }
+            // the rows only steer the QP's choice: unrefined, in one pass over the
+            // factor (the velocity solve below is refined and checked)
+            ws.kkt
+                .solve_unrefined_many(&mut ws.adjoint)
+                .map_err(|e| renamed(e, model, state))?;
+            for (k, y) in ws.adjoint.iter().enumerate() {
                 sens.v_f[k] = dot(y, &ws.rhs);
                 for mi in 0..6 {
                     sens.h_x[(k, mi)] = dot(y, &ws.rhs_active[mi]);

@@ -60,7 +60,7 @@ pub struct Workspace {
     pub rhs_active: Vec<Vec<f64>>,
     /// The globe rows of K⁻¹ (y_k = K⁻¹ e_k, k = 0..3), when the step solves for the
     /// activations: v_f and H_x are their dot products with the right-hand sides.
-    pub adjoint: Vec<Vec<f64>>,
+    pub adjoint: [Vec<f64>; 3],
     /// Per-strand scratch for the banded products of the right-hand side.
     pub band_product: Vec<nalgebra::Vector3<f64>>,
     /// Right-hand side kept for residual checks.
@@ -167,7 +167,7 @@ impl Workspace {
                 .collect(),
             x: vec![0.0; dim],
             rhs_active: vec![vec![0.0; dim]; 6],
-            adjoint: vec![vec![0.0; dim]; 3],
+            adjoint: std::array::from_fn(|_| vec![0.0; dim]),
             band_product: vec![
                 nalgebra::Vector3::zeros();
                 model

@@ -230,4 +230,55 @@ impl Scheduled {
             *yi = 0.0;
         }
     }
+
+    /// Solves L D Lᵀ X = B in place for `M` right-hand sides at once (original
+    /// ordering), one pass over L for all of them, the `M` values of each row side by
+    /// side in `work` (resized to n, allocating only the first time).
+    pub(crate) fn solve_many_in_place<const M: usize>(
+        &self,
+        xs: &mut [Vec<f64>; M],
+        work: &mut Vec<[f64; M]>,
+    ) {
+        work.clear();
+        work.resize(self.n, [0.0; M]);
+        for (w, &old) in work.iter_mut().zip(&self.perm) {
+            for (c, x) in xs.iter().enumerate() {
+                w[c] = x[old];
+            }
+        }
+        // L Z = B, by columns
+        for j in 0..self.n {
+            let yj = work[j];
+            if yj == [0.0; M] {
+                continue;
+            }
+            let cols = self.l_ptr[j]..self.l_ptr[j + 1];
+            for (&r, &v) in self.l_row[cols.clone()].iter().zip(&self.l_val[cols]) {
+                let yr = &mut work[r];
+                for c in 0..M {
+                    yr[c] -= v * yj[c];
+                }
+            }
+        }
+        // D W = Z, then Lᵀ X = W, by columns
+        for j in (0..self.n).rev() {
+            let mut s = work[j];
+            for v in &mut s {
+                *v /= self.d[j];
+            }
+            let cols = self.l_ptr[j]..self.l_ptr[j + 1];
+            for (&r, &v) in self.l_row[cols.clone()].iter().zip(&self.l_val[cols]) {
+                let yr = work[r];
+                for c in 0..M {
+                    s[c] -= v * yr[c];
+                }
+            }
+            work[j] = s;
+        }
+        for (w, &old) in work.iter().zip(&self.perm) {
+            for (c, x) in xs.iter_mut().enumerate() {
+                x[old] = w[c];
+            }
+        }
+    }
 }
