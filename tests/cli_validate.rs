@@ -63,10 +63,22 @@ fn validate_every_shipped_experiment() {
             n += 1;
         }
     }
-    assert_eq!(n, 6, "pursuit, saccade_10/20/30, sop, innervation_maps");
+    assert_eq!(
+        n, 7,
+        "pursuit, pursuit_active_pulley, saccade_10/20/30, sop, innervation_maps"
+    );
     // the pursuit data are a MODELLED stand-in and validate says so
     let (_, out, _) = sim(&["validate", "datasets/experiments/pursuit.toml"]);
     assert!(out.contains("MODELLED stand-in"), "{out}");
+    // an experiment's model hypothesis is shown with the model it changes
+    let (_, out, _) = sim(&[
+        "validate",
+        "datasets/experiments/pursuit_active_pulley.toml",
+    ]);
+    assert!(
+        out.contains("model overrides") && out.contains("orbital_layer_inserts_on_pulley = true"),
+        "{out}"
+    );
 }
 
 #[test]

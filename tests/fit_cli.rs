@@ -395,6 +395,13 @@ fn bad_configs_name_the_field() {
             base.replace("max_iters = 8", "max_iters = 8\nparticles = 1"),
             "particles",
         ),
+        (
+            base.replace(
+                "experiments/pursuit.toml",
+                "experiments/pursuit_active_pulley.toml",
+            ),
+            "model_overrides",
+        ),
     ];
     for (i, (text, needle)) in cases.iter().enumerate() {
         let c = dir.join(format!("bad{i}.toml"));

@@ -180,6 +180,11 @@ pub struct FitConfig {
     pub target: Target,
     /// Base model file.
     pub model: String,
+    /// Changes to the model file for this fit (a model hypothesis), merged key by key
+    /// before validation, as an experiment's `model_overrides` (`sim`'s
+    /// `ModelSpec::load_with_overrides`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_overrides: Option<toml::Table>,
     /// Optimiser.
     #[serde(default = "default_solver")]
     pub solver: SolverKind,

@@ -58,14 +58,30 @@ impl Objective {
     /// # Errors
     /// [`FitError`] naming the config field or the file.
     pub fn new(config: &FitConfig) -> Result<Objective> {
-        let base = ModelSpec::load(&config.resolve(&config.model))?;
+        let base = ModelSpec::load_with_overrides(
+            &config.resolve(&config.model),
+            config.model_overrides.as_ref(),
+        )?;
         let params = config
             .parameters
             .iter()
             .enumerate()
             .map(|(i, p)| Param::resolve(p, &base, &format!("parameter[{i}]")))
             .collect::<Result<Vec<_>>>()?;
-        let load = |rel: &str| ExperimentDef::load(&config.resolve(rel)).map_err(FitError::from);
+        // a fit simulates the config's model with θ applied: an experiment that changes
+        // its model itself would be silently ignored, so it is refused
+        let load = |rel: &str| -> Result<ExperimentDef> {
+            let def = ExperimentDef::load(&config.resolve(rel))?;
+            if def.model_overrides.is_some() {
+                return Err(FitError::Config {
+                    field: format!("experiments ({rel})"),
+                    message: "the experiment has model_overrides; a fit simulates the config's \
+                              `model`: put them in the fit config's model_overrides"
+                        .into(),
+                });
+            }
+            Ok(def)
+        };
         let t = config.target;
         let w = &config.weights;
         let mut parts = Vec::new();
@@ -293,6 +309,30 @@ pub fn coupling_ratio(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every shipped fit config loads and resolves (parameters, experiments, overrides),
+    /// and the active-pulley one changes the model it fits.
+    #[test]
+    fn shipped_configs_resolve() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
+        let mut n = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                let c = FitConfig::load(&p).unwrap();
+                let obj = Objective::new(&c).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                let active = obj.base.layers.orbital_layer_inserts_on_pulley;
+                assert_eq!(
+                    active,
+                    p.ends_with("pursuit_active_pulley.toml"),
+                    "{}",
+                    p.display()
+                );
+                n += 1;
+            }
+        }
+        assert!(n >= 5);
+    }
 
     /// A point the `all` fit reached (fl_passive_force_scale and the MR offset on their
     /// bounds) where single-step refinement of an ill-conditioned KKT solve used to fail

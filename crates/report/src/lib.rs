@@ -188,6 +188,12 @@ impl Page {
                     metrics["experiment"].as_str().unwrap_or("?").into(),
                 ),
                 ("model", metrics["model"].as_str().unwrap_or("?").into()),
+                (
+                    "model overrides",
+                    metrics
+                        .get("model_overrides")
+                        .map_or_else(|| "none".into(), ToString::to_string),
+                ),
                 ("data", metrics["data"].as_str().unwrap_or("none").into()),
                 ("data status", status.clone()),
                 (

@@ -172,6 +172,12 @@ pub struct ExperimentDef {
     pub description: String,
     /// Model file, relative to the experiment file.
     pub model: String,
+    /// Changes to the model file for this experiment (a model hypothesis, e.g.
+    /// `layers.orbital_layer_inserts_on_pulley = true`): merged key by key into the model
+    /// file's tables before it is parsed and validated, so an unknown key or a bad value
+    /// is an error naming it. See [`ExperimentDef::model_spec`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_overrides: Option<toml::Table>,
     /// Time step h \[s\].
     pub dt_s: f64,
     /// Innervation solver settings.
@@ -216,6 +222,18 @@ impl ExperimentDef {
     /// Path of the model file.
     pub fn model_path(&self) -> PathBuf {
         self.resolve(&self.model)
+    }
+
+    /// The experiment's model: the model file with [`model_overrides`](Self::model_overrides)
+    /// applied, validated.
+    ///
+    /// # Errors
+    /// As [`crate::spec::ModelSpec::load_with_overrides`].
+    pub fn model_spec(&self) -> Result<crate::spec::ModelSpec> {
+        crate::spec::ModelSpec::load_with_overrides(
+            &self.model_path(),
+            self.model_overrides.as_ref(),
+        )
     }
 
     /// Path of the comparison data file, if any.

@@ -502,6 +502,35 @@ impl ModelSpec {
         Self::parse(path, &text)
     }
 
+    /// Reads a model file, merges `overrides` into it (tables key by key, other values
+    /// replaced), then parses and validates the result.
+    ///
+    /// # Errors
+    /// As [`ModelSpec::load`]; an override that names an unknown field or gives a bad
+    /// value fails the parse or the validation, naming the field (the message says the
+    /// overrides were applied).
+    pub fn load_with_overrides(path: &Path, overrides: Option<&toml::Table>) -> Result<ModelSpec> {
+        let Some(overrides) = overrides else {
+            return Self::load(path);
+        };
+        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let parse_err = |message: String| SimError::Parse {
+            path: path.to_path_buf(),
+            message: format!("{message} (with the experiment's model_overrides)"),
+        };
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
+        merge_tables(&mut table, overrides);
+        let mut spec: ModelSpec = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| parse_err(e.to_string()))?;
+        spec.path = path.to_path_buf();
+        spec.validate()?;
+        Ok(spec)
+    }
+
     /// Parses and validates model text as if read from `path`.
     ///
     /// # Errors
@@ -999,6 +1028,18 @@ impl ModelSpec {
             "axes: +x elevation, +y extorsion, +z adduction (right eye, orbit frame)"
         );
         s
+    }
+}
+
+/// Merges `over` into `base`: tables recursively, every other value replaced.
+fn merge_tables(base: &mut toml::Table, over: &toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            _ => {
+                base.insert(k.clone(), v.clone());
+            }
+        }
     }
 }
 

@@ -72,6 +72,14 @@ pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<Stri
         model.meta.name,
         def.dt_s * 1e3
     );
+    if let Some(o) = &def.model_overrides {
+        let text = toml::to_string(o).unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "model overrides (merged into the model file): {}",
+            text.trim().replace('\n', "; ")
+        );
+    }
     let i = &def.innervation;
     let _ = writeln!(
         s,

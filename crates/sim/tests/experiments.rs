@@ -11,15 +11,19 @@ use sim::state::State;
 use sim::track::{hold_activations, orientation_error_deg, steps_for};
 use sim::workspace::Workspace;
 
+fn experiments_dir() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/experiments")
+}
+
 fn load(name: &str) -> ExperimentDef {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    ExperimentDef::load(&root.join("datasets/experiments").join(name)).unwrap()
+    ExperimentDef::load(&experiments_dir().join(name)).unwrap()
 }
 
 /// LR segments lengthen and MR segments shorten as the eye moves from abduction to
 /// adduction; the middle segment deforms most (paper §3.1). The anterior-vs-posterior
-/// order is not asserted: with the default parameters the model strains the posterior
-/// segment least, the data the anterior (see the crate docs and the issue note).
+/// order is not asserted here: with Wei's configuration (both layers in series with the
+/// tendon) this model strains the posterior segment least; the paper's order (anterior
+/// least) appears under the active-pulley hypothesis, tested below.
 #[test]
 fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
     let def = load("pursuit.toml");
@@ -74,6 +78,82 @@ fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
         / lr_mid.len() as f64;
     assert!((mpd["LR"]["middle"] - by_hand).abs() < 1e-12);
     assert_eq!(r.residuals().len(), 2 * 3 * 14);
+}
+
+/// Under the active-pulley hypothesis (`pursuit_active_pulley.toml`: the orbital layer
+/// inserts on its pulley, via the experiment's `model_overrides`) the segment order is the
+/// paper's qualitative result for both muscles: the middle deforms most, the anterior
+/// least; and the fit to the (MODELLED) data is better than with Wei's configuration.
+#[test]
+fn active_pulley_pursuit_strains_the_anterior_segment_least() {
+    let run = |file: &str| {
+        let def = load(file);
+        let ExperimentKind::Pursuit(p) = &def.experiment else {
+            panic!("not a pursuit")
+        };
+        let model = runner::compile_model(&def).unwrap();
+        pursuit::run(&model, &def, p).unwrap()
+    };
+    let r = run("pursuit_active_pulley.toml");
+    let last = |m: MuscleName, seg: &str| {
+        r.samples
+            .iter()
+            .filter(|s| s.muscle == m && s.segment == seg)
+            .max_by_key(|s| s.frame)
+            .unwrap()
+            .simulated
+    };
+    for m in [MuscleName::LR, MuscleName::MR] {
+        let dev = |seg| (last(m, seg) - 1.0).abs();
+        assert!(
+            dev("middle") > dev("posterior") && dev("posterior") > dev("anterior"),
+            "{m}: expected middle > posterior > anterior, got {} {} {}",
+            dev("middle"),
+            dev("posterior"),
+            dev("anterior")
+        );
+    }
+    let wei = run("pursuit.toml");
+    assert!(r.rms_sd_residual() < wei.rms_sd_residual());
+}
+
+/// `model_overrides` are merged into the model before validation: an unknown key or a bad
+/// value is an error naming it, and the override reaches the compiled model.
+#[test]
+fn model_overrides_are_validated_and_applied() {
+    let base =
+        std::fs::read_to_string(experiments_dir().join("pursuit_active_pulley.toml")).unwrap();
+    let path = experiments_dir().join("pursuit_active_pulley.toml");
+    let def = ExperimentDef::parse(&path, &base).unwrap();
+    assert!(
+        def.model_spec()
+            .unwrap()
+            .layers
+            .orbital_layer_inserts_on_pulley
+    );
+    let bad = base.replace(
+        "orbital_layer_inserts_on_pulley = true",
+        "orbital_layer_inserts_on_pully = true",
+    );
+    let e = ExperimentDef::parse(&path, &bad)
+        .unwrap()
+        .model_spec()
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("orbital_layer_inserts_on_pully") && e.contains("model_overrides"),
+        "{e}"
+    );
+    let bad = base.replace(
+        "[model_overrides.layers]",
+        "[model_overrides.layers]\norbital_layer_fraction = { value = 1.5 }",
+    );
+    let e = ExperimentDef::parse(&path, &bad)
+        .unwrap()
+        .model_spec()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("orbital_layer_fraction"), "{e}");
 }
 
 /// In the 10° abducting saccade the MR activation drops to its lower bound (zero) after

@@ -7,7 +7,7 @@ use std::path::Path;
 use sim::experiment::{ExperimentDef, ExperimentKind};
 use sim::fixation::fixate;
 use sim::model::Model;
-use sim::spec::{ModelSpec, MuscleName};
+use sim::spec::MuscleName;
 use sim::state::State;
 use sim::workspace::Workspace;
 
@@ -15,7 +15,7 @@ fn setup() -> (Model, ExperimentDef) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let def =
         ExperimentDef::load(&root.join("datasets/experiments/innervation_maps.toml")).unwrap();
-    let m = Model::compile(&ModelSpec::load(&def.model_path()).unwrap()).unwrap();
+    let m = Model::compile(&def.model_spec().unwrap()).unwrap();
     (m, def)
 }
 

@@ -142,7 +142,7 @@ fn validate(path: &Path) -> Result<()> {
         toml::from_str(&text).with_context(|| format!("{} is not valid TOML", path.display()))?;
     if table.contains_key("experiment") {
         let def = ExperimentDef::parse(path, &text)?;
-        let model = ModelSpec::load(&def.model_path())?;
+        let model = def.model_spec()?;
         print!("{}", sim::validate::experiment_summary(&def, &model)?);
     } else if table.contains_key("meta") && table.contains_key("muscle") {
         let spec = ModelSpec::parse(path, &text)?;

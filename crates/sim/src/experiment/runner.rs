@@ -22,7 +22,6 @@ use crate::error::{Result, SimError};
 use crate::experiment::saccade::SaccadeMetrics;
 use crate::experiment::{ExperimentDef, ExperimentKind, maps, pursuit, saccade, sop};
 use crate::model::Model;
-use crate::spec::ModelSpec;
 use crate::table::write_atomic;
 
 /// What a run produced, before it is written.
@@ -39,9 +38,9 @@ pub struct RunOutput {
 /// Loads the experiment's model and compiles it at the experiment's time step.
 ///
 /// # Errors
-/// As [`ModelSpec::load`] and [`Model::compile`].
+/// As [`ExperimentDef::model_spec`] and [`Model::compile`].
 pub fn compile_model(def: &ExperimentDef) -> Result<Model> {
-    let spec = ModelSpec::load(&def.model_path())?;
+    let spec = def.model_spec()?;
     Model::compile(&spec)?.with_time_step(def.dt_s)
 }
 
@@ -163,6 +162,17 @@ pub fn write(out: &Path, def: &ExperimentDef, output: &RunOutput, wall_time_s: f
         "model".into(),
         json!(def.model_path().display().to_string()),
     );
+    if let Some(o) = &def.model_overrides {
+        m.insert(
+            "model_overrides".into(),
+            serde_json::to_value(o).map_err(|e| {
+                SimError::model(
+                    "metrics.json",
+                    format!("cannot serialise model_overrides: {e}"),
+                )
+            })?,
+        );
+    }
     m.insert(
         "data".into(),
         json!(def.data_path().map(|p| p.display().to_string())),
