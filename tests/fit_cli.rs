@@ -254,21 +254,30 @@ fn twin_experiment_recovers_theta_within_its_interval() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// Fits `config` with `extra` arguments on 1 and on 2 threads (into `dir`/t1 and t2),
+/// asserts the same θ and cost, and returns the 1-thread result.
+fn same_on_one_and_two_threads(config: &Path, dir: &Path, extra: &[&str]) -> serde_json::Value {
+    let run = |threads: &str| {
+        let out = dir.join(format!("t{threads}"));
+        let mut args = extra.to_vec();
+        args.extend(["--threads", threads, "--quiet"]);
+        let (ok, log) = fit_pursuit(config, "--out", &out, &args);
+        assert!(ok, "{log}");
+        result(&out)
+    };
+    let (one, two) = (run("1"), run("2"));
+    assert_eq!(thetas(&one), thetas(&two));
+    assert_eq!(one["cost"], two["cost"]);
+    one
+}
+
 /// `--threads 1` and `--threads 2` give identical results; a run killed after its first
 /// checkpoint and resumed ends with the same θ as one that was not.
 #[test]
 fn thread_count_and_resume_do_not_change_the_result() {
     let dir = scratch("det");
     let config = twin_setup(&dir, 24, "");
-    let run = |threads: &str, out: &Path| {
-        let (ok, log) = fit_pursuit(&config, "--out", out, &["--threads", threads, "--quiet"]);
-        assert!(ok, "{log}");
-        result(out)
-    };
-    let one = run("1", &dir.join("t1"));
-    let two = run("2", &dir.join("t2"));
-    assert_eq!(thetas(&one), thetas(&two));
-    assert_eq!(one["cost"], two["cost"]);
+    let one = same_on_one_and_two_threads(&config, &dir, &[]);
 
     // kill after the first checkpoint, then resume
     let killed = dir.join("killed");
@@ -295,8 +304,8 @@ fn thread_count_and_resume_do_not_change_the_result() {
     let (ok, log) = fit_pursuit(&config, "--resume", &killed, &["--threads", "2", "--quiet"]);
     assert!(ok, "{log}");
     let resumed = result(&killed);
-    assert_eq!(thetas(&resumed), thetas(&two));
-    assert_eq!(resumed["evaluations"], two["evaluations"]);
+    assert_eq!(thetas(&resumed), thetas(&one));
+    assert_eq!(resumed["evaluations"], one["evaluations"]);
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -337,26 +346,7 @@ fn failed_trial_points_do_not_abort_the_run() {
 fn particle_swarm_is_seeded_and_thread_independent() {
     let dir = scratch("pso");
     let config = twin_setup(&dir, 20, "particles = 4");
-    let run = |threads: &str, out: &Path| {
-        let (ok, log) = fit_pursuit(
-            &config,
-            "--out",
-            out,
-            &[
-                "--solver",
-                "particle-swarm",
-                "--threads",
-                threads,
-                "--quiet",
-            ],
-        );
-        assert!(ok, "{log}");
-        result(out)
-    };
-    let one = run("1", &dir.join("t1"));
-    let two = run("2", &dir.join("t2"));
-    assert_eq!(thetas(&one), thetas(&two));
-    assert_eq!(one["cost"], two["cost"]);
+    let one = same_on_one_and_two_threads(&config, &dir, &["--solver", "particle-swarm"]);
     let cost = one["cost"].as_f64().unwrap();
     assert!(cost <= one["cost_start"].as_f64().unwrap());
     assert!(one["evaluations"].as_u64().unwrap() >= 16);

@@ -393,14 +393,9 @@ fn run_start(
             let cost_start = cost_problem
                 .cost(&x0)
                 .map_err(|e| FitError::Solver(e.to_string()))?;
-            let mut exec = Executor::new(cost_problem, nm)
+            let exec = Executor::new(cost_problem, nm)
                 .configure(|s| s.max_iters(config.max_iters.max(max_evals as u64 / 2)));
-            if let Some(s) = opts.max_wall_s {
-                exec = exec.timeout(std::time::Duration::from_secs_f64(s.max(0.0)));
-            }
-            let res = exec
-                .run()
-                .map_err(|e| FitError::Solver(format!("start {start}: {e}")))?;
+            let res = run_within(exec, opts.max_wall_s, start)?;
             let best = res
                 .state
                 .get_best_param()
@@ -439,14 +434,9 @@ fn run_start(
             let pso = ParticleSwarm::new((lo, hi), n_particles).with_rng_generator(rng);
             // the budget: this start's evaluations, one swarm per iteration
             let iters = ((max_evals.saturating_sub(n_particles)) / n_particles).max(1) as u64;
-            let mut exec = Executor::new(cost_problem, pso)
+            let exec = Executor::new(cost_problem, pso)
                 .configure(|s| s.population(population).max_iters(iters));
-            if let Some(s) = opts.max_wall_s {
-                exec = exec.timeout(std::time::Duration::from_secs_f64(s.max(0.0)));
-            }
-            let res = exec
-                .run()
-                .map_err(|e| FitError::Solver(format!("start {start}: {e}")))?;
+            let res = run_within(exec, opts.max_wall_s, start)?;
             let best = res
                 .state
                 .get_best_param()
@@ -468,6 +458,24 @@ fn run_start(
 
 /// The start's result for a derivative-free solver: the residuals re-evaluated at its
 /// best point (clamped into the box), no Jacobian and no per-iteration trace.
+/// Runs an argmin executor of start `start`, stopped after `max_wall_s` if given.
+fn run_within<O, S, I>(
+    exec: Executor<O, S, I>,
+    max_wall_s: Option<f64>,
+    start: usize,
+) -> Result<argmin::core::OptimizationResult<O, S, I>>
+where
+    S: argmin::core::Solver<O, I>,
+    I: State,
+{
+    let exec = match max_wall_s {
+        Some(s) => exec.timeout(std::time::Duration::from_secs_f64(s.max(0.0))),
+        None => exec,
+    };
+    exec.run()
+        .map_err(|e| FitError::Solver(format!("start {start}: {e}")))
+}
+
 fn derivative_free_result(
     objective: &Objective,
     start: usize,

@@ -190,17 +190,21 @@ impl KktPattern {
         let upper = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
 
         let what = |m: String| SimError::model("KKT symbolic analysis", m);
+        // AMD ordering + elimination tree (both LDLᵀ methods), once for the life of the model
+        let amd_symbolic = || {
+            factorize_symbolic_cholesky(
+                upper.as_ref(),
+                Side::Upper,
+                SymmetricOrdering::Amd,
+                Default::default(),
+            )
+            .map_err(|e| what(format!("{e:?}")))
+        };
         let mut factor_req = StackReq::EMPTY;
         let factor = match method {
             KktMethod::Scheduled => {
                 // faer's AMD order, then the elimination planned once
-                let sym = factorize_symbolic_cholesky(
-                    upper.as_ref(),
-                    Side::Upper,
-                    SymmetricOrdering::Amd,
-                    Default::default(),
-                )
-                .map_err(|e| what(format!("{e:?}")))?;
+                let sym = amd_symbolic()?;
                 let perm = sym
                     .perm()
                     .map_or_else(|| (0..n).collect(), |p| p.arrays().0.to_vec());
@@ -209,14 +213,7 @@ impl KktPattern {
                 }
             }
             KktMethod::Ldlt => {
-                // AMD ordering + elimination tree, once for the life of the model
-                let sym = factorize_symbolic_cholesky(
-                    upper.as_ref(),
-                    Side::Upper,
-                    SymmetricOrdering::Amd,
-                    Default::default(),
-                )
-                .map_err(|e| what(format!("{e:?}")))?;
+                let sym = amd_symbolic()?;
                 factor_req = StackReq::any_of(&[
                     sym.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
                     sym.solve_in_place_scratch::<f64>(1, Par::Seq),

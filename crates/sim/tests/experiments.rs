@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use sim::experiment::pursuit::PursuitResult;
 use sim::experiment::{ExperimentDef, ExperimentKind, pursuit, runner, saccade, sop};
 use sim::fixation::fixate;
 use sim::frame::{gaze_from_fick, listing_orientation};
@@ -19,6 +20,26 @@ fn load(name: &str) -> ExperimentDef {
     ExperimentDef::load(&experiments_dir().join(name)).unwrap()
 }
 
+/// Runs a shipped pursuit experiment on its own model.
+fn run_pursuit(file: &str) -> PursuitResult {
+    let def = load(file);
+    let ExperimentKind::Pursuit(p) = &def.experiment else {
+        panic!("{file} is not a pursuit")
+    };
+    let model = runner::compile_model(&def).unwrap();
+    pursuit::run(&model, &def, p).unwrap()
+}
+
+/// The simulated stretch ratio of a segment at the last frame.
+fn last_ratio(r: &PursuitResult, m: MuscleName, seg: &str) -> f64 {
+    r.samples
+        .iter()
+        .filter(|s| s.muscle == m && s.segment == seg)
+        .max_by_key(|s| s.frame)
+        .unwrap()
+        .simulated
+}
+
 /// LR segments lengthen and MR segments shorten as the eye moves from abduction to
 /// adduction; the middle segment deforms most (paper §3.1). The anterior-vs-posterior
 /// order is not asserted here: with Wei's configuration (both layers in series with the
@@ -26,26 +47,14 @@ fn load(name: &str) -> ExperimentDef {
 /// least) appears under the active-pulley hypothesis, tested below.
 #[test]
 fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
-    let def = load("pursuit.toml");
-    let ExperimentKind::Pursuit(p) = &def.experiment else {
-        panic!("not a pursuit")
-    };
-    let model = runner::compile_model(&def).unwrap();
-    let r = pursuit::run(&model, &def, p).unwrap();
+    let r = run_pursuit("pursuit.toml");
     assert_eq!(r.data_status.as_deref(), Some("MODELLED"));
     assert!(
         r.max_tracking_error_deg < 0.5,
         "{}",
         r.max_tracking_error_deg
     );
-    let last = |m: MuscleName, seg: &str| {
-        r.samples
-            .iter()
-            .filter(|s| s.muscle == m && s.segment == seg)
-            .max_by_key(|s| s.frame)
-            .unwrap()
-            .simulated
-    };
+    let last = |m: MuscleName, seg: &str| last_ratio(&r, m, seg);
     for seg in ["anterior", "middle", "posterior"] {
         assert!(last(MuscleName::LR, seg) > 1.02, "LR {seg} must lengthen");
         assert!(last(MuscleName::MR, seg) < 0.98, "MR {seg} must shorten");
@@ -86,23 +95,8 @@ fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
 /// least; and the fit to the (MODELLED) data is better than with Wei's configuration.
 #[test]
 fn active_pulley_pursuit_strains_the_anterior_segment_least() {
-    let run = |file: &str| {
-        let def = load(file);
-        let ExperimentKind::Pursuit(p) = &def.experiment else {
-            panic!("not a pursuit")
-        };
-        let model = runner::compile_model(&def).unwrap();
-        pursuit::run(&model, &def, p).unwrap()
-    };
-    let r = run("pursuit_active_pulley.toml");
-    let last = |m: MuscleName, seg: &str| {
-        r.samples
-            .iter()
-            .filter(|s| s.muscle == m && s.segment == seg)
-            .max_by_key(|s| s.frame)
-            .unwrap()
-            .simulated
-    };
+    let r = run_pursuit("pursuit_active_pulley.toml");
+    let last = |m: MuscleName, seg: &str| last_ratio(&r, m, seg);
     for m in [MuscleName::LR, MuscleName::MR] {
         let dev = |seg| (last(m, seg) - 1.0).abs();
         assert!(
@@ -113,7 +107,7 @@ fn active_pulley_pursuit_strains_the_anterior_segment_least() {
             dev("anterior")
         );
     }
-    let wei = run("pursuit.toml");
+    let wei = run_pursuit("pursuit.toml");
     assert!(r.rms_sd_residual() < wei.rms_sd_residual());
 }
 
