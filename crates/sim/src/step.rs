@@ -197,9 +197,8 @@ pub fn step_driven(
     // assemble_rhs: (M − h ∂f/∂v)Φ + h f without activation, and per muscle ∂/∂a_i
     let n_p = model.n_dof;
     ws.rhs.iter_mut().for_each(|v| *v = 0.0);
-    ws.rhs_active
-        .iter_mut()
-        .for_each(|x| x.iter_mut().for_each(|v| *v = 0.0));
+    // rhs_active needs no clearing: the loop below rewrites every entry of its
+    // `active_ranges`, and the entries outside them stay zero from the workspace's start
     let tau_el = tissue.torque - tissue.d_omega * state.omega;
     for i in 0..3 {
         ws.rhs[i] = inertia * state.omega[i] + h * tau_el[i];
@@ -280,7 +279,10 @@ pub fn step_driven(
             for (k, y) in ws.adjoint.iter().enumerate() {
                 sens.v_f[k] = dot(y, &ws.rhs);
                 for mi in 0..6 {
-                    sens.h_x[(k, mi)] = dot(y, &ws.rhs_active[mi]);
+                    sens.h_x[(k, mi)] = ws.active_ranges[mi]
+                        .iter()
+                        .map(|r| dot(&y[r.clone()], &ws.rhs_active[mi][r.clone()]))
+                        .sum();
                 }
             }
             let a = choose(&sens, state)?;
@@ -296,8 +298,13 @@ pub fn step_driven(
         }
         // solve_velocities with the applied activations
         for (mi, a) in applied.iter().enumerate() {
-            for (x, d) in ws.x.iter_mut().zip(&ws.rhs_active[mi]) {
-                *x += a * d;
+            for r in &ws.active_ranges[mi] {
+                for (x, d) in ws.x[r.clone()]
+                    .iter_mut()
+                    .zip(&ws.rhs_active[mi][r.clone()])
+                {
+                    *x += a * d;
+                }
             }
         }
         ws.kkt

@@ -58,6 +58,10 @@ pub struct Workspace {
     pub x: Vec<f64>,
     /// Per-muscle right-hand-side columns ∂rhs/∂a_i (primal rows only).
     pub rhs_active: Vec<Vec<f64>>,
+    /// Where each `rhs_active[i]` can be non-zero: the scalar unknowns of muscle i's
+    /// contractile strands, as merged ranges. The step writes all of them every step and
+    /// nothing else, so the dot products and sums over a column only visit these.
+    pub active_ranges: [Vec<std::ops::Range<usize>>; 6],
     /// The globe rows of K⁻¹ (y_k = K⁻¹ e_k, k = 0..3), when the step solves for the
     /// activations: v_f and H_x are their dot products with the right-hand sides.
     pub adjoint: [Vec<f64>; 3],
@@ -167,6 +171,20 @@ impl Workspace {
                 .collect(),
             x: vec![0.0; dim],
             rhs_active: vec![vec![0.0; dim]; 6],
+            active_ranges: std::array::from_fn(|mi| {
+                let mut ranges: Vec<std::ops::Range<usize>> = Vec::new();
+                for (s, info) in model.strands.iter().enumerate() {
+                    if model.strand_activation_index(s) != Some(mi) {
+                        continue;
+                    }
+                    let r = model.dof_offset[s]..model.dof_offset[s] + 3 * info.strand.n_ctrl();
+                    match ranges.last_mut() {
+                        Some(last) if last.end == r.start => last.end = r.end,
+                        _ => ranges.push(r),
+                    }
+                }
+                ranges
+            }),
             adjoint: std::array::from_fn(|_| vec![0.0; dim]),
             band_product: vec![
                 nalgebra::Vector3::zeros();
