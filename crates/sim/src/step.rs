@@ -137,6 +137,8 @@ pub fn step_driven(
                 .strand_activation_index(s)
                 .map_or(0.0, |i| state.activation[i]),
         );
+        // one band for h²·∂f/∂q + h·∂f/∂q̇, and ∂f/∂q̇·q̇ for the right-hand side
+        ws.forces[s].implicit_weights = Some((h * h, h));
         info.strand
             .forces_into(
                 &state.q[range.clone()],
@@ -164,16 +166,15 @@ pub fn step_driven(
     // current activation
     for (s, info) in model.strands.iter().enumerate() {
         let mass = info.strand.mass().bands();
+        // the strand forces hold h²·∂f/∂q + h·∂f/∂q̇ in `stiffness` (implicit_weights)
         let k = ws.forces[s].stiffness.blocks();
-        let c = ws.forces[s].damping.blocks();
         for blk in &ws.strand_slots[s] {
-            let (kb, cb, m) = (&k[blk.a][blk.k], &c[blk.a][blk.k], mass[blk.a][blk.k]);
+            let (kb, m) = (&k[blk.a][blk.k], mass[blk.a][blk.k]);
             for (e, &slot) in blk.slots.iter().enumerate() {
                 if slot != NO_SLOT {
                     let (i, j) = (e / 3, e % 3);
                     let mij = if i == j { m } else { 0.0 };
-                    ws.kkt
-                        .add_value(slot, mij - h * cb[(i, j)] - h * h * kb[(i, j)]);
+                    ws.kkt.add_value(slot, mij - kb[(i, j)]);
                 }
             }
         }
@@ -208,17 +209,11 @@ pub fn step_driven(
         let n = info.strand.n_ctrl();
         let qd = &state.q_dot[info.ctrl_offset..info.ctrl_offset + n];
         let f = &ws.forces[s];
-        // (M − h·C)·q̇, C the damping with the lagged active part
+        // (M − h·C)·q̇, C the damping with the lagged active part (C·q̇ = damping_force)
         let mv = &mut ws.band_product[..n];
         info.strand.mass().mul_vec3_into(qd, mv);
-        for (a, row) in f.damping.blocks().iter().enumerate() {
-            for (k, cb) in row.iter().enumerate().take(n - a) {
-                let b = a + k;
-                mv[a] -= cb * qd[b] * h;
-                if k > 0 {
-                    mv[b] -= cb.transpose() * qd[a] * h;
-                }
-            }
+        for (m, cv) in mv.iter_mut().zip(&f.damping_force) {
+            *m -= cv * h;
         }
         let muscle = model.strand_activation_index(s);
         for (a, (m, fp)) in mv.iter().zip(&f.passive).enumerate() {

@@ -319,9 +319,21 @@ pub struct StrandForces {
     /// time step does this with the previous step's activation (its lagged linearisation),
     /// which halves the banded work per quadrature point.
     pub lagged_activation: Option<f64>,
+    /// Input (default `None`): with `Some((w_k, w_c))` the banded work is done once for
+    /// the time step's linearly implicit operator: [`stiffness`](Self::stiffness)
+    /// receives w_k·∂f/∂q + w_c·∂f/∂q̇ (the step passes (h², h), the part M̃ = M − h·∂f/∂q̇
+    /// − h²·∂f/∂q subtracts from the mass), [`damping`](Self::damping) is left zero, and
+    /// [`damping_force`](Self::damping_force) receives the product ∂f/∂q̇ · q̇ that the
+    /// right-hand side needs, summed per quadrature point instead of through the band.
+    pub implicit_weights: Option<(f64, f64)>,
+    /// With [`implicit_weights`](Self::implicit_weights): ∂f/∂q̇ · q̇ per control point
+    /// (the passive viscosity and, if lagged, the active damping) \[N\]; zero otherwise.
+    pub damping_force: Vec<Vector3<f64>>,
     /// whether the per-unit-a matrices may hold values (a lagged evaluation leaves them
     /// zero, so the next lagged one need not clear them again)
     per_unit_a_written: bool,
+    /// whether `damping` may hold values (likewise for evaluations with implicit weights)
+    damping_written: bool,
 }
 
 impl StrandForces {
@@ -343,7 +355,10 @@ impl StrandForces {
             rest_force_dc: 0.0,
             force_dc: vec![Vector3::zeros(); n],
             lagged_activation: None,
+            implicit_weights: None,
+            damping_force: vec![Vector3::zeros(); n],
             per_unit_a_written: true,
+            damping_written: true,
             strain: vec![0.0; nq],
             strain_rate: vec![0.0; nq],
             tension: vec![0.0; nq],
@@ -659,6 +674,7 @@ impl Strand {
             && sized(out.active_stiffness_per_unit_a.n(), n)
             && sized(out.damping.n(), n)
             && sized(out.force_dc.len(), n)
+            && sized(out.damping_force.len(), n)
             && sized(out.strain.len(), self.quad.len())
             && sized(out.strain_rate.len(), self.quad.len())
             && sized(out.tension.len(), self.quad.len()))
@@ -680,7 +696,13 @@ impl Strand {
             out.active_stiffness_per_unit_a.fill_zero();
         }
         out.per_unit_a_written = out.lagged_activation.is_none();
-        out.damping.fill_zero();
+        if out.damping_written {
+            out.damping.fill_zero();
+        }
+        out.damping_written = out.implicit_weights.is_none();
+        out.damping_force
+            .iter_mut()
+            .for_each(|f| *f = Vector3::zeros());
         out.rest_force = 0.0;
         out.rest_force_dc = 0.0;
         out.force_dc.iter_mut().for_each(|f| *f = Vector3::zeros());
@@ -797,17 +819,33 @@ impl Strand {
                     ),
                 }
             }
-            subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, &dmat);
-
             // passive damping from the viscosity, and the active damping per unit a:
             // ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
             let (c_passive, c_active) = match out.lagged_activation {
                 Some(a_lag) => (dtp_deps_dot + a_lag * dta_deps_dot, 0.0),
                 None => (dtp_deps_dot, dta_deps_dot),
             };
-            if c_passive != 0.0 {
-                let cmat = tt * (c_passive / l);
-                subtract_band(&mut out.damping, p.span, p.weight, &p.dn, &cmat);
+            match out.implicit_weights {
+                Some((w_k, w_c)) => {
+                    // one band update for w_k·K + w_c·C; C·q̇ = −∫ N_i' (c/L) t (t·ṗ') du
+                    if c_passive != 0.0 {
+                        dmat = dmat * w_k + tt * (w_c * c_passive / l);
+                        let g = -p.weight * c_passive / l * t.dot(&d_dot);
+                        for a in 0..4 {
+                            out.damping_force[p.span + a] += t * (g * p.dn[a]);
+                        }
+                    } else {
+                        dmat *= w_k;
+                    }
+                    subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, &dmat);
+                }
+                None => {
+                    subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, &dmat);
+                    if c_passive != 0.0 {
+                        let cmat = tt * (c_passive / l);
+                        subtract_band(&mut out.damping, p.span, p.weight, &p.dn, &cmat);
+                    }
+                }
             }
             if c_active != 0.0 {
                 let cmat = tt * (c_active / l);
@@ -1534,6 +1572,49 @@ mod tests {
         assert!(e_ka < 1e-5 * s_ka, "active stiffness: {e_ka:e} vs {s_ka:e}");
         assert!(e_ca < 1e-5 * s_ca, "active damping: {e_ca:e} vs {s_ca:e}");
         assert!(e_cp < 1e-5 * s_cp, "passive damping: {e_cp:e} vs {s_cp:e}");
+    }
+
+    /// With implicit weights (w_k, w_c) the one band holds w_k·K + w_c·C of the separate
+    /// evaluation (same lagged activation), `damping` stays zero even after a separate
+    /// evaluation wrote it, and `damping_force` is C·q̇ through the band; the forces are
+    /// unchanged.
+    #[test]
+    fn implicit_weights_fold_the_damping_into_one_band() {
+        let law = law().with_passive_viscosity(1.0).unwrap();
+        let c = contractile(curved_rest(7), radii(7));
+        let q = deformed(&c, 1.02, 2e-4);
+        let qd: Vec<Vector3<f64>> = q
+            .iter()
+            .map(|p| Vector3::new(p.x * 2.0, 0.3 * p.y, 0.0))
+            .collect();
+        let mut sep = StrandForces::new(&c);
+        sep.lagged_activation = Some(0.4);
+        c.forces_into(&q, &qd, 0.7, &law, &mut sep).unwrap();
+        // reuse the same buffers: the stale damping band must be cleared
+        let mut fused = sep.clone();
+        let (w_k, w_c) = (1e-6, 1e-3);
+        fused.implicit_weights = Some((w_k, w_c));
+        c.forces_into(&q, &qd, 0.7, &law, &mut fused).unwrap();
+        assert_eq!(fused.total, sep.total);
+        let (mut err, mut scale, mut c_scale) = (0.0_f64, 0.0_f64, 0.0_f64);
+        for i in 0..7 {
+            let mut cq = Vector3::zeros();
+            for (j, qdj) in qd.iter().enumerate() {
+                let want = sep.stiffness.get(i, j) * w_k + sep.damping.get(i, j) * w_c;
+                err = err.max((fused.stiffness.get(i, j) - want).amax());
+                scale = scale.max(want.amax());
+                c_scale = c_scale.max((sep.damping.get(i, j) * w_c).amax());
+                assert_eq!(fused.damping.get(i, j), Matrix3::zeros());
+                cq += sep.damping.get(i, j) * qdj;
+            }
+            let e = (fused.damping_force[i] - cq).amax();
+            assert!(e <= 1e-12 * cq.amax().max(1e-30), "C·q̇ row {i}: {e:e}");
+        }
+        assert!(
+            c_scale > 1e-6 * scale,
+            "the damping must matter in this check"
+        );
+        assert!(err <= 1e-12 * scale, "fused band: {err:e} vs {scale:e}");
     }
 
     /// The rest-length-factor outputs are derivatives of the energy and the force: F_c =
