@@ -251,6 +251,16 @@ fn twin_experiment_recovers_theta_within_its_interval() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // the predicted curves say which model made them: the fitted θ, as in result.json
+    let predicted: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("predicted/pursuit/metrics.json")).unwrap(),
+    )
+    .unwrap();
+    for p in r["parameters"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
+        assert_eq!(predicted["fitted_parameters"][name], p["value"], "{name}");
+    }
+    assert!(predicted["model_overrides"].is_null());
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -98,6 +98,7 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
     let dir = scratch("exp");
     let runs = [
         ("pursuit.toml", "pursuit", None),
+        ("pursuit_active_pulley.toml", "pursuit_ap", None),
         ("saccade_10.toml", "saccade_10", None),
         ("sop.toml", "sop", Some((vec![-10.0, 10.0], vec![-10.0]))),
         (
@@ -121,6 +122,16 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
                     "paper's LR middle MPD"
                 );
                 assert!(html.contains("pursuit_strain.png"));
+                assert!(html.contains("model overrides</th><td>none"));
+            }
+            "pursuit_ap" => {
+                // the model hypothesis is part of the provenance
+                assert!(banner);
+                assert!(
+                    html.contains("model overrides</th><td>")
+                        && html.contains("orbital_layer_inserts_on_pulley&quot;:true"),
+                    "{html}"
+                );
             }
             "saccade_10" => {
                 assert!(banner);
@@ -182,6 +193,7 @@ fn fit_report_renders_and_survives_a_missing_file() {
         assert!(html.contains(&format!("{f}.png")), "{f} missing");
     }
     assert!(html.contains("fnv1a64:"), "provenance hashes");
+    assert!(html.contains("model overrides</th><td>none"));
     // the coupling target has no experiment curves: said, not hidden
     assert!(html.contains("Not drawn") && html.contains("predicted"));
 

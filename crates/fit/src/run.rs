@@ -15,7 +15,9 @@
 //!   interval, the correlation matrix, cost at start and end, evaluations, iterations,
 //!   termination reason, identifiability (JᵀJ eigenvalues, poorly determined directions,
 //!   flags), per-start results;
-//! - `predicted/<experiment>/`: the experiment tables and metrics at the optimum.
+//! - `predicted/<experiment>/`: the experiment tables and metrics at the optimum, the
+//!   metrics naming the model that made them (`fitted_parameters`, `model_overrides`);
+//! - `manifest.json` also records the config's `model_overrides`.
 //!
 //! Every file is written atomically; `result.json` last.
 //!
@@ -741,6 +743,7 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
         "config": opts.config.display().to_string(),
         "config_hash": config_hash,
         "config_text": std::fs::read_to_string(&opts.config).unwrap_or_default(),
+        "model_overrides": config.model_overrides,
         "target": config.target.as_str(),
         "solver": opts.solver.unwrap_or(config.solver),
         "file_hashes": hashes,
@@ -822,17 +825,32 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
     });
 
     // predicted curves at the optimum
+    // (simulated on the fitted model: its metrics say so, with θ and the model overrides)
     let spec = probe.spec_at(&best.x)?;
     let fitted = sim::model::Model::compile(&spec)?;
+    let mut annotations = serde_json::Map::new();
+    annotations.insert(
+        "fitted_parameters".into(),
+        Value::Object(
+            probe
+                .params
+                .iter()
+                .zip(probe.theta(&best.x))
+                .map(|(p, v)| (p.name.clone(), json!(v)))
+                .collect(),
+        ),
+    );
+    annotations.insert("model_overrides".into(), json!(config.model_overrides));
     for def in probe.experiments() {
         let model = fitted.clone().with_time_step(def.dt_s)?;
         let t0 = std::time::Instant::now();
         let output = sim::experiment::runner::run(&model, def)?;
-        sim::experiment::runner::write(
+        sim::experiment::runner::write_annotated(
             &opts.out.join("predicted").join(&def.name),
             def,
             &output,
             t0.elapsed().as_secs_f64(),
+            &annotations,
         )?;
     }
     write_atomic(

@@ -187,13 +187,23 @@ impl Page {
                     "experiment file",
                     metrics["experiment"].as_str().unwrap_or("?").into(),
                 ),
-                ("model", metrics["model"].as_str().unwrap_or("?").into()),
                 (
-                    "model overrides",
-                    metrics
-                        .get("model_overrides")
-                        .map_or_else(|| "none".into(), ToString::to_string),
+                    "model",
+                    match metrics.get("fitted_parameters").and_then(Value::as_object) {
+                        // the predicted curves of a fit: the model file at the optimum
+                        Some(theta) => format!(
+                            "{} at the fitted parameters {}",
+                            metrics["model"].as_str().unwrap_or("?"),
+                            theta
+                                .iter()
+                                .map(|(k, v)| format!("{k} = {v}"))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                        None => metrics["model"].as_str().unwrap_or("?").into(),
+                    },
                 ),
+                overrides_row(&metrics),
                 ("data", metrics["data"].as_str().unwrap_or("none").into()),
                 ("data status", status.clone()),
                 (
@@ -370,6 +380,7 @@ impl Page {
                     manifest["command_line"].as_str().unwrap_or("?").into(),
                 ),
                 ("config", manifest["config"].as_str().unwrap_or("?").into()),
+                overrides_row(&manifest),
                 ("data status", status.clone()),
                 (
                     "code version",
@@ -709,4 +720,14 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
         ),
         regressions,
     })
+}
+
+/// The provenance row of a run's model hypothesis: the `model_overrides` its metrics or
+/// manifest recorded (merged into the model file), or "none".
+fn overrides_row(record: &Value) -> (&'static str, String) {
+    let text = match record.get("model_overrides") {
+        None | Some(Value::Null) => "none".to_string(),
+        Some(v) => v.to_string(),
+    };
+    ("model overrides", text)
 }

@@ -147,6 +147,23 @@ pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
 /// # Errors
 /// [`SimError::Io`] naming the file.
 pub fn write(out: &Path, def: &ExperimentDef, output: &RunOutput, wall_time_s: f64) -> Result<()> {
+    write_annotated(out, def, output, wall_time_s, &Map::new())
+}
+
+/// [`write()`], with `annotations` added to `metrics.json` (replacing keys of the same
+/// name): how the simulated model differs from the experiment's own, when a caller ran
+/// the experiment on another model (the fitter's predicted curves record the fitted
+/// parameters and its config's model overrides).
+///
+/// # Errors
+/// As [`write()`].
+pub fn write_annotated(
+    out: &Path,
+    def: &ExperimentDef,
+    output: &RunOutput,
+    wall_time_s: f64,
+    annotations: &Map<String, Value>,
+) -> Result<()> {
     std::fs::create_dir_all(out).map_err(|source| SimError::Io {
         path: out.to_path_buf(),
         source,
@@ -202,6 +219,7 @@ pub fn write(out: &Path, def: &ExperimentDef, output: &RunOutput, wall_time_s: f
         json!(output.tables.iter().map(|t| &t.0).collect::<Vec<_>>()),
     );
     m.extend(output.metrics.clone());
+    m.extend(annotations.clone());
     let text = serde_json::to_string_pretty(&Value::Object(m)).map_err(|e| {
         SimError::model("metrics.json", format!("cannot serialise the metrics: {e}"))
     })?;
