@@ -458,8 +458,6 @@ fn run_start(
     }
 }
 
-/// The start's result for a derivative-free solver: the residuals re-evaluated at its
-/// best point (clamped into the box), no Jacobian and no per-iteration trace.
 /// Runs an argmin executor of start `start`, stopped after `max_wall_s` if given.
 fn run_within<O, S, I>(
     exec: Executor<O, S, I>,
@@ -478,6 +476,8 @@ where
         .map_err(|e| FitError::Solver(format!("start {start}: {e}")))
 }
 
+/// The start's result for a derivative-free solver: the residuals re-evaluated at its
+/// best point (clamped into the box), no Jacobian and no per-iteration trace.
 fn derivative_free_result(
     objective: &Objective,
     start: usize,

@@ -503,7 +503,7 @@ impl ModelSpec {
     }
 
     /// Reads a model file, merges `overrides` into it (tables key by key, other values
-    /// replaced), then parses and validates the result.
+    /// replaced), then parses and validates the result; without overrides, [`load`](Self::load).
     ///
     /// # Errors
     /// As [`ModelSpec::load`]; an override that names an unknown field or gives a bad
@@ -517,9 +517,11 @@ impl ModelSpec {
             path: path.to_path_buf(),
             source,
         })?;
+        // the merged table has no source spans, so this path cannot share `parse`'s
+        // line-numbered messages; it names the overrides instead
         let parse_err = |message: String| SimError::Parse {
             path: path.to_path_buf(),
-            message: format!("{message} (with the experiment's model_overrides)"),
+            message: format!("{message} (with model_overrides applied)"),
         };
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
         merge_tables(&mut table, overrides);
