@@ -64,9 +64,16 @@ fn bench_step(bencher: divan::Bencher, method: sim::kkt::KktMethod) {
     bencher.bench_local(|| step(&m, &mut s, &mut ws, &input).unwrap());
 }
 
-/// The default: sparse LDLᵀ with the elimination planned once.
+/// The default: supernodal sparse LDLᵀ with the elimination planned once.
 #[divan::bench(sample_count = 200)]
 fn full_step(bencher: divan::Bencher) {
+    bench_step(bencher, sim::kkt::KktMethod::Supernodal);
+}
+
+/// The same step with the scalar (non-supernodal) planned LDLᵀ, the supernodal one's
+/// reference.
+#[divan::bench(sample_count = 200)]
+fn full_step_scheduled(bencher: divan::Bencher) {
     bench_step(bencher, sim::kkt::KktMethod::Scheduled);
 }
 
@@ -92,7 +99,7 @@ const TRACK_STEPS: usize = 20;
 /// [`TRACK_STEPS`] steps: divide the median by 20. Target ≤ 50 µs per step.
 #[divan::bench(sample_count = 100)]
 fn step_with_innervation(bencher: divan::Bencher) {
-    let (m, mut s, mut ws, _) = setup_with(sim::kkt::KktMethod::Scheduled);
+    let (m, mut s, mut ws, _) = setup_with(sim::kkt::KktMethod::default());
     let settings = sim::experiment::InnervationSettings {
         w_velocity: 1.0,
         w_activation: 1e-3,

@@ -20,20 +20,27 @@
 //! innervation solver needs 7, DESIGN §5). Solving never allocates and never refactors.
 //!
 //! # Method
-//! - [`KktMethod::Ldlt`] (default): sparse LDLᵀ of the quasi-definite matrix, as Clarabel
-//!   and OSQP do. The dual diagonal gets a static regularisation −δ with
-//!   δ = [`STATIC_REG_REL`] · s, where s is the largest |M̃ᵢᵢ| (1 if that is 0), and faer's
-//!   dynamic regularisation enforces the pivot signs +1 (primal) / −1 (dual).
+//! - [`KktMethod::Supernodal`] (default) and [`KktMethod::Scheduled`]: sparse LDLᵀ of the
+//!   quasi-definite matrix in faer's AMD order with the whole elimination planned once
+//!   per model (`kkt/scheduled.rs`, `kkt/supernodal.rs`); the supernodal one stores
+//!   runs of columns with a shared pattern as dense blocks.
+//! - [`KktMethod::Ldlt`]: faer's generic sparse LDLᵀ, the reference. All three LDLᵀ
+//!   methods regularise alike, as Clarabel and OSQP do: the dual diagonal gets a static
+//!   −δ with δ = [`STATIC_REG_REL`] · s, where s is the largest |M̃ᵢᵢ| (1 if that is 0),
+//!   and a dynamic regularisation enforces the pivot signs +1 (primal) / −1 (dual).
 //! - [`KktMethod::Lu`]: sparse LU with partial pivoting of the full matrix with the same
 //!   static −δ (so a rank-deficient G behaves as with LDLᵀ); about 5× slower
 //!   (rust-stack §3), kept as a fallback and for comparison.
 //!
-//! Both follow each solve with iterative refinement ([`MIN_REFINEMENT_STEPS`] to
+//! Every method follows each solve with iterative refinement ([`MIN_REFINEMENT_STEPS`] to
 //! [`MAX_REFINEMENT_STEPS`] steps, until [`REFINE_TOL_REL`]) against
 //! the exact matrix (a copy of the unregularised values, multiplied with the symmetric upper
-//! storage), which removes the O(δ) error of the regularisation, and then check the
+//! storage), which removes the O(δ) error of the regularisation, and then checks the
 //! relative residual against [`RESIDUAL_TOL_REL`]: a singular or contradictory
-//! system is an error, never a silent wrong answer.
+//! system is an error, never a silent wrong answer. The planned factorisations record
+//! the diagonal P their regularisation added (they factor K + diag(P) exactly), so their
+//! first refinement step takes its residual as P·x instead of a product with K; the
+//! product with K that checks the result is never skipped.
 //!
 //! Reads: nothing of `Model`/`State` directly; the caller (`step.rs`) fills the values.
 //! Writes: only its own buffers (it is the KKT part of the `Workspace`, STYLE §6.2).
@@ -55,7 +62,9 @@ use faer::{Conj, MatMut, Par, Side};
 use crate::{Result, SimError};
 
 mod scheduled;
-use scheduled::Scheduled;
+mod supernodal;
+use scheduled::{Elimination, Scheduled};
+use supernodal::Supernodal;
 
 /// Static regularisation of the dual diagonal, relative to the largest |M̃ᵢᵢ| \[1\].
 pub const STATIC_REG_REL: f64 = 1e-10;
@@ -87,11 +96,14 @@ pub const RESIDUAL_TOL_REL: f64 = 1e-4;
 /// Which sparse factorisation [`KktSolver`] uses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum KktMethod {
+    /// [`KktMethod::Scheduled`]'s factorisation with the columns of L grouped into
+    /// supernodes stored as dense blocks (the default).
+    #[default]
+    Supernodal,
     /// Quasi-definite sparse LDLᵀ in faer's AMD order with the whole elimination
     /// (pattern of L, row patterns, update positions) planned once, and the same
-    /// regularisation as [`KktMethod::Ldlt`] (the default; about 4× faster per
-    /// factorisation on the plant's matrix).
-    #[default]
+    /// regularisation as [`KktMethod::Ldlt`] (about 4× faster per factorisation than it
+    /// on the plant's matrix; the reference of [`KktMethod::Supernodal`]).
     Scheduled,
     /// Quasi-definite sparse LDLᵀ by faer (AMD ordering) with sign-based regularisation
     /// (the generic reference).
@@ -202,14 +214,21 @@ impl KktPattern {
         };
         let mut factor_req = StackReq::EMPTY;
         let factor = match method {
-            KktMethod::Scheduled => {
+            KktMethod::Scheduled | KktMethod::Supernodal => {
                 // faer's AMD order, then the elimination planned once
                 let sym = amd_symbolic()?;
                 let perm = sym
                     .perm()
                     .map_or_else(|| (0..n).collect(), |p| p.arrays().0.to_vec());
-                Factor::Scheduled {
-                    plan: Scheduled::new(n, self.n_p, upper.col_ptr(), upper.row_idx(), perm),
+                let e = Elimination::new(n, self.n_p, upper.col_ptr(), upper.row_idx(), perm);
+                if method == KktMethod::Scheduled {
+                    Factor::Scheduled {
+                        plan: Scheduled::new(e),
+                    }
+                } else {
+                    Factor::Supernodal {
+                        plan: Supernodal::new(e),
+                    }
                 }
             }
             KktMethod::Ldlt => {
@@ -299,6 +318,9 @@ enum Factor {
     Scheduled {
         plan: Scheduled,
     },
+    Supernodal {
+        plan: Supernodal,
+    },
     Ldlt {
         sym: SymbolicCholesky<usize>,
         /// L and D of the last factorisation
@@ -319,6 +341,18 @@ enum Factor {
         /// position of each dual diagonal entry in the full storage
         diag_full: Vec<usize>,
     },
+}
+
+impl Factor {
+    /// The diagonal the regularisation added, by original row, for the factorisations
+    /// that record it.
+    fn perturbation(&self) -> Option<&[f64]> {
+        match self {
+            Factor::Scheduled { plan } => Some(plan.perturbation()),
+            Factor::Supernodal { plan } => Some(plan.perturbation()),
+            Factor::Ldlt { .. } | Factor::Lu { .. } => None,
+        }
+    }
 }
 
 /// A sparse KKT solver with a fixed pattern: refill values, [`factor`](Self::factor),
@@ -434,6 +468,7 @@ impl KktSolver {
         match &self.factor {
             Factor::Ldlt { l_values, .. } => Some(l_values.len()),
             Factor::Scheduled { plan, .. } => Some(plan.len()),
+            Factor::Supernodal { plan, .. } => Some(plan.len()),
             Factor::Lu { .. } => None,
         }
     }
@@ -471,12 +506,15 @@ impl KktSolver {
     /// broke down (mapped back through the fill-reducing ordering; approximate for LU).
     pub fn factor(&mut self) -> Result<()> {
         self.factored = false;
-        // exact copy in upper-CSC order, for refinement
+        // exact copy in upper-CSC order, for refinement, checking finiteness on the way
+        let exact = &mut self.exact_upper[..];
+        let mut finite = true;
         for (&v, &p) in self.values.iter().zip(&self.slot_to_upper) {
-            self.exact_upper[p] = v;
+            exact[p] = v;
+            finite &= v.is_finite();
         }
         // non-finite values: name the row of the first one
-        if let Some(s) = (!self.values.iter().all(|v| v.is_finite()))
+        if let Some(s) = (!finite)
             .then(|| self.values.iter().position(|v| !v.is_finite()))
             .flatten()
         {
@@ -495,22 +533,21 @@ impl KktSolver {
         let delta = STATIC_REG_REL * scale;
         self.delta = delta;
 
+        let (eps, dyn_delta) = (DYNAMIC_EPS_REL * scale, DYNAMIC_DELTA_REL * scale);
+        let pivot_failed = |f: scheduled::PivotFailure| {
+            (
+                f.row,
+                "LDLᵀ factorisation failed (non-finite pivot)".to_string(),
+            )
+        };
         let result = match &mut self.factor {
-            Factor::Scheduled { plan } => {
-                // the plan subtracts δ from the dual pivots itself
-                plan.factor(
-                    &self.exact_upper,
-                    delta,
-                    DYNAMIC_EPS_REL * scale,
-                    DYNAMIC_DELTA_REL * scale,
-                )
-                .map_err(|f| {
-                    (
-                        f.row,
-                        "LDLᵀ factorisation failed (non-finite pivot)".to_string(),
-                    )
-                })
-            }
+            // the plans subtract δ from the dual pivots themselves
+            Factor::Scheduled { plan } => plan
+                .factor(&self.exact_upper, delta, eps, dyn_delta)
+                .map_err(pivot_failed),
+            Factor::Supernodal { plan } => plan
+                .factor(&self.exact_upper, delta, eps, dyn_delta)
+                .map_err(pivot_failed),
             Factor::Ldlt {
                 sym,
                 l_values,
@@ -614,8 +651,18 @@ impl KktSolver {
         // mass-only projection with a nearly converged right-hand side), up to
         // MAX_REFINEMENT_STEPS; the residual of the last iterate is checked below
         self.apply_inverse(rhs_and_x, false);
-        let (mut worst, mut r_inf);
         let mut steps = 0;
+        if let Some(p) = self.factor.perturbation() {
+            // the planned factorisations factor K + diag(P) exactly, so the first
+            // residual b − K·x is P·x up to the solve's rounding: the first refinement
+            // step needs no product with K (the residual check below sees the rounding)
+            for ((c, pi), xi) in self.corr.iter_mut().zip(p).zip(rhs_and_x.iter()) {
+                *c = pi * xi;
+            }
+            self.apply_inverse(rhs_and_x, true);
+            steps = 1;
+        }
+        let (mut worst, mut r_inf);
         loop {
             symv_upper(
                 self.upper.col_ptr(),
@@ -702,11 +749,13 @@ impl KktSolver {
         for x in xs.iter() {
             self.check_rhs(x)?;
         }
-        if let Factor::Scheduled { plan } = &self.factor {
-            plan.solve_many_in_place(xs, &mut self.many);
-        } else {
-            for x in xs.iter_mut() {
-                self.apply_inverse(x, false);
+        match &self.factor {
+            Factor::Scheduled { plan } => plan.solve_many_in_place(xs, &mut self.many),
+            Factor::Supernodal { plan } => plan.solve_many_in_place(xs, &mut self.many),
+            _ => {
+                for x in xs.iter_mut() {
+                    self.apply_inverse(x, false);
+                }
             }
         }
         for x in xs.iter() {
@@ -752,6 +801,7 @@ impl KktSolver {
         let stack = MemStack::new(&mut self.mem);
         match &mut self.factor {
             Factor::Scheduled { plan, .. } => plan.solve_in_place(target),
+            Factor::Supernodal { plan, .. } => plan.solve_in_place(target),
             Factor::Ldlt { sym, l_values, .. } => {
                 LdltRef::new(sym, l_values).solve_in_place_with_conj(
                     Conj::No,
@@ -1003,7 +1053,12 @@ mod tests {
     use super::reference::{RandomKkt, solve_dense};
     use super::*;
 
-    const METHODS: [KktMethod; 3] = [KktMethod::Scheduled, KktMethod::Ldlt, KktMethod::Lu];
+    const METHODS: [KktMethod; 4] = [
+        KktMethod::Supernodal,
+        KktMethod::Scheduled,
+        KktMethod::Ldlt,
+        KktMethod::Lu,
+    ];
 
     fn max_abs(v: &[f64]) -> f64 {
         v.iter().fold(0.0, |a, b| a.max(b.abs()))
@@ -1089,6 +1144,96 @@ mod tests {
             for (a, b) in cols.iter().zip(&one) {
                 assert!(rel_diff(a, b) < 1e-12, "{method:?}: {:e}", rel_diff(a, b));
             }
+        }
+    }
+
+    /// The supernodal plan regroups the scheduled factorisation's arithmetic: on
+    /// strand-like systems whose supernodes span every kernel (widths 1 to 4 unrolled,
+    /// wider ones generic) both give the same solves to rounding.
+    #[test]
+    fn supernodal_matches_scheduled() {
+        for (n_p, n_d, seed) in [(300, 150, 31), (90, 40, 32), (30, 12, 33)] {
+            let sys = RandomKkt::new(n_p, n_d, seed);
+            let mut solved = Vec::new();
+            for method in [KktMethod::Supernodal, KktMethod::Scheduled] {
+                let (mut solver, slots) = sys.build(method).unwrap();
+                RandomKkt::load(&mut solver, &slots, &sys.values());
+                solver.factor().unwrap();
+                let mut raw = sys.rhs.clone();
+                solver.solve_unrefined_in_place(&mut raw).unwrap();
+                let mut x = sys.rhs.clone();
+                solver.solve_in_place(&mut x).unwrap();
+                solved.push((solver, raw, x));
+            }
+            let widths = match &solved[0].0.factor {
+                Factor::Supernodal { plan } => plan.widths(),
+                _ => unreachable!("the first solver is supernodal"),
+            };
+            assert!(widths.contains(&1) && widths.iter().any(|&w| w >= 3));
+            if n_p == 300 {
+                assert!(widths.iter().any(|&w| w > 4), "widths {widths:?}");
+            }
+            let ((_, raw_a, x_a), (_, raw_b, x_b)) = (&solved[0], &solved[1]);
+            // unrefined solves carry the regularised factor's rounding (pivots of −δ,
+            // about 1e-6 relative here), the refined ones do not
+            assert!(
+                rel_diff(raw_a, raw_b) < 1e-5,
+                "{:e}",
+                rel_diff(raw_a, raw_b)
+            );
+            assert!(rel_diff(x_a, x_b) < 1e-12, "{:e}", rel_diff(x_a, x_b));
+        }
+    }
+
+    /// The planned factorisations record what their regularisation added to the
+    /// diagonal, and it is exactly that: an unrefined solve x satisfies
+    /// (K + diag(P)) x = b to rounding, while K x − b is of the size of P x. That is
+    /// what lets the refined solve take its first correction without a product with K.
+    #[test]
+    fn recorded_perturbation_is_the_regularisation() {
+        // one heavy unknown sets the regularisation's scale (δ = STATIC_REG_REL · max
+        // |M̃ᵢᵢ|) high enough for its error to stand out of the rounding, as a stiff
+        // coordinate does in the plant
+        let mut sys = RandomKkt::new(300, 150, 41);
+        for t in &mut sys.triplets {
+            if (t.0, t.1) == (0, 0) {
+                t.2 *= 1e6;
+            }
+        }
+        for method in [KktMethod::Supernodal, KktMethod::Scheduled] {
+            let (mut solver, slots) = sys.build(method).unwrap();
+            RandomKkt::load(&mut solver, &slots, &sys.values());
+            solver.factor().unwrap();
+            let p = solver.factor.perturbation().unwrap().to_vec();
+            assert!(
+                p[..sys.n_p].iter().all(|&v| v == 0.0),
+                "{method:?}: primal pivots"
+            );
+            assert!(
+                p[sys.n_p..].iter().all(|&v| v < 0.0),
+                "{method:?}: dual pivots"
+            );
+            let mut x = sys.rhs.clone();
+            solver.solve_unrefined_in_place(&mut x).unwrap();
+            let mut kx = vec![0.0; x.len()];
+            for &(i, j, v) in &sys.triplets {
+                kx[i] += v * x[j];
+                if i != j {
+                    kx[j] += v * x[i];
+                }
+            }
+            let (mut plain, mut perturbed) = (0.0f64, 0.0f64);
+            for i in 0..x.len() {
+                plain = plain.max((kx[i] - sys.rhs[i]).abs());
+                perturbed = perturbed.max((kx[i] + p[i] * x[i] - sys.rhs[i]).abs());
+            }
+            let b = max_abs(&sys.rhs);
+            // measured: 2.3e-3 against 6.2e-12
+            assert!(perturbed < 1e-10 * b, "{method:?}: {perturbed:e}");
+            assert!(
+                plain > 1e5 * perturbed,
+                "{method:?}: {plain:e} {perturbed:e}"
+            );
         }
     }
 

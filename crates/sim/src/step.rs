@@ -508,6 +508,11 @@ fn assemble_constraints(model: &Model, state: &mut State, ws: &mut Workspace, in
 
 /// Evaluates the constraint rows and errors; with `write_kkt` also writes the active
 /// rows' coefficients into the KKT values (a measurement after the step does not).
+///
+/// The rows and errors depend only on the configuration (control points, orientation,
+/// trochlea parameters), so when it is bit for bit the one of the last evaluation (the
+/// measurement after the previous step, read again by the next step's assembly) they are
+/// reused; the activity of each row is decided afresh.
 fn evaluate_constraints(
     model: &Model,
     state: &mut State,
@@ -515,55 +520,53 @@ fn evaluate_constraints(
     input: &StepInput,
     write_kkt: bool,
 ) {
-    let q: Vec<&[nalgebra::Vector3<f64>]> = (0..model.strands.len())
-        .map(|s| state.strand_q(model, s))
-        .collect();
-    let ctx = ConstraintContext {
-        q,
-        knots: &model.knots,
-        dof_offset: &model.dof_offset,
-        globe_q: state.globe_q,
-        radius: model.globe.radius,
-        trochlea_u: &state.trochlea_u,
-    };
-    let mut newly_active = Vec::new();
+    if !ws.constraints_at.matches(state) {
+        let q: Vec<&[nalgebra::Vector3<f64>]> = (0..model.strands.len())
+            .map(|s| state.strand_q(model, s))
+            .collect();
+        let ctx = ConstraintContext {
+            q,
+            knots: &model.knots,
+            dof_offset: &model.dof_offset,
+            globe_q: state.globe_q,
+            radius: model.globe.radius,
+            trochlea_u: &state.trochlea_u,
+        };
+        for (ci, c) in model.constraints.iter().enumerate() {
+            let r0 = model.row_offset[ci];
+            c.eval_into(
+                &ctx,
+                RowsOut {
+                    values: &mut ws.row_values[ci],
+                    g: &mut ws.g[r0..r0 + c.n_rows()],
+                },
+            );
+        }
+        ws.constraints_at.record(state);
+    }
     for (ci, c) in model.constraints.iter().enumerate() {
         let r0 = model.row_offset[ci];
-        let nr = c.n_rows();
-        c.eval_into(
-            &ctx,
-            RowsOut {
-                values: &mut ws.row_values[ci],
-                g: &mut ws.g[r0..r0 + nr],
-            },
-        );
         let active = match c.kind {
             ConstraintKind::Contact { .. } => {
-                let on = state.contact_active[ci] || ws.g[r0] < model.opt.contact_margin;
-                if on && !state.contact_active[ci] {
-                    newly_active.push(ci);
-                }
-                on
+                // a candidate that comes within the margin turns on (once every row's
+                // activity is decided, so that the order of constraints does not matter)
+                state.contact_active[ci] || ws.g[r0] < model.opt.contact_margin
             }
             ConstraintKind::GlobeLock => input.lock_globe,
             _ => true,
         };
-        for r in 0..nr {
-            ws.row_active[r0 + r] = active;
-        }
-        if !write_kkt {
-            continue;
-        }
-        for (k, slot) in ws.g_slots[ci].iter().enumerate() {
-            ws.kkt.values_mut()[*slot] = if active {
-                ws.row_values[ci][k] * model.opt.row_scale
-            } else {
-                0.0
-            };
+        ws.row_active[r0..r0 + c.n_rows()].fill(active);
+        if write_kkt {
+            let values = ws.kkt.values_mut();
+            for (slot, v) in ws.g_slots[ci].iter().zip(&ws.row_values[ci]) {
+                values[*slot] = if active { v * model.opt.row_scale } else { 0.0 };
+            }
         }
     }
-    for ci in newly_active {
-        state.contact_active[ci] = true;
+    for (ci, c) in model.constraints.iter().enumerate() {
+        if matches!(c.kind, ConstraintKind::Contact { .. }) && ws.row_active[model.row_offset[ci]] {
+            state.contact_active[ci] = true;
+        }
     }
 }
 

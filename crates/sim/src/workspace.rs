@@ -7,6 +7,7 @@
 use crate::error::Result;
 use crate::kkt::{KktMethod, KktPattern, KktSolver};
 use crate::model::Model;
+use crate::state::State;
 use crate::strand::StrandForces;
 
 /// A coupling slot of the SO slide coordinate: (strand, scalar index within the strand,
@@ -69,6 +70,45 @@ pub struct Workspace {
     pub band_product: Vec<nalgebra::Vector3<f64>>,
     /// Right-hand side kept for residual checks.
     pub rhs: Vec<f64>,
+    /// The configuration `row_values` and `g` were last evaluated at.
+    pub(crate) constraints_at: EvaluatedAt,
+}
+
+/// A copy of the configuration a constraint evaluation was made at: control points,
+/// orientation and trochlea parameters, compared bit for bit.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct EvaluatedAt {
+    valid: bool,
+    q: Vec<nalgebra::Vector3<f64>>,
+    globe_q: [f64; 4],
+    trochlea_u: Vec<f64>,
+}
+
+impl EvaluatedAt {
+    /// Whether `state`'s configuration is exactly the recorded one.
+    pub(crate) fn matches(&self, state: &State) -> bool {
+        let same = |a: &[f64], b: &[f64]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+        };
+        self.valid
+            && same(self.globe_q.as_slice(), state.globe_q.coords.as_slice())
+            && same(&self.trochlea_u, &state.trochlea_u)
+            && self.q.len() == state.q.len()
+            && self
+                .q
+                .iter()
+                .zip(&state.q)
+                .all(|(a, b)| same(a.as_slice(), b.as_slice()))
+    }
+
+    /// Records `state`'s configuration.
+    pub(crate) fn record(&mut self, state: &State) {
+        self.valid = true;
+        self.q.clone_from(&state.q);
+        self.globe_q
+            .copy_from_slice(state.globe_q.coords.as_slice());
+        self.trochlea_u.clone_from(&state.trochlea_u);
+    }
 }
 
 impl Workspace {
@@ -196,6 +236,7 @@ impl Workspace {
                     .unwrap_or(0)
             ],
             rhs: vec![0.0; dim],
+            constraints_at: EvaluatedAt::default(),
         })
     }
 }

@@ -235,6 +235,18 @@ fn deterministic_and_workspace_is_scratch_only() {
         .unwrap();
     }
     assert_eq!(s1, s3);
+    // a configuration edited between steps is evaluated afresh (the workspace reuses the
+    // constraint rows of the last evaluation only for the very same configuration)
+    let input = StepInput {
+        activation: a,
+        lock_globe: false,
+    };
+    let mut edited = s3.clone();
+    edited.q[5].x += 1e-9;
+    let mut fresh = edited.clone();
+    step(&m, &mut edited, &mut ws, &input).unwrap();
+    step(&m, &mut fresh, &mut Workspace::new(&m).unwrap(), &input).unwrap();
+    assert_eq!(edited, fresh);
 }
 
 /// Halving h changes a 200 ms MR step response by less than 0.05° and the error

@@ -42,6 +42,20 @@ pub(crate) struct Scheduled {
     sign: Vec<f64>,
     /// dense work vector (zero between uses)
     y: Vec<f64>,
+    /// what the regularisation added to each diagonal, by original row
+    pert: Vec<f64>,
+}
+
+/// The regularised pivot: `static_delta` subtracted from a dual pivot (sign −1), then a
+/// pivot d with `sign·d ≤ eps` replaced by `sign·delta`.
+///
+/// Changing a pivot of an LDLᵀ factorisation as it is computed is the same as changing
+/// the matrix's diagonal entry by as much, so the factor is exactly that of A + diag(P),
+/// P the difference returned pivot − computed pivot (kept by the factorisations as their
+/// `perturbation`, from which the solver knows the first residual without a product).
+pub(crate) fn regularised(dk: f64, sign: f64, static_delta: f64, eps: f64, delta: f64) -> f64 {
+    let d = if sign < 0.0 { dk - static_delta } else { dk };
+    if sign * d <= eps { sign * delta } else { d }
 }
 
 /// A pivot that broke down (non-finite), by its original row.
@@ -50,10 +64,33 @@ pub(crate) struct PivotFailure {
     pub row: usize,
 }
 
-impl Scheduled {
-    /// Plans the factorisation of the `n × n` pattern given as upper CSC (`row ≤ col`,
-    /// every diagonal present) in the order `perm` (new index -> original). The first
-    /// `n_p` original unknowns are primal (pivot sign +1), the rest dual (−1).
+/// The symbolic analysis both planned factorisations share: A's upper part in the new
+/// order, the elimination tree and the row patterns of L (Davis, LDL symbolic).
+#[derive(Clone, Debug)]
+pub(crate) struct Elimination {
+    pub n: usize,
+    /// new index -> original index
+    pub perm: Vec<usize>,
+    /// upper part of A by new column: (new row < k, position in the caller's upper-CSC
+    /// values), at `a_ptr[k]..a_ptr[k + 1]`
+    pub a_ptr: Vec<usize>,
+    pub a_entries: Vec<(usize, usize)>,
+    /// position of each new diagonal in the caller's upper-CSC values
+    pub a_diag: Vec<usize>,
+    /// parent of each column in the elimination tree (`usize::MAX` for a root)
+    pub parent: Vec<usize>,
+    /// entries of each column of L below the diagonal
+    pub count: Vec<usize>,
+    /// row patterns of L: for row k, the columns i < k (increasing) with L(k,i) ≠ 0
+    pub rows: Vec<Vec<usize>>,
+    /// pivot sign of each new row: +1 primal, −1 dual
+    pub sign: Vec<f64>,
+}
+
+impl Elimination {
+    /// Analyses the `n × n` pattern given as upper CSC (`row ≤ col`, every diagonal
+    /// present) in the order `perm` (new index -> original). The first `n_p` original
+    /// unknowns are primal (pivot sign +1), the rest dual (−1).
     pub(crate) fn new(
         n: usize,
         n_p: usize,
@@ -86,7 +123,7 @@ impl Scheduled {
             a_ptr[k + 1] = a_entries.len();
         }
 
-        // elimination tree and row patterns (Davis, LDL symbolic)
+        // elimination tree and row patterns
         let none = usize::MAX;
         let mut parent = vec![none; n];
         let mut flag = vec![none; n];
@@ -108,6 +145,44 @@ impl Scheduled {
             }
             rows[k].sort_unstable();
         }
+        let sign = perm
+            .iter()
+            .map(|&old| if old < n_p { 1.0 } else { -1.0 })
+            .collect();
+        Elimination {
+            n,
+            perm,
+            a_ptr,
+            a_entries,
+            a_diag,
+            parent,
+            count,
+            rows,
+            sign,
+        }
+    }
+
+    /// Entries of L below the diagonal.
+    pub(crate) fn len(&self) -> usize {
+        self.count.iter().sum()
+    }
+}
+
+impl Scheduled {
+    /// Plans the numeric factorisation of an analysed pattern: the pattern of L by
+    /// columns and, for every row, the storage positions of its entries.
+    pub(crate) fn new(e: Elimination) -> Self {
+        let Elimination {
+            n,
+            perm,
+            a_ptr,
+            a_entries,
+            a_diag,
+            count,
+            rows,
+            sign,
+            ..
+        } = e;
         let mut l_ptr = vec![0usize; n + 1];
         for i in 0..n {
             l_ptr[i + 1] = l_ptr[i] + count[i];
@@ -127,15 +202,12 @@ impl Scheduled {
             }
             r_ptr[k + 1] = r_col.len();
         }
-        let sign = perm
-            .iter()
-            .map(|&old| if old < n_p { 1.0 } else { -1.0 })
-            .collect();
         Scheduled {
             n,
             l_val: vec![0.0; l_ptr[n]],
             d: vec![0.0; n],
             y: vec![0.0; n],
+            pert: vec![0.0; n],
             perm,
             a_ptr,
             a_entries,
@@ -171,8 +243,7 @@ impl Scheduled {
             for &(i, p) in &self.a_entries[self.a_ptr[k]..self.a_ptr[k + 1]] {
                 y[i] = values[p];
             }
-            let s = self.sign[k];
-            let mut dk = values[self.a_diag[k]] - if s < 0.0 { static_delta } else { 0.0 };
+            let mut dk = values[self.a_diag[k]];
             // row k of L, one column at a time in increasing order
             for q in self.r_ptr[k]..self.r_ptr[k + 1] {
                 let (i, pk) = (self.r_col[q], self.r_pos[q]);
@@ -192,12 +263,17 @@ impl Scheduled {
                 y.fill(0.0);
                 return Err(PivotFailure { row: self.perm[k] });
             }
-            if s * dk <= eps {
-                dk = s * delta;
-            }
-            self.d[k] = dk;
+            let dk_reg = regularised(dk, self.sign[k], static_delta, eps, delta);
+            self.pert[self.perm[k]] = dk_reg - dk;
+            self.d[k] = dk_reg;
         }
         Ok(())
+    }
+
+    /// What the last factorisation's regularisation added to each diagonal entry, by
+    /// original row: the factor is exactly that of A + diag(P).
+    pub(crate) fn perturbation(&self) -> &[f64] {
+        &self.pert
     }
 
     /// Solves L D Lᵀ x = b in place (original ordering in and out).

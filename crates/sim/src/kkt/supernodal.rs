@@ -1,0 +1,505 @@
+//! Supernodal LDLᵀ of the quasi-definite KKT matrix, planned once per model.
+//!
+//! The same elimination as [`Scheduled`](super::scheduled::Scheduled) (faer's AMD order,
+//! the same up-looking row-by-row LDLᵀ, the same sign-based regularisation of the
+//! pivots), with the columns of L grouped into *fundamental supernodes*: runs of
+//! consecutive columns j, j + 1, … where each is the elimination-tree child of the next
+//! and the pattern of L below the run is shared. A control point's x, y and z columns
+//! form such a run, and so do the dense trailing columns of the globe and the slide
+//! coordinate; on the plant's matrix 93 % of the factorisation's work lies in runs of
+//! three columns or more.
+//!
+//! Each supernode of width w with b rows below it is stored as one dense row-major block
+//! of (w + b) × w values: its own unit lower triangle, then the b rows below. Every
+//! update then reads one row index for w multiply–adds instead of one per multiply–add
+//! (an up-looking row of L consumes a whole supernode at a time: a small dense triangular
+//! solve, then one dot product of length w per row below), and the solves sweep the
+//! same blocks. Which columns, rows and storage positions each row of L touches is
+//! planned in [`Supernodal::new`]; nothing symbolic is left for the step.
+//!
+//! The arithmetic is the scheduled factorisation's, regrouped (dot products instead of
+//! axpys), so the two agree to rounding; `kkt.rs` tests both against a dense solve.
+
+// the fixed-width kernels index small arrays by position on purpose: the loops are over
+// const bounds and unroll
+#![allow(clippy::needless_range_loop)]
+
+use super::scheduled::{Elimination, PivotFailure, regularised};
+
+/// Where row k of L meets one supernode: its `cols` leading columns (all of them unless
+/// k lies inside the supernode), the supernode's `n_below` rows below it that come
+/// before k, and the storage position `dst` of L(k, first..first + cols).
+#[derive(Clone, Copy, Debug)]
+struct Item {
+    sn: u32,
+    cols: u32,
+    n_below: u32,
+    dst: u32,
+}
+
+/// The planned supernodal factorisation and its numeric storage.
+#[derive(Clone, Debug)]
+pub(crate) struct Supernodal {
+    n: usize,
+    /// new index -> original index
+    perm: Vec<usize>,
+    /// upper part of A by new column, as in [`Elimination`]
+    a_ptr: Vec<usize>,
+    a_entries: Vec<(usize, usize)>,
+    a_diag: Vec<usize>,
+    /// pivot sign of each new row: +1 primal, −1 dual
+    sign: Vec<f64>,
+    /// supernode s holds the columns `first[s]..first[s + 1]`
+    first: Vec<usize>,
+    /// rows below supernode s, increasing: `below[b_ptr[s]..b_ptr[s + 1]]`
+    b_ptr: Vec<usize>,
+    below: Vec<usize>,
+    /// supernode s's block starts at `v_ptr[s]` in `val`: (w + b) rows of w values
+    v_ptr: Vec<usize>,
+    val: Vec<f64>,
+    /// row k of L meets the supernodes `items[row_ptr[k]..row_ptr[k + 1]]`, in order
+    row_ptr: Vec<usize>,
+    items: Vec<Item>,
+    /// entries of L below the diagonal (the structural count, as for `Scheduled`)
+    nnz: usize,
+    d: Vec<f64>,
+    /// dense work vector of the factorisation (zero between uses)
+    y: Vec<f64>,
+    /// work vector of the single solve
+    y1: Vec<[f64; 1]>,
+    /// what the regularisation added to each diagonal, by original row
+    pert: Vec<f64>,
+}
+
+impl Supernodal {
+    /// Plans the supernodal factorisation of an analysed pattern.
+    ///
+    /// # Panics
+    /// Never for a pattern analysed by [`Elimination::new`]: the asserts check the
+    /// supernode properties that analysis guarantees.
+    pub(crate) fn new(e: Elimination) -> Self {
+        let n = e.n;
+        // fundamental supernodes: j + 1 continues j's run when it is j's parent and
+        // column j's pattern below is column j + 1's plus row j + 1
+        let mut first = vec![0usize];
+        let mut j = 0;
+        while j < n {
+            let mut end = j;
+            while end + 1 < n && e.parent[end] == end + 1 && e.count[end] == e.count[end + 1] + 1 {
+                end += 1;
+            }
+            first.push(end + 1);
+            j = end + 1;
+        }
+        let n_sn = first.len() - 1;
+        let mut sn_of = vec![0usize; n];
+        for s in 0..n_sn {
+            sn_of[first[s]..first[s + 1]].fill(s);
+        }
+        // the rows below each supernode: the pattern of its last column
+        let mut below_lists: Vec<Vec<usize>> = vec![Vec::new(); n_sn];
+        for (k, row) in e.rows.iter().enumerate() {
+            for &i in row {
+                let s = sn_of[i];
+                if i + 1 == first[s + 1] {
+                    below_lists[s].push(k);
+                }
+            }
+        }
+        let mut b_ptr = vec![0usize; n_sn + 1];
+        let mut v_ptr = vec![0usize; n_sn + 1];
+        for s in 0..n_sn {
+            let w = first[s + 1] - first[s];
+            assert_eq!(below_lists[s].len(), e.count[first[s + 1] - 1]);
+            b_ptr[s + 1] = b_ptr[s] + below_lists[s].len();
+            v_ptr[s + 1] = v_ptr[s] + (w + below_lists[s].len()) * w;
+        }
+        let below: Vec<usize> = below_lists.concat();
+        // row plans: group each row pattern by supernode
+        let mut row_ptr = vec![0usize; n + 1];
+        let mut items = Vec::new();
+        for (k, row) in e.rows.iter().enumerate() {
+            let mut q = 0;
+            while q < row.len() {
+                let s = sn_of[row[q]];
+                let (f, w) = (first[s], first[s + 1] - first[s]);
+                let mut c = 0;
+                while q + c < row.len() && sn_of[row[q + c]] == s {
+                    c += 1;
+                }
+                // a row meets a supernode from its first column on
+                assert_eq!(row[q], f);
+                let item = if k >= f + w {
+                    assert_eq!(c, w);
+                    let pos = below_lists[s]
+                        .binary_search(&k)
+                        .expect("row k lies below the supernode it meets");
+                    Item {
+                        sn: s as u32,
+                        cols: w as u32,
+                        n_below: pos as u32,
+                        dst: (v_ptr[s] + (w + pos) * w) as u32,
+                    }
+                } else {
+                    assert_eq!(c, k - f);
+                    Item {
+                        sn: s as u32,
+                        cols: c as u32,
+                        n_below: 0,
+                        dst: (v_ptr[s] + (k - f) * w) as u32,
+                    }
+                };
+                items.push(item);
+                q += c;
+            }
+            row_ptr[k + 1] = items.len();
+        }
+        let nnz = e.len();
+        Supernodal {
+            n,
+            val: vec![0.0; v_ptr[n_sn]],
+            d: vec![0.0; n],
+            y: vec![0.0; n],
+            y1: vec![[0.0]; n],
+            pert: vec![0.0; n],
+            perm: e.perm,
+            a_ptr: e.a_ptr,
+            a_entries: e.a_entries,
+            a_diag: e.a_diag,
+            sign: e.sign,
+            first,
+            b_ptr,
+            below,
+            v_ptr,
+            row_ptr,
+            items,
+            nnz,
+        }
+    }
+
+    /// Entries of L below the diagonal.
+    pub(crate) fn len(&self) -> usize {
+        self.nnz
+    }
+
+    /// The width of each supernode, in elimination order.
+    #[cfg(test)]
+    pub(crate) fn widths(&self) -> Vec<usize> {
+        self.first.windows(2).map(|w| w[1] - w[0]).collect()
+    }
+
+    /// Factors the matrix whose upper-CSC values are `values`, with `static_delta`
+    /// subtracted from every dual diagonal and the dynamic regularisation of
+    /// [`Scheduled::factor`](super::scheduled::Scheduled::factor).
+    pub(crate) fn factor(
+        &mut self,
+        values: &[f64],
+        static_delta: f64,
+        eps: f64,
+        delta: f64,
+    ) -> Result<(), PivotFailure> {
+        let (y, val, d) = (&mut self.y, &mut self.val, &mut self.d);
+        for k in 0..self.n {
+            for &(i, p) in &self.a_entries[self.a_ptr[k]..self.a_ptr[k + 1]] {
+                y[i] = values[p];
+            }
+            let mut dk = values[self.a_diag[k]];
+            for it in &self.items[self.row_ptr[k]..self.row_ptr[k + 1]] {
+                let sn = it.sn as usize;
+                let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
+                let c = it.cols as usize;
+                let blk = Block {
+                    f,
+                    base: self.v_ptr[sn],
+                    below: &self.below[self.b_ptr[sn]..self.b_ptr[sn] + it.n_below as usize],
+                    dst: it.dst as usize,
+                };
+                // the common widths get unrolled kernels
+                dk -= match (c == w, w) {
+                    (true, 1) => blk.row::<1>(y, val, d),
+                    (true, 2) => blk.row::<2>(y, val, d),
+                    (true, 3) => blk.row::<3>(y, val, d),
+                    (true, 4) => blk.row::<4>(y, val, d),
+                    _ => blk.row_any(w, c, y, val, d),
+                };
+            }
+            if !dk.is_finite() {
+                // leave the work vector clean for the next factorisation
+                y.fill(0.0);
+                return Err(PivotFailure { row: self.perm[k] });
+            }
+            let dk_reg = regularised(dk, self.sign[k], static_delta, eps, delta);
+            self.pert[self.perm[k]] = dk_reg - dk;
+            d[k] = dk_reg;
+        }
+        Ok(())
+    }
+
+    /// As [`Scheduled::perturbation`](super::scheduled::Scheduled::perturbation).
+    pub(crate) fn perturbation(&self) -> &[f64] {
+        &self.pert
+    }
+
+    /// Solves L D Lᵀ x = b in place (original ordering in and out).
+    pub(crate) fn solve_in_place(&mut self, x: &mut [f64]) {
+        let mut y = std::mem::take(&mut self.y1);
+        for (yi, &old) in y.iter_mut().zip(&self.perm) {
+            *yi = [x[old]];
+        }
+        self.sweep(&mut y);
+        for (yi, &old) in y.iter().zip(&self.perm) {
+            x[old] = yi[0];
+        }
+        self.y1 = y;
+    }
+
+    /// Solves L D Lᵀ X = B in place for `M` right-hand sides at once (original
+    /// ordering), one pass over L for all of them, the `M` values of each row side by
+    /// side in `work` (resized to n, allocating only the first time).
+    pub(crate) fn solve_many_in_place<const M: usize>(
+        &self,
+        xs: &mut [Vec<f64>; M],
+        work: &mut Vec<[f64; M]>,
+    ) {
+        work.clear();
+        work.resize(self.n, [0.0; M]);
+        for (w, &old) in work.iter_mut().zip(&self.perm) {
+            for (c, x) in xs.iter().enumerate() {
+                w[c] = x[old];
+            }
+        }
+        self.sweep(work);
+        for (w, &old) in work.iter().zip(&self.perm) {
+            for (c, x) in xs.iter_mut().enumerate() {
+                x[old] = w[c];
+            }
+        }
+    }
+
+    /// L D Lᵀ X = B on the permuted right-hand sides, `M` per row, in place.
+    fn sweep<const M: usize>(&self, y: &mut [[f64; M]]) {
+        let n_sn = self.first.len() - 1;
+        // L Z = B, one supernode at a time, then D W = Z
+        for sn in 0..n_sn {
+            let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
+            let below = &self.below[self.b_ptr[sn]..self.b_ptr[sn + 1]];
+            let blk = &self.val[self.v_ptr[sn]..self.v_ptr[sn + 1]];
+            match w {
+                1 => forward::<1, M>(f, below, blk, y),
+                2 => forward::<2, M>(f, below, blk, y),
+                3 => forward::<3, M>(f, below, blk, y),
+                4 => forward::<4, M>(f, below, blk, y),
+                _ => forward_any::<M>(w, f, below, blk, y),
+            }
+        }
+        for (yj, dj) in y.iter_mut().zip(&self.d) {
+            for v in yj.iter_mut() {
+                *v /= dj;
+            }
+        }
+        // Lᵀ X = W, supernodes in reverse
+        for sn in (0..n_sn).rev() {
+            let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
+            let below = &self.below[self.b_ptr[sn]..self.b_ptr[sn + 1]];
+            let blk = &self.val[self.v_ptr[sn]..self.v_ptr[sn + 1]];
+            match w {
+                1 => backward::<1, M>(f, below, blk, y),
+                2 => backward::<2, M>(f, below, blk, y),
+                3 => backward::<3, M>(f, below, blk, y),
+                4 => backward::<4, M>(f, below, blk, y),
+                _ => backward_any::<M>(w, f, below, blk, y),
+            }
+        }
+    }
+}
+
+/// The forward sweep through one supernode of width `W` at column `f` (block `blk`,
+/// rows `below` under it): z ← L₁₁⁻¹ y(f..f + W), then y_r −= L(r, f..) · z.
+#[inline(always)]
+fn forward<const W: usize, const M: usize>(
+    f: usize,
+    below: &[usize],
+    blk: &[f64],
+    y: &mut [[f64; M]],
+) {
+    let mut z = [[0.0; M]; W];
+    z.copy_from_slice(&y[f..f + W]);
+    for t in 1..W {
+        for u in 0..t {
+            for c in 0..M {
+                z[t][c] -= blk[t * W + u] * z[u][c];
+            }
+        }
+    }
+    y[f..f + W].copy_from_slice(&z);
+    for (&r, l) in below.iter().zip(blk[W * W..].chunks_exact(W)) {
+        let mut s = [0.0; M];
+        for u in 0..W {
+            for c in 0..M {
+                s[c] += l[u] * z[u][c];
+            }
+        }
+        for c in 0..M {
+            y[r][c] -= s[c];
+        }
+    }
+}
+
+/// [`forward`] for any width.
+fn forward_any<const M: usize>(
+    w: usize,
+    f: usize,
+    below: &[usize],
+    blk: &[f64],
+    y: &mut [[f64; M]],
+) {
+    let (lo, hi) = y.split_at_mut(f + w);
+    let z = &mut lo[f..];
+    for t in 1..w {
+        let mut acc = z[t];
+        for (lv, zu) in blk[t * w..t * w + t].iter().zip(&z[..t]) {
+            for c in 0..M {
+                acc[c] -= lv * zu[c];
+            }
+        }
+        z[t] = acc;
+    }
+    for (&r, l) in below.iter().zip(blk[w * w..].chunks_exact(w)) {
+        let yr = &mut hi[r - f - w];
+        for (lv, zu) in l.iter().zip(z.iter()) {
+            for c in 0..M {
+                yr[c] -= lv * zu[c];
+            }
+        }
+    }
+}
+
+/// The backward sweep through one supernode of width `W`: x(f..f + W) −= Σ_r L(r, f..)ᵀ
+/// y_r over the rows below, then x ← L₁₁⁻ᵀ x.
+#[inline(always)]
+fn backward<const W: usize, const M: usize>(
+    f: usize,
+    below: &[usize],
+    blk: &[f64],
+    y: &mut [[f64; M]],
+) {
+    let mut x = [[0.0; M]; W];
+    x.copy_from_slice(&y[f..f + W]);
+    for (&r, l) in below.iter().zip(blk[W * W..].chunks_exact(W)) {
+        let yr = y[r];
+        for u in 0..W {
+            for c in 0..M {
+                x[u][c] -= l[u] * yr[c];
+            }
+        }
+    }
+    for t in (0..W).rev() {
+        for u in t + 1..W {
+            for c in 0..M {
+                x[t][c] -= blk[u * W + t] * x[u][c];
+            }
+        }
+    }
+    y[f..f + W].copy_from_slice(&x);
+}
+
+/// [`backward`] for any width.
+fn backward_any<const M: usize>(
+    w: usize,
+    f: usize,
+    below: &[usize],
+    blk: &[f64],
+    y: &mut [[f64; M]],
+) {
+    let (lo, hi) = y.split_at_mut(f + w);
+    let x = &mut lo[f..];
+    for (&r, l) in below.iter().zip(blk[w * w..].chunks_exact(w)) {
+        let yr = hi[r - f - w];
+        for (xu, lv) in x.iter_mut().zip(l) {
+            for c in 0..M {
+                xu[c] -= lv * yr[c];
+            }
+        }
+    }
+    for t in (0..w.saturating_sub(1)).rev() {
+        let mut acc = x[t];
+        for u in t + 1..w {
+            let lv = blk[u * w + t];
+            for c in 0..M {
+                acc[c] -= lv * x[u][c];
+            }
+        }
+        x[t] = acc;
+    }
+}
+
+/// One supernode's part in one row k of L: its first column `f`, its block at `base`,
+/// the rows below it that come before k, and where L(k, f..) goes.
+struct Block<'a> {
+    f: usize,
+    base: usize,
+    below: &'a [usize],
+    dst: usize,
+}
+
+impl Block<'_> {
+    /// Row k against a whole supernode of width `W`: z ← L₁₁⁻¹ y(f..f + W), then
+    /// y_r −= L(r, f..) · z for each row below before k, then L(k, f + t) = z_t / d_t.
+    /// Returns the update Σ L(k, f + t)·z_t of the pivot and leaves y(f..f + W) zero.
+    #[inline(always)]
+    fn row<const W: usize>(&self, y: &mut [f64], val: &mut [f64], d: &[f64]) -> f64 {
+        let (f, base) = (self.f, self.base);
+        let mut z = [0.0; W];
+        z.copy_from_slice(&y[f..f + W]);
+        for t in 1..W {
+            for u in 0..t {
+                z[t] -= val[base + t * W + u] * z[u];
+            }
+        }
+        let rows = &val[base + W * W..base + (W + self.below.len()) * W];
+        for (&r, l) in self.below.iter().zip(rows.chunks_exact(W)) {
+            let mut s = 0.0;
+            for u in 0..W {
+                s += l[u] * z[u];
+            }
+            y[r] -= s;
+        }
+        let mut upd = 0.0;
+        for u in 0..W {
+            let lku = z[u] / d[f + u];
+            upd += lku * z[u];
+            val[self.dst + u] = lku;
+            y[f + u] = 0.0;
+        }
+        upd
+    }
+
+    /// [`Block::row`] for any width `w`, `c` of its columns (c < w for a row k inside
+    /// the supernode, which then has no rows below before k).
+    fn row_any(&self, w: usize, c: usize, y: &mut [f64], val: &mut [f64], d: &[f64]) -> f64 {
+        let (f, base) = (self.f, self.base);
+        let (lo, hi) = y.split_at_mut(f + w);
+        let z = &mut lo[f..f + c];
+        for t in 1..c {
+            let l = &val[base + t * w..base + t * w + t];
+            z[t] -= dot(l, &z[..t]);
+        }
+        let rows = &val[base + w * w..base + (w + self.below.len()) * w];
+        for (&r, l) in self.below.iter().zip(rows.chunks_exact(w)) {
+            hi[r - f - w] -= dot(l, z);
+        }
+        let mut upd = 0.0;
+        for (t, zt) in z.iter_mut().enumerate() {
+            let lkt = *zt / d[f + t];
+            upd += lkt * *zt;
+            val[self.dst + t] = lkt;
+            *zt = 0.0;
+        }
+        upd
+    }
+}
+
+/// a · b, summed in order.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y)
+}
