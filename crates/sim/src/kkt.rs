@@ -34,8 +34,8 @@
 //!
 //! Every method follows each solve with iterative refinement ([`MIN_REFINEMENT_STEPS`] to
 //! [`MAX_REFINEMENT_STEPS`] steps, until [`REFINE_TOL_REL`]) against
-//! the exact matrix (a copy of the unregularised values, multiplied with the symmetric upper
-//! storage), which removes the O(δ) error of the regularisation, and then checks the
+//! the exact matrix (the caller's unregularised values, which stay as factored until they
+//! are next changed, multiplied with the symmetric upper storage), which removes the O(δ) error of the regularisation, and then checks the
 //! relative residual against [`RESIDUAL_TOL_REL`]: a singular or contradictory
 //! system is an error, never a silent wrong answer. The planned factorisations record
 //! the diagonal P their regularisation added (they factor K + diag(P) exactly), so their
@@ -144,9 +144,12 @@ impl KktPattern {
         self.n_p + self.n_d
     }
 
-    /// Adds entry `(row, col)` (either triangle) and returns its value slot.
+    /// Adds entry `(row, col)` (either triangle) and returns its entry number; the
+    /// finished solver's value slot of it is
+    /// [`KktSolver::slot_of_entry`](KktSolver::slot_of_entry) (or
+    /// [`KktSolver::slot`] by row and column).
     ///
-    /// A repeated entry, or its transpose, returns the slot it already has.
+    /// A repeated entry, or its transpose, returns the number it already has.
     ///
     /// # Panics
     /// If `row` or `col` is not below [`KktPattern::dim`] (a bug in the caller's index
@@ -168,7 +171,10 @@ impl KktPattern {
     /// Builds the solver: adds the missing diagonal entries, does the symbolic analysis
     /// once and allocates the numeric storage, the scratch memory and the vectors.
     ///
-    /// The diagonal slots that were not added explicitly get slots after the caller's.
+    /// The value slots are the entries in upper compressed-column order (by column, then
+    /// row), so that the factorisations and the refinement's products read the caller's
+    /// values where they are, with no copy per step: map each entry number from
+    /// [`KktPattern::add`] through [`KktSolver::slot_of_entry`] once.
     ///
     /// # Errors
     /// [`SimError::Model`] if faer's symbolic analysis fails (it only can on overflow or
@@ -181,24 +187,26 @@ impl KktPattern {
         }
         let n_slots = self.entries.len();
 
-        // upper CSC: sort the entries by (col, row) and remember each slot's position
+        // upper CSC: sort the entries by (col, row); the slots are their positions
         let mut order: Vec<usize> = (0..n_slots).collect();
-        order.sort_unstable_by_key(|&s| (self.entries[s].1, self.entries[s].0));
+        order.sort_unstable_by_key(|&e| (self.entries[e].1, self.entries[e].0));
         let mut col_ptr = vec![0usize; n + 1];
         let mut row_idx = Vec::with_capacity(n_slots);
-        let mut slot_to_upper = vec![0usize; n_slots];
-        for (pos, &s) in order.iter().enumerate() {
-            let (i, j) = self.entries[s];
+        let mut entry_slot = vec![0usize; n_slots];
+        for (pos, &e) in order.iter().enumerate() {
+            let (i, j) = self.entries[e];
             col_ptr[j + 1] += 1;
             row_idx.push(i);
-            slot_to_upper[s] = pos;
+            entry_slot[e] = pos;
         }
         for j in 0..n {
             col_ptr[j + 1] += col_ptr[j];
         }
-        let diag_upper: Vec<usize> = (0..n)
-            .map(|i| slot_to_upper[self.slot_of[&(i, i)]])
-            .collect();
+        self.entries = order.iter().map(|&e| self.entries[e]).collect();
+        for slot in self.slot_of.values_mut() {
+            *slot = entry_slot[*slot];
+        }
+        let diag_upper: Vec<usize> = (0..n).map(|i| self.slot_of[&(i, i)]).collect();
         let upper = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
 
         let what = |m: String| SimError::model("KKT symbolic analysis", m);
@@ -298,8 +306,7 @@ impl KktPattern {
             entries: self.entries,
             slot_of: self.slot_of,
             values: vec![0.0; n_slots],
-            exact_upper: vec![0.0; n_slots],
-            slot_to_upper,
+            entry_slot,
             diag_upper,
             upper,
             factor,
@@ -364,12 +371,13 @@ pub struct KktSolver {
     /// slot -> upper-triangle (row, col)
     entries: Vec<(usize, usize)>,
     slot_of: HashMap<(usize, usize), usize>,
-    /// caller's values, slot-indexed
+    /// caller's values, slot-indexed (upper-CSC order); between a successful
+    /// [`KktSolver::factor`] and the next change they are the factored matrix, against
+    /// which the solves refine
     values: Vec<f64>,
-    /// exact values of the last factorisation, upper-CSC order (for refinement)
-    exact_upper: Vec<f64>,
-    slot_to_upper: Vec<usize>,
-    /// position of each diagonal entry in upper-CSC order
+    /// entry number (from [`KktPattern::add`]) -> slot
+    entry_slot: Vec<usize>,
+    /// slot of each diagonal entry
     diag_upper: Vec<usize>,
     upper: SymbolicSparseColMat<usize>,
     factor: Factor,
@@ -433,10 +441,21 @@ impl KktSolver {
         self.slot_of.get(&(row.min(col), row.max(col))).copied()
     }
 
+    /// The value slot of the entry numbered `entry` by [`KktPattern::add`].
+    ///
+    /// # Panics
+    /// If `entry` is not a number [`KktPattern::add`] returned for this pattern.
+    pub fn slot_of_entry(&self, entry: usize) -> usize {
+        self.entry_slot[entry]
+    }
+
     /// The slot-indexed values; the caller zeroes and accumulates them before
     /// [`factor`](Self::factor). Write G into the upper triangle as Gᵀ (rows `< n_p`,
     /// columns `≥ n_p`), which is the same slot as G, and −D on the dual diagonal.
+    /// Changing them invalidates the factorisation until the next
+    /// [`factor`](Self::factor).
     pub fn values_mut(&mut self) -> &mut [f64] {
+        self.factored = false;
         &mut self.values
     }
 
@@ -445,16 +464,18 @@ impl KktSolver {
         &self.values
     }
 
-    /// Sets every value to zero.
+    /// Sets every value to zero (invalidating the factorisation).
     pub fn set_zero(&mut self) {
+        self.factored = false;
         self.values.fill(0.0);
     }
 
-    /// Adds `v` to the value in `slot`.
+    /// Adds `v` to the value in `slot` (invalidating the factorisation).
     ///
     /// # Panics
     /// If `slot` is not below [`n_slots`](Self::n_slots).
     pub fn add_value(&mut self, slot: usize, v: f64) {
+        self.factored = false;
         self.values[slot] += v;
     }
 
@@ -495,10 +516,12 @@ impl KktSolver {
     /// Factors the current values (numeric factorisation only; the pattern's symbolic
     /// analysis is reused).
     ///
-    /// Both methods factor the matrix with −δ added to each dual diagonal (δ =
+    /// Every method factors the matrix with −δ added to each dual diagonal (δ =
     /// [`STATIC_REG_REL`] · max |M̃ᵢᵢ|); LDLᵀ adds sign-based dynamic regularisation
-    /// (+1 primal, −1 dual). The exact values are kept for the refinement in
-    /// [`solve_in_place`](Self::solve_in_place).
+    /// (+1 primal, −1 dual). The values themselves are left exact for the refinement in
+    /// [`solve_in_place`](Self::solve_in_place); changing any of them (through
+    /// [`values_mut`](Self::values_mut), [`set_zero`](Self::set_zero) or
+    /// [`add_value`](Self::add_value)) makes the solves refuse until the next factor.
     ///
     /// # Errors
     /// [`SimError::Numerical`] (with `step = 0`, `t_s = 0`, for the caller to fill in)
@@ -506,18 +529,8 @@ impl KktSolver {
     /// broke down (mapped back through the fill-reducing ordering; approximate for LU).
     pub fn factor(&mut self) -> Result<()> {
         self.factored = false;
-        // exact copy in upper-CSC order, for refinement, checking finiteness on the way
-        let exact = &mut self.exact_upper[..];
-        let mut finite = true;
-        for (&v, &p) in self.values.iter().zip(&self.slot_to_upper) {
-            exact[p] = v;
-            finite &= v.is_finite();
-        }
         // non-finite values: name the row of the first one
-        if let Some(s) = (!finite)
-            .then(|| self.values.iter().position(|v| !v.is_finite()))
-            .flatten()
-        {
+        if let Some(s) = self.values.iter().position(|v| !v.is_finite()) {
             let (i, j) = self.entries[s];
             // j ≥ i: a G entry names its dual row, an M̃ entry its primal row
             return Err(self.numerical(
@@ -527,7 +540,7 @@ impl KktSolver {
         }
         let scale = self.diag_upper[..self.n_p]
             .iter()
-            .map(|&p| self.exact_upper[p].abs())
+            .map(|&p| self.values[p].abs())
             .fold(0.0, f64::max);
         let scale = if scale > 0.0 { scale } else { 1.0 };
         let delta = STATIC_REG_REL * scale;
@@ -543,10 +556,10 @@ impl KktSolver {
         let result = match &mut self.factor {
             // the plans subtract δ from the dual pivots themselves
             Factor::Scheduled { plan } => plan
-                .factor(&self.exact_upper, delta, eps, dyn_delta)
+                .factor(&self.values, delta, eps, dyn_delta)
                 .map_err(pivot_failed),
             Factor::Supernodal { plan } => plan
-                .factor(&self.exact_upper, delta, eps, dyn_delta)
+                .factor(&self.values, delta, eps, dyn_delta)
                 .map_err(pivot_failed),
             Factor::Ldlt {
                 sym,
@@ -555,7 +568,7 @@ impl KktSolver {
                 signs,
             } => {
                 // static regularisation −δ on the dual diagonal
-                reg_values.copy_from_slice(&self.exact_upper);
+                reg_values.copy_from_slice(&self.values);
                 for &p in &self.diag_upper[self.n_p..] {
                     reg_values[p] -= delta;
                 }
@@ -667,7 +680,7 @@ impl KktSolver {
             symv_upper(
                 self.upper.col_ptr(),
                 self.upper.row_idx(),
-                &self.exact_upper,
+                &self.values,
                 rhs_and_x,
                 &mut self.corr,
             );
@@ -699,7 +712,7 @@ impl KktSolver {
         // contradictory rows still fail because their residual stays O(‖b‖)); the floor
         // needs a pass over K, so it is only computed when the plain test fails
         let fails = r_inf > RESIDUAL_TOL_REL * b_inf && {
-            let floor = 1e3 * f64::EPSILON * max_abs(&self.exact_upper) * max_abs(rhs_and_x);
+            let floor = 1e3 * f64::EPSILON * max_abs(&self.values) * max_abs(rhs_and_x);
             r_inf > RESIDUAL_TOL_REL * b_inf + floor
         };
         if fails {
@@ -775,7 +788,7 @@ impl KktSolver {
         if !self.factored {
             return Err(SimError::model(
                 "KKT solve",
-                "solve_in_place called without a successful factor()",
+                "solve called without a successful factor() since the values last changed",
             ));
         }
         if rhs_and_x.len() != n {
@@ -826,7 +839,8 @@ impl KktSolver {
         }
     }
 
-    /// ‖K x − b‖∞ with the exact matrix of the last [`factor`](Self::factor) call.
+    /// ‖K x − b‖∞ with the current values (those of the last [`factor`](Self::factor)
+    /// call unless they have been changed since).
     ///
     /// Allocates one vector; meant for tests and diagnostics, not the hot loop.
     ///
@@ -842,7 +856,7 @@ impl KktSolver {
         symv_upper(
             self.upper.col_ptr(),
             self.upper.row_idx(),
-            &self.exact_upper,
+            &self.values,
             x,
             &mut y,
         );
@@ -1030,12 +1044,14 @@ pub mod reference {
             method: super::KktMethod,
         ) -> crate::Result<(super::KktSolver, Vec<usize>)> {
             let mut pattern = super::KktPattern::new(self.n_p, self.n_d);
-            let slots = self
+            let entries: Vec<usize> = self
                 .triplets
                 .iter()
                 .map(|&(i, j, _)| pattern.add(i, j))
                 .collect();
-            Ok((pattern.finish(method)?, slots))
+            let solver = pattern.finish(method)?;
+            let slots = entries.iter().map(|&e| solver.slot_of_entry(e)).collect();
+            Ok((solver, slots))
         }
 
         /// Writes `values` (triplet order) into `solver` through `slots`.
@@ -1237,6 +1253,32 @@ mod tests {
         }
     }
 
+    /// The refinement reads the caller's values in place, so a change after the
+    /// factorisation makes every solve an error until the next factor, never a
+    /// refinement against a matrix that was not factored.
+    #[test]
+    fn changed_values_need_a_new_factorisation() {
+        let sys = RandomKkt::new(30, 12, 5);
+        for method in METHODS {
+            let (mut solver, slots) = sys.build(method).unwrap();
+            let change: [&dyn Fn(&mut KktSolver); 3] = [
+                &|s| s.add_value(0, 1.0),
+                &|s| s.values_mut()[1] *= 2.0,
+                &|s| s.set_zero(),
+            ];
+            for edit in change {
+                RandomKkt::load(&mut solver, &slots, &sys.values());
+                solver.factor().unwrap();
+                edit(&mut solver);
+                let mut x = sys.rhs.clone();
+                let err = solver.solve_in_place(&mut x).unwrap_err().to_string();
+                assert!(err.contains("without a successful factor()"), "{err}");
+                let mut cols: [Vec<f64>; 3] = std::array::from_fn(|_| sys.rhs.clone());
+                assert!(solver.solve_unrefined_many(&mut cols).is_err());
+            }
+        }
+    }
+
     #[test]
     fn diagonals_are_added_and_duplicates_share_a_slot() {
         let mut p = KktPattern::new(2, 1);
@@ -1248,8 +1290,11 @@ mod tests {
         for i in 0..3 {
             assert!(s.slot(i, i).is_some());
         }
-        assert_eq!(s.slot(2, 0), Some(a));
+        assert_eq!(s.slot(2, 0), Some(s.slot_of_entry(a)));
         assert_eq!(s.slot(0, 1), None);
+        // the slots are the upper compressed-column order: (0,0) (1,1) (0,2) (2,2)
+        assert_eq!(s.entries(), &[(0, 0), (1, 1), (0, 2), (2, 2)]);
+        assert_eq!(s.slot_of_entry(a), 2);
     }
 
     #[test]

@@ -192,6 +192,27 @@ impl Workspace {
             patterns.push(rows);
         }
         let kkt = pat.finish(method)?;
+        // the pattern numbered the entries as they came; the solver's slots are its own
+        let slot = |e: usize| kkt.slot_of_entry(e);
+        for g in &mut globe_slots {
+            g.2 = slot(g.2);
+        }
+        for blk in strand_slots.iter_mut().flatten() {
+            for e in blk.slots.iter_mut().filter(|e| **e != NO_SLOT) {
+                *e = slot(*e);
+            }
+        }
+        let slide_slots = slide_slots.map(|(diag, cpl)| {
+            let cpl = cpl.into_iter().map(|(s, k, e)| (s, k, slot(e))).collect();
+            (slot(diag), cpl)
+        });
+        for e in g_slots
+            .iter_mut()
+            .flatten()
+            .chain(dual_diag_slots.iter_mut())
+        {
+            *e = slot(*e);
+        }
         let dim = n_p + n_d;
         Ok(Workspace {
             kkt,

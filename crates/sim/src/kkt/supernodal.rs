@@ -26,14 +26,18 @@
 
 use super::scheduled::{Elimination, PivotFailure, regularised};
 
-/// Where row k of L meets one supernode: its `cols` leading columns (all of them unless
-/// k lies inside the supernode), the supernode's `n_below` rows below it that come
-/// before k, and the storage position `dst` of L(k, first..first + cols).
+/// Where row k of L meets one supernode (first column `f`, width `w`, block at `base`):
+/// its `cols` leading columns (all of them unless k lies inside the supernode), the
+/// `n_below` rows below it that come before k (`below[below_at..]`), and the storage
+/// position `dst` of L(k, f..f + cols).
 #[derive(Clone, Copy, Debug)]
 struct Item {
-    sn: u32,
-    cols: u32,
+    f: u32,
+    w: u16,
+    cols: u16,
+    below_at: u32,
     n_below: u32,
+    base: u32,
     dst: u32,
 }
 
@@ -62,7 +66,8 @@ pub(crate) struct Supernodal {
     items: Vec<Item>,
     /// entries of L below the diagonal (the structural count, as for `Scheduled`)
     nnz: usize,
-    d: Vec<f64>,
+    /// inverse pivots 1/d
+    dinv: Vec<f64>,
     /// dense work vector of the factorisation (zero between uses)
     y: Vec<f64>,
     /// work vector of the single solve
@@ -135,17 +140,23 @@ impl Supernodal {
                         .binary_search(&k)
                         .expect("row k lies below the supernode it meets");
                     Item {
-                        sn: s as u32,
-                        cols: w as u32,
+                        f: f as u32,
+                        w: w as u16,
+                        cols: w as u16,
+                        below_at: b_ptr[s] as u32,
                         n_below: pos as u32,
+                        base: v_ptr[s] as u32,
                         dst: (v_ptr[s] + (w + pos) * w) as u32,
                     }
                 } else {
                     assert_eq!(c, k - f);
                     Item {
-                        sn: s as u32,
-                        cols: c as u32,
+                        f: f as u32,
+                        w: w as u16,
+                        cols: c as u16,
+                        below_at: b_ptr[s] as u32,
                         n_below: 0,
+                        base: v_ptr[s] as u32,
                         dst: (v_ptr[s] + (k - f) * w) as u32,
                     }
                 };
@@ -158,7 +169,7 @@ impl Supernodal {
         Supernodal {
             n,
             val: vec![0.0; v_ptr[n_sn]],
-            d: vec![0.0; n],
+            dinv: vec![0.0; n],
             y: vec![0.0; n],
             y1: vec![[0.0]; n],
             pert: vec![0.0; n],
@@ -198,29 +209,31 @@ impl Supernodal {
         eps: f64,
         delta: f64,
     ) -> Result<(), PivotFailure> {
-        let (y, val, d) = (&mut self.y, &mut self.val, &mut self.d);
+        let (y, val, dinv) = (&mut self.y, &mut self.val, &mut self.dinv);
         for k in 0..self.n {
             for &(i, p) in &self.a_entries[self.a_ptr[k]..self.a_ptr[k + 1]] {
                 y[i] = values[p];
             }
             let mut dk = values[self.a_diag[k]];
             for it in &self.items[self.row_ptr[k]..self.row_ptr[k + 1]] {
-                let sn = it.sn as usize;
-                let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
-                let c = it.cols as usize;
+                let (f, w, c) = (it.f as usize, usize::from(it.w), usize::from(it.cols));
+                let below_at = it.below_at as usize;
+                // the rows read (before k) all lie before row k's own storage
+                let (head, tail) = val.split_at_mut(it.dst as usize);
                 let blk = Block {
                     f,
-                    base: self.v_ptr[sn],
-                    below: &self.below[self.b_ptr[sn]..self.b_ptr[sn] + it.n_below as usize],
-                    dst: it.dst as usize,
+                    blk: &head[it.base as usize..],
+                    below: &self.below[below_at..below_at + it.n_below as usize],
+                    dinv: &dinv[f..f + c],
                 };
+                let out = &mut tail[..c];
                 // the common widths get unrolled kernels
                 dk -= match (c == w, w) {
-                    (true, 1) => blk.row::<1>(y, val, d),
-                    (true, 2) => blk.row::<2>(y, val, d),
-                    (true, 3) => blk.row::<3>(y, val, d),
-                    (true, 4) => blk.row::<4>(y, val, d),
-                    _ => blk.row_any(w, c, y, val, d),
+                    (true, 1) => blk.row::<1>(y, out),
+                    (true, 2) => blk.row::<2>(y, out),
+                    (true, 3) => blk.row::<3>(y, out),
+                    (true, 4) => blk.row::<4>(y, out),
+                    _ => blk.row_any(w, y, out),
                 };
             }
             if !dk.is_finite() {
@@ -230,7 +243,7 @@ impl Supernodal {
             }
             let dk_reg = regularised(dk, self.sign[k], static_delta, eps, delta);
             self.pert[self.perm[k]] = dk_reg - dk;
-            d[k] = dk_reg;
+            dinv[k] = 1.0 / dk_reg;
         }
         Ok(())
     }
@@ -292,9 +305,9 @@ impl Supernodal {
                 _ => forward_any::<M>(w, f, below, blk, y),
             }
         }
-        for (yj, dj) in y.iter_mut().zip(&self.d) {
+        for (yj, dj) in y.iter_mut().zip(&self.dinv) {
             for v in yj.iter_mut() {
-                *v /= dj;
+                *v *= dj;
             }
         }
         // Lᵀ X = W, supernodes in reverse
@@ -433,30 +446,32 @@ fn backward_any<const M: usize>(
     }
 }
 
-/// One supernode's part in one row k of L: its first column `f`, its block at `base`,
-/// the rows below it that come before k, and where L(k, f..) goes.
+/// One supernode's part in one row k of L: its first column `f`, its block up to row
+/// k's own storage (`blk`, the unit lower triangle first, then the rows below), the rows
+/// below it that come before k, and its inverse pivots.
 struct Block<'a> {
     f: usize,
-    base: usize,
+    blk: &'a [f64],
     below: &'a [usize],
-    dst: usize,
+    dinv: &'a [f64],
 }
 
 impl Block<'_> {
     /// Row k against a whole supernode of width `W`: z ← L₁₁⁻¹ y(f..f + W), then
-    /// y_r −= L(r, f..) · z for each row below before k, then L(k, f + t) = z_t / d_t.
-    /// Returns the update Σ L(k, f + t)·z_t of the pivot and leaves y(f..f + W) zero.
+    /// y_r −= L(r, f..) · z for each row below before k, then L(k, f + t) = z_t / d_t
+    /// into `out`. Returns the update Σ L(k, f + t)·z_t of the pivot and leaves
+    /// y(f..f + W) zero.
     #[inline(always)]
-    fn row<const W: usize>(&self, y: &mut [f64], val: &mut [f64], d: &[f64]) -> f64 {
-        let (f, base) = (self.f, self.base);
+    fn row<const W: usize>(&self, y: &mut [f64], out: &mut [f64]) -> f64 {
+        let f = self.f;
+        let (tri, rows) = self.blk.split_at(W * W);
         let mut z = [0.0; W];
         z.copy_from_slice(&y[f..f + W]);
-        for t in 1..W {
+        for (t, lt) in tri.chunks_exact(W).enumerate().skip(1) {
             for u in 0..t {
-                z[t] -= val[base + t * W + u] * z[u];
+                z[t] -= lt[u] * z[u];
             }
         }
-        let rows = &val[base + W * W..base + (W + self.below.len()) * W];
         for (&r, l) in self.below.iter().zip(rows.chunks_exact(W)) {
             let mut s = 0.0;
             for u in 0..W {
@@ -464,35 +479,33 @@ impl Block<'_> {
             }
             y[r] -= s;
         }
+        y[f..f + W].fill(0.0);
         let mut upd = 0.0;
-        for u in 0..W {
-            let lku = z[u] / d[f + u];
-            upd += lku * z[u];
-            val[self.dst + u] = lku;
-            y[f + u] = 0.0;
+        for ((o, zu), di) in out.iter_mut().zip(z).zip(self.dinv) {
+            *o = zu * di;
+            upd += *o * zu;
         }
         upd
     }
 
-    /// [`Block::row`] for any width `w`, `c` of its columns (c < w for a row k inside
-    /// the supernode, which then has no rows below before k).
-    fn row_any(&self, w: usize, c: usize, y: &mut [f64], val: &mut [f64], d: &[f64]) -> f64 {
-        let (f, base) = (self.f, self.base);
+    /// [`Block::row`] for any width `w` and the `out.len()` leading columns (fewer than
+    /// w for a row k inside the supernode, which then has no rows below before k).
+    fn row_any(&self, w: usize, y: &mut [f64], out: &mut [f64]) -> f64 {
+        let (f, c) = (self.f, out.len());
         let (lo, hi) = y.split_at_mut(f + w);
         let z = &mut lo[f..f + c];
         for t in 1..c {
-            let l = &val[base + t * w..base + t * w + t];
-            z[t] -= dot(l, &z[..t]);
+            z[t] -= dot(&self.blk[t * w..t * w + t], &z[..t]);
         }
-        let rows = &val[base + w * w..base + (w + self.below.len()) * w];
+        // (a row inside the supernode has nothing below before it, nor a block that far)
+        let rows = self.blk.get(w * w..).unwrap_or_default();
         for (&r, l) in self.below.iter().zip(rows.chunks_exact(w)) {
             hi[r - f - w] -= dot(l, z);
         }
         let mut upd = 0.0;
-        for (t, zt) in z.iter_mut().enumerate() {
-            let lkt = *zt / d[f + t];
-            upd += lkt * *zt;
-            val[self.dst + t] = lkt;
+        for ((o, zt), di) in out.iter_mut().zip(z.iter_mut()).zip(self.dinv) {
+            *o = *zt * di;
+            upd += *o * *zt;
             *zt = 0.0;
         }
         upd
