@@ -313,7 +313,6 @@ impl KktPattern {
             mem: MemBuffer::new(factor_req),
             rhs: vec![0.0; n],
             corr: vec![0.0; n],
-            many: Vec::new(),
             factored: false,
             delta: 0.0,
         })
@@ -386,8 +385,6 @@ pub struct KktSolver {
     rhs: Vec<f64>,
     /// residual and correction during refinement
     corr: Vec<f64>,
-    /// side-by-side right-hand sides of [`KktSolver::solve_unrefined_many`]
-    many: Vec<[f64; 3]>,
     factored: bool,
     delta: f64,
 }
@@ -657,20 +654,56 @@ impl KktSolver {
     pub fn solve_in_place(&mut self, rhs_and_x: &mut [f64]) -> Result<()> {
         self.check_rhs(rhs_and_x)?;
         self.rhs.copy_from_slice(rhs_and_x);
-        let b_inf = max_abs(&self.rhs);
-        // first solve with the (regularised) factor, then refinement against the exact
-        // K, x += K_reg⁻¹ (b − K x): at least MIN_REFINEMENT_STEPS, then more while the
-        // residual is above REFINE_TOL_REL·‖b‖ (ill-conditioned systems, such as the
-        // mass-only projection with a nearly converged right-hand side), up to
-        // MAX_REFINEMENT_STEPS; the residual of the last iterate is checked below
+        // first solve with the (regularised) factor, of b itself
         self.apply_inverse(rhs_and_x, false);
+        self.corr.fill(0.0);
+        self.refine(rhs_and_x)
+    }
+
+    /// [`solve_in_place`](Self::solve_in_place) starting from `guess`, the unrefined
+    /// solve (with this factorisation, e.g. by
+    /// [`solve_unrefined_many`](Self::solve_unrefined_many)) of a nearby right-hand side
+    /// `guess_rhs`: the refinement starts from it instead of a first solve of b, which
+    /// saves that solve. The result is checked as any solve's; a guess far from the
+    /// answer only costs refinement steps.
+    ///
+    /// # Errors
+    /// As [`solve_in_place`](Self::solve_in_place), and for a `guess` or `guess_rhs` of
+    /// the wrong length or not finite.
+    pub fn solve_from_guess(
+        &mut self,
+        rhs_and_x: &mut [f64],
+        guess: &[f64],
+        guess_rhs: &[f64],
+    ) -> Result<()> {
+        self.check_rhs(rhs_and_x)?;
+        self.check_rhs(guess)?;
+        self.check_rhs(guess_rhs)?;
+        self.rhs.copy_from_slice(rhs_and_x);
+        for ((c, b), g) in self.corr.iter_mut().zip(&self.rhs).zip(guess_rhs) {
+            *c = b - g;
+        }
+        rhs_and_x.copy_from_slice(guess);
+        self.refine(rhs_and_x)
+    }
+
+    /// Refines `x`, the regularised factor's solve of a right-hand side b̃, towards the
+    /// solution of K x = b (b in `self.rhs`, b − b̃ in `self.corr`) and checks it.
+    fn refine(&mut self, rhs_and_x: &mut [f64]) -> Result<()> {
+        let b_inf = max_abs(&self.rhs);
+        // refinement against the exact K, x += K_reg⁻¹ (b − K x): at least
+        // MIN_REFINEMENT_STEPS, then more while the residual is above REFINE_TOL_REL·‖b‖
+        // (ill-conditioned systems, such as the mass-only projection with a nearly
+        // converged right-hand side), up to MAX_REFINEMENT_STEPS; the residual of the
+        // last iterate is checked below
         let mut steps = 0;
         if let Some(p) = self.factor.perturbation() {
             // the planned factorisations factor K + diag(P) exactly, so the first
-            // residual b − K·x is P·x up to the solve's rounding: the first refinement
-            // step needs no product with K (the residual check below sees the rounding)
+            // residual b − K·x is (b − b̃) + P·x up to the solve's rounding: the first
+            // refinement step needs no product with K (the residual check below sees
+            // the rounding)
             for ((c, pi), xi) in self.corr.iter_mut().zip(p).zip(rhs_and_x.iter()) {
-                *c = pi * xi;
+                *c += pi * xi;
             }
             self.apply_inverse(rhs_and_x, true);
             steps = 1;
@@ -751,20 +784,25 @@ impl KktSolver {
         Ok(())
     }
 
-    /// [`solve_unrefined_in_place`](Self::solve_unrefined_in_place) for three
-    /// right-hand sides (each of [`dim`](Self::dim) entries; the innervation solver's
-    /// globe rows) at once: the scheduled factorisation makes one pass over L for all of
-    /// them, the others solve them in turn.
+    /// [`solve_unrefined_in_place`](Self::solve_unrefined_in_place) for `M` right-hand
+    /// sides (each of [`dim`](Self::dim) entries; the innervation solver's globe rows and
+    /// its guess of the velocities) at once: the planned factorisations make one pass
+    /// over L for all of them, the others solve them in turn. `work` is the caller's
+    /// scratch (resized to `dim`, allocating only the first time).
     ///
     /// # Errors
     /// As [`solve_unrefined_in_place`](Self::solve_unrefined_in_place).
-    pub fn solve_unrefined_many(&mut self, xs: &mut [Vec<f64>; 3]) -> Result<()> {
+    pub fn solve_unrefined_many<const M: usize>(
+        &mut self,
+        xs: &mut [Vec<f64>; M],
+        work: &mut Vec<[f64; M]>,
+    ) -> Result<()> {
         for x in xs.iter() {
             self.check_rhs(x)?;
         }
         match &self.factor {
-            Factor::Scheduled { plan } => plan.solve_many_in_place(xs, &mut self.many),
-            Factor::Supernodal { plan } => plan.solve_many_in_place(xs, &mut self.many),
+            Factor::Scheduled { plan } => plan.solve_many_in_place(xs, work),
+            Factor::Supernodal { plan } => plan.solve_many_in_place(xs, work),
             _ => {
                 for x in xs.iter_mut() {
                     self.apply_inverse(x, false);
@@ -1156,7 +1194,9 @@ mod tests {
             for c in &mut one {
                 solver.solve_unrefined_in_place(c).unwrap();
             }
-            solver.solve_unrefined_many(&mut cols).unwrap();
+            solver
+                .solve_unrefined_many(&mut cols, &mut Vec::new())
+                .unwrap();
             for (a, b) in cols.iter().zip(&one) {
                 assert!(rel_diff(a, b) < 1e-12, "{method:?}: {:e}", rel_diff(a, b));
             }
@@ -1274,8 +1314,44 @@ mod tests {
                 let err = solver.solve_in_place(&mut x).unwrap_err().to_string();
                 assert!(err.contains("without a successful factor()"), "{err}");
                 let mut cols: [Vec<f64>; 3] = std::array::from_fn(|_| sys.rhs.clone());
-                assert!(solver.solve_unrefined_many(&mut cols).is_err());
+                assert!(
+                    solver
+                        .solve_unrefined_many(&mut cols, &mut Vec::new())
+                        .is_err()
+                );
             }
+        }
+    }
+
+    /// A solve started from the unrefined solution of another right-hand side (the
+    /// innervation step's guess at the previous activations) ends where a plain solve
+    /// does, for a nearby right-hand side and for an unrelated one alike.
+    #[test]
+    fn solve_from_a_guess_matches_a_plain_solve() {
+        let sys = RandomKkt::new(120, 50, 51);
+        let other = RandomKkt::new(120, 50, 52);
+        for method in METHODS {
+            let (mut solver, slots) = sys.build(method).unwrap();
+            RandomKkt::load(&mut solver, &slots, &sys.values());
+            solver.factor().unwrap();
+            let mut plain = sys.rhs.clone();
+            solver.solve_in_place(&mut plain).unwrap();
+            let nearby: Vec<f64> = sys.rhs.iter().map(|b| b * (1.0 + 1e-3)).collect();
+            for guess_rhs in [nearby, other.rhs.clone()] {
+                let mut guess = guess_rhs.clone();
+                solver.solve_unrefined_in_place(&mut guess).unwrap();
+                let mut x = sys.rhs.clone();
+                solver.solve_from_guess(&mut x, &guess, &guess_rhs).unwrap();
+                // both are refined to REFINE_TOL_REL: they agree to about that
+                let rel = rel_diff(&x, &plain);
+                assert!(rel < 1e-10, "{method:?}: {rel:e}");
+                assert!(solver.residual_inf(&x, &sys.rhs) < 1e-10);
+            }
+            // a bad guess is an error naming it, not a wrong answer
+            let mut x = sys.rhs.clone();
+            let mut bad = sys.rhs.clone();
+            bad[3] = f64::NAN;
+            assert!(solver.solve_from_guess(&mut x, &bad, &sys.rhs).is_err());
         }
     }
 

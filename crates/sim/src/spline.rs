@@ -112,9 +112,9 @@ impl UniformKnots {
     #[inline]
     pub fn find_span(&self, u: f64) -> usize {
         let m = self.spans();
-        let s = (u.clamp(0.0, 1.0) * m as f64).floor();
-        // `as usize` saturates (NaN → 0), so this never panics
-        (s as usize).min(m - 1)
+        // `as usize` truncates, which is floor for the clamped u ≥ 0 (and saturates, NaN
+        // → 0, so this never panics); no libm call
+        ((u.clamp(0.0, 1.0) * m as f64) as usize).min(m - 1)
     }
 
     /// The nonzero basis functions and their derivatives at u.

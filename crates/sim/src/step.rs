@@ -91,9 +91,11 @@ pub fn step(
 
 /// As [`step`], but when `chooser` is given the activations are not taken from `input`:
 /// after the factorisation, three adjoint solves (the globe rows of K⁻¹) give v_f and the
-/// six columns of H_x, the chooser returns the activations, and one more solve with those
-/// activations gives the velocities (no further factorisation). `input.activation` then only sets the force buffers'
-/// reported tensions.
+/// six columns of H_x, the chooser returns the activations, and the velocities at those
+/// activations are refined from a fourth solve, made in the same pass as the adjoint
+/// ones, at the previous step's activations (no further factorisation; the refined
+/// velocities are checked as every solve's are). `input.activation` then only sets the
+/// force buffers' reported tensions.
 ///
 /// # Errors
 /// As [`step`], plus whatever the chooser returns, and an activation outside \[0, 1\]
@@ -253,25 +255,35 @@ pub fn step_driven(
         report.factor_s += t2.elapsed().as_secs_f64();
         report.passes += 1;
         let t3 = Instant::now();
-        ws.x.copy_from_slice(&ws.rhs);
-        if let Some(choose) = chooser.as_deref_mut() {
+        let guessed = if let Some(choose) = chooser.as_deref_mut() {
             // solve_innervation: K is symmetric, so the globe rows of K⁻¹ (three adjoint
             // solves, y_k = K⁻¹ e_k) give v_f and every column of H_x as dot products with
-            // the right-hand sides; one more solve then gives the velocities
+            // the right-hand sides; the velocities are then refined from a fourth solve
+            // at the previous step's activations (the same as the new ones in a steady
+            // hold, close to them in smooth tracking), which saves one solve
             let mut sens = Sensitivity {
                 v_f: Vector3::zeros(),
                 h_x: Matrix3x6::zeros(),
             };
-            for (k, y) in ws.adjoint.iter_mut().enumerate() {
+            let [e_0, e_1, e_2, guess] = &mut ws.adjoint;
+            for (k, y) in [e_0, e_1, e_2].into_iter().enumerate() {
                 y.fill(0.0);
                 y[k] = 1.0;
             }
+            with_activation(
+                &mut ws.guess_rhs,
+                &ws.rhs,
+                &state.activation,
+                &ws.active_ranges,
+                &ws.rhs_active,
+            );
+            guess.copy_from_slice(&ws.guess_rhs);
             // the rows only steer the QP's choice: unrefined, in one pass over the
             // factor (the velocity solve below is refined and checked)
             ws.kkt
-                .solve_unrefined_many(&mut ws.adjoint)
+                .solve_unrefined_many(&mut ws.adjoint, &mut ws.adjoint_work)
                 .map_err(|e| renamed(e, model, state))?;
-            for (k, y) in ws.adjoint.iter().enumerate() {
+            for (k, y) in ws.adjoint[..3].iter().enumerate() {
                 sens.v_f[k] = dot(y, &ws.rhs);
                 for mi in 0..6 {
                     sens.h_x[(k, mi)] = ws.active_ranges[mi]
@@ -290,21 +302,25 @@ pub fn step_driven(
                 }
             }
             applied = a;
-        }
+            true
+        } else {
+            false
+        };
         // solve_velocities with the applied activations
-        for (mi, a) in applied.iter().enumerate() {
-            for r in &ws.active_ranges[mi] {
-                for (x, d) in ws.x[r.clone()]
-                    .iter_mut()
-                    .zip(&ws.rhs_active[mi][r.clone()])
-                {
-                    *x += a * d;
-                }
-            }
-        }
-        ws.kkt
-            .solve_in_place(&mut ws.x)
-            .map_err(|e| renamed(e, model, state))?;
+        with_activation(
+            &mut ws.x,
+            &ws.rhs,
+            &applied,
+            &ws.active_ranges,
+            &ws.rhs_active,
+        );
+        let solved = if guessed {
+            ws.kkt
+                .solve_from_guess(&mut ws.x, &ws.adjoint[3], &ws.guess_rhs)
+        } else {
+            ws.kkt.solve_in_place(&mut ws.x)
+        };
+        solved.map_err(|e| renamed(e, model, state))?;
         report.solve_s += t3.elapsed().as_secs_f64();
         // release contacts whose multiplier pulls (x holds −λ)
         let mut changed = false;
@@ -382,6 +398,25 @@ pub fn step_driven(
         });
     }
     Ok(report)
+}
+
+/// The right-hand side at activations `a`: `rhs` + Σ a_i·∂rhs/∂a_i, the columns
+/// visited only on their muscle's `ranges`.
+fn with_activation(
+    out: &mut [f64],
+    rhs: &[f64],
+    a: &[f64; 6],
+    ranges: &[Vec<std::ops::Range<usize>>; 6],
+    columns: &[Vec<f64>],
+) {
+    out.copy_from_slice(rhs);
+    for ((ai, rs), col) in a.iter().zip(ranges).zip(columns) {
+        for r in rs {
+            for (x, d) in out[r.clone()].iter_mut().zip(&col[r.clone()]) {
+                *x += ai * d;
+            }
+        }
+    }
 }
 
 /// Moves the control points to satisfy every bilateral constraint (globe held still):

@@ -63,9 +63,15 @@ pub struct Workspace {
     /// contractile strands, as merged ranges. The step writes all of them every step and
     /// nothing else, so the dot products and sums over a column only visit these.
     pub active_ranges: [Vec<std::ops::Range<usize>>; 6],
-    /// The globe rows of K⁻¹ (y_k = K⁻¹ e_k, k = 0..3), when the step solves for the
-    /// activations: v_f and H_x are their dot products with the right-hand sides.
-    pub adjoint: [Vec<f64>; 3],
+    /// When the step solves for the activations: the globe rows of K⁻¹ (y_k = K⁻¹ e_k,
+    /// k = 0..3), whose dot products with the right-hand sides are v_f and H_x, and
+    /// (k = 3) the unrefined velocities at the previous step's activations, from which
+    /// the velocity solve starts.
+    pub adjoint: [Vec<f64>; 4],
+    /// The right-hand side of `adjoint[3]`.
+    pub guess_rhs: Vec<f64>,
+    /// Side-by-side scratch of the four solves.
+    pub adjoint_work: Vec<[f64; 4]>,
     /// Per-strand scratch for the banded products of the right-hand side.
     pub band_product: Vec<nalgebra::Vector3<f64>>,
     /// Right-hand side kept for residual checks.
@@ -247,6 +253,8 @@ impl Workspace {
                 ranges
             }),
             adjoint: std::array::from_fn(|_| vec![0.0; dim]),
+            guess_rhs: vec![0.0; dim],
+            adjoint_work: Vec::with_capacity(dim),
             band_product: vec![
                 nalgebra::Vector3::zeros();
                 model

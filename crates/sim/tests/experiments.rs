@@ -185,9 +185,13 @@ fn saccade_switches_mr_off_and_lr_has_pulse_slide_step() {
         mr_after_onset < 1e-9,
         "MR must switch off: {mr_after_onset}"
     );
-    // run 2 follows the scaled firing rate exactly in its prescribed muscle
-    for (x, fr) in r.driven.iter().zip(&r.fr_scaled) {
-        assert_eq!(lr(x), *fr);
+    // run 2 follows the scaled firing rate exactly in its prescribed muscle: sample j
+    // holds the activation applied over [t_j, t_j+1], and the last sample repeats the
+    // last interval's (its own value, the pinned end of the scaling, is never applied)
+    let n = r.driven.len();
+    assert_eq!(n, r.fr_scaled.len());
+    for (j, x) in r.driven.iter().enumerate() {
+        assert_eq!(lr(x), r.fr_scaled[j.min(n - 2)], "sample {j} of {n}");
     }
     // and the eye really makes the saccade in the right direction
     let end = r.driven.last().unwrap();
