@@ -166,6 +166,7 @@ pub fn step_driven(
     // geometric term) use the previous step's activation (lagged, folded into the strand
     // forces' stiffness and damping), so that the new velocities stay affine in the
     // current activation
+    let values = ws.kkt.values_mut();
     for (s, info) in model.strands.iter().enumerate() {
         let mass = info.strand.mass().bands();
         // the strand forces hold h²·∂f/∂q + h·∂f/∂q̇ in `stiffness` (implicit_weights)
@@ -176,7 +177,7 @@ pub fn step_driven(
                 if slot != NO_SLOT {
                     let (i, j) = (e / 3, e % 3);
                     let mij = if i == j { m } else { 0.0 };
-                    ws.kkt.add_value(slot, mij - kb[(i, j)]);
+                    values[slot] += mij - kb[(i, j)];
                 }
             }
         }
