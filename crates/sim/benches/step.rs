@@ -94,9 +94,12 @@ fn full_step_lu(bencher: divan::Bencher) {
 const TRACK_STEPS: usize = 20;
 
 /// Issue #5 `step_with_innervation`: steps holding 10° abduction, each with the three
-/// adjoint solves for v_f and H_x, the innervation QP choosing the activations and the
-/// velocity solve; after 500 steps of settling onto the hold (steady state). One sample is
-/// [`TRACK_STEPS`] steps: divide the median by 20. Target ≤ 50 µs per step.
+/// adjoint solves for v_f and H_x and the guess at the previous activations (one pass
+/// over L), the innervation QP choosing the activations and the refined velocity solve;
+/// after 500 steps of settling onto the hold (steady state, where the guess is best: in
+/// pursuit and saccades the velocity solve takes a second refinement step about half
+/// the time). One sample is [`TRACK_STEPS`] steps: divide the median by 20. Target
+/// ≤ 50 µs per step.
 #[divan::bench(sample_count = 100)]
 fn step_with_innervation(bencher: divan::Bencher) {
     let (m, mut s, mut ws, _) = setup_with(sim::kkt::KktMethod::default());
