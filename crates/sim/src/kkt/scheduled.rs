@@ -58,6 +58,27 @@ pub(crate) fn regularised(dk: f64, sign: f64, static_delta: f64, eps: f64, delta
     if sign * d <= eps { sign * delta } else { d }
 }
 
+/// The `M` right-hand sides `xs` (original order) side by side in `work`, row `k` holding
+/// original row `perm[k]` (resized to the dimension, allocating only the first time).
+pub(crate) fn gather<const M: usize>(perm: &[usize], xs: &[Vec<f64>; M], work: &mut Vec<[f64; M]>) {
+    work.clear();
+    work.resize(perm.len(), [0.0; M]);
+    for (w, &old) in work.iter_mut().zip(perm) {
+        for (c, x) in xs.iter().enumerate() {
+            w[c] = x[old];
+        }
+    }
+}
+
+/// The inverse of [`gather`]: `work` back into `xs`, original order.
+pub(crate) fn scatter<const M: usize>(perm: &[usize], work: &[[f64; M]], xs: &mut [Vec<f64>; M]) {
+    for (w, &old) in work.iter().zip(perm) {
+        for (c, x) in xs.iter_mut().enumerate() {
+            x[old] = w[c];
+        }
+    }
+}
+
 /// A pivot that broke down (non-finite), by its original row.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct PivotFailure {
@@ -315,13 +336,7 @@ impl Scheduled {
         xs: &mut [Vec<f64>; M],
         work: &mut Vec<[f64; M]>,
     ) {
-        work.clear();
-        work.resize(self.n, [0.0; M]);
-        for (w, &old) in work.iter_mut().zip(&self.perm) {
-            for (c, x) in xs.iter().enumerate() {
-                w[c] = x[old];
-            }
-        }
+        gather(&self.perm, xs, work);
         // L Z = B, by columns
         for j in 0..self.n {
             let yj = work[j];
@@ -351,10 +366,6 @@ impl Scheduled {
             }
             work[j] = s;
         }
-        for (w, &old) in work.iter().zip(&self.perm) {
-            for (c, x) in xs.iter_mut().enumerate() {
-                x[old] = w[c];
-            }
-        }
+        scatter(&self.perm, work, xs);
     }
 }

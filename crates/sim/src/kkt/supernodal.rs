@@ -24,7 +24,7 @@
 // const bounds and unroll
 #![allow(clippy::needless_range_loop)]
 
-use super::scheduled::{Elimination, PivotFailure, regularised};
+use super::scheduled::{Elimination, PivotFailure, gather, regularised, scatter};
 
 /// Where row k of L meets one supernode (first column `f`, width `w`, block at `base`):
 /// its `cols` leading columns (all of them unless k lies inside the supernode), the
@@ -274,19 +274,16 @@ impl Supernodal {
         xs: &mut [Vec<f64>; M],
         work: &mut Vec<[f64; M]>,
     ) {
-        work.clear();
-        work.resize(self.n, [0.0; M]);
-        for (w, &old) in work.iter_mut().zip(&self.perm) {
-            for (c, x) in xs.iter().enumerate() {
-                w[c] = x[old];
-            }
-        }
+        gather(&self.perm, xs, work);
         self.sweep(work);
-        for (w, &old) in work.iter().zip(&self.perm) {
-            for (c, x) in xs.iter_mut().enumerate() {
-                x[old] = w[c];
-            }
-        }
+        scatter(&self.perm, work, xs);
+    }
+
+    /// Supernode `sn`: its first column, width, rows below and block.
+    fn supernode(&self, sn: usize) -> (usize, usize, &[usize], &[f64]) {
+        let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
+        let below = &self.below[self.b_ptr[sn]..self.b_ptr[sn + 1]];
+        (f, w, below, &self.val[self.v_ptr[sn]..self.v_ptr[sn + 1]])
     }
 
     /// L D Lᵀ X = B on the permuted right-hand sides, `M` per row, in place.
@@ -294,9 +291,7 @@ impl Supernodal {
         let n_sn = self.first.len() - 1;
         // L Z = B, one supernode at a time, then D W = Z
         for sn in 0..n_sn {
-            let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
-            let below = &self.below[self.b_ptr[sn]..self.b_ptr[sn + 1]];
-            let blk = &self.val[self.v_ptr[sn]..self.v_ptr[sn + 1]];
+            let (f, w, below, blk) = self.supernode(sn);
             match w {
                 1 => forward::<1, M>(f, below, blk, y),
                 2 => forward::<2, M>(f, below, blk, y),
@@ -312,9 +307,7 @@ impl Supernodal {
         }
         // Lᵀ X = W, supernodes in reverse
         for sn in (0..n_sn).rev() {
-            let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
-            let below = &self.below[self.b_ptr[sn]..self.b_ptr[sn + 1]];
-            let blk = &self.val[self.v_ptr[sn]..self.v_ptr[sn + 1]];
+            let (f, w, below, blk) = self.supernode(sn);
             match w {
                 1 => backward::<1, M>(f, below, blk, y),
                 2 => backward::<2, M>(f, below, blk, y),
