@@ -17,7 +17,10 @@
 //! and allocates every buffer, and each step only refills the values
 //! ([`KktSolver::values_mut`]), calls [`KktSolver::factor`] once and
 //! [`KktSolver::solve_in_place`] as many times as there are right-hand sides (the
-//! innervation solver needs 7, DESIGN §5). Solving never allocates and never refactors.
+//! innervation step solves its three adjoint rows and a guess of the velocities in one
+//! pass, [`KktSolver::solve_unrefined_many`], then refines the velocities from the guess,
+//! [`KktSolver::solve_from_guess`]; DESIGN §5). Solving never refactors, and allocates
+//! nothing beyond the multi-RHS scratch the caller owns.
 //!
 //! # Method
 //! - [`KktMethod::Supernodal`] (default) and [`KktMethod::Scheduled`]: sparse LDLᵀ of the
@@ -34,8 +37,8 @@
 //!
 //! Every method follows each solve with iterative refinement ([`MIN_REFINEMENT_STEPS`] to
 //! [`MAX_REFINEMENT_STEPS`] steps, until [`REFINE_TOL_REL`]) against
-//! the exact matrix (the caller's unregularised values, which stay as factored until they
-//! are next changed, multiplied with the symmetric upper storage), which removes the O(δ) error of the regularisation, and then checks the
+//! the exact matrix (the caller's unregularised values, which stay as factored until
+//! they are next changed, multiplied with the symmetric upper storage), which removes the O(δ) error of the regularisation, and then checks the
 //! relative residual against [`RESIDUAL_TOL_REL`]: a singular or contradictory
 //! system is an error, never a silent wrong answer. The planned factorisations record
 //! the diagonal P their regularisation added (they factor K + diag(P) exactly), so their
@@ -116,15 +119,16 @@ pub enum KktMethod {
 ///
 /// Rows and columns `0..n_p` are primal (Φ), `n_p..n_p + n_d` dual (−λ). Entries may be
 /// given in either triangle; only the upper triangle is stored, so `(i, j)` and `(j, i)`
-/// are the same entry. Adding an entry twice returns the **same slot**: the caller adds
-/// all contributions into that one value.
+/// are the same entry. Adding an entry twice returns the **same entry number**: the
+/// caller adds all contributions into that one value (at the finished solver's
+/// [`KktSolver::slot_of_entry`]).
 #[derive(Clone, Debug)]
 pub struct KktPattern {
     n_p: usize,
     n_d: usize,
-    /// upper-triangle (row, col) -> slot
+    /// upper-triangle (row, col) -> entry number
     slot_of: HashMap<(usize, usize), usize>,
-    /// slot -> upper-triangle (row, col)
+    /// entry number -> upper-triangle (row, col)
     entries: Vec<(usize, usize)>,
 }
 
@@ -481,7 +485,9 @@ impl KktSolver {
         self.delta
     }
 
-    /// Stored values of the LDLᵀ factor L (fill-in diagnostic); `None` for LU.
+    /// Entries of the LDLᵀ factor L (fill-in diagnostic: the stored values for faer's,
+    /// the structural count below the diagonal for the planned ones, whose supernodal
+    /// blocks also store the zeros above their diagonals); `None` for LU.
     pub fn ldlt_factor_len(&self) -> Option<usize> {
         match &self.factor {
             Factor::Ldlt { l_values, .. } => Some(l_values.len()),
@@ -677,8 +683,18 @@ impl KktSolver {
         guess_rhs: &[f64],
     ) -> Result<()> {
         self.check_rhs(rhs_and_x)?;
-        self.check_rhs(guess)?;
-        self.check_rhs(guess_rhs)?;
+        let n = self.dim();
+        for (what, v) in [("guess", guess), ("guess_rhs", guess_rhs)] {
+            if v.len() != n {
+                return Err(SimError::model(
+                    "KKT solve",
+                    format!("{what} has {} entries, expected {n}", v.len()),
+                ));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(self.numerical(i, format!("non-finite {what} {}", v[i])));
+            }
+        }
         self.rhs.copy_from_slice(rhs_and_x);
         for ((c, b), g) in self.corr.iter_mut().zip(&self.rhs).zip(guess_rhs) {
             *c = b - g;
@@ -1351,7 +1367,11 @@ mod tests {
             let mut x = sys.rhs.clone();
             let mut bad = sys.rhs.clone();
             bad[3] = f64::NAN;
-            assert!(solver.solve_from_guess(&mut x, &bad, &sys.rhs).is_err());
+            let err = solver
+                .solve_from_guess(&mut x, &bad, &sys.rhs)
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("non-finite guess"), "{err}");
         }
     }
 

@@ -11,8 +11,8 @@
 //! [ G   0 ] [ −λ ] = [ −(β/h)·g               ]
 //! ```
 //!
-//! is assembled into the fixed pattern of the workspace and factored with faer's sparse
-//! LDLᵀ; contact rows follow an active set (on when a candidate point reaches the globe,
+//! is assembled into the fixed pattern of the workspace and factored by the workspace's
+//! sparse LDLᵀ (planned once per model, `kkt.rs`); contact rows follow an active set (on when a candidate point reaches the globe,
 //! off when its multiplier would pull), refactoring at most
 //! `StepOptions::max_active_set_passes` times. Then the orientation is advanced by
 //! Rodrigues' formula, the control points by q⁺ = q + h·q̇⁺, and the trochlea contact
@@ -318,6 +318,18 @@ pub fn step_driven(
         let solved = if guessed {
             ws.kkt
                 .solve_from_guess(&mut ws.x, &ws.adjoint[3], &ws.guess_rhs)
+                .or_else(|_| {
+                    // a guess too far to refine from within the step limit: solve b
+                    // itself (an error then is the system's, not the guess's)
+                    with_activation(
+                        &mut ws.x,
+                        &ws.rhs,
+                        &applied,
+                        &ws.active_ranges,
+                        &ws.rhs_active,
+                    );
+                    ws.kkt.solve_in_place(&mut ws.x)
+                })
         } else {
             ws.kkt.solve_in_place(&mut ws.x)
         };

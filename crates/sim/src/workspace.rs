@@ -30,7 +30,9 @@ pub struct BlockSlots {
 /// Marks an entry of [`BlockSlots`] without a slot of its own.
 pub const NO_SLOT: usize = usize::MAX;
 
-/// Scratch of one model.
+/// Scratch of one model: build one per model and do not change the model while it is in
+/// use (the constraint rows of the last evaluation are reused for an identical
+/// configuration).
 pub struct Workspace {
     /// The KKT solver (pattern, values, factorisation).
     pub kkt: KktSolver,
@@ -47,10 +49,11 @@ pub struct Workspace {
     pub g_slots: Vec<Vec<usize>>,
     /// Slot of each dual row's diagonal.
     pub dual_diag_slots: Vec<usize>,
-    /// Row coefficient values, per constraint, in pattern order.
-    pub row_values: Vec<Vec<f64>>,
-    /// Position error per row \[m\].
-    pub g: Vec<f64>,
+    /// Row coefficient values, per constraint, in pattern order (reused by the next
+    /// evaluation at the same configuration, so private to the crate).
+    pub(crate) row_values: Vec<Vec<f64>>,
+    /// Position error per row \[m\] (likewise).
+    pub(crate) g: Vec<f64>,
     /// Whether each row is active this step.
     pub row_active: Vec<bool>,
     /// Strand force buffers.

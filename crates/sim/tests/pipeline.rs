@@ -222,7 +222,11 @@ fn deterministic_and_workspace_is_scratch_only() {
         .unwrap();
     }
     let mut s3 = State::primary(&m);
-    for _ in 0..200 {
+    let mut before_last = s3.clone();
+    for i in 0..200 {
+        if i == 199 {
+            before_last = s3.clone();
+        }
         step(
             &m,
             &mut s3,
@@ -241,12 +245,24 @@ fn deterministic_and_workspace_is_scratch_only() {
         activation: a,
         lock_globe: false,
     };
-    let mut edited = s3.clone();
-    edited.q[5].x += 1e-9;
-    let mut fresh = edited.clone();
-    step(&m, &mut edited, &mut ws, &input).unwrap();
-    step(&m, &mut fresh, &mut Workspace::new(&m).unwrap(), &input).unwrap();
-    assert_eq!(edited, fresh);
+    // (the default model's SO slides through the trochlea as a coordinate: no tracked
+    // trochlea parameter to edit here)
+    let edits: [&dyn Fn(&mut State); 2] = [&|s| s.q[5].x += 1e-9, &|s| {
+        s.globe_q =
+            nalgebra::UnitQuaternion::from_scaled_axis(nalgebra::Vector3::z() * 1e-9) * s.globe_q
+    }];
+    for edit in edits {
+        // the workspace's last evaluation is at s3 (the measurement after the step
+        // that reached it), so only the edit differs from it
+        let mut edited = before_last.clone();
+        step(&m, &mut edited, &mut ws, &input).unwrap();
+        assert_eq!(edited, s3);
+        edit(&mut edited);
+        let mut fresh = edited.clone();
+        step(&m, &mut edited, &mut ws, &input).unwrap();
+        step(&m, &mut fresh, &mut Workspace::new(&m).unwrap(), &input).unwrap();
+        assert_eq!(edited, fresh);
+    }
 }
 
 /// Halving h changes a 200 ms MR step response by less than 0.05° and the error

@@ -2,9 +2,10 @@
 //!
 //! The same elimination as [`Scheduled`](super::scheduled::Scheduled) (faer's AMD order,
 //! the same up-looking row-by-row LDLᵀ, the same sign-based regularisation of the
-//! pivots), with the columns of L grouped into *fundamental supernodes*: runs of
-//! consecutive columns j, j + 1, … where each is the elimination-tree child of the next
-//! and the pattern of L below the run is shared. A control point's x, y and z columns
+//! pivots), with the columns of L grouped into *supernodes*: maximal runs of consecutive
+//! columns j, j + 1, … where each is the elimination-tree parent of the one before and
+//! the pattern of L below the run is shared (no single-child condition is needed for an
+//! up-looking factorisation). A control point's x, y and z columns
 //! form such a run, and so do the dense trailing columns of the globe and the slide
 //! coordinate; on the plant's matrix 93 % of the factorisation's work lies in runs of
 //! three columns or more.
@@ -84,7 +85,7 @@ impl Supernodal {
     /// supernode properties that analysis guarantees.
     pub(crate) fn new(e: Elimination) -> Self {
         let n = e.n;
-        // fundamental supernodes: j + 1 continues j's run when it is j's parent and
+        // supernodes: j + 1 continues j's run when it is j's parent and
         // column j's pattern below is column j + 1's plus row j + 1
         let mut first = vec![0usize];
         let mut j = 0;
@@ -140,24 +141,24 @@ impl Supernodal {
                         .binary_search(&k)
                         .expect("row k lies below the supernode it meets");
                     Item {
-                        f: f as u32,
-                        w: w as u16,
-                        cols: w as u16,
-                        below_at: b_ptr[s] as u32,
-                        n_below: pos as u32,
-                        base: v_ptr[s] as u32,
-                        dst: (v_ptr[s] + (w + pos) * w) as u32,
+                        f: narrow(f),
+                        w: narrow(w),
+                        cols: narrow(w),
+                        below_at: narrow(b_ptr[s]),
+                        n_below: narrow(pos),
+                        base: narrow(v_ptr[s]),
+                        dst: narrow(v_ptr[s] + (w + pos) * w),
                     }
                 } else {
                     assert_eq!(c, k - f);
                     Item {
-                        f: f as u32,
-                        w: w as u16,
-                        cols: c as u16,
-                        below_at: b_ptr[s] as u32,
+                        f: narrow(f),
+                        w: narrow(w),
+                        cols: narrow(c),
+                        below_at: narrow(b_ptr[s]),
                         n_below: 0,
-                        base: v_ptr[s] as u32,
-                        dst: (v_ptr[s] + (k - f) * w) as u32,
+                        base: narrow(v_ptr[s]),
+                        dst: narrow(v_ptr[s] + (k - f) * w),
                     }
                 };
                 items.push(item);
@@ -503,6 +504,17 @@ impl Block<'_> {
         }
         upd
     }
+}
+
+/// `v` in the plan's compact index type.
+///
+/// # Panics
+/// For a pattern too large for 32-bit positions (or a supernode wider than 65535), far
+/// beyond any orbit model; the plan refuses rather than truncate.
+fn narrow<T: TryFrom<usize>>(v: usize) -> T {
+    T::try_from(v)
+        .ok()
+        .expect("KKT pattern too large for the supernodal plan's 32-bit positions")
 }
 
 /// a · b, summed in order.
