@@ -670,8 +670,8 @@ impl KktSolver {
     /// solve (with this factorisation, e.g. by
     /// [`solve_unrefined_many`](Self::solve_unrefined_many)) of a nearby right-hand side
     /// `guess_rhs`: the refinement starts from it instead of a first solve of b, which
-    /// saves that solve. The result is checked as any solve's; a guess far from the
-    /// answer only costs refinement steps.
+    /// saves that solve. The result is checked as any solve's; a guess too far to refine
+    /// from within [`MAX_REFINEMENT_STEPS`] falls back to solving b itself.
     ///
     /// # Errors
     /// As [`solve_in_place`](Self::solve_in_place), and for a `guess` or `guess_rhs` of
@@ -700,6 +700,14 @@ impl KktSolver {
             *c = b - g;
         }
         rhs_and_x.copy_from_slice(guess);
+        if self.refine(rhs_and_x).is_ok() {
+            return Ok(());
+        }
+        // a guess too far to refine from within the step limit: solve b itself (an
+        // error then is the system's, not the guess's)
+        rhs_and_x.copy_from_slice(&self.rhs);
+        self.apply_inverse(rhs_and_x, false);
+        self.corr.fill(0.0);
         self.refine(rhs_and_x)
     }
 
@@ -1363,6 +1371,17 @@ mod tests {
                 assert!(rel < 1e-10, "{method:?}: {rel:e}");
                 assert!(solver.residual_inf(&x, &sys.rhs) < 1e-10);
             }
+            // a "guess" that is no solve of its right-hand side at all, 1e200 off: the
+            // refinement cannot recover within its steps and the solve falls back to b
+            let wild: Vec<f64> = (0..sys.rhs.len())
+                .map(|i| 1e200 * ((i % 7) as f64 - 3.0))
+                .collect();
+            let mut x = sys.rhs.clone();
+            solver
+                .solve_from_guess(&mut x, &wild, &vec![0.0; wild.len()])
+                .unwrap();
+            let rel = rel_diff(&x, &plain);
+            assert!(rel < 1e-10, "{method:?}: wild guess {rel:e}");
             // a bad guess is an error naming it, not a wrong answer
             let mut x = sys.rhs.clone();
             let mut bad = sys.rhs.clone();

@@ -318,18 +318,6 @@ pub fn step_driven(
         let solved = if guessed {
             ws.kkt
                 .solve_from_guess(&mut ws.x, &ws.adjoint[3], &ws.guess_rhs)
-                .or_else(|_| {
-                    // a guess too far to refine from within the step limit: solve b
-                    // itself (an error then is the system's, not the guess's)
-                    with_activation(
-                        &mut ws.x,
-                        &ws.rhs,
-                        &applied,
-                        &ws.active_ranges,
-                        &ws.rhs_active,
-                    );
-                    ws.kkt.solve_in_place(&mut ws.x)
-                })
         } else {
             ws.kkt.solve_in_place(&mut ws.x)
         };
