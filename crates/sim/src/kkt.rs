@@ -38,9 +38,10 @@
 //! Every method follows each solve with iterative refinement ([`MIN_REFINEMENT_STEPS`] to
 //! [`MAX_REFINEMENT_STEPS`] steps, until [`REFINE_TOL_REL`]) against
 //! the exact matrix (the caller's unregularised values, which stay as factored until
-//! they are next changed, multiplied with the symmetric upper storage), which removes the O(δ) error of the regularisation, and then checks the
-//! relative residual against [`RESIDUAL_TOL_REL`]: a singular or contradictory
-//! system is an error, never a silent wrong answer. The planned factorisations record
+//! they are next changed, multiplied with the symmetric upper storage), which removes
+//! the O(δ) error of the regularisation, and then checks the relative residual against
+//! [`RESIDUAL_TOL_REL`]: a singular or contradictory system is an error, never a silent
+//! wrong answer. The planned factorisations record
 //! the diagonal P their regularisation added (they factor K + diag(P) exactly), so their
 //! first refinement step takes its residual as P·x instead of a product with K; the
 //! product with K that checks the result is never skipped.
@@ -660,10 +661,16 @@ impl KktSolver {
     pub fn solve_in_place(&mut self, rhs_and_x: &mut [f64]) -> Result<()> {
         self.check_rhs(rhs_and_x)?;
         self.rhs.copy_from_slice(rhs_and_x);
-        // first solve with the (regularised) factor, of b itself
-        self.apply_inverse(rhs_and_x, false);
+        self.solve_kept_rhs(rhs_and_x)
+    }
+
+    /// Solves for the right-hand side kept in `self.rhs` into `x`: a first solve with the
+    /// (regularised) factor of b itself, then refinement and the check.
+    fn solve_kept_rhs(&mut self, x: &mut [f64]) -> Result<()> {
+        x.copy_from_slice(&self.rhs);
+        self.apply_inverse(x, false);
         self.corr.fill(0.0);
-        self.refine(rhs_and_x)
+        self.refine(x)
     }
 
     /// [`solve_in_place`](Self::solve_in_place) starting from `guess`, the unrefined
@@ -683,18 +690,8 @@ impl KktSolver {
         guess_rhs: &[f64],
     ) -> Result<()> {
         self.check_rhs(rhs_and_x)?;
-        let n = self.dim();
-        for (what, v) in [("guess", guess), ("guess_rhs", guess_rhs)] {
-            if v.len() != n {
-                return Err(SimError::model(
-                    "KKT solve",
-                    format!("{what} has {} entries, expected {n}", v.len()),
-                ));
-            }
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(self.numerical(i, format!("non-finite {what} {}", v[i])));
-            }
-        }
+        self.check_vector(guess, "guess")?;
+        self.check_vector(guess_rhs, "guess_rhs")?;
         self.rhs.copy_from_slice(rhs_and_x);
         for ((c, b), g) in self.corr.iter_mut().zip(&self.rhs).zip(guess_rhs) {
             *c = b - g;
@@ -705,10 +702,7 @@ impl KktSolver {
         }
         // a guess too far to refine from within the step limit: solve b itself (an
         // error then is the system's, not the guess's)
-        rhs_and_x.copy_from_slice(&self.rhs);
-        self.apply_inverse(rhs_and_x, false);
-        self.corr.fill(0.0);
-        self.refine(rhs_and_x)
+        self.solve_kept_rhs(rhs_and_x)
     }
 
     /// Refines `x`, the regularised factor's solve of a right-hand side b̃, towards the
@@ -846,24 +840,26 @@ impl KktSolver {
 
     /// The checks every solve starts with: factored, right length, finite.
     fn check_rhs(&self, rhs_and_x: &[f64]) -> Result<()> {
-        let n = self.dim();
         if !self.factored {
             return Err(SimError::model(
                 "KKT solve",
                 "solve called without a successful factor() since the values last changed",
             ));
         }
-        if rhs_and_x.len() != n {
+        self.check_vector(rhs_and_x, "right-hand side")
+    }
+
+    /// A vector a solve reads, named `what` in the error: right length, finite.
+    fn check_vector(&self, v: &[f64], what: &str) -> Result<()> {
+        let n = self.dim();
+        if v.len() != n {
             return Err(SimError::model(
                 "KKT solve",
-                format!(
-                    "right-hand side has {} entries, expected {n}",
-                    rhs_and_x.len()
-                ),
+                format!("{what} has {} entries, expected {n}", v.len()),
             ));
         }
-        if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
-            return Err(self.numerical(i, format!("non-finite right-hand side {}", rhs_and_x[i])));
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(self.numerical(i, format!("non-finite {what} {}", v[i])));
         }
         Ok(())
     }

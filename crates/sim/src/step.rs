@@ -12,11 +12,11 @@
 //! ```
 //!
 //! is assembled into the fixed pattern of the workspace and factored by the workspace's
-//! sparse LDLᵀ (planned once per model, `kkt.rs`); contact rows follow an active set (on when a candidate point reaches the globe,
-//! off when its multiplier would pull), refactoring at most
-//! `StepOptions::max_active_set_passes` times. Then the orientation is advanced by
-//! Rodrigues' formula, the control points by q⁺ = q + h·q̇⁺, and the trochlea contact
-//! parameter by a Newton closest-point search.
+//! sparse LDLᵀ (planned once per model, `kkt.rs`); contact rows follow an active set
+//! (on when a candidate point reaches the globe, off when its multiplier would pull),
+//! refactoring at most `StepOptions::max_active_set_passes` times. Then the orientation
+//! is advanced by Rodrigues' formula, the control points by q⁺ = q + h·q̇⁺, and the
+//! trochlea contact parameter by a Newton closest-point search.
 
 use std::time::Instant;
 
@@ -584,9 +584,11 @@ fn evaluate_constraints(
         let r0 = model.row_offset[ci];
         let active = match c.kind {
             ConstraintKind::Contact { .. } => {
-                // a candidate that comes within the margin turns on (once every row's
-                // activity is decided, so that the order of constraints does not matter)
-                state.contact_active[ci] || ws.g[r0] < model.opt.contact_margin
+                // a candidate that comes within the margin turns on (its activity
+                // depends on its own flag and row only)
+                let on = state.contact_active[ci] || ws.g[r0] < model.opt.contact_margin;
+                state.contact_active[ci] = on;
+                on
             }
             ConstraintKind::GlobeLock => input.lock_globe,
             _ => true,
@@ -597,11 +599,6 @@ fn evaluate_constraints(
             for (slot, v) in ws.g_slots[ci].iter().zip(&ws.row_values[ci]) {
                 values[*slot] = if active { v * model.opt.row_scale } else { 0.0 };
             }
-        }
-    }
-    for (ci, c) in model.constraints.iter().enumerate() {
-        if matches!(c.kind, ConstraintKind::Contact { .. }) && ws.row_active[model.row_offset[ci]] {
-            state.contact_active[ci] = true;
         }
     }
 }
