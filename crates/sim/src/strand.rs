@@ -329,6 +329,13 @@ pub struct StrandForces {
     /// With [`implicit_weights`](Self::implicit_weights): ∂f/∂q̇ · q̇ per control point
     /// (the passive viscosity and, if lagged, the active damping) \[N\]; zero otherwise.
     pub damping_force: Vec<Vector3<f64>>,
+    /// per quadrature point: unit tangent t, |p'| and t·ṗ' (the first pass's results)
+    kinematics: Vec<(Vector3<f64>, f64, f64)>,
+    /// per quadrature point: the tension terms of the second pass (T_p, ∂T_p/∂ε, T_a,
+    /// ∂T_a/∂ε̇, ∂T_a/∂ε, ∂T_p/∂ε̇)
+    tension_terms: Vec<[f64; 6]>,
+    /// per quadrature point: the matrix the stiffness band receives (a fourth pass)
+    point_stiffness: Vec<Matrix3<f64>>,
     /// whether the per-unit-a matrices may hold values (a lagged evaluation leaves them
     /// zero, so the next lagged one need not clear them again)
     per_unit_a_written: bool,
@@ -362,6 +369,9 @@ impl StrandForces {
             strain: vec![0.0; nq],
             strain_rate: vec![0.0; nq],
             tension: vec![0.0; nq],
+            kinematics: vec![(Vector3::zeros(), 0.0, 0.0); nq],
+            tension_terms: vec![[0.0; 6]; nq],
+            point_stiffness: vec![Matrix3::zeros(); nq],
         }
     }
 }
@@ -677,7 +687,10 @@ impl Strand {
             && sized(out.damping_force.len(), n)
             && sized(out.strain.len(), self.quad.len())
             && sized(out.strain_rate.len(), self.quad.len())
-            && sized(out.tension.len(), self.quad.len()))
+            && sized(out.tension.len(), self.quad.len())
+            && sized(out.kinematics.len(), self.quad.len())
+            && sized(out.tension_terms.len(), self.quad.len())
+            && sized(out.point_stiffness.len(), self.quad.len()))
         {
             return Err(SimError::model(
                 format!("strand `{}`", self.name),
@@ -708,7 +721,12 @@ impl Strand {
         out.force_dc.iter_mut().for_each(|f| *f = Vector3::zeros());
         let c_rest = out.rest_scale;
 
-        for (k, p) in self.quad.points().iter().enumerate() {
+        // three passes over the quadrature points, so that the long dependency chains of
+        // one point (square root, divisions, curve look-ups) overlap with the next
+        // point's instead of running one after the other: kinematics, tension, then the
+        // forces and the band (the same operations in the same order as a single pass)
+        let points = self.quad.points();
+        for (k, p) in points.iter().enumerate() {
             // tangent, its rate, strain and strain rate
             let mut d = Vector3::zeros();
             let mut d_dot = Vector3::zeros();
@@ -725,14 +743,16 @@ impl Strand {
             }
             let t = d / len;
             let l = self.rest_len[k] * c_rest;
+            let td = t.dot(&d_dot);
+            out.strain[k] = len / l - 1.0;
+            out.strain_rate[k] = td / l;
+            out.kinematics[k] = (t, len, td);
+        }
+        for k in 0..points.len() {
+            let (eps, eps_dot) = (out.strain[k], out.strain_rate[k]);
             let area = self.area[k];
-            let eps = len / l - 1.0;
-            let eps_dot = t.dot(&d_dot) / l;
-
             // tension: passive part with its strain derivative, active part per unit a
-            let (t_passive, dt_passive, t_active, dta_deps_dot, dta_deps, dtp_deps_dot) = match self
-                .kind
-            {
+            let terms = match self.kind {
                 StrandKind::Contractile {
                     sigma_max,
                     l_ratio,
@@ -745,14 +765,14 @@ impl Strand {
                     let s = area * sigma_max;
                     // passive viscous stress σ_max·η·V joins the passive stress
                     let eta = law.passive_viscosity() * muscle_rest_length;
-                    (
+                    [
                         s * (fp + eta * eps_dot),
                         s * dfp * l_ratio,
                         s * fl * fv,
                         s * fl * dfv * muscle_rest_length,
                         s * dfl * l_ratio * fv,
                         s * eta,
-                    )
+                    ]
                 }
                 StrandKind::Elastic {
                     youngs_modulus,
@@ -760,12 +780,24 @@ impl Strand {
                 } => {
                     let ea =
                         youngs_modulus * area * if eps > 0.0 { 1.0 } else { compressive_fraction };
-                    (ea * eps, ea, 0.0, 0.0, 0.0, 0.0)
+                    [ea * eps, ea, 0.0, 0.0, 0.0, 0.0]
                 }
             };
-            out.strain[k] = eps;
-            out.strain_rate[k] = eps_dot;
-            out.tension[k] = t_passive + activation * t_active;
+            out.tension[k] = terms[0] + activation * terms[2];
+            out.tension_terms[k] = terms;
+        }
+        for (k, p) in points.iter().enumerate() {
+            let (t, len, td) = out.kinematics[k];
+            let eps = out.strain[k];
+            let l = self.rest_len[k] * c_rest;
+            let [
+                t_passive,
+                dt_passive,
+                t_active,
+                dta_deps_dot,
+                dta_deps,
+                dtp_deps_dot,
+            ] = out.tension_terms[k];
 
             // elastic strands: derivatives with respect to the rest-length factor c
             // (∂ε/∂c = −(1+ε)/c; W = ½·EA·ε² in tension, ·c_f in compression)
@@ -830,17 +862,17 @@ impl Strand {
                     // one band update for w_k·K + w_c·C; C·q̇ = −∫ N_i' (c/L) t (t·ṗ') du
                     if c_passive != 0.0 {
                         dmat = dmat * w_k + tt * (w_c * c_passive / l);
-                        let g = -p.weight * c_passive / l * t.dot(&d_dot);
+                        let g = -p.weight * c_passive / l * td;
                         for a in 0..4 {
                             out.damping_force[p.span + a] += t * (g * p.dn[a]);
                         }
                     } else {
                         dmat *= w_k;
                     }
-                    subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, &dmat);
+                    out.point_stiffness[k] = dmat;
                 }
                 None => {
-                    subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, &dmat);
+                    out.point_stiffness[k] = dmat;
                     if c_passive != 0.0 {
                         let cmat = tt * (c_passive / l);
                         subtract_band(&mut out.damping, p.span, p.weight, &p.dn, &cmat);
@@ -857,6 +889,10 @@ impl Strand {
                     &cmat,
                 );
             }
+        }
+
+        for (p, dmat) in points.iter().zip(&out.point_stiffness) {
+            subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, dmat);
         }
 
         // total at the given activation
