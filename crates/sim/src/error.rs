@@ -93,3 +93,56 @@ impl SimError {
 
 /// Result alias used throughout the crate.
 pub type Result<T, E = SimError> = std::result::Result<T, E>;
+
+/// Whether any of `values` is non-finite. One pass over the exponent bits without an
+/// early exit (a NaN or an infinity has every exponent bit set), which the compiler
+/// vectorises: the checks on every step's vectors cost little when all is well.
+pub(crate) fn any_non_finite(values: impl IntoIterator<Item = f64>) -> bool {
+    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+    values.into_iter().fold(0u64, |acc, x| {
+        acc | u64::from(x.to_bits() & EXPONENT == EXPONENT)
+    }) != 0
+}
+
+/// The position of the first non-finite value of `v`, if any (the fast
+/// [`any_non_finite`] pass first, the search only when it finds something).
+pub(crate) fn first_non_finite(v: &[f64]) -> Option<usize> {
+    if any_non_finite(v.iter().copied()) {
+        v.iter().position(|x| !x.is_finite())
+    } else {
+        None
+    }
+}
+
+#[cfg(test)]
+mod finite_tests {
+    use super::*;
+
+    /// The bit test agrees with `is_finite` on the values at its edges, and the position
+    /// is the first bad one.
+    #[test]
+    fn non_finite_values_are_found_and_finite_ones_pass() {
+        let finite = [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            f64::MIN_POSITIVE / 4.0, // subnormal
+            f64::MAX,
+            f64::MIN,
+            1.0,
+            -3.5e-300,
+        ];
+        assert!(!any_non_finite(finite));
+        assert_eq!(first_non_finite(&finite), None);
+        for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for at in [0, 3, finite.len()] {
+                let mut v = finite.to_vec();
+                v.insert(at, bad);
+                v.push(f64::NAN);
+                assert!(any_non_finite(v.iter().copied()));
+                assert_eq!(first_non_finite(&v), Some(at), "{bad} at {at}");
+            }
+        }
+        assert_eq!(first_non_finite(&[]), None);
+    }
+}

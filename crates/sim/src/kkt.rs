@@ -63,6 +63,7 @@ use faer::sparse::linalg::lu::{LuRef, NumericLu, SymbolicLu, factorize_symbolic_
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
 
+use crate::error::first_non_finite;
 use crate::{Result, SimError};
 
 mod scheduled;
@@ -534,7 +535,7 @@ impl KktSolver {
     pub fn factor(&mut self) -> Result<()> {
         self.factored = false;
         // non-finite values: name the row of the first one
-        if let Some(s) = self.values.iter().position(|v| !v.is_finite()) {
+        if let Some(s) = first_non_finite(&self.values) {
             let (i, j) = self.entries[s];
             // j ≥ i: a G entry names its dual row, an M̃ entry its primal row
             return Err(self.numerical(
@@ -749,7 +750,7 @@ impl KktSolver {
             self.apply_inverse(rhs_and_x, true);
             steps += 1;
         }
-        if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
+        if let Some(i) = first_non_finite(rhs_and_x) {
             return Err(self.numerical(
                 i,
                 format!(
@@ -790,7 +791,7 @@ impl KktSolver {
     pub fn solve_unrefined_in_place(&mut self, rhs_and_x: &mut [f64]) -> Result<()> {
         self.check_rhs(rhs_and_x)?;
         self.apply_inverse(rhs_and_x, false);
-        if let Some(i) = rhs_and_x.iter().position(|v| !v.is_finite()) {
+        if let Some(i) = first_non_finite(rhs_and_x) {
             return Err(self.numerical(
                 i,
                 format!(
@@ -828,7 +829,7 @@ impl KktSolver {
             }
         }
         for x in xs.iter() {
-            if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            if let Some(i) = first_non_finite(x) {
                 return Err(self.numerical(
                     i,
                     format!("non-finite KKT solution {} (singular matrix?)", x[i]),
@@ -858,7 +859,7 @@ impl KktSolver {
                 format!("{what} has {} entries, expected {n}", v.len()),
             ));
         }
-        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        if let Some(i) = first_non_finite(v) {
             return Err(self.numerical(i, format!("non-finite {what} {}", v[i])));
         }
         Ok(())

@@ -23,7 +23,7 @@ use std::time::Instant;
 use nalgebra::{Matrix3x6, Vector3};
 
 use crate::constraint::{ConstraintContext, ConstraintKind, RowsOut};
-use crate::error::{Result, SimError};
+use crate::error::{Result, SimError, first_non_finite};
 use crate::globe::integrate_orientation;
 use crate::model::Model;
 use crate::spec::MuscleName;
@@ -340,7 +340,7 @@ pub fn step_driven(
     }
 
     // integrate: Rodrigues for the globe, explicit positions for the strands
-    if let Some(k) = ws.x[..n_p].iter().position(|v| !v.is_finite()) {
+    if let Some(k) = first_non_finite(&ws.x[..n_p]) {
         return Err(numerical(
             dof_name(model, k),
             "non-finite velocity after the solve".into(),

@@ -31,7 +31,7 @@
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
 use crate::curves::MuscleLaw;
-use crate::error::{Result, SimError};
+use crate::error::{Result, SimError, any_non_finite};
 use crate::quadrature::{GaussRule, QuadratureTable};
 use crate::spline;
 
@@ -625,11 +625,15 @@ impl Strand {
                 q_dot.map_or(n, <[_]>::len)
             )));
         }
-        if let Some(i) = q.iter().position(|x| !x.iter().all(|c| c.is_finite())) {
+        let bad = |v: &[Vector3<f64>]| {
+            any_non_finite(v.iter().flat_map(|x| [x.x, x.y, x.z]))
+                .then(|| v.iter().position(|x| !x.iter().all(|c| c.is_finite())))
+                .flatten()
+        };
+        if let Some(i) = bad(q) {
             return Err(err(format!("control point {i} is not finite")));
         }
-        if let Some(i) = q_dot.and_then(|v| v.iter().position(|x| !x.iter().all(|c| c.is_finite())))
-        {
+        if let Some(i) = q_dot.and_then(bad) {
             return Err(err(format!("control point velocity {i} is not finite")));
         }
         Ok(())

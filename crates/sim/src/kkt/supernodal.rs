@@ -281,6 +281,7 @@ impl Supernodal {
     }
 
     /// Supernode `sn`: its first column, width, rows below and block.
+    #[inline(always)]
     fn supernode(&self, sn: usize) -> (usize, usize, &[usize], &[f64]) {
         let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
         let below = &self.below[self.b_ptr[sn]..self.b_ptr[sn + 1]];
