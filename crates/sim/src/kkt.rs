@@ -727,7 +727,7 @@ impl KktSolver {
             self.apply_inverse(rhs_and_x, true);
             steps = 1;
         }
-        let (mut worst, mut r_inf);
+        let mut r_inf;
         loop {
             symv_upper(
                 self.upper.col_ptr(),
@@ -736,13 +736,10 @@ impl KktSolver {
                 rhs_and_x,
                 &mut self.corr,
             );
-            (worst, r_inf) = (0, 0.0);
-            for (i, (c, b)) in self.corr.iter_mut().zip(&self.rhs).enumerate() {
+            for (c, b) in self.corr.iter_mut().zip(&self.rhs) {
                 *c = b - *c;
-                if c.abs() > r_inf {
-                    (worst, r_inf) = (i, c.abs());
-                }
             }
+            r_inf = max_abs(&self.corr);
             let converged = steps >= MIN_REFINEMENT_STEPS && r_inf <= REFINE_TOL_REL * b_inf;
             if converged || steps >= MAX_REFINEMENT_STEPS || !r_inf.is_finite() {
                 break;
@@ -759,15 +756,18 @@ impl KktSolver {
                 ),
             ));
         }
-        // residual check: a wrong answer is an error, named by its worst row. Floor at
-        // rounding level, 1e3·ε·‖K‖∞‖x‖∞ (a converged system with a tiny rhs is fine;
-        // contradictory rows still fail because their residual stays O(‖b‖)); the floor
-        // needs a pass over K, so it is only computed when the plain test fails
+        // residual check: a wrong answer is an error, named by its worst row (the first
+        // at ‖r‖∞, looked up only then). Floor at rounding level, 1e3·ε·‖K‖∞‖x‖∞ (a
+        // converged system with a tiny rhs is fine; contradictory rows still fail because
+        // their residual stays O(‖b‖)); the floor needs a pass over K, so it is only
+        // computed when the plain test fails
         let fails = r_inf > RESIDUAL_TOL_REL * b_inf && {
             let floor = 1e3 * f64::EPSILON * max_abs(&self.values) * max_abs(rhs_and_x);
             r_inf > RESIDUAL_TOL_REL * b_inf + floor
         };
         if fails {
+            // (the loop stopped right after computing the residual, so `corr` holds it)
+            let worst = self.corr.iter().position(|c| c.abs() == r_inf).unwrap_or(0);
             return Err(self.numerical(
                 worst,
                 format!(
@@ -926,9 +926,21 @@ impl KktSolver {
     }
 }
 
-/// ‖v‖∞.
+/// ‖v‖∞ (NaNs ignored, as by `f64::max`), in four interleaved running maxima: the same
+/// value as one (a maximum does not depend on the order), without one long chain of
+/// dependent comparisons.
 fn max_abs(v: &[f64]) -> f64 {
-    v.iter().fold(0.0, |m: f64, x| m.max(x.abs()))
+    let mut m = [0.0f64; 4];
+    let chunks = v.chunks_exact(4);
+    for (mi, x) in m.iter_mut().zip(chunks.remainder()) {
+        *mi = mi.max(x.abs());
+    }
+    for c in chunks {
+        for (mi, x) in m.iter_mut().zip(c) {
+            *mi = mi.max(x.abs());
+        }
+    }
+    m[0].max(m[1]).max(m[2].max(m[3]))
 }
 
 /// y = K x for a symmetric K stored as its upper triangle in CSC form, rows sorted within
@@ -1137,6 +1149,23 @@ mod tests {
 
     fn max_abs(v: &[f64]) -> f64 {
         v.iter().fold(0.0, |a, b| a.max(b.abs()))
+    }
+
+    /// The solver's four-lane ‖v‖∞ is the serial fold's value for every length and
+    /// remainder, with NaNs ignored alike (an all-NaN vector gives 0 in both).
+    #[test]
+    fn four_lane_max_abs_is_the_serial_one() {
+        for n in 0..12 {
+            for special in [None, Some(f64::NAN), Some(f64::NEG_INFINITY)] {
+                let mut v: Vec<f64> = (0..n).map(|i| ((i * 37) % 11) as f64 - 5.5).collect();
+                if let (Some(x), true) = (special, n > 0) {
+                    v[(n * 5) % n] = x;
+                }
+                assert_eq!(super::max_abs(&v).to_bits(), max_abs(&v).to_bits(), "{v:?}");
+            }
+            let nan = vec![f64::NAN; n];
+            assert_eq!(super::max_abs(&nan), 0.0);
+        }
     }
 
     fn rel_diff(a: &[f64], b: &[f64]) -> f64 {

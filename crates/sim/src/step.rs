@@ -630,9 +630,23 @@ fn worst_violation(model: &Model, ws: &Workspace) -> (String, f64) {
     worst
 }
 
-/// Σ aᵢ·bᵢ in index order.
+/// Σ aᵢ·bᵢ in four interleaved partial sums (element i into sum i mod 4), then
+/// (s₀ + s₁) + (s₂ + s₃): a fixed order, so the same value on every machine, without
+/// one long chain of dependent additions.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut s = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    for (sk, (x, y)) in s.iter_mut().zip(ca.remainder().iter().zip(cb.remainder())) {
+        *sk = x * y;
+    }
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            s[k] += x[k] * y[k];
+        }
+    }
+    (s[0] + s[1]) + (s[2] + s[3])
 }
 
 /// Names a scalar unknown: `globe ω` or `<strand> control point k`.
@@ -694,5 +708,24 @@ fn renamed(e: SimError, model: &Model, state: &State) -> SimError {
             what: "KKT".into(),
             message: other.to_string(),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// The four-lane dot product is exact where the serial one is (integers) for every
+    /// length and remainder, and its order is fixed: lane k sums the elements i ≡ k mod 4.
+    #[test]
+    fn dot_sums_every_element_in_its_lane() {
+        for n in 0..13 {
+            let a: Vec<f64> = (0..n).map(|i| (i % 7) as f64 - 3.0).collect();
+            let b: Vec<f64> = (0..n).map(|i| (i % 5) as f64 + 1.0).collect();
+            let serial: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            assert_eq!(super::dot(&a, &b), serial, "n = {n}");
+        }
+        // 1e16 + 1 − 1e16 loses the 1 in a serial sum; lanes 0 and 1 keep it apart
+        let a = [1e16, 1.0, 0.0, 0.0, -1e16];
+        let b = [1.0; 5];
+        assert_eq!(super::dot(&a, &b), (-1e16 + 1e16) + 1.0);
     }
 }
