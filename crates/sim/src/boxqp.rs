@@ -3,7 +3,9 @@
 //!
 //! Projected Newton with an active set: at each iteration the variables at a bound whose
 //! gradient pushes outward are held, a Newton step is taken on the free ones (Cholesky of
-//! P_FF), and a projected backtracking line search keeps the iterate feasible. For a
+//! P_FF); a full step that stays in the box is taken as it is (it minimises the quadratic
+//! on the free set), otherwise a projected backtracking line search keeps the iterate
+//! feasible. All work arrays are on the stack (at most [`MAX_VARIABLES`]). For a
 //! strictly convex problem it ends at the exact KKT point (up to rounding), which is what
 //! finite-difference gradients of a fit objective need; an interior-point solver would
 //! leave a 1e-5-level wobble at active bounds (rust-stack.md §4.1). Used for the
@@ -23,12 +25,16 @@ pub struct BoxQpReport {
     pub kkt_residual: f64,
 }
 
+/// The most variables [`solve`] takes: its work lives on the stack (the innervation QP
+/// has 6).
+pub const MAX_VARIABLES: usize = 16;
+
 /// Solves the QP, warm-started from `x` (clamped into the box first); the solution is
-/// written to `x`.
+/// written to `x`. Allocates nothing: the work arrays are on the stack.
 ///
 /// # Errors
-/// [`SimError::Model`] for mismatched sizes, l > u, non-finite data, or a P that is not
-/// positive definite on the free set.
+/// [`SimError::Model`] for mismatched sizes, more than [`MAX_VARIABLES`] variables,
+/// l > u, non-finite data, or a P that is not positive definite on the free set.
 pub fn solve(
     p: &DMatrix<f64>,
     q: &DVector<f64>,
@@ -40,6 +46,9 @@ pub fn solve(
     let err = |m: String| SimError::model("box QP", m);
     if p.nrows() != n || p.ncols() != n || l.len() != n || u.len() != n || x.len() != n {
         return Err(err("size mismatch".into()));
+    }
+    if n > MAX_VARIABLES {
+        return Err(err(format!("{n} variables, at most {MAX_VARIABLES}")));
     }
     if !(p.iter().chain(q.iter()).all(|v| v.is_finite())) {
         return Err(err("non-finite P or q".into()));
@@ -54,49 +63,118 @@ pub fn solve(
             l[i]
         };
     }
-    if p.clone().cholesky().is_none() {
+    let all: [usize; MAX_VARIABLES] = std::array::from_fn(|i| i);
+    let mut chol = [[0.0; MAX_VARIABLES]; MAX_VARIABLES];
+    if !cholesky(p, &all[..n], &mut chol) {
         return Err(err("P is not symmetric positive definite".into()));
     }
-    let f = |x: &DVector<f64>| 0.5 * x.dot(&(p * x)) + q.dot(x);
+    // the objective: Σ_j x_j (½ (P x)_j + q_j)
+    let f = |x: &[f64]| -> f64 {
+        (0..n)
+            .map(|j| {
+                let pj: f64 = (0..n).map(|i| p[(i, j)] * x[i]).sum();
+                x[j] * (0.5 * pj + q[j])
+            })
+            .sum()
+    };
     let tol = 1e-13 * (1.0 + p.amax()) * (1.0 + q.amax());
     let mut iterations = 0;
+    let mut xs = [0.0; MAX_VARIABLES];
+    xs[..n].copy_from_slice(x.as_slice());
+    let (mut g, mut d) = ([0.0; MAX_VARIABLES], [0.0; MAX_VARIABLES]);
+    let mut free = [0usize; MAX_VARIABLES];
     loop {
-        let g = p * &*x + q;
+        for (i, gi) in g[..n].iter_mut().enumerate() {
+            *gi = q[i] + (0..n).map(|j| p[(i, j)] * xs[j]).sum::<f64>();
+        }
         // free set: not held at a bound by an outward gradient
-        let free: Vec<usize> = (0..n)
-            .filter(|&i| !((x[i] <= l[i] && g[i] > 0.0) || (x[i] >= u[i] && g[i] < 0.0)))
-            .collect();
+        let mut m = 0;
+        for i in 0..n {
+            if !((xs[i] <= l[i] && g[i] > 0.0) || (xs[i] >= u[i] && g[i] < 0.0)) {
+                free[m] = i;
+                m += 1;
+            }
+        }
+        let free = &free[..m];
         let kkt = free.iter().map(|&i| g[i].abs()).fold(0.0, f64::max);
         if kkt <= tol || iterations >= 100 {
+            x.as_mut_slice().copy_from_slice(&xs[..n]);
             return Ok(BoxQpReport {
                 iterations,
                 kkt_residual: kkt,
             });
         }
         iterations += 1;
-        // newton step on the free variables
-        let m = free.len();
-        let pff = DMatrix::from_fn(m, m, |a, b| p[(free[a], free[b])]);
-        let gf = DVector::from_fn(m, |a, _| g[free[a]]);
-        let chol = pff
-            .cholesky()
-            .ok_or_else(|| err("P is not positive definite on the free set".into()))?;
-        let d = -chol.solve(&gf);
-        // projected backtracking line search
-        let f0 = f(x);
+        // newton step on the free variables: P_FF d = −g_F
+        if !cholesky(p, free, &mut chol) {
+            return Err(err("P is not positive definite on the free set".into()));
+        }
+        for (a, &i) in free.iter().enumerate() {
+            d[a] = -g[i];
+        }
+        cholesky_solve(&chol, &mut d[..m]);
+        // the full step, if it stays inside the box, minimises the quadratic on the
+        // free set exactly: take it (a sufficient-decrease test at rounding level, near
+        // the solution, would only backtrack for nothing)
+        if free
+            .iter()
+            .enumerate()
+            .all(|(a, &i)| (l[i]..=u[i]).contains(&(xs[i] + d[a])))
+        {
+            for (a, &i) in free.iter().enumerate() {
+                xs[i] += d[a];
+            }
+            continue;
+        }
+        // otherwise a projected backtracking line search
+        let f0 = f(&xs[..n]);
         let mut t = 1.0;
         loop {
-            let mut trial = x.clone();
+            let mut trial = xs;
             for (a, &i) in free.iter().enumerate() {
-                trial[i] = (x[i] + t * d[a]).clamp(l[i], u[i]);
+                trial[i] = (xs[i] + t * d[a]).clamp(l[i], u[i]);
             }
-            let decrease = g.dot(&(&*x - &trial));
-            if f(&trial) <= f0 - 1e-4 * decrease || t < 1e-12 {
-                *x = trial;
+            let decrease: f64 = (0..n).map(|i| g[i] * (xs[i] - trial[i])).sum();
+            if f(&trial[..n]) <= f0 - 1e-4 * decrease || t < 1e-12 {
+                xs = trial;
                 break;
             }
             t *= 0.5;
         }
+    }
+}
+
+/// Cholesky factor L (lower, row-major in `c`) of P restricted to the variables `idx`;
+/// `false` if that submatrix is not positive definite.
+fn cholesky(
+    p: &DMatrix<f64>,
+    idx: &[usize],
+    c: &mut [[f64; MAX_VARIABLES]; MAX_VARIABLES],
+) -> bool {
+    for (a, &i) in idx.iter().enumerate() {
+        for b in 0..=a {
+            let s = p[(i, idx[b])] - (0..b).map(|k| c[a][k] * c[b][k]).sum::<f64>();
+            if a == b {
+                if s.is_nan() || s <= 0.0 {
+                    return false;
+                }
+                c[a][a] = s.sqrt();
+            } else {
+                c[a][b] = s / c[b][b];
+            }
+        }
+    }
+    true
+}
+
+/// Solves L Lᵀ z = r in place for the factor of [`cholesky`].
+fn cholesky_solve(c: &[[f64; MAX_VARIABLES]; MAX_VARIABLES], r: &mut [f64]) {
+    let m = r.len();
+    for a in 0..m {
+        r[a] = (r[a] - (0..a).map(|k| c[a][k] * r[k]).sum::<f64>()) / c[a][a];
+    }
+    for a in (0..m).rev() {
+        r[a] = (r[a] - (a + 1..m).map(|k| c[k][a] * r[k]).sum::<f64>()) / c[a][a];
     }
 }
 
@@ -199,6 +277,18 @@ mod tests {
                 &DVector::from_element(2, 2.0),
                 &DVector::from_element(2, 1.0),
                 &mut x
+            )
+            .is_err()
+        );
+        // more variables than the stack work arrays hold: an error, not a panic
+        let big = MAX_VARIABLES + 1;
+        assert!(
+            solve(
+                &DMatrix::identity(big, big),
+                &DVector::zeros(big),
+                &DVector::zeros(big),
+                &DVector::from_element(big, 1.0),
+                &mut DVector::zeros(big)
             )
             .is_err()
         );
