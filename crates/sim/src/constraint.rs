@@ -17,7 +17,7 @@
 
 use nalgebra::Vector3;
 
-use crate::spline::{Basis, UniformKnots};
+use crate::spline::UniformKnots;
 
 /// A point of a strand: a control point, or a material point at a fixed parameter.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -302,8 +302,10 @@ fn strand_point(ctx: &ConstraintContext<'_>, at: &StrandPoint) -> (Vector3<f64>,
             },
         ),
         StrandPoint::Material { strand, u } => {
-            let b: Basis = ctx.knots[strand].basis(u);
-            (b.combine(&b.n, ctx.q[strand]), Weights { w: b.n, len: 4 })
+            let (first, n) = ctx.knots[strand].values(u);
+            let q = &ctx.q[strand][first..first + 4];
+            let p = q[0] * n[0] + q[1] * n[1] + q[2] * n[2] + q[3] * n[3];
+            (p, Weights { w: n, len: 4 })
         }
     }
 }

@@ -123,13 +123,21 @@ impl UniformKnots {
         self.basis_in_span(self.find_span(u), u)
     }
 
-    /// As [`UniformKnots::basis`], with the span given (quadrature tables know it).
-    pub fn basis_in_span(&self, span: usize, u: f64) -> Basis {
+    /// The first control point with a nonzero basis function at u, and the four values
+    /// N_{first+k}(u), without the derivatives (the same values as
+    /// [`UniformKnots::basis`]'s, at a third of its work).
+    #[inline]
+    pub fn values(&self, u: f64) -> (usize, [f64; 4]) {
+        let span = self.find_span(u);
+        (span, self.triangle(span, u)[3])
+    }
+
+    /// The Cox–de Boor triangle at u in `span`: `nd[p][j]` = N_{k−p+j, p}(u), k = span + 3.
+    #[inline]
+    fn triangle(&self, span: usize, u: f64) -> [[f64; 4]; 4] {
         debug_assert!(span < self.spans(), "span {span} out of range");
         let k = span + DEGREE;
         let knot = |i: usize| self.knot(i);
-
-        // cox–de boor triangle: nd[p][j] = N_{k-p+j, p}(u)
         let mut nd = [[0.0_f64; 4]; 4];
         let mut left = [0.0_f64; 4];
         let mut right = [0.0_f64; 4];
@@ -145,6 +153,13 @@ impl UniformKnots {
             }
             nd[j][j] = saved;
         }
+        nd
+    }
+
+    /// As [`UniformKnots::basis`], with the span given (quadrature tables know it).
+    pub fn basis_in_span(&self, span: usize, u: f64) -> Basis {
+        let k = span + DEGREE;
+        let nd = self.triangle(span, u);
 
         // derivatives by the knot-difference recursion, applied once and twice
         let dn3 = self.differentiate(k, 3, &nd[2][..3]);
@@ -535,6 +550,25 @@ pub fn closest_point(ctrl: &[Vector3<f64>], x: &Vector3<f64>, u0: f64) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The values-only basis is bit for bit the full basis's values, spans included,
+    /// at knots, between them and at both ends; and they sum to one.
+    #[test]
+    fn values_are_the_full_basis_values() {
+        for n in [4, 7, 16] {
+            let knots = UniformKnots::new(n).unwrap();
+            for i in 0..=200 {
+                let u = i as f64 / 200.0;
+                let b = knots.basis(u);
+                let (first, v) = knots.values(u);
+                assert_eq!(first, b.first, "n {n} u {u}");
+                for (k, (x, y)) in v.iter().zip(&b.n).enumerate() {
+                    assert_eq!(x.to_bits(), y.to_bits(), "n {n} u {u} k {k}");
+                }
+                assert!((v.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+            }
+        }
+    }
 
     #[test]
     fn arc_length_of_a_straight_and_a_curved_spline() {
