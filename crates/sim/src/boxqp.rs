@@ -77,6 +77,7 @@ pub fn solve(
             })
             .sum()
     };
+    let mut chol_is_full = true;
     let tol = 1e-13 * (1.0 + p.amax()) * (1.0 + q.amax());
     let mut iterations = 0;
     let mut xs = [0.0; MAX_VARIABLES];
@@ -105,9 +106,13 @@ pub fn solve(
             });
         }
         iterations += 1;
-        // newton step on the free variables: P_FF d = −g_F
-        if !cholesky(p, free, &mut chol) {
-            return Err(err("P is not positive definite on the free set".into()));
+        // newton step on the free variables: P_FF d = −g_F (a free set of every variable
+        // reuses the factor already held for it: the check above leaves P's)
+        if m < n || !chol_is_full {
+            if !cholesky(p, free, &mut chol) {
+                return Err(err("P is not positive definite on the free set".into()));
+            }
+            chol_is_full = m == n;
         }
         for (a, &i) in free.iter().enumerate() {
             d[a] = -g[i];
