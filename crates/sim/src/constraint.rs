@@ -4,9 +4,9 @@
 //! Each constraint contributes a fixed number of rows; each row touches a fixed set of
 //! scalar velocity unknowns (its *pattern*), decided once in `Model::compile`, so the
 //! KKT sparsity never changes. Per step, [`Constraint::eval_into`] writes the row
-//! coefficients (in pattern order) and the position error g of each row. Unknowns are
-//! ordered Φ = (ω, q̇ of strand 0, q̇ of strand 1, ...): scalar index 0..3 for ω, then
-//! 3 + 3·(control-point offset) + k.
+//! coefficients (in pattern order) and the position error g of each row. The unknowns
+//! are numbered by `dofs.rs`: ω first, then the free control points; fixed and joined
+//! control points ([`Constraint::met_by_numbering`]) take no rows by default.
 //!
 //! Kinds: attachments to the orbit (origins) and to the globe (insertions, moving with
 //! R(t)); strand-to-strand joints (belly–tendon junctions, coupling-strand ends); sliding
@@ -111,8 +111,6 @@ pub struct ConstraintContext<'a> {
     pub q: Vec<&'a [Vector3<f64>]>,
     /// Knot vectors of every strand.
     pub knots: &'a [UniformKnots],
-    /// First scalar unknown of each strand's velocities.
-    pub dof_offset: &'a [usize],
     /// Globe orientation.
     pub globe_q: nalgebra::UnitQuaternion<f64>,
     /// Globe radius \[m\].
@@ -142,30 +140,54 @@ impl Constraint {
         }
     }
 
+    /// True for the constraints the numbering of the unknowns meets exactly, with no rows
+    /// (`dofs.rs`): a control point fixed to an orbit point, and two control points
+    /// joined.
+    pub fn met_by_numbering(&self) -> bool {
+        matches!(
+            self.kind,
+            ConstraintKind::Fixed {
+                at: StrandPoint::Ctrl { .. },
+                ..
+            } | ConstraintKind::Joint {
+                a: StrandPoint::Ctrl { .. },
+                b: StrandPoint::Ctrl { .. },
+            }
+        )
+    }
+
     /// True for unilateral (active-set) rows.
     pub fn is_unilateral(&self) -> bool {
         matches!(self.kind, ConstraintKind::Contact { .. })
     }
 
     /// The scalar unknowns each row touches, in the order [`Constraint::eval_into`]
-    /// writes their coefficients. `n_ctrl[s]` is the control-point count of strand s.
-    pub fn pattern(&self, knots: &[UniformKnots], dof_offset: &[usize]) -> Vec<Vec<usize>> {
+    /// writes their coefficients; `dof(s, k)` is the first scalar unknown of control
+    /// point k of strand s, `None` for a fixed one (whose column is then `None`: its
+    /// coefficient multiplies a zero velocity).
+    pub fn pattern(
+        &self,
+        knots: &[UniformKnots],
+        dof: &dyn Fn(usize, usize) -> Option<usize>,
+    ) -> Vec<Vec<Option<usize>>> {
+        let col = |strand: usize, ctrl: usize, axis: usize| dof(strand, ctrl).map(|d| d + axis);
         // the scalar columns of the control points a strand point depends on, per axis
-        let point_cols = |p: &StrandPoint, axis: usize| -> Vec<usize> {
+        let point_cols = |p: &StrandPoint, axis: usize| -> Vec<Option<usize>> {
             match *p {
-                StrandPoint::Ctrl { strand, ctrl } => vec![dof_offset[strand] + 3 * ctrl + axis],
+                StrandPoint::Ctrl { strand, ctrl } => vec![col(strand, ctrl, axis)],
                 StrandPoint::Material { strand, u } => {
                     let first = knots[strand].find_span(u);
-                    (0..4)
-                        .map(|k| dof_offset[strand] + 3 * (first + k) + axis)
-                        .collect()
+                    (0..4).map(|k| col(strand, first + k, axis)).collect()
                 }
             }
         };
-        let point_all = |p: &StrandPoint| -> Vec<usize> {
-            let mut v: Vec<usize> = (0..3).flat_map(|axis| point_cols(p, axis)).collect();
-            v.sort_unstable();
-            v
+        // control point major, axis minor (the order of `write_projected`)
+        let point_all = |p: &StrandPoint| -> Vec<Option<usize>> {
+            let cols: Vec<Vec<Option<usize>>> = (0..3).map(|axis| point_cols(p, axis)).collect();
+            (0..cols[0].len())
+                .flat_map(|k| (0..3).map(move |axis| (k, axis)))
+                .map(|(k, axis)| cols[axis][k])
+                .collect()
         };
         match &self.kind {
             ConstraintKind::Fixed { at, .. } => (0..3).map(|axis| point_cols(at, axis)).collect(),
@@ -178,7 +200,7 @@ impl Constraint {
                 .collect(),
             ConstraintKind::Insertion { at, .. } => (0..3)
                 .map(|axis| {
-                    let mut v = vec![0, 1, 2];
+                    let mut v = vec![Some(0), Some(1), Some(2)];
                     v.extend(point_cols(at, axis));
                     v
                 })
@@ -187,10 +209,11 @@ impl Constraint {
             ConstraintKind::Pulley { at, .. } => vec![point_all(at), point_all(at)],
             ConstraintKind::Trochlea { strand, .. } => {
                 let n = knots[*strand].n_ctrl();
-                let cols: Vec<usize> = (0..3 * n).map(|k| dof_offset[*strand] + k).collect();
+                let cols: Vec<Option<usize>> =
+                    (0..3 * n).map(|k| col(*strand, k / 3, k % 3)).collect();
                 vec![cols.clone(), cols]
             }
-            ConstraintKind::GlobeLock => vec![vec![0], vec![1], vec![2]],
+            ConstraintKind::GlobeLock => vec![vec![Some(0)], vec![Some(1)], vec![Some(2)]],
         }
     }
 

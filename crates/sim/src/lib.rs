@@ -23,7 +23,8 @@
 //! - The plant (Model / State / Workspace, STYLE §6.2): [`model`] (`Model::compile`: paths,
 //!   strands, pre-strain, constraints, projection, primary-position settling), [`state`]
 //!   (what a restart needs), [`workspace`] (KKT pattern and scratch), [`constraint`]
-//!   (attachments, joints, sliding, contact, pulleys, trochlea, globe lock).
+//!   (attachments, joints, sliding, contact, pulleys, trochlea, globe lock), [`dofs`]
+//!   (the numbering of the unknowns: fixed and joined control points need no rows).
 //! - One step, top to bottom in [`step`]: forces → M̃ = M − h∂f/∂v − h²∂f/∂q → rhs →
 //!   constraints → [`kkt`] (faer sparse LDLᵀ, refinement) → active set → integrate →
 //!   trochlea tracking. [`simulate`] runs a prescribed-activation simulation (`sim
@@ -42,6 +43,7 @@
 pub mod boxqp;
 pub mod constraint;
 pub mod curves;
+pub mod dofs;
 pub mod error;
 pub mod experiment;
 pub mod firing_rate;

@@ -12,7 +12,10 @@
 //!   tensions (a small bounded minimum-norm problem), and pre-strained rest lengths so that
 //!   at primary position with those activations every belly carries one uniform tension
 //!   and every tendon carries its belly's tension (the plant starts near equilibrium);
-//! - every constraint, with its fixed sparsity pattern, and the flat index tables.
+//! - every constraint, with its fixed sparsity pattern, and the flat index tables: by
+//!   default the origins, the SO tendon ends at the trochlea and the belly–tendon
+//!   junctions are met by the numbering of the unknowns (fixed control points have none,
+//!   joined ones share theirs; [`crate::dofs`]), the other constraints take KKT rows.
 //!
 //! Choices written down here (the paper is silent):
 //! - insertions are projected radially onto the single globe sphere;
@@ -30,6 +33,7 @@ use nalgebra::Vector3;
 
 use crate::constraint::{Constraint, ConstraintKind, StrandPoint, perpendiculars};
 use crate::curves::{FlScaling, ForceLengthCurves, ForceVelocity, MuscleLaw};
+use crate::dofs::ExactGroups;
 use crate::error::{Result, SimError};
 use crate::globe::Globe;
 use crate::path::PrimaryPath;
@@ -212,15 +216,22 @@ pub struct Model {
     pub strands: Vec<StrandInfo>,
     /// The six muscles, in [`MuscleName::ALL`] order.
     pub muscles: Vec<MuscleInfo>,
-    /// All constraints.
+    /// The constraints with KKT rows.
     pub constraints: Vec<Constraint>,
+    /// The constraints met by the numbering of the unknowns instead (fixed and joined
+    /// control points, `dofs.rs`; empty with `numerics.exact_attachments = false`).
+    pub exact: Vec<Constraint>,
+    /// The control-point groups of `exact` (which points share unknowns, which are fixed).
+    pub exact_groups: ExactGroups,
     /// Total number of control points.
     pub n_ctrl: usize,
-    /// First scalar velocity unknown of each strand (ω takes 0..3).
-    pub dof_offset: Vec<usize>,
+    /// First scalar velocity unknown of each control point, flat order (x; y and z
+    /// follow), `None` for a fixed one; ω takes 0..3. See [`Model::dof`].
+    pub ctrl_dof: Vec<Option<usize>>,
     /// Knot vector of each strand (a copy of `strands[s].knots`, for the constraints).
     pub knots: Vec<UniformKnots>,
-    /// Number of scalar velocity unknowns, 3 + 3·n_ctrl (+ 1 for the SO trochlea slide).
+    /// Number of scalar velocity unknowns: 3 for ω, 3 per free control point (joined
+    /// points counted once, fixed ones not at all), + 1 for the SO trochlea slide.
     pub n_dof: usize,
     /// Number of constraint rows.
     pub n_rows: usize,
@@ -629,8 +640,19 @@ impl Model {
             kind: ConstraintKind::GlobeLock,
         });
 
+        // the attachments met by the numbering of the unknowns, and the numbering
+        let (exact, constraints): (Vec<Constraint>, Vec<Constraint>) =
+            if spec.numerics.exact_attachments {
+                constraints
+                    .into_iter()
+                    .partition(Constraint::met_by_numbering)
+            } else {
+                (Vec::new(), constraints)
+            };
+        let offsets: Vec<usize> = strands.iter().map(|s| s.ctrl_offset).collect();
+        let exact_groups = ExactGroups::new(n_ctrl, &offsets, &exact)?;
+        let (ctrl_dof, n_free) = exact_groups.numbering(3);
         // index tables
-        let dof_offset: Vec<usize> = strands.iter().map(|s| 3 + 3 * s.ctrl_offset).collect();
         let mut row_offset = Vec::with_capacity(constraints.len());
         let mut n_rows = 0;
         for c in &constraints {
@@ -644,7 +666,7 @@ impl Model {
         primary_activation.copy_from_slice(&a0);
         let knots = strands.iter().map(|s| s.knots).collect();
         if let Some(t) = trochlea_slide.as_mut() {
-            t.dof = 3 + 3 * n_ctrl;
+            t.dof = 3 + n_free;
         }
         let mut model = Model {
             globe,
@@ -652,10 +674,12 @@ impl Model {
             strands,
             muscles,
             constraints,
+            exact,
+            exact_groups,
             n_ctrl,
             knots,
-            dof_offset,
-            n_dof: 3 + 3 * n_ctrl + usize::from(trochlea_slide.is_some()),
+            ctrl_dof,
+            n_dof: 3 + n_free + usize::from(trochlea_slide.is_some()),
             n_rows,
             row_offset,
             n_trochlea,
@@ -687,6 +711,9 @@ impl Model {
     /// primary state satisfies every constraint.
     fn make_consistent(&mut self, rule: GaussRule) -> Result<()> {
         let mut state = State::primary(self);
+        // the projection moves joined points together and fixed ones not at all: start
+        // them where their constraints want them
+        self.exact_groups.snap(&mut state.q);
         let mut ws = Workspace::new(self)?;
         let violation = project_positions(self, &mut state, &mut ws, 10)?;
         if violation > 1e-9 {
@@ -817,6 +844,12 @@ impl Model {
             Some(t) if t.distal == s => t.scales(state.trochlea_slide).1,
             _ => 1.0,
         }
+    }
+
+    /// First scalar velocity unknown of control point `k` of strand `s` (its x; y and z
+    /// follow), `None` for a fixed control point.
+    pub fn dof(&self, s: usize, k: usize) -> Option<usize> {
+        self.ctrl_dof[self.strands[s].ctrl_offset + k]
     }
 
     /// Index of the constraint named `name`.
@@ -1168,8 +1201,23 @@ mod tests {
         assert_eq!(m.muscles.len(), 6);
         // 3 strands per rectus, SO belly + 2 tendon strands, IO belly, coupling
         assert_eq!(m.strands.len(), 4 * 3 + 3 + 1 + 1);
-        // ω, control points, the SO slide
-        assert_eq!(m.n_dof, 3 + 3 * m.n_ctrl + 1);
+        // ω, the free control points, the SO slide: the 10 origins and the 2 SO tendon
+        // ends at the trochlea are fixed, the 9 belly–tendon junctions shared (two layers
+        // on each rectus tendon, the SO belly on its tendon)
+        assert_eq!(m.exact.len(), 10 + 2 + 9);
+        let fixed = m.ctrl_dof.iter().filter(|d| d.is_none()).count();
+        assert_eq!(fixed, 12);
+        assert_eq!(m.n_dof, 3 + 3 * (m.n_ctrl - 12 - 9) + 1);
+        assert!(m.constraints.iter().all(|c| !c.met_by_numbering()));
+        // the paper's formulation: every attachment a constraint with rows
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/orbit/human_right.toml");
+        let mut spec = ModelSpec::load(&path).unwrap();
+        spec.numerics.exact_attachments = false;
+        let rows = Model::compile(&spec).unwrap();
+        assert!(rows.exact.is_empty());
+        assert_eq!(rows.n_dof, 3 + 3 * rows.n_ctrl + 1);
+        assert_eq!(rows.n_rows, m.n_rows + 3 * m.exact.len());
         // primary activations within bounds
         for a in m.primary_activation {
             assert!((PRIMARY_MIN_ACTIVATION - 1e-12..=1.0).contains(&a), "{a}");

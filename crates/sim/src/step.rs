@@ -201,14 +201,19 @@ pub fn step_driven(
     // assemble_rhs: (M − h ∂f/∂v)Φ + h f without activation, and per muscle ∂/∂a_i
     let n_p = model.n_dof;
     ws.rhs.iter_mut().for_each(|v| *v = 0.0);
-    // rhs_active needs no clearing: the loop below rewrites every entry of its
-    // `active_ranges`, and the entries outside them stay zero from the workspace's start
+    // rhs_active is cleared on its `active_ranges` only: the loop below adds into them
+    // (a joined control point takes the terms of every strand it ends) and nothing else,
+    // so the entries outside them stay zero from the workspace's start
+    for (col, ranges) in ws.rhs_active.iter_mut().zip(&ws.active_ranges) {
+        for r in ranges {
+            col[r.clone()].fill(0.0);
+        }
+    }
     let tau_el = tissue.torque - tissue.d_omega * state.omega;
     for i in 0..3 {
         ws.rhs[i] = inertia * state.omega[i] + h * tau_el[i];
     }
     for (s, info) in model.strands.iter().enumerate() {
-        let off = model.dof_offset[s];
         let n = info.strand.n_ctrl();
         let qd = &state.q_dot[info.ctrl_offset..info.ctrl_offset + n];
         let f = &ws.forces[s];
@@ -220,13 +225,16 @@ pub fn step_driven(
         }
         let muscle = model.strand_activation_index(s);
         for (a, (m, fp)) in mv.iter().zip(&f.passive).enumerate() {
-            let r = off + 3 * a;
+            // a fixed control point has no rows
+            let Some(r) = model.ctrl_dof[info.ctrl_offset + a] else {
+                continue;
+            };
             for (i, v) in (m + fp * h).iter().enumerate() {
-                ws.rhs[r + i] = *v;
+                ws.rhs[r + i] += *v;
             }
             if let Some(mi) = muscle {
                 for (i, v) in (f.active_per_unit_a[a] * h).iter().enumerate() {
-                    ws.rhs_active[mi][r + i] = *v;
+                    ws.rhs_active[mi][r + i] += *v;
                 }
             }
         }
@@ -348,17 +356,14 @@ pub fn step_driven(
     }
     state.omega = Vector3::new(ws.x[0], ws.x[1], ws.x[2]);
     state.globe_q = integrate_orientation(&state.globe_q, &state.omega, h);
-    for (s, info) in model.strands.iter().enumerate() {
-        let off = model.dof_offset[s];
-        for a in 0..info.strand.n_ctrl() {
-            let v = Vector3::new(
-                ws.x[off + 3 * a],
-                ws.x[off + 3 * a + 1],
-                ws.x[off + 3 * a + 2],
-            );
-            state.q_dot[info.ctrl_offset + a] = v;
-            state.q[info.ctrl_offset + a] += v * h;
-        }
+    // (a fixed control point stays where it is; joined ones move by the same velocity,
+    // so they stay together bit for bit)
+    for (i, d) in model.ctrl_dof.iter().enumerate() {
+        let v = d.map_or_else(Vector3::zeros, |d| {
+            Vector3::new(ws.x[d], ws.x[d + 1], ws.x[d + 2])
+        });
+        state.q_dot[i] = v;
+        state.q[i] += v * h;
     }
     if let Some(t) = model.trochlea_slide {
         state.trochlea_slide_dot = ws.x[t.dof];
@@ -481,14 +486,9 @@ pub fn project_positions(
         ws.kkt
             .solve_in_place(&mut ws.x)
             .map_err(|e| renamed(e, model, state))?;
-        for (s, info) in model.strands.iter().enumerate() {
-            let off = model.dof_offset[s];
-            for a in 0..info.strand.n_ctrl() {
-                state.q[info.ctrl_offset + a] += Vector3::new(
-                    ws.x[off + 3 * a],
-                    ws.x[off + 3 * a + 1],
-                    ws.x[off + 3 * a + 2],
-                );
+        for (i, d) in model.ctrl_dof.iter().enumerate() {
+            if let Some(d) = *d {
+                state.q[i] += Vector3::new(ws.x[d], ws.x[d + 1], ws.x[d + 2]);
             }
         }
         track_trochlea(model, state)?;
@@ -516,7 +516,9 @@ fn track_trochlea(model: &Model, state: &mut State) -> Result<()> {
 }
 
 /// The error of every constraint in the current state (largest row, \[m\]); contact
-/// candidates report their penetration (0 when outside the globe).
+/// candidates report their penetration (0 when outside the globe). The constraints met
+/// by the numbering of the unknowns ([`Model::exact`]) follow those with rows: they are
+/// exact (0) in any state the step made from a consistent one.
 pub fn constraint_errors(model: &Model, state: &State, ws: &mut Workspace) -> Vec<(String, f64)> {
     let mut s = state.clone();
     assemble_constraints(
@@ -528,12 +530,46 @@ pub fn constraint_errors(model: &Model, state: &State, ws: &mut Workspace) -> Ve
             lock_globe: false,
         },
     );
-    model
+    let mut errors: Vec<(String, f64)> = model
         .constraints
         .iter()
         .enumerate()
         .map(|(ci, c)| (c.name.clone(), constraint_error(model, ws, ci)))
-        .collect()
+        .collect();
+    let ctx = constraint_context(model, state);
+    for c in &model.exact {
+        let n_values = c
+            .pattern(&model.knots, &|_, _| Some(0))
+            .iter()
+            .map(Vec::len)
+            .sum();
+        let (mut values, mut g) = (vec![0.0; n_values], vec![0.0; c.n_rows()]);
+        c.eval_into(
+            &ctx,
+            RowsOut {
+                values: &mut values,
+                g: &mut g,
+            },
+        );
+        errors.push((
+            c.name.clone(),
+            g.iter().map(|x| x.abs()).fold(0.0, f64::max),
+        ));
+    }
+    errors
+}
+
+/// The geometry the constraints read from `state`.
+fn constraint_context<'a>(model: &'a Model, state: &'a State) -> ConstraintContext<'a> {
+    ConstraintContext {
+        q: (0..model.strands.len())
+            .map(|s| state.strand_q(model, s))
+            .collect(),
+        knots: &model.knots,
+        globe_q: state.globe_q,
+        radius: model.globe.radius,
+        trochlea_u: &state.trochlea_u,
+    }
 }
 
 /// Evaluates every constraint row (coefficients into the KKT values, errors into `ws.g`)
@@ -557,17 +593,7 @@ fn evaluate_constraints(
     write_kkt: bool,
 ) {
     if !ws.constraints_at.matches(state) {
-        let q: Vec<&[nalgebra::Vector3<f64>]> = (0..model.strands.len())
-            .map(|s| state.strand_q(model, s))
-            .collect();
-        let ctx = ConstraintContext {
-            q,
-            knots: &model.knots,
-            dof_offset: &model.dof_offset,
-            globe_q: state.globe_q,
-            radius: model.globe.radius,
-            trochlea_u: &state.trochlea_u,
-        };
+        let ctx = constraint_context(model, state);
         for (ci, c) in model.constraints.iter().enumerate() {
             let r0 = model.row_offset[ci];
             c.eval_into(
@@ -596,8 +622,17 @@ fn evaluate_constraints(
         ws.row_active[r0..r0 + c.n_rows()].fill(active);
         if write_kkt {
             let values = ws.kkt.values_mut();
-            for (slot, v) in ws.g_slots[ci].iter().zip(&ws.row_values[ci]) {
-                values[*slot] = if active { v * model.opt.row_scale } else { 0.0 };
+            let slots = &ws.g_slots[ci];
+            let coef = |v: &f64| if active { v * model.opt.row_scale } else { 0.0 };
+            // entries of a fixed control point have no slot; entries that share one (two
+            // strand points of a row on a joined control point) add up
+            for slot in slots.iter().filter(|s| **s != NO_SLOT) {
+                values[*slot] = 0.0;
+            }
+            for (slot, v) in slots.iter().zip(&ws.row_values[ci]) {
+                if *slot != NO_SLOT {
+                    values[*slot] += coef(v);
+                }
             }
         }
     }
@@ -658,9 +693,10 @@ fn dof_name(model: &Model, k: usize) -> String {
         return "SO trochlea slide".into();
     }
     for (s, info) in model.strands.iter().enumerate() {
-        let off = model.dof_offset[s];
-        if k >= off && k < off + 3 * info.strand.n_ctrl() {
-            return format!("{} control point {}", info.strand.name(), (k - off) / 3);
+        for a in 0..info.strand.n_ctrl() {
+            if model.dof(s, a).is_some_and(|d| (d..d + 3).contains(&k)) {
+                return format!("{} control point {a}", info.strand.name());
+            }
         }
     }
     format!("unknown {k}")

@@ -43,9 +43,11 @@ pub struct Workspace {
     /// The SO slide coordinate's slots: its diagonal, and its coupling to every scalar
     /// unknown of the two SO tendon strands: (strand, local scalar index, slot).
     pub slide_slots: Option<(usize, Vec<SlideCoupling>)>,
-    /// Scalar columns of each constraint's rows.
-    pub patterns: Vec<Vec<Vec<usize>>>,
-    /// KKT value slot of each constraint row entry, concatenated per constraint.
+    /// Scalar columns of each constraint's rows (`None` for a fixed control point).
+    pub patterns: Vec<Vec<Vec<Option<usize>>>>,
+    /// KKT value slot of each constraint row entry, concatenated per constraint
+    /// ([`NO_SLOT`] for an entry of a fixed control point; entries of strand points
+    /// sharing an unknown share a slot, their coefficients are summed).
     pub g_slots: Vec<Vec<usize>>,
     /// Slot of each dual row's diagonal.
     pub dual_diag_slots: Vec<usize>,
@@ -147,7 +149,6 @@ impl Workspace {
         // strand bands: 3x3 blocks for control points within 3 of each other
         let mut strand_slots = Vec::with_capacity(model.strands.len());
         for (s, info) in model.strands.iter().enumerate() {
-            let off = model.dof_offset[s];
             let n = info.strand.n_ctrl();
             let mut slots = Vec::new();
             for a in 0..n {
@@ -157,11 +158,14 @@ impl Workspace {
                         k: b - a,
                         slots: [NO_SLOT; 9],
                     };
-                    for i in 0..3 {
-                        for j in 0..3 {
-                            let (r, c) = (3 * a + i, 3 * b + j);
-                            if r <= c {
-                                blk.slots[3 * i + j] = pat.add(off + r, off + c);
+                    // a fixed control point has no rows or columns; a diagonal block is
+                    // stored as its upper triangle
+                    if let (Some(ra), Some(cb)) = (model.dof(s, a), model.dof(s, b)) {
+                        for i in 0..3 {
+                            for j in 0..3 {
+                                if b > a || i <= j {
+                                    blk.slots[3 * i + j] = pat.add(ra + i, cb + j);
+                                }
                             }
                         }
                     }
@@ -176,7 +180,9 @@ impl Workspace {
             let mut cpl = Vec::new();
             for s in [t.proximal, t.distal] {
                 for k in 0..3 * model.strands[s].strand.n_ctrl() {
-                    cpl.push((s, k, pat.add(model.dof_offset[s] + k, t.dof)));
+                    if let Some(d) = model.dof(s, k / 3) {
+                        cpl.push((s, k, pat.add(d + k % 3, t.dof)));
+                    }
                 }
             }
             (diag, cpl)
@@ -187,12 +193,12 @@ impl Workspace {
         let mut row_values = Vec::with_capacity(model.constraints.len());
         let mut dual_diag_slots = vec![0; n_d];
         for (ci, c) in model.constraints.iter().enumerate() {
-            let rows = c.pattern(&model.knots, &model.dof_offset);
+            let rows = c.pattern(&model.knots, &|s, k| model.dof(s, k));
             let mut slots = Vec::new();
             for (r, cols) in rows.iter().enumerate() {
                 let row = n_p + model.row_offset[ci] + r;
-                for &col in cols {
-                    slots.push(pat.add(row, col));
+                for col in cols {
+                    slots.push(col.map_or(NO_SLOT, |col| pat.add(row, col)));
                 }
                 dual_diag_slots[model.row_offset[ci] + r] = pat.add(row, row);
             }
@@ -218,6 +224,7 @@ impl Workspace {
         for e in g_slots
             .iter_mut()
             .flatten()
+            .filter(|e| **e != NO_SLOT)
             .chain(dual_diag_slots.iter_mut())
         {
             *e = slot(*e);
@@ -242,15 +249,19 @@ impl Workspace {
             x: vec![0.0; dim],
             rhs_active: vec![vec![0.0; dim]; 6],
             active_ranges: std::array::from_fn(|mi| {
+                // the unknowns of muscle mi's contractile strands, merged into ranges
+                let mut first: Vec<usize> = (0..model.strands.len())
+                    .filter(|&s| model.strand_activation_index(s) == Some(mi))
+                    .flat_map(|s| (0..model.strands[s].strand.n_ctrl()).map(move |k| (s, k)))
+                    .filter_map(|(s, k)| model.dof(s, k))
+                    .collect();
+                first.sort_unstable();
+                first.dedup();
                 let mut ranges: Vec<std::ops::Range<usize>> = Vec::new();
-                for (s, info) in model.strands.iter().enumerate() {
-                    if model.strand_activation_index(s) != Some(mi) {
-                        continue;
-                    }
-                    let r = model.dof_offset[s]..model.dof_offset[s] + 3 * info.strand.n_ctrl();
+                for d in first {
                     match ranges.last_mut() {
-                        Some(last) if last.end == r.start => last.end = r.end,
-                        _ => ranges.push(r),
+                        Some(last) if last.end == d => last.end = d + 3,
+                        _ => ranges.push(d..d + 3),
                     }
                 }
                 ranges

@@ -506,3 +506,62 @@ fn velocities_are_affine_in_the_activations() {
         s2 = s1.clone();
     }
 }
+
+/// The attachments met by the numbering of the unknowns (the default: fixed control
+/// points without unknowns, joined ones sharing theirs) are the same physics as the
+/// paper's constraint rows: an LR step and an SO step move the eye of both models alike
+/// (within 3e-5 of the movement; measured 2.5e-7 for LR, 3e-6 for SO: the two differ
+/// only by the rows' Baumgarte correction and regularisation, and by the rest shapes the
+/// compile projects), and the default
+/// keeps the joined points together and the fixed ones in place bit for bit. A wrong
+/// shared row (a missing strand's force at a junction), a dropped fixed-point coupling or
+/// a moved origin would break one of these.
+#[test]
+fn exact_attachments_match_constraint_rows() {
+    let exact = model();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/orbit/human_right.toml");
+    let mut spec = ModelSpec::load(&path).unwrap();
+    spec.numerics.exact_attachments = false;
+    let rows = Model::compile(&spec).unwrap();
+    assert!(exact.n_dof + exact.n_rows < rows.n_dof + rows.n_rows);
+    for muscle in [MuscleName::LR, MuscleName::SO] {
+        let mut a = exact.primary_activation;
+        a[muscle.index()] = 0.3;
+        let (se, _) = run(&exact, a, 300);
+        let mut a = rows.primary_activation;
+        a[muscle.index()] = 0.3;
+        let (sr, _) = run(&rows, a, 300);
+        let (fe, fr) = (to_fick(&se.globe_q), to_fick(&sr.globe_q));
+        let moved = se.globe_q.angle().to_degrees();
+        assert!(moved > 1.0, "{muscle}: the eye moved only {moved} deg");
+        for (e, r) in [
+            (fe.h_deg, fr.h_deg),
+            (fe.v_deg, fr.v_deg),
+            (fe.t_deg, fr.t_deg),
+        ] {
+            assert!(
+                (e - r).abs() < 3e-5 * moved,
+                "{muscle}: exact {fe:?} vs rows {fr:?}"
+            );
+        }
+        // every attachment holds exactly in the default model
+        let s0 = State::primary(&exact);
+        let mut snapped = se.q.clone();
+        exact.exact_groups.snap(&mut snapped);
+        assert_eq!(snapped, se.q, "{muscle}: an attachment came apart");
+        for (i, d) in exact.ctrl_dof.iter().enumerate() {
+            if d.is_none() {
+                assert_eq!(se.q[i], s0.q[i], "{muscle}: fixed control point {i} moved");
+            }
+        }
+    }
+    let mut ws = Workspace::new(&exact).unwrap();
+    let names: Vec<String> = constraint_errors(&exact, &State::primary(&exact), &mut ws)
+        .into_iter()
+        .map(|(n, _)| n)
+        .collect();
+    assert!(
+        names.contains(&"LR orbital layer origin".to_string()),
+        "{names:?}"
+    );
+}
