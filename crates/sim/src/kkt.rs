@@ -1253,6 +1253,52 @@ mod tests {
         }
     }
 
+    /// The supernodal multi-RHS solve gives each lane exactly what a single solve gives
+    /// (the same operations per lane, side by side), for lanes that start late, early,
+    /// together or never, in every position: the innervation solver's sensitivities
+    /// and its guess do not depend on which lanes are solved together.
+    #[test]
+    fn late_starting_right_hand_sides_match_single_solves_exactly() {
+        let sys = RandomKkt::new(120, 50, 12);
+        let (mut solver, slots) = sys.build(KktMethod::Supernodal).unwrap();
+        RandomKkt::load(&mut solver, &slots, &sys.values());
+        solver.factor().unwrap();
+        let n = solver.dim();
+        let dense = |k: usize| -> Vec<f64> {
+            (0..n)
+                .map(|i| ((i * 7 + k * 13) % 11) as f64 - 5.0)
+                .collect()
+        };
+        let unit = |i: usize| -> Vec<f64> {
+            let mut v = vec![0.0; n];
+            v[i] = 1.0;
+            v
+        };
+        let cases: Vec<[Vec<f64>; 4]> = vec![
+            [unit(n - 1), unit(n - 2), unit(n - 3), dense(0)],
+            [dense(1), unit(n - 1), unit(60), unit(n / 2)],
+            [unit(n - 1), vec![0.0; n], unit(3), unit(n - 4)],
+            [dense(2), dense(3), unit(n - 1), vec![0.0; n]],
+            [vec![0.0; n], vec![0.0; n], vec![0.0; n], unit(n - 5)],
+            [unit(0), unit(n - 1), unit(n - 1), unit(1)],
+        ];
+        for (ci, mut cols) in cases.into_iter().enumerate() {
+            let mut one = cols.clone();
+            for c in &mut one {
+                solver.solve_unrefined_in_place(c).unwrap();
+            }
+            solver
+                .solve_unrefined_many(&mut cols, &mut Vec::new())
+                .unwrap();
+            for (k, (a, b)) in cols.iter().zip(&one).enumerate() {
+                assert!(
+                    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits() || x == y),
+                    "case {ci}, lane {k}"
+                );
+            }
+        }
+    }
+
     /// The supernodal plan regroups the scheduled factorisation's arithmetic: on
     /// strand-like systems whose supernodes span every kernel (widths 1 to 4 unrolled,
     /// wider ones generic) both give the same solves to rounding.
