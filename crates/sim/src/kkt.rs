@@ -1224,6 +1224,22 @@ mod tests {
         }
     }
 
+    /// `cols` solved one at a time and in one pass: (one at a time, in one pass).
+    fn solved_alone_and_together<const M: usize>(
+        solver: &mut KktSolver,
+        cols: &[Vec<f64>; M],
+    ) -> ([Vec<f64>; M], [Vec<f64>; M]) {
+        let mut one = cols.clone();
+        for c in &mut one {
+            solver.solve_unrefined_in_place(c).unwrap();
+        }
+        let mut many = cols.clone();
+        solver
+            .solve_unrefined_many(&mut many, &mut Vec::new())
+            .unwrap();
+        (one, many)
+    }
+
     /// Several right-hand sides in one pass give what one-at-a-time solves give.
     #[test]
     fn many_right_hand_sides_match_single_solves() {
@@ -1240,13 +1256,7 @@ mod tests {
             });
             cols[1].iter_mut().for_each(|v| *v = 0.0);
             cols[1][4] = 1.0;
-            let mut one = cols.clone();
-            for c in &mut one {
-                solver.solve_unrefined_in_place(c).unwrap();
-            }
-            solver
-                .solve_unrefined_many(&mut cols, &mut Vec::new())
-                .unwrap();
+            let (one, cols) = solved_alone_and_together(&mut solver, &cols);
             for (a, b) in cols.iter().zip(&one) {
                 assert!(rel_diff(a, b) < 1e-12, "{method:?}: {:e}", rel_diff(a, b));
             }
@@ -1282,17 +1292,13 @@ mod tests {
             [vec![0.0; n], vec![0.0; n], vec![0.0; n], unit(n - 5)],
             [unit(0), unit(n - 1), unit(n - 1), unit(1)],
         ];
-        for (ci, mut cols) in cases.into_iter().enumerate() {
-            let mut one = cols.clone();
-            for c in &mut one {
-                solver.solve_unrefined_in_place(c).unwrap();
-            }
-            solver
-                .solve_unrefined_many(&mut cols, &mut Vec::new())
-                .unwrap();
+        for (ci, cols) in cases.iter().enumerate() {
+            let (one, cols) = solved_alone_and_together(&mut solver, cols);
             for (k, (a, b)) in cols.iter().zip(&one).enumerate() {
                 assert!(
-                    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits() || x == y),
+                    a.iter()
+                        .zip(b)
+                        .all(|(x, y)| x.to_bits() == y.to_bits() || x == y),
                     "case {ci}, lane {k}"
                 );
             }
