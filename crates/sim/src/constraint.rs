@@ -347,10 +347,10 @@ impl std::ops::Deref for Weights {
     }
 }
 
-/// Coefficients of eᵀ·ṗ for a strand point, in the sorted pattern order of
+/// Coefficients of eᵀ·ṗ for a strand point, in the pattern order of
 /// [`Constraint::pattern`] (control point major, axis minor).
 fn write_projected(values: &mut [f64], w: &[f64], e: &Vector3<f64>) {
-    // the sorted pattern is (ctrl0: x, y, z), (ctrl1: x, y, z), ...
+    // the pattern is (ctrl0: x, y, z), (ctrl1: x, y, z), ...
     for (k, wk) in w.iter().enumerate() {
         for axis in 0..3 {
             values[3 * k + axis] = wk * e[axis];

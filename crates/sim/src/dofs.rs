@@ -63,6 +63,11 @@ impl ExactGroups {
                 )),
             }
         };
+        // the strands each group has a point on (a group may hold one point per strand:
+        // two points of one strand sharing unknowns would fold the strand's band onto
+        // itself)
+        let strand_of = |i: usize| ctrl_offset.partition_point(|&o| o <= i).saturating_sub(1);
+        let mut strands: Vec<Vec<usize>> = (0..n_ctrl).map(|i| vec![strand_of(i)]).collect();
         let mut targets = Vec::new();
         for c in exact {
             match &c.kind {
@@ -72,8 +77,21 @@ impl ExactGroups {
                         find(&mut parent, flat(c, a)?),
                         find(&mut parent, flat(c, b)?),
                     );
+                    if ra == rb {
+                        continue;
+                    }
+                    if strands[ra].iter().any(|s| strands[rb].contains(s)) {
+                        return Err(SimError::model(
+                            &c.name,
+                            "joins two control points of one strand (directly or through \
+                             other joints)",
+                        ));
+                    }
                     // the smaller index represents the group
-                    parent[ra.max(rb)] = ra.min(rb);
+                    let (keep, gone) = (ra.min(rb), ra.max(rb));
+                    parent[gone] = keep;
+                    let moved = std::mem::take(&mut strands[gone]);
+                    strands[keep].extend(moved);
                 }
                 _ => return Err(SimError::model(&c.name, "not met by the numbering")),
             }
@@ -209,6 +227,18 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("far"), "{e}");
+        // two points of one strand in one group, directly or through a third strand
+        let same = [joint("self", ctrl(0, 0), ctrl(0, 3))];
+        let e = ExactGroups::new(8, &[0, 4], &same).unwrap_err().to_string();
+        assert!(e.contains("self") && e.contains("one strand"), "{e}");
+        let chain = [
+            joint("j1", ctrl(0, 3), ctrl(1, 0)),
+            joint("j2", ctrl(1, 0), ctrl(0, 2)),
+        ];
+        let e = ExactGroups::new(8, &[0, 4], &chain)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("j2"), "{e}");
         let lock = [Constraint {
             name: "lock".into(),
             kind: ConstraintKind::GlobeLock,

@@ -536,25 +536,8 @@ pub fn constraint_errors(model: &Model, state: &State, ws: &mut Workspace) -> Ve
         .enumerate()
         .map(|(ci, c)| (c.name.clone(), constraint_error(model, ws, ci)))
         .collect();
-    let ctx = constraint_context(model, state);
-    for c in &model.exact {
-        let n_values = c
-            .pattern(&model.knots, &|_, _| Some(0))
-            .iter()
-            .map(Vec::len)
-            .sum();
-        let (mut values, mut g) = (vec![0.0; n_values], vec![0.0; c.n_rows()]);
-        c.eval_into(
-            &ctx,
-            RowsOut {
-                values: &mut values,
-                g: &mut g,
-            },
-        );
-        errors.push((
-            c.name.clone(),
-            g.iter().map(|x| x.abs()).fold(0.0, f64::max),
-        ));
+    for (c, e) in model.exact.iter().zip(&ws.g_exact) {
+        errors.push((c.name.clone(), *e));
     }
     errors
 }
@@ -603,6 +586,20 @@ fn evaluate_constraints(
                     g: &mut ws.g[r0..r0 + c.n_rows()],
                 },
             );
+        }
+        // the constraints met by the numbering: exact in the step's own states, measured
+        // so that a state made elsewhere that breaks them is reported, not hidden (each
+        // is between control points: at most 2 coefficients per row)
+        for (e, c) in ws.g_exact.iter_mut().zip(&model.exact) {
+            let (mut values, mut g) = ([0.0; 6], [0.0; 3]);
+            c.eval_into(
+                &ctx,
+                RowsOut {
+                    values: &mut values,
+                    g: &mut g,
+                },
+            );
+            *e = g.iter().map(|x| x.abs()).fold(0.0, f64::max);
         }
         ws.constraints_at.record(state);
     }
@@ -653,16 +650,22 @@ fn constraint_error(model: &Model, ws: &Workspace, ci: usize) -> f64 {
     }
 }
 
-/// The constraint with the largest error (active bilateral rows and penetrating contacts).
+/// The constraint with the largest error (active bilateral rows, penetrating contacts
+/// and the constraints met by the numbering).
 fn worst_violation(model: &Model, ws: &Workspace) -> (String, f64) {
-    let mut worst = (String::new(), 0.0);
-    for ci in 0..model.constraints.len() {
-        let e = constraint_error(model, ws, ci);
+    let errors = (0..model.constraints.len())
+        .map(|ci| constraint_error(model, ws, ci))
+        .chain(ws.g_exact.iter().copied());
+    let mut worst = (None, 0.0);
+    for (k, e) in errors.enumerate() {
         if e > worst.1 || !e.is_finite() {
-            worst = (model.constraints[ci].name.clone(), e);
+            worst = (Some(k), e);
         }
     }
-    worst
+    let name = worst
+        .0
+        .and_then(|k| model.constraints.iter().chain(&model.exact).nth(k));
+    (name.map_or_else(String::new, |c| c.name.clone()), worst.1)
 }
 
 /// Σ aᵢ·bᵢ in four interleaved partial sums (element i into sum i mod 4), then

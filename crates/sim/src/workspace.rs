@@ -16,7 +16,8 @@ pub type SlideCoupling = (usize, usize, usize);
 
 /// The KKT value slots of one stored 3×3 block (a, a + k) of a strand's band: entry
 /// (i, j) of the block at `slots[3·i + j]`, [`NO_SLOT`] for the lower triangle of a
-/// diagonal block (stored once, as its transpose).
+/// diagonal block (stored once, as its transpose) and for every entry of a block with a
+/// fixed control point (which has no unknowns).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BlockSlots {
     /// Block row (control point).
@@ -56,6 +57,9 @@ pub struct Workspace {
     pub(crate) row_values: Vec<Vec<f64>>,
     /// Position error per row \[m\] (likewise).
     pub(crate) g: Vec<f64>,
+    /// Largest position error of each constraint met by the numbering
+    /// ([`Model::exact`]) \[m\]: 0 in any state the step made from a consistent one.
+    pub(crate) g_exact: Vec<f64>,
     /// Whether each row is active this step.
     pub row_active: Vec<bool>,
     /// Strand force buffers.
@@ -65,8 +69,8 @@ pub struct Workspace {
     /// Per-muscle right-hand-side columns ∂rhs/∂a_i (primal rows only).
     pub rhs_active: Vec<Vec<f64>>,
     /// Where each `rhs_active[i]` can be non-zero: the scalar unknowns of muscle i's
-    /// contractile strands, as merged ranges. The step writes all of them every step and
-    /// nothing else, so the dot products and sums over a column only visit these.
+    /// contractile strands, as merged ranges. The step clears and adds into them every
+    /// step and nothing else, so the dot products and sums over a column only visit these.
     pub active_ranges: [Vec<std::ops::Range<usize>>; 6],
     /// When the step solves for the activations: the globe rows of K⁻¹ (y_k = K⁻¹ e_k,
     /// k = 0..3), whose dot products with the right-hand sides are v_f and H_x, and
@@ -240,6 +244,7 @@ impl Workspace {
             dual_diag_slots,
             row_values,
             g: vec![0.0; n_d],
+            g_exact: vec![0.0; model.exact.len()],
             row_active: vec![true; n_d],
             forces: model
                 .strands

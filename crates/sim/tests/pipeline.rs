@@ -556,12 +556,29 @@ fn exact_attachments_match_constraint_rows() {
         }
     }
     let mut ws = Workspace::new(&exact).unwrap();
-    let names: Vec<String> = constraint_errors(&exact, &State::primary(&exact), &mut ws)
-        .into_iter()
-        .map(|(n, _)| n)
-        .collect();
+    let errors = constraint_errors(&exact, &State::primary(&exact), &mut ws);
+    let origin = errors.iter().find(|(n, _)| n == "LR orbital layer origin");
+    assert_eq!(origin.map(|o| o.1), Some(0.0), "{errors:?}");
+    // a state made elsewhere that breaks an attachment is reported, not hidden: the
+    // step keeps the junction's points moving together but cannot rejoin them
+    let mut broken = State::primary(&exact);
+    let tendon = exact.muscles[MuscleName::LR.index()].tendon.unwrap();
+    broken.q[exact.strands[tendon].ctrl_offset].x += 1e-4;
+    let errors = constraint_errors(&exact, &broken, &mut ws);
+    let junction = errors
+        .iter()
+        .find(|(n, _)| n == "LR orbital layer junction");
     assert!(
-        names.contains(&"LR orbital layer origin".to_string()),
-        "{names:?}"
+        junction.is_some_and(|j| (j.1 - 1e-4).abs() < 1e-12),
+        "{junction:?}"
+    );
+    let input = StepInput {
+        activation: exact.primary_activation,
+        lock_globe: false,
+    };
+    let r = step(&exact, &mut broken, &mut ws, &input).unwrap();
+    assert!(
+        (r.max_violation - 1e-4).abs() < 1e-12 && r.worst_constraint.contains("junction"),
+        "{r:?}"
     );
 }
