@@ -1209,15 +1209,8 @@ mod tests {
         assert_eq!(fixed, 12);
         assert_eq!(m.n_dof, 3 + 3 * (m.n_ctrl - 12 - 9) + 1);
         assert!(m.constraints.iter().all(|c| !c.met_by_numbering()));
-        // the paper's formulation: every attachment a constraint with rows
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../datasets/orbit/human_right.toml");
-        let mut spec = ModelSpec::load(&path).unwrap();
-        spec.numerics.exact_attachments = false;
-        let rows = Model::compile(&spec).unwrap();
-        assert!(rows.exact.is_empty());
-        assert_eq!(rows.n_dof, 3 + 3 * rows.n_ctrl + 1);
-        assert_eq!(rows.n_rows, m.n_rows + 3 * m.exact.len());
+        // (the paper's formulation, every attachment with rows, is compiled and its
+        // tables checked in the pipeline test `exact_attachments_match_constraint_rows`)
         // primary activations within bounds
         for a in m.primary_activation {
             assert!((PRIMARY_MIN_ACTIVATION - 1e-12..=1.0).contains(&a), "{a}");

@@ -523,6 +523,11 @@ fn exact_attachments_match_constraint_rows() {
     let mut spec = ModelSpec::load(&path).unwrap();
     spec.numerics.exact_attachments = false;
     let rows = Model::compile(&spec).unwrap();
+    // the paper's formulation: every attachment a constraint with 3 rows, every control
+    // point with its own unknowns
+    assert!(rows.exact.is_empty());
+    assert_eq!(rows.n_dof, 3 + 3 * rows.n_ctrl + 1);
+    assert_eq!(rows.n_rows, exact.n_rows + 3 * exact.exact.len());
     assert!(exact.n_dof + exact.n_rows < rows.n_dof + rows.n_rows);
     for muscle in [MuscleName::LR, MuscleName::SO] {
         let mut a = exact.primary_activation;
