@@ -5,8 +5,10 @@
 //! scalar velocity unknowns (its *pattern*), decided once in `Model::compile`, so the
 //! KKT sparsity never changes. Per step, [`Constraint::eval_into`] writes the row
 //! coefficients (in pattern order) and the position error g of each row. The unknowns
-//! are numbered by `dofs.rs`: ω first, then the free control points; fixed and joined
-//! control points ([`Constraint::met_by_numbering`]) take no rows by default.
+//! are numbered by `dofs.rs`: ω first, then the free control points; fixed, joined and
+//! inserted control points ([`Constraint::met_by_numbering`]) take no rows by default (a
+//! row touching an inserted point has its coefficients there moved onto ω by the
+//! workspace, `dofs.rs`).
 //!
 //! Kinds: attachments to the orbit (origins) and to the globe (insertions, moving with
 //! R(t)); strand-to-strand joints (belly–tendon junctions, coupling-strand ends); sliding
@@ -141,8 +143,8 @@ impl Constraint {
     }
 
     /// True for the constraints the numbering of the unknowns meets exactly, with no rows
-    /// (`dofs.rs`): a control point fixed to an orbit point, and two control points
-    /// joined.
+    /// (`dofs.rs`): a control point fixed to an orbit point, two control points joined,
+    /// and a control point inserted on the globe.
     pub fn met_by_numbering(&self) -> bool {
         matches!(
             self.kind,
@@ -152,6 +154,9 @@ impl Constraint {
             } | ConstraintKind::Joint {
                 a: StrandPoint::Ctrl { .. },
                 b: StrandPoint::Ctrl { .. },
+            } | ConstraintKind::Insertion {
+                at: StrandPoint::Ctrl { .. },
+                ..
             }
         )
     }
@@ -251,7 +256,7 @@ impl Constraint {
             ConstraintKind::Insertion { at, r_body } => {
                 // d/dt (p − R r) = ṗ − ω × (R r) = ṗ + [R r]× ω
                 let (p, w) = strand_point(ctx, at);
-                let r = ctx.globe_q * r_body;
+                let r = crate::dofs::globe_point(&ctx.globe_q, r_body);
                 let rx = r.cross_matrix();
                 let mut k = 0;
                 for axis in 0..3 {

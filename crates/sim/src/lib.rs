@@ -24,7 +24,8 @@
 //!   strands, pre-strain, constraints, projection, primary-position settling), [`state`]
 //!   (what a restart needs), [`workspace`] (KKT pattern and scratch), [`constraint`]
 //!   (attachments, joints, sliding, contact, pulleys, trochlea, globe lock), [`dofs`]
-//!   (the numbering of the unknowns: fixed and joined control points need no rows).
+//!   (the numbering of the unknowns: fixed, joined and inserted control points need no
+//!   rows).
 //! - One step, top to bottom in [`step`]: forces → M̃ = M − h∂f/∂v − h²∂f/∂q → rhs →
 //!   constraints → [`kkt`] (faer sparse LDLᵀ, refinement) → active set → integrate →
 //!   trochlea tracking. [`simulate`] runs a prescribed-activation simulation (`sim

@@ -33,7 +33,7 @@ use nalgebra::Vector3;
 
 use crate::constraint::{Constraint, ConstraintKind, StrandPoint, perpendiculars};
 use crate::curves::{FlScaling, ForceLengthCurves, ForceVelocity, MuscleLaw};
-use crate::dofs::ExactGroups;
+use crate::dofs::{CtrlDof, ExactGroups};
 use crate::error::{Result, SimError};
 use crate::globe::Globe;
 use crate::path::PrimaryPath;
@@ -218,16 +218,19 @@ pub struct Model {
     pub muscles: Vec<MuscleInfo>,
     /// The constraints with KKT rows.
     pub constraints: Vec<Constraint>,
-    /// The constraints met by the numbering of the unknowns instead (fixed and joined
-    /// control points, `dofs.rs`; empty with `numerics.exact_attachments = false`).
+    /// The constraints met by the numbering of the unknowns instead (fixed, joined and
+    /// inserted control points, `dofs.rs`; empty with `numerics.exact_attachments =
+    /// false`).
     pub exact: Vec<Constraint>,
-    /// The control-point groups of `exact` (which points share unknowns, which are fixed).
+    /// The control-point groups of `exact` (which points share unknowns, which are fixed,
+    /// which move with the globe).
     pub exact_groups: ExactGroups,
     /// Total number of control points.
     pub n_ctrl: usize,
-    /// First scalar velocity unknown of each control point, flat order (x; y and z
-    /// follow), `None` for a fixed one; ω takes 0..3. See [`Model::dof`].
-    pub ctrl_dof: Vec<Option<usize>>,
+    /// What carries each control point's velocity, flat order: its first scalar
+    /// unknown (x; y and z follow), nothing (fixed), or the globe (inserted); ω takes
+    /// 0..3. See [`Model::dof`].
+    pub ctrl_dof: Vec<CtrlDof>,
     /// Knot vector of each strand (a copy of `strands[s].knots`, for the constraints).
     pub knots: Vec<UniformKnots>,
     /// Number of scalar velocity unknowns: 3 for ω, 3 per free control point (joined
@@ -713,7 +716,7 @@ impl Model {
         let mut state = State::primary(self);
         // the projection moves joined points together and fixed ones not at all: start
         // them where their constraints want them
-        self.exact_groups.snap(&mut state.q);
+        self.exact_groups.snap(&mut state.q, &state.globe_q);
         let mut ws = Workspace::new(self)?;
         let violation = project_positions(self, &mut state, &mut ws, 10)?;
         if violation > 1e-9 {
@@ -846,9 +849,15 @@ impl Model {
         }
     }
 
-    /// First scalar velocity unknown of control point `k` of strand `s` (its x; y and z
-    /// follow), `None` for a fixed control point.
+    /// The first column control point `k` of strand `s` has its velocity in (its x; y
+    /// and z follow): its own unknowns, ω's (0) for a point on the globe, `None` for a
+    /// fixed control point. See [`Model::ctrl`].
     pub fn dof(&self, s: usize, k: usize) -> Option<usize> {
+        self.ctrl(s, k).column()
+    }
+
+    /// What carries the velocity of control point `k` of strand `s`.
+    pub fn ctrl(&self, s: usize, k: usize) -> CtrlDof {
         self.ctrl_dof[self.strands[s].ctrl_offset + k]
     }
 
@@ -1203,11 +1212,15 @@ mod tests {
         assert_eq!(m.strands.len(), 4 * 3 + 3 + 1 + 1);
         // ω, the free control points, the SO slide: the 10 origins and the 2 SO tendon
         // ends at the trochlea are fixed, the 9 belly–tendon junctions shared (two layers
-        // on each rectus tendon, the SO belly on its tendon)
-        assert_eq!(m.exact.len(), 10 + 2 + 9);
-        let fixed = m.ctrl_dof.iter().filter(|d| d.is_none()).count();
+        // on each rectus tendon, the SO belly on its tendon), the 6 insertions move with
+        // the globe
+        assert_eq!(m.exact.len(), 10 + 2 + 9 + 6);
+        let fixed = m.ctrl_dof.iter().filter(|d| **d == CtrlDof::Fixed).count();
         assert_eq!(fixed, 12);
-        assert_eq!(m.n_dof, 3 + 3 * (m.n_ctrl - 12 - 9) + 1);
+        let on_globe = m.ctrl_dof.iter().filter(|d| d.globe().is_some()).count();
+        assert_eq!(on_globe, 6);
+        assert_eq!(m.exact_groups.globe_points().len(), 6);
+        assert_eq!(m.n_dof, 3 + 3 * (m.n_ctrl - 12 - 9 - 6) + 1);
         assert!(m.constraints.iter().all(|c| !c.met_by_numbering()));
         // (the paper's formulation, every attachment with rows, is compiled and its
         // tables checked in the pipeline test `exact_attachments_match_constraint_rows`)

@@ -267,9 +267,10 @@ pub struct NumericsSpec {
     pub gauss_points_per_span: usize,
     /// Baumgarte stabilisation weight β \[1\] (constraint error corrected as −β/h·g).
     pub baumgarte_beta: f64,
-    /// Whether fixed and joined control points (the origins, the SO tendon ends at the
-    /// trochlea, the belly–tendon junctions) are met by the numbering of the unknowns
-    /// (`true`, the default: no rows, the points fixed or shared exactly) or by
+    /// Whether fixed, joined and inserted control points (the origins, the SO tendon ends
+    /// at the trochlea, the belly–tendon junctions, the insertions on the globe) are met by
+    /// the numbering of the unknowns (`true`, the default: no rows, the points fixed,
+    /// shared or carried by the globe exactly) or by
     /// Baumgarte-stabilised constraint rows as in the paper (`false`, for comparison);
     /// see `sim::dofs`.
     #[serde(default = "exact_attachments_default")]

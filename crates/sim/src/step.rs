@@ -20,9 +20,10 @@
 
 use std::time::Instant;
 
-use nalgebra::{Matrix3x6, Vector3};
+use nalgebra::{Matrix3, Matrix3x6, Vector3};
 
 use crate::constraint::{ConstraintContext, ConstraintKind, RowsOut};
+use crate::dofs::{CtrlDof, globe_point};
 use crate::error::{Result, SimError, first_non_finite};
 use crate::globe::integrate_orientation;
 use crate::model::Model;
@@ -152,6 +153,7 @@ pub fn step_driven(
             .map_err(|e| numerical(info.strand.name().to_string(), e.to_string()))?;
     }
     let tissue = model.globe.tissue_torque(&state.globe_q, &state.omega);
+    set_arms(model, state, ws);
 
     // assemble_mass: M̃ = M − h ∂f/∂v − h² ∂f/∂q into the fixed pattern
     ws.kkt.set_zero();
@@ -173,11 +175,28 @@ pub fn step_driven(
         let k = ws.forces[s].stiffness.blocks();
         for blk in &ws.strand_slots[s] {
             let (kb, m) = (&k[blk.a][blk.k], mass[blk.a][blk.k]);
+            if blk.globe == [None, None] {
+                for (e, &slot) in blk.slots.iter().enumerate() {
+                    if slot != NO_SLOT {
+                        let (i, j) = (e / 3, e % 3);
+                        let mij = if i == j { m } else { 0.0 };
+                        values[slot] += mij - kb[(i, j)];
+                    }
+                }
+                continue;
+            }
+            // a block with a point on the globe (q̇ = J·ω, J = −[p]×, dofs.rs): Jᵀ·B for
+            // its row point, B·J for its column point, B = m·I − K
+            let mut b = Matrix3::identity() * m - kb;
+            if let Some(g) = blk.globe[0] {
+                b = ws.arms[g].cross_matrix() * b;
+            }
+            if let Some(g) = blk.globe[1] {
+                b = -(b * ws.arms[g].cross_matrix());
+            }
             for (e, &slot) in blk.slots.iter().enumerate() {
                 if slot != NO_SLOT {
-                    let (i, j) = (e / 3, e % 3);
-                    let mij = if i == j { m } else { 0.0 };
-                    values[slot] += mij - kb[(i, j)];
+                    values[slot] += b[(e / 3, e % 3)];
                 }
             }
         }
@@ -193,8 +212,13 @@ pub fn step_driven(
         ws.kkt.add_value(*diag, t.mass - h * h * k_ss);
         for &(s, k, slot) in cpl {
             let dc = if s == t.proximal { dp } else { dd };
-            ws.kkt
-                .add_value(slot, -h * h * dc * ws.forces[s].force_dc[k / 3][k % 3]);
+            let f_dc = &ws.forces[s].force_dc[k / 3];
+            // (a point on the globe couples through Jᵀ: p × ∂f/∂c)
+            let col = match model.ctrl(s, k / 3) {
+                CtrlDof::Globe(g) => ws.arms[g].cross(f_dc),
+                _ => *f_dc,
+            };
+            ws.kkt.add_value(slot, -h * h * dc * col[k % 3]);
         }
     }
 
@@ -225,15 +249,19 @@ pub fn step_driven(
         }
         let muscle = model.strand_activation_index(s);
         for (a, (m, fp)) in mv.iter().zip(&f.passive).enumerate() {
-            // a fixed control point has no rows
-            let Some(r) = model.ctrl_dof[info.ctrl_offset + a] else {
-                continue;
+            let (v, va) = (m + fp * h, f.active_per_unit_a[a] * h);
+            let (r, v, va) = match model.ctrl_dof[info.ctrl_offset + a] {
+                // a fixed control point has no rows
+                CtrlDof::Fixed => continue,
+                CtrlDof::Free(r) => (r, v, va),
+                // a point on the globe acts on ω's rows through Jᵀ = [p]×: p × f
+                CtrlDof::Globe(g) => (0, ws.arms[g].cross(&v), ws.arms[g].cross(&va)),
             };
-            for (i, v) in (m + fp * h).iter().enumerate() {
+            for (i, v) in v.iter().enumerate() {
                 ws.rhs[r + i] += *v;
             }
             if let Some(mi) = muscle {
-                for (i, v) in (f.active_per_unit_a[a] * h).iter().enumerate() {
+                for (i, v) in va.iter().enumerate() {
                     ws.rhs_active[mi][r + i] += *v;
                 }
             }
@@ -357,13 +385,22 @@ pub fn step_driven(
     state.omega = Vector3::new(ws.x[0], ws.x[1], ws.x[2]);
     state.globe_q = integrate_orientation(&state.globe_q, &state.omega, h);
     // (a fixed control point stays where it is; joined ones move by the same velocity,
-    // so they stay together bit for bit)
+    // so they stay together bit for bit; a point on the globe moves with it, ω⁺ × p, and
+    // is placed at R⁺·r by the formula its constraint measures)
+    let globe_points = model.exact_groups.globe_points();
     for (i, d) in model.ctrl_dof.iter().enumerate() {
-        let v = d.map_or_else(Vector3::zeros, |d| {
-            Vector3::new(ws.x[d], ws.x[d + 1], ws.x[d + 2])
-        });
-        state.q_dot[i] = v;
-        state.q[i] += v * h;
+        match *d {
+            CtrlDof::Fixed => state.q_dot[i] = Vector3::zeros(),
+            CtrlDof::Free(d) => {
+                let v = Vector3::new(ws.x[d], ws.x[d + 1], ws.x[d + 2]);
+                state.q_dot[i] = v;
+                state.q[i] += v * h;
+            }
+            CtrlDof::Globe(g) => {
+                state.q_dot[i] = state.omega.cross(&ws.arms[g]);
+                state.q[i] = globe_point(&state.globe_q, &globe_points[g]);
+            }
+        }
     }
     if let Some(t) = model.trochlea_slide {
         state.trochlea_slide_dot = ws.x[t.dof];
@@ -456,9 +493,13 @@ pub fn project_positions(
             ws.kkt
                 .add_value(slot, if i == j { model.globe.inertia } else { 0.0 });
         }
+        // (a point on the globe does not move: the globe is locked)
         for (s, info) in model.strands.iter().enumerate() {
             let mass = info.strand.mass();
-            for blk in &ws.strand_slots[s] {
+            for blk in ws.strand_slots[s]
+                .iter()
+                .filter(|b| b.globe == [None, None])
+            {
                 for i in 0..3 {
                     let slot = blk.slots[4 * i];
                     if slot != NO_SLOT {
@@ -487,7 +528,7 @@ pub fn project_positions(
             .solve_in_place(&mut ws.x)
             .map_err(|e| renamed(e, model, state))?;
         for (i, d) in model.ctrl_dof.iter().enumerate() {
-            if let Some(d) = *d {
+            if let Some(d) = d.own() {
                 state.q[i] += Vector3::new(ws.x[d], ws.x[d + 1], ws.x[d + 2]);
             }
         }
@@ -542,6 +583,13 @@ pub fn constraint_errors(model: &Model, state: &State, ws: &mut Workspace) -> Ve
     errors
 }
 
+/// p = R·r of every globe point at `state`'s orientation, into `ws.arms`.
+fn set_arms(model: &Model, state: &State, ws: &mut Workspace) {
+    for (p, r) in ws.arms.iter_mut().zip(model.exact_groups.globe_points()) {
+        *p = globe_point(&state.globe_q, r);
+    }
+}
+
 /// The geometry the constraints read from `state`.
 fn constraint_context<'a>(model: &'a Model, state: &'a State) -> ConstraintContext<'a> {
     ConstraintContext {
@@ -576,6 +624,7 @@ fn evaluate_constraints(
     write_kkt: bool,
 ) {
     if !ws.constraints_at.matches(state) {
+        set_arms(model, state, ws);
         let ctx = constraint_context(model, state);
         for (ci, c) in model.constraints.iter().enumerate() {
             let r0 = model.row_offset[ci];
@@ -586,12 +635,18 @@ fn evaluate_constraints(
                     g: &mut ws.g[r0..r0 + c.n_rows()],
                 },
             );
+            // coefficients c on a point on the globe act on ω: c·(ω × p) = (p × c)·ω
+            for &(e, g) in &ws.globe_triples[ci] {
+                let v = &mut ws.row_values[ci][e..e + 3];
+                let moved = ws.arms[g].cross(&Vector3::new(v[0], v[1], v[2]));
+                v.copy_from_slice(moved.as_slice());
+            }
         }
         // the constraints met by the numbering: exact in the step's own states, measured
         // so that a state made elsewhere that breaks them is reported, not hidden (each
-        // is between control points: at most 2 coefficients per row)
+        // is at control points: at most 4 coefficients per row, an insertion's)
         for (e, c) in ws.g_exact.iter_mut().zip(&model.exact) {
-            let (mut values, mut g) = ([0.0; 6], [0.0; 3]);
+            let (mut values, mut g) = ([0.0; 12], [0.0; 3]);
             c.eval_into(
                 &ctx,
                 RowsOut {
@@ -697,7 +752,11 @@ fn dof_name(model: &Model, k: usize) -> String {
     }
     for (s, info) in model.strands.iter().enumerate() {
         for a in 0..info.strand.n_ctrl() {
-            if model.dof(s, a).is_some_and(|d| (d..d + 3).contains(&k)) {
+            if model
+                .ctrl(s, a)
+                .own()
+                .is_some_and(|d| (d..d + 3).contains(&k))
+            {
                 return format!("{} control point {a}", info.strand.name());
             }
         }

@@ -4,7 +4,9 @@
 //! a fresh workspace and a reused one give the same numbers (tested in the pipeline
 //! tests).
 
-use crate::error::Result;
+use crate::constraint::Constraint;
+use crate::dofs::CtrlDof;
+use crate::error::{Result, SimError};
 use crate::kkt::{KktMethod, KktPattern, KktSolver};
 use crate::model::Model;
 use crate::state::State;
@@ -17,7 +19,8 @@ pub type SlideCoupling = (usize, usize, usize);
 /// The KKT value slots of one stored 3×3 block (a, a + k) of a strand's band: entry
 /// (i, j) of the block at `slots[3·i + j]`, [`NO_SLOT`] for the lower triangle of a
 /// diagonal block (stored once, as its transpose) and for every entry of a block with a
-/// fixed control point (which has no unknowns).
+/// fixed control point (which has no unknowns). A block with a control point on the
+/// globe sits in ω's rows or columns and is written through that point's J (`dofs.rs`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BlockSlots {
     /// Block row (control point).
@@ -26,6 +29,9 @@ pub struct BlockSlots {
     pub k: usize,
     /// The nine value slots.
     pub slots: [usize; 9],
+    /// The globe points (`ExactGroups::globe_points` index) of the block's row and
+    /// column control points, if they are on the globe.
+    pub globe: [Option<usize>; 2],
 }
 
 /// Marks an entry of [`BlockSlots`] without a slot of its own.
@@ -87,6 +93,11 @@ pub struct Workspace {
     pub rhs: Vec<f64>,
     /// The configuration `row_values` and `g` were last evaluated at.
     pub(crate) constraints_at: EvaluatedAt,
+    /// Per constraint: where a row's three coefficients on a globe point start in
+    /// `row_values`, and which globe point it is (they are moved onto ω, c → p × c).
+    pub(crate) globe_triples: Vec<Vec<(usize, usize)>>,
+    /// Per globe point: p = R·r at the orientation of the step's start \[m\].
+    pub(crate) arms: Vec<nalgebra::Vector3<f64>>,
 }
 
 /// A copy of the configuration a constraint evaluation was made at: control points,
@@ -161,6 +172,7 @@ impl Workspace {
                         a,
                         k: b - a,
                         slots: [NO_SLOT; 9],
+                        globe: [model.ctrl(s, a).globe(), model.ctrl(s, b).globe()],
                     };
                     // a fixed control point has no rows or columns; a diagonal block is
                     // stored as its upper triangle
@@ -196,7 +208,9 @@ impl Workspace {
         let mut g_slots = Vec::with_capacity(model.constraints.len());
         let mut row_values = Vec::with_capacity(model.constraints.len());
         let mut dual_diag_slots = vec![0; n_d];
+        let mut globe_triples = Vec::with_capacity(model.constraints.len());
         for (ci, c) in model.constraints.iter().enumerate() {
+            globe_triples.push(globe_triples_of(model, c)?);
             let rows = c.pattern(&model.knots, &|s, k| model.dof(s, k));
             let mut slots = Vec::new();
             for (r, cols) in rows.iter().enumerate() {
@@ -285,6 +299,50 @@ impl Workspace {
             ],
             rhs: vec![0.0; dim],
             constraints_at: EvaluatedAt::default(),
+            globe_triples,
+            arms: vec![nalgebra::Vector3::zeros(); model.exact_groups.globe_points().len()],
         })
     }
+}
+
+/// Where constraint `c`'s coefficients on globe points lie in its row values: each must
+/// be a control point's (x, y, z) triple within one row, which the step turns into ω
+/// coefficients (the point-by-point rows: sliding points, contacts, pulleys, the
+/// trochlea). Found by numbering each globe point's columns apart from everything else.
+///
+/// # Errors
+/// [`SimError::Model`] naming the constraint for a row with a globe point's coefficients
+/// axis by axis (a joint or fixed point at a material point next to an insertion), which
+/// this numbering does not support.
+fn globe_triples_of(model: &Model, c: &Constraint) -> Result<Vec<(usize, usize)>> {
+    const MARK: usize = usize::MAX / 2;
+    let marked: Vec<Option<usize>> = c
+        .pattern(&model.knots, &|s, k| match model.ctrl(s, k) {
+            CtrlDof::Globe(g) => Some(MARK + 3 * g),
+            d => d.column(),
+        })
+        .into_iter()
+        .flatten()
+        .collect();
+    let mut triples = Vec::new();
+    let mut e = 0;
+    while e < marked.len() {
+        match marked[e] {
+            Some(col) if col >= MARK => {
+                let g = (col - MARK) / 3;
+                if !(0..3).all(|axis| marked.get(e + axis) == Some(&Some(MARK + 3 * g + axis))) {
+                    return Err(SimError::model(
+                        &c.name,
+                        "touches a control point on the globe axis by axis, which the \
+                         exact numbering cannot move onto ω; set \
+                         numerics.exact_attachments = false for such a model",
+                    ));
+                }
+                triples.push((e, g));
+                e += 3;
+            }
+            _ => e += 1,
+        }
+    }
+    Ok(triples)
 }

@@ -508,14 +508,16 @@ fn velocities_are_affine_in_the_activations() {
 }
 
 /// The attachments met by the numbering of the unknowns (the default: fixed control
-/// points without unknowns, joined ones sharing theirs) are the same physics as the
-/// paper's constraint rows: an LR step and an SO step move the eye of both models alike
-/// (within 3e-5 of the movement; measured 2.5e-7 for LR, 3e-6 for SO: the two differ
-/// only by the rows' Baumgarte correction and regularisation, and by the rest shapes the
-/// compile projects), and the default
-/// keeps the joined points together and the fixed ones in place bit for bit. A wrong
-/// shared row (a missing strand's force at a junction), a dropped fixed-point coupling or
-/// a moved origin would break one of these.
+/// points without unknowns, joined ones sharing theirs, inserted ones moving with the
+/// globe through ω) are the same physics as the paper's constraint rows: an LR step and
+/// an SO step move the eye of both models alike (within 3e-5 of the movement; measured
+/// 1.2e-6 for LR, 3.3e-6 for SO: the two differ only by the rows' Baumgarte correction
+/// and regularisation, and by the rest shapes the compile projects), and the default
+/// keeps the joined points together, the fixed ones in place and the inserted ones at
+/// R·r bit for bit. A wrong shared row (a missing strand's force at a junction), a
+/// dropped fixed-point coupling, a moved origin, or a band block, force, slide coupling
+/// or sliding-point row not carried onto ω through the insertion's J (each tried) would
+/// break one of these.
 #[test]
 fn exact_attachments_match_constraint_rows() {
     let exact = model();
@@ -552,10 +554,10 @@ fn exact_attachments_match_constraint_rows() {
         // every attachment holds exactly in the default model
         let s0 = State::primary(&exact);
         let mut snapped = se.q.clone();
-        exact.exact_groups.snap(&mut snapped);
+        exact.exact_groups.snap(&mut snapped, &se.globe_q);
         assert_eq!(snapped, se.q, "{muscle}: an attachment came apart");
         for (i, d) in exact.ctrl_dof.iter().enumerate() {
-            if d.is_none() {
+            if *d == sim::dofs::CtrlDof::Fixed {
                 assert_eq!(se.q[i], s0.q[i], "{muscle}: fixed control point {i} moved");
             }
         }
@@ -585,5 +587,40 @@ fn exact_attachments_match_constraint_rows() {
     assert!(
         (r.max_violation - 1e-4).abs() < 1e-12 && r.worst_constraint.contains("junction"),
         "{r:?}"
+    );
+}
+
+/// A row that touches an inserted control point axis by axis (a joint at a material
+/// point next to an insertion: its three rows each hold one axis of the point, which
+/// cannot be carried onto ω row by row) is refused with an error naming it, not
+/// assembled wrong; the sliding points next to the insertions (one row with the point's
+/// whole (x, y, z)) are what the default model has and what works.
+#[test]
+fn rows_touching_an_insertion_axis_by_axis_are_refused() {
+    use sim::constraint::{Constraint, ConstraintKind, StrandPoint};
+    let mut m = model();
+    let tendon = m.muscles[MuscleName::LR.index()].tendon.unwrap();
+    let coupling = m.strands.len() - 1;
+    m.constraints.push(Constraint {
+        name: "test joint near the LR insertion".into(),
+        kind: ConstraintKind::Joint {
+            a: StrandPoint::Material {
+                strand: tendon,
+                u: 0.99,
+            },
+            b: StrandPoint::Ctrl {
+                strand: coupling,
+                ctrl: 1,
+            },
+        },
+    });
+    m.row_offset.push(m.n_rows);
+    m.n_rows += 3;
+    let e = Workspace::new(&m).err().map(|e| e.to_string());
+    assert!(
+        e.as_deref().is_some_and(
+            |e| e.contains("test joint near the LR insertion") && e.contains("axis by axis")
+        ),
+        "{e:?}"
     );
 }
