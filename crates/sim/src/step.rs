@@ -15,8 +15,9 @@
 //! sparse LDLᵀ (planned once per model, `kkt.rs`); contact rows follow an active set
 //! (on when a candidate point reaches the globe, off when its multiplier would pull),
 //! refactoring at most `StepOptions::max_active_set_passes` times. Then the orientation
-//! is advanced by Rodrigues' formula, the control points by q⁺ = q + h·q̇⁺, and the
-//! trochlea contact parameter by a Newton closest-point search.
+//! is advanced by Rodrigues' formula, the free control points by q⁺ = q + h·q̇⁺ (the
+//! inserted ones are placed at R⁺·r, `dofs.rs`), and the trochlea contact parameter by a
+//! Newton closest-point search.
 
 use std::time::Instant;
 
