@@ -167,9 +167,10 @@ impl Constraint {
     }
 
     /// The scalar unknowns each row touches, in the order [`Constraint::eval_into`]
-    /// writes their coefficients; `dof(s, k)` is the first scalar unknown of control
-    /// point k of strand s, `None` for a fixed one (whose column is then `None`: its
-    /// coefficient multiplies a zero velocity).
+    /// writes their coefficients; `dof(s, k)` is the first column of control point k of
+    /// strand s (`Model::dof`): `None` for a fixed one (whose column is then `None`: its
+    /// coefficient multiplies a zero velocity), ω's for one on the globe (whose
+    /// coefficients the workspace then moves onto ω).
     pub fn pattern(
         &self,
         knots: &[UniformKnots],

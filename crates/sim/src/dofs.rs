@@ -41,8 +41,8 @@ pub enum CtrlDof {
     /// Three unknowns from this scalar index (x; y and z follow), its own or shared with
     /// the points joined to it.
     Free(usize),
-    /// Attached to the globe at `Model::globe_points[g]`: no unknowns of its own, velocity
-    /// ω × R·r, expressed in the ω columns 0..3.
+    /// Attached to the globe at body point [`ExactGroups::globe_points`]`[g]`: no unknowns
+    /// of its own, velocity ω × R·r, expressed in the ω columns 0..3.
     Globe(usize),
 }
 

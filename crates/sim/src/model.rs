@@ -13,9 +13,10 @@
 //!   at primary position with those activations every belly carries one uniform tension
 //!   and every tendon carries its belly's tension (the plant starts near equilibrium);
 //! - every constraint, with its fixed sparsity pattern, and the flat index tables: by
-//!   default the origins, the SO tendon ends at the trochlea and the belly–tendon
-//!   junctions are met by the numbering of the unknowns (fixed control points have none,
-//!   joined ones share theirs; [`crate::dofs`]), the other constraints take KKT rows.
+//!   default the origins, the SO tendon ends at the trochlea, the belly–tendon junctions
+//!   and the insertions are met by the numbering of the unknowns (fixed control points
+//!   have none, joined ones share theirs, inserted ones move with the globe;
+//!   [`crate::dofs`]), the other constraints take KKT rows.
 //!
 //! Choices written down here (the paper is silent):
 //! - insertions are projected radially onto the single globe sphere;

@@ -270,9 +270,8 @@ pub struct NumericsSpec {
     /// Whether fixed, joined and inserted control points (the origins, the SO tendon ends
     /// at the trochlea, the belly–tendon junctions, the insertions on the globe) are met by
     /// the numbering of the unknowns (`true`, the default: no rows, the points fixed,
-    /// shared or carried by the globe exactly) or by
-    /// Baumgarte-stabilised constraint rows as in the paper (`false`, for comparison);
-    /// see `sim::dofs`.
+    /// shared or carried by the globe exactly) or by Baumgarte-stabilised constraint rows
+    /// as in the paper (`false`, for comparison); see `sim::dofs`.
     #[serde(default = "exact_attachments_default")]
     pub exact_attachments: bool,
 }

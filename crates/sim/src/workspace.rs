@@ -96,7 +96,8 @@ pub struct Workspace {
     /// Per constraint: where a row's three coefficients on a globe point start in
     /// `row_values`, and which globe point it is (they are moved onto ω, c → p × c).
     pub(crate) globe_triples: Vec<Vec<(usize, usize)>>,
-    /// Per globe point: p = R·r at the orientation of the step's start \[m\].
+    /// Per globe point: p = R·r at the orientation of the state last stepped from or
+    /// evaluated (set at the step's start and with every constraint evaluation) \[m\].
     pub(crate) arms: Vec<nalgebra::Vector3<f64>>,
 }
 
