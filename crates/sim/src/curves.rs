@@ -52,10 +52,15 @@ pub struct CurveSpline {
     above: Beyond,
     end_values: [f64; 2],
     end_slopes: [f64; 2],
+    /// 1 / (x_last − x_first)
+    inv_width: f64,
     /// per knot span, the same cubic in power form: y = c₀ + c₁t + c₂t² + c₃t³ with t
     /// the spline parameter from the span's start (evaluated by Horner: no basis
     /// recursion per call, which the time step makes millions of)
     poly: Vec<[f64; 4]>,
+    /// where each span starts in the spline parameter (the knot values, stored: no
+    /// division per call)
+    span_start: Vec<f64>,
 }
 
 /// End condition of an interpolating spline.
@@ -138,7 +143,9 @@ impl CurveSpline {
             above,
             end_values: [0.0; 2],
             end_slopes: [0.0; 2],
+            inv_width: 1.0 / (x_last - x_first),
             poly: Vec::new(),
+            span_start: Vec::new(),
         };
         s.poly = (0..s.knots.spans())
             .map(|span| {
@@ -152,6 +159,9 @@ impl CurveSpline {
                 [v, d, 0.5 * dd0, (dd1 - dd0) / (6.0 * (u1 - u0))]
             })
             .collect();
+        s.span_start = (0..s.knots.spans())
+            .map(|span| s.knots.span_range(span).0)
+            .collect();
         let (v0, d0) = s.eval_inside(x_first);
         let (v1, d1) = s.eval_inside(x_last);
         s.end_values = [v0.max(0.0), v1.max(0.0)];
@@ -162,13 +172,12 @@ impl CurveSpline {
     /// The raw spline value and slope at x ∈ \[x_first, x_last\].
     #[inline]
     fn eval_inside(&self, x: f64) -> (f64, f64) {
-        let width = self.x_last - self.x_first;
-        let u = (x - self.x_first) / width;
+        let u = (x - self.x_first) * self.inv_width;
         let span = self.knots.find_span(u);
         let [c0, c1, c2, c3] = self.poly[span];
-        let t = u - self.knots.span_range(span).0;
+        let t = u - self.span_start[span];
         let v = c0 + t * (c1 + t * (c2 + t * c3));
-        let d = (c1 + t * (2.0 * c2 + t * (3.0 * c3))) / width;
+        let d = (c1 + t * (2.0 * c2 + t * (3.0 * c3))) * self.inv_width;
         (v, d)
     }
 
@@ -385,16 +394,16 @@ impl ForceVelocity {
         let (a, b) = (self.a_over_f0, self.b);
         if v >= 0.0 {
             // lengthening (paper)
-            let d = v + b;
-            (2.0 - (b + a * v) / d, b * (1.0 - a) / (d * d))
+            let inv = 1.0 / (v + b);
+            (2.0 - (b + a * v) * inv, b * (1.0 - a) * inv * inv)
         } else {
             // shortening (estimated hill placeholder)
             let s = -v;
-            if s >= b / a {
+            if a * s >= b {
                 (0.0, 0.0)
             } else {
-                let d = s + b;
-                ((b - a * s) / d, b * (1.0 + a) / (d * d))
+                let inv = 1.0 / (s + b);
+                ((b - a * s) * inv, b * (1.0 + a) * inv * inv)
             }
         }
     }
@@ -526,8 +535,9 @@ impl ForceLengthCurves {
     /// Scaled active curve active_force · fl(x / active_length) and its x-derivative.
     #[inline]
     pub fn fl_scaled(&self, s: &FlScaling, x: f64) -> (f64, f64) {
-        let (v, d) = self.fl(x / s.active_length);
-        (s.active_force * v, s.active_force * d / s.active_length)
+        let inv = 1.0 / s.active_length;
+        let (v, d) = self.fl(x * inv);
+        (s.active_force * v, s.active_force * d * inv)
     }
 
     /// Scaled passive curve passive_force · fp(x) and its x-derivative.

@@ -330,7 +330,7 @@ pub struct StrandForces {
     /// (the passive viscosity and, if lagged, the active damping) \[N\]; zero otherwise.
     pub damping_force: Vec<Vector3<f64>>,
     /// per quadrature point: unit tangent t, |p'| and t·ṗ' (the first pass's results)
-    kinematics: Vec<(Vector3<f64>, f64, f64)>,
+    kinematics: Vec<Kinematics>,
     /// per quadrature point: the tension terms of the second pass (T_p, ∂T_p/∂ε, T_a,
     /// ∂T_a/∂ε̇, ∂T_a/∂ε, ∂T_p/∂ε̇)
     tension_terms: Vec<[f64; 6]>,
@@ -369,10 +369,64 @@ impl StrandForces {
             strain: vec![0.0; nq],
             strain_rate: vec![0.0; nq],
             tension: vec![0.0; nq],
-            kinematics: vec![(Vector3::zeros(), 0.0, 0.0); nq],
+            kinematics: vec![Kinematics::default(); nq],
             tension_terms: vec![[0.0; 6]; nq],
             point_stiffness: vec![Matrix3::zeros(); nq],
         }
+    }
+}
+
+/// One quadrature point's kinematics, kept between the passes of
+/// [`Strand::forces_into`]: the unit tangent t, 1/|p'|, 1/L (L the scaled rest length
+/// density) and t·ṗ'.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Kinematics {
+    t: Vector3<f64>,
+    inv_len: f64,
+    inv_l: f64,
+    td: f64,
+}
+
+/// A 3×3 matrix α·t tᵀ + β·I along a unit tangent t, kept as its two coefficients: the
+/// form of every point stiffness and damping of a strand.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Axial {
+    /// α
+    along: f64,
+    /// β
+    iso: f64,
+}
+
+impl Axial {
+    fn new(along: f64, iso: f64) -> Self {
+        Axial { along, iso }
+    }
+
+    /// self + s·other
+    fn plus_scaled(self, other: &Axial, s: f64) -> Self {
+        Axial::new(self.along + other.along * s, self.iso + other.iso * s)
+    }
+
+    /// s·self
+    fn scaled(self, s: f64) -> Self {
+        Axial::new(self.along * s, self.iso * s)
+    }
+
+    /// The matrix for the tangent t (symmetric bit for bit).
+    fn matrix(&self, t: &Vector3<f64>) -> Matrix3<f64> {
+        let at = t * self.along;
+        let (xy, xz, yz) = (at.x * t.y, at.x * t.z, at.y * t.z);
+        Matrix3::new(
+            at.x * t.x + self.iso,
+            xy,
+            xz,
+            xy,
+            at.y * t.y + self.iso,
+            yz,
+            xz,
+            yz,
+            at.z * t.z + self.iso,
+        )
     }
 }
 
@@ -724,6 +778,7 @@ impl Strand {
         out.rest_force_dc = 0.0;
         out.force_dc.iter_mut().for_each(|f| *f = Vector3::zeros());
         let c_rest = out.rest_scale;
+        let inv_c = 1.0 / c_rest;
 
         // three passes over the quadrature points, so that the long dependency chains of
         // one point (square root, divisions, curve look-ups) overlap with the next
@@ -745,12 +800,22 @@ impl Strand {
                     format!("zero-length tangent at u = {:.6}", p.u),
                 ));
             }
-            let t = d / len;
+            // (the reciprocals serve every term below, the divider being the slowest unit
+            // these loops use; the strain keeps its division: ε is a small difference
+            // whose rounding a correctly rounded quotient keeps smallest)
             let l = self.rest_len[k] * c_rest;
+            let inv_len = 1.0 / len;
+            let inv_l = 1.0 / l;
+            let t = d * inv_len;
             let td = t.dot(&d_dot);
             out.strain[k] = len / l - 1.0;
-            out.strain_rate[k] = td / l;
-            out.kinematics[k] = (t, len, td);
+            out.strain_rate[k] = td * inv_l;
+            out.kinematics[k] = Kinematics {
+                t,
+                inv_len,
+                inv_l,
+                td,
+            };
         }
         for k in 0..points.len() {
             let (eps, eps_dot) = (out.strain[k], out.strain_rate[k]);
@@ -791,9 +856,13 @@ impl Strand {
             out.tension_terms[k] = terms;
         }
         for (k, p) in points.iter().enumerate() {
-            let (t, len, td) = out.kinematics[k];
+            let Kinematics {
+                t,
+                inv_len,
+                inv_l,
+                td,
+            } = out.kinematics[k];
             let eps = out.strain[k];
-            let l = self.rest_len[k] * c_rest;
             let [
                 t_passive,
                 dt_passive,
@@ -807,11 +876,10 @@ impl Strand {
             // (∂ε/∂c = −(1+ε)/c; W = ½·EA·ε² in tension, ·c_f in compression)
             if let StrandKind::Elastic { .. } = self.kind {
                 let w_energy = 0.5 * dt_passive * eps * eps;
-                let l0 = l / c_rest;
+                let l0 = self.rest_len[k];
                 out.rest_force += p.weight * l0 * (t_passive * (1.0 + eps) - w_energy);
-                out.rest_force_dc -=
-                    p.weight * l0 * dt_passive * (1.0 + eps) * (1.0 + eps) / c_rest;
-                let g = p.weight * dt_passive * (1.0 + eps) / c_rest;
+                out.rest_force_dc -= p.weight * l0 * dt_passive * (1.0 + eps) * (1.0 + eps) * inv_c;
+                let g = p.weight * dt_passive * (1.0 + eps) * inv_c;
                 for a in 0..4 {
                     out.force_dc[p.span + a] += t * (g * p.dn[a]);
                 }
@@ -828,13 +896,14 @@ impl Strand {
             // passive stiffness: D = (dT/dε)/L · t tᵀ + T/|p'| · (I − t tᵀ)
             // the geometric term of a compressed strand is dropped: it would make the
             // linearly implicit step's M̃ indefinite (buckling); the force is unchanged
-            let tt = t * t.transpose();
+            // (each such matrix is α·t tᵀ + β·I: the two coefficients are combined first
+            // and the 3×3 matrix is formed once)
             let geo = if out.clamp_compression {
                 t_passive.max(0.0)
             } else {
                 t_passive
-            } / len;
-            let mut dmat = tt * (dt_passive / l - geo) + Matrix3::identity() * geo;
+            } * inv_len;
+            let mut dmat = Axial::new(dt_passive * inv_l - geo, geo);
 
             // active stiffness per unit a, like the passive one
             if t_active != 0.0 || dta_deps != 0.0 {
@@ -842,16 +911,16 @@ impl Strand {
                     t_active.max(0.0)
                 } else {
                     t_active
-                } / len;
-                let amat = tt * (dta_deps / l - geo_a) + Matrix3::identity() * geo_a;
+                } * inv_len;
+                let amat = Axial::new(dta_deps * inv_l - geo_a, geo_a);
                 match out.lagged_activation {
-                    Some(a_lag) => dmat += amat * a_lag,
+                    Some(a_lag) => dmat = dmat.plus_scaled(&amat, a_lag),
                     None => subtract_band(
                         &mut out.active_stiffness_per_unit_a,
                         p.span,
                         p.weight,
                         &p.dn,
-                        &amat,
+                        &amat.matrix(&t),
                     ),
                 }
             }
@@ -864,27 +933,26 @@ impl Strand {
             match out.implicit_weights {
                 Some((w_k, w_c)) => {
                     // one band update for w_k·K + w_c·C; C·q̇ = −∫ N_i' (c/L) t (t·ṗ') du
+                    dmat = dmat.scaled(w_k);
                     if c_passive != 0.0 {
-                        dmat = dmat * w_k + tt * (w_c * c_passive / l);
-                        let g = -p.weight * c_passive / l * td;
+                        dmat.along += w_c * c_passive * inv_l;
+                        let g = -p.weight * c_passive * inv_l * td;
                         for a in 0..4 {
                             out.damping_force[p.span + a] += t * (g * p.dn[a]);
                         }
-                    } else {
-                        dmat *= w_k;
                     }
-                    out.point_stiffness[k] = dmat;
+                    out.point_stiffness[k] = dmat.matrix(&t);
                 }
                 None => {
-                    out.point_stiffness[k] = dmat;
+                    out.point_stiffness[k] = dmat.matrix(&t);
                     if c_passive != 0.0 {
-                        let cmat = tt * (c_passive / l);
+                        let cmat = Axial::new(c_passive * inv_l, 0.0).matrix(&t);
                         subtract_band(&mut out.damping, p.span, p.weight, &p.dn, &cmat);
                     }
                 }
             }
             if c_active != 0.0 {
-                let cmat = tt * (c_active / l);
+                let cmat = Axial::new(c_active * inv_l, 0.0).matrix(&t);
                 subtract_band(
                     &mut out.active_damping_per_unit_a,
                     p.span,
