@@ -329,7 +329,8 @@ pub struct StrandForces {
     /// With [`implicit_weights`](Self::implicit_weights): ∂f/∂q̇ · q̇ per control point
     /// (the passive viscosity and, if lagged, the active damping) \[N\]; zero otherwise.
     pub damping_force: Vec<Vector3<f64>>,
-    /// per quadrature point: unit tangent t, |p'| and t·ṗ' (the first pass's results)
+    /// per quadrature point: unit tangent t, 1/|p'|, 1/L and t·ṗ' (the first pass's
+    /// results)
     kinematics: Vec<Kinematics>,
     /// per quadrature point: the tension terms of the second pass (T_p, ∂T_p/∂ε, T_a,
     /// ∂T_a/∂ε̇, ∂T_a/∂ε, ∂T_p/∂ε̇)
