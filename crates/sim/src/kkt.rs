@@ -1306,8 +1306,9 @@ mod tests {
     }
 
     /// The supernodal plan regroups the scheduled factorisation's arithmetic: on
-    /// strand-like systems whose supernodes span every kernel (widths 1 to 4 unrolled,
-    /// wider ones generic) both give the same solves to rounding.
+    /// strand-like systems whose supernodes span every kernel (widths 1 to 16 unrolled,
+    /// wider ones and the rows inside a supernode generic) both give the same solves to
+    /// rounding.
     #[test]
     fn supernodal_matches_scheduled() {
         for (n_p, n_d, seed) in [(300, 150, 31), (90, 40, 32), (30, 12, 33)] {
@@ -1329,7 +1330,13 @@ mod tests {
             };
             assert!(widths.contains(&1) && widths.iter().any(|&w| w >= 3));
             if n_p == 300 {
-                assert!(widths.iter().any(|&w| w > 4), "widths {widths:?}");
+                assert!(widths.iter().any(|&w| w > 16), "widths {widths:?}");
+            }
+            if n_p == 30 {
+                assert!(
+                    widths.iter().any(|&w| w > 4 && w <= 16),
+                    "widths {widths:?}"
+                );
             }
             let ((_, raw_a, x_a), (_, raw_b, x_b)) = (&solved[0], &solved[1]);
             // unrefined solves carry the regularised factor's rounding (pivots of −δ,

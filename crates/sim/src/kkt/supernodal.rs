@@ -16,7 +16,11 @@
 //! (an up-looking row of L consumes a whole supernode at a time: a small dense triangular
 //! solve, then one dot product of length w per row below), and the solves sweep the
 //! same blocks. Which columns, rows and storage positions each row of L touches is
-//! planned in [`Supernodal::new`]; nothing symbolic is left for the step.
+//! planned in [`Supernodal::new`]; nothing symbolic is left for the step. Every width
+//! up to 16 has its own kernel with the width a constant (the loops unroll: on the
+//! plant's matrix, whose 79 supernodes are 1 to 13 wide, this took the factorisation
+//! and the solves to about 0.9× the time of kernels unrolled up to width 4 only); the
+//! rows inside a supernode, and wider supernodes, take the generic ones.
 //!
 //! The arithmetic is the scheduled factorisation's, regrouped (dot products instead of
 //! axpys), so the two agree to rounding; `kkt.rs` tests both against a dense solve.
@@ -228,13 +232,12 @@ impl Supernodal {
                     dinv: &dinv[f..f + c],
                 };
                 let out = &mut tail[..c];
-                // the common widths get unrolled kernels
-                dk -= match (c == w, w) {
-                    (true, 1) => blk.row::<1>(y, out),
-                    (true, 2) => blk.row::<2>(y, out),
-                    (true, 3) => blk.row::<3>(y, out),
-                    (true, 4) => blk.row::<4>(y, out),
-                    _ => blk.row_any(w, y, out),
+                // a row below the supernode gets the kernel unrolled for its width (up to
+                // 16); a row inside one, or below a wider one, the generic kernel
+                dk -= if c == w {
+                    row_unrolled!(blk, w, y, out; 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+                } else {
+                    blk.row_any(w, y, out)
                 };
             }
             if !dk.is_finite() {
@@ -294,13 +297,8 @@ impl Supernodal {
         // L Z = B, one supernode at a time, then D W = Z
         for sn in 0..n_sn {
             let (f, w, below, blk) = self.supernode(sn);
-            match w {
-                1 => forward::<1, M>(f, below, blk, y),
-                2 => forward::<2, M>(f, below, blk, y),
-                3 => forward::<3, M>(f, below, blk, y),
-                4 => forward::<4, M>(f, below, blk, y),
-                _ => forward_any::<M>(w, f, below, blk, y),
-            }
+            sweep_unrolled!(forward, forward_any, M, w, f, below, blk, y;
+                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
         }
         for (yj, dj) in y.iter_mut().zip(&self.dinv) {
             for v in yj.iter_mut() {
@@ -310,13 +308,8 @@ impl Supernodal {
         // Lᵀ X = W, supernodes in reverse
         for sn in (0..n_sn).rev() {
             let (f, w, below, blk) = self.supernode(sn);
-            match w {
-                1 => backward::<1, M>(f, below, blk, y),
-                2 => backward::<2, M>(f, below, blk, y),
-                3 => backward::<3, M>(f, below, blk, y),
-                4 => backward::<4, M>(f, below, blk, y),
-                _ => backward_any::<M>(w, f, below, blk, y),
-            }
+            sweep_unrolled!(backward, backward_any, M, w, f, below, blk, y;
+                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
         }
     }
 }
@@ -440,6 +433,31 @@ fn backward_any<const M: usize>(
         x[t] = acc;
     }
 }
+
+/// `kernel::<W, M>(f, below, blk, y)` for the width `w` among the listed literals,
+/// `generic::<M>(w, f, below, blk, y)` for any other.
+macro_rules! sweep_unrolled {
+    ($kernel:ident, $generic:ident, $m:ident, $w:expr, $f:expr, $below:expr, $blk:expr, $y:expr;
+     $($n:literal)*) => {
+        match $w {
+            $($n => $kernel::<$n, $m>($f, $below, $blk, $y),)*
+            _ => $generic::<$m>($w, $f, $below, $blk, $y),
+        }
+    };
+}
+use sweep_unrolled;
+
+/// `blk.row::<W>(y, out)` for the width `w` among the listed literals, `blk.row_any` for
+/// any other.
+macro_rules! row_unrolled {
+    ($blk:expr, $w:expr, $y:expr, $out:expr; $($n:literal)*) => {
+        match $w {
+            $($n => $blk.row::<$n>($y, $out),)*
+            _ => $blk.row_any($w, $y, $out),
+        }
+    };
+}
+use row_unrolled;
 
 /// One supernode's part in one row k of L: its first column `f`, its block up to row
 /// k's own storage (`blk`, the unit lower triangle first, then the rows below), the rows
