@@ -1306,9 +1306,9 @@ mod tests {
     }
 
     /// The supernodal plan regroups the scheduled factorisation's arithmetic: on
-    /// strand-like systems whose supernodes span every kernel (widths 1 to 16 unrolled,
-    /// wider ones and the rows inside a supernode generic) both give the same solves to
-    /// rounding.
+    /// strand-like systems whose supernodes span every kernel (widths 1 to 16 and rows
+    /// inside a supernode up to its column 15 unrolled, the rest generic) both give the
+    /// same solves to rounding.
     #[test]
     fn supernodal_matches_scheduled() {
         for (n_p, n_d, seed) in [(300, 150, 31), (90, 40, 32), (30, 12, 33)] {

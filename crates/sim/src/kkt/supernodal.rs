@@ -17,10 +17,11 @@
 //! solve, then one dot product of length w per row below), and the solves sweep the
 //! same blocks. Which columns, rows and storage positions each row of L touches is
 //! planned in [`Supernodal::new`]; nothing symbolic is left for the step. Every width
-//! up to 16 has its own kernel with the width a constant (the loops unroll: on the
-//! plant's matrix, whose 79 supernodes are 1 to 13 wide, this took the factorisation
-//! and the solves to about 0.9× the time of kernels unrolled up to width 4 only); the
-//! rows inside a supernode, and wider supernodes, take the generic ones.
+//! up to 16 has its own kernel with the width a constant, and so has every row inside
+//! a supernode up to its column 15 (the loops unroll: on the plant's matrix, whose 79
+//! supernodes are 1 to 13 wide, this took the factorisation to about 0.77× and the
+//! solves to about 0.9× the time of kernels unrolled up to width 4 only); wider
+//! supernodes take the generic ones.
 //!
 //! The arithmetic is the scheduled factorisation's, regrouped (dot products instead of
 //! axpys), so the two agree to rounding; `kkt.rs` tests both against a dense solve.
@@ -237,7 +238,7 @@ impl Supernodal {
                 dk -= if c == w {
                     row_unrolled!(blk, w, y, out; 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
                 } else {
-                    blk.row_any(w, y, out)
+                    row_inside_unrolled!(blk, c, w, y, out; 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
                 };
             }
             if !dk.is_finite() {
@@ -447,6 +448,18 @@ macro_rules! sweep_unrolled {
 }
 use sweep_unrolled;
 
+/// `blk.row_inside::<C>(w, y, out)` for the column `c` among the listed literals,
+/// `blk.row_any` for any other.
+macro_rules! row_inside_unrolled {
+    ($blk:expr, $c:expr, $w:expr, $y:expr, $out:expr; $($n:literal)*) => {
+        match $c {
+            $($n => $blk.row_inside::<$n>($w, $y, $out),)*
+            _ => $blk.row_any($w, $y, $out),
+        }
+    };
+}
+use row_inside_unrolled;
+
 /// `blk.row::<W>(y, out)` for the width `w` among the listed literals, `blk.row_any` for
 /// any other.
 macro_rules! row_unrolled {
@@ -493,6 +506,29 @@ impl Block<'_> {
             y[r] -= s;
         }
         y[f..f + W].fill(0.0);
+        let mut upd = 0.0;
+        for ((o, zu), di) in out.iter_mut().zip(z).zip(self.dinv) {
+            *o = zu * di;
+            upd += *o * zu;
+        }
+        upd
+    }
+
+    /// Row k inside a supernode of width `w`, at its column `C` (0 < C < w): the
+    /// supernode's first C columns only, which have no rows below before k; otherwise as
+    /// [`Block::row`].
+    #[inline(always)]
+    fn row_inside<const C: usize>(&self, w: usize, y: &mut [f64], out: &mut [f64]) -> f64 {
+        let f = self.f;
+        let mut z = [0.0; C];
+        z.copy_from_slice(&y[f..f + C]);
+        for t in 1..C {
+            let lt = &self.blk[t * w..t * w + t];
+            for u in 0..t {
+                z[t] -= lt[u] * z[u];
+            }
+        }
+        y[f..f + C].fill(0.0);
         let mut upd = 0.0;
         for ((o, zu), di) in out.iter_mut().zip(z).zip(self.dinv) {
             *o = zu * di;
