@@ -236,9 +236,11 @@ impl Supernodal {
                 // a row below the supernode gets the kernel unrolled for its width (up to
                 // 16); a row inside one, or below a wider one, the generic kernel
                 dk -= if c == w {
-                    row_unrolled!(blk, w, y, out; 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+                    with_const!(w, W => blk.row::<W>(y, out), _ => blk.row_any(w, y, out);
+                        1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
                 } else {
-                    row_inside_unrolled!(blk, c, w, y, out; 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
+                    with_const!(c, C => blk.row_inside::<C>(w, y, out), _ => blk.row_any(w, y, out);
+                        1 2 3 4 5 6 7 8 9 10 11 12 13 14 15)
                 };
             }
             if !dk.is_finite() {
@@ -298,7 +300,8 @@ impl Supernodal {
         // L Z = B, one supernode at a time, then D W = Z
         for sn in 0..n_sn {
             let (f, w, below, blk) = self.supernode(sn);
-            sweep_unrolled!(forward, forward_any, M, w, f, below, blk, y;
+            with_const!(w, W => forward::<W, M>(f, below, blk, y),
+                _ => forward_any::<M>(w, f, below, blk, y);
                 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
         }
         for (yj, dj) in y.iter_mut().zip(&self.dinv) {
@@ -309,7 +312,8 @@ impl Supernodal {
         // Lᵀ X = W, supernodes in reverse
         for sn in (0..n_sn).rev() {
             let (f, w, below, blk) = self.supernode(sn);
-            sweep_unrolled!(backward, backward_any, M, w, f, below, blk, y;
+            with_const!(w, W => backward::<W, M>(f, below, blk, y),
+                _ => backward_any::<M>(w, f, below, blk, y);
                 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
         }
     }
@@ -435,42 +439,21 @@ fn backward_any<const M: usize>(
     }
 }
 
-/// `kernel::<W, M>(f, below, blk, y)` for the width `w` among the listed literals,
-/// `generic::<M>(w, f, below, blk, y)` for any other.
-macro_rules! sweep_unrolled {
-    ($kernel:ident, $generic:ident, $m:ident, $w:expr, $f:expr, $below:expr, $blk:expr, $y:expr;
-     $($n:literal)*) => {
-        match $w {
-            $($n => $kernel::<$n, $m>($f, $below, $blk, $y),)*
-            _ => $generic::<$m>($w, $f, $below, $blk, $y),
+/// `$body` with the constant `$n` set to the value of `$v` when that is one of the listed
+/// literals, so that the kernel `$body` calls is instantiated (and its loops unrolled)
+/// for it; `$fallback` for any other value.
+macro_rules! with_const {
+    ($v:expr, $n:ident => $body:expr, _ => $fallback:expr; $($lit:literal)*) => {
+        match $v {
+            $($lit => {
+                const $n: usize = $lit;
+                $body
+            })*
+            _ => $fallback,
         }
     };
 }
-use sweep_unrolled;
-
-/// `blk.row_inside::<C>(w, y, out)` for the column `c` among the listed literals,
-/// `blk.row_any` for any other.
-macro_rules! row_inside_unrolled {
-    ($blk:expr, $c:expr, $w:expr, $y:expr, $out:expr; $($n:literal)*) => {
-        match $c {
-            $($n => $blk.row_inside::<$n>($w, $y, $out),)*
-            _ => $blk.row_any($w, $y, $out),
-        }
-    };
-}
-use row_inside_unrolled;
-
-/// `blk.row::<W>(y, out)` for the width `w` among the listed literals, `blk.row_any` for
-/// any other.
-macro_rules! row_unrolled {
-    ($blk:expr, $w:expr, $y:expr, $out:expr; $($n:literal)*) => {
-        match $w {
-            $($n => $blk.row::<$n>($y, $out),)*
-            _ => $blk.row_any($w, $y, $out),
-        }
-    };
-}
-use row_unrolled;
+use with_const;
 
 /// One supernode's part in one row k of L: its first column `f`, its block up to row
 /// k's own storage (`blk`, the unit lower triangle first, then the rows below), the rows
