@@ -175,20 +175,9 @@ pub fn step_driven(
         // the strand forces hold h²·∂f/∂q + h·∂f/∂q̇ in `stiffness` (implicit_weights)
         let k = ws.forces[s].stiffness.blocks();
         for blk in &ws.strand_slots[s] {
-            let (kb, m) = (&k[blk.a][blk.k], mass[blk.a][blk.k]);
-            if blk.globe == [None, None] {
-                for (e, &slot) in blk.slots.iter().enumerate() {
-                    if slot != NO_SLOT {
-                        let (i, j) = (e / 3, e % 3);
-                        let mij = if i == j { m } else { 0.0 };
-                        values[slot] += mij - kb[(i, j)];
-                    }
-                }
-                continue;
-            }
-            // a block with a point on the globe (q̇ = J·ω, J = −[p]×, dofs.rs): Jᵀ·B for
-            // its row point, B·J for its column point, B = m·I − K
-            let mut b = Matrix3::identity() * m - kb;
+            // B = m·I − K; a block with a point on the globe (q̇ = J·ω, J = −[p]×,
+            // dofs.rs) goes in as Jᵀ·B for its row point, B·J for its column point
+            let mut b = Matrix3::from_diagonal_element(mass[blk.a][blk.k]) - k[blk.a][blk.k];
             if let Some(g) = blk.globe[0] {
                 b = ws.arms[g].cross_matrix() * b;
             }
