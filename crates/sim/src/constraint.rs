@@ -31,13 +31,45 @@ pub enum StrandPoint {
         /// Control point index within the strand.
         ctrl: usize,
     },
-    /// Material point p(u) of strand `strand`.
+    /// Material point p(u) of strand `strand`; build it with [`StrandPoint::material`].
     Material {
         /// Strand index.
         strand: usize,
         /// Curve parameter in \[0, 1\].
         u: f64,
+        /// The basis at u, fixed with it (the workspace refuses one that is not
+        /// [`UniformKnots::values`] at u).
+        basis: PointBasis,
     },
+}
+
+/// The nonzero B-spline basis functions at a fixed parameter: N_{first+k}(u), k = 0..4.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointBasis {
+    /// The first control point with a nonzero basis function.
+    pub first: usize,
+    /// Their values.
+    pub n: [f64; 4],
+}
+
+impl PointBasis {
+    /// The basis of `knots` at `u`.
+    pub fn at(knots: &UniformKnots, u: f64) -> Self {
+        let (first, n) = knots.values(u);
+        PointBasis { first, n }
+    }
+}
+
+impl StrandPoint {
+    /// Material point p(u) of strand `strand`, whose knots are `knots`, with its basis
+    /// evaluated once here: a constraint at a fixed u reads it every evaluation.
+    pub fn material(knots: &UniformKnots, strand: usize, u: f64) -> Self {
+        StrandPoint::Material {
+            strand,
+            u,
+            basis: PointBasis::at(knots, u),
+        }
+    }
 }
 
 /// What a constraint ties.
@@ -130,6 +162,19 @@ pub struct RowsOut<'a> {
 }
 
 impl Constraint {
+    /// The strand points the constraint ties (none for the trochlea and the lock).
+    pub fn strand_points(&self) -> Vec<&StrandPoint> {
+        match &self.kind {
+            ConstraintKind::Fixed { at, .. }
+            | ConstraintKind::Insertion { at, .. }
+            | ConstraintKind::Slide { at }
+            | ConstraintKind::Contact { at }
+            | ConstraintKind::Pulley { at, .. } => vec![at],
+            ConstraintKind::Joint { a, b } => vec![a, b],
+            ConstraintKind::Trochlea { .. } | ConstraintKind::GlobeLock => Vec::new(),
+        }
+    }
+
     /// Number of rows.
     pub fn n_rows(&self) -> usize {
         match self.kind {
@@ -181,9 +226,8 @@ impl Constraint {
         let point_cols = |p: &StrandPoint, axis: usize| -> Vec<Option<usize>> {
             match *p {
                 StrandPoint::Ctrl { strand, ctrl } => vec![col(strand, ctrl, axis)],
-                StrandPoint::Material { strand, u } => {
-                    let first = knots[strand].find_span(u);
-                    (0..4).map(|k| col(strand, first + k, axis)).collect()
+                StrandPoint::Material { strand, basis, .. } => {
+                    (0..4).map(|k| col(strand, basis.first + k, axis)).collect()
                 }
             }
         };
@@ -330,8 +374,8 @@ fn strand_point(ctx: &ConstraintContext<'_>, at: &StrandPoint) -> (Vector3<f64>,
                 len: 1,
             },
         ),
-        StrandPoint::Material { strand, u } => {
-            let (first, n) = ctx.knots[strand].values(u);
+        StrandPoint::Material { strand, basis, .. } => {
+            let PointBasis { first, n } = basis;
             let q = &ctx.q[strand][first..first + 4];
             let p = q[0] * n[0] + q[1] * n[1] + q[2] * n[2] + q[3] * n[3];
             (p, Weights { w: n, len: 4 })

@@ -531,7 +531,7 @@ impl Model {
                             name: format!("{} on pulley", strands[b].strand.name()),
                             kind: ConstraintKind::Joint {
                                 a: ctrl(b, last(&strands, b)),
-                                b: StrandPoint::Material { strand: gl, u: ug },
+                                b: StrandPoint::material(&strands[gl].knots, gl, ug),
                             },
                         });
                         continue;
@@ -539,7 +539,7 @@ impl Model {
                     constraints.push(Constraint {
                         name: format!("{} pulley", strands[b].strand.name()),
                         kind: ConstraintKind::Pulley {
-                            at: StrandPoint::Material { strand: b, u },
+                            at: StrandPoint::material(&strands[b].knots, b, u),
                             point: p,
                             axis,
                             normals: [e1, e2],
@@ -597,7 +597,7 @@ impl Model {
                 constraints.push(Constraint {
                     name: format!("{m} slide u={u:.2}"),
                     kind: ConstraintKind::Slide {
-                        at: StrandPoint::Material { strand: distal, u },
+                        at: StrandPoint::material(&strands[distal].knots, distal, u),
                     },
                 });
             }
@@ -605,7 +605,7 @@ impl Model {
                 constraints.push(Constraint {
                     name: format!("{m} contact u={u:.2}"),
                     kind: ConstraintKind::Contact {
-                        at: StrandPoint::Material { strand: distal, u },
+                        at: StrandPoint::material(&strands[distal].knots, distal, u),
                     },
                 });
             }
@@ -616,7 +616,7 @@ impl Model {
                         constraints.push(Constraint {
                             name: format!("{} contact u={u:.2}", strands[b].strand.name()),
                             kind: ConstraintKind::Contact {
-                                at: StrandPoint::Material { strand: b, u },
+                                at: StrandPoint::material(&strands[b].knots, b, u),
                             },
                         });
                     }
@@ -1147,8 +1147,8 @@ fn coupling_strand(
     let pre = Prestrain::Strain(COUPLING_PRETENSION / (e * area));
     Ok((
         strand,
-        StrandPoint::Material { strand: s, u },
-        StrandPoint::Material { strand: io_s, u: v },
+        StrandPoint::material(&strands[s].knots, s, u),
+        StrandPoint::material(&strands[io_s].knots, io_s, v),
         pre,
     ))
 }

@@ -4,7 +4,7 @@
 //! a fresh workspace and a reused one give the same numbers (tested in the pipeline
 //! tests).
 
-use crate::constraint::Constraint;
+use crate::constraint::{Constraint, PointBasis, StrandPoint};
 use crate::dofs::CtrlDof;
 use crate::error::{Result, SimError};
 use crate::kkt::{KktMethod, KktPattern, KktSolver};
@@ -211,6 +211,7 @@ impl Workspace {
         let mut dual_diag_slots = vec![0; n_d];
         let mut globe_triples = Vec::with_capacity(model.constraints.len());
         for (ci, c) in model.constraints.iter().enumerate() {
+            check_strand_points(model, c)?;
             globe_triples.push(globe_triples_of(model, c)?);
             let rows = c.pattern(&model.knots, &|s, k| model.dof(s, k));
             let mut slots = Vec::new();
@@ -304,6 +305,45 @@ impl Workspace {
             arms: vec![nalgebra::Vector3::zeros(); model.exact_groups.globe_points().len()],
         })
     }
+}
+
+/// Constraint `c`'s strand points name strands of the model, and each material point
+/// carries the basis of its strand at its u.
+///
+/// # Errors
+/// [`SimError::Model`] naming the constraint otherwise.
+fn check_strand_points(model: &Model, c: &Constraint) -> Result<()> {
+    for p in c.strand_points() {
+        let (StrandPoint::Ctrl { strand, .. } | StrandPoint::Material { strand, .. }) = *p;
+        let Some(knots) = model.knots.get(strand) else {
+            return Err(SimError::model(
+                &c.name,
+                format!(
+                    "strand {strand} does not exist ({} strands)",
+                    model.knots.len()
+                ),
+            ));
+        };
+        let StrandPoint::Material { u, basis, .. } = *p else {
+            continue;
+        };
+        if !(0.0..=1.0).contains(&u) {
+            return Err(SimError::model(
+                &c.name,
+                format!("material point parameter u = {u} is not in [0, 1]"),
+            ));
+        }
+        if basis != PointBasis::at(knots, u) {
+            return Err(SimError::model(
+                &c.name,
+                format!(
+                    "the material point at u = {u} carries another parameter's basis; \
+                     build it with StrandPoint::material"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Where constraint `c`'s coefficients on globe points lie in its row values: each must

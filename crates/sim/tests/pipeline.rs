@@ -604,10 +604,7 @@ fn rows_touching_an_insertion_axis_by_axis_are_refused() {
     m.constraints.push(Constraint {
         name: "test joint near the LR insertion".into(),
         kind: ConstraintKind::Joint {
-            a: StrandPoint::Material {
-                strand: tendon,
-                u: 0.99,
-            },
+            a: StrandPoint::material(&m.knots[tendon], tendon, 0.99),
             b: StrandPoint::Ctrl {
                 strand: coupling,
                 ctrl: 1,
@@ -623,4 +620,52 @@ fn rows_touching_an_insertion_axis_by_axis_are_refused() {
         ),
         "{e:?}"
     );
+}
+
+/// A material point carries its basis, evaluated once when it is built: one whose basis
+/// is not its strand's at its u (a hand-made point, or a u edited afterwards), a u
+/// outside [0, 1] or a strand the model lacks is refused by the workspace with an error
+/// naming the constraint, and the point built by `StrandPoint::material` is accepted.
+#[test]
+fn material_points_with_a_wrong_basis_or_parameter_are_refused() {
+    use sim::constraint::{Constraint, ConstraintKind, PointBasis, StrandPoint};
+    let base = model();
+    let belly = base.muscles[MuscleName::MR.index()].bellies[0];
+    let knots = base.knots[belly];
+    let with = |at: StrandPoint| {
+        let mut m = base.clone();
+        m.constraints.push(Constraint {
+            name: "test contact".into(),
+            kind: ConstraintKind::Contact { at },
+        });
+        m.row_offset.push(m.n_rows);
+        m.n_rows += 1;
+        Workspace::new(&m).err().map(|e| e.to_string())
+    };
+    let refused = |e: Option<String>, what: &str| {
+        assert!(
+            e.as_deref()
+                .is_some_and(|e| e.contains("test contact") && e.contains(what)),
+            "{e:?}"
+        );
+    };
+    assert_eq!(with(StrandPoint::material(&knots, belly, 0.9)), None);
+    let stale = StrandPoint::Material {
+        strand: belly,
+        u: 0.9,
+        basis: PointBasis::at(&knots, 0.5),
+    };
+    refused(with(stale), "another parameter's basis");
+    let outside = StrandPoint::Material {
+        strand: belly,
+        u: f64::NAN,
+        basis: PointBasis::at(&knots, 0.5),
+    };
+    refused(with(outside), "not in [0, 1]");
+    let missing = StrandPoint::Material {
+        strand: base.strands.len(),
+        u: 0.9,
+        basis: PointBasis::at(&knots, 0.9),
+    };
+    refused(with(missing), "does not exist");
 }
