@@ -319,9 +319,9 @@ impl Constraint {
             ConstraintKind::Slide { at } | ConstraintKind::Contact { at } => {
                 // outward normal of the sphere at the point; the sphere turns in place
                 let (p, w) = strand_point(ctx, at);
-                let n = p.normalize();
-                write_projected(values, &w, &n);
-                g[0] = p.norm() - ctx.radius;
+                let len = p.norm();
+                write_projected(values, &w, &(p / len));
+                g[0] = len - ctx.radius;
             }
             ConstraintKind::Pulley {
                 at, point, normals, ..
