@@ -18,8 +18,8 @@ pub type SlideCoupling = (usize, usize, usize);
 
 /// The KKT value slots of one stored 3×3 block (a, a + k) of a strand's band: entry
 /// (i, j) of the block at `slots[3·i + j]`, [`NO_SLOT`] for the lower triangle of a
-/// diagonal block (stored once, as its transpose) and for every entry of a block with a
-/// fixed control point (which has no unknowns). A block with a control point on the
+/// diagonal block (stored once, as its transpose). A block with a fixed control point
+/// (which has no unknowns) has no slots and is not listed. A block with a control point on the
 /// globe sits in ω's rows or columns and is written through that point's J (`dofs.rs`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BlockSlots {
@@ -186,7 +186,11 @@ impl Workspace {
                             }
                         }
                     }
-                    slots.push(blk);
+                    // (a block without unknowns, at a fixed control point, has nothing
+                    // to write)
+                    if blk.slots.iter().any(|&e| e != NO_SLOT) {
+                        slots.push(blk);
+                    }
                 }
             }
             strand_slots.push(slots);
