@@ -664,17 +664,17 @@ fn evaluate_constraints(
         ws.row_active[r0..r0 + c.n_rows()].fill(active);
         if write_kkt {
             let values = ws.kkt.values_mut();
-            let slots = &ws.g_slots[ci];
-            let coef = |v: &f64| if active { v * model.opt.row_scale } else { 0.0 };
-            // entries of a fixed control point have no slot; entries that share one (two
-            // strand points of a row on a joined control point) add up
-            for slot in slots.iter().filter(|s| **s != NO_SLOT) {
-                values[*slot] = 0.0;
-            }
-            for (slot, v) in slots.iter().zip(&ws.row_values[ci]) {
-                if *slot != NO_SLOT {
-                    values[*slot] += coef(v);
-                }
+            let row = &ws.row_values[ci];
+            // entries that share a slot (two strand points of a row on a joined control
+            // point) add up: the first sets it, the others add (0 + c, then + c', as a
+            // cleared slot that every entry adds into)
+            for w in &ws.g_writes[ci] {
+                let c = if active {
+                    row[w.entry] * model.opt.row_scale
+                } else {
+                    0.0
+                };
+                values[w.slot] = if w.first { 0.0 } else { values[w.slot] } + c;
             }
         }
     }

@@ -34,6 +34,19 @@ pub struct BlockSlots {
     pub globe: [Option<usize>; 2],
 }
 
+/// One constraint row entry written into the KKT values: row value `entry` (the
+/// constraint's entries in pattern order) into `slot`. `first` marks the first entry of
+/// the constraint with that slot: it sets the value, later ones add to it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RowWrite {
+    /// KKT value slot.
+    pub slot: usize,
+    /// Index into the constraint's row values.
+    pub entry: usize,
+    /// Whether this entry sets the slot (else it adds).
+    pub first: bool,
+}
+
 /// Marks an entry of [`BlockSlots`] without a slot of its own.
 pub const NO_SLOT: usize = usize::MAX;
 
@@ -52,10 +65,10 @@ pub struct Workspace {
     pub slide_slots: Option<(usize, Vec<SlideCoupling>)>,
     /// Scalar columns of each constraint's rows (`None` for a fixed control point).
     pub patterns: Vec<Vec<Vec<Option<usize>>>>,
-    /// KKT value slot of each constraint row entry, concatenated per constraint
-    /// ([`NO_SLOT`] for an entry of a fixed control point; entries of strand points
-    /// sharing an unknown share a slot, their coefficients are summed).
-    pub g_slots: Vec<Vec<usize>>,
+    /// Where each constraint's row entries go in the KKT values, per constraint in
+    /// pattern order, without the entries of fixed control points (which have no slot);
+    /// entries of strand points sharing an unknown share a slot and are summed.
+    pub g_writes: Vec<Vec<RowWrite>>,
     /// Slot of each dual row's diagonal.
     pub dual_diag_slots: Vec<usize>,
     /// Row coefficient values, per constraint, in pattern order (reused by the next
@@ -245,14 +258,26 @@ impl Workspace {
             let cpl = cpl.into_iter().map(|(s, k, e)| (s, k, slot(e))).collect();
             (slot(diag), cpl)
         });
-        for e in g_slots
-            .iter_mut()
-            .flatten()
-            .filter(|e| **e != NO_SLOT)
-            .chain(dual_diag_slots.iter_mut())
-        {
+        for e in dual_diag_slots.iter_mut() {
             *e = slot(*e);
         }
+        let g_writes = g_slots
+            .iter()
+            .map(|entries| {
+                let mut seen = Vec::new();
+                entries
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, e)| **e != NO_SLOT)
+                    .map(|(entry, &e)| {
+                        let slot = slot(e);
+                        let first = !seen.contains(&slot);
+                        seen.push(slot);
+                        RowWrite { slot, entry, first }
+                    })
+                    .collect()
+            })
+            .collect();
         let dim = n_p + n_d;
         Ok(Workspace {
             kkt,
@@ -260,7 +285,7 @@ impl Workspace {
             strand_slots,
             slide_slots,
             patterns,
-            g_slots,
+            g_writes,
             dual_diag_slots,
             row_values,
             g: vec![0.0; n_d],
