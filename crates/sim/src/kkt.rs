@@ -26,7 +26,15 @@
 //! - [`KktMethod::Supernodal`] (default) and [`KktMethod::Scheduled`]: sparse LDLᵀ of the
 //!   quasi-definite matrix in faer's AMD order with the whole elimination planned once
 //!   per model (`kkt/scheduled.rs`, `kkt/supernodal.rs`); the supernodal one stores
-//!   runs of columns with a shared pattern as dense blocks.
+//!   runs of columns with a shared pattern as dense blocks. AMD puts low-degree dual
+//!   rows (sliding points, contacts) first, where their pivot is the bare −δ and L gets
+//!   entries of size 1/δ; each such row is moved to just after its first primal
+//!   neighbour (`duals_after_a_neighbour`), so that its pivot is −δ minus a Schur
+//!   complement. On the plant this took the stored L from 3113 to 3195 entries and
+//!   the velocity solves that need a second refinement step from 14 % to 6 % in a
+//!   steady hold, 59 % to 52 % in pursuit, 44 % to 37 % in a 20° saccade and 49 % to
+//!   25 % in the SOP fixations; the step time in the hold did not grow (min of 15
+//!   round-robin runs: 68.3 → 67.5 µs) and the SOP run took 0.96× the time.
 //! - [`KktMethod::Ldlt`]: faer's generic sparse LDLᵀ, the reference. All three LDLᵀ
 //!   methods regularise alike, as Clarabel and OSQP do: the dual diagonal gets a static
 //!   −δ with δ = [`STATIC_REG_REL`] · s, where s is the largest |M̃ᵢᵢ| (1 if that is 0),
@@ -234,6 +242,8 @@ impl KktPattern {
                 let perm = sym
                     .perm()
                     .map_or_else(|| (0..n).collect(), |p| p.arrays().0.to_vec());
+                let perm =
+                    duals_after_a_neighbour(&perm, self.n_p, upper.col_ptr(), upper.row_idx());
                 let e = Elimination::new(n, self.n_p, upper.col_ptr(), upper.row_idx(), perm);
                 if method == KktMethod::Scheduled {
                     Factor::Scheduled {
@@ -497,6 +507,37 @@ impl KktSolver {
             Factor::Supernodal { plan, .. } => Some(plan.len()),
             Factor::Lu { .. } => None,
         }
+    }
+
+    /// The planned factorisations' elimination order (new position -> original row);
+    /// `None` for faer's LDLᵀ and LU, which keep theirs.
+    pub fn elimination_order(&self) -> Option<&[usize]> {
+        match &self.factor {
+            Factor::Scheduled { plan } => Some(plan.perm()),
+            Factor::Supernodal { plan } => Some(plan.perm()),
+            Factor::Ldlt { .. } | Factor::Lu { .. } => None,
+        }
+    }
+
+    /// Whether every dual row of the elimination order comes after at least one of its
+    /// primal neighbours (the order [`KktPattern::finish`] makes for the planned
+    /// factorisations; a row without primal neighbours passes); `None` as for
+    /// [`elimination_order`](Self::elimination_order).
+    pub fn duals_follow_a_neighbour(&self) -> Option<bool> {
+        let order = self.elimination_order()?;
+        let mut pos = vec![0usize; order.len()];
+        for (new, &old) in order.iter().enumerate() {
+            pos[old] = new;
+        }
+        let (col_ptr, row_idx) = (self.upper.col_ptr(), self.upper.row_idx());
+        Some((self.n_p..self.dim()).all(|d| {
+            let primal = || {
+                row_idx[col_ptr[d]..col_ptr[d + 1]]
+                    .iter()
+                    .filter(|&&i| i < self.n_p)
+            };
+            primal().next().is_none() || primal().any(|&i| pos[i] < pos[d])
+        }))
     }
 
     /// Names KKT row `i` as primal or dual, for error messages.
@@ -924,6 +965,48 @@ impl KktSolver {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max)
     }
+}
+
+/// The elimination order `perm` (new -> original) with every dual row that comes before
+/// all of its primal neighbours moved to just after the first of them (the others keep
+/// their relative order): its pivot is then −δ − (the Schur complement of that
+/// neighbour), not the bare −δ, whose 1/δ-sized entries in L put rounding of about
+/// δ⁻¹·ε relative into every solve.
+fn duals_after_a_neighbour(
+    perm: &[usize],
+    n_p: usize,
+    col_ptr: &[usize],
+    row_idx: &[usize],
+) -> Vec<usize> {
+    let n = perm.len();
+    let mut pos = vec![0usize; n];
+    for (new, &old) in perm.iter().enumerate() {
+        pos[old] = new;
+    }
+    // the dual rows to move, under the primal neighbour they follow
+    let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
+    let mut moved = vec![false; n];
+    for &d in perm.iter().filter(|&&d| d >= n_p) {
+        let first = row_idx[col_ptr[d]..col_ptr[d + 1]]
+            .iter()
+            .filter(|&&i| i < n_p)
+            .min_by_key(|&&i| pos[i]);
+        if let Some(&p) = first
+            && pos[p] > pos[d]
+        {
+            after[p].push(d);
+            moved[d] = true;
+        }
+    }
+    let mut out = Vec::with_capacity(n);
+    for &v in perm {
+        if !moved[v] {
+            out.push(v);
+            out.extend_from_slice(&after[v]);
+        }
+    }
+    debug_assert_eq!(out.len(), n);
+    out
 }
 
 /// ‖v‖∞ (NaNs ignored, as by `f64::max`), in four interleaved running maxima: the same
@@ -1476,6 +1559,53 @@ mod tests {
                 .unwrap_err()
                 .to_string();
             assert!(err.contains("non-finite guess"), "{err}");
+        }
+    }
+
+    /// The planned factorisations pivot every dual row after one of its primal
+    /// neighbours; faer's AMD order puts low-degree dual rows first. The reordering
+    /// moves only dual rows, each to just after its first primal neighbour, and keeps
+    /// the order of everything else, on any order (here one with every dual row first).
+    #[test]
+    fn dual_rows_are_pivoted_after_a_primal_neighbour() {
+        for (n_p, n_d, seed) in [(300, 150, 1), (30, 12, 3)] {
+            let sys = RandomKkt::new(n_p, n_d, seed);
+            for method in [KktMethod::Supernodal, KktMethod::Scheduled] {
+                let (solver, _) = sys.build(method).unwrap();
+                assert_eq!(solver.duals_follow_a_neighbour(), Some(true), "{method:?}");
+            }
+            let (solver, _) = sys.build(KktMethod::Ldlt).unwrap();
+            assert_eq!(solver.duals_follow_a_neighbour(), None);
+            let n = n_p + n_d;
+            let (cp, ri) = (solver.upper.col_ptr(), solver.upper.row_idx());
+            let primal_of = |d: usize| ri[cp[d]..cp[d + 1]].iter().copied().filter(|&i| i < n_p);
+            let duals_first: Vec<usize> = (n_p..n).rev().chain(0..n_p).collect();
+            let out = duals_after_a_neighbour(&duals_first, n_p, cp, ri);
+            let mut sorted = out.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, (0..n).collect::<Vec<_>>(), "a permutation");
+            let primal: Vec<usize> = out.iter().copied().filter(|&v| v < n_p).collect();
+            assert_eq!(primal, (0..n_p).collect::<Vec<_>>(), "primal order kept");
+            let mut without_neighbours = Vec::new();
+            for (k, &d) in out.iter().enumerate().filter(|(_, d)| **d >= n_p) {
+                // the primal row just before d (past other moved dual rows) is its
+                // neighbour that came first
+                match (
+                    out[..k].iter().rev().find(|&&v| v < n_p),
+                    primal_of(d).min(),
+                ) {
+                    (Some(&before), Some(first)) => assert_eq!(before, first, "dual row {d}"),
+                    (_, None) => without_neighbours.push(d),
+                    (None, Some(_)) => panic!("dual row {d} before every primal row"),
+                }
+            }
+            // rows with no primal neighbour stay where they were, in their order
+            let kept: Vec<usize> = duals_first
+                .iter()
+                .copied()
+                .filter(|d| without_neighbours.contains(d))
+                .collect();
+            assert_eq!(without_neighbours, kept);
         }
     }
 

@@ -669,3 +669,12 @@ fn material_points_with_a_wrong_basis_or_parameter_are_refused() {
     };
     refused(with(missing), "does not exist");
 }
+
+/// The default model's KKT pivots every dual row after one of its primal neighbours (the
+/// planned factorisations' order; a bare −δ pivot first would put 1/δ-sized entries
+/// into L and slow the refinement down).
+#[test]
+fn the_plant_pivots_every_dual_row_after_a_primal_neighbour() {
+    let ws = Workspace::new(&model()).unwrap();
+    assert_eq!(ws.kkt.duals_follow_a_neighbour(), Some(true));
+}

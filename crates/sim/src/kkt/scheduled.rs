@@ -3,7 +3,8 @@
 //! The pattern of the plant's KKT matrix never changes (contact rows are switched off by
 //! their values, not removed), so everything symbolic is done once per model in
 //! [`Scheduled::new`]: the fill-reducing order (faer's AMD, the same as
-//! [`KktMethod::Ldlt`](super::KktMethod::Ldlt)), the elimination tree, the pattern of L,
+//! [`KktMethod::Ldlt`](super::KktMethod::Ldlt), with the dual rows that come before all
+//! their primal neighbours moved after the first of them, `kkt.rs`), the elimination tree, the pattern of L,
 //! and, for every row k, the sorted list of the columns i with L(k,i) ≠ 0 together with
 //! the storage position of L(k,i). The numeric factorisation is then Davis's up-looking
 //! LDLᵀ with no symbolic work left: for each row a scatter of A(:,k), one sparse axpy per
@@ -241,6 +242,11 @@ impl Scheduled {
             r_pos,
             sign,
         }
+    }
+
+    /// The elimination order: new position -> original row.
+    pub(crate) fn perm(&self) -> &[usize] {
+        &self.perm
     }
 
     /// Stored entries of L.

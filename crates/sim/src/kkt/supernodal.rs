@@ -1,6 +1,6 @@
 //! Supernodal LDLᵀ of the quasi-definite KKT matrix, planned once per model.
 //!
-//! The same elimination as [`Scheduled`](super::scheduled::Scheduled) (faer's AMD order,
+//! The same elimination as [`Scheduled`](super::scheduled::Scheduled) (its order,
 //! the same up-looking row-by-row LDLᵀ, the same sign-based regularisation of the
 //! pivots), with the columns of L grouped into *supernodes*: maximal runs of consecutive
 //! columns j, j + 1, … where each is the elimination-tree parent of the one before and
@@ -192,6 +192,11 @@ impl Supernodal {
             items,
             nnz,
         }
+    }
+
+    /// The elimination order: new position -> original row.
+    pub(crate) fn perm(&self) -> &[usize] {
+        &self.perm
     }
 
     /// Entries of L below the diagonal.
