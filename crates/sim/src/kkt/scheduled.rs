@@ -61,9 +61,9 @@ pub(crate) fn regularised(dk: f64, sign: f64, static_delta: f64, eps: f64, delta
 }
 
 /// The `M` right-hand sides `xs` (original order) side by side in `work`, row `k` holding
-/// original row `perm[k]` (resized to the dimension, allocating only the first time).
+/// original row `perm[k]` (resized to the dimension, allocating only the first time;
+/// every entry is then overwritten, so it is not cleared).
 pub(crate) fn gather<const M: usize>(perm: &[usize], xs: &[Vec<f64>; M], work: &mut Vec<[f64; M]>) {
-    work.clear();
     work.resize(perm.len(), [0.0; M]);
     for (w, &old) in work.iter_mut().zip(perm) {
         for (c, x) in xs.iter().enumerate() {
