@@ -217,8 +217,10 @@ mod tests {
         assert_relative_eq!(g.damping, 2.0e-3, max_relative = 1e-3); // S2
     }
 
+    /// The damping derivative against central differences in ω (the rotational one:
+    /// the next test).
     #[test]
-    fn torque_derivatives_match_finite_differences() {
+    fn damping_derivative_matches_finite_differences() {
         let g = globe();
         let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.1, 0.4));
         let w = Vector3::new(1.0, -2.0, 0.5);
@@ -227,19 +229,6 @@ mod tests {
         for j in 0..3 {
             let mut d = Vector3::zeros();
             d[j] = eps;
-            let tp = g
-                .tissue_torque(&integrate_orientation(&q, &d, 1.0), &w)
-                .torque;
-            let tm = g
-                .tissue_torque(&integrate_orientation(&q, &(-d), 1.0), &w)
-                .torque;
-            let fd = (tp - tm) / (2.0 * eps);
-            assert_relative_eq!(
-                fd,
-                t0.d_rotation.column(j).into_owned(),
-                max_relative = 1e-5,
-                epsilon = 1e-10
-            );
             let wp = w + d;
             let wm = w - d;
             let fd =
@@ -268,6 +257,7 @@ mod tests {
             Vector3::new(0.008, -0.004, 0.003),
             Vector3::new(0.05, -0.03, 0.02),
             Vector3::new(0.2, 0.1, -0.05),
+            Vector3::new(0.3, -0.1, 0.4),
             Vector3::new(-0.5, 0.9, 0.6),
         ] {
             let q = UnitQuaternion::from_scaled_axis(theta);
