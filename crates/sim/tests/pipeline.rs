@@ -678,3 +678,84 @@ fn the_plant_pivots_every_dual_row_after_a_primal_neighbour() {
     let ws = Workspace::new(&model()).unwrap();
     assert_eq!(ws.kkt.duals_follow_a_neighbour(), Some(true));
 }
+
+/// A row whose two strand points share an unknown (a joint between material points on
+/// either side of a belly–tendon junction, whose joined control point both spans
+/// touch) sums its two coefficients into that unknown's one KKT entry: the first entry
+/// sets the value, the second adds to it.
+#[test]
+fn row_entries_on_a_shared_unknown_add_up() {
+    use sim::constraint::{Constraint, ConstraintKind, PointBasis, StrandPoint};
+    let mut m = model();
+    // a junction met by the numbering: the last control point of one strand and the
+    // first of the next are one unknown
+    let (sa, ca, sb) = m
+        .exact
+        .iter()
+        .find_map(|c| match c.kind {
+            ConstraintKind::Joint {
+                a:
+                    StrandPoint::Ctrl {
+                        strand: sa,
+                        ctrl: ca,
+                    },
+                b:
+                    StrandPoint::Ctrl {
+                        strand: sb,
+                        ctrl: 0,
+                    },
+            } if ca + 1 == m.strands[sa].strand.n_ctrl() => Some((sa, ca, sb)),
+            _ => None,
+        })
+        .expect("a belly–tendon junction");
+    let (a, b) = (
+        StrandPoint::material(&m.knots[sa], sa, 0.98),
+        StrandPoint::material(&m.knots[sb], sb, 0.02),
+    );
+    m.constraints.push(Constraint {
+        name: "test joint across a junction".into(),
+        kind: ConstraintKind::Joint { a, b },
+    });
+    let row0 = m.n_rows;
+    m.row_offset.push(row0);
+    m.n_rows += 3;
+    let mut ws = Workspace::new(&m).unwrap();
+    let writes = ws.g_writes.last().unwrap();
+    assert_eq!(
+        writes.iter().filter(|w| !w.first).count(),
+        3,
+        "one shared unknown, 3 axes"
+    );
+    for w in writes {
+        let firsts = writes
+            .iter()
+            .filter(|v| v.slot == w.slot && v.first)
+            .count();
+        assert_eq!(firsts, 1, "slot {} is set once", w.slot);
+    }
+    let mut s = State::primary(&m);
+    let input = StepInput {
+        activation: m.primary_activation,
+        lock_globe: false,
+    };
+    step(&m, &mut s, &mut ws, &input).unwrap();
+    // the step's rows were written at the primary state: N_a(0.98) at the last control
+    // point minus N_b(0.02) at the first, per axis, times the row scale
+    let (PointBasis { first: fa, n: na }, PointBasis { first: fb, n: nb }) = (
+        PointBasis::at(&m.knots[sa], 0.98),
+        PointBasis::at(&m.knots[sb], 0.02),
+    );
+    assert_eq!((fa + 3, fb), (ca, 0));
+    let dof = m.dof(sa, ca).unwrap();
+    assert_eq!(Some(dof), m.dof(sb, 0));
+    for axis in 0..3 {
+        let row = m.n_dof + row0 + axis;
+        let slot = ws.kkt.slot(row, dof + axis).unwrap();
+        let want = (na[3] - nb[0]) * m.opt.row_scale;
+        assert!(
+            (ws.kkt.values()[slot] - want).abs() <= 1e-15 * want.abs(),
+            "axis {axis}: {} vs {want}",
+            ws.kkt.values()[slot]
+        );
+    }
+}
