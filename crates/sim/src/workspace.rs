@@ -336,40 +336,39 @@ impl Workspace {
     }
 }
 
-/// Constraint `c`'s strand points name strands of the model, and each material point
-/// carries the basis of its strand at its u.
+/// Constraint `c`'s strand points name strands and control points of the model, and
+/// each material point carries the basis of its strand at its u.
 ///
 /// # Errors
 /// [`SimError::Model`] naming the constraint otherwise.
 fn check_strand_points(model: &Model, c: &Constraint) -> Result<()> {
+    let refuse = |message: String| Err(SimError::model(&c.name, message));
     for p in c.strand_points() {
         let (StrandPoint::Ctrl { strand, .. } | StrandPoint::Material { strand, .. }) = *p;
         let Some(knots) = model.knots.get(strand) else {
-            return Err(SimError::model(
-                &c.name,
-                format!(
-                    "strand {strand} does not exist ({} strands)",
-                    model.knots.len()
-                ),
+            return refuse(format!(
+                "strand {strand} does not exist ({} strands)",
+                model.knots.len()
             ));
         };
-        let StrandPoint::Material { u, basis, .. } = *p else {
-            continue;
-        };
-        if !(0.0..=1.0).contains(&u) {
-            return Err(SimError::model(
-                &c.name,
-                format!("material point parameter u = {u} is not in [0, 1]"),
-            ));
-        }
-        if basis != PointBasis::at(knots, u) {
-            return Err(SimError::model(
-                &c.name,
-                format!(
-                    "the material point at u = {u} carries another parameter's basis; \
-                     build it with StrandPoint::material"
-                ),
-            ));
+        match *p {
+            StrandPoint::Ctrl { ctrl, .. } if ctrl >= knots.n_ctrl() => {
+                return refuse(format!(
+                    "control point {ctrl} of strand {strand} does not exist ({} control \
+                     points)",
+                    knots.n_ctrl()
+                ));
+            }
+            StrandPoint::Material { u, .. } if !(0.0..=1.0).contains(&u) => {
+                return refuse(format!("material point parameter u = {u} is not in [0, 1]"));
+            }
+            StrandPoint::Material { u, basis, .. } if basis != PointBasis::at(knots, u) => {
+                return refuse(format!(
+                    "the material point at u = {u} carries another parameter's basis; build \
+                     it with StrandPoint::material"
+                ));
+            }
+            _ => {}
         }
     }
     Ok(())

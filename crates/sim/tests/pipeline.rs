@@ -624,8 +624,9 @@ fn rows_touching_an_insertion_axis_by_axis_are_refused() {
 
 /// A material point carries its basis, evaluated once when it is built: one whose basis
 /// is not its strand's at its u (a hand-made point, or a u edited afterwards), a u
-/// outside [0, 1] or a strand the model lacks is refused by the workspace with an error
-/// naming the constraint, and the point built by `StrandPoint::material` is accepted.
+/// outside [0, 1], a strand the model lacks or a control point beyond its strand's is
+/// refused by the workspace with an error naming the constraint (not a panic), and the
+/// point built by `StrandPoint::material` is accepted.
 #[test]
 fn material_points_with_a_wrong_basis_or_parameter_are_refused() {
     use sim::constraint::{Constraint, ConstraintKind, PointBasis, StrandPoint};
@@ -668,6 +669,11 @@ fn material_points_with_a_wrong_basis_or_parameter_are_refused() {
         basis: PointBasis::at(&knots, 0.9),
     };
     refused(with(missing), "does not exist");
+    let beyond = StrandPoint::Ctrl {
+        strand: belly,
+        ctrl: knots.n_ctrl(),
+    };
+    refused(with(beyond), "control point");
 }
 
 /// The default model's KKT pivots every dual row after one of its primal neighbours (the
