@@ -15,8 +15,8 @@
 //! SO(3)) is τ = −J_l⁻ᵀ(θ)·∇E(θ) − b·ω, so the suspension is exactly conservative
 //! (the paper's energy test relies on it). Since J_l⁻ᵀ·θ = θ, the linear part is exactly
 //! −k·θ; only the cubic part is rotated. Its derivative with respect to δφ, needed by
-//! the linearly implicit step, is taken by central differences of this closed form
-//! (3 DOF, six evaluations), which the tests check against the energy.
+//! the linearly implicit step, is analytic ([`Globe::tissue_torque`]); the tests check
+//! the torque against the energy and the derivative against differences of the torque.
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
@@ -242,10 +242,13 @@ mod tests {
         }
     }
 
-    /// The analytic rotational stiffness against central differences of the torque
-    /// at orientations from primary position (θ = 0, where J_l⁻¹ takes its limit) through
-    /// the series branch of c′(a)/a (a < 0.1) to 1.2 rad, and the slope itself against
-    /// differences of c(a) and, at the switch, against its own closed form.
+    /// The analytic rotational stiffness against central differences of the torque at
+    /// orientations from primary position (θ = 0, where J_l⁻¹ takes its limit) to
+    /// 1.2 rad. Below a = 0.1 the c′(a)/a term is beneath the differences' resolution
+    /// (it enters as about k₃·a⁶/360), so the slope is checked on its own: against
+    /// differences of c(a) from 0.1 rad up, against its closed form at the switch, and
+    /// in the series branch against values of c′(a)/a computed with mpmath at 50
+    /// digits (differentiating (1 − (a/2)·cot(a/2))/a²).
     #[test]
     fn rotational_stiffness_matches_differences_at_every_angle() {
         let g = globe();
@@ -290,6 +293,20 @@ mod tests {
                 (dc / a - slope).abs() < 1e-5 * slope,
                 "a = {a}: {} vs {slope}",
                 dc / a
+            );
+        }
+        // the series branch against 50-digit values rounded to f64 (mpmath 1.3.0:
+        // mp.dps = 50, diff(c, a) / a)
+        for (a, exact) in [
+            (0.001, 0.002_777_777_910_052_915),
+            (0.01, 0.002_777_791_005_340_609),
+            (0.05, 0.002_778_108_496_613_06),
+            (0.09, 0.002_778_849_531_884_416),
+        ] {
+            let slope = jl_inv_coefficient_slope(a);
+            assert!(
+                (slope - exact).abs() < 1e-10 * exact,
+                "a = {a}: {slope} vs {exact}"
             );
         }
         // the series and the closed form meet at the switch

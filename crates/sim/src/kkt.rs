@@ -113,8 +113,9 @@ pub enum KktMethod {
     /// supernodes stored as dense blocks (the default).
     #[default]
     Supernodal,
-    /// Quasi-definite sparse LDLᵀ in faer's AMD order with the whole elimination
-    /// (pattern of L, row patterns, update positions) planned once, and the same
+    /// Quasi-definite sparse LDLᵀ in faer's AMD order (with the dual rows that come
+    /// before all their primal neighbours moved after the first of them) with the whole
+    /// elimination (pattern of L, row patterns, update positions) planned once, and the same
     /// regularisation as [`KktMethod::Ldlt`] (about 4× faster per factorisation than it
     /// on the plant's matrix; the reference of [`KktMethod::Supernodal`]).
     Scheduled,
@@ -1607,6 +1608,20 @@ mod tests {
                 .collect();
             assert_eq!(without_neighbours, kept);
         }
+        // a hand-made pattern with a dual row that touches no primal unknown (4, which
+        // stays first), one that touches 1 and 2 (5, moved after 2, the first of them in
+        // this order) and one already after its neighbour (6, after 0)
+        let mut pattern = KktPattern::new(4, 3);
+        for (i, j) in [(0, 1), (1, 2), (2, 3), (5, 1), (5, 2), (6, 0)] {
+            pattern.add(i, j);
+        }
+        let solver = pattern.finish(KktMethod::Supernodal).unwrap();
+        let (cp, ri) = (solver.upper.col_ptr(), solver.upper.row_idx());
+        let order = [4, 5, 3, 2, 0, 6, 1];
+        assert_eq!(
+            duals_after_a_neighbour(&order, 4, cp, ri),
+            vec![4, 3, 2, 5, 0, 6, 1]
+        );
     }
 
     #[test]

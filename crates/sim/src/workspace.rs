@@ -4,7 +4,7 @@
 //! a fresh workspace and a reused one give the same numbers (tested in the pipeline
 //! tests).
 
-use crate::constraint::{Constraint, PointBasis, StrandPoint};
+use crate::constraint::{Constraint, ConstraintKind, PointBasis, StrandPoint};
 use crate::dofs::CtrlDof;
 use crate::error::{Result, SimError};
 use crate::kkt::{KktMethod, KktPattern, KktSolver};
@@ -336,13 +336,28 @@ impl Workspace {
     }
 }
 
-/// Constraint `c`'s strand points name strands and control points of the model, and
-/// each material point carries the basis of its strand at its u.
+/// Constraint `c`'s strand points name strands and control points of the model, each
+/// material point carries the basis of its strand at its u, and a trochlea names a
+/// strand and one of the model's trochlea parameters.
 ///
 /// # Errors
 /// [`SimError::Model`] naming the constraint otherwise.
 fn check_strand_points(model: &Model, c: &Constraint) -> Result<()> {
     let refuse = |message: String| Err(SimError::model(&c.name, message));
+    if let ConstraintKind::Trochlea { strand, slot, .. } = c.kind {
+        if strand >= model.knots.len() {
+            return refuse(format!(
+                "strand {strand} does not exist ({} strands)",
+                model.knots.len()
+            ));
+        }
+        if slot >= model.trochlea_u0.len() {
+            return refuse(format!(
+                "trochlea slot {slot} does not exist ({} trochlea parameters)",
+                model.trochlea_u0.len()
+            ));
+        }
+    }
     for p in c.strand_points() {
         let (StrandPoint::Ctrl { strand, .. } | StrandPoint::Material { strand, .. }) = *p;
         let Some(knots) = model.knots.get(strand) else {

@@ -674,6 +674,23 @@ fn material_points_with_a_wrong_basis_or_parameter_are_refused() {
         ctrl: knots.n_ctrl(),
     };
     refused(with(beyond), "control point");
+    // a trochlea names a strand and one of the model's trochlea parameters
+    let trochlea = |strand: usize, slot: usize| {
+        let mut m = base.clone();
+        m.constraints.push(Constraint {
+            name: "test contact".into(),
+            kind: ConstraintKind::Trochlea {
+                strand,
+                point: nalgebra::Vector3::zeros(),
+                slot,
+            },
+        });
+        m.row_offset.push(m.n_rows);
+        m.n_rows += 2;
+        Workspace::new(&m).err().map(|e| e.to_string())
+    };
+    refused(trochlea(base.strands.len(), 0), "does not exist");
+    refused(trochlea(belly, base.trochlea_u0.len()), "trochlea slot");
 }
 
 /// The default model's KKT pivots every dual row after one of its primal neighbours (the

@@ -16,7 +16,9 @@
 //! sim --bench step`); the default model's matrix is now 337 × 337 (`dofs.rs`). The
 //! pivots get the same sign-based dynamic regularisation as faer's LDLᵀ (a pivot whose
 //! sign is wrong or whose magnitude is at most ε becomes ±δ), so both factor the same
-//! matrix; `kkt.rs` tests them against each other and against a dense solve.
+//! matrix as long as no pivot is replaced (their orders differ, so a replaced pivot can
+//! be a different one in each); `kkt.rs` tests them against each other and against a
+//! dense solve.
 
 /// The planned factorisation and its numeric storage.
 #[derive(Clone, Debug)]
