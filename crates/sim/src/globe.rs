@@ -156,20 +156,22 @@ pub fn integrate_orientation(
 /// Inverse of the left Jacobian of SO(3) at rotation vector θ: for a spatial increment
 /// δφ, log(exp(δφ)·exp(θ)) ≈ θ + J_l⁻¹(θ)·δφ.
 pub fn left_jacobian_inverse(theta: &Vector3<f64>) -> Matrix3<f64> {
-    let a = theta.norm();
     let w = theta.cross_matrix();
-    if a < 1e-6 {
-        return Matrix3::identity() - 0.5 * w + w * w / 12.0;
-    }
-    Matrix3::identity() - 0.5 * w + jl_inv_coefficient(a) * w * w
+    Matrix3::identity() - 0.5 * w + jl_inv_coefficient(theta.norm()) * w * w
 }
 
-/// c(a) of J_l⁻¹ = I − ½[θ]× + c(a)·[θ]×², a = |θ|: (1 − (a/2)·cot(a/2))/a², and its limit
-/// 1/12 below a = 1e-6 (where the cancellation would show; c multiplies a², so the
-/// switch is below rounding in J_l⁻¹).
+/// Below this angle c(a) and c′(a)/a are taken from their series (their closed forms
+/// cancel as 1/a² and 1/a⁴) \[rad\].
+const JL_SERIES_BELOW: f64 = 0.1;
+
+/// c(a) of J_l⁻¹ = I − ½[θ]× + c(a)·[θ]×², a = |θ|: (1 − (a/2)·cot(a/2))/a², and below
+/// [`JL_SERIES_BELOW`] its series 1/12 + a²/720 + a⁴/30240 + a⁶/1209600 (from the series
+/// of s·cot s), whose first omitted term is about 2e-15 relative there, as the closed
+/// form's cancellation is about 1e-14 (8e-10 at a = 1e-3).
 fn jl_inv_coefficient(a: f64) -> f64 {
-    if a < 1e-6 {
-        return 1.0 / 12.0;
+    if a < JL_SERIES_BELOW {
+        let a2 = a * a;
+        return 1.0 / 12.0 + a2 * (1.0 / 720.0 + a2 * (1.0 / 30240.0 + a2 / 1209600.0));
     }
     let half = 0.5 * a;
     (1.0 - half / half.tan()) / (a * a)
@@ -177,11 +179,11 @@ fn jl_inv_coefficient(a: f64) -> f64 {
 
 /// c′(a)/a for [`jl_inv_coefficient`]: with f = 1 − s·cot s, s = a/2,
 /// c′ = f′/a² − 2f/a³ and f′ = −½·cot s + (a/4)/sin²s. The closed form cancels as
-/// 1/a⁴ (about 7e-6 relative at a = 0.01, 7e-10 at 0.1), so below a = 0.1 the series
-/// 1/360 + a²/7560 + a⁴/201600 (from c = 1/12 + a²/720 + a⁴/30240 + a⁶/1209600 + …, the
-/// series of s·cot s) is used, whose first omitted term is about 6e-11 relative there.
+/// 1/a⁴ (about 7e-6 relative at a = 0.01, 7e-10 at 0.1), so below [`JL_SERIES_BELOW`]
+/// the derivative of [`jl_inv_coefficient`]'s series, 1/360 + a²/7560 + a⁴/201600, is
+/// used, whose first omitted term is about 6e-11 relative there.
 fn jl_inv_coefficient_slope(a: f64) -> f64 {
-    if a < 0.1 {
+    if a < JL_SERIES_BELOW {
         let a2 = a * a;
         return 1.0 / 360.0 + a2 / 7560.0 + a2 * a2 / 201600.0;
     }
@@ -296,7 +298,7 @@ mod tests {
             );
         }
         // the series branch against 50-digit values rounded to f64 (mpmath 1.3.0:
-        // mp.dps = 50, diff(c, a) / a)
+        // mp.dps = 50, c(a) = (1 − (a/2)·cot(a/2))/a² and diff(c, a) / a)
         for (a, exact) in [
             (0.001, 0.002_777_777_910_052_915),
             (0.01, 0.002_777_791_005_340_609),
@@ -309,18 +311,26 @@ mod tests {
                 "a = {a}: {slope} vs {exact}"
             );
         }
-        // the series and the closed form meet at the switch
-        let a: f64 = 0.1;
-        let s = 0.5 * a;
-        let (sin, cos) = s.sin_cos();
-        let f = 1.0 - s * cos / sin;
-        let df = -0.5 * cos / sin + 0.25 * a / (sin * sin);
-        let closed = (df / (a * a) - 2.0 * f / (a * a * a)) / a;
-        let series = jl_inv_coefficient_slope(0.999_999 * a);
-        assert!(
-            (closed - series).abs() < 1e-8 * series,
-            "{closed} vs {series}"
+        // c itself, in the series branch, against the same 50-digit reference
+        for (a, exact) in [
+            (0.001, 0.083_333_334_722_222_26),
+            (0.01, 0.083_333_472_222_552_91),
+            (0.05, 0.083_336_805_762_248_37),
+            (0.09, 0.083_344_585_503_415_63),
+        ] {
+            let c = jl_inv_coefficient(a);
+            assert!((c - exact).abs() < 1e-15 * exact, "a = {a}: {c} vs {exact}");
+        }
+        // the series and the closed forms meet at the switch (the float just below it)
+        let at = JL_SERIES_BELOW;
+        let below = f64::from_bits(at.to_bits() - 1);
+        let (c0, c1) = (jl_inv_coefficient(below), jl_inv_coefficient(at));
+        assert!((c0 - c1).abs() < 1e-13 * c1, "{c0} vs {c1}");
+        let (s0, s1) = (
+            jl_inv_coefficient_slope(below),
+            jl_inv_coefficient_slope(at),
         );
+        assert!((s0 - s1).abs() < 1e-8 * s1, "{s0} vs {s1}");
     }
 
     #[test]
