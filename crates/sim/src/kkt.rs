@@ -525,19 +525,11 @@ impl KktSolver {
     /// factorisations; a row without primal neighbours passes); `None` as for
     /// [`elimination_order`](Self::elimination_order).
     pub fn duals_follow_a_neighbour(&self) -> Option<bool> {
-        let order = self.elimination_order()?;
-        let mut pos = vec![0usize; order.len()];
-        for (new, &old) in order.iter().enumerate() {
-            pos[old] = new;
-        }
+        let pos = positions(self.elimination_order()?);
         let (col_ptr, row_idx) = (self.upper.col_ptr(), self.upper.row_idx());
         Some((self.n_p..self.dim()).all(|d| {
-            let primal = || {
-                row_idx[col_ptr[d]..col_ptr[d + 1]]
-                    .iter()
-                    .filter(|&&i| i < self.n_p)
-            };
-            primal().next().is_none() || primal().any(|&i| pos[i] < pos[d])
+            let mut primal = primal_neighbours(col_ptr, row_idx, self.n_p, d).peekable();
+            primal.peek().is_none() || primal.any(|i| pos[i] < pos[d])
         }))
     }
 
@@ -968,6 +960,28 @@ impl KktSolver {
     }
 }
 
+/// The position of each original row in the order `perm` (new -> original): its inverse.
+pub(crate) fn positions(perm: &[usize]) -> Vec<usize> {
+    let mut pos = vec![0usize; perm.len()];
+    for (new, &old) in perm.iter().enumerate() {
+        pos[old] = new;
+    }
+    pos
+}
+
+/// The primal rows (below `n_p`) that dual row `d` touches, from the upper-CSC pattern.
+fn primal_neighbours<'a>(
+    col_ptr: &[usize],
+    row_idx: &'a [usize],
+    n_p: usize,
+    d: usize,
+) -> impl Iterator<Item = usize> + 'a {
+    row_idx[col_ptr[d]..col_ptr[d + 1]]
+        .iter()
+        .copied()
+        .filter(move |&i| i < n_p)
+}
+
 /// The elimination order `perm` (new -> original) with every dual row that comes before
 /// all of its primal neighbours moved to just after the first of them (the others keep
 /// their relative order): its pivot is then −δ − (the Schur complement of that
@@ -980,19 +994,13 @@ fn duals_after_a_neighbour(
     row_idx: &[usize],
 ) -> Vec<usize> {
     let n = perm.len();
-    let mut pos = vec![0usize; n];
-    for (new, &old) in perm.iter().enumerate() {
-        pos[old] = new;
-    }
+    let pos = positions(perm);
     // the dual rows to move, under the primal neighbour they follow
     let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
     let mut moved = vec![false; n];
     for &d in perm.iter().filter(|&&d| d >= n_p) {
-        let first = row_idx[col_ptr[d]..col_ptr[d + 1]]
-            .iter()
-            .filter(|&&i| i < n_p)
-            .min_by_key(|&&i| pos[i]);
-        if let Some(&p) = first
+        let first = primal_neighbours(col_ptr, row_idx, n_p, d).min_by_key(|&i| pos[i]);
+        if let Some(p) = first
             && pos[p] > pos[d]
         {
             after[p].push(d);
@@ -1579,7 +1587,6 @@ mod tests {
             assert_eq!(solver.duals_follow_a_neighbour(), None);
             let n = n_p + n_d;
             let (cp, ri) = (solver.upper.col_ptr(), solver.upper.row_idx());
-            let primal_of = |d: usize| ri[cp[d]..cp[d + 1]].iter().copied().filter(|&i| i < n_p);
             let duals_first: Vec<usize> = (n_p..n).rev().chain(0..n_p).collect();
             let out = duals_after_a_neighbour(&duals_first, n_p, cp, ri);
             let mut sorted = out.clone();
@@ -1593,7 +1600,7 @@ mod tests {
                 // neighbour that came first
                 match (
                     out[..k].iter().rev().find(|&&v| v < n_p),
-                    primal_of(d).min(),
+                    primal_neighbours(cp, ri, n_p, d).min(),
                 ) {
                     (Some(&before), Some(first)) => assert_eq!(before, first, "dual row {d}"),
                     (_, None) => without_neighbours.push(d),

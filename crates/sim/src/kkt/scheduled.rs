@@ -4,11 +4,12 @@
 //! their values, not removed), so everything symbolic is done once per model in
 //! [`Scheduled::new`]: the fill-reducing order (faer's AMD, the same as
 //! [`KktMethod::Ldlt`](super::KktMethod::Ldlt), with the dual rows that come before all
-//! their primal neighbours moved after the first of them, `kkt.rs`), the elimination tree, the pattern of L,
-//! and, for every row k, the sorted list of the columns i with L(k,i) ≠ 0 together with
-//! the storage position of L(k,i). The numeric factorisation is then Davis's up-looking
-//! LDLᵀ with no symbolic work left: for each row a scatter of A(:,k), one sparse axpy per
-//! entry of the row pattern, and a division. The solves are two sweeps over L's columns.
+//! their primal neighbours moved after the first of them, `kkt.rs`), the elimination
+//! tree, the pattern of L, and, for every row k, the sorted list of the columns i with
+//! L(k,i) ≠ 0 together with the storage position of L(k,i). The numeric factorisation
+//! is then Davis's up-looking LDLᵀ with no symbolic work left: for each row a scatter of
+//! A(:,k), one sparse axpy per entry of the row pattern, and a division. The solves are
+//! two sweeps over L's columns.
 //!
 //! This is what the generic simplicial factorisation does minus the per-step elimination
 //! reach (and the generic dispatch): on the plant's 499 × 499 matrix (every attachment a
@@ -123,10 +124,7 @@ impl Elimination {
         row_idx: &[usize],
         perm: Vec<usize>,
     ) -> Self {
-        let mut inv = vec![0usize; n];
-        for (new, &old) in perm.iter().enumerate() {
-            inv[old] = new;
-        }
+        let inv = super::positions(&perm);
         // A's upper part in the new order, by column
         let mut a_diag = vec![usize::MAX; n];
         let mut by_col: Vec<Vec<(usize, usize)>> = vec![Vec::new(); n];
