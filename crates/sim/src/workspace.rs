@@ -344,13 +344,19 @@ impl Workspace {
 /// [`SimError::Model`] naming the constraint otherwise.
 fn check_strand_points(model: &Model, c: &Constraint) -> Result<()> {
     let refuse = |message: String| Err(SimError::model(&c.name, message));
+    let knots_of = |strand: usize| {
+        model.knots.get(strand).ok_or_else(|| {
+            SimError::model(
+                &c.name,
+                format!(
+                    "strand {strand} does not exist ({} strands)",
+                    model.knots.len()
+                ),
+            )
+        })
+    };
     if let ConstraintKind::Trochlea { strand, slot, .. } = c.kind {
-        if strand >= model.knots.len() {
-            return refuse(format!(
-                "strand {strand} does not exist ({} strands)",
-                model.knots.len()
-            ));
-        }
+        knots_of(strand)?;
         if slot >= model.trochlea_u0.len() {
             return refuse(format!(
                 "trochlea slot {slot} does not exist ({} trochlea parameters)",
@@ -360,12 +366,7 @@ fn check_strand_points(model: &Model, c: &Constraint) -> Result<()> {
     }
     for p in c.strand_points() {
         let (StrandPoint::Ctrl { strand, .. } | StrandPoint::Material { strand, .. }) = *p;
-        let Some(knots) = model.knots.get(strand) else {
-            return refuse(format!(
-                "strand {strand} does not exist ({} strands)",
-                model.knots.len()
-            ));
-        };
+        let knots = knots_of(strand)?;
         match *p {
             StrandPoint::Ctrl { ctrl, .. } if ctrl >= knots.n_ctrl() => {
                 return refuse(format!(
