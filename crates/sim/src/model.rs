@@ -867,6 +867,17 @@ impl Model {
         self.constraints.iter().position(|c| c.name == name)
     }
 
+    /// Appends constraint `c` after the existing ones, with its rows numbered after
+    /// theirs ([`Model::row_offset`], [`Model::n_rows`]), and returns its first row.
+    /// Build the workspace afterwards: it checks the constraint against the model.
+    pub fn push_constraint(&mut self, c: Constraint) -> usize {
+        let first = self.n_rows;
+        self.row_offset.push(first);
+        self.n_rows += c.n_rows();
+        self.constraints.push(c);
+        first
+    }
+
     /// The muscle law strand `s` reads: its muscle's; strands without a muscle (the
     /// coupling strand) are elastic and read none, they get the first.
     pub fn strand_law(&self, s: usize) -> &MuscleLaw {

@@ -601,18 +601,17 @@ fn rows_touching_an_insertion_axis_by_axis_are_refused() {
     let mut m = model();
     let tendon = m.muscles[MuscleName::LR.index()].tendon.unwrap();
     let coupling = m.strands.len() - 1;
-    m.constraints.push(Constraint {
+    let a = StrandPoint::material(&m.knots[tendon], tendon, 0.99);
+    m.push_constraint(Constraint {
         name: "test joint near the LR insertion".into(),
         kind: ConstraintKind::Joint {
-            a: StrandPoint::material(&m.knots[tendon], tendon, 0.99),
+            a,
             b: StrandPoint::Ctrl {
                 strand: coupling,
                 ctrl: 1,
             },
         },
     });
-    m.row_offset.push(m.n_rows);
-    m.n_rows += 3;
     let e = Workspace::new(&m).err().map(|e| e.to_string());
     assert!(
         e.as_deref().is_some_and(
@@ -633,16 +632,15 @@ fn material_points_with_a_wrong_basis_or_parameter_are_refused() {
     let base = model();
     let belly = base.muscles[MuscleName::MR.index()].bellies[0];
     let knots = base.knots[belly];
-    let with = |at: StrandPoint| {
+    let with_kind = |kind: ConstraintKind| {
         let mut m = base.clone();
-        m.constraints.push(Constraint {
+        m.push_constraint(Constraint {
             name: "test contact".into(),
-            kind: ConstraintKind::Contact { at },
+            kind,
         });
-        m.row_offset.push(m.n_rows);
-        m.n_rows += 1;
         Workspace::new(&m).err().map(|e| e.to_string())
     };
+    let with = |at: StrandPoint| with_kind(ConstraintKind::Contact { at });
     let refused = |e: Option<String>, what: &str| {
         assert!(
             e.as_deref()
@@ -676,18 +674,11 @@ fn material_points_with_a_wrong_basis_or_parameter_are_refused() {
     refused(with(beyond), "control point");
     // a trochlea names a strand and one of the model's trochlea parameters
     let trochlea = |strand: usize, slot: usize| {
-        let mut m = base.clone();
-        m.constraints.push(Constraint {
-            name: "test contact".into(),
-            kind: ConstraintKind::Trochlea {
-                strand,
-                point: nalgebra::Vector3::zeros(),
-                slot,
-            },
-        });
-        m.row_offset.push(m.n_rows);
-        m.n_rows += 2;
-        Workspace::new(&m).err().map(|e| e.to_string())
+        with_kind(ConstraintKind::Trochlea {
+            strand,
+            point: nalgebra::Vector3::zeros(),
+            slot,
+        })
     };
     refused(trochlea(base.strands.len(), 0), "does not exist");
     refused(trochlea(belly, base.trochlea_u0.len()), "trochlea slot");
@@ -735,13 +726,10 @@ fn row_entries_on_a_shared_unknown_add_up() {
         StrandPoint::material(&m.knots[sa], sa, 0.98),
         StrandPoint::material(&m.knots[sb], sb, 0.02),
     );
-    m.constraints.push(Constraint {
+    let row0 = m.push_constraint(Constraint {
         name: "test joint across a junction".into(),
         kind: ConstraintKind::Joint { a, b },
     });
-    let row0 = m.n_rows;
-    m.row_offset.push(row0);
-    m.n_rows += 3;
     let mut ws = Workspace::new(&m).unwrap();
     let writes = ws.g_writes.last().unwrap();
     assert_eq!(
