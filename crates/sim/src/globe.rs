@@ -298,28 +298,22 @@ mod tests {
             );
         }
         // the series branch against 50-digit values rounded to f64 (mpmath 1.3.0:
-        // mp.dps = 50, c(a) = (1 − (a/2)·cot(a/2))/a² and diff(c, a) / a)
-        for (a, exact) in [
-            (0.001, 0.002_777_777_910_052_915),
-            (0.01, 0.002_777_791_005_340_609),
-            (0.05, 0.002_778_108_496_613_06),
-            (0.09, 0.002_778_849_531_884_416),
+        // mp.dps = 50, c(a) = (1 − (a/2)·cot(a/2))/a² and diff(c, a) / a): (a, c, c′/a)
+        for (a, c_exact, slope_exact) in [
+            (0.001, 0.083_333_334_722_222_26, 0.002_777_777_910_052_915),
+            (0.01, 0.083_333_472_222_552_91, 0.002_777_791_005_340_609),
+            (0.05, 0.083_336_805_762_248_37, 0.002_778_108_496_613_06),
+            (0.09, 0.083_344_585_503_415_63, 0.002_778_849_531_884_416),
         ] {
-            let slope = jl_inv_coefficient_slope(a);
+            let (c, slope) = (jl_inv_coefficient(a), jl_inv_coefficient_slope(a));
             assert!(
-                (slope - exact).abs() < 1e-10 * exact,
-                "a = {a}: {slope} vs {exact}"
+                (c - c_exact).abs() < 1e-15 * c_exact,
+                "a = {a}: {c} vs {c_exact}"
             );
-        }
-        // c itself, in the series branch, against the same 50-digit reference
-        for (a, exact) in [
-            (0.001, 0.083_333_334_722_222_26),
-            (0.01, 0.083_333_472_222_552_91),
-            (0.05, 0.083_336_805_762_248_37),
-            (0.09, 0.083_344_585_503_415_63),
-        ] {
-            let c = jl_inv_coefficient(a);
-            assert!((c - exact).abs() < 1e-15 * exact, "a = {a}: {c} vs {exact}");
+            assert!(
+                (slope - slope_exact).abs() < 1e-10 * slope_exact,
+                "a = {a}: {slope} vs {slope_exact}"
+            );
         }
         // the series and the closed forms meet at the switch (the float just below it)
         let at = JL_SERIES_BELOW;
