@@ -194,7 +194,13 @@ impl KktPattern {
     /// # Errors
     /// [`SimError::Model`] if faer's symbolic analysis fails (it only can on overflow or
     /// exhausted memory).
-    pub fn finish(mut self, method: KktMethod) -> Result<KktSolver> {
+    pub fn finish(self, method: KktMethod) -> Result<KktSolver> {
+        self.finish_planned(method, supernodal::JOIN_MAX_WIDTH)
+    }
+
+    /// [`finish`](Self::finish) with [`KktMethod::Supernodal`]'s supernodes joined up
+    /// to `max_join_width` columns wide (0: the fundamental supernodes only).
+    fn finish_planned(mut self, method: KktMethod, max_join_width: usize) -> Result<KktSolver> {
         let n = self.dim();
         // every row needs its diagonal: regularisation and D live there
         for i in 0..n {
@@ -252,7 +258,7 @@ impl KktPattern {
                     }
                 } else {
                     Factor::Supernodal {
-                        plan: Supernodal::new(e),
+                        plan: Supernodal::new(e, max_join_width),
                     }
                 }
             }
@@ -1206,13 +1212,22 @@ pub mod reference {
             &self,
             method: super::KktMethod,
         ) -> crate::Result<(super::KktSolver, Vec<usize>)> {
+            self.build_planned(method, super::supernodal::JOIN_MAX_WIDTH)
+        }
+
+        /// [`build`](Self::build) with supernodes joined up to `max_join_width` wide.
+        pub fn build_planned(
+            &self,
+            method: super::KktMethod,
+            max_join_width: usize,
+        ) -> crate::Result<(super::KktSolver, Vec<usize>)> {
             let mut pattern = super::KktPattern::new(self.n_p, self.n_d);
             let entries: Vec<usize> = self
                 .triplets
                 .iter()
                 .map(|&(i, j, _)| pattern.add(i, j))
                 .collect();
-            let solver = pattern.finish(method)?;
+            let solver = pattern.finish_planned(method, max_join_width)?;
             let slots = entries.iter().map(|&e| solver.slot_of_entry(e)).collect();
             Ok((solver, slots))
         }
@@ -1398,16 +1413,31 @@ mod tests {
     }
 
     /// The supernodal plan regroups the scheduled factorisation's arithmetic: on
-    /// strand-like systems whose supernodes span every kernel (widths 1 to 16 and rows
-    /// inside a supernode up to its column 15 unrolled, the rest generic) both give the
-    /// same solves to rounding.
+    /// strand-like systems whose fundamental supernodes span every kernel (widths 1 to
+    /// 16 and rows inside a supernode up to its column 15 unrolled, the rest generic)
+    /// both give the same solves to rounding, with the fundamental supernodes and with
+    /// them joined (whose explicit zeros must come out as zeros).
     #[test]
     fn supernodal_matches_scheduled() {
+        use super::supernodal::JOIN_MAX_WIDTH;
+        let bounds = |widths: &[usize]| -> Vec<usize> {
+            widths
+                .iter()
+                .scan(0, |end, w| {
+                    *end += w;
+                    Some(*end)
+                })
+                .collect()
+        };
         for (n_p, n_d, seed) in [(300, 150, 31), (90, 40, 32), (30, 12, 33)] {
             let sys = RandomKkt::new(n_p, n_d, seed);
             let mut solved = Vec::new();
-            for method in [KktMethod::Supernodal, KktMethod::Scheduled] {
-                let (mut solver, slots) = sys.build(method).unwrap();
+            for (method, join) in [
+                (KktMethod::Supernodal, 0),
+                (KktMethod::Supernodal, JOIN_MAX_WIDTH),
+                (KktMethod::Scheduled, 0),
+            ] {
+                let (mut solver, slots) = sys.build_planned(method, join).unwrap();
                 RandomKkt::load(&mut solver, &slots, &sys.values());
                 solver.factor().unwrap();
                 let mut raw = sys.rhs.clone();
@@ -1416,29 +1446,37 @@ mod tests {
                 solver.solve_in_place(&mut x).unwrap();
                 solved.push((solver, raw, x));
             }
-            let widths = match &solved[0].0.factor {
+            let [fundamental, joined] = [0, 1].map(|i| match &solved[i].0.factor {
                 Factor::Supernodal { plan } => plan.widths(),
-                _ => unreachable!("the first solver is supernodal"),
-            };
-            assert!(widths.contains(&1) && widths.iter().any(|&w| w >= 3));
+                _ => unreachable!("the first two solvers are supernodal"),
+            });
+            assert!(fundamental.contains(&1) && fundamental.iter().any(|&w| w >= 3));
             if n_p == 300 {
-                assert!(widths.iter().any(|&w| w > 16), "widths {widths:?}");
+                assert!(fundamental.iter().any(|&w| w > 16), "{fundamental:?}");
             }
             if n_p == 30 {
                 assert!(
-                    widths.iter().any(|&w| w > 4 && w <= 16),
-                    "widths {widths:?}"
+                    fundamental.iter().any(|&w| w > 4 && w <= 16),
+                    "{fundamental:?}"
                 );
             }
-            let ((_, raw_a, x_a), (_, raw_b, x_b)) = (&solved[0], &solved[1]);
-            // unrefined solves carry the regularised factor's rounding (pivots of −δ,
-            // about 1e-6 relative here), the refined ones do not
-            assert!(
-                rel_diff(raw_a, raw_b) < 1e-5,
-                "{:e}",
-                rel_diff(raw_a, raw_b)
-            );
-            assert!(rel_diff(x_a, x_b) < 1e-12, "{:e}", rel_diff(x_a, x_b));
+            // joining merges runs of whole fundamental supernodes, none wider than the
+            // limit, and does merge some here
+            let (fb, jb) = (bounds(&fundamental), bounds(&joined));
+            assert!(jb.len() < fb.len(), "{fundamental:?} -> {joined:?}");
+            assert!(jb.iter().all(|b| fb.contains(b)));
+            for (s, &w) in joined.iter().enumerate() {
+                let start = if s == 0 { 0 } else { jb[s - 1] };
+                let parts = fb.iter().filter(|&&b| b > start && b <= jb[s]).count();
+                assert!(parts == 1 || w <= JOIN_MAX_WIDTH, "supernode {s}: {w} wide");
+            }
+            let (_, raw_s, x_s) = &solved[2];
+            for (_, raw, x) in &solved[..2] {
+                // unrefined solves carry the regularised factor's rounding (pivots of
+                // −δ, about 1e-6 relative here), the refined ones do not
+                assert!(rel_diff(raw, raw_s) < 1e-5, "{:e}", rel_diff(raw, raw_s));
+                assert!(rel_diff(x, x_s) < 1e-12, "{:e}", rel_diff(x, x_s));
+            }
         }
     }
 

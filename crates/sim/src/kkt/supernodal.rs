@@ -2,13 +2,19 @@
 //!
 //! The same elimination as [`Scheduled`](super::scheduled::Scheduled) (its order,
 //! the same up-looking row-by-row LDLᵀ, the same sign-based regularisation of the
-//! pivots), with the columns of L grouped into *supernodes*: maximal runs of consecutive
-//! columns j, j + 1, … where each is the elimination-tree parent of the one before and
-//! the pattern of L below the run is shared (no single-child condition is needed for an
-//! up-looking factorisation). A control point's x, y and z columns
-//! form such a run, and so do the dense trailing columns of the globe and the slide
-//! coordinate; on the plant's matrix 93 % of the factorisation's work lies in runs of
-//! three columns or more.
+//! pivots), with the columns of L grouped into *supernodes*: runs of consecutive
+//! columns j, j + 1, … where each is the elimination-tree parent of the one before.
+//! The fundamental ones also share the pattern of L below the run (no single-child
+//! condition is needed for an up-looking factorisation): a control point's x, y and z
+//! columns form one, and so do the dense trailing columns of the globe and the slide
+//! coordinate. Then a supernode joins its parent when that one starts right after it,
+//! while the join is at most [`JOIN_MAX_WIDTH`] wide and does not add to the modelled
+//! work (`relaxed_supernodes`, as CHOLMOD's relaxed supernodes): the zeros of L this
+//! stores cost less than the supernode updates it saves. On the plant's matrix that
+//! takes 71 supernodes (1 to 13 wide) to 43 (2 to 13 wide) and the supernode updates of
+//! the factorisation from 849 to 606, for 10 % more stored values and 16 % more
+//! multiply–adds (21.4k), and the factorisation and solves to about 0.9× the
+//! instructions.
 //!
 //! Each supernode of width w with b rows below it is stored as one dense row-major block
 //! of (w + b) × w values: its own unit lower triangle, then the b rows below. Every
@@ -18,9 +24,9 @@
 //! same blocks. Which columns, rows and storage positions each row of L touches is
 //! planned in [`Supernodal::new`]; nothing symbolic is left for the step. Every width
 //! up to 16 has its own kernel with the width a constant, and so has every row inside
-//! a supernode up to its column 15 (the loops unroll: on the plant's matrix, whose 79
-//! supernodes are 1 to 13 wide, this took the factorisation to about 0.77× and the
-//! solves to about 0.9× the time of kernels unrolled up to width 4 only); wider
+//! a supernode up to its column 15 (the loops unroll: on the plant's matrix, whose
+//! fundamental supernodes were 1 to 13 wide, this took the factorisation to about 0.77×
+//! and the solves to about 0.9× the time of kernels unrolled up to width 4 only); wider
 //! supernodes take the generic ones.
 //!
 //! The arithmetic is the scheduled factorisation's, regrouped (dot products instead of
@@ -83,25 +89,16 @@ pub(crate) struct Supernodal {
 }
 
 impl Supernodal {
-    /// Plans the supernodal factorisation of an analysed pattern.
+    /// Plans the supernodal factorisation of an analysed pattern, with fundamental
+    /// supernodes joined up to `max_join_width` columns wide (0: not joined; the plant
+    /// uses [`JOIN_MAX_WIDTH`]).
     ///
     /// # Panics
     /// Never for a pattern analysed by [`Elimination::new`]: the asserts check the
     /// supernode properties that analysis guarantees.
-    pub(crate) fn new(e: Elimination) -> Self {
+    pub(crate) fn new(e: Elimination, max_join_width: usize) -> Self {
         let n = e.n;
-        // supernodes: j + 1 continues j's run when it is j's parent and
-        // column j's pattern below is column j + 1's plus row j + 1
-        let mut first = vec![0usize];
-        let mut j = 0;
-        while j < n {
-            let mut end = j;
-            while end + 1 < n && e.parent[end] == end + 1 && e.count[end] == e.count[end + 1] + 1 {
-                end += 1;
-            }
-            first.push(end + 1);
-            j = end + 1;
-        }
+        let first = relaxed_supernodes(&e, max_join_width);
         let n_sn = first.len() - 1;
         let mut sn_of = vec![0usize; n];
         for s in 0..n_sn {
@@ -126,7 +123,9 @@ impl Supernodal {
             v_ptr[s + 1] = v_ptr[s] + (w + below_lists[s].len()) * w;
         }
         let below: Vec<usize> = below_lists.concat();
-        // row plans: group each row pattern by supernode
+        // row plans: the supernodes each row pattern meets, in order; a row meets every
+        // column of a supernode it meets before it (the columns its pattern lacks are
+        // the amalgamation's explicit zeros)
         let mut row_ptr = vec![0usize; n + 1];
         let mut items = Vec::new();
         for (k, row) in e.rows.iter().enumerate() {
@@ -134,14 +133,10 @@ impl Supernodal {
             while q < row.len() {
                 let s = sn_of[row[q]];
                 let (f, w) = (first[s], first[s + 1] - first[s]);
-                let mut c = 0;
-                while q + c < row.len() && sn_of[row[q + c]] == s {
-                    c += 1;
+                while q < row.len() && sn_of[row[q]] == s {
+                    q += 1;
                 }
-                // a row meets a supernode from its first column on
-                assert_eq!(row[q], f);
                 let item = if k >= f + w {
-                    assert_eq!(c, w);
                     let pos = below_lists[s]
                         .binary_search(&k)
                         .expect("row k lies below the supernode it meets");
@@ -155,11 +150,10 @@ impl Supernodal {
                         dst: narrow(v_ptr[s] + (w + pos) * w),
                     }
                 } else {
-                    assert_eq!(c, k - f);
                     Item {
                         f: narrow(f),
                         w: narrow(w),
-                        cols: narrow(c),
+                        cols: narrow(k - f),
                         below_at: narrow(b_ptr[s]),
                         n_below: 0,
                         base: narrow(v_ptr[s]),
@@ -167,7 +161,6 @@ impl Supernodal {
                     }
                 };
                 items.push(item);
-                q += c;
             }
             row_ptr[k + 1] = items.len();
         }
@@ -547,6 +540,70 @@ impl Block<'_> {
         }
         upd
     }
+}
+
+/// Widest supernode [`Supernodal::new`] builds by joining narrower ones (a fundamental
+/// supernode may be wider). Tuned on the plant's matrix, with [`JOIN_ITEM_COST`]: its
+/// factorisation and solves took 0.90× the instructions of the fundamental supernodes
+/// (71 → 43 supernodes, 849 → 606 supernode updates), against 0.92× with 16.
+pub(crate) const JOIN_MAX_WIDTH: usize = 8;
+
+/// What one supernode update of a row of L costs beyond its multiply–adds, in
+/// multiply–adds, in the join decision of [`Supernodal::new`] (about what the plant's
+/// factorisation takes: 15 µs for 18.5k multiply–adds and 849 updates).
+const JOIN_ITEM_COST: usize = 30;
+
+/// The supernodes of `e`'s factor, `first[s]..first[s + 1]` the columns of supernode s.
+///
+/// First the fundamental ones: maximal runs of columns where each is the parent of the
+/// one before and the pattern below is shared (column j's pattern is column j + 1's
+/// plus row j + 1). Then runs of them are joined, as CHOLMOD's relaxed supernodes are:
+/// a supernode joins the next one when its last column's parent is that one's first
+/// column, the joined one is at most `max_width` wide, and the factorisation's modelled
+/// work does not grow. The pattern below a joined supernode is its last part's (a
+/// column's pattern below its parent lies in its parent's), so joining only adds zeros
+/// of L to the dense triangle and to the rows below the earlier parts, which the
+/// factorisation computes as exact zeros; in exchange each row of L meets fewer
+/// supernodes (one update each), and the solves sweep fewer, wider blocks.
+fn relaxed_supernodes(e: &Elimination, max_width: usize) -> Vec<usize> {
+    let n = e.n;
+    let mut fundamental = vec![0usize];
+    let mut j = 0;
+    while j < n {
+        let mut end = j;
+        while end + 1 < n && e.parent[end] == end + 1 && e.count[end] == e.count[end + 1] + 1 {
+            end += 1;
+        }
+        fundamental.push(end + 1);
+        j = end + 1;
+    }
+    // the factorisation's work on a supernode of width w with b rows below, in
+    // multiply–adds: each row inside it or below it solves with the triangle up to the
+    // row (about c(c + 1)/2 for c columns) and takes one dot product of length w for each
+    // row below that comes before it; each such update costs JOIN_ITEM_COST more
+    let tri = |c: usize| c * (c + 1) / 2;
+    let work = |w: usize, b: usize| {
+        let inside: usize = (1..w).map(|c| tri(c) + JOIN_ITEM_COST).sum();
+        inside + b * (tri(w) + JOIN_ITEM_COST) + w * b * b.saturating_sub(1) / 2
+    };
+    let mut first = vec![0usize];
+    // the first column of the supernode being built
+    let mut start = 0usize;
+    for part in fundamental.windows(2) {
+        let (f, end) = (part[0], part[1]);
+        let joins = f > start && e.parent[f - 1] == f && end - start <= max_width && {
+            let (b_built, b_part) = (e.count[f - 1], e.count[end - 1]);
+            work(end - start, b_part) <= work(f - start, b_built) + work(end - f, b_part)
+        };
+        if !joins {
+            if f > 0 {
+                first.push(f);
+            }
+            start = f;
+        }
+    }
+    first.push(n);
+    first
 }
 
 /// `v` in the plan's compact index type.
