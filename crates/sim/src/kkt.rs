@@ -26,7 +26,9 @@
 //! - [`KktMethod::Supernodal`] (default) and [`KktMethod::Scheduled`]: sparse LDLᵀ of the
 //!   quasi-definite matrix in faer's AMD order with the whole elimination planned once
 //!   per model (`kkt/scheduled.rs`, `kkt/supernodal.rs`); the supernodal one stores
-//!   runs of columns with a shared pattern as dense blocks. AMD puts low-degree dual
+//!   runs of columns with a shared pattern as dense blocks, and joins runs that follow
+//!   each other in the elimination tree where the zeros this stores cost less than
+//!   the updates it saves (relaxed supernodes). AMD puts low-degree dual
 //!   rows (sliding points, contacts) first, where their pivot is the bare −δ and L gets
 //!   entries of size 1/δ; each such row is moved to just after its first primal
 //!   neighbour (`duals_after_a_neighbour`), so that its pivot is −δ minus a Schur

@@ -545,7 +545,10 @@ impl Block<'_> {
 /// Widest supernode [`Supernodal::new`] builds by joining narrower ones (a fundamental
 /// supernode may be wider). Tuned on the plant's matrix, with [`JOIN_ITEM_COST`]: its
 /// factorisation and solves took 0.90× the instructions of the fundamental supernodes
-/// (71 → 43 supernodes, 849 → 606 supernode updates), against 0.92× with 16.
+/// (71 → 43 supernodes, 849 → 606 supernode updates), against 0.92× with 16. Timed
+/// (one binary, the limit switched, min of 40 to 60 round-robin runs of a steady hold
+/// with the QP), 6 to 12 are alike: factorisation 15.4 → 14.3 µs, solves 19.1 → 18.8 µs,
+/// the step 67.9 → 66.2 µs; with 16 the solves were slower (20.7 µs).
 pub(crate) const JOIN_MAX_WIDTH: usize = 8;
 
 /// What one supernode update of a row of L costs beyond its multiply–adds, in
