@@ -1,5 +1,8 @@
 //! Bench `step`: one full step of the default model at h = 1 ms, one thread (issue #4),
-//! with the stages reported by `StepReport` printed once beside the divan timings.
+//! with the stages reported by `StepReport` printed once beside the divan timings. The
+//! plain steps are timed after 1 s of settling with LR at 0.2 (before, they started
+//! from primary position, so which part of the movement the samples caught depended on
+//! divan's warm-up, which depends on the machine's speed at the time).
 //! `cargo bench -p sim --bench step`
 
 use std::path::Path;
@@ -32,9 +35,24 @@ fn setup_with(method: sim::kkt::KktMethod) -> (Model, State, Workspace, StepInpu
     )
 }
 
-/// Mean per-step stage times over 500 steps, printed once beside the divan timings.
-fn print_stages(method: sim::kkt::KktMethod) {
+/// [`setup_with`] after [`SETTLE_STEPS`] steps: the eye has moved towards the new LR
+/// activation and the step's work (active-set passes, refinement steps) no longer
+/// depends on how many steps divan's warm-up took.
+fn settled_with(method: sim::kkt::KktMethod) -> (Model, State, Workspace, StepInput) {
     let (m, mut s, mut ws, input) = setup_with(method);
+    for _ in 0..SETTLE_STEPS {
+        step(&m, &mut s, &mut ws, &input).unwrap();
+    }
+    (m, s, ws, input)
+}
+
+/// Steps before a plain step is timed.
+const SETTLE_STEPS: usize = 500;
+
+/// Prints the stage split of 500 steps after the settling, then returns the state
+/// after them for the bench.
+fn print_stages(method: sim::kkt::KktMethod) -> (Model, State, Workspace, StepInput) {
+    let (m, mut s, mut ws, input) = settled_with(method);
     let mut sums = [0.0; 3];
     let mut passes = 0;
     for _ in 0..500 {
@@ -56,11 +74,12 @@ fn print_stages(method: sim::kkt::KktMethod) {
         passes as f64 / 500.0,
         n = m.n_dof + m.n_rows,
     );
+    (m, s, ws, input)
 }
 
+/// One plain step (the activations given) after the settling and the stage print.
 fn bench_step(bencher: divan::Bencher, method: sim::kkt::KktMethod) {
-    print_stages(method);
-    let (m, mut s, mut ws, input) = setup_with(method);
+    let (m, mut s, mut ws, input) = print_stages(method);
     bencher.bench_local(|| step(&m, &mut s, &mut ws, &input).unwrap());
 }
 
