@@ -115,9 +115,9 @@ const TRACK_STEPS: usize = 20;
 /// Issue #5 `step_with_innervation`: steps holding 10° abduction, each with the three
 /// adjoint solves for v_f and H_x and the guess at the previous activations (one pass
 /// over L), the innervation QP choosing the activations and the refined velocity solve;
-/// after 500 steps of settling onto the hold (steady state, where the guess is best: in
-/// pursuit and saccades the velocity solve takes a second refinement step about half
-/// the time). One sample is [`TRACK_STEPS`] steps: divide the median by 20. Target
+/// after 500 steps of settling onto the hold (steady state, where the guess is best; a
+/// second refinement step is needed in 1.5 % of the hold's velocity solves, 2 to 6 % in
+/// pursuit, saccades, SOP and the maps). One sample is [`TRACK_STEPS`] steps: divide the median by 20. Target
 /// ≤ 50 µs per step.
 #[divan::bench(sample_count = 100)]
 fn step_with_innervation(bencher: divan::Bencher) {

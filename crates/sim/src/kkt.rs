@@ -37,10 +37,25 @@
 //!   steady hold, 59 % to 52 % in pursuit, 44 % to 37 % in a 20° saccade and 49 % to
 //!   25 % in the SOP fixations; the step time in the hold did not grow (min of 15
 //!   round-robin runs: 68.3 → 67.5 µs) and the SOP run took 0.96× the time.
+//!   The first neighbour's coefficient can still be tiny or zero in the present state
+//!   (a small basis weight at the point's u, a normal nearly orthogonal to its axis):
+//!   in pursuit six dual pivots were within 10 % of −δ at every step. So a pattern can
+//!   name the unknowns a dual row is to follow ([`KktPattern::eliminate_after`]; the
+//!   workspace names the control point that carries each constraint point most), and
+//!   δ is relative to the mean |M̃ᵢᵢ| instead of the largest (one stiff coordinate
+//!   reached 1e3 times the median). With both, the velocity solves that need a second
+//!   refinement step went from 52 % to 2 % in pursuit, 37 % to 4 % in a 20° saccade,
+//!   25 % to 2 % in SOP, 49 % to 6 % in the innervation maps and 4.6 % to 1.5 % in a
+//!   steady hold, for 3.9 % more entries in L (3195 → 3319). The results moved to the
+//!   converged ones: with the refinement run to 1e-15 both orders agree with the new
+//!   one to 1e-8 relative, where the old one was off by up to 5e-4 relative in the
+//!   saccade metrics and 0.0026° in the SOP deviations (its 1e-10·‖b‖∞ residual left
+//!   the small components that loose).
 //! - [`KktMethod::Ldlt`]: faer's generic sparse LDLᵀ, the reference. All three LDLᵀ
 //!   methods regularise alike, as Clarabel and OSQP do: the dual diagonal gets a static
-//!   −δ with δ = [`STATIC_REG_REL`] · s, where s is the largest |M̃ᵢᵢ| (1 if that is 0),
-//!   and a dynamic regularisation enforces the pivot signs +1 (primal) / −1 (dual).
+//!   −δ with δ = [`STATIC_REG_REL`] · the mean |M̃ᵢᵢ| (1 if all are 0), and a dynamic
+//!   regularisation, with thresholds relative to the largest |M̃ᵢᵢ|, enforces the pivot
+//!   signs +1 (primal) / −1 (dual).
 //! - [`KktMethod::Lu`]: sparse LU with partial pivoting of the full matrix with the same
 //!   static −δ (so a rank-deficient G behaves as with LDLᵀ); about 5× slower
 //!   (rust-stack §3), kept as a fallback and for comparison.
@@ -81,13 +96,18 @@ mod supernodal;
 use scheduled::{Elimination, Scheduled};
 use supernodal::Supernodal;
 
-/// Static regularisation of the dual diagonal, relative to the largest |M̃ᵢᵢ| \[1\].
+/// Static regularisation of the dual diagonal, relative to the mean |M̃ᵢᵢ| \[1\].
+///
+/// The mean, not the largest: in pursuit one stiff coordinate reached h²k ≈ 1.6 against
+/// a median |M̃ᵢᵢ| of 1.3e-3, and δ then set by it was within 1e-5 of the smallest dual
+/// Schur complements, so the refinement contracted by only about that much per step.
 pub const STATIC_REG_REL: f64 = 1e-10;
 
-/// Pivot threshold of faer's dynamic regularisation, relative to the same scale \[1\].
+/// Pivot threshold of faer's dynamic regularisation, relative to the largest |M̃ᵢᵢ| \[1\].
 pub const DYNAMIC_EPS_REL: f64 = 1e-13;
 
-/// Value a wrong-signed or tiny pivot is replaced by (±), relative to the same scale \[1\].
+/// Value a wrong-signed or tiny pivot is replaced by (±), relative to the largest |M̃ᵢᵢ|
+/// \[1\].
 pub const DYNAMIC_DELTA_REL: f64 = 1e-8;
 
 /// Iterative-refinement steps against the exact matrix every solve takes.
@@ -143,6 +163,9 @@ pub struct KktPattern {
     slot_of: HashMap<(usize, usize), usize>,
     /// entry number -> upper-triangle (row, col)
     entries: Vec<(usize, usize)>,
+    /// per dual row, the primal unknowns it is to be eliminated after
+    /// ([`KktPattern::eliminate_after`]; empty: after its first primal neighbour)
+    follow: Vec<Vec<usize>>,
 }
 
 impl KktPattern {
@@ -153,6 +176,7 @@ impl KktPattern {
             n_d,
             slot_of: HashMap::new(),
             entries: Vec::new(),
+            follow: vec![Vec::new(); n_d],
         }
     }
 
@@ -183,6 +207,30 @@ impl KktPattern {
             self.entries.push(key);
             next
         })
+    }
+
+    /// Asks the planned factorisations to eliminate dual row `row` after every primal
+    /// unknown in `primal` (by default a dual row that the fill-reducing order puts before
+    /// all its primal neighbours goes just after the first of them). Name the unknowns
+    /// whose coefficients in the row are large: the row's pivot is then −δ minus their
+    /// Schur complement, not −δ minus that of a neighbour whose coefficient may be tiny
+    /// or zero in the present state (a point's control point with a small basis weight,
+    /// or an axis the normal is nearly orthogonal to), which puts entries of size 1/δ
+    /// into L and slows the refinement. faer's LDLᵀ and LU ignore it.
+    ///
+    /// # Panics
+    /// If `row` is not a dual row or an entry of `primal` not a primal one.
+    pub fn eliminate_after(&mut self, row: usize, primal: &[usize]) {
+        assert!(
+            (self.n_p..self.dim()).contains(&row) && primal.iter().all(|&i| i < self.n_p),
+            "eliminate_after: {row} must be a dual row and {primal:?} primal unknowns"
+        );
+        let f = &mut self.follow[row - self.n_p];
+        for &i in primal {
+            if !f.contains(&i) {
+                f.push(i);
+            }
+        }
     }
 
     /// Builds the solver: adds the missing diagonal entries, does the symbolic analysis
@@ -251,8 +299,13 @@ impl KktPattern {
                 let perm = sym
                     .perm()
                     .map_or_else(|| (0..n).collect(), |p| p.arrays().0.to_vec());
-                let perm =
-                    duals_after_a_neighbour(&perm, self.n_p, upper.col_ptr(), upper.row_idx());
+                let perm = duals_after_a_neighbour(
+                    &perm,
+                    self.n_p,
+                    upper.col_ptr(),
+                    upper.row_idx(),
+                    &self.follow,
+                );
                 let e = Elimination::new(n, self.n_p, upper.col_ptr(), upper.row_idx(), perm);
                 if method == KktMethod::Scheduled {
                     Factor::Scheduled {
@@ -340,6 +393,7 @@ impl KktPattern {
             corr: vec![0.0; n],
             factored: false,
             delta: 0.0,
+            follow: self.follow,
         })
     }
 }
@@ -412,6 +466,8 @@ pub struct KktSolver {
     corr: Vec<f64>,
     factored: bool,
     delta: f64,
+    /// the pattern's [`KktPattern::eliminate_after`] requests, per dual row
+    follow: Vec<Vec<usize>>,
 }
 
 impl fmt::Debug for KktSolver {
@@ -529,16 +585,27 @@ impl KktSolver {
     }
 
     /// Whether every dual row of the elimination order comes after at least one of its
-    /// primal neighbours (the order [`KktPattern::finish`] makes for the planned
-    /// factorisations; a row without primal neighbours passes); `None` as for
+    /// primal neighbours, and after every unknown it was named to follow by
+    /// [`KktPattern::eliminate_after`] (the order [`KktPattern::finish`] makes for the
+    /// planned factorisations; a row without primal neighbours passes); `None` as for
     /// [`elimination_order`](Self::elimination_order).
     pub fn duals_follow_a_neighbour(&self) -> Option<bool> {
         let pos = positions(self.elimination_order()?);
         let (col_ptr, row_idx) = (self.upper.col_ptr(), self.upper.row_idx());
         Some((self.n_p..self.dim()).all(|d| {
             let mut primal = primal_neighbours(col_ptr, row_idx, self.n_p, d).peekable();
-            primal.peek().is_none() || primal.any(|i| pos[i] < pos[d])
+            let named = &self.follow[d - self.n_p];
+            (primal.peek().is_none() || primal.any(|i| pos[i] < pos[d]))
+                && named.iter().all(|&i| pos[i] < pos[d])
         }))
+    }
+
+    /// The primal unknowns dual row `row` was named to follow
+    /// ([`KktPattern::eliminate_after`]); empty for a primal row or one not named.
+    pub fn named_predecessors(&self, row: usize) -> &[usize] {
+        row.checked_sub(self.n_p)
+            .and_then(|d| self.follow.get(d))
+            .map_or(&[], Vec::as_slice)
     }
 
     /// Names KKT row `i` as primal or dual, for error messages.
@@ -564,7 +631,7 @@ impl KktSolver {
     /// analysis is reused).
     ///
     /// Every method factors the matrix with −δ added to each dual diagonal (δ =
-    /// [`STATIC_REG_REL`] · max |M̃ᵢᵢ|); LDLᵀ adds sign-based dynamic regularisation
+    /// [`STATIC_REG_REL`] · mean |M̃ᵢᵢ|); LDLᵀ adds sign-based dynamic regularisation
     /// (+1 primal, −1 dual). The values themselves are left exact for the refinement in
     /// [`solve_in_place`](Self::solve_in_place); changing any of them (through
     /// [`values_mut`](Self::values_mut), [`set_zero`](Self::set_zero) or
@@ -585,12 +652,16 @@ impl KktSolver {
                 format!("non-finite KKT value {} at ({i}, {j})", self.values[s]),
             ));
         }
-        let scale = self.diag_upper[..self.n_p]
+        let (scale, sum) = self.diag_upper[..self.n_p]
             .iter()
             .map(|&p| self.values[p].abs())
-            .fold(0.0, f64::max);
-        let scale = if scale > 0.0 { scale } else { 1.0 };
-        let delta = STATIC_REG_REL * scale;
+            .fold((0.0, 0.0), |(m, s), v| (f64::max(m, v), s + v));
+        let (scale, mean) = if scale > 0.0 {
+            (scale, sum / self.n_p as f64)
+        } else {
+            (1.0, 1.0)
+        };
+        let delta = STATIC_REG_REL * mean;
         self.delta = delta;
 
         let (eps, dyn_delta) = (DYNAMIC_EPS_REL * scale, DYNAMIC_DELTA_REL * scale);
@@ -990,25 +1061,35 @@ fn primal_neighbours<'a>(
         .filter(move |&i| i < n_p)
 }
 
-/// The elimination order `perm` (new -> original) with every dual row that comes before
-/// all of its primal neighbours moved to just after the first of them (the others keep
-/// their relative order): its pivot is then −δ − (the Schur complement of that
-/// neighbour), not the bare −δ, whose 1/δ-sized entries in L put rounding of about
-/// δ⁻¹·ε relative into every solve.
+/// The elimination order `perm` (new -> original) with the dual rows moved (the others
+/// keep their relative order):
+/// - a dual row named to follow primal unknowns (`follow[d − n_p]`, from
+///   [`KktPattern::eliminate_after`]) to just after the last of them, when it comes
+///   before it;
+/// - any other dual row that comes before all of its primal neighbours to just after
+///   the first of them.
+///
+/// Its pivot is then −δ − (the Schur complement of those unknowns), not the bare −δ,
+/// whose 1/δ-sized entries in L put rounding of about δ⁻¹·ε relative into every solve.
 fn duals_after_a_neighbour(
     perm: &[usize],
     n_p: usize,
     col_ptr: &[usize],
     row_idx: &[usize],
+    follow: &[Vec<usize>],
 ) -> Vec<usize> {
     let n = perm.len();
     let pos = positions(perm);
-    // the dual rows to move, under the primal neighbour they follow
+    // the dual rows to move, under the primal unknown they follow
     let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
     let mut moved = vec![false; n];
     for &d in perm.iter().filter(|&&d| d >= n_p) {
-        let first = primal_neighbours(col_ptr, row_idx, n_p, d).min_by_key(|&i| pos[i]);
-        if let Some(p) = first
+        let named = follow.get(d - n_p).filter(|f| !f.is_empty());
+        let target = match named {
+            Some(f) => f.iter().copied().max_by_key(|&i| pos[i]),
+            None => primal_neighbours(col_ptr, row_idx, n_p, d).min_by_key(|&i| pos[i]),
+        };
+        if let Some(p) = target
             && pos[p] > pos[d]
         {
             after[p].push(d);
@@ -1488,13 +1569,14 @@ mod tests {
     /// what lets the refined solve take its first correction without a product with K.
     #[test]
     fn recorded_perturbation_is_the_regularisation() {
-        // one heavy unknown sets the regularisation's scale (δ = STATIC_REG_REL · max
-        // |M̃ᵢᵢ|) high enough for its error to stand out of the rounding, as a stiff
+        // one heavy unknown (1e9 times the others, so that it dominates the mean of
+        // 300) sets the regularisation's scale (δ = STATIC_REG_REL · mean |M̃ᵢᵢ|) high
+        // enough for its error to stand out of the rounding, as a stiff
         // coordinate does in the plant
         let mut sys = RandomKkt::new(300, 150, 41);
         for t in &mut sys.triplets {
             if (t.0, t.1) == (0, 0) {
-                t.2 *= 1e6;
+                t.2 *= 1e9;
             }
         }
         for method in [KktMethod::Supernodal, KktMethod::Scheduled] {
@@ -1525,7 +1607,7 @@ mod tests {
                 perturbed = perturbed.max((kx[i] + p[i] * x[i] - sys.rhs[i]).abs());
             }
             let b = max_abs(&sys.rhs);
-            // measured: 2.3e-3 against 6.2e-12
+            // measured: 7.4e-3 against 1.4e-12 (2.1e-12 scheduled)
             assert!(perturbed < 1e-10 * b, "{method:?}: {perturbed:e}");
             assert!(
                 plain > 1e5 * perturbed,
@@ -1628,7 +1710,7 @@ mod tests {
             let n = n_p + n_d;
             let (cp, ri) = (solver.upper.col_ptr(), solver.upper.row_idx());
             let duals_first: Vec<usize> = (n_p..n).rev().chain(0..n_p).collect();
-            let out = duals_after_a_neighbour(&duals_first, n_p, cp, ri);
+            let out = duals_after_a_neighbour(&duals_first, n_p, cp, ri, &[]);
             let mut sorted = out.clone();
             sorted.sort_unstable();
             assert_eq!(sorted, (0..n).collect::<Vec<_>>(), "a permutation");
@@ -1659,16 +1741,67 @@ mod tests {
         // stays first), one that touches 1 and 2 (5, moved after 2, the first of them in
         // this order) and one already after its neighbour (6, after 0)
         let mut pattern = KktPattern::new(4, 3);
-        for (i, j) in [(0, 1), (1, 2), (2, 3), (5, 1), (5, 2), (6, 0)] {
+        for (i, j) in [(0, 1), (1, 2), (2, 3), (5, 1), (5, 2), (6, 0), (6, 1)] {
             pattern.add(i, j);
         }
+        let mut named = pattern.clone();
         let solver = pattern.finish(KktMethod::Supernodal).unwrap();
         let (cp, ri) = (solver.upper.col_ptr(), solver.upper.row_idx());
         let order = [4, 5, 3, 2, 0, 6, 1];
         assert_eq!(
-            duals_after_a_neighbour(&order, 4, cp, ri),
+            duals_after_a_neighbour(&order, 4, cp, ri, &[]),
             vec![4, 3, 2, 5, 0, 6, 1]
         );
+        // named to follow 1, both 5 (before all its neighbours) and 6 (already after
+        // its first one) go after 1, in their order
+        named.eliminate_after(5, &[1]);
+        named.eliminate_after(6, &[1, 0]);
+        let follow = named.follow.clone();
+        assert_eq!(
+            duals_after_a_neighbour(&order, 4, cp, ri, &follow),
+            vec![4, 3, 2, 0, 1, 5, 6]
+        );
+        let solver = named.finish(KktMethod::Supernodal).unwrap();
+        assert_eq!(solver.duals_follow_a_neighbour(), Some(true));
+        assert_eq!(solver.named_predecessors(6), &[1, 0]);
+        assert!(solver.named_predecessors(4).is_empty() && solver.named_predecessors(0).is_empty());
+    }
+
+    /// A dual row whose first neighbour in the order has a tiny coefficient pivots at
+    /// about the bare −δ; named to follow the neighbour with the large coefficient, it
+    /// pivots at −δ minus that neighbour's Schur complement (here −1).
+    #[test]
+    fn a_named_neighbour_sets_the_dual_pivot() {
+        for name in [false, true] {
+            // M̃ = I₂, dual row 2 with coefficients 1e-9 on 0 and 1 on 1
+            let mut pattern = KktPattern::new(2, 1);
+            let entries = [(0, 0, 1.0), (1, 1, 1.0), (0, 2, 1e-9), (1, 2, 1.0)];
+            for &(i, j, _) in &entries {
+                pattern.add(i, j);
+            }
+            if name {
+                pattern.eliminate_after(2, &[1]);
+            }
+            let mut solver = pattern.finish(KktMethod::Supernodal).unwrap();
+            for &(i, j, v) in &entries {
+                let slot = solver.slot(i, j).unwrap();
+                solver.add_value(slot, v);
+            }
+            solver.factor().unwrap();
+            let order = solver.elimination_order().unwrap().to_vec();
+            let pos = positions(&order);
+            let pivot = match &solver.factor {
+                Factor::Supernodal { plan } => plan.pivot(pos[2]),
+                _ => unreachable!(),
+            };
+            if name {
+                assert!(pos[2] > pos[1], "{order:?}");
+                assert!((pivot + 1.0).abs() < 1e-9, "{pivot:e}");
+            } else if pos[0] < pos[1] && pos[2] < pos[1] {
+                // the order met the tiny coefficient first
+                assert!(pivot.abs() < 1e-9, "{pivot:e}");
+            }
+        }
     }
 
     #[test]
@@ -1859,8 +1992,9 @@ mod tests {
     /// Two identical constraint rows make the exact KKT matrix singular. Both methods
     /// still factor (the −δ dual regularisation makes the matrix quasi-definite). For a
     /// consistent right-hand side (equal r_d) they return the least-norm split λ₀ = λ₁
-    /// (LDLᵀ to 1e-6; LU only to ~1e-5, its round-off in the null direction λ₀ − λ₁ being
-    /// amplified by 1/δ) with both block residuals at round-off level; for contradictory r_d the solve
+    /// (LDLᵀ to 1e-5, 2e-6 seen since δ is relative to the mean |M̃ᵢᵢ| instead of the
+    /// largest; LU only to ~1e-3; round-off in the null direction λ₀ − λ₁ is amplified by
+    /// 1/δ) with both block residuals at round-off level; for contradictory r_d the solve
     /// reports an error naming the offending row instead of a wrong answer.
     #[test]
     fn rank_deficient_g() {
@@ -1885,7 +2019,7 @@ mod tests {
             );
             let split = (x[c0] - x[c1]).abs() / x[c0].abs().max(1e-12);
             // LU's round-off in the null direction is amplified by 1/δ: split only ≈ equal
-            let split_tol = if method != KktMethod::Lu { 1e-6 } else { 1e-3 };
+            let split_tol = if method != KktMethod::Lu { 1e-5 } else { 1e-3 };
             assert!(
                 split < split_tol,
                 "{method:?}: λ₀ = {:e}, λ₁ = {:e}",

@@ -231,6 +231,7 @@ impl Workspace {
             check_strand_points(model, c)?;
             globe_triples.push(globe_triples_of(model, c)?);
             let rows = c.pattern(&model.knots, &|s, k| model.dof(s, k));
+            let main = main_columns(model, c);
             let mut slots = Vec::new();
             for (r, cols) in rows.iter().enumerate() {
                 let row = n_p + model.row_offset[ci] + r;
@@ -238,6 +239,13 @@ impl Workspace {
                     slots.push(col.map_or(NO_SLOT, |col| pat.add(row, col)));
                 }
                 dual_diag_slots[model.row_offset[ci] + r] = pat.add(row, row);
+                // eliminated after the unknowns with the largest coefficients it has
+                let named: Vec<usize> = main
+                    .iter()
+                    .copied()
+                    .filter(|m| cols.contains(&Some(*m)))
+                    .collect();
+                pat.eliminate_after(row, &named);
             }
             row_values.push(vec![0.0; slots.len()]);
             g_slots.push(slots);
@@ -334,6 +342,32 @@ impl Workspace {
             arms: vec![nalgebra::Vector3::zeros(); model.exact_groups.globe_points().len()],
         })
     }
+}
+
+/// The columns of the control point that carries each strand point of `c` most: a
+/// control point itself, or the one with the largest basis weight at a material
+/// point's u; only free control points have columns. The constraint's rows are
+/// eliminated after them ([`KktPattern::eliminate_after`](crate::kkt::KktPattern::eliminate_after)):
+/// the coefficients of the neighbour the fill-reducing order meets first can be tiny
+/// (a small basis weight, or a normal nearly orthogonal to its axis), and a dual pivot
+/// of about −δ slows every solve's refinement. On the plant this took the velocity
+/// solves that need a second refinement step from 52 % to 36 % in pursuit with the old
+/// regularisation scale (the largest |M̃ᵢᵢ|), and to 2 % with δ relative to the mean.
+fn main_columns(model: &Model, c: &Constraint) -> Vec<usize> {
+    let mut cols = Vec::new();
+    for p in c.strand_points() {
+        let (strand, ctrl) = match *p {
+            StrandPoint::Ctrl { strand, ctrl } => (strand, ctrl),
+            StrandPoint::Material { strand, basis, .. } => {
+                let k = (0..4).fold(0, |k, i| if basis.n[i] > basis.n[k] { i } else { k });
+                (strand, basis.first + k)
+            }
+        };
+        if let CtrlDof::Free(d) = model.ctrl(strand, ctrl) {
+            cols.extend(d..d + 3);
+        }
+    }
+    cols
 }
 
 /// Constraint `c`'s strand points name strands and control points of the model, each

@@ -686,11 +686,43 @@ fn material_points_with_a_wrong_basis_or_parameter_are_refused() {
 
 /// The default model's KKT pivots every dual row after one of its primal neighbours (the
 /// planned factorisations' order; a bare −δ pivot first would put 1/δ-sized entries
-/// into L and slow the refinement down).
+/// into L and slow the refinement down), and each row of a constraint on a strand point
+/// after the unknowns of the control point that carries that point most (the one with
+/// the largest basis weight at a material point's u), where those are free.
 #[test]
 fn the_plant_pivots_every_dual_row_after_a_primal_neighbour() {
-    let ws = Workspace::new(&model()).unwrap();
+    use sim::constraint::StrandPoint;
+    use sim::dofs::CtrlDof;
+    let m = model();
+    let ws = Workspace::new(&m).unwrap();
     assert_eq!(ws.kkt.duals_follow_a_neighbour(), Some(true));
+    let mut named_rows = 0;
+    for (ci, c) in m.constraints.iter().enumerate() {
+        for r in 0..c.n_rows() {
+            let row = m.n_dof + m.row_offset[ci] + r;
+            let named = ws.kkt.named_predecessors(row);
+            for p in c.strand_points() {
+                let (s, k) = match *p {
+                    StrandPoint::Ctrl { strand, ctrl } => (strand, ctrl),
+                    StrandPoint::Material { strand, basis, .. } => {
+                        let w = basis.n;
+                        let k = (0..4).max_by(|&a, &b| w[a].total_cmp(&w[b]).then(b.cmp(&a)));
+                        (strand, basis.first + k.unwrap())
+                    }
+                };
+                // (a row names only the columns of that point it has)
+                if let CtrlDof::Free(d) = m.ctrl(s, k) {
+                    assert!(
+                        (d..d + 3).any(|i| named.contains(&i)),
+                        "{} row {r}: {named:?} lacks control point {k} of strand {s}",
+                        c.name
+                    );
+                }
+            }
+            named_rows += usize::from(!named.is_empty());
+        }
+    }
+    assert!(named_rows > 40, "{named_rows} rows named");
 }
 
 /// A row whose two strand points share an unknown (a joint between material points on

@@ -197,6 +197,12 @@ impl Supernodal {
         self.nnz
     }
 
+    /// The pivot d of elimination step `k` (regularised), as factored.
+    #[cfg(test)]
+    pub(crate) fn pivot(&self, k: usize) -> f64 {
+        1.0 / self.dinv[k]
+    }
+
     /// The width of each supernode, in elimination order.
     #[cfg(test)]
     pub(crate) fn widths(&self) -> Vec<usize> {
