@@ -46,7 +46,8 @@ fn settled_with(method: sim::kkt::KktMethod) -> (Model, State, Workspace, StepIn
     (m, s, ws, input)
 }
 
-/// Steps before a plain step is timed.
+/// Steps of settling before the stage print (whose 500 steps follow; the bench then
+/// starts after both, 1 s in all).
 const SETTLE_STEPS: usize = 500;
 
 /// Prints the stage split of 500 steps after the settling, then returns the state

@@ -103,7 +103,8 @@ use supernodal::Supernodal;
 /// Schur complements, so the refinement contracted by only about that much per step.
 pub const STATIC_REG_REL: f64 = 1e-10;
 
-/// Pivot threshold of faer's dynamic regularisation, relative to the largest |M̃ᵢᵢ| \[1\].
+/// Pivot threshold of the dynamic regularisation, relative to the largest |M̃ᵢᵢ| (and at
+/// most a tenth of the static δ) \[1\].
 pub const DYNAMIC_EPS_REL: f64 = 1e-13;
 
 /// Value a wrong-signed or tiny pivot is replaced by (±), relative to the largest |M̃ᵢᵢ|
@@ -652,19 +653,28 @@ impl KktSolver {
                 format!("non-finite KKT value {} at ({i}, {j})", self.values[s]),
             ));
         }
-        let (scale, sum) = self.diag_upper[..self.n_p]
+        // the largest and the mean |M̃ᵢᵢ| (summed as v/n, which cannot overflow)
+        let n_p = self.n_p as f64;
+        let (scale, mean) = self.diag_upper[..self.n_p]
             .iter()
             .map(|&p| self.values[p].abs())
-            .fold((0.0, 0.0), |(m, s), v| (f64::max(m, v), s + v));
+            .fold((0.0, 0.0), |(m, s), v| (f64::max(m, v), s + v / n_p));
         let (scale, mean) = if scale > 0.0 {
-            (scale, sum / self.n_p as f64)
+            (scale, mean)
         } else {
             (1.0, 1.0)
         };
         let delta = STATIC_REG_REL * mean;
         self.delta = delta;
 
-        let (eps, dyn_delta) = (DYNAMIC_EPS_REL * scale, DYNAMIC_DELTA_REL * scale);
+        // (the threshold below which a pivot is replaced stays under δ: a bare −δ pivot
+        // must keep its value, and with δ relative to the mean, 1e-13 · max alone would
+        // exceed δ once max/mean passes 1e3, which a model with more than 1000 primal
+        // unknowns can reach)
+        let (eps, dyn_delta) = (
+            (DYNAMIC_EPS_REL * scale).min(0.1 * delta),
+            DYNAMIC_DELTA_REL * scale,
+        );
         let pivot_failed = |f: scheduled::PivotFailure| {
             (
                 f.row,
@@ -693,8 +703,8 @@ impl KktSolver {
                 let a = SparseColMatRef::new(self.upper.as_ref(), reg_values);
                 let reg = LdltRegularization {
                     dynamic_regularization_signs: Some(signs),
-                    dynamic_regularization_delta: DYNAMIC_DELTA_REL * scale,
-                    dynamic_regularization_epsilon: DYNAMIC_EPS_REL * scale,
+                    dynamic_regularization_delta: dyn_delta,
+                    dynamic_regularization_epsilon: eps,
                 };
                 match sym.factorize_numeric_ldlt(
                     l_values,
@@ -1064,8 +1074,8 @@ fn primal_neighbours<'a>(
 /// The elimination order `perm` (new -> original) with the dual rows moved (the others
 /// keep their relative order):
 /// - a dual row named to follow primal unknowns (`follow[d − n_p]`, from
-///   [`KktPattern::eliminate_after`]) to just after the last of them, when it comes
-///   before it;
+///   [`KktPattern::eliminate_after`]) to just after the last of them, or after its first
+///   primal neighbour if that comes later, when it comes before that one;
 /// - any other dual row that comes before all of its primal neighbours to just after
 ///   the first of them.
 ///
@@ -1084,11 +1094,13 @@ fn duals_after_a_neighbour(
     let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
     let mut moved = vec![false; n];
     for &d in perm.iter().filter(|&&d| d >= n_p) {
-        let named = follow.get(d - n_p).filter(|f| !f.is_empty());
-        let target = match named {
-            Some(f) => f.iter().copied().max_by_key(|&i| pos[i]),
-            None => primal_neighbours(col_ptr, row_idx, n_p, d).min_by_key(|&i| pos[i]),
-        };
+        // the later of the last named unknown and the first primal neighbour (a row
+        // named to follow unknowns that are no neighbours of it still gets one)
+        let first = primal_neighbours(col_ptr, row_idx, n_p, d).min_by_key(|&i| pos[i]);
+        let last_named = follow
+            .get(d - n_p)
+            .and_then(|f| f.iter().copied().max_by_key(|&i| pos[i]));
+        let target = first.into_iter().chain(last_named).max_by_key(|&i| pos[i]);
         if let Some(p) = target
             && pos[p] > pos[d]
         {
@@ -1553,6 +1565,15 @@ mod tests {
                 let parts = fb.iter().filter(|&&b| b > start && b <= jb[s]).count();
                 assert!(parts == 1 || w <= JOIN_MAX_WIDTH, "supernode {s}: {w} wide");
             }
+            // the joined plan's pivots are the fundamental one's, to rounding (which the
+            // bare −δ pivots of these systems' unnamed dual rows amplify: 2e-7 measured)
+            let [p0, p8] = [0, 1].map(|i| match &solved[i].0.factor {
+                Factor::Supernodal { plan } => {
+                    (0..n_p + n_d).map(|k| plan.pivot(k)).collect::<Vec<f64>>()
+                }
+                _ => unreachable!(),
+            });
+            assert!(rel_diff(&p0, &p8) < 1e-5, "{:e}", rel_diff(&p0, &p8));
             let (_, raw_s, x_s) = &solved[2];
             for (_, raw, x) in &solved[..2] {
                 // unrefined solves carry the regularised factor's rounding (pivots of
@@ -1769,39 +1790,79 @@ mod tests {
 
     /// A dual row whose first neighbour in the order has a tiny coefficient pivots at
     /// about the bare −δ; named to follow the neighbour with the large coefficient, it
-    /// pivots at −δ minus that neighbour's Schur complement (here −1).
+    /// pivots at −δ minus that neighbour's Schur complement. The row touches two of six
+    /// densely coupled primal unknowns, so the fill-reducing order puts it first and the
+    /// reordering after whichever of the two comes first; that one gets the tiny
+    /// coefficient.
     #[test]
     fn a_named_neighbour_sets_the_dual_pivot() {
-        for name in [false, true] {
-            // M̃ = I₂, dual row 2 with coefficients 1e-9 on 0 and 1 on 1
-            let mut pattern = KktPattern::new(2, 1);
-            let entries = [(0, 0, 1.0), (1, 1, 1.0), (0, 2, 1e-9), (1, 2, 1.0)];
-            for &(i, j, _) in &entries {
-                pattern.add(i, j);
+        let pattern = || {
+            let mut p = KktPattern::new(6, 1);
+            for i in 0..6 {
+                for j in i..6 {
+                    p.add(i, j);
+                }
             }
-            if name {
-                pattern.eliminate_after(2, &[1]);
+            p.add(0, 6);
+            p.add(1, 6);
+            p
+        };
+        let unnamed = pattern().finish(KktMethod::Supernodal).unwrap();
+        let pos = positions(unnamed.elimination_order().unwrap());
+        let (a, b) = if pos[0] < pos[1] { (0, 1) } else { (1, 0) };
+        assert!(
+            pos[6] > pos[a] && pos[6] < pos[b],
+            "dual row right after its first neighbour"
+        );
+        let mut named = pattern();
+        named.eliminate_after(6, &[b]);
+        let named = named.finish(KktMethod::Supernodal).unwrap();
+        let mut pivots = Vec::new();
+        for mut solver in [unnamed, named] {
+            for i in 0..6 {
+                for j in i..6 {
+                    let v = if i == j { 4.0 } else { 0.5 };
+                    solver.add_value(solver.slot(i, j).unwrap(), v);
+                }
             }
-            let mut solver = pattern.finish(KktMethod::Supernodal).unwrap();
-            for &(i, j, v) in &entries {
-                let slot = solver.slot(i, j).unwrap();
-                solver.add_value(slot, v);
-            }
+            solver.add_value(solver.slot(a, 6).unwrap(), 1e-9);
+            solver.add_value(solver.slot(b, 6).unwrap(), 1.0);
             solver.factor().unwrap();
-            let order = solver.elimination_order().unwrap().to_vec();
-            let pos = positions(&order);
+            let k = positions(solver.elimination_order().unwrap())[6];
             let pivot = match &solver.factor {
-                Factor::Supernodal { plan } => plan.pivot(pos[2]),
+                Factor::Supernodal { plan } => plan.pivot(k),
                 _ => unreachable!(),
             };
-            if name {
-                assert!(pos[2] > pos[1], "{order:?}");
-                assert!((pivot + 1.0).abs() < 1e-9, "{pivot:e}");
-            } else if pos[0] < pos[1] && pos[2] < pos[1] {
-                // the order met the tiny coefficient first
-                assert!(pivot.abs() < 1e-9, "{pivot:e}");
-            }
+            pivots.push((pivot, solver.delta));
         }
+        let [(bare, delta), (named_pivot, _)] = [pivots[0], pivots[1]];
+        assert!(
+            (bare + delta).abs() < 1e-3 * delta,
+            "{bare:e} against −δ = {:e}",
+            -delta
+        );
+        assert!(named_pivot < -0.1, "{named_pivot:e}");
+    }
+
+    /// The dynamic regularisation's threshold stays under the static δ: a dual row with
+    /// no primal neighbour keeps its bare −δ pivot even where the largest |M̃ᵢᵢ| is far
+    /// above the mean that sets δ (here 2000 unknowns, one of them 1e8 times heavier).
+    #[test]
+    fn a_bare_dual_pivot_keeps_the_static_delta() {
+        let n_p = 2000;
+        let mut pattern = KktPattern::new(n_p, 1);
+        for i in 0..n_p {
+            pattern.add(i, i);
+        }
+        let mut solver = pattern.finish(KktMethod::Supernodal).unwrap();
+        for i in 0..n_p {
+            let v = if i == 0 { 1e8 } else { 1.0 };
+            solver.add_value(solver.slot(i, i).unwrap(), v);
+        }
+        solver.factor().unwrap();
+        let p = solver.factor.perturbation().unwrap()[n_p];
+        assert!(solver.delta < DYNAMIC_EPS_REL * 1e8, "the case this guards");
+        assert_eq!(p, -solver.delta);
     }
 
     #[test]

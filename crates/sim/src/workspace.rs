@@ -344,9 +344,9 @@ impl Workspace {
     }
 }
 
-/// The columns of the control point that carries each strand point of `c` most: a
-/// control point itself, or the one with the largest basis weight at a material
-/// point's u; only free control points have columns. The constraint's rows are
+/// The columns of the free control point that carries each strand point of `c` most: a
+/// control point itself, or the free one with the largest basis weight at a material
+/// point's u (the first of equal ones). The constraint's rows are
 /// eliminated after them ([`KktPattern::eliminate_after`](crate::kkt::KktPattern::eliminate_after)):
 /// the coefficients of the neighbour the fill-reducing order meets first can be tiny
 /// (a small basis weight, or a normal nearly orthogonal to its axis), and a dual pivot
@@ -356,14 +356,23 @@ impl Workspace {
 fn main_columns(model: &Model, c: &Constraint) -> Vec<usize> {
     let mut cols = Vec::new();
     for p in c.strand_points() {
-        let (strand, ctrl) = match *p {
-            StrandPoint::Ctrl { strand, ctrl } => (strand, ctrl),
-            StrandPoint::Material { strand, basis, .. } => {
-                let k = (0..4).fold(0, |k, i| if basis.n[i] > basis.n[k] { i } else { k });
-                (strand, basis.first + k)
-            }
+        let free = |strand: usize, ctrl: usize| match model.ctrl(strand, ctrl) {
+            CtrlDof::Free(d) => Some(d),
+            _ => None,
         };
-        if let CtrlDof::Free(d) = model.ctrl(strand, ctrl) {
+        let main = match *p {
+            StrandPoint::Ctrl { strand, ctrl } => free(strand, ctrl),
+            // the largest weight among the free control points (near an insertion the
+            // largest may be on the globe)
+            StrandPoint::Material { strand, basis, .. } => (0..4)
+                .filter_map(|k| free(strand, basis.first + k).map(|d| (basis.n[k], d)))
+                .fold(None, |best: Option<(f64, usize)>, (w, d)| match best {
+                    Some((bw, _)) if bw >= w => best,
+                    _ => Some((w, d)),
+                })
+                .map(|(_, d)| d),
+        };
+        if let Some(d) = main {
             cols.extend(d..d + 3);
         }
     }

@@ -702,12 +702,17 @@ fn the_plant_pivots_every_dual_row_after_a_primal_neighbour() {
             let row = m.n_dof + m.row_offset[ci] + r;
             let named = ws.kkt.named_predecessors(row);
             for p in c.strand_points() {
+                let free = |s: usize, k: usize| matches!(m.ctrl(s, k), CtrlDof::Free(_));
                 let (s, k) = match *p {
                     StrandPoint::Ctrl { strand, ctrl } => (strand, ctrl),
+                    // the free control point with the largest weight (the first of equal)
                     StrandPoint::Material { strand, basis, .. } => {
                         let w = basis.n;
-                        let k = (0..4).max_by(|&a, &b| w[a].total_cmp(&w[b]).then(b.cmp(&a)));
-                        (strand, basis.first + k.unwrap())
+                        let k = (0..4)
+                            .filter(|&k| free(strand, basis.first + k))
+                            .max_by(|&a, &b| w[a].total_cmp(&w[b]).then(b.cmp(&a)));
+                        let Some(k) = k else { continue };
+                        (strand, basis.first + k)
                     }
                 };
                 // (a row names only the columns of that point it has)

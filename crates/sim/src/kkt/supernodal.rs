@@ -10,11 +10,12 @@
 //! coordinate. Then a supernode joins its parent when that one starts right after it,
 //! while the join is at most [`JOIN_MAX_WIDTH`] wide and does not add to the modelled
 //! work (`relaxed_supernodes`, as CHOLMOD's relaxed supernodes): the zeros of L this
-//! stores cost less than the supernode updates it saves. On the plant's matrix that
-//! takes 71 supernodes (1 to 13 wide) to 43 (2 to 13 wide) and the supernode updates of
-//! the factorisation from 849 to 606, for 10 % more stored values and 16 % more
-//! multiply–adds (21.4k), and the factorisation and solves to about 0.9× the
-//! instructions.
+//! stores cost less than the supernode updates it saves. On the plant's matrix (in
+//! the order with named dual-row predecessors, `kkt.rs`) that takes 70 supernodes (1
+//! to 13 wide) to 48 and the supernode updates of the factorisation from 855 to 655, for
+//! 8 % more stored values and 13 % more multiply–adds (22.2k). In the order before
+//! (71 → 43 supernodes, 849 → 606 updates) it took the factorisation and solves to
+//! about 0.9× the instructions.
 //!
 //! Each supernode of width w with b rows below it is stored as one dense row-major block
 //! of (w + b) × w values: its own unit lower triangle, then the b rows below. Every
@@ -549,9 +550,10 @@ impl Block<'_> {
 }
 
 /// Widest supernode [`Supernodal::new`] builds by joining narrower ones (a fundamental
-/// supernode may be wider). Tuned on the plant's matrix, with [`JOIN_ITEM_COST`]: its
-/// factorisation and solves took 0.90× the instructions of the fundamental supernodes
-/// (71 → 43 supernodes, 849 → 606 supernode updates), against 0.92× with 16. Timed
+/// supernode may be wider). Tuned on the plant's matrix in the order before the named
+/// dual-row predecessors (`kkt.rs`), with [`JOIN_ITEM_COST`]: its factorisation and
+/// solves took 0.90× the instructions of the fundamental supernodes (71 → 43
+/// supernodes, 849 → 606 supernode updates), against 0.92× with 16. Timed
 /// (one binary, the limit switched, min of 40 to 60 round-robin runs of a steady hold
 /// with the QP), 6 to 12 are alike: factorisation 15.4 → 14.3 µs, solves 19.1 → 18.8 µs,
 /// the step 67.9 → 66.2 µs; with 16 the solves were slower (20.7 µs).
@@ -559,7 +561,8 @@ pub(crate) const JOIN_MAX_WIDTH: usize = 8;
 
 /// What one supernode update of a row of L costs beyond its multiply–adds, in
 /// multiply–adds, in the join decision of [`Supernodal::new`] (about what the plant's
-/// factorisation takes: 15 µs for 18.5k multiply–adds and 849 updates).
+/// factorisation took in the order before: 15 µs for 18.5k multiply–adds and 849
+/// updates).
 const JOIN_ITEM_COST: usize = 30;
 
 /// The supernodes of `e`'s factor, `first[s]..first[s + 1]` the columns of supernode s.
