@@ -39,7 +39,8 @@
 //!   round-robin runs: 68.3 → 67.5 µs) and the SOP run took 0.96× the time.
 //!   The first neighbour's coefficient can still be tiny or zero in the present state
 //!   (a small basis weight at the point's u, a normal nearly orthogonal to its axis):
-//!   in pursuit six dual pivots were within 10 % of −δ at every step. So a pattern can
+//!   in sampled pursuit steps up to eight dual pivots, in six constraints, were within
+//!   10 % of −δ. So a pattern can
 //!   name the unknowns a dual row is to follow ([`KktPattern::eliminate_after`]; the
 //!   workspace names the control point that carries each constraint point most), and
 //!   δ is relative to the mean |M̃ᵢᵢ| instead of the largest (one stiff coordinate

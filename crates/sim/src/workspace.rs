@@ -366,10 +366,7 @@ fn main_columns(model: &Model, c: &Constraint) -> Vec<usize> {
             // largest may be on the globe)
             StrandPoint::Material { strand, basis, .. } => (0..4)
                 .filter_map(|k| free(strand, basis.first + k).map(|d| (basis.n[k], d)))
-                .fold(None, |best: Option<(f64, usize)>, (w, d)| match best {
-                    Some((bw, _)) if bw >= w => best,
-                    _ => Some((w, d)),
-                })
+                .reduce(|best, next| if next.0 > best.0 { next } else { best })
                 .map(|(_, d)| d),
         };
         if let Some(d) = main {
