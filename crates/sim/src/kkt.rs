@@ -64,7 +64,8 @@
 //! Every method follows each solve with iterative refinement ([`MIN_REFINEMENT_STEPS`] to
 //! [`MAX_REFINEMENT_STEPS`] steps, until [`REFINE_TOL_REL`]) against
 //! the exact matrix (the caller's unregularised values, which stay as factored until
-//! they are next changed, multiplied with the symmetric upper storage), which removes
+//! they are next changed, multiplied with the symmetric upper storage in column groups,
+//! `kkt/symv.rs`), which removes
 //! the O(δ) error of the regularisation, and then checks the relative residual against
 //! [`RESIDUAL_TOL_REL`]: a singular or contradictory system is an error, never a silent
 //! wrong answer. The planned factorisations record
@@ -94,8 +95,10 @@ use crate::{Result, SimError};
 
 mod scheduled;
 mod supernodal;
+mod symv;
 use scheduled::{Elimination, Scheduled};
 use supernodal::Supernodal;
+use symv::Symv;
 
 /// Static regularisation of the dual diagonal, relative to the mean |M̃ᵢᵢ| \[1\].
 ///
@@ -280,6 +283,7 @@ impl KktPattern {
             *slot = entry_slot[*slot];
         }
         let diag_upper: Vec<usize> = (0..n).map(|i| self.slot_of[&(i, i)]).collect();
+        let symv = Symv::new(&col_ptr, &row_idx);
         let upper = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
 
         let what = |m: String| SimError::model("KKT symbolic analysis", m);
@@ -389,6 +393,7 @@ impl KktPattern {
             entry_slot,
             diag_upper,
             upper,
+            symv,
             factor,
             mem: MemBuffer::new(factor_req),
             rhs: vec![0.0; n],
@@ -460,6 +465,8 @@ pub struct KktSolver {
     /// slot of each diagonal entry
     diag_upper: Vec<usize>,
     upper: SymbolicSparseColMat<usize>,
+    /// the column groups of `upper` for the products with K
+    symv: Symv,
     factor: Factor,
     mem: MemBuffer,
     /// copy of the right-hand side during a solve
@@ -853,7 +860,7 @@ impl KktSolver {
         }
         let mut r_inf;
         loop {
-            symv_upper(
+            self.symv.apply(
                 self.upper.col_ptr(),
                 self.upper.row_idx(),
                 &self.values,
@@ -1036,7 +1043,7 @@ impl KktSolver {
             "residual_inf: wrong lengths"
         );
         let mut y = vec![0.0; n];
-        symv_upper(
+        self.symv.apply(
             self.upper.col_ptr(),
             self.upper.row_idx(),
             &self.values,
@@ -1135,22 +1142,6 @@ fn max_abs(v: &[f64]) -> f64 {
         }
     }
     m[0].max(m[1]).max(m[2].max(m[3]))
-}
-
-/// y = K x for a symmetric K stored as its upper triangle in CSC form, rows sorted within
-/// each column and every diagonal present (so it is each column's last entry).
-fn symv_upper(col_ptr: &[usize], row_idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
-    y.fill(0.0);
-    for (j, &xj) in x.iter().enumerate() {
-        let (lo, diag) = (col_ptr[j], col_ptr[j + 1] - 1);
-        debug_assert_eq!(row_idx[diag], j, "column {j} lacks its diagonal");
-        let mut yj = val[diag] * xj;
-        for (&i, &a) in row_idx[lo..diag].iter().zip(&val[lo..diag]) {
-            y[i] += a * xj;
-            yj += a * x[i];
-        }
-        y[j] += yj;
-    }
 }
 
 /// Dense reference solver and random test systems (for tests and benches).
