@@ -20,6 +20,16 @@
 //!   explicitly by the time stepper, and is returned per unit activation so the innervation
 //!   solver sees a force affine in a: f = f_passive + a · f_active_per_unit_a.
 //!
+//! The points of one knot span share its four control points, so the evaluation takes
+//! them together: every per-point quantity of a span is an array with one lane per
+//! point, and a span's terms of each control point's force and of each stiffness block
+//! are summed over its points before they are added (the curve look-ups alone go point
+//! by point). On the plant (17 strands, 268 points, 4 per span) this took the forces of a
+//! step from 19.4 to 17.1 µs (min of 6 alternating runs; 232k → 166k instructions) and
+//! the steady hold step with the innervation QP from 63.9 to 61.0 µs (min of 12; 746k →
+//! 680k instructions) against the same operations one point at a time, whose sums ran
+//! in another order: the pursuit and saccade_20 metrics moved by at most 1e-11 relative.
+//!
 //! Materials ([`StrandKind`]):
 //! - contractile: T = A σ_max (a·fl(λ)·fv(V) + fp(λ)), λ = (1 + ε)·l_ratio the length
 //!   normalised by l_opt, and V = ε̇ · L_muscle a **local** lengthening velocity: the rate at
@@ -27,6 +37,8 @@
 //!   the local rate (DESIGN §2);
 //! - elastic (tendons, couplings): T = E A ε for ε > 0, E A c ε for ε ≤ 0, with the small
 //!   compressive fraction c kept for stability.
+
+use std::array::from_fn;
 
 use nalgebra::{DMatrix, Matrix3, Vector3};
 
@@ -329,14 +341,6 @@ pub struct StrandForces {
     /// With [`implicit_weights`](Self::implicit_weights): ∂f/∂q̇ · q̇ per control point
     /// (the passive viscosity and, if lagged, the active damping) \[N\]; zero otherwise.
     pub damping_force: Vec<Vector3<f64>>,
-    /// per quadrature point: unit tangent t, 1/|p'|, 1/L and t·ṗ' (the first pass's
-    /// results)
-    kinematics: Vec<Kinematics>,
-    /// per quadrature point: the tension terms of the second pass (T_p, ∂T_p/∂ε, T_a,
-    /// ∂T_a/∂ε̇, ∂T_a/∂ε, ∂T_p/∂ε̇)
-    tension_terms: Vec<[f64; 6]>,
-    /// per quadrature point: the matrix the stiffness band receives (a fourth pass)
-    point_stiffness: Vec<Matrix3<f64>>,
     /// whether the per-unit-a matrices may hold values (a lagged evaluation leaves them
     /// zero, so the next lagged one need not clear them again)
     per_unit_a_written: bool,
@@ -370,64 +374,7 @@ impl StrandForces {
             strain: vec![0.0; nq],
             strain_rate: vec![0.0; nq],
             tension: vec![0.0; nq],
-            kinematics: vec![Kinematics::default(); nq],
-            tension_terms: vec![[0.0; 6]; nq],
-            point_stiffness: vec![Matrix3::zeros(); nq],
         }
-    }
-}
-
-/// One quadrature point's kinematics, kept between the passes of
-/// [`Strand::forces_into`]: the unit tangent t, 1/|p'|, 1/L (L the scaled rest length
-/// density) and t·ṗ'.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-struct Kinematics {
-    t: Vector3<f64>,
-    inv_len: f64,
-    inv_l: f64,
-    td: f64,
-}
-
-/// A 3×3 matrix α·t tᵀ + β·I along a unit tangent t, kept as its two coefficients: the
-/// form of every point stiffness and damping of a strand.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Axial {
-    /// α
-    along: f64,
-    /// β
-    iso: f64,
-}
-
-impl Axial {
-    fn new(along: f64, iso: f64) -> Self {
-        Axial { along, iso }
-    }
-
-    /// self + s·other
-    fn plus_scaled(self, other: &Axial, s: f64) -> Self {
-        Axial::new(self.along + other.along * s, self.iso + other.iso * s)
-    }
-
-    /// s·self
-    fn scaled(self, s: f64) -> Self {
-        Axial::new(self.along * s, self.iso * s)
-    }
-
-    /// The matrix for the tangent t (symmetric bit for bit).
-    fn matrix(&self, t: &Vector3<f64>) -> Matrix3<f64> {
-        let at = t * self.along;
-        let (xy, xz, yz) = (at.x * t.y, at.x * t.z, at.y * t.z);
-        Matrix3::new(
-            at.x * t.x + self.iso,
-            xy,
-            xz,
-            xy,
-            at.y * t.y + self.iso,
-            yz,
-            xz,
-            yz,
-            at.z * t.z + self.iso,
-        )
     }
 }
 
@@ -445,12 +392,71 @@ pub struct Strand {
     mass: BandedScalar,
 }
 
-/// Subtracts w·N'_a·N'_b·D from the blocks (a, b ≥ a) of one quadrature point's span:
-/// the shape every linearisation term (−∫ N'_i N'_j D du) shares.
-fn subtract_band(blocks: &mut BandedBlocks, span: usize, w: f64, dn: &[f64; 4], d: &Matrix3<f64>) {
+/// The sum of one span's lanes, pairwise for four (the default rule), in order otherwise.
+#[inline(always)]
+fn lane_sum<const N: usize>(v: [f64; N]) -> f64 {
+    if N == 4 {
+        (v[0] + v[1]) + (v[2] + v[3])
+    } else {
+        v.iter().fold(0.0, |s, x| s + x)
+    }
+}
+
+/// Adds Σ_points c·N'_a·t to the vectors of the span's four control points from `span`:
+/// the shape every force term along the tangent shares (c per point, `dn` the basis
+/// derivatives, `t` the unit tangents, by lane).
+// (lanes and control points indexed by position on purpose: the loops unroll)
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn add_along_tangent<const N: usize>(
+    out: &mut [Vector3<f64>],
+    span: usize,
+    c: &[f64; N],
+    dn: &[[f64; N]; 4],
+    t: &[[f64; N]; 3],
+) {
+    let tc: [[f64; N]; 3] = from_fn(|i| from_fn(|l| t[i][l] * c[l]));
+    for a in 0..4 {
+        let f: [f64; 3] = from_fn(|i| lane_sum::<N>(from_fn(|l| tc[i][l] * dn[a][l])));
+        out[span + a] += Vector3::from(f);
+    }
+}
+
+/// Subtracts Σ_points w·N'_a·N'_b·D from the blocks (a, b ≥ a) of the span from `span`,
+/// D = α·t tᵀ + β·I per point (`along` α, `iso` β, by lane): the shape every
+/// linearisation term (−∫ N'_i N'_j D du) shares. D is symmetric, and so is each block.
+// (lanes and control points indexed by position on purpose: the loops unroll)
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn subtract_band<const N: usize>(
+    blocks: &mut BandedBlocks,
+    span: usize,
+    w: &[f64; N],
+    dn: &[[f64; N]; 4],
+    t: &[[f64; N]; 3],
+    along: &[f64; N],
+    iso: &[f64; N],
+) {
+    let at: [[f64; N]; 3] = from_fn(|i| from_fn(|l| t[i][l] * along[l]));
+    let entry = |i: usize, j: usize| -> [f64; N] {
+        from_fn(|l| at[i][l] * t[j][l] + if i == j { iso[l] } else { 0.0 })
+    };
+    // xx, yy, zz, xy, xz, yz
+    let dm = [
+        entry(0, 0),
+        entry(1, 1),
+        entry(2, 2),
+        entry(0, 1),
+        entry(0, 2),
+        entry(1, 2),
+    ];
+    let wdn: [[f64; N]; 4] = from_fn(|a| from_fn(|l| w[l] * dn[a][l]));
     for a in 0..4 {
         for b in a..4 {
-            blocks.blocks[span + a][b - a] -= d * (w * dn[a] * dn[b]);
+            let c: [f64; N] = from_fn(|l| wdn[a][l] * dn[b][l]);
+            let [xx, yy, zz, xy, xz, yz]: [f64; 6] =
+                from_fn(|e| lane_sum::<N>(from_fn(|l| dm[e][l] * c[l])));
+            blocks.blocks[span + a][b - a] -= Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
         }
     }
 }
@@ -746,10 +752,7 @@ impl Strand {
             && sized(out.damping_force.len(), n)
             && sized(out.strain.len(), self.quad.len())
             && sized(out.strain_rate.len(), self.quad.len())
-            && sized(out.tension.len(), self.quad.len())
-            && sized(out.kinematics.len(), self.quad.len())
-            && sized(out.tension_terms.len(), self.quad.len())
-            && sized(out.point_stiffness.len(), self.quad.len()))
+            && sized(out.tension.len(), self.quad.len()))
         {
             return Err(SimError::model(
                 format!("strand `{}`", self.name),
@@ -778,194 +781,11 @@ impl Strand {
         out.rest_force = 0.0;
         out.rest_force_dc = 0.0;
         out.force_dc.iter_mut().for_each(|f| *f = Vector3::zeros());
-        let c_rest = out.rest_scale;
-        let inv_c = 1.0 / c_rest;
-
-        // three passes over the quadrature points, so that the long dependency chains of
-        // one point (square root, divisions, curve look-ups) overlap with the next
-        // point's instead of running one after the other: kinematics, tension, then the
-        // forces and the band (the same operations in the same order as a single pass)
-        let points = self.quad.points();
-        for (k, p) in points.iter().enumerate() {
-            // tangent, its rate, strain and strain rate
-            let mut d = Vector3::zeros();
-            let mut d_dot = Vector3::zeros();
-            for a in 0..4 {
-                d += q[p.span + a] * p.dn[a];
-                d_dot += q_dot[p.span + a] * p.dn[a];
-            }
-            let len = d.norm();
-            if len.is_nan() || len <= 0.0 {
-                return Err(SimError::model(
-                    format!("strand `{}`", self.name),
-                    format!("zero-length tangent at u = {:.6}", p.u),
-                ));
-            }
-            // (the reciprocals serve every term below, the divider being the slowest unit
-            // these loops use; the strain keeps its division: ε is a small difference
-            // whose rounding a correctly rounded quotient keeps smallest)
-            let l = self.rest_len[k] * c_rest;
-            let inv_len = 1.0 / len;
-            let inv_l = 1.0 / l;
-            let t = d * inv_len;
-            let td = t.dot(&d_dot);
-            out.strain[k] = len / l - 1.0;
-            out.strain_rate[k] = td * inv_l;
-            out.kinematics[k] = Kinematics {
-                t,
-                inv_len,
-                inv_l,
-                td,
-            };
-        }
-        for k in 0..points.len() {
-            let (eps, eps_dot) = (out.strain[k], out.strain_rate[k]);
-            let area = self.area[k];
-            // tension: passive part with its strain derivative, active part per unit a
-            let terms = match self.kind {
-                StrandKind::Contractile {
-                    sigma_max,
-                    l_ratio,
-                    muscle_rest_length,
-                } => {
-                    let lambda = (1.0 + eps) * l_ratio;
-                    let (fl, dfl) = law.fl(lambda);
-                    let (fp, dfp) = law.fp(lambda);
-                    let (fv, dfv) = law.fv().eval(eps_dot * muscle_rest_length);
-                    let s = area * sigma_max;
-                    // passive viscous stress σ_max·η·V joins the passive stress
-                    let eta = law.passive_viscosity() * muscle_rest_length;
-                    [
-                        s * (fp + eta * eps_dot),
-                        s * dfp * l_ratio,
-                        s * fl * fv,
-                        s * fl * dfv * muscle_rest_length,
-                        s * dfl * l_ratio * fv,
-                        s * eta,
-                    ]
-                }
-                StrandKind::Elastic {
-                    youngs_modulus,
-                    compressive_fraction,
-                } => {
-                    let ea =
-                        youngs_modulus * area * if eps > 0.0 { 1.0 } else { compressive_fraction };
-                    [ea * eps, ea, 0.0, 0.0, 0.0, 0.0]
-                }
-            };
-            out.tension[k] = terms[0] + activation * terms[2];
-            out.tension_terms[k] = terms;
-        }
-        for (k, p) in points.iter().enumerate() {
-            let Kinematics {
-                t,
-                inv_len,
-                inv_l,
-                td,
-            } = out.kinematics[k];
-            let eps = out.strain[k];
-            let [
-                t_passive,
-                dt_passive,
-                t_active,
-                dta_deps_dot,
-                dta_deps,
-                dtp_deps_dot,
-            ] = out.tension_terms[k];
-
-            // elastic strands: derivatives with respect to the rest-length factor c
-            // (∂ε/∂c = −(1+ε)/c; W = ½·EA·ε² in tension, ·c_f in compression)
-            if let StrandKind::Elastic { .. } = self.kind {
-                let w_energy = 0.5 * dt_passive * eps * eps;
-                let l0 = self.rest_len[k];
-                out.rest_force += p.weight * l0 * (t_passive * (1.0 + eps) - w_energy);
-                out.rest_force_dc -= p.weight * l0 * dt_passive * (1.0 + eps) * (1.0 + eps) * inv_c;
-                let g = p.weight * dt_passive * (1.0 + eps) * inv_c;
-                for a in 0..4 {
-                    out.force_dc[p.span + a] += t * (g * p.dn[a]);
-                }
-            }
-
-            // generalised forces f_i = −∫ T t N_i' du
-            let wp = -p.weight * t_passive;
-            let wa = -p.weight * t_active;
-            for a in 0..4 {
-                out.passive[p.span + a] += t * (wp * p.dn[a]);
-                out.active_per_unit_a[p.span + a] += t * (wa * p.dn[a]);
-            }
-
-            // passive stiffness: D = (dT/dε)/L · t tᵀ + T/|p'| · (I − t tᵀ)
-            // the geometric term of a compressed strand is dropped: it would make the
-            // linearly implicit step's M̃ indefinite (buckling); the force is unchanged
-            // (each such matrix is α·t tᵀ + β·I: the two coefficients are combined first
-            // and the 3×3 matrix is formed once)
-            let geo = if out.clamp_compression {
-                t_passive.max(0.0)
-            } else {
-                t_passive
-            } * inv_len;
-            let mut dmat = Axial::new(dt_passive * inv_l - geo, geo);
-
-            // active stiffness per unit a, like the passive one
-            if t_active != 0.0 || dta_deps != 0.0 {
-                let geo_a = if out.clamp_compression {
-                    t_active.max(0.0)
-                } else {
-                    t_active
-                } * inv_len;
-                let amat = Axial::new(dta_deps * inv_l - geo_a, geo_a);
-                match out.lagged_activation {
-                    Some(a_lag) => dmat = dmat.plus_scaled(&amat, a_lag),
-                    None => subtract_band(
-                        &mut out.active_stiffness_per_unit_a,
-                        p.span,
-                        p.weight,
-                        &p.dn,
-                        &amat.matrix(&t),
-                    ),
-                }
-            }
-            // passive damping from the viscosity, and the active damping per unit a:
-            // ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
-            let (c_passive, c_active) = match out.lagged_activation {
-                Some(a_lag) => (dtp_deps_dot + a_lag * dta_deps_dot, 0.0),
-                None => (dtp_deps_dot, dta_deps_dot),
-            };
-            match out.implicit_weights {
-                Some((w_k, w_c)) => {
-                    // one band update for w_k·K + w_c·C; C·q̇ = −∫ N_i' (c/L) t (t·ṗ') du
-                    dmat = dmat.scaled(w_k);
-                    if c_passive != 0.0 {
-                        dmat.along += w_c * c_passive * inv_l;
-                        let g = -p.weight * c_passive * inv_l * td;
-                        for a in 0..4 {
-                            out.damping_force[p.span + a] += t * (g * p.dn[a]);
-                        }
-                    }
-                    out.point_stiffness[k] = dmat.matrix(&t);
-                }
-                None => {
-                    out.point_stiffness[k] = dmat.matrix(&t);
-                    if c_passive != 0.0 {
-                        let cmat = Axial::new(c_passive * inv_l, 0.0).matrix(&t);
-                        subtract_band(&mut out.damping, p.span, p.weight, &p.dn, &cmat);
-                    }
-                }
-            }
-            if c_active != 0.0 {
-                let cmat = Axial::new(c_active * inv_l, 0.0).matrix(&t);
-                subtract_band(
-                    &mut out.active_damping_per_unit_a,
-                    p.span,
-                    p.weight,
-                    &p.dn,
-                    &cmat,
-                );
-            }
-        }
-
-        for (p, dmat) in points.iter().zip(&out.point_stiffness) {
-            subtract_band(&mut out.stiffness, p.span, p.weight, &p.dn, dmat);
+        // the points of one knot span share its four control points: they are taken
+        // together, one lane per point (`forces_of_spans`)
+        match self.quad.rule() {
+            GaussRule::Four => self.forces_of_spans::<4>(q, q_dot, activation, law, out)?,
+            GaussRule::Five => self.forces_of_spans::<5>(q, q_dot, activation, law, out)?,
         }
 
         // total at the given activation
@@ -978,6 +798,213 @@ impl Strand {
             *f = fp + fa * activation;
         }
         Ok(())
+    }
+
+    /// The body of [`Strand::forces_into`] for a rule of `N` points per span: span by
+    /// span, each quantity of the span's points as one array of `N` lanes (tangents,
+    /// strains, tension terms, stiffness coefficients), so that the arithmetic of the
+    /// points runs side by side; only the curve look-ups go point by point. A span's
+    /// terms of each control point's force and of each band block are summed over its
+    /// points first ([`lane_sum`]) and then added to the outputs.
+    #[allow(clippy::needless_range_loop)]
+    fn forces_of_spans<const N: usize>(
+        &self,
+        q: &[Vector3<f64>],
+        q_dot: &[Vector3<f64>],
+        activation: f64,
+        law: &MuscleLaw,
+        out: &mut StrandForces,
+    ) -> Result<()> {
+        let c_rest = out.rest_scale;
+        let inv_c = 1.0 / c_rest;
+        let clamp = out.clamp_compression;
+        let zero = [0.0; N];
+        for (span, pts) in self.quad.points().chunks_exact(N).enumerate() {
+            let (s, k0) = (pts[0].span, span * N);
+            let w: [f64; N] = from_fn(|l| pts[l].weight);
+            let dn: [[f64; N]; 4] = from_fn(|a| from_fn(|l| pts[l].dn[a]));
+
+            // tangent p', its rate, strain and strain rate
+            let mut d = [[0.0; N]; 3];
+            let mut d_dot = [[0.0; N]; 3];
+            for a in 0..4 {
+                let (qa, va) = (q[s + a], q_dot[s + a]);
+                for c in 0..3 {
+                    for l in 0..N {
+                        d[c][l] += qa[c] * dn[a][l];
+                        d_dot[c][l] += va[c] * dn[a][l];
+                    }
+                }
+            }
+            let len: [f64; N] =
+                from_fn(|l| (d[0][l] * d[0][l] + d[1][l] * d[1][l] + d[2][l] * d[2][l]).sqrt());
+            if let Some(l) = (0..N).find(|&l| len[l].is_nan() || len[l] <= 0.0) {
+                return Err(SimError::model(
+                    format!("strand `{}`", self.name),
+                    format!("zero-length tangent at u = {:.6}", pts[l].u),
+                ));
+            }
+            // (the reciprocals serve every term below, the divider being the slowest unit
+            // these loops use; the strain keeps its division: ε is a small difference
+            // whose rounding a correctly rounded quotient keeps smallest)
+            let rest: [f64; N] = from_fn(|l| self.rest_len[k0 + l] * c_rest);
+            let inv_len: [f64; N] = from_fn(|l| 1.0 / len[l]);
+            let inv_l: [f64; N] = from_fn(|l| 1.0 / rest[l]);
+            let t: [[f64; N]; 3] = from_fn(|c| from_fn(|l| d[c][l] * inv_len[l]));
+            let td: [f64; N] =
+                from_fn(|l| t[0][l] * d_dot[0][l] + t[1][l] * d_dot[1][l] + t[2][l] * d_dot[2][l]);
+            let eps: [f64; N] = from_fn(|l| len[l] / rest[l] - 1.0);
+            let eps_dot: [f64; N] = from_fn(|l| td[l] * inv_l[l]);
+            out.strain[k0..k0 + N].copy_from_slice(&eps);
+            out.strain_rate[k0..k0 + N].copy_from_slice(&eps_dot);
+
+            // tension: passive part with its strain derivative, active part per unit a
+            let terms: [[f64; 6]; N] =
+                from_fn(|l| self.tension_terms(eps[l], eps_dot[l], self.area[k0 + l], law));
+            let [tp, dtp, ta, dta_dv, dta_de, dtp_dv]: [[f64; N]; 6] =
+                from_fn(|i| from_fn(|l| terms[l][i]));
+            for l in 0..N {
+                out.tension[k0 + l] = tp[l] + activation * ta[l];
+            }
+
+            // elastic strands: derivatives with respect to the rest-length factor c
+            // (∂ε/∂c = −(1+ε)/c; W = ½·EA·ε² in tension, ·c_f in compression)
+            if let StrandKind::Elastic { .. } = self.kind {
+                for l in 0..N {
+                    let w_energy = 0.5 * dtp[l] * eps[l] * eps[l];
+                    let l0 = self.rest_len[k0 + l];
+                    out.rest_force += w[l] * l0 * (tp[l] * (1.0 + eps[l]) - w_energy);
+                    out.rest_force_dc -=
+                        w[l] * l0 * dtp[l] * (1.0 + eps[l]) * (1.0 + eps[l]) * inv_c;
+                }
+                let g: [f64; N] = from_fn(|l| w[l] * dtp[l] * (1.0 + eps[l]) * inv_c);
+                add_along_tangent(&mut out.force_dc, s, &g, &dn, &t);
+            }
+
+            // generalised forces f_i = −∫ T t N_i' du
+            add_along_tangent(&mut out.passive, s, &from_fn(|l| -w[l] * tp[l]), &dn, &t);
+            add_along_tangent(
+                &mut out.active_per_unit_a,
+                s,
+                &from_fn(|l| -w[l] * ta[l]),
+                &dn,
+                &t,
+            );
+
+            // passive stiffness: D = (dT/dε)/L · t tᵀ + T/|p'| · (I − t tᵀ), kept as its
+            // coefficients α (along t tᵀ) and β (of I). The geometric term of a
+            // compressed strand is dropped: it would make the linearly implicit step's M̃
+            // indefinite (buckling); the force is unchanged
+            let geo: [f64; N] =
+                from_fn(|l| if clamp { tp[l].max(0.0) } else { tp[l] } * inv_len[l]);
+            let mut along: [f64; N] = from_fn(|l| dtp[l] * inv_l[l] - geo[l]);
+            let mut iso = geo;
+
+            // active stiffness per unit a, like the passive one
+            if (0..N).any(|l| ta[l] != 0.0 || dta_de[l] != 0.0) {
+                let geo_a: [f64; N] =
+                    from_fn(|l| if clamp { ta[l].max(0.0) } else { ta[l] } * inv_len[l]);
+                let along_a: [f64; N] = from_fn(|l| dta_de[l] * inv_l[l] - geo_a[l]);
+                match out.lagged_activation {
+                    Some(a_lag) => {
+                        for l in 0..N {
+                            along[l] += along_a[l] * a_lag;
+                            iso[l] += geo_a[l] * a_lag;
+                        }
+                    }
+                    None => subtract_band(
+                        &mut out.active_stiffness_per_unit_a,
+                        s,
+                        &w,
+                        &dn,
+                        &t,
+                        &along_a,
+                        &geo_a,
+                    ),
+                }
+            }
+            // passive damping from the viscosity, and the active damping per unit a:
+            // ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
+            let (c_passive, c_active): ([f64; N], [f64; N]) = match out.lagged_activation {
+                Some(a_lag) => (from_fn(|l| dtp_dv[l] + a_lag * dta_dv[l]), zero),
+                None => (dtp_dv, dta_dv),
+            };
+            let c_along = |c: &[f64; N]| -> [f64; N] { from_fn(|l| c[l] * inv_l[l]) };
+            match out.implicit_weights {
+                Some((w_k, w_c)) => {
+                    // one band update for w_k·K + w_c·C; C·q̇ = −∫ N_i' (c/L) t (t·ṗ') du
+                    for l in 0..N {
+                        along[l] = along[l] * w_k + w_c * c_passive[l] * inv_l[l];
+                        iso[l] *= w_k;
+                    }
+                    let g: [f64; N] = from_fn(|l| -w[l] * c_passive[l] * inv_l[l] * td[l]);
+                    add_along_tangent(&mut out.damping_force, s, &g, &dn, &t);
+                }
+                None => {
+                    if c_passive.iter().any(|&c| c != 0.0) {
+                        subtract_band(
+                            &mut out.damping,
+                            s,
+                            &w,
+                            &dn,
+                            &t,
+                            &c_along(&c_passive),
+                            &zero,
+                        );
+                    }
+                }
+            }
+            subtract_band(&mut out.stiffness, s, &w, &dn, &t, &along, &iso);
+            if c_active.iter().any(|&c| c != 0.0) {
+                subtract_band(
+                    &mut out.active_damping_per_unit_a,
+                    s,
+                    &w,
+                    &dn,
+                    &t,
+                    &c_along(&c_active),
+                    &zero,
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// The tension terms at one point of strain `eps`, strain rate `eps_dot` and area
+    /// `area`: \[T_p, ∂T_p/∂ε, T_a, ∂T_a/∂ε̇, ∂T_a/∂ε, ∂T_p/∂ε̇\] (passive, and active per
+    /// unit activation).
+    #[inline(always)]
+    fn tension_terms(&self, eps: f64, eps_dot: f64, area: f64, law: &MuscleLaw) -> [f64; 6] {
+        match self.kind {
+            StrandKind::Contractile {
+                sigma_max,
+                l_ratio,
+                muscle_rest_length,
+            } => {
+                let lambda = (1.0 + eps) * l_ratio;
+                let (fl, dfl) = law.fl(lambda);
+                let (fp, dfp) = law.fp(lambda);
+                let (fv, dfv) = law.fv().eval(eps_dot * muscle_rest_length);
+                let s = area * sigma_max;
+                // passive viscous stress σ_max·η·V joins the passive stress
+                let eta = law.passive_viscosity() * muscle_rest_length;
+                [
+                    s * (fp + eta * eps_dot),
+                    s * dfp * l_ratio,
+                    s * fl * fv,
+                    s * fl * dfv * muscle_rest_length,
+                    s * dfl * l_ratio * fv,
+                    s * eta,
+                ]
+            }
+            StrandKind::Elastic {
+                youngs_modulus,
+                compressive_fraction,
+            } => {
+                let ea = youngs_modulus * area * if eps > 0.0 { 1.0 } else { compressive_fraction };
+                [ea * eps, ea, 0.0, 0.0, 0.0, 0.0]
+            }
+        }
     }
 
     /// Elastic strain energy V(q) = ∫ W(ε) L du, W = ½ E A ε² in tension and ½ c E A ε² in
@@ -1224,7 +1251,12 @@ pub mod check {
     /// Options of [`solve_end_load`].
     #[derive(Debug, Clone, Copy, PartialEq)]
     pub struct NewtonOptions {
-        /// Stop when |residual| ≤ tol · |load| \[1\], default 1e-12.
+        /// Stop when |residual| ≤ tol · |load| \[1\], default 1e-11.
+        ///
+        /// Not much less: the residual has a rounding floor. One ulp of a control point
+        /// moves a tendon's tension by about E·A·ulp(q)/|p'|; for the 3 MPa, 1.5 mm
+        /// radius tendon of the tests under 0.005 N Newton reached 1.4e-14 N in one step
+        /// and then stayed at 8.1e-15 N (1.6e-12 of the load) whatever it tried.
         pub tol: f64,
         /// Iteration limit, default 50.
         pub max_iter: usize,
@@ -1235,7 +1267,7 @@ pub mod check {
     impl Default for NewtonOptions {
         fn default() -> Self {
             NewtonOptions {
-                tol: 1e-12,
+                tol: 1e-11,
                 max_iter: 50,
                 fd_step: 1e-9,
             }
@@ -1784,6 +1816,52 @@ mod tests {
                 assert_relative_eq!(out.stiffness.get(i, j), out.stiffness.get(j, i).transpose());
             }
         }
+    }
+
+    /// The five-point rule takes the span-batched evaluation with five lanes (the
+    /// default four): its elastic force is minus the energy gradient, and its elastic
+    /// and contractile passive stiffness match finite differences of the force, as the
+    /// four-point rule's do.
+    #[test]
+    fn five_point_rule_forces_and_stiffness_match_finite_differences() {
+        let law = law();
+        let e = Strand::new(
+            "tendon",
+            curved_rest(7),
+            radii(7),
+            1100.0,
+            StrandKind::elastic(2e6),
+            GaussRule::Five,
+        )
+        .unwrap();
+        assert_eq!(e.quadrature().len(), 5 * 4);
+        for (stretch, amp) in [(1.05, 3e-4), (0.995, 2e-4)] {
+            let q = deformed(&e, stretch, amp);
+            let err = force_fd_rel_err(&e, &q, &law, 1e-8).unwrap();
+            assert!(err < 1e-6, "force fd rel err {err} at stretch {stretch}");
+            let err = stiffness_fd_rel_err(&e, &q, &law, 1e-8).unwrap();
+            assert!(
+                err < 1e-6,
+                "elastic stiffness rel err {err} at stretch {stretch}"
+            );
+        }
+        let kind = StrandKind::Contractile {
+            sigma_max: 1.0e5,
+            l_ratio: 0.9,
+            muscle_rest_length: 0.035,
+        };
+        let c = Strand::new(
+            "belly",
+            curved_rest(7),
+            radii(7),
+            1060.0,
+            kind,
+            GaussRule::Five,
+        )
+        .unwrap();
+        let q = deformed(&c, 1.11, 3e-4);
+        let err = stiffness_fd_rel_err(&c, &q, &law, 1e-8).unwrap();
+        assert!(err < 1e-6, "contractile passive stiffness rel err {err}");
     }
 
     #[test]
