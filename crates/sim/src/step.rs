@@ -31,6 +31,7 @@ use crate::model::Model;
 use crate::spec::MuscleName;
 use crate::spline;
 use crate::state::State;
+use crate::strand::sym3_matrix;
 use crate::workspace::{NO_SLOT, Workspace};
 
 /// What drives one step.
@@ -177,7 +178,8 @@ pub fn step_driven(
         for blk in &ws.strand_slots[s] {
             // B = m·I − K; a block with a point on the globe (q̇ = J·ω, J = −[p]×,
             // dofs.rs) goes in as Jᵀ·B for its row point, B·J for its column point
-            let mut b = Matrix3::from_diagonal_element(mass[blk.a][blk.k]) - k[blk.a][blk.k];
+            let mut b =
+                Matrix3::from_diagonal_element(mass[blk.a][blk.k]) - sym3_matrix(&k[blk.a][blk.k]);
             if let Some(g) = blk.globe[0] {
                 b = ws.arms[g].cross_matrix() * b;
             }

@@ -199,18 +199,31 @@ impl BandedScalar {
     }
 }
 
+/// A symmetric 3×3 block stored as its six distinct entries \[xx, yy, zz, xy, xz, yz\].
+pub type Sym3 = [f64; 6];
+
+/// The full matrix of a [`Sym3`].
+#[inline]
+pub fn sym3_matrix(s: &Sym3) -> Matrix3<f64> {
+    Matrix3::new(s[0], s[3], s[4], s[3], s[1], s[5], s[4], s[5], s[2])
+}
+
 /// A symmetric block matrix of n×n 3×3 blocks with block bandwidth 3, upper band stored:
 /// `blocks[i][k]` = K_{i,i+k}; K_{j,i} = K_{i,j}ᵀ.
+///
+/// Every block of a strand's linearisation is itself symmetric (each is a sum of
+/// scalars w·N'_a·N'_b times matrices α·t tᵀ + β·I), so a block is stored as its six
+/// distinct entries ([`Sym3`]): two thirds of the memory a step's bands pass through.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BandedBlocks {
-    blocks: Vec<[Matrix3<f64>; 4]>,
+    blocks: Vec<[Sym3; 4]>,
 }
 
 impl BandedBlocks {
     /// The zero matrix with n block rows.
     pub fn zeros(n: usize) -> Self {
         BandedBlocks {
-            blocks: vec![[Matrix3::zeros(); 4]; n],
+            blocks: vec![[[0.0; 6]; 4]; n],
         }
     }
 
@@ -221,9 +234,7 @@ impl BandedBlocks {
 
     /// Sets every block to zero.
     pub fn fill_zero(&mut self) {
-        self.blocks
-            .iter_mut()
-            .for_each(|r| *r = [Matrix3::zeros(); 4]);
+        self.blocks.iter_mut().for_each(|r| *r = [[0.0; 6]; 4]);
     }
 
     /// Block (i, j); zero outside the band.
@@ -231,15 +242,14 @@ impl BandedBlocks {
         let (a, b) = if i <= j { (i, j) } else { (j, i) };
         if b - a > 3 || b >= self.n() {
             Matrix3::zeros()
-        } else if i <= j {
-            self.blocks[a][b - a]
         } else {
-            self.blocks[a][b - a].transpose()
+            // (symmetric: K_ji = K_ijᵀ = K_ij)
+            sym3_matrix(&self.blocks[a][b - a])
         }
     }
 
     /// The stored upper block band: `blocks()[i][k]` = K_{i,i+k}.
-    pub fn blocks(&self) -> &[[Matrix3<f64>; 4]] {
+    pub fn blocks(&self) -> &[[Sym3; 4]] {
         &self.blocks
     }
 
@@ -249,7 +259,7 @@ impl BandedBlocks {
         for (i, row) in self.blocks.iter().enumerate() {
             for (k, b) in row.iter().enumerate() {
                 if i + k < n {
-                    visit(i, i + k, b);
+                    visit(i, i + k, &sym3_matrix(b));
                 }
             }
         }
@@ -456,7 +466,10 @@ fn subtract_band<const N: usize>(
             let c: [f64; N] = from_fn(|l| wdn[a][l] * dn[b][l]);
             let [xx, yy, zz, xy, xz, yz]: [f64; 6] =
                 from_fn(|e| lane_sum::<N>(from_fn(|l| dm[e][l] * c[l])));
-            blocks.blocks[span + a][b - a] -= Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+            let blk = &mut blocks.blocks[span + a][b - a];
+            for (v, x) in blk.iter_mut().zip([xx, yy, zz, xy, xz, yz]) {
+                *v -= x;
+            }
         }
     }
 }
