@@ -176,8 +176,27 @@ pub fn step_driven(
         // the strand forces hold h²·∂f/∂q + h·∂f/∂q̇ in `stiffness` (implicit_weights)
         let k = ws.forces[s].stiffness.blocks();
         for blk in &ws.strand_slots[s] {
-            // B = m·I − K; a block with a point on the globe (q̇ = J·ω, J = −[p]×,
-            // dofs.rs) goes in as Jᵀ·B for its row point, B·J for its column point
+            // B = m·I − K, symmetric: its six distinct values straight to the slots,
+            // unless a point is on the globe (q̇ = J·ω, J = −[p]×, dofs.rs): then it goes
+            // in as Jᵀ·B for its row point, B·J for its column point
+            if blk.plain {
+                let (kk, m, sl) = (&k[blk.a][blk.k], mass[blk.a][blk.k], &blk.slots);
+                // (0 − x, not −x: the same values as the general path below)
+                let [xx, yy, zz] = [m - kk[0], m - kk[1], m - kk[2]];
+                let [xy, xz, yz] = [0.0 - kk[3], 0.0 - kk[4], 0.0 - kk[5]];
+                values[sl[0]] += xx;
+                values[sl[1]] += xy;
+                values[sl[2]] += xz;
+                values[sl[4]] += yy;
+                values[sl[5]] += yz;
+                values[sl[8]] += zz;
+                if blk.k > 0 {
+                    values[sl[3]] += xy;
+                    values[sl[6]] += xz;
+                    values[sl[7]] += yz;
+                }
+                continue;
+            }
             let mut b =
                 Matrix3::from_diagonal_element(mass[blk.a][blk.k]) - sym3_matrix(&k[blk.a][blk.k]);
             if let Some(g) = blk.globe[0] {

@@ -32,6 +32,11 @@ pub struct BlockSlots {
     /// The globe points (`ExactGroups::globe_points` index) of the block's row and
     /// column control points, if they are on the globe.
     pub globe: [Option<usize>; 2],
+    /// Whether the block is the strand's symmetric block as it is (no point on the globe)
+    /// with every slot of its stored part: all nine off the diagonal (k > 0), the upper
+    /// six on it. The step then writes the six distinct values
+    /// ([`Sym3`](crate::strand::Sym3)) straight to their slots.
+    pub plain: bool,
 }
 
 /// One constraint row entry written into the KKT values: row value `entry` (the
@@ -187,6 +192,7 @@ impl Workspace {
                         k: b - a,
                         slots: [NO_SLOT; 9],
                         globe: [model.ctrl(s, a).globe(), model.ctrl(s, b).globe()],
+                        plain: false,
                     };
                     // a fixed control point has no rows or columns; a diagonal block is
                     // stored as its upper triangle
@@ -199,6 +205,12 @@ impl Workspace {
                             }
                         }
                     }
+                    blk.plain = blk.globe == [None, None]
+                        && blk
+                            .slots
+                            .iter()
+                            .enumerate()
+                            .all(|(e, &slot)| (slot != NO_SLOT) == (b > a || e / 3 <= e % 3));
                     // (a block without unknowns, at a fixed control point, has nothing
                     // to write)
                     if blk.slots.iter().any(|&e| e != NO_SLOT) {
