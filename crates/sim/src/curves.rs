@@ -12,6 +12,7 @@
 //!
 //! Read by [`crate::strand`] at every quadrature point; nothing here changes after loading.
 
+use std::array::from_fn;
 use std::path::Path;
 
 use nalgebra::DMatrix;
@@ -214,6 +215,28 @@ impl CurveSpline {
         }
     }
 
+    /// [`eval`](Self::eval) at `N` points at once (the points of one strand span): the
+    /// spline part for every lane side by side, then the end rules and the clamp at zero
+    /// point by point where they apply. The same numbers as `N` calls of `eval`.
+    #[inline(always)]
+    pub fn eval_lanes<const N: usize>(&self, x: &[f64; N]) -> ([f64; N], [f64; N]) {
+        let u: [f64; N] = from_fn(|l| (x[l] - self.x_first) * self.inv_width);
+        let span: [usize; N] = from_fn(|l| self.knots.find_span(u[l]));
+        let c: [[f64; 4]; N] = from_fn(|l| self.poly[span[l]]);
+        let t: [f64; N] = from_fn(|l| u[l] - self.span_start[span[l]]);
+        let mut v: [f64; N] =
+            from_fn(|l| c[l][0] + t[l] * (c[l][1] + t[l] * (c[l][2] + t[l] * c[l][3])));
+        let mut d: [f64; N] = from_fn(|l| {
+            (c[l][1] + t[l] * (2.0 * c[l][2] + t[l] * (3.0 * c[l][3]))) * self.inv_width
+        });
+        for l in 0..N {
+            if !(x[l] >= self.x_first && x[l] <= self.x_last && v[l] > 0.0) {
+                (v[l], d[l]) = self.eval(x[l]);
+            }
+        }
+        (v, d)
+    }
+
     /// The interpolated range \[x_first, x_last\] (after trimming zero runs).
     pub fn range(&self) -> (f64, f64) {
         (self.x_first, self.x_last)
@@ -407,6 +430,32 @@ impl ForceVelocity {
             }
         }
     }
+
+    /// [`eval`](Self::eval) at `N` velocities at once: both branches' divisions for every
+    /// lane side by side, then each lane's branch. The same numbers as `N` calls.
+    #[inline(always)]
+    pub fn eval_lanes<const N: usize>(&self, v: &[f64; N]) -> ([f64; N], [f64; N]) {
+        let (a, b) = (self.a_over_f0, self.b);
+        let inv_lengthening: [f64; N] = from_fn(|l| 1.0 / (v[l] + b));
+        let inv_shortening: [f64; N] = from_fn(|l| 1.0 / (-v[l] + b));
+        let mut f = [0.0; N];
+        let mut df = [0.0; N];
+        for l in 0..N {
+            (f[l], df[l]) = if v[l] >= 0.0 {
+                let inv = inv_lengthening[l];
+                (2.0 - (b + a * v[l]) * inv, b * (1.0 - a) * inv * inv)
+            } else {
+                let s = -v[l];
+                if a * s >= b {
+                    (0.0, 0.0)
+                } else {
+                    let inv = inv_shortening[l];
+                    ((b - a * s) * inv, b * (1.0 + a) * inv * inv)
+                }
+            };
+        }
+        (f, df)
+    }
 }
 
 /// The force–length curves of `force_length.csv`.
@@ -546,6 +595,35 @@ impl ForceLengthCurves {
         let (v, d) = self.fp(x);
         (s.passive_force * v, s.passive_force * d)
     }
+
+    /// [`fl_scaled`](Self::fl_scaled) at `N` points at once (the same numbers).
+    #[inline(always)]
+    pub fn fl_scaled_lanes<const N: usize>(
+        &self,
+        s: &FlScaling,
+        x: &[f64; N],
+    ) -> ([f64; N], [f64; N]) {
+        let inv = 1.0 / s.active_length;
+        let (v, d) = self.active.eval_lanes::<N>(&from_fn(|l| x[l] * inv));
+        (
+            from_fn(|l| s.active_force * v[l]),
+            from_fn(|l| s.active_force * d[l] * inv),
+        )
+    }
+
+    /// [`fp_scaled`](Self::fp_scaled) at `N` points at once (the same numbers).
+    #[inline(always)]
+    pub fn fp_scaled_lanes<const N: usize>(
+        &self,
+        s: &FlScaling,
+        x: &[f64; N],
+    ) -> ([f64; N], [f64; N]) {
+        let (v, d) = self.passive.eval_lanes(x);
+        (
+            from_fn(|l| s.passive_force * v[l]),
+            from_fn(|l| s.passive_force * d[l]),
+        )
+    }
 }
 
 /// Everything a contractile strand needs besides its geometry: the curves, their scaling
@@ -632,6 +710,18 @@ impl MuscleLaw {
     #[inline]
     pub fn fp(&self, lambda: f64) -> (f64, f64) {
         self.curves.fp_scaled(&self.scaling, lambda)
+    }
+
+    /// [`fl`](Self::fl) at `N` stretches at once (the same numbers).
+    #[inline(always)]
+    pub fn fl_lanes<const N: usize>(&self, lambda: &[f64; N]) -> ([f64; N], [f64; N]) {
+        self.curves.fl_scaled_lanes(&self.scaling, lambda)
+    }
+
+    /// [`fp`](Self::fp) at `N` stretches at once (the same numbers).
+    #[inline(always)]
+    pub fn fp_lanes<const N: usize>(&self, lambda: &[f64; N]) -> ([f64; N], [f64; N]) {
+        self.curves.fp_scaled_lanes(&self.scaling, lambda)
     }
 }
 
@@ -756,6 +846,40 @@ mod tests {
             assert_relative_eq!(fd, c.fp(x).1, max_relative = 1e-6);
             let fd = (c.fl(x + h).0 - c.fl(x - h).0) / (2.0 * h);
             assert_relative_eq!(fd, c.fl(x).1, max_relative = 1e-6);
+        }
+    }
+
+    /// The lane evaluations give the scalar ones' numbers bit for bit, inside the
+    /// interpolated range, beyond both ends (held, linear, clamped at zero), at NaN, and
+    /// for the force–velocity curve on both branches and past the shortening limit.
+    #[test]
+    fn lane_evaluations_are_the_scalar_ones() {
+        let c = curves();
+        let same = |a: (f64, f64), b: (f64, f64)| {
+            a.0.to_bits() == b.0.to_bits() && a.1.to_bits() == b.1.to_bits()
+        };
+        let xs: Vec<f64> = (0..=400)
+            .map(|k| -0.2 + 2.6 * k as f64 / 400.0)
+            .chain([f64::NAN, f64::INFINITY, f64::NEG_INFINITY])
+            .collect();
+        for curve in [&c.active, &c.passive] {
+            for w in xs.chunks_exact(3) {
+                let x = [w[0], w[1], w[2], w[0] * 0.5 + 0.4];
+                let (v, d) = curve.eval_lanes(&x);
+                for l in 0..4 {
+                    let want = curve.eval(x[l]);
+                    assert!(same((v[l], d[l]), want), "x = {}: {:?}", x[l], want);
+                }
+            }
+        }
+        let fv = ForceVelocity::default();
+        for w in xs.chunks_exact(5) {
+            // velocities from −0.6 to 0.6 m/s (the shortening limit b/a = 0.36)
+            let v: [f64; 5] = std::array::from_fn(|l| (w[l] - 1.1) * 0.5);
+            let (f, df) = fv.eval_lanes(&v);
+            for l in 0..5 {
+                assert!(same((f[l], df[l]), fv.eval(v[l])), "V = {}", v[l]);
+            }
         }
     }
 

@@ -872,10 +872,9 @@ impl Strand {
             out.strain_rate[k0..k0 + N].copy_from_slice(&eps_dot);
 
             // tension: passive part with its strain derivative, active part per unit a
-            let terms: [[f64; 6]; N] =
-                from_fn(|l| self.tension_terms(eps[l], eps_dot[l], self.area[k0 + l], law));
-            let [tp, dtp, ta, dta_dv, dta_de, dtp_dv]: [[f64; N]; 6] =
-                from_fn(|i| from_fn(|l| terms[l][i]));
+            let area: [f64; N] = from_fn(|l| self.area[k0 + l]);
+            let [tp, dtp, ta, dta_dv, dta_de, dtp_dv] =
+                self.tension_terms(&eps, &eps_dot, &area, law);
             for l in 0..N {
                 out.tension[k0 + l] = tp[l] + activation * ta[l];
             }
@@ -983,39 +982,62 @@ impl Strand {
         Ok(())
     }
 
-    /// The tension terms at one point of strain `eps`, strain rate `eps_dot` and area
-    /// `area`: \[T_p, ∂T_p/∂ε, T_a, ∂T_a/∂ε̇, ∂T_a/∂ε, ∂T_p/∂ε̇\] (passive, and active per
-    /// unit activation).
+    /// The tension terms at the points (lanes) of strain `eps`, strain rate `eps_dot`
+    /// and area `area`: \[T_p, ∂T_p/∂ε, T_a, ∂T_a/∂ε̇, ∂T_a/∂ε, ∂T_p/∂ε̇\] (passive, and
+    /// active per unit activation), each by lane.
     #[inline(always)]
-    fn tension_terms(&self, eps: f64, eps_dot: f64, area: f64, law: &MuscleLaw) -> [f64; 6] {
+    fn tension_terms<const N: usize>(
+        &self,
+        eps: &[f64; N],
+        eps_dot: &[f64; N],
+        area: &[f64; N],
+        law: &MuscleLaw,
+    ) -> [[f64; N]; 6] {
         match self.kind {
             StrandKind::Contractile {
                 sigma_max,
                 l_ratio,
                 muscle_rest_length,
             } => {
-                let lambda = (1.0 + eps) * l_ratio;
-                let (fl, dfl) = law.fl(lambda);
-                let (fp, dfp) = law.fp(lambda);
-                let (fv, dfv) = law.fv().eval(eps_dot * muscle_rest_length);
-                let s = area * sigma_max;
+                let lambda: [f64; N] = from_fn(|l| (1.0 + eps[l]) * l_ratio);
+                let (fl, dfl) = law.fl_lanes(&lambda);
+                let (fp, dfp) = law.fp_lanes(&lambda);
+                let (fv, dfv) = law
+                    .fv()
+                    .eval_lanes::<N>(&from_fn(|l| eps_dot[l] * muscle_rest_length));
+                let s: [f64; N] = from_fn(|l| area[l] * sigma_max);
                 // passive viscous stress σ_max·η·V joins the passive stress
                 let eta = law.passive_viscosity() * muscle_rest_length;
                 [
-                    s * (fp + eta * eps_dot),
-                    s * dfp * l_ratio,
-                    s * fl * fv,
-                    s * fl * dfv * muscle_rest_length,
-                    s * dfl * l_ratio * fv,
-                    s * eta,
+                    from_fn(|l| s[l] * (fp[l] + eta * eps_dot[l])),
+                    from_fn(|l| s[l] * dfp[l] * l_ratio),
+                    from_fn(|l| s[l] * fl[l] * fv[l]),
+                    from_fn(|l| s[l] * fl[l] * dfv[l] * muscle_rest_length),
+                    from_fn(|l| s[l] * dfl[l] * l_ratio * fv[l]),
+                    from_fn(|l| s[l] * eta),
                 ]
             }
             StrandKind::Elastic {
                 youngs_modulus,
                 compressive_fraction,
             } => {
-                let ea = youngs_modulus * area * if eps > 0.0 { 1.0 } else { compressive_fraction };
-                [ea * eps, ea, 0.0, 0.0, 0.0, 0.0]
+                let ea: [f64; N] = from_fn(|l| {
+                    youngs_modulus
+                        * area[l]
+                        * if eps[l] > 0.0 {
+                            1.0
+                        } else {
+                            compressive_fraction
+                        }
+                });
+                [
+                    from_fn(|l| ea[l] * eps[l]),
+                    ea,
+                    [0.0; N],
+                    [0.0; N],
+                    [0.0; N],
+                    [0.0; N],
+                ]
             }
         }
     }
