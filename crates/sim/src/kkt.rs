@@ -861,7 +861,6 @@ impl KktSolver {
         let mut r_inf;
         loop {
             self.symv.apply(
-                self.upper.col_ptr(),
                 self.upper.row_idx(),
                 &self.values,
                 rhs_and_x,
@@ -1043,13 +1042,8 @@ impl KktSolver {
             "residual_inf: wrong lengths"
         );
         let mut y = vec![0.0; n];
-        self.symv.apply(
-            self.upper.col_ptr(),
-            self.upper.row_idx(),
-            &self.values,
-            x,
-            &mut y,
-        );
+        self.symv
+            .apply(self.upper.row_idx(), &self.values, x, &mut y);
         y.iter()
             .zip(rhs)
             .map(|(a, b)| (a - b).abs())

@@ -16,6 +16,9 @@
 //! switched, 15 alternating runs of the residual of a settled hold's matrix: 3.03 µs
 //! (min; median 3.13) plain, 2.69 µs (median 2.78) grouped, 0.89×; a steady hold step
 //! with the innervation QP executes 746k instead of 752k instructions (cachegrind).
+//! Each group's column starts and which columns hold the triangle are planned too, so
+//! the product reads neither column pointers nor the row indices inside a group: 2.78 →
+//! 2.42 µs (min of 10 alternating runs, two binaries).
 //!
 //! Every sum is formed in the plain product's order, so the two agree bit for bit
 //! (tested): a shared row's y_i still receives its columns' terms in column order, each
@@ -31,12 +34,16 @@
 pub(crate) const MAX_GROUP: usize = 4;
 
 /// A run of `width` columns from `first` whose rows above `first` are the same
-/// `shared` rows (each column's first `shared` entries).
+/// `shared` rows (each column's first `shared` entries, from `start`). Column c then has
+/// either every row first..first + c (bit c of `dense` set) or none of them, and its
+/// diagonal last.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Group {
     first: u32,
     width: u8,
+    dense: u8,
     shared: u32,
+    start: [u32; MAX_GROUP],
 }
 
 /// The column groups of one upper-CSC pattern, planned once.
@@ -73,10 +80,19 @@ impl Symv {
             } {
                 width += 1;
             }
+            let dense = (1..width)
+                .filter(|&c| col_ptr[j + c + 1] - col_ptr[j + c] > base.len() + 1)
+                .fold(0u8, |m, c| m | 1 << c);
+            let mut start = [0u32; MAX_GROUP];
+            for (c, st) in start.iter_mut().enumerate().take(width) {
+                *st = narrow(col_ptr[j + c]);
+            }
             groups.push(Group {
-                first: j as u32,
+                first: narrow(j),
                 width: width as u8,
-                shared: base.len() as u32,
+                dense,
+                shared: narrow(base.len()),
+                start,
             });
             j += width;
         }
@@ -89,43 +105,34 @@ impl Symv {
         self.groups.len()
     }
 
-    /// y = K x for the values `val` (upper-CSC order) of the pattern this was planned for.
-    pub(crate) fn apply(
-        &self,
-        col_ptr: &[usize],
-        row_idx: &[usize],
-        val: &[f64],
-        x: &[f64],
-        y: &mut [f64],
-    ) {
+    /// y = K x for the values `val` (upper-CSC order) of the pattern this was planned for
+    /// (`row_idx` its row indices).
+    pub(crate) fn apply(&self, row_idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
         y.fill(0.0);
         for g in &self.groups {
-            let (j, s) = (g.first as usize, g.shared as usize);
             match g.width {
-                1 => group::<1>(j, s, col_ptr, row_idx, val, x, y),
-                2 => group::<2>(j, s, col_ptr, row_idx, val, x, y),
-                3 => group::<3>(j, s, col_ptr, row_idx, val, x, y),
-                _ => group::<4>(j, s, col_ptr, row_idx, val, x, y),
+                1 => group::<1>(g, row_idx, val, x, y),
+                2 => group::<2>(g, row_idx, val, x, y),
+                3 => group::<3>(g, row_idx, val, x, y),
+                _ => group::<4>(g, row_idx, val, x, y),
             }
         }
     }
 }
 
-/// The product's terms of the `W` columns from `j`, whose first `shared` entries are at
-/// the same rows.
-fn group<const W: usize>(
-    j: usize,
-    shared: usize,
-    col_ptr: &[usize],
-    row_idx: &[usize],
-    val: &[f64],
-    x: &[f64],
-    y: &mut [f64],
-) {
-    let start: [usize; W] = std::array::from_fn(|c| col_ptr[j + c]);
-    let diag: [usize; W] = std::array::from_fn(|c| col_ptr[j + c + 1] - 1);
+/// `v` as a 32-bit plan position.
+fn narrow(v: usize) -> u32 {
+    u32::try_from(v).expect("KKT pattern too large for the product's 32-bit positions")
+}
+
+/// The product's terms of the `W` columns of group `g`.
+fn group<const W: usize>(g: &Group, row_idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
+    let (j, shared) = (g.first as usize, g.shared as usize);
+    let start: [usize; W] = std::array::from_fn(|c| g.start[c] as usize);
+    // the rows inside the group each column has (none, or all c before it)
+    let inside: [usize; W] = std::array::from_fn(|c| if g.dense & 1 << c != 0 { c } else { 0 });
     let xs: [f64; W] = std::array::from_fn(|c| x[j + c]);
-    let mut acc: [f64; W] = std::array::from_fn(|c| val[diag[c]] * xs[c]);
+    let mut acc: [f64; W] = std::array::from_fn(|c| val[start[c] + shared + inside[c]] * xs[c]);
     let rows = &row_idx[start[0]..start[0] + shared];
     // (each column's slice has the rows' length, so the indexing below needs no checks)
     let cols: [&[f64]; W] = std::array::from_fn(|c| &val[start[c]..][..rows.len()]);
@@ -140,12 +147,13 @@ fn group<const W: usize>(
         }
         y[i] = yi;
     }
-    // each column's rows inside the group (its diagonal block's triangle), then its sum
+    // each column's rows inside the group (rows j, j + 1, …: its diagonal block's
+    // triangle), then its sum
     for c in 0..W {
-        for p in start[c] + shared..diag[c] {
-            let (i, a) = (row_idx[p], val[p]);
-            y[i] += a * xs[c];
-            acc[c] += a * x[i];
+        let tri = &val[start[c] + shared..][..inside[c]];
+        for (r, &a) in tri.iter().enumerate() {
+            y[j + r] += a * xs[c];
+            acc[c] += a * x[j + r];
         }
         y[j + c] += acc[c];
     }
@@ -238,7 +246,7 @@ mod tests {
             assert_eq!(covered, n, "seed {seed}: every column once");
             let (mut y_plain, mut y) = (vec![f64::NAN; n], vec![f64::NAN; n]);
             plain(&col_ptr, &row_idx, &val, &x, &mut y_plain);
-            plan.apply(&col_ptr, &row_idx, &val, &x, &mut y);
+            plan.apply(&row_idx, &val, &x, &mut y);
             for i in 0..n {
                 assert_eq!(y[i].to_bits(), y_plain[i].to_bits(), "seed {seed} row {i}");
             }
