@@ -173,12 +173,22 @@ impl CurveSpline {
     /// The raw spline value and slope at x ∈ \[x_first, x_last\].
     #[inline]
     fn eval_inside(&self, x: f64) -> (f64, f64) {
-        let u = (x - self.x_first) * self.inv_width;
-        let span = self.knots.find_span(u);
-        let [c0, c1, c2, c3] = self.poly[span];
-        let t = u - self.span_start[span];
-        let v = c0 + t * (c1 + t * (c2 + t * c3));
-        let d = (c1 + t * (2.0 * c2 + t * (3.0 * c3))) * self.inv_width;
+        let (v, d) = self.inside_lanes(&[x]);
+        (v[0], d[0])
+    }
+
+    /// [`eval_inside`](Self::eval_inside) at `N` points at once, side by side.
+    #[inline(always)]
+    fn inside_lanes<const N: usize>(&self, x: &[f64; N]) -> ([f64; N], [f64; N]) {
+        let u: [f64; N] = from_fn(|l| (x[l] - self.x_first) * self.inv_width);
+        let span: [usize; N] = from_fn(|l| self.knots.find_span(u[l]));
+        let c: [[f64; 4]; N] = from_fn(|l| self.poly[span[l]]);
+        let t: [f64; N] = from_fn(|l| u[l] - self.span_start[span[l]]);
+        let v: [f64; N] =
+            from_fn(|l| c[l][0] + t[l] * (c[l][1] + t[l] * (c[l][2] + t[l] * c[l][3])));
+        let d: [f64; N] = from_fn(|l| {
+            (c[l][1] + t[l] * (2.0 * c[l][2] + t[l] * (3.0 * c[l][3]))) * self.inv_width
+        });
         (v, d)
     }
 
@@ -220,15 +230,7 @@ impl CurveSpline {
     /// point by point where they apply. The same numbers as `N` calls of `eval`.
     #[inline(always)]
     pub fn eval_lanes<const N: usize>(&self, x: &[f64; N]) -> ([f64; N], [f64; N]) {
-        let u: [f64; N] = from_fn(|l| (x[l] - self.x_first) * self.inv_width);
-        let span: [usize; N] = from_fn(|l| self.knots.find_span(u[l]));
-        let c: [[f64; 4]; N] = from_fn(|l| self.poly[span[l]]);
-        let t: [f64; N] = from_fn(|l| u[l] - self.span_start[span[l]]);
-        let mut v: [f64; N] =
-            from_fn(|l| c[l][0] + t[l] * (c[l][1] + t[l] * (c[l][2] + t[l] * c[l][3])));
-        let mut d: [f64; N] = from_fn(|l| {
-            (c[l][1] + t[l] * (2.0 * c[l][2] + t[l] * (3.0 * c[l][3]))) * self.inv_width
-        });
+        let (mut v, mut d) = self.inside_lanes(x);
         for l in 0..N {
             if !(x[l] >= self.x_first && x[l] <= self.x_last && v[l] > 0.0) {
                 (v[l], d[l]) = self.eval(x[l]);
@@ -414,21 +416,8 @@ impl ForceVelocity {
     /// fv(V) and dfv/dV, V the lengthening velocity \[m/s\].
     #[inline]
     pub fn eval(&self, v: f64) -> (f64, f64) {
-        let (a, b) = (self.a_over_f0, self.b);
-        if v >= 0.0 {
-            // lengthening (paper)
-            let inv = 1.0 / (v + b);
-            (2.0 - (b + a * v) * inv, b * (1.0 - a) * inv * inv)
-        } else {
-            // shortening (estimated hill placeholder)
-            let s = -v;
-            if a * s >= b {
-                (0.0, 0.0)
-            } else {
-                let inv = 1.0 / (s + b);
-                ((b - a * s) * inv, b * (1.0 + a) * inv * inv)
-            }
-        }
+        let (f, df) = self.eval_lanes(&[v]);
+        (f[0], df[0])
     }
 
     /// [`eval`](Self::eval) at `N` velocities at once: both branches' divisions for every
@@ -584,16 +573,15 @@ impl ForceLengthCurves {
     /// Scaled active curve active_force · fl(x / active_length) and its x-derivative.
     #[inline]
     pub fn fl_scaled(&self, s: &FlScaling, x: f64) -> (f64, f64) {
-        let inv = 1.0 / s.active_length;
-        let (v, d) = self.fl(x * inv);
-        (s.active_force * v, s.active_force * d * inv)
+        let (v, d) = self.fl_scaled_lanes(s, &[x]);
+        (v[0], d[0])
     }
 
     /// Scaled passive curve passive_force · fp(x) and its x-derivative.
     #[inline]
     pub fn fp_scaled(&self, s: &FlScaling, x: f64) -> (f64, f64) {
-        let (v, d) = self.fp(x);
-        (s.passive_force * v, s.passive_force * d)
+        let (v, d) = self.fp_scaled_lanes(s, &[x]);
+        (v[0], d[0])
     }
 
     /// [`fl_scaled`](Self::fl_scaled) at `N` points at once (the same numbers).
@@ -849,9 +837,10 @@ mod tests {
         }
     }
 
-    /// The lane evaluations give the scalar ones' numbers bit for bit, inside the
-    /// interpolated range, beyond both ends (held, linear, clamped at zero), at NaN, and
-    /// for the force–velocity curve on both branches and past the shortening limit.
+    /// The lane evaluations give the scalar ones' numbers bit for bit, each lane on its
+    /// own: inside the interpolated range, beyond both ends (held, linear, clamped at
+    /// zero) and at NaN, where lanes take the end rules point by point, and for the
+    /// force–velocity curve on both branches and past the shortening limit in one call.
     #[test]
     fn lane_evaluations_are_the_scalar_ones() {
         let c = curves();
