@@ -847,10 +847,12 @@ mod tests {
         let same = |a: (f64, f64), b: (f64, f64)| {
             a.0.to_bits() == b.0.to_bits() && a.1.to_bits() == b.1.to_bits()
         };
-        let xs: Vec<f64> = (0..=400)
-            .map(|k| -0.2 + 2.6 * k as f64 / 400.0)
+        // 405 inputs: every one lands in a lane of the chunks of 3 and of 5 below
+        let xs: Vec<f64> = (0..=401)
+            .map(|k| -0.2 + 2.6 * k as f64 / 401.0)
             .chain([f64::NAN, f64::INFINITY, f64::NEG_INFINITY])
             .collect();
+        assert_eq!(xs.len() % 15, 0);
         for curve in [&c.active, &c.passive] {
             for w in xs.chunks_exact(3) {
                 let x = [w[0], w[1], w[2], w[0] * 0.5 + 0.4];

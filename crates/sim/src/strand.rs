@@ -1899,6 +1899,118 @@ mod tests {
         assert!(err < 1e-6, "contractile passive stiffness rel err {err}");
     }
 
+    /// A span whose points are partly past the force–length curve's support (active
+    /// tension zero) and partly inside it still gets the active stiffness of exactly its
+    /// active points: the span-wide test for active terms adds nothing for the others.
+    /// Checked against central differences of the active force, with both rules, on a
+    /// strand stretched more and more along its length (λ from about 1 to about 7), and
+    /// less and less (so that both the first and the last points of a span can be the
+    /// active ones).
+    #[test]
+    fn spans_with_and_without_active_tension_linearise_exactly() {
+        let law = law();
+        let kind = StrandKind::Contractile {
+            sigma_max: 1.0e5,
+            l_ratio: 0.9,
+            muscle_rest_length: 0.035,
+        };
+        let rules = [(GaussRule::Four, 4), (GaussRule::Five, 5)];
+        for ((rule, n), rising) in rules.into_iter().flat_map(|r| [(r, true), (r, false)]) {
+            let c = Strand::new("belly", curved_rest(7), radii(7), 1060.0, kind, rule).unwrap();
+            let r = c.rest().to_vec();
+            let q: Vec<Vector3<f64>> = r
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let t = i as f64 / 6.0;
+                    let t = if rising { t } else { 1.0 - t };
+                    r[6] + (p - r[6]) * (1.0 + 2.5 * t * t)
+                })
+                .collect();
+            let still = vec![Vector3::zeros(); 7];
+            let eval = |q: &[Vector3<f64>], a: f64| {
+                let mut o = StrandForces::new(&c);
+                o.clamp_compression = false;
+                c.forces_into(q, &still, a, &law, &mut o).unwrap();
+                o
+            };
+            let (at0, at1) = (eval(&q, 0.0), eval(&q, 1.0));
+            let active: Vec<bool> = at1
+                .tension
+                .iter()
+                .zip(&at0.tension)
+                .map(|(t1, t0)| t1 != t0)
+                .collect();
+            assert!(
+                active
+                    .chunks_exact(n)
+                    .any(|s| s.contains(&true) && s.contains(&false)),
+                "{rule:?} rising {rising}: some span has active and inactive points"
+            );
+            let h = 1e-9;
+            let (mut err, mut scale) = (0.0_f64, 0.0_f64);
+            for j in 0..7 {
+                for k in 0..3 {
+                    let (mut qp, mut qm) = (q.clone(), q.clone());
+                    qp[j][k] += h;
+                    qm[j][k] -= h;
+                    let (fp, fm) = (eval(&qp, 0.0), eval(&qm, 0.0));
+                    for i in 0..7 {
+                        let fd = (fp.active_per_unit_a[i] - fm.active_per_unit_a[i]) / (2.0 * h);
+                        let ka = at0
+                            .active_stiffness_per_unit_a
+                            .get(i, j)
+                            .column(k)
+                            .into_owned();
+                        err = err.max((fd - ka).amax());
+                        scale = scale.max(ka.amax());
+                    }
+                }
+            }
+            assert!(scale > 0.0);
+            assert!(
+                err < 1e-5 * scale,
+                "{rule:?} rising {rising}: active stiffness {err:e} vs {scale:e}"
+            );
+            // the active damping (force–velocity slope) likewise, while every point
+            // lengthens (away from fv's kink at V = 0)
+            let qd: Vec<Vector3<f64>> = q
+                .iter()
+                .map(|p| Vector3::new(p.x * 2.0, 0.0, 0.0))
+                .collect();
+            let eval_v = |qd: &[Vector3<f64>]| {
+                let mut o = StrandForces::new(&c);
+                c.forces_into(&q, qd, 1.0, &law, &mut o).unwrap();
+                o
+            };
+            let at = eval_v(&qd);
+            let (mut err, mut scale) = (0.0_f64, 0.0_f64);
+            for j in 0..7 {
+                for k in 0..3 {
+                    let (mut vp, mut vm) = (qd.clone(), qd.clone());
+                    vp[j][k] += h;
+                    vm[j][k] -= h;
+                    let (fp, fm) = (eval_v(&vp), eval_v(&vm));
+                    for i in 0..7 {
+                        let fd = (fp.active_per_unit_a[i] - fm.active_per_unit_a[i]) / (2.0 * h);
+                        let ca = at
+                            .active_damping_per_unit_a
+                            .get(i, j)
+                            .column(k)
+                            .into_owned();
+                        err = err.max((fd - ca).amax());
+                        scale = scale.max(ca.amax());
+                    }
+                }
+            }
+            assert!(scale > 0.0);
+            assert!(
+                err < 1e-5 * scale,
+                "{rule:?} rising {rising}: active damping {err:e} vs {scale:e}"
+            );
+        }
+    }
+
     #[test]
     fn active_force_is_affine_in_activation() {
         let law = law();

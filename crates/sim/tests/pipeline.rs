@@ -265,6 +265,41 @@ fn deterministic_and_workspace_is_scratch_only() {
     }
 }
 
+/// The band write's fast path for plain blocks (no point on the globe: the six
+/// distinct values of the strand's symmetric block straight to their slots) gives the
+/// general path's numbers bit for bit: with every block sent through the general path
+/// (a 3×3 matrix, nine slot checks), 100 steps of an MR step response end in the same
+/// state. A wrong or swapped slot in the fast path would not.
+#[test]
+fn plain_band_blocks_write_what_the_general_path_writes() {
+    let m = model();
+    let mut a = m.primary_activation;
+    a[MuscleName::MR.index()] = 0.2;
+    let mut fast = Workspace::new(&m).unwrap();
+    let mut general = Workspace::new(&m).unwrap();
+    let plain: usize = general
+        .strand_slots
+        .iter_mut()
+        .flatten()
+        .map(|blk| std::mem::replace(&mut blk.plain, false) as usize)
+        .sum();
+    let blocks: usize = general.strand_slots.iter().map(Vec::len).sum();
+    assert!(
+        plain > blocks / 2,
+        "{plain} of {blocks} blocks take the fast path"
+    );
+    let input = StepInput {
+        activation: a,
+        lock_globe: false,
+    };
+    let (mut s_fast, mut s_general) = (State::primary(&m), State::primary(&m));
+    for _ in 0..100 {
+        step(&m, &mut s_fast, &mut fast, &input).unwrap();
+        step(&m, &mut s_general, &mut general, &input).unwrap();
+    }
+    assert_eq!(s_fast, s_general);
+}
+
 /// Halving h changes a 200 ms MR step response by less than 0.05° and the error
 /// shrinks roughly linearly (first-order linearly implicit Euler).
 #[test]
