@@ -1580,6 +1580,20 @@ mod tests {
             s.forces_into(&[Vector3::zeros(); 5], &rest, 0.0, &law(), &mut out)
                 .is_err()
         );
+        // a collapsed end (the last four control points at the origin, so that p' is
+        // exactly zero there): the tangent vanishes on the last span only, and the
+        // error names its first point
+        let mut q = vec![Vector3::zeros(); 5];
+        q[0] = Vector3::new(0.01, 0.0, 0.0);
+        let e = s
+            .forces_into(&q, &rest, 0.0, &law(), &mut out)
+            .unwrap_err()
+            .to_string();
+        let last = s.quadrature().points().iter().rev().nth(3).unwrap();
+        assert!(
+            e.contains("zero-length tangent") && e.contains(&format!("u = {:.6}", last.u)),
+            "{e}"
+        );
     }
 
     #[test]
