@@ -1961,33 +1961,18 @@ mod tests {
                     .any(|s| s.contains(&true) && s.contains(&false)),
                 "{rule:?} rising {rising}: some span has active and inactive points"
             );
-            let h = 1e-9;
-            let (mut err, mut scale) = (0.0_f64, 0.0_f64);
-            for j in 0..7 {
-                for k in 0..3 {
-                    let (mut qp, mut qm) = (q.clone(), q.clone());
-                    qp[j][k] += h;
-                    qm[j][k] -= h;
-                    let (fp, fm) = (eval(&qp, 0.0), eval(&qm, 0.0));
-                    for i in 0..7 {
-                        let fd = (fp.active_per_unit_a[i] - fm.active_per_unit_a[i]) / (2.0 * h);
-                        let ka = at0
-                            .active_stiffness_per_unit_a
-                            .get(i, j)
-                            .column(k)
-                            .into_owned();
-                        err = err.max((fd - ka).amax());
-                        scale = scale.max(ka.amax());
-                    }
-                }
-            }
+            // the active stiffness at q̇ = 0, then the active damping (force–velocity
+            // slope) while every point lengthens (away from fv's kink at V = 0)
+            let (err, scale) = fd_against(
+                &q,
+                |x| eval(x, 0.0),
+                |i, j| at0.active_stiffness_per_unit_a.get(i, j),
+            );
             assert!(scale > 0.0);
             assert!(
                 err < 1e-5 * scale,
                 "{rule:?} rising {rising}: active stiffness {err:e} vs {scale:e}"
             );
-            // the active damping (force–velocity slope) likewise, while every point
-            // lengthens (away from fv's kink at V = 0)
             let qd: Vec<Vector3<f64>> = q
                 .iter()
                 .map(|p| Vector3::new(p.x * 2.0, 0.0, 0.0))
@@ -1998,31 +1983,41 @@ mod tests {
                 o
             };
             let at = eval_v(&qd);
-            let (mut err, mut scale) = (0.0_f64, 0.0_f64);
-            for j in 0..7 {
-                for k in 0..3 {
-                    let (mut vp, mut vm) = (qd.clone(), qd.clone());
-                    vp[j][k] += h;
-                    vm[j][k] -= h;
-                    let (fp, fm) = (eval_v(&vp), eval_v(&vm));
-                    for i in 0..7 {
-                        let fd = (fp.active_per_unit_a[i] - fm.active_per_unit_a[i]) / (2.0 * h);
-                        let ca = at
-                            .active_damping_per_unit_a
-                            .get(i, j)
-                            .column(k)
-                            .into_owned();
-                        err = err.max((fd - ca).amax());
-                        scale = scale.max(ca.amax());
-                    }
-                }
-            }
+            let (err, scale) =
+                fd_against(&qd, eval_v, |i, j| at.active_damping_per_unit_a.get(i, j));
             assert!(scale > 0.0);
             assert!(
                 err < 1e-5 * scale,
                 "{rule:?} rising {rising}: active damping {err:e} vs {scale:e}"
             );
         }
+    }
+
+    /// Central differences (step 1e-9) of the active force per unit a of `eval` in each
+    /// entry of `x` (7 control points) against the blocks `analytic(i, j)`: the largest
+    /// difference and the largest analytic entry.
+    fn fd_against(
+        x: &[Vector3<f64>],
+        eval: impl Fn(&[Vector3<f64>]) -> StrandForces,
+        analytic: impl Fn(usize, usize) -> Matrix3<f64>,
+    ) -> (f64, f64) {
+        let h = 1e-9;
+        let (mut err, mut scale) = (0.0_f64, 0.0_f64);
+        for j in 0..7 {
+            for k in 0..3 {
+                let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+                xp[j][k] += h;
+                xm[j][k] -= h;
+                let (fp, fm) = (eval(&xp), eval(&xm));
+                for i in 0..7 {
+                    let fd = (fp.active_per_unit_a[i] - fm.active_per_unit_a[i]) / (2.0 * h);
+                    let an = analytic(i, j).column(k).into_owned();
+                    err = err.max((fd - an).amax());
+                    scale = scale.max(an.amax());
+                }
+            }
+        }
+        (err, scale)
     }
 
     #[test]
