@@ -414,7 +414,8 @@ fn lane_sum<const N: usize>(v: [f64; N]) -> f64 {
 
 /// Adds Σ_points c·N'_a·t to the vectors of the span's four control points from `span`:
 /// the shape every force term along the tangent shares (c per point, `dn` the basis
-/// derivatives, `t` the unit tangents, by lane).
+/// derivatives, `t` the unit tangents, by lane). Nothing to add where every c is zero
+/// (a tendon's active force and damping, a belly span past the force–length curve).
 // (lanes and control points indexed by position on purpose: the loops unroll)
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
@@ -425,6 +426,9 @@ fn add_along_tangent<const N: usize>(
     dn: &[[f64; N]; 4],
     t: &[[f64; N]; 3],
 ) {
+    if c.iter().all(|&x| x == 0.0) {
+        return;
+    }
     let tc: [[f64; N]; 3] = from_fn(|i| from_fn(|l| t[i][l] * c[l]));
     for a in 0..4 {
         let f: [f64; 3] = from_fn(|i| lane_sum::<N>(from_fn(|l| tc[i][l] * dn[a][l])));
