@@ -623,10 +623,10 @@ fn relaxed_supernodes(e: &Elimination, max_width: usize) -> Vec<usize> {
 /// # Panics
 /// For a pattern too large for 32-bit positions (or a supernode wider than 65535), far
 /// beyond any orbit model; the plan refuses rather than truncate.
-fn narrow<T: TryFrom<usize>>(v: usize) -> T {
+pub(super) fn narrow<T: TryFrom<usize>>(v: usize) -> T {
     T::try_from(v)
         .ok()
-        .expect("KKT pattern too large for the supernodal plan's 32-bit positions")
+        .expect("KKT pattern too large for the plan's 32-bit positions")
 }
 
 /// a · b, summed in order.

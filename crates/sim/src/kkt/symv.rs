@@ -30,6 +30,8 @@
 // over const bounds and unroll
 #![allow(clippy::needless_range_loop)]
 
+use super::supernodal::narrow;
+
 /// Most columns one group holds.
 pub(crate) const MAX_GROUP: usize = 4;
 
@@ -85,7 +87,7 @@ impl Symv {
                 .fold(0u8, |m, c| m | 1 << c);
             let mut start = [0u32; MAX_GROUP];
             for (c, st) in start.iter_mut().enumerate().take(width) {
-                *st = narrow(col_ptr[j + c]);
+                *st = narrow::<u32>(col_ptr[j + c]);
             }
             groups.push(Group {
                 first: narrow(j),
@@ -118,11 +120,6 @@ impl Symv {
             }
         }
     }
-}
-
-/// `v` as a 32-bit plan position.
-fn narrow(v: usize) -> u32 {
-    u32::try_from(v).expect("KKT pattern too large for the product's 32-bit positions")
 }
 
 /// The product's terms of the `W` columns of group `g`.
