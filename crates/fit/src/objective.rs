@@ -334,6 +334,45 @@ mod tests {
         assert!(n >= 5);
     }
 
+    /// The shipped pursuit objective is smooth at the scale the fitter differentiates it:
+    /// for every parameter, the central differences at the config's `fd_step` and at half
+    /// of it agree to 3 %. Measured: at most 1.2 % (the tendon modulus, whose column is
+    /// the smallest), the others 0.03 to 0.1 %. When the rest shapes were fitted through
+    /// the path's vertices, the compiled model jumped as a pulley shift changed a vertex
+    /// count (`spline::fit_polyline`), and the LR pulley's column differed by 11 % (34 %
+    /// at a quarter of the step).
+    #[test]
+    fn pursuit_jacobian_agrees_at_half_the_step() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/fit/pursuit.toml");
+        let config = FitConfig::load(&path).unwrap();
+        let obj = Objective::new(&config).unwrap();
+        let x0 = obj.x0();
+        let column = |j: usize, h: f64| -> Vec<f64> {
+            let at = |d: f64| {
+                let mut x = x0.clone();
+                x[j] += d;
+                obj.residuals(&x).unwrap()
+            };
+            let (rp, rm) = (at(h), at(-h));
+            rp.iter()
+                .zip(&rm)
+                .map(|(a, b)| (a - b) / (2.0 * h))
+                .collect()
+        };
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        for (j, p) in obj.params.iter().enumerate() {
+            let (full, half) = (column(j, config.fd_step), column(j, 0.5 * config.fd_step));
+            let diff: Vec<f64> = full.iter().zip(&half).map(|(a, b)| a - b).collect();
+            let rel = norm(&diff) / norm(&half);
+            assert!(
+                rel < 3e-2,
+                "{}: the columns at h and h/2 differ by {rel:.3e}",
+                p.name
+            );
+        }
+    }
+
     /// A point the `all` fit reached (fl_passive_force_scale and the MR offset on their
     /// bounds) where single-step refinement of an ill-conditioned KKT solve used to fail
     /// the residual check: it must evaluate.

@@ -58,7 +58,8 @@ pub const PRIMARY_MIN_ACTIVATION: f64 = 0.05;
 /// Control points of the SO tendon, which must bend by about 54° at the trochlea and
 /// slide through it: a coarse spline cannot carry a uniform tension around that corner.
 const SO_TENDON_CONTROL_POINTS: usize = 16;
-/// Polyline spacing of the primary paths \[m\], 0.25 mm.
+/// Polyline spacing of the primary paths' straight pieces \[m\], 0.25 mm (their arc on
+/// the globe has [`crate::path::ARC_SEGMENTS`] chords).
 const PATH_SPACING: f64 = 0.25e-3;
 
 /// Step options (the `mjOption` of this model).

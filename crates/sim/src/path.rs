@@ -3,6 +3,12 @@
 //!
 //! Reads a muscle's points (SI, orbit frame) and the globe radius; writes a dense
 //! polyline with its arc length, from which the strands' rest shapes are fitted. The
+//! straight pieces are cut about `spacing` apart (their points lie on the line, so their
+//! number does not change the path), the arc on the globe into [`ARC_SEGMENTS`] chords
+//! whatever its length: a count that followed the arc's length would change by one as a
+//! model parameter moves the via point or the insertion, and the path's length, and
+//! everything the model derives from it, would jump there instead of moving smoothly
+//! (the fitter differentiates the model by finite differences). The
 //! via point is the pulley (recti), the trochlea (SO) or absent (IO, which runs from its
 //! origin straight to the globe). The wrap is the shortest path from the last free
 //! point to the insertion around the sphere: in the plane through the globe centre, that
@@ -13,6 +19,12 @@
 use nalgebra::Vector3;
 
 use crate::error::{Result, SimError};
+
+/// Chords of the arc on the globe, whatever its length (see the module docs). On a 12 mm
+/// globe, the 256 chords of a half circle lie at most R·(1 − cos(π/512)) ≈ 0.23 µm inside
+/// the sphere, and their total length is 6.3e-6 of the arc short of it (the 0.25 mm
+/// chords this replaces: 0.65 µm and 1.8e-5 on any arc); on a 40° arc, 0.03 µm and 3e-7.
+pub const ARC_SEGMENTS: usize = 256;
 
 /// A dense primary-position path with cumulative arc length.
 #[derive(Debug, Clone, PartialEq)]
@@ -28,7 +40,8 @@ pub struct PrimaryPath {
 }
 
 impl PrimaryPath {
-    /// Builds the path. `spacing` is the target distance between polyline points \[m\].
+    /// Builds the path. `spacing` is the target distance between the points of its
+    /// straight pieces \[m\]; the arc has [`ARC_SEGMENTS`] chords.
     ///
     /// # Errors
     /// [`SimError::Model`] naming `what` if a point lies inside the globe, the insertion
@@ -65,7 +78,7 @@ impl PrimaryPath {
             }
             None => origin,
         };
-        let (tangent, arc) = wrap(last_free, insertion, radius, spacing).ok_or_else(|| {
+        let (tangent, arc) = wrap(last_free, insertion, radius).ok_or_else(|| {
             err("degenerate wrap geometry (via point, centre and insertion aligned)".into())
         })?;
         push_segment(&mut points, tangent, spacing);
@@ -144,7 +157,6 @@ fn wrap(
     v: Vector3<f64>,
     ins: Vector3<f64>,
     radius: f64,
-    spacing: f64,
 ) -> Option<(Vector3<f64>, Vec<Vector3<f64>>)> {
     let d = v.norm();
     let e1 = v / d;
@@ -163,7 +175,7 @@ fn wrap(
         return Some((ins, Vec::new()));
     }
     let on_circle = |theta: f64| radius * (e1 * theta.cos() + e2 * theta.sin());
-    let n = ((radius * (beta - alpha) / spacing).ceil() as usize).max(1);
+    let n = ARC_SEGMENTS;
     // the last arc point is the insertion itself, exactly
     let arc = (1..=n)
         .map(|k| {
@@ -218,6 +230,49 @@ mod tests {
             + R * (beta - alpha);
         assert_relative_eq!(p.length(), expect, max_relative = 1e-6);
         assert_eq!(p.points.last(), Some(&ins));
+    }
+
+    /// The largest |second difference| of a sampled function and the largest |first
+    /// difference|.
+    fn differences(f: &[f64]) -> (f64, f64) {
+        let d1 = f
+            .windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .fold(0.0, f64::max);
+        let d2 = f
+            .windows(3)
+            .map(|w| (w[2] - 2.0 * w[1] + w[0]).abs())
+            .fold(0.0, f64::max);
+        (d2, d1)
+    }
+
+    /// The path's length moves smoothly with the geometry: the insertion slides 0.6 mm
+    /// along the globe in 1 µm steps, so an arc cut every 0.25 mm would have changed its
+    /// number of chords twice or three times (each change a jump of the chord sum);
+    /// with a fixed number of chords the second differences stay at rounding level.
+    #[test]
+    fn path_length_is_smooth_in_the_geometry() {
+        let via = Vector3::new(0.015, -0.010, 0.0);
+        let lengths: Vec<f64> = (0..=600)
+            .map(|k| {
+                let a = 0.7 + k as f64 * 1e-6 / R;
+                let ins = Vector3::new(R * a.cos(), R * a.sin(), 0.0);
+                PrimaryPath::new(
+                    "t",
+                    Vector3::new(-0.01, -0.03, 0.0),
+                    Some(via),
+                    ins,
+                    R,
+                    2.5e-4,
+                )
+                .unwrap()
+                .length()
+            })
+            .collect();
+        let (d2, d1) = differences(&lengths);
+        // each step adds about 1 µm of arc
+        assert!((0.9e-6..1.1e-6).contains(&d1), "{d1:e}");
+        assert!(d2 < 1e-14, "second difference {d2:e} m");
     }
 
     #[test]

@@ -326,6 +326,23 @@ pub fn fit_points(
     params: &[f64],
     n_ctrl: usize,
 ) -> Result<Vec<Vector3<f64>>> {
+    let ends = match points {
+        [first, .., last] => Some((*first, *last)),
+        _ => None,
+    };
+    fit_weighted(points, params, None, ends, n_ctrl)
+}
+
+/// [`fit_points`] with a weight per sample (`None`: all 1; the quadrature weights of a
+/// least-squares fit to a curve) and the end points `ends` (q_0, q_{n-1}; `None` only
+/// for fewer than 2 samples, an error).
+fn fit_weighted(
+    points: &[Vector3<f64>],
+    params: &[f64],
+    weights: Option<&[f64]>,
+    ends: Option<(Vector3<f64>, Vector3<f64>)>,
+    n_ctrl: usize,
+) -> Result<Vec<Vector3<f64>>> {
     let what = "B-spline fit";
     let knots = UniformKnots::new(n_ctrl)?;
     if points.len() < 2 || points.len() != params.len() {
@@ -347,14 +364,16 @@ pub fn fit_points(
             format!("parameter {i} = {} is not in [0, 1]", params[i]),
         ));
     }
-    let first = points[0];
-    let last = points[points.len() - 1];
+    let Some((first, last)) = ends else {
+        return Err(SimError::model(what, "needs its two end points"));
+    };
     let n_free = n_ctrl - 2;
 
     // normal equations for the interior control points, ends moved to the right-hand side
     let mut ata = DMatrix::<f64>::zeros(n_free, n_free);
     let mut atb = DMatrix::<f64>::zeros(n_free, 3);
-    for (x, &u) in points.iter().zip(params) {
+    for (k, (x, &u)) in points.iter().zip(params).enumerate() {
+        let w = weights.map_or(1.0, |w| w[k]);
         let b = knots.basis(u);
         let mut rhs = *x;
         for k in 0..4 {
@@ -375,10 +394,10 @@ pub fn fit_points(
                 if ib == 0 || ib == n_ctrl - 1 {
                     continue;
                 }
-                ata[(ia - 1, ib - 1)] += b.n[ka] * b.n[kb];
+                ata[(ia - 1, ib - 1)] += w * b.n[ka] * b.n[kb];
             }
             for c in 0..3 {
-                atb[(ia - 1, c)] += b.n[ka] * rhs[c];
+                atb[(ia - 1, c)] += w * b.n[ka] * rhs[c];
             }
         }
     }
@@ -403,10 +422,24 @@ pub fn fit_points(
 /// Fits `n_ctrl` control points to a polyline (a muscle path from the model file), so the
 /// path becomes a strand's rest shape.
 ///
-/// The polyline is parameterised by chord length (u = arc length / total length) and
-/// densified with 4·n_ctrl + 1 samples equally spaced in arc length, so a path with only
-/// a few vertices (origin, pulley, insertion) still determines every control point. The
-/// ends are interpolated exactly. A straight polyline is reproduced exactly.
+/// The polyline is parameterised by chord length (u = arc length / total length), and
+/// the fit is its least-squares projection onto the spline space with the ends
+/// interpolated exactly: the control points minimise ∫ |p(s / total) − x(s)|² ds over
+/// the whole polyline x(s), not over a set of its points. The integral is computed
+/// exactly, by 4-point Gauss–Legendre on every piece between consecutive vertices and
+/// knots (there the integrand is a polynomial of degree 6). So a path with only a few
+/// vertices (origin, pulley, insertion) still determines every control point, a
+/// straight polyline is reproduced exactly, and cutting a straight piece into more
+/// vertices changes nothing.
+///
+/// Why not points: the vertices of a path, cut a whole number of points per piece,
+/// appear and disappear as a model parameter moves a pulley or an insertion, and a fit
+/// through the vertices jumped each time. On the default model, a 0.25 µm shift of the
+/// LR pulley made the fitted LR belly 0.74 µm longer where its neighbouring shifts moved
+/// it 0.04 µm, and the fitter's finite differences took that jump for a slope (one column
+/// of the pursuit Jacobian was 11 to 34 % off). Points equally spaced in arc length
+/// still left a kink each time a point crossed the pulley's corner; the integral moves
+/// with the path's shape smoothly.
 ///
 /// # Errors
 /// [`SimError::Model`] for `n_ctrl < 4`, fewer than 2 points, non-finite points or a
@@ -434,30 +467,33 @@ pub fn fit_polyline(points: &[Vector3<f64>], n_ctrl: usize) -> Result<Vec<Vector
         return Err(SimError::model(what, "the polyline has zero length"));
     }
 
-    // vertices plus equally spaced arc-length samples
-    let n_extra = 4 * n_ctrl + 1;
-    let mut samples = Vec::with_capacity(points.len() + n_extra);
-    let mut params = Vec::with_capacity(points.len() + n_extra);
-    for (p, si) in points.iter().zip(&s) {
-        samples.push(*p);
-        params.push((si / total).clamp(0.0, 1.0));
-    }
-    let mut seg = 0;
-    for j in 0..n_extra {
-        let target = total * j as f64 / (n_extra - 1) as f64;
-        while seg + 2 < points.len() && s[seg + 1] < target {
-            seg += 1;
+    // Gauss–Legendre points of every piece between consecutive vertices and knots
+    let n_spans = n_ctrl - 3;
+    let rule = crate::quadrature::GaussRule::Four;
+    let (mut samples, mut params, mut weights) = (Vec::new(), Vec::new(), Vec::new());
+    for (seg, w) in s.windows(2).enumerate() {
+        let (s0, s1) = (w[0], w[1]);
+        if s1 <= s0 {
+            continue;
         }
-        let len = s[seg + 1] - s[seg];
-        let t = if len > 0.0 {
-            ((target - s[seg]) / len).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        samples.push(points[seg] + (points[seg + 1] - points[seg]) * t);
-        params.push((target / total).clamp(0.0, 1.0));
+        let knots_inside = (1..n_spans)
+            .map(|j| total * j as f64 / n_spans as f64)
+            .filter(|&sk| sk > s0 && sk < s1);
+        let cuts: Vec<f64> = std::iter::once(s0)
+            .chain(knots_inside)
+            .chain(std::iter::once(s1))
+            .collect();
+        let (a, b) = (points[seg], points[seg + 1]);
+        for c in cuts.windows(2) {
+            for (sg, wg) in rule.mapped(c[0], c[1]) {
+                samples.push(a + (b - a) * ((sg - s0) / (s1 - s0)));
+                params.push((sg / total).clamp(0.0, 1.0));
+                weights.push(wg);
+            }
+        }
     }
-    fit_points(&samples, &params, n_ctrl)
+    let ends = Some((points[0], points[points.len() - 1]));
+    fit_weighted(&samples, &params, Some(&weights), ends, n_ctrl)
 }
 
 /// Closest point of the curve to `x`, by Newton–Raphson on g(u) = (p(u) − x)·p'(u) = 0
@@ -721,6 +757,48 @@ mod tests {
         assert_eq!(ctrl[6], b);
         for u in us() {
             assert_relative_eq!(point(&ctrl, u).unwrap(), a + (b - a) * u, epsilon = 1e-12);
+        }
+    }
+
+    /// The fitted control points move smoothly with the polyline's shape, however its
+    /// vertices fall: a bent path (origin, corner, end), each piece cut into
+    /// ⌈length / 0.25 mm⌉ vertices as the model's primary paths are, with the corner
+    /// moved 0.5 mm in 1 µm steps, so that the vertex counts change several times. The
+    /// second differences of every coordinate stay within a few times their median (the
+    /// fit's curvature in the corner's position). A fit through the vertices jumped
+    /// wherever a count changed, to about 300 times that median; one through points equally
+    /// spaced in arc length had a kink wherever a point crossed the corner.
+    #[test]
+    fn polyline_fit_is_smooth_in_the_shape() {
+        let cut = |pts: &[Vector3<f64>]| -> Vec<Vector3<f64>> {
+            let mut out = vec![pts[0]];
+            for w in pts.windows(2) {
+                let n = ((w[1] - w[0]).norm() / 2.5e-4).ceil() as usize;
+                out.extend((1..=n).map(|k| w[0] + (w[1] - w[0]) * (k as f64 / n as f64)));
+            }
+            out
+        };
+        let fits: Vec<Vec<Vector3<f64>>> = (0..=500)
+            .map(|k| {
+                let corner = Vector3::new(0.02 + k as f64 * 1e-6, 0.004, 0.001);
+                let pts = cut(&[Vector3::zeros(), corner, Vector3::new(0.04, 0.0, 0.0)]);
+                fit_polyline(&pts, 7).unwrap()
+            })
+            .collect();
+        for i in 1..6 {
+            for c in 0..3 {
+                let f: Vec<f64> = fits.iter().map(|q| q[i][c]).collect();
+                let mut d2: Vec<f64> = f
+                    .windows(3)
+                    .map(|w| (w[2] - 2.0 * w[1] + w[0]).abs())
+                    .collect();
+                d2.sort_by(f64::total_cmp);
+                let (median, max) = (d2[d2.len() / 2], d2[d2.len() - 1]);
+                assert!(
+                    max <= 4.0 * median + 1e-16,
+                    "control point {i}.{c}: second difference {max:e}, median {median:e}"
+                );
+            }
         }
     }
 

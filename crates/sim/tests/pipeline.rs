@@ -835,8 +835,12 @@ fn row_entries_on_a_shared_unknown_add_up() {
         let row = m.n_dof + row0 + axis;
         let slot = ws.kkt.slot(row, dof + axis).unwrap();
         let want = (na[3] - nb[0]) * m.opt.row_scale;
+        // (the step adds the two entries, na·s + (−nb·s): a few roundings of the
+        // summands' size, which the difference's cancellation can make larger than 1e-15
+        // of the result)
+        let tol = 4.0 * f64::EPSILON * (na[3].abs() + nb[0].abs()) * m.opt.row_scale;
         assert!(
-            (ws.kkt.values()[slot] - want).abs() <= 1e-15 * want.abs(),
+            (ws.kkt.values()[slot] - want).abs() <= tol,
             "axis {axis}: {} vs {want}",
             ws.kkt.values()[slot]
         );
