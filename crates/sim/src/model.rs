@@ -759,6 +759,9 @@ impl Model {
     /// `SETTLE_STEPS` steps with the globe locked, reads the torque the lock supplies, and
     /// changes the activations by the smallest amount that cancels it (box QP with the
     /// approximate torque-per-activation F_i·fl_i·d_i of the compile-time balance).
+    /// Every round runs, however small the torque already is: a stop at a threshold
+    /// would make the number of rounds, and with it the primary activations, jump as a
+    /// model parameter moves, which the fitter's finite differences would see.
     ///
     /// The settling steps use [`SETTLE_H_S`] instead of the model's step: the end state is
     /// the static equilibrium (rest, constraints satisfied), which does not depend on h,
@@ -806,14 +809,18 @@ impl Model {
             }
             // the lock's impulse per step, as a torque on the globe
             tau = Vector3::from_fn(|k, _| -ws.x[lock_row + k] * self.opt.row_scale / self.opt.h);
-            if tau.norm() < 1e-9 * scale {
-                break;
-            }
-            // smallest activation change whose torque replaces the lock: B·Δa = τ_lock
-            let w = 1e8 / (scale * scale);
+            // smallest activation change whose torque replaces the lock, B·Δa = τ_lock in
+            // the least-squares sense with a small penalty λ‖Δa‖² (λ = 1e-8·scale², so the
+            // torque dominates), written at the scale of BᵀB: boxqp's tolerance is relative
+            // to its data, and with the objective multiplied by 1/λ (as it was) it took
+            // a gradient of 0.3 % of the data for converged, so the rounds stopped moving
+            // the activations once the torque was down to 3.4e-9 N·m and the activations
+            // depended on the round in which that happened (jittering by 1e-9 from one
+            // model parameter value to the next)
+            let lambda = 1e-8 * scale * scale;
             let target = &b * &a + DVector::from_column_slice(tau.as_slice());
-            let p = (b.transpose() * &b) * (2.0 * w) + DMatrix::identity(6, 6) * 2.0;
-            let q = -(b.transpose() * target) * (2.0 * w) - &a * 2.0;
+            let p = (b.transpose() * &b + DMatrix::identity(6, 6) * lambda) * 2.0;
+            let q = -(b.transpose() * target + &a * lambda) * 2.0;
             let lo = DVector::from_element(6, PRIMARY_MIN_ACTIVATION);
             let hi = DVector::from_element(6, 1.0);
             crate::boxqp::solve(&p, &q, &lo, &hi, &mut a)?;
@@ -976,7 +983,9 @@ pub const SETTLE_H_S: f64 = 5e-3;
 /// Primary-position activations: the activations closest to a_min (least squares) whose
 /// primary-position tensions balance the globe, τ_i = F_i·(a_i·fl(λ_i) + fp(λ_i))·d_i with
 /// d_i the unit-tension torque at the insertion, a_min ≤ a_i ≤ 1. Solved as a box QP with a
-/// heavy weight on the torque balance: min w‖Σ τ_i‖² + ‖a − a_min‖².
+/// heavy weight on the torque balance: min ‖Σ τ_i‖² + λ‖a − a_min‖², λ = 1e-8·scale²
+/// (scale the largest |B| entry), written at the scale of the torques so that boxqp's
+/// relative tolerance is far below them (see `settle_rounds`).
 fn primary_activations(
     laws: &[MuscleLaw],
     geo: &[MuscleGeometry],
@@ -989,13 +998,13 @@ fn primary_activations(
         tau_p += g.torque_dir * (g.f_max * law.fp(g.l_ratio).0);
         b.set_column(i, &(g.torque_dir * (g.f_max * law.fl(g.l_ratio).0)));
     }
-    // scale the balance so the weight is dimensionless
+    // the penalty relative to the balance's own scale, so that it is dimensionless
     let scale = b.amax().max(1e-12);
-    let w = 1e8 / (scale * scale);
+    let lambda = 1e-8 * scale * scale;
     let tau_p = DVector::from_column_slice(tau_p.as_slice());
-    let p = (b.transpose() * &b) * (2.0 * w) + DMatrix::identity(n, n) * 2.0;
-    let q = (b.transpose() * tau_p) * (2.0 * w)
-        - DVector::from_element(n, 2.0 * PRIMARY_MIN_ACTIVATION);
+    let p = (b.transpose() * &b + DMatrix::identity(n, n) * lambda) * 2.0;
+    let q =
+        (b.transpose() * tau_p - DVector::from_element(n, lambda * PRIMARY_MIN_ACTIVATION)) * 2.0;
     let lo = DVector::from_element(n, PRIMARY_MIN_ACTIVATION);
     let hi = DVector::from_element(n, 1.0);
     let mut a = lo.clone();
@@ -1256,7 +1265,7 @@ mod tests {
         assert!(m.trochlea_slide.is_some());
         // the settled primary position needs (almost) no torque from outside
         assert!(
-            m.primary_residual_torque.norm() < 1e-8,
+            m.primary_residual_torque.norm() < 1e-10,
             "{:?}",
             m.primary_residual_torque
         );
