@@ -814,9 +814,8 @@ impl Model {
             // torque dominates), written at the scale of BᵀB: boxqp's tolerance is relative
             // to its data, and with the objective multiplied by 1/λ (as it was) it took
             // a gradient of 0.3 % of the data for converged, so the rounds stopped moving
-            // the activations once the torque was down to 3.4e-9 N·m and the activations
-            // depended on the round in which that happened (jittering by 1e-9 from one
-            // model parameter value to the next)
+            // the activations once the torque was down to 3.4e-9 N·m, 260 times the
+            // 1.3e-11 N·m the loop used to stop at (now about 6e-12 N·m is left)
             let lambda = 1e-8 * scale * scale;
             let target = &b * &a + DVector::from_column_slice(tau.as_slice());
             let p = (b.transpose() * &b + DMatrix::identity(6, 6) * lambda) * 2.0;
