@@ -834,9 +834,6 @@ impl KktSolver {
         }
         // a guess too far to refine from within the step limit: solve b itself (an
         // error then is the system's, not the guess's)
-        if std::env::var("PROBE3").is_ok() {
-            eprintln!("guess fallback");
-        }
         self.solve_kept_rhs(rhs_and_x)
     }
 

@@ -381,12 +381,6 @@ pub fn step_driven(
                 }
             }
         }
-        if std::env::var("PROBE3").is_ok() && changed {
-            eprintln!(
-                "step {} t {:.4}: contact released, pass {}",
-                state.step, state.t, report.passes
-            );
-        }
         if !changed || report.passes >= model.opt.max_active_set_passes {
             break;
         }
@@ -682,9 +676,6 @@ fn evaluate_constraints(
                 // a candidate that comes within the margin turns on (its activity
                 // depends on its own flag and row only)
                 let on = state.contact_active[ci] || ws.g[r0] < model.opt.contact_margin;
-                if std::env::var("PROBE3").is_ok() && on != state.contact_active[ci] {
-                    eprintln!("step {} t {:.4}: contact {ci} on", state.step, state.t);
-                }
                 state.contact_active[ci] = on;
                 on
             }
