@@ -591,12 +591,7 @@ impl ForceLengthCurves {
         s: &FlScaling,
         x: &[f64; N],
     ) -> ([f64; N], [f64; N]) {
-        let inv = 1.0 / s.active_length;
-        let (v, d) = self.active.eval_lanes::<N>(&from_fn(|l| x[l] * inv));
-        (
-            from_fn(|l| s.active_force * v[l]),
-            from_fn(|l| s.active_force * d[l] * inv),
-        )
+        scaled_lanes(&self.active, 1.0 / s.active_length, s.active_force, x)
     }
 
     /// [`fp_scaled`](Self::fp_scaled) at `N` points at once (the same numbers).
@@ -606,12 +601,21 @@ impl ForceLengthCurves {
         s: &FlScaling,
         x: &[f64; N],
     ) -> ([f64; N], [f64; N]) {
-        let (v, d) = self.passive.eval_lanes(x);
-        (
-            from_fn(|l| s.passive_force * v[l]),
-            from_fn(|l| s.passive_force * d[l]),
-        )
+        scaled_lanes(&self.passive, 1.0, s.passive_force, x)
     }
+}
+
+/// force · curve(x · inv) and its x-derivative force · curve'(x · inv) · inv, by lane (the
+/// passive curve has inv = 1, which changes no number: x · 1 = x).
+#[inline(always)]
+fn scaled_lanes<const N: usize>(
+    curve: &CurveSpline,
+    inv: f64,
+    force: f64,
+    x: &[f64; N],
+) -> ([f64; N], [f64; N]) {
+    let (v, d) = curve.eval_lanes::<N>(&from_fn(|l| x[l] * inv));
+    (from_fn(|l| force * v[l]), from_fn(|l| force * d[l] * inv))
 }
 
 /// Everything a contractile strand needs besides its geometry: the curves, their scaling

@@ -23,8 +23,8 @@
 //! The points of one knot span share its four control points, so the evaluation takes
 //! them together: every per-point quantity of a span is an array with one lane per
 //! point, and a span's terms of each control point's force and of each stiffness block
-//! are summed over its points before they are added (the curve look-ups alone go point
-//! by point). On the plant (17 strands, 268 points, 4 per span) this took the forces of a
+//! are summed over its points before they are added (the curves too are evaluated by
+//! lane, `CurveSpline::eval_lanes`; only their end rules go point by point). On the plant (17 strands, 268 points, 4 per span) this took the forces of a
 //! step from 19.4 to 17.1 µs (min of 6 alternating runs; 232k → 166k instructions) and
 //! the steady hold step with the innervation QP from 63.9 to 61.0 µs (min of 12; 746k →
 //! 680k instructions) against the same operations one point at a time, whose sums ran
@@ -820,7 +820,7 @@ impl Strand {
     /// The body of [`Strand::forces_into`] for a rule of `N` points per span: span by
     /// span, each quantity of the span's points as one array of `N` lanes (tangents,
     /// strains, tension terms, stiffness coefficients), so that the arithmetic of the
-    /// points runs side by side; only the curve look-ups go point by point. A span's
+    /// points runs side by side (the curves' end rules alone go point by point). A span's
     /// terms of each control point's force and of each band block are summed over its
     /// points first ([`lane_sum`]) and then added to the outputs.
     #[allow(clippy::needless_range_loop)]
