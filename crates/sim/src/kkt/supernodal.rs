@@ -32,6 +32,18 @@
 //!
 //! The arithmetic is the scheduled factorisation's, regrouped (dot products instead of
 //! axpys), so the two agree to rounding; `kkt.rs` tests both against a dense solve.
+//!
+//! Measured and not kept (2026-12-18): the same arithmetic right-looking, one supernode
+//! at a time. Each supernode factored its own block in place, then subtracted its
+//! update from the rows below it at planned positions in the later blocks. The blocks
+//! started from A scattered into them, and the rest of the pattern from zero runs.
+//! That removes the per-row and per-item work of the up-looking loop, and the result
+//! was bit for bit the same (checked on every factorisation of the test suite). On the
+//! plant's matrix it took 147k instructions per factorisation against 180k, but more
+//! time: a median of 14.4 µs against 13.8 µs over 10 alternating runs. Its updates are
+//! read–modify–writes scattered over the 41 kB of blocks; the up-looking ones go to the
+//! dense row vector, which stays in L1. Four-row vector updates of that variant, from
+//! a column-major copy of the rows below, did not vectorise (166k instructions).
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll
