@@ -17,8 +17,9 @@
 //! μ above 1e12 (no descent possible), and, when a wall-time budget is set, the first
 //! iteration that ends past it (the one non-deterministic stop, for nightly jobs).
 //!
-//! Jacobian: central differences with step `fd_step` in x (one-sided at a bound or
-//! where one side fails); columns evaluated in parallel on the run's rayon pool, each
+//! Jacobian: central differences with step `fd_step` in x (one-sided where one side
+//! fails, and at a bound: a side the bound leaves less than half a step away is not
+//! evaluated); columns evaluated in parallel on the run's rayon pool, each
 //! simulation single-threaded, collected in column order, so J — and the whole run — does
 //! not depend on the thread count.
 //!
@@ -75,10 +76,8 @@ impl FitProblem {
         let n = x.len();
         let side = |k: usize| -> (f64, Option<Vec<f64>>) {
             let j = k / 2;
-            let v = if k.is_multiple_of(2) {
-                (x[j] + h).min(hi[j])
-            } else {
-                (x[j] - h).max(lo[j])
+            let Some(v) = fd_side(x[j], h, lo[j], hi[j], k.is_multiple_of(2)) else {
+                return (x[j], None);
             };
             let mut y = x.to_vec();
             y[j] = v;
@@ -97,6 +96,19 @@ impl FitProblem {
             .map(|i| cols.iter().map(|c| c[i]).collect())
             .collect())
     }
+}
+
+/// Where the `plus` (or minus) side of coordinate `xj` is evaluated: a step `h` away,
+/// clamped to the bounds, or not at all (`None`) when the clamp leaves it less than half
+/// a step away. Such a side is never used on its own ([`fd_column`]): evaluating it
+/// would spend a simulation of a parameter on its bound on its own point.
+fn fd_side(xj: f64, h: f64, lo: f64, hi: f64, plus: bool) -> Option<f64> {
+    let v = if plus {
+        (xj + h).min(hi)
+    } else {
+        (xj - h).max(lo)
+    };
+    ((v - xj).abs() >= 0.5 * h).then_some(v)
 }
 
 /// One finite-difference column from the trial points (x_j + , x_j −), each with its
@@ -466,6 +478,20 @@ mod tests {
         assert_eq!(c, vec![0.0, 0.0]);
         let c = fd_column(x, h, &(x + h, None), &(x - h, None), &r0);
         assert_eq!(c, vec![0.0, 0.0]);
+    }
+
+    /// Sides a step away inside the box; clamped to a bound while that leaves half a
+    /// step; not evaluated closer to a bound than that.
+    #[test]
+    fn fd_sides_skip_a_bound_within_half_a_step() {
+        let (h, lo, hi) = (0.1, 0.0, 1.0);
+        assert_eq!(fd_side(0.5, h, lo, hi, true), Some(0.5 + h));
+        assert_eq!(fd_side(0.5, h, lo, hi, false), Some(0.5 - h));
+        assert_eq!(fd_side(0.94, h, lo, hi, true), Some(1.0));
+        assert_eq!(fd_side(0.97, h, lo, hi, true), None);
+        assert_eq!(fd_side(1.0, h, lo, hi, true), None);
+        assert_eq!(fd_side(1.0, h, lo, hi, false), Some(1.0 - h));
+        assert_eq!(fd_side(2e-17, h, lo, hi, false), None);
     }
 
     /// The box step is the exact minimiser: unconstrained it solves (A + μI)p = −g; with a

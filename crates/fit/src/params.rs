@@ -309,11 +309,22 @@ impl Param {
         }
     }
 
-    /// x → θ.
+    /// x → θ. The internal box maps onto [lower, upper] exactly: a point within the
+    /// internal bounds whose θ falls outside by the transform's rounding (exp(ln 60) =
+    /// 59.999999999999986) is put on the bound, so a fit that steps onto a bound does not
+    /// make a model the file's range refuses.
     pub fn to_external(&self, x: f64) -> f64 {
-        match self.transform {
+        let theta = match self.transform {
             Transform::Identity => x * self.scale,
             Transform::Log => (x * self.scale).exp(),
+        };
+        let (lo, hi) = self.internal_bounds();
+        if x >= lo && theta < self.lower {
+            self.lower
+        } else if x <= hi && theta > self.upper {
+            self.upper
+        } else {
+            theta
         }
     }
 
@@ -337,7 +348,17 @@ impl Param {
             Slot::MuscleFactor(m, f) => *f(&mut spec.muscle.get_mut(m).factors) = theta,
             Slot::PulleyOffset(m) => {
                 if let Some(p) = spec.muscle.get_mut(m).pulley_mm.as_mut() {
-                    p.value[1] += theta;
+                    // the bounds are the file's range less the coordinate, y + (min − y)
+                    // can miss min by rounding: a coordinate within a few ulps outside
+                    // the range is put on it (further out, validation names it)
+                    let v = p.value[1] + theta;
+                    let near =
+                        |a: f64, b: f64| (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs());
+                    p.value[1] = match (p.min, p.max) {
+                        (Some(mn), _) if v < mn[1] && near(v, mn[1]) => mn[1],
+                        (_, Some(mx)) if v > mx[1] && near(v, mx[1]) => mx[1],
+                        _ => v,
+                    };
                 }
             }
             Slot::PulleyAzimuth(m) | Slot::PulleyElevation(m) => {
@@ -469,6 +490,61 @@ mod tests {
         assert!(e.to_string().contains("outside"), "{e}");
         let e = Param::resolve(&cfg("pulley_azimuth.SO"), &b, "parameter[0]").unwrap_err();
         assert!(e.to_string().contains("no pulley"), "{e}");
+    }
+
+    /// Every catalogue parameter at either of its bounds, reached from the internal
+    /// bounds as a fit reaches them, gives a model the file's ranges accept: without the
+    /// snapping in `to_external`, the tendon modulus at its lower bound was
+    /// exp(ln 60) = 59.999999999999986, below the file's minimum.
+    #[test]
+    fn every_parameter_at_its_bounds_makes_a_valid_model() {
+        let b = base();
+        let mut checked = 0;
+        for name in catalogue() {
+            for transform in [Transform::Identity, Transform::Log] {
+                let mut c = cfg(&name);
+                c.transform = Some(transform);
+                let Ok(p) = Param::resolve(&c, &b, "p") else {
+                    continue;
+                };
+                let (lo, hi) = p.internal_bounds();
+                for x in [lo, hi] {
+                    let theta = p.to_external(x);
+                    assert!((p.lower..=p.upper).contains(&theta), "{name}: {theta}");
+                    if let Err(e) = apply(std::slice::from_ref(&p), &[theta], &b) {
+                        panic!("{name} ({transform:?}) at {theta}: {e}");
+                    }
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 40, "{checked}");
+        // a point outside the internal bounds is not moved onto them
+        let p = Param::resolve(&cfg("tendon_youngs_modulus"), &b, "p").unwrap();
+        assert!(p.to_external(p.internal_bounds().0 - 1e-3) < p.lower);
+    }
+
+    /// A pulley offset at its bound puts the coordinate on the file's range even where
+    /// y + (min − y) misses min by rounding. That happens for about one coordinate and
+    /// range in five drawn across zero (none of the shipped ones): the LR pulley's AP
+    /// coordinate moved to 3.581 mm with the range [−0.08, 5.53] mm, where
+    /// y + (min − y) = −0.08000000000000007.
+    #[test]
+    fn pulley_offset_at_its_bound_stays_in_the_range() {
+        let mut b = base();
+        let p = b.muscle.LR.pulley_mm.as_mut().unwrap();
+        let (y, min, max) = (3.581, -0.08, 5.53);
+        assert_ne!(y + (min - y), min, "the case rounds");
+        p.value[1] = y;
+        p.min.as_mut().unwrap()[1] = min;
+        p.max.as_mut().unwrap()[1] = max;
+        b.validate().unwrap();
+        let q = Param::resolve(&cfg("pulley_ap_offset.LR"), &b, "p").unwrap();
+        for x in [q.internal_bounds().0, q.internal_bounds().1] {
+            let s = apply(std::slice::from_ref(&q), &[q.to_external(x)], &b).unwrap();
+            let v = s.muscle.LR.pulley_mm.unwrap().value[1];
+            assert!((min..=max).contains(&v), "{v}");
+        }
     }
 
     #[test]
