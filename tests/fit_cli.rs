@@ -321,7 +321,8 @@ fn thread_count_and_resume_do_not_change_the_result() {
 
 /// Trial points where the simulation fails (here: the pulley pushed outside the model
 /// file's range, which the model refuses) are counted and do not abort the run; the
-/// result stays inside the config's bounds.
+/// result stays inside the config's bounds, and the log says what failed, naming the
+/// parameter of a failed finite-difference side.
 #[test]
 fn failed_trial_points_do_not_abort_the_run() {
     let dir = scratch("fail");
@@ -337,15 +338,57 @@ fn failed_trial_points_do_not_abort_the_run() {
         .replace("fd_step = 0.01", "fd_step = 0.05");
     std::fs::write(&config, text).unwrap();
     let out = dir.join("run");
-    let (ok, log) = fit_pursuit(&config, "--out", &out, &["--quiet"]);
+    let (ok, log) = fit_pursuit(&config, "--out", &out, &[]);
     assert!(ok, "{log}");
     let r = result(&out);
     assert!(
         r["failed_evaluations"].as_u64().unwrap() > 0,
         "no failure provoked"
     );
+    assert!(
+        log.lines().any(
+            |l| (l.contains("finite-difference sides failed: pulley_ap_offset.LR")
+                || l.contains("trial point failed:"))
+                && l.contains("below min")
+        ),
+        "{log}"
+    );
     let v = thetas(&r);
     assert!((-15.0..=3.0).contains(&v[1]));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The summary printed at the end names every parameter with its standard error, or
+/// `n/a` where JᵀJ gives none (never NaN), and its identifiability flags (the shipped
+/// coupling fit, whose one parameter ends on its bound).
+#[test]
+fn summary_prints_errors_and_flags_never_nan() {
+    let dir = scratch("summary");
+    let out = dir.join("run");
+    let (ok, log) = fit(&[
+        "--target",
+        "coupling",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{log}");
+    assert!(!log.contains("NaN"), "{log}");
+    let r = result(&out);
+    for p in r["parameters"].as_array().unwrap() {
+        let name = p["name"].as_str().unwrap();
+        let line = log
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("{name} = ")))
+            .unwrap_or_else(|| panic!("no summary line for {name}: {log}"));
+        match p["standard_error"].as_f64() {
+            Some(se) => assert!(line.contains(&format!("± {se:.4}")), "{line}"),
+            None => assert!(line.contains("± n/a"), "{line}"),
+        }
+        for f in p["flags"].as_array().unwrap() {
+            assert!(line.contains(f.as_str().unwrap()), "{line}");
+        }
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

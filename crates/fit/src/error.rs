@@ -24,6 +24,14 @@ pub enum FitError {
     /// The simulator refused a model or failed.
     #[error(transparent)]
     Sim(#[from] sim::SimError),
+    /// One part of the objective (an experiment, or the coupling fixations) failed.
+    #[error("{part}: {source}")]
+    Part {
+        /// The part: the experiment's name, or `coupling`.
+        part: String,
+        /// What the simulator said.
+        source: sim::SimError,
+    },
     /// The optimiser could not proceed (e.g. no successful evaluation).
     #[error("optimiser: {0}")]
     Solver(String),

@@ -11,11 +11,12 @@
 //! evaluates the trial point x + p, and accepts it if the gain ratio
 //! ρ = (c(x) − c(x + p)) / (predicted decrease) exceeds 1e-4 (then μ ← μ·max(1/3,
 //! 1 − (2ρ − 1)³), Nielsen's update), otherwise rejects it and μ ← 4μ. A trial point where
-//! the simulation fails is a rejected step: it is counted, logged in the KV, and the run
-//! goes on. Stops: evaluation budget, iteration limit, relative cost decrease of an
-//! accepted step below `ftol`, step norm below `xtol`, projected gradient below 1e-10, or
-//! μ above 1e12 (no descent possible), and, when a wall-time budget is set, the first
-//! iteration that ends past it (the one non-deterministic stop, for nightly jobs).
+//! the simulation fails is a rejected step: it is counted, logged in the KV (`failed`,
+//! and `fd_failed` for the Jacobian's sides, by parameter), and the run goes on. Stops:
+//! evaluation budget, iteration limit, relative cost decrease of an accepted step below
+//! `ftol`, step norm below `xtol`, projected gradient below 1e-10, or μ above 1e12 (no
+//! descent possible), and, when a wall-time budget is set, the first iteration that ends
+//! past it (the one non-deterministic stop, for nightly jobs).
 //!
 //! Jacobian: central differences with step `fd_step` in x (one-sided where one side
 //! fails, and at a bound: a side the bound leaves less than half a step away is not
@@ -64,6 +65,20 @@ impl FitProblem {
     /// # Errors
     /// If a column cannot be formed at all (both sides and the centre fail).
     pub fn jacobian(&self, x: &[f64], r0: &[f64]) -> Result<Vec<Vec<f64>>, Error> {
+        self.jacobian_reporting(x, r0).map(|(j, _)| j)
+    }
+
+    /// [`FitProblem::jacobian`], and what each failed side's simulation said
+    /// (`<parameter> +h: <error>`, in parameter order, so the same whatever the thread
+    /// count).
+    ///
+    /// # Errors
+    /// As [`FitProblem::jacobian`].
+    pub fn jacobian_reporting(
+        &self,
+        x: &[f64],
+        r0: &[f64],
+    ) -> Result<(Vec<Vec<f64>>, Vec<String>), Error> {
         let (lo, hi): (Vec<f64>, Vec<f64>) = self
             .objective
             .params
@@ -74,27 +89,46 @@ impl FitProblem {
         // and an odd n, columns would leave one thread idle for a whole simulation
         let h = self.fd_step;
         let n = x.len();
-        let side = |k: usize| -> (f64, Option<Vec<f64>>) {
+        // a side not evaluated is None, a failed one Some(Err)
+        type Side = (f64, Option<Result<Vec<f64>, String>>);
+        let side = |k: usize| -> Side {
             let j = k / 2;
             let Some(v) = fd_side(x[j], h, lo[j], hi[j], k.is_multiple_of(2)) else {
                 return (x[j], None);
             };
             let mut y = x.to_vec();
             y[j] = v;
-            (v, self.objective.residuals(&y).ok())
+            (
+                v,
+                Some(self.objective.residuals(&y).map_err(|e| e.to_string())),
+            )
         };
-        let trials: Vec<(f64, Option<Vec<f64>>)> = match &self.pool {
+        let trials: Vec<Side> = match &self.pool {
             Some(pool) => pool.install(|| (0..2 * n).into_par_iter().map(side).collect()),
             None => (0..2 * n).map(side).collect(),
         };
+        let failed: Vec<String> = trials
+            .iter()
+            .enumerate()
+            .filter_map(|(k, (_, t))| match t {
+                Some(Err(e)) => Some(format!(
+                    "{} {}h: {e}",
+                    self.objective.params[k / 2].name,
+                    if k.is_multiple_of(2) { '+' } else { '-' }
+                )),
+                _ => None,
+            })
+            .collect();
+        let usable = |(v, t): &Side| (*v, t.as_ref().and_then(|r| r.as_ref().ok()).cloned());
         let cols: Vec<Vec<f64>> = trials
             .chunks(2)
             .enumerate()
-            .map(|(j, pair)| fd_column(x[j], h, &pair[0], &pair[1], r0))
+            .map(|(j, pair)| fd_column(x[j], h, &usable(&pair[0]), &usable(&pair[1]), r0))
             .collect();
-        Ok((0..r0.len())
+        let rows = (0..r0.len())
             .map(|i| cols.iter().map(|c| c[i]).collect())
-            .collect())
+            .collect();
+        Ok((rows, failed))
     }
 }
 
@@ -305,12 +339,16 @@ impl Solver<FitProblem, LmState> for BoundedLm {
         let r = problem
             .problem("residuals", |p| p.residuals(&x))
             .map_err(|e| Error::msg(format!("no successful evaluation at the start point: {e}")))?;
-        let j = problem.problem("jacobian", |p| p.jacobian(&x, &r))?;
+        let (j, failed) = problem.problem("jacobian", |p| p.jacobian_reporting(&x, &r))?;
         let c = cost(&r);
         self.cost_start = Some(c);
         self.cache = Some((r.clone(), j));
         self.counts = problem.problem("counts", |p| Ok(p.objective.counts()))?;
-        Ok((state.cost(c).residuals(r), None))
+        let mut kv = KV::new();
+        if !failed.is_empty() {
+            kv.insert("fd_failed", argmin::core::KvValue::Str(failed.join("; ")));
+        }
+        Ok((state.cost(c).residuals(r), Some(kv)))
     }
 
     fn next_iter(
@@ -382,7 +420,11 @@ impl Solver<FitProblem, LmState> for BoundedLm {
                 };
                 kv.insert("rho", argmin::core::KvValue::Float(rho));
                 if rho > 1e-4 {
-                    let j_new = problem.problem("jacobian", |pr| pr.jacobian(&trial, &r_new))?;
+                    let (j_new, failed) =
+                        problem.problem("jacobian", |pr| pr.jacobian_reporting(&trial, &r_new))?;
+                    if !failed.is_empty() {
+                        kv.insert("fd_failed", argmin::core::KvValue::Str(failed.join("; ")));
+                    }
                     self.mu = Some(mu * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3)));
                     if (c - c_new) <= self.ftol * c {
                         self.stop =

@@ -217,35 +217,45 @@ impl Objective {
         let mut lengths = Vec::new();
         for (part, weight) in &self.parts {
             let w = weight.sqrt();
-            let part_r = match part {
-                Part::Pursuit(def) => {
-                    let ExperimentKind::Pursuit(p) = &def.experiment else {
-                        unreachable!("checked in new")
-                    };
-                    let model = compiled.clone().with_time_step(def.dt_s)?;
-                    pursuit::run(&model, def, p)?.residuals()
-                }
-                Part::Saccade(def) => {
-                    let ExperimentKind::Saccade(s) = &def.experiment else {
-                        unreachable!("checked in new")
-                    };
-                    let model = compiled.clone().with_time_step(def.dt_s)?;
-                    let n = &self.config.saccade;
-                    let res = saccade::run(&model, def, s)?
-                        .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
-                    res.chunks(2).step_by(n.every).flatten().copied().collect()
-                }
-                Part::Coupling(def) => {
-                    let model = compiled.clone().with_time_step(def.dt_s)?;
-                    let c = &self.config.coupling;
-                    let ratio = coupling_ratio(&model, def, c.elevations_deg, c.settle_s)?;
-                    vec![(ratio - c.target_ratio) / c.tolerance]
-                }
-            };
             let name = match part {
                 Part::Pursuit(d) | Part::Saccade(d) => d.name.clone(),
                 Part::Coupling(_) => "coupling".to_string(),
             };
+            let named = |source| FitError::Part {
+                part: name.clone(),
+                source,
+            };
+            let part_r =
+                match part {
+                    Part::Pursuit(def) => {
+                        let ExperimentKind::Pursuit(p) = &def.experiment else {
+                            unreachable!("checked in new")
+                        };
+                        let model = compiled.clone().with_time_step(def.dt_s).map_err(named)?;
+                        pursuit::run(&model, def, p).map_err(named)?.residuals()
+                    }
+                    Part::Saccade(def) => {
+                        let ExperimentKind::Saccade(s) = &def.experiment else {
+                            unreachable!("checked in new")
+                        };
+                        let model = compiled.clone().with_time_step(def.dt_s).map_err(named)?;
+                        let n = &self.config.saccade;
+                        let res = saccade::run(&model, def, s)
+                            .map_err(named)?
+                            .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
+                        res.chunks(2).step_by(n.every).flatten().copied().collect()
+                    }
+                    Part::Coupling(def) => {
+                        let model = compiled.clone().with_time_step(def.dt_s).map_err(named)?;
+                        let c = &self.config.coupling;
+                        let ratio = coupling_ratio(&model, def, c.elevations_deg, c.settle_s)
+                            .map_err(|e| match e {
+                                FitError::Sim(source) => named(source),
+                                other => other,
+                            })?;
+                        vec![(ratio - c.target_ratio) / c.tolerance]
+                    }
+                };
             lengths.push((name, part_r.len()));
             r.extend(part_r.into_iter().map(|v| v * w));
         }
@@ -332,6 +342,22 @@ mod tests {
             }
         }
         assert!(n >= 5);
+    }
+
+    /// A part that fails is named in the error (the experiment, before the simulator's
+    /// step, time and constraint), and the evaluation is counted as failed.
+    #[test]
+    fn a_failed_part_is_named() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
+        let c = FitConfig::load(&dir.join("pursuit.toml")).unwrap();
+        let mut obj = Objective::new(&c).unwrap();
+        let (Part::Pursuit(def), _) = &mut obj.parts[0] else {
+            panic!("the pursuit config's part is the pursuit")
+        };
+        def.dt_s = -1.0;
+        let e = obj.residuals(&obj.x0()).unwrap_err().to_string();
+        assert!(e.starts_with("pursuit: ") && e.contains("time step"), "{e}");
+        assert_eq!(obj.counts(), (1, 1));
     }
 
     /// The shipped pursuit objective is smooth at the scale the fitter differentiates it:

@@ -188,7 +188,8 @@ impl Checkpoint<BoundedLm, LmState> for JsonCheckpoint {
 }
 
 /// Progress: an indicatif bar on a terminal, one plain log line per iteration otherwise
-/// (nightly jobs), nothing with `--quiet`.
+/// (nightly jobs), and in both a line with what the iteration's failed simulations said;
+/// nothing with `--quiet`.
 struct LogLines {
     start: usize,
     quiet: bool,
@@ -210,6 +211,26 @@ impl LogLines {
             b
         });
         LogLines { start, quiet, bar }
+    }
+
+    /// What the iteration's failed simulations said (the trial point, the
+    /// finite-difference sides), unless quiet.
+    fn failures(&self, kv: &KV) {
+        if self.quiet {
+            return;
+        }
+        for (key, what) in [
+            ("failed", "trial point failed"),
+            ("fd_failed", "finite-difference sides failed"),
+        ] {
+            if let Some(msg) = kv.get(key).and_then(|v| v.get_string()) {
+                let line = format!("start {}   {what}: {msg}", self.start);
+                match &self.bar {
+                    Some(bar) => bar.println(line),
+                    None => eprintln!("{line}"),
+                }
+            }
+        }
     }
 }
 
@@ -236,6 +257,17 @@ impl Observe<LmState> for LogLines {
                 if acc { "accepted" } else { "rejected" }
             );
         }
+        self.failures(kv);
+        Ok(())
+    }
+
+    fn observe_init(
+        &mut self,
+        _name: &str,
+        _state: &LmState,
+        kv: &KV,
+    ) -> std::result::Result<(), Error> {
+        self.failures(kv);
         Ok(())
     }
 

@@ -128,12 +128,25 @@ fn main() -> ExitCode {
                 .map(|ps| {
                     ps.iter()
                         .map(|p| {
+                            // no standard error where JᵀJ is singular in the parameter's
+                            // direction: say so, with the identifiability flags
+                            let se = p["standard_error"]
+                                .as_f64()
+                                .map_or("n/a".to_string(), |v| format!("{v:.4}"));
+                            let flags: Vec<&str> = p["flags"]
+                                .as_array()
+                                .map(|f| f.iter().filter_map(|v| v.as_str()).collect())
+                                .unwrap_or_default();
                             format!(
-                                "{} = {:.4} ± {:.4} {}",
+                                "{} = {:.4} ± {se} {}{}",
                                 p["name"].as_str().unwrap_or("?"),
                                 p["value"].as_f64().unwrap_or(f64::NAN),
-                                p["standard_error"].as_f64().unwrap_or(f64::NAN),
-                                p["unit"].as_str().unwrap_or("")
+                                p["unit"].as_str().unwrap_or(""),
+                                if flags.is_empty() {
+                                    String::new()
+                                } else {
+                                    format!(" [{}]", flags.join("; "))
+                                }
                             )
                         })
                         .collect()
