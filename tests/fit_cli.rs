@@ -353,6 +353,15 @@ fn failed_trial_points_do_not_abort_the_run() {
         ),
         "{log}"
     );
+    // and result.json keeps them, by iteration, whether the log was quiet or not
+    let said: Vec<&str> = r["starts"][0]["trace"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|t| t["failed"].as_array().unwrap())
+        .map(|m| m.as_str().unwrap())
+        .collect();
+    assert!(said.iter().any(|m| m.contains("below min")), "{said:?}");
     let v = thetas(&r);
     assert!((-15.0..=3.0).contains(&v[1]));
     std::fs::remove_dir_all(dir).unwrap();

@@ -260,6 +260,11 @@ pub struct TraceRow {
     pub wall_s: f64,
     /// The current point after the iteration (internal coordinates).
     pub x: Vec<f64>,
+    /// What the iteration's failed simulations said: the trial point (`trial: …`) and
+    /// the Jacobian's sides (`<parameter> ±h: …`, in parameter order); the start
+    /// point's Jacobian's go with iteration 1.
+    #[serde(default)]
+    pub failed: Vec<String>,
 }
 
 /// Bounded Levenberg–Marquardt.
@@ -283,6 +288,9 @@ pub struct BoundedLm {
     pub counts: (usize, usize),
     /// Cost at the start point.
     pub cost_start: Option<f64>,
+    /// Failures of the start point's Jacobian, for the first trace row.
+    #[serde(default)]
+    pending_failed: Vec<String>,
     #[serde(skip)]
     started: Option<std::time::Instant>,
     /// Stop after the first iteration that ends past this wall-clock time (nightly jobs;
@@ -305,6 +313,7 @@ impl BoundedLm {
             trace: Vec::new(),
             counts: (0, 0),
             cost_start: None,
+            pending_failed: Vec::new(),
             started: None,
             deadline: None,
         }
@@ -348,6 +357,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
         if !failed.is_empty() {
             kv.insert("fd_failed", argmin::core::KvValue::Str(failed.join("; ")));
         }
+        self.pending_failed = failed;
         Ok((state.cost(c).residuals(r), Some(kv)))
     }
 
@@ -410,6 +420,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
         kv.insert("mu", argmin::core::KvValue::Float(mu));
         kv.insert("step_norm", argmin::core::KvValue::Float(step_norm));
         let outcome = problem.problem("residuals", |pr| Ok(pr.residuals(&trial)))?;
+        let mut failed_now = std::mem::take(&mut self.pending_failed);
         let (state, accepted) = match outcome {
             Ok(r_new) => {
                 let c_new = cost(&r_new);
@@ -425,6 +436,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
                     if !failed.is_empty() {
                         kv.insert("fd_failed", argmin::core::KvValue::Str(failed.join("; ")));
                     }
+                    failed_now.extend(failed);
                     self.mu = Some(mu * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3)));
                     if (c - c_new) <= self.ftol * c {
                         self.stop =
@@ -442,6 +454,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
             }
             Err(e) => {
                 kv.insert("failed", argmin::core::KvValue::Str(e.to_string()));
+                failed_now.push(format!("trial: {e}"));
                 self.mu = Some(4.0 * mu);
                 (state.param(x).cost(c), false)
             }
@@ -464,6 +477,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
             failures: self.counts.1,
             wall_s: self.started.map_or(0.0, |t| t.elapsed().as_secs_f64()),
             x: state.get_param().cloned().unwrap_or_default(),
+            failed: failed_now,
         });
         if evals >= self.max_evals {
             self.stop = Some(format!("evaluation budget {} reached", self.max_evals));

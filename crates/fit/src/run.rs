@@ -14,7 +14,8 @@
 //! - `result.json`: per parameter name, unit, value, bounds, standard error and 95 %
 //!   interval, the correlation matrix, cost at start and end, evaluations, iterations,
 //!   termination reason, identifiability (JᵀJ eigenvalues, poorly determined directions,
-//!   flags), per-start results;
+//!   flags), per-start results (with each LM iteration's trace row, including what its
+//!   failed simulations said, `failed`);
 //! - `predicted/<experiment>/`: the experiment tables and metrics at the optimum, the
 //!   metrics naming the model that made them (`fitted_parameters`, `model_overrides`);
 //! - `manifest.json` also records the config's `model_overrides`.
