@@ -29,8 +29,8 @@ pub enum FitError {
     Part {
         /// The part: the experiment's name, or `coupling`.
         part: String,
-        /// What the simulator said.
-        source: sim::SimError,
+        /// What went wrong in it.
+        source: Box<FitError>,
     },
     /// The optimiser could not proceed (e.g. no successful evaluation).
     #[error("optimiser: {0}")]

@@ -60,25 +60,13 @@ impl FitProblem {
         self.objective.residuals(x).map_err(Error::from)
     }
 
-    /// Central-difference Jacobian at x with residuals `r0` there; rows = residuals.
+    /// Central-difference Jacobian at x with residuals `r0` there (rows = residuals), and
+    /// what each failed side's simulation said (`<parameter> +h: <error>`, in parameter
+    /// order, so the same whatever the thread count).
     ///
     /// # Errors
     /// If a column cannot be formed at all (both sides and the centre fail).
-    pub fn jacobian(&self, x: &[f64], r0: &[f64]) -> Result<Vec<Vec<f64>>, Error> {
-        self.jacobian_reporting(x, r0).map(|(j, _)| j)
-    }
-
-    /// [`FitProblem::jacobian`], and what each failed side's simulation said
-    /// (`<parameter> +h: <error>`, in parameter order, so the same whatever the thread
-    /// count).
-    ///
-    /// # Errors
-    /// As [`FitProblem::jacobian`].
-    pub fn jacobian_reporting(
-        &self,
-        x: &[f64],
-        r0: &[f64],
-    ) -> Result<(Vec<Vec<f64>>, Vec<String>), Error> {
+    pub fn jacobian(&self, x: &[f64], r0: &[f64]) -> Result<(Vec<Vec<f64>>, Vec<String>), Error> {
         let (lo, hi): (Vec<f64>, Vec<f64>) = self
             .objective
             .params
@@ -348,7 +336,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
         let r = problem
             .problem("residuals", |p| p.residuals(&x))
             .map_err(|e| Error::msg(format!("no successful evaluation at the start point: {e}")))?;
-        let (j, failed) = problem.problem("jacobian", |p| p.jacobian_reporting(&x, &r))?;
+        let (j, failed) = problem.problem("jacobian", |p| p.jacobian(&x, &r))?;
         let c = cost(&r);
         self.cost_start = Some(c);
         self.cache = Some((r.clone(), j));
@@ -432,7 +420,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
                 kv.insert("rho", argmin::core::KvValue::Float(rho));
                 if rho > 1e-4 {
                     let (j_new, failed) =
-                        problem.problem("jacobian", |pr| pr.jacobian_reporting(&trial, &r_new))?;
+                        problem.problem("jacobian", |pr| pr.jacobian(&trial, &r_new))?;
                     if !failed.is_empty() {
                         kv.insert("fd_failed", argmin::core::KvValue::Str(failed.join("; ")));
                     }

@@ -35,6 +35,15 @@ enum Part {
     Coupling(ExperimentDef),
 }
 
+impl Part {
+    /// The experiment the part runs (the coupling fixations' is the maps experiment).
+    fn def(&self) -> &ExperimentDef {
+        match self {
+            Part::Pursuit(d) | Part::Saccade(d) | Part::Coupling(d) => d,
+        }
+    }
+}
+
 /// The objective of one fit.
 #[derive(Debug)]
 pub struct Objective {
@@ -221,41 +230,35 @@ impl Objective {
                 Part::Pursuit(d) | Part::Saccade(d) => d.name.clone(),
                 Part::Coupling(_) => "coupling".to_string(),
             };
-            let named = |source| FitError::Part {
-                part: name.clone(),
-                source,
-            };
-            let part_r =
-                match part {
+            let run = || -> Result<Vec<f64>> {
+                let model = compiled.clone().with_time_step(part.def().dt_s)?;
+                Ok(match part {
                     Part::Pursuit(def) => {
                         let ExperimentKind::Pursuit(p) = &def.experiment else {
                             unreachable!("checked in new")
                         };
-                        let model = compiled.clone().with_time_step(def.dt_s).map_err(named)?;
-                        pursuit::run(&model, def, p).map_err(named)?.residuals()
+                        pursuit::run(&model, def, p)?.residuals()
                     }
                     Part::Saccade(def) => {
                         let ExperimentKind::Saccade(s) = &def.experiment else {
                             unreachable!("checked in new")
                         };
-                        let model = compiled.clone().with_time_step(def.dt_s).map_err(named)?;
                         let n = &self.config.saccade;
-                        let res = saccade::run(&model, def, s)
-                            .map_err(named)?
+                        let res = saccade::run(&model, def, s)?
                             .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
                         res.chunks(2).step_by(n.every).flatten().copied().collect()
                     }
                     Part::Coupling(def) => {
-                        let model = compiled.clone().with_time_step(def.dt_s).map_err(named)?;
                         let c = &self.config.coupling;
-                        let ratio = coupling_ratio(&model, def, c.elevations_deg, c.settle_s)
-                            .map_err(|e| match e {
-                                FitError::Sim(source) => named(source),
-                                other => other,
-                            })?;
+                        let ratio = coupling_ratio(&model, def, c.elevations_deg, c.settle_s)?;
                         vec![(ratio - c.target_ratio) / c.tolerance]
                     }
-                };
+                })
+            };
+            let part_r = run().map_err(|e| FitError::Part {
+                part: name.clone(),
+                source: Box::new(e),
+            })?;
             lengths.push((name, part_r.len()));
             r.extend(part_r.into_iter().map(|v| v * w));
         }

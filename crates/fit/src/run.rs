@@ -848,6 +848,7 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
             fd_step: config.fd_step,
         }
         .jacobian(&best.x, &best.residuals)
+        .map(|(j, _)| j)
         .map_err(|e| FitError::Solver(format!("Jacobian at the optimum: {e}")))?,
     };
     let mut ident = identifiability(&probe, &best.x, &jacobian, &best.residuals);
