@@ -432,4 +432,48 @@ mod tests {
         let r = obj.residuals(&x);
         assert!(r.is_ok(), "{:?}", r.err());
     }
+
+    /// Points of the `all` fit's box where the 30° saccade diverged at the 1 ms step
+    /// before the shipped experiments bounded the activation rise (τ_a = 5 ms): strong
+    /// muscles (fl_active_force_scale near its bound 2), low orbital damping, stiff or
+    /// soft tendons. The first is a finite-difference neighbour the nightly fit reached
+    /// (the QP jumped SO from 0.05 to 0.64 in one step once LR saturated); the second is
+    /// from a random sample of that corner, in which 5 of 87 saccade runs diverged
+    /// without the bound and none with it. Both diverge without the bound; with it each
+    /// must run through, both runs, and track the desired trace to within 0.5° RMS.
+    /// (The bound does not remove every such divergence: see README, issue #5.)
+    #[test]
+    fn the_30_degree_saccade_runs_through_at_strong_stiff_corners() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit/all.toml");
+        let config = FitConfig::load(&path).unwrap();
+        let obj = Objective::new(&config).unwrap();
+        let Some((Part::Saccade(def), _)) = obj
+            .parts
+            .iter()
+            .find(|(p, _)| matches!(p, Part::Saccade(d) if d.name == "saccade_30"))
+        else {
+            panic!("the all config has saccade_30")
+        };
+        let ExperimentKind::Saccade(sac) = &def.experiment else {
+            unreachable!()
+        };
+        assert!(def.innervation.activation_time_constant_s.is_some());
+        for theta in [
+            [0.72917, 1197.727, 2.16788, 2.0, 0.25556, -1.83499, -0.13639],
+            [72.7218, 131.7395, 0.3251, 1.9995, 0.2432, 1.6436, -1.3020],
+        ] {
+            let spec = apply(&obj.params, &theta, &obj.base).unwrap();
+            let model = Model::compile(&spec)
+                .unwrap()
+                .with_time_step(def.dt_s)
+                .unwrap();
+            assert_eq!(model.opt.h, 1e-3);
+            let r = saccade::run(&model, def, sac).unwrap_or_else(|e| panic!("θ = {theta:?}: {e}"));
+            for run in [&r.qp, &r.driven] {
+                let m = r.metrics_of(run);
+                assert!(m.position_rmse_deg < 0.5, "θ = {theta:?}: {m:?}");
+            }
+        }
+    }
 }

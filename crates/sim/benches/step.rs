@@ -130,6 +130,8 @@ fn step_with_innervation(bencher: divan::Bencher) {
         v_max_deg_s: 20.0,
         p_max_deg: 30.0,
         feedback_gain_per_s: 50.0,
+        activation_time_constant_s: Some(0.005),
+        deactivation_time_constant_s: None,
     };
     let plan = sim::track::Hold {
         orientation: sim::frame::listing_orientation(&sim::frame::gaze_from_fick(10.0, 0.0)),

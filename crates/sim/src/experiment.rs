@@ -38,6 +38,22 @@ pub struct InnervationSettings {
     pub p_max_deg: f64,
     /// Gain of the orientation-error feedback added to the target velocity \[1/s\].
     pub feedback_gain_per_s: f64,
+    /// Activation time constant τ_a of first-order activation dynamics \[s\], or none
+    /// (absent from the file): how fast a muscle the QP solves can be switched on. Without
+    /// it, and without [`deactivation_time_constant_s`](Self::deactivation_time_constant_s),
+    /// the QP sets each step's activations freely in their bounds, as paper Eq. 4–6 do.
+    /// With them the QP chooses the neural excitation u ∈ \[0, 1\] of every muscle it
+    /// solves and the activation follows ȧ = (u − a)/τ, τ = τ_a when rising and τ_d when
+    /// falling, exactly over the step: the step's activation is bounded to what the
+    /// previous one can reach ([`crate::innervation::activation_bounds`]). The shipped
+    /// experiments set τ_a = 5 ms, the UPAT OpenSim eye model's (Filip et al. 2018).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub activation_time_constant_s: Option<f64>,
+    /// Deactivation time constant τ_d \[s\], or none: a muscle can then be switched off
+    /// within one step, as in the paper (an antagonist drops to zero at saccade onset,
+    /// Fig. 9). The shipped experiments leave it out; the UPAT model uses 5 ms.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deactivation_time_constant_s: Option<f64>,
 }
 
 /// What the simulation is compared with.
@@ -330,6 +346,12 @@ impl ExperimentDef {
         positive("innervation.v_max_deg_s", i.v_max_deg_s)?;
         positive("innervation.p_max_deg", i.p_max_deg)?;
         non_negative("innervation.feedback_gain_per_s", i.feedback_gain_per_s)?;
+        if let Some(tau) = i.activation_time_constant_s {
+            positive("innervation.activation_time_constant_s", tau)?;
+        }
+        if let Some(tau) = i.deactivation_time_constant_s {
+            positive("innervation.deactivation_time_constant_s", tau)?;
+        }
         let grid = |field: &str, g: &GazeGrid| -> Result<()> {
             for (name, xs) in [("h_deg", &g.h_deg), ("v_deg", &g.v_deg)] {
                 if xs.is_empty() {

@@ -10,7 +10,11 @@
 //! min_a  w_x ‖H_x a + v_f − v_x‖² + w_a ‖a‖²     s.t.  l_i ≤ a_i ≤ 1
 //! ```
 //!
-//! with l_i from [`lower_bounds`] (paper Eq. 5–6) and v_x from [`target_velocity`].
+//! with l_i from [`lower_bounds`] (paper Eq. 5–6) and v_x from [`target_velocity`]. When the
+//! experiment gives activation (or deactivation) time constants, [`activation_bounds`]
+//! narrows the box to what first-order activation dynamics reach in one step, and the QP's
+//! answer is then the activation its chosen excitation produces; the shipped experiments
+//! bound the rise (τ_a = 5 ms), which the 1 ms step needs in fast saccades.
 //! Prescribed muscles (the saccade experiment drives LR) are fixed by l_i = u_i = value,
 //! so the QP keeps its 6×6 shape and preallocated buffers and never moves them.
 //!
@@ -94,19 +98,22 @@ impl InnervationQp {
     /// `h_x` is the globe angular velocity per unit activation, one column per muscle in
     /// [`MuscleName::ALL`](crate::spec::MuscleName::ALL) order \[rad/s\]; `v_f` is the
     /// angular velocity with all activations zero \[rad/s\]; `v_x` the target
-    /// \[rad/s\]; `lower` the lower bounds from [`lower_bounds`] \[1\]. A muscle with
-    /// `prescribed[i] = Some(value)` gets l_i = u_i = value and comes back exactly equal
-    /// to `value` (it is not clamped to \[0, 1\] or to `lower`).
+    /// \[rad/s\]; `lower` and `upper` the bounds, from [`lower_bounds`] and 1, or from
+    /// [`activation_bounds`] \[1\]. A muscle with `prescribed[i] = Some(value)` gets
+    /// l_i = u_i = value and comes back exactly equal to `value` (it is not clamped to
+    /// \[0, 1\] or to the bounds).
     ///
     /// # Errors
-    /// [`SimError::Model`] for non-finite input, a lower bound above 1, or a failed
-    /// box-QP solve.
+    /// [`SimError::Model`] for non-finite input, bounds outside 0 ≤ l ≤ u ≤ 1, or a
+    /// failed box-QP solve.
+    #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
         h_x: &Matrix3x6<f64>,
         v_f: &Vector3<f64>,
         v_x: &Vector3<f64>,
         lower: &[f64; 6],
+        upper: &[f64; 6],
         prescribed: &[Option<f64>; 6],
         warm: &mut [f64; 6],
     ) -> Result<QpReport> {
@@ -133,7 +140,7 @@ impl InnervationQp {
             self.q[j] = 2.0 * wx * htr[j];
         }
 
-        // bounds: [lower, 1], or a single point for a prescribed muscle
+        // bounds: [lower, upper], or a single point for a prescribed muscle
         for i in 0..6 {
             match prescribed[i] {
                 Some(value) => {
@@ -144,11 +151,15 @@ impl InnervationQp {
                     self.u[i] = value;
                 }
                 None => {
-                    if !(lower[i].is_finite() && lower[i] <= 1.0) {
-                        return Err(err(format!("lower bound {i} is {}", lower[i])));
+                    let (l, u) = (lower[i], upper[i]);
+                    // (negated, so that a NaN fails too)
+                    if !(l.is_finite() && u.is_finite() && 0.0 <= l && l <= u && u <= 1.0) {
+                        return Err(err(format!(
+                            "bounds of activation {i} are [{l}, {u}], not in 0 <= l <= u <= 1"
+                        )));
                     }
-                    self.l[i] = lower[i];
-                    self.u[i] = 1.0;
+                    self.l[i] = l;
+                    self.u[i] = u;
                 }
             }
             self.x[i] = warm[i];
@@ -228,6 +239,45 @@ pub fn lower_bounds_at(
     )
 }
 
+/// The step's activation bounds: `lower` (from [`lower_bounds_at`]) and 1, narrowed, when
+/// the settings give activation or deactivation time constants, to what first-order
+/// activation dynamics can reach in one step of `h` \[s\] from the `previous` step's
+/// activations.
+///
+/// With ȧ = (u − a)/τ and the excitation u ∈ \[0, 1\] held over the step, τ = τ_a while
+/// a rises (u > a) and τ_d while it falls, a⁺ = u + (a − u)·e^(−h/τ) exactly, increasing
+/// in u; so a⁺ ∈ \[a·e^(−h/τ_d), 1 − (1 − a)·e^(−h/τ_a)\], and the QP's choice of a⁺ in that
+/// interval is a choice of u. A missing τ_d makes the lower end 0, a missing τ_a the upper
+/// end 1 (an instant change). The lower bound is the larger of the tonic one and the
+/// decay, but never above the reachable upper end: a muscle below its tonic floor rises
+/// to it as fast as its dynamics allow. Without either τ the bounds are \[`lower`, 1\]
+/// (paper Eq. 4–6).
+///
+/// Why the shipped experiments bound the rise: the step treats the active force
+/// explicitly, with the active stiffness and damping of the previous step's activation
+/// (`step.rs`), so an activation that jumps up within one step is under-damped there.
+/// Without it, a 30° saccade at a stiff tendon (1198 MPa) and strong muscles
+/// (`fl_active_force_scale` 2) had the QP jump SO from 0.05 to 0.64 in one 1 ms step
+/// once LR saturated, and diverged two steps later (it runs through at 0.5 ms); with
+/// τ_a = 5 ms it runs through at 1 ms. A fall is over-damped by the same lag, which is
+/// stable, so the shipped experiments keep the paper's instant switch-off.
+pub fn activation_bounds(
+    settings: &InnervationSettings,
+    lower: &[f64; 6],
+    previous: &[f64; 6],
+    h: f64,
+) -> ([f64; 6], [f64; 6]) {
+    let keep = |tau: Option<f64>| tau.map_or(0.0, |tau| (-h / tau).exp());
+    let (rise, fall) = (
+        keep(settings.activation_time_constant_s),
+        keep(settings.deactivation_time_constant_s),
+    );
+    let previous = previous.map(|a| a.clamp(0.0, 1.0));
+    let upper = previous.map(|a| 1.0 - (1.0 - a) * rise);
+    let lower = std::array::from_fn(|i| lower[i].max(previous[i] * fall).min(upper[i]));
+    (lower, upper)
+}
+
 /// Target globe angular velocity v_x \[rad/s\] (DESIGN §5): the desired angular velocity
 /// plus `gain_per_s` \[1/s\] times the spatial orientation error, the rotation vector
 /// \[rad\] of desired · current⁻¹ (orbit frame, shortest rotation), so a pure error e
@@ -276,6 +326,8 @@ mod tests {
             v_max_deg_s: 20.0,
             p_max_deg: 30.0,
             feedback_gain_per_s: 20.0,
+            activation_time_constant_s: None,
+            deactivation_time_constant_s: None,
         }
     }
 
@@ -353,7 +405,7 @@ mod tests {
             let lower: [f64; 6] = std::array::from_fn(|_| 0.05 * (rng.next() + 1.0));
             let t0 = Instant::now();
             let rep = qp
-                .solve(&h, &v_f, &v_x, &lower, &[None; 6], &mut warm)
+                .solve(&h, &v_f, &v_x, &lower, &[1.0; 6], &[None; 6], &mut warm)
                 .unwrap();
             t_box += t0.elapsed();
             n_active += rep.active;
@@ -450,8 +502,16 @@ mod tests {
             let mut prescribed = [None; 6];
             prescribed[lr] = Some(value);
             let mut warm = [0.5; 6];
-            qp.solve(&h, &v_f, &v_x, &[0.05; 6], &prescribed, &mut warm)
-                .unwrap();
+            qp.solve(
+                &h,
+                &v_f,
+                &v_x,
+                &[0.05; 6],
+                &[1.0; 6],
+                &prescribed,
+                &mut warm,
+            )
+            .unwrap();
             assert_eq!(warm[lr], value);
             for (i, a) in warm.iter().enumerate() {
                 if i != lr {
@@ -473,12 +533,70 @@ mod tests {
         let mut warm = [0.0; 6];
         let mut lower = [0.0; 6];
         lower[2] = 1.5;
-        assert!(qp.solve(&h, &z, &z, &lower, &[None; 6], &mut warm).is_err());
-        let nan = Vector3::new(f64::NAN, 0.0, 0.0);
         assert!(
-            qp.solve(&h, &nan, &z, &[0.0; 6], &[None; 6], &mut warm)
+            qp.solve(&h, &z, &z, &lower, &[1.0; 6], &[None; 6], &mut warm)
                 .is_err()
         );
+        // an upper bound below the lower one
+        let mut upper = [1.0; 6];
+        upper[4] = 0.01;
+        assert!(
+            qp.solve(&h, &z, &z, &[0.05; 6], &upper, &[None; 6], &mut warm)
+                .is_err()
+        );
+        let nan = Vector3::new(f64::NAN, 0.0, 0.0);
+        assert!(
+            qp.solve(&h, &nan, &z, &[0.0; 6], &[1.0; 6], &[None; 6], &mut warm)
+                .is_err()
+        );
+    }
+
+    /// Without τ the bounds are [lower, 1]. With τ_a and τ_d: stepping the upper end from
+    /// a = 0 and the lower end from a = 1 follows ȧ = (u − a)/τ exactly for u = 1 and
+    /// u = 0; either alone leaves the other end instant; a tonic floor out of reach is cut
+    /// to the reachable upper end; 0 ≤ l ≤ u ≤ 1 always holds, and the previous activation
+    /// is always inside (holding still is always possible).
+    #[test]
+    fn activation_bounds_follow_first_order_dynamics() {
+        let mut s = settings();
+        let tonic = [0.05, 0.0, 0.05, 0.02, 0.05, 0.05];
+        assert_eq!(
+            activation_bounds(&s, &tonic, &[0.3; 6], 1e-3),
+            (tonic, [1.0; 6])
+        );
+        let (tau_a, tau_d, h) = (5e-3, 20e-3, 1e-3);
+        s.activation_time_constant_s = Some(tau_a);
+        // rise bounded, fall instant
+        let (l, u) = activation_bounds(&s, &[0.0; 6], &[0.3; 6], h);
+        assert_eq!(l, [0.0; 6]);
+        assert!((u[0] - (1.0 - 0.7 * (-h / tau_a).exp())).abs() < 1e-15);
+        s.deactivation_time_constant_s = Some(tau_d);
+        let (mut up, mut down) = ([0.0; 6], [1.0; 6]);
+        for n in 1..=40 {
+            up = activation_bounds(&s, &[0.0; 6], &up, h).1;
+            down = activation_bounds(&s, &[0.0; 6], &down, h).0;
+            let t = n as f64 * h;
+            assert!(
+                (up[0] - (1.0 - (-t / tau_a).exp())).abs() < 1e-12,
+                "rise at {t}"
+            );
+            assert!((down[0] - (-t / tau_d).exp()).abs() < 1e-12, "decay at {t}");
+        }
+        // from rest, a floor of 0.5 is out of reach in one step: rise as fast as possible
+        let (l, u) = activation_bounds(&s, &[0.5; 6], &[0.0; 6], h);
+        assert_eq!(l, u);
+        assert!((u[0] - (1.0 - (-h / tau_a).exp())).abs() < 1e-15);
+        let mut rng = XorShift(7);
+        for _ in 0..1000 {
+            let prev: [f64; 6] = std::array::from_fn(|_| 0.5 + 0.5 * rng.next());
+            let floor: [f64; 6] = std::array::from_fn(|_| 0.05 + 0.05 * rng.next());
+            let (l, u) = activation_bounds(&s, &floor, &prev, h);
+            for i in 0..6 {
+                assert!(0.0 <= l[i] && l[i] <= u[i] && u[i] <= 1.0);
+                assert!(l[i] >= floor[i] || l[i] == u[i]);
+                assert!(l[i] <= prev[i].max(floor[i]) && prev[i] <= u[i]);
+            }
+        }
     }
 
     /// Primary position at rest: every bound is a0. Fast abduction: MR's bound vanishes,

@@ -19,7 +19,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::error::Result;
 use crate::experiment::InnervationSettings;
-use crate::innervation::{InnervationQp, lower_bounds_at, target_velocity};
+use crate::innervation::{InnervationQp, activation_bounds, lower_bounds_at, target_velocity};
 use crate::model::Model;
 use crate::state::State;
 use crate::step::{Sensitivity, StepInput, StepReport, step_driven};
@@ -94,8 +94,17 @@ pub fn track(
         let prescribed = plan.prescribed(state.t);
         let mut choose = |sens: &Sensitivity, s: &State| -> Result<[f64; 6]> {
             let (v_x, _) = step_target(plan, s, h, gain);
-            let lower = lower_bounds_at(settings, &s.globe_q, &s.omega);
-            qp.solve(&sens.h_x, &sens.v_f, &v_x, &lower, &prescribed, &mut warm)?;
+            let tonic = lower_bounds_at(settings, &s.globe_q, &s.omega);
+            let (lower, upper) = activation_bounds(settings, &tonic, &s.activation, h);
+            qp.solve(
+                &sens.h_x,
+                &sens.v_f,
+                &v_x,
+                &lower,
+                &upper,
+                &prescribed,
+                &mut warm,
+            )?;
             Ok(warm)
         };
         let input = StepInput {

@@ -81,10 +81,20 @@ pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<Stri
         );
     }
     let i = &def.innervation;
+    let time_constant =
+        |tau: Option<f64>| tau.map_or("none (instant)".to_string(), |t| format!("{} ms", t * 1e3));
     let _ = writeln!(
         s,
-        "innervation QP: w_x = {}, w_a = {}, a0 = {}, v_max = {} deg/s, p_max = {} deg, feedback {} /s",
-        i.w_velocity, i.w_activation, i.a0, i.v_max_deg_s, i.p_max_deg, i.feedback_gain_per_s
+        "innervation QP: w_x = {}, w_a = {}, a0 = {}, v_max = {} deg/s, p_max = {} deg, feedback {} /s, \
+         activation time constant {}, deactivation time constant {}",
+        i.w_velocity,
+        i.w_activation,
+        i.a0,
+        i.v_max_deg_s,
+        i.p_max_deg,
+        i.feedback_gain_per_s,
+        time_constant(i.activation_time_constant_s),
+        time_constant(i.deactivation_time_constant_s),
     );
     match &def.experiment {
         ExperimentKind::Pursuit(p) => {

@@ -185,6 +185,30 @@ fn saccade_switches_mr_off_and_lr_has_pulse_slide_step() {
         mr_after_onset < 1e-9,
         "MR must switch off: {mr_after_onset}"
     );
+    // run 1's activations rise no faster than first-order activation dynamics allow
+    // (τ_a of the experiment file), and the LR pulse is limited by it at onset
+    let tau = def.innervation.activation_time_constant_s.unwrap();
+    let h = model.opt.h;
+    let mut limited = 0;
+    for w in r.qp.windows(2) {
+        assert!(
+            (w[1].t_s - w[0].t_s - h).abs() < 1e-12,
+            "one sample per step"
+        );
+        for i in 0..6 {
+            let (a, b) = (w[0].activation[i], w[1].activation[i]);
+            let reach = 1.0 - (1.0 - a) * (-h / tau).exp();
+            assert!(
+                b <= reach + 1e-12,
+                "t = {}: muscle {i} {a} -> {b}",
+                w[1].t_s
+            );
+            if b > reach - 1e-12 && b > a + 1e-3 {
+                limited += 1;
+            }
+        }
+    }
+    assert!(limited > 0, "the rise bound never acted");
     // run 2 follows the scaled firing rate exactly in its prescribed muscle: sample j
     // holds the activation applied over [t_j, t_j+1], and the last sample repeats the
     // last interval's (its own value, the pinned end of the scaling, is never applied)
