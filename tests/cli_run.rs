@@ -149,6 +149,7 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
     ] {
         assert!(t.has_column(c), "trace.csv lacks {c}");
     }
-    assert_eq!(t.len(), 301);
+    // one row per step of the file's 0.5 ms over 0.3 s, and the start
+    assert_eq!(t.len(), 601);
     std::fs::remove_dir_all(dir).unwrap();
 }

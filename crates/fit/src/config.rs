@@ -133,8 +133,12 @@ pub struct SaccadeNorm {
     pub position_scale_deg: f64,
     /// Velocity residuals are divided by this \[deg/s\].
     pub velocity_scale_deg_s: f64,
-    /// Use every n-th sample of the metric window (1 = all).
-    pub every: usize,
+    /// Spacing of the residual samples in the metric window \[s\]: a whole multiple of
+    /// the experiment's time step (one sample per step, its first kept, then every
+    /// interval/dt-th), so that the residuals sit at the same times, and the saccade
+    /// part keeps its weight, whatever time step the experiment file sets. Default
+    /// 0.005.
+    pub sample_interval_s: f64,
 }
 
 impl Default for SaccadeNorm {
@@ -142,7 +146,7 @@ impl Default for SaccadeNorm {
         SaccadeNorm {
             position_scale_deg: 1.0,
             velocity_scale_deg_s: 20.0,
-            every: 5,
+            sample_interval_s: 0.005,
         }
     }
 }
@@ -328,10 +332,14 @@ impl FitConfig {
             }
         }
         let s = &self.saccade;
-        if !(s.position_scale_deg > 0.0 && s.velocity_scale_deg_s > 0.0 && s.every >= 1) {
+        if !(s.position_scale_deg > 0.0
+            && s.velocity_scale_deg_s > 0.0
+            && s.sample_interval_s > 0.0
+            && s.sample_interval_s.is_finite())
+        {
             return Err(bad(
                 "saccade",
-                "position_scale_deg and velocity_scale_deg_s must be > 0, every >= 1".into(),
+                "position_scale_deg, velocity_scale_deg_s and sample_interval_s must be > 0".into(),
             ));
         }
         let c = &self.coupling;

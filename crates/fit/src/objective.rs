@@ -4,8 +4,8 @@
 //!   ([`sim::experiment::pursuit::PursuitResult::residuals`]);
 //! - saccade: for each saccade, run 2's horizontal position and velocity errors over the
 //!   metric window, divided by `saccade.position_scale_deg` and
-//!   `saccade.velocity_scale_deg_s`, every `saccade.every`-th sample (the desired traces
-//!   have no SD, so these scales are the stated normalisation);
+//!   `saccade.velocity_scale_deg_s`, one sample every `saccade.sample_interval_s` (the
+//!   desired traces have no SD, so these scales are the stated normalisation);
 //! - coupling: (ratio − target) / tolerance, ratio = the IO's anteroposterior (y) shift
 //!   at the coupling strand's IO end divided by the IR insertion's y travel between the
 //!   two vertical fixations;
@@ -41,6 +41,26 @@ impl Part {
         match self {
             Part::Pursuit(d) | Part::Saccade(d) | Part::Coupling(d) => d,
         }
+    }
+}
+
+/// How many samples (one per step of `def`) apart the saccade residuals are:
+/// `interval_s` / dt, which must be a whole number of at least 1.
+///
+/// # Errors
+/// [`FitError::Config`] naming `saccade.sample_interval_s` and the experiment otherwise.
+fn sample_stride(interval_s: f64, def: &ExperimentDef) -> Result<usize> {
+    let k = interval_s / def.dt_s;
+    if k.is_finite() && k.round() >= 1.0 && (k - k.round()).abs() <= 1e-9 * k {
+        Ok(k.round() as usize)
+    } else {
+        Err(FitError::Config {
+            field: "saccade.sample_interval_s".into(),
+            message: format!(
+                "{interval_s} s is not a whole multiple of {}'s time step {} s",
+                def.name, def.dt_s
+            ),
+        })
     }
 }
 
@@ -124,6 +144,9 @@ impl Objective {
                         def.kind_name()
                     ),
                 });
+            }
+            if let Part::Saccade(d) = part {
+                sample_stride(config.saccade.sample_interval_s, d)?;
             }
         }
         Ok(Objective {
@@ -244,9 +267,10 @@ impl Objective {
                             unreachable!("checked in new")
                         };
                         let n = &self.config.saccade;
+                        let stride = sample_stride(n.sample_interval_s, def)?;
                         let res = saccade::run(&model, def, s)?
                             .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
-                        res.chunks(2).step_by(n.every).flatten().copied().collect()
+                        res.chunks(2).step_by(stride).flatten().copied().collect()
                     }
                     Part::Coupling(def) => {
                         let c = &self.config.coupling;
@@ -347,6 +371,31 @@ mod tests {
         assert!(n >= 5);
     }
 
+    /// The saccade residuals are sampled in time: the same number at the shipped 0.5 ms
+    /// step and at 1 ms, and an interval that is not a whole number of steps is refused,
+    /// naming the field and the experiment.
+    #[test]
+    fn saccade_residuals_are_sampled_in_time() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
+        let mut c = FitConfig::load(&dir.join("saccade.toml")).unwrap();
+        c.experiments.saccade.truncate(1);
+        let mut obj = Objective::new(&c).unwrap();
+        let x = obj.x0();
+        let n_half = obj.residuals(&x).unwrap().len();
+        let (Part::Saccade(def), _) = &mut obj.parts[0] else {
+            panic!("the saccade config's first part is a saccade")
+        };
+        assert_eq!(def.dt_s, 0.5e-3);
+        def.dt_s = 1e-3;
+        assert_eq!(obj.residuals(&x).unwrap().len(), n_half);
+        c.saccade.sample_interval_s = 0.0007;
+        let e = Objective::new(&c).unwrap_err().to_string();
+        assert!(
+            e.contains("saccade.sample_interval_s") && e.contains("saccade_10"),
+            "{e}"
+        );
+    }
+
     /// A part that fails is named in the error (the experiment, before the simulator's
     /// step, time and constraint), and the evaluation is counted as failed.
     #[test]
@@ -433,15 +482,16 @@ mod tests {
         assert!(r.is_ok(), "{:?}", r.err());
     }
 
-    /// Points of the `all` fit's box where the 30° saccade diverged at the 1 ms step
-    /// before the shipped experiments bounded the activation rise (τ_a = 5 ms): strong
-    /// muscles (fl_active_force_scale near its bound 2), low orbital damping, stiff or
-    /// soft tendons. The first is a finite-difference neighbour the nightly fit reached
-    /// (the QP jumped SO from 0.05 to 0.64 in one step once LR saturated); the second is
-    /// from a random sample of that corner, in which 5 of 87 saccade runs diverged
-    /// without the bound and none with it. Both diverge without the bound; with it each
-    /// must run through, both runs, and track the desired trace to within 0.5° RMS.
-    /// (The bound does not remove every such divergence: see README, issue #5.)
+    /// Points of the `all` fit's box where the 30° saccade diverged (the SO trochlea
+    /// slide ran away) before the shipped saccades bounded the activation rise (τ_a =
+    /// 5 ms) and took 0.5 ms steps: strong muscles (fl_active_force_scale near its bound
+    /// 2), low orbital damping. The first is a finite-difference neighbour the nightly
+    /// fit reached (the QP jumped SO from 0.05 to 0.64 in one 1 ms step once LR
+    /// saturated); it and the last diverged at 1 ms without the bound. The others are
+    /// from a random sample of that corner: the second diverges without the bound even at
+    /// 0.5 ms, the third with the bound at 1 ms (measured; these are knife edges, and
+    /// rounding θ can move a point across). Each must run through, both runs, and track
+    /// the desired trace to within 0.5° RMS.
     #[test]
     fn the_30_degree_saccade_runs_through_at_strong_stiff_corners() {
         let path =
@@ -461,6 +511,18 @@ mod tests {
         assert!(def.innervation.activation_time_constant_s.is_some());
         for theta in [
             [0.72917, 1197.727, 2.16788, 2.0, 0.25556, -1.83499, -0.13639],
+            [
+                82.677052, 568.83706, 1.1751879, 1.9531346, 0.24381454, 0.28012222, -4.2843491,
+            ],
+            [
+                3.1743789,
+                1029.1823,
+                1.1499345,
+                1.7837425,
+                0.17935296,
+                -0.23383936,
+                -2.4733248,
+            ],
             [72.7218, 131.7395, 0.3251, 1.9995, 0.2432, 1.6436, -1.3020],
         ] {
             let spec = apply(&obj.params, &theta, &obj.base).unwrap();
@@ -468,7 +530,7 @@ mod tests {
                 .unwrap()
                 .with_time_step(def.dt_s)
                 .unwrap();
-            assert_eq!(model.opt.h, 1e-3);
+            assert_eq!(model.opt.h, 0.5e-3);
             let r = saccade::run(&model, def, sac).unwrap_or_else(|e| panic!("θ = {theta:?}: {e}"));
             for run in [&r.qp, &r.driven] {
                 let m = r.metrics_of(run);

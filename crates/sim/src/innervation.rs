@@ -14,7 +14,8 @@
 //! experiment gives activation (or deactivation) time constants, [`activation_bounds`]
 //! narrows the box to what first-order activation dynamics reach in one step, and the QP's
 //! answer is then the activation its chosen excitation produces; the shipped experiments
-//! bound the rise (τ_a = 5 ms), which the 1 ms step needs in fast saccades.
+//! bound the rise (τ_a = 5 ms), which fast saccades need (with it, and the saccades'
+//! 0.5 ms step, no point of a random sample of the fit box diverged: datasets/experiments).
 //! Prescribed muscles (the saccade experiment drives LR) are fixed by l_i = u_i = value,
 //! so the QP keeps its 6×6 shape and preallocated buffers and never moves them.
 //!
