@@ -261,6 +261,25 @@ fn twin_experiment_recovers_theta_within_its_interval() {
         assert_eq!(predicted["fitted_parameters"][name], p["value"], "{name}");
     }
     assert!(predicted["model_overrides"].is_null());
+    // model.toml is the fitted model: the base with result.json's θ applied, its curves
+    // file found from the run directory, and it says it is fitted
+    let base = ModelSpec::load(&root().join("datasets/orbit/human_right.toml")).unwrap();
+    let params: Vec<Param> = param_configs()
+        .iter()
+        .map(|c| Param::resolve(c, &base, "p").unwrap())
+        .collect();
+    let mut want = apply(&params, &thetas(&r), &base).unwrap();
+    let text = std::fs::read_to_string(out.join("model.toml")).unwrap();
+    assert!(text.starts_with("# FITTED model"), "{}", &text[..80]);
+    let mut got = ModelSpec::load(&out.join("model.toml")).unwrap();
+    assert_eq!(
+        std::fs::read(got.curves_path()).unwrap(),
+        std::fs::read(base.curves_path()).unwrap()
+    );
+    Model::compile(&got).unwrap();
+    (got.path, want.path) = (PathBuf::new(), PathBuf::new());
+    got.force_model.curves_file = want.force_model.curves_file.clone();
+    assert_eq!(got, want);
     std::fs::remove_dir_all(dir).unwrap();
 }
 
