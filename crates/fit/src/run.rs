@@ -20,9 +20,9 @@
 //!   metrics naming the model that made them (`fitted_parameters`, `model_overrides`);
 //! - `model.toml`: the fitted model, a model file `sim` reads like any other (point an
 //!   experiment's `model` at it): the base model with θ and the config's model overrides
-//!   applied, its header naming each fitted field with its value and its base-model
-//!   value, `force_model.curves_file` rewritten relative to the run directory; checked
-//!   to read back as the model the fit simulated before it is written;
+//!   applied, its header naming each fitted field with its value and its start value,
+//!   written by [`sim::spec::ModelSpec::to_file_text`] (relative paths re-based on the run
+//!   directory, read back and compared with the model the fit simulated);
 //! - `manifest.json` also records the config's `model_overrides`.
 //!
 //! Every file is written atomically; `result.json` last.
@@ -47,7 +47,6 @@ use rand_xoshiro::rand_core::SeedableRng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
-use sim::spec::ModelSpec;
 use sim::table::write_atomic;
 
 use crate::config::{FitConfig, SolverKind};
@@ -733,69 +732,23 @@ pub struct FitOutcome {
     pub result: Value,
 }
 
-/// The text of the fitted model file at `path`: `spec` as TOML, after a header that says
-/// which fields were fitted, with `force_model.curves_file` made relative to the file's
-/// directory. The text is parsed back and must give `spec` again.
-///
-/// # Errors
-/// [`FitError::File`] naming `path` if the curves file or the run directory cannot be
-/// resolved, the spec does not serialise, or the text does not read back as `spec`.
-fn fitted_model_toml(
-    spec: &ModelSpec,
-    probe: &Objective,
-    x: &[f64],
-    target: &str,
-    path: &Path,
-) -> Result<String> {
-    let bad = |m: String| FitError::file(path, m);
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let canon = |p: &Path| {
-        p.canonicalize()
-            .map_err(|e| bad(format!("cannot resolve {}: {e}", p.display())))
-    };
-    let curves = canon(&spec.curves_path())?;
-    let mut out = spec.clone();
-    out.force_model.curves_file = relative_to(&canon(dir)?, &curves)
-        .to_string_lossy()
-        .into_owned();
-    let body = toml::to_string(&out).map_err(|e| bad(format!("cannot write the model: {e}")))?;
+/// The header of a run's `model.toml`: which fit wrote it, from which base model, and
+/// each fitted parameter's value with its start value.
+fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
     let mut text = format!(
         "# FITTED model, written by `fit --target {target}` ({}): the base model {}\n\
          # with the config's model overrides and these fitted values (start value in brackets);\n\
-         # every other number, and every `source`, is the base model's\n",
+         # every other number, and every `source`, is the base model's",
         env!("CARGO_PKG_VERSION"),
         probe.base.path.display()
     );
     for (p, v) in probe.params.iter().zip(probe.theta(x)) {
         text.push_str(&format!(
-            "#   {} = {v:.9e} {} [{}]\n",
+            "\n#   {} = {v:.9e} {} [{}]",
             p.name, p.unit, p.default
         ));
     }
-    text.push('\n');
-    text.push_str(&body);
-    let mut back = ModelSpec::parse(path, &text)
-        .map_err(|e| bad(format!("the fitted model does not read back: {e}")))?;
-    back.path = spec.path.clone();
-    back.force_model.curves_file = spec.force_model.curves_file.clone();
-    if back != *spec {
-        return Err(bad("the fitted model reads back differently".into()));
-    }
-    Ok(text)
-}
-
-/// `target` relative to the directory `base`, both absolute and canonical.
-fn relative_to(base: &Path, target: &Path) -> PathBuf {
-    let (b, t): (Vec<_>, Vec<_>) = (base.components().collect(), target.components().collect());
-    let common = b.iter().zip(&t).take_while(|(x, y)| x == y).count();
-    let mut rel = PathBuf::new();
-    for _ in common..b.len() {
-        rel.push("..");
-    }
-    for c in &t[common..] {
-        rel.push(c);
-    }
-    rel
+    text
 }
 
 /// Runs a fit into `opts.out`.
@@ -933,8 +886,11 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
     // (simulated on the fitted model: its metrics say so, with θ and the model overrides)
     let spec = probe.spec_at(&best.x)?;
     let model_path = opts.out.join("model.toml");
-    let text = fitted_model_toml(&spec, &probe, &best.x, config.target.as_str(), &model_path)?;
-    write_atomic(&model_path, text.as_bytes())?;
+    let header = fitted_model_header(&probe, &best.x, config.target.as_str());
+    write_atomic(
+        &model_path,
+        spec.to_file_text(&model_path, &header)?.as_bytes(),
+    )?;
     let fitted = sim::model::Model::compile(&spec)?;
     let mut annotations = serde_json::Map::new();
     annotations.insert(

@@ -259,9 +259,12 @@ pub fn lower_bounds_at(
 /// (`step.rs`), so an activation that jumps up within one step is under-damped there.
 /// Without it, a 30° saccade at a stiff tendon (1198 MPa) and strong muscles
 /// (`fl_active_force_scale` 2) had the QP jump SO from 0.05 to 0.64 in one 1 ms step
-/// once LR saturated, and diverged two steps later (it runs through at 0.5 ms); with
-/// τ_a = 5 ms it runs through at 1 ms. A fall is over-damped by the same lag, which is
-/// stable, so the shipped experiments keep the paper's instant switch-off.
+/// once LR saturated, and diverged two steps later. With τ_a = 5 ms that point runs
+/// through at 1 ms, but 3 of 78 random strong-muscle points still diverged there, so the
+/// shipped saccades also take 0.5 ms steps (none of 265 diverged; without the bound the
+/// smaller step alone does not help: `datasets/experiments/README.md`). A fall is
+/// over-damped by the same lag, which is stable, so the shipped experiments keep the
+/// paper's instant switch-off.
 pub fn activation_bounds(
     settings: &InnervationSettings,
     lower: &[f64; 6],

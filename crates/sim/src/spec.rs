@@ -558,6 +558,54 @@ impl ModelSpec {
         Ok(spec)
     }
 
+    /// The text of a model file at `path` that reads back as this spec: `header`
+    /// (comment lines, each starting with `#`, or empty) and the spec as TOML, with the
+    /// relative paths in it (`force_model.curves_file`) rewritten to name, from `path`'s
+    /// directory, the files they name from this spec's. The text is parsed back from
+    /// `path` and compared with the spec before it is returned; write it with
+    /// [`crate::table::write_atomic`].
+    ///
+    /// # Errors
+    /// [`SimError::Io`] if the curves file or `path`'s directory does not exist;
+    /// [`SimError::Parse`] naming `path` if the spec does not serialise or the text does
+    /// not read back as this spec.
+    pub fn to_file_text(&self, path: &Path, header: &str) -> Result<String> {
+        let canon = |p: &Path| {
+            p.canonicalize().map_err(|source| SimError::Io {
+                path: p.to_path_buf(),
+                source,
+            })
+        };
+        let bad = |message: String| SimError::Parse {
+            path: path.to_path_buf(),
+            message,
+        };
+        let dir = match path.parent() {
+            Some(d) if !d.as_os_str().is_empty() => d,
+            _ => Path::new("."),
+        };
+        let mut out = self.clone();
+        out.force_model.curves_file = relative_to(&canon(dir)?, &canon(&self.curves_path())?)
+            .to_string_lossy()
+            .into_owned();
+        let body = toml::to_string(&out).map_err(|e| bad(format!("cannot write: {e}")))?;
+        let text = if header.is_empty() {
+            body
+        } else {
+            format!("{}\n\n{body}", header.trim_end())
+        };
+        let mut back =
+            ModelSpec::parse(path, &text).map_err(|e| bad(format!("does not read back: {e}")))?;
+        back.path.clone_from(&self.path);
+        back.force_model
+            .curves_file
+            .clone_from(&self.force_model.curves_file);
+        if back != *self {
+            return Err(bad("reads back as a different model".into()));
+        }
+        Ok(text)
+    }
+
     /// Directory against which relative paths in the file are resolved.
     pub fn base_dir(&self) -> PathBuf {
         self.path
@@ -1056,6 +1104,14 @@ fn merge_tables(base: &mut toml::Table, over: &toml::Table) {
     }
 }
 
+/// `target` relative to the directory `base`, both absolute and canonical.
+fn relative_to(base: &Path, target: &Path) -> PathBuf {
+    let (b, t): (Vec<_>, Vec<_>) = (base.components().collect(), target.components().collect());
+    let common = b.iter().zip(&t).take_while(|(x, y)| x == y).count();
+    let mut rel: PathBuf = (common..b.len()).map(|_| "..").collect();
+    rel.extend(&t[common..]);
+    rel
+}
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1064,6 +1120,38 @@ mod tests {
 
     fn parse(text: &str) -> Result<ModelSpec> {
         ModelSpec::parse(Path::new("human_right.toml"), text)
+    }
+
+    /// A spec written by `to_file_text` into another directory (the temporary one)
+    /// reads back as the same model, its curves file found from there
+    /// through `..`; a missing directory is an I/O error naming it.
+    #[test]
+    fn file_text_reads_back_from_another_directory() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let spec = ModelSpec::load(&root.join("datasets/orbit/human_right.toml")).unwrap();
+        let dir = std::env::temp_dir().join(format!("spec-file-text-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("m.toml");
+        let text = spec.to_file_text(&path, "# a header").unwrap();
+        assert!(text.starts_with("# a header\n\n[meta]"), "{}", &text[..40]);
+        std::fs::write(&path, &text).unwrap();
+        let mut back = ModelSpec::load(&path).unwrap();
+        assert!(back.force_model.curves_file.starts_with(".."));
+        assert_eq!(
+            back.curves_path().canonicalize().unwrap(),
+            spec.curves_path().canonicalize().unwrap()
+        );
+        back.path.clone_from(&spec.path);
+        back.force_model
+            .curves_file
+            .clone_from(&spec.force_model.curves_file);
+        assert_eq!(back, spec);
+        std::fs::remove_dir_all(&dir).unwrap();
+        let e = spec
+            .to_file_text(&dir.join("m.toml"), "")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("spec-file-text-"), "{e}");
     }
 
     #[test]
