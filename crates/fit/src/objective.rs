@@ -482,18 +482,12 @@ mod tests {
         assert!(r.is_ok(), "{:?}", r.err());
     }
 
-    /// Points of the `all` fit's box where the 30° saccade diverged (the SO trochlea
-    /// slide ran away) before the shipped saccades bounded the activation rise (τ_a =
-    /// 5 ms) and took 0.5 ms steps: strong muscles (fl_active_force_scale near its bound
-    /// 2), low orbital damping. The first is a finite-difference neighbour the nightly
-    /// fit reached (the QP jumped SO from 0.05 to 0.64 in one 1 ms step once LR
-    /// saturated); it and the last diverged at 1 ms without the bound. The others are
-    /// from a random sample of that corner: the second diverges without the bound even at
-    /// 0.5 ms, the third with the bound at 1 ms (measured; these are knife edges, and
-    /// rounding θ can move a point across). Each must run through, both runs, and track
-    /// the desired trace to within 0.5° RMS.
-    #[test]
-    fn the_30_degree_saccade_runs_through_at_strong_stiff_corners() {
+    /// Runs the `all` config's 30° saccade, as `adjust` changes its definition, at each
+    /// θ: both runs must go through and track the desired trace to within 0.5° RMS.
+    fn saccade_30_runs_through_at(
+        thetas: &[[f64; 7]],
+        adjust: impl Fn(&mut sim::experiment::ExperimentDef),
+    ) {
         let path =
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit/all.toml");
         let config = FitConfig::load(&path).unwrap();
@@ -505,11 +499,39 @@ mod tests {
         else {
             panic!("the all config has saccade_30")
         };
+        let mut def = def.clone();
+        adjust(&mut def);
         let ExperimentKind::Saccade(sac) = &def.experiment else {
             unreachable!()
         };
-        assert!(def.innervation.activation_time_constant_s.is_some());
-        for theta in [
+        for theta in thetas {
+            let spec = apply(&obj.params, theta, &obj.base).unwrap();
+            let model = Model::compile(&spec)
+                .unwrap()
+                .with_time_step(def.dt_s)
+                .unwrap();
+            let r =
+                saccade::run(&model, &def, sac).unwrap_or_else(|e| panic!("θ = {theta:?}: {e}"));
+            for run in [&r.qp, &r.driven] {
+                let m = r.metrics_of(run);
+                assert!(m.position_rmse_deg < 0.5, "θ = {theta:?}: {m:?}");
+            }
+        }
+    }
+
+    /// Points of the `all` fit's box where the 30° saccade diverged (the SO trochlea
+    /// slide ran away) before the shipped saccades bounded the activation rise (τ_a =
+    /// 5 ms) and took 0.5 ms steps: strong muscles (fl_active_force_scale near its bound
+    /// 2), low orbital damping. The first is a finite-difference neighbour the nightly
+    /// fit reached (the QP jumped SO from 0.05 to 0.64 in one 1 ms step once LR
+    /// saturated); it and the last diverged at 1 ms without the bound. The others are
+    /// from a random sample of that corner: the second diverges without the bound even at
+    /// 0.5 ms, the third with the bound at 1 ms (measured; these are knife edges, and
+    /// rounding θ can move a point across). Each must run through at the shipped
+    /// settings.
+    #[test]
+    fn the_30_degree_saccade_runs_through_at_strong_stiff_corners() {
+        let thetas = [
             [0.72917, 1197.727, 2.16788, 2.0, 0.25556, -1.83499, -0.13639],
             [
                 82.677052, 568.83706, 1.1751879, 1.9531346, 0.24381454, 0.28012222, -4.2843491,
@@ -524,18 +546,45 @@ mod tests {
                 -2.4733248,
             ],
             [72.7218, 131.7395, 0.3251, 1.9995, 0.2432, 1.6436, -1.3020],
-        ] {
-            let spec = apply(&obj.params, &theta, &obj.base).unwrap();
-            let model = Model::compile(&spec)
-                .unwrap()
-                .with_time_step(def.dt_s)
-                .unwrap();
-            assert_eq!(model.opt.h, 0.5e-3);
-            let r = saccade::run(&model, def, sac).unwrap_or_else(|e| panic!("θ = {theta:?}: {e}"));
-            for run in [&r.qp, &r.driven] {
-                let m = r.metrics_of(run);
-                assert!(m.position_rmse_deg < 0.5, "θ = {theta:?}: {m:?}");
-            }
-        }
+        ];
+        saccade_30_runs_through_at(&thetas, |def| {
+            assert!(def.innervation.activation_time_constant_s.is_some());
+            assert_eq!(def.dt_s, 0.5e-3);
+        });
+    }
+
+    /// Without activation dynamics (a muscle may reach any activation within a step) and
+    /// at 1 ms steps, points of the same corner where the 30° saccade diverged while the
+    /// step lagged the active stiffness and damping by one step. From a random sample of
+    /// the corner (seed 1 of the local probe): 14 of 137 valid points diverged then, 4
+    /// with the step linearised at the top of the QP's box; in a second sample, 3 of 140. These
+    /// three still diverge with the lag after rounding θ to 8 digits, and with the
+    /// linearisation at the top they and their 28 neighbours each (every parameter moved
+    /// by ±1e-4 and ±1e-3 in the fit's internal coordinates) run through; the lag lost 37
+    /// of 56 neighbours of four such points, the top of the box 4. Each must run through.
+    #[test]
+    fn the_30_degree_saccade_without_activation_dynamics_runs_through_at_1_ms() {
+        let thetas = [
+            [
+                0.99839821, 144.72722, 0.40192692, 1.9664941, 0.28568357, 0.12275056, -4.431132,
+            ],
+            [
+                42.679852, 297.86446, 0.47422659, 1.7978088, 0.18858235, 1.4605192, -3.405808,
+            ],
+            [
+                5.5763932,
+                338.74018,
+                0.48838336,
+                1.9872595,
+                0.23810302,
+                -0.68470349,
+                -3.824205,
+            ],
+        ];
+        saccade_30_runs_through_at(&thetas, |def| {
+            def.innervation.activation_time_constant_s = None;
+            def.innervation.deactivation_time_constant_s = None;
+            def.dt_s = 1e-3;
+        });
     }
 }

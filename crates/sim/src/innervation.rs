@@ -254,17 +254,17 @@ pub fn lower_bounds_at(
 /// to it as fast as its dynamics allow. Without either τ the bounds are \[`lower`, 1\]
 /// (paper Eq. 4–6).
 ///
-/// Why the shipped experiments bound the rise: the step treats the active force
-/// explicitly, with the active stiffness and damping of the previous step's activation
-/// (`step.rs`), so an activation that jumps up within one step is under-damped there.
-/// Without it, a 30° saccade at a stiff tendon (1198 MPa) and strong muscles
-/// (`fl_active_force_scale` 2) had the QP jump SO from 0.05 to 0.64 in one 1 ms step
-/// once LR saturated, and diverged two steps later. With τ_a = 5 ms that point runs
-/// through at 1 ms, but 3 of 78 random strong-muscle points still diverged there, so the
-/// shipped saccades also take 0.5 ms steps (none of 265 diverged; without the bound the
-/// smaller step alone does not help: `datasets/experiments/README.md`). A fall is
-/// over-damped by the same lag, which is stable, so the shipped experiments keep the
-/// paper's instant switch-off.
+/// Why the shipped experiments bound the rise: without it, a 30° saccade at a stiff
+/// tendon (1198 MPa) and strong muscles (`fl_active_force_scale` 2) had the QP jump SO
+/// from 0.05 to 0.64 in one 1 ms step once LR saturated, and diverged two steps later,
+/// while the step still lagged the active stiffness and damping by one step. The step
+/// now linearises the active force at the top of this box ([`crate::track::track`]), so
+/// a rise adds numerical damping instead of explicit stiffness; that took the divergent
+/// runs of a random strong-muscle sample at 1 ms without the bound from 14 of 137 to 4
+/// (`datasets/experiments/README.md`). With the bound (τ_a = 5 ms) and 1 ms steps 1 of
+/// 277 still diverged, so the shipped saccades also take 0.5 ms steps (none of 277).
+/// The shipped experiments keep the paper's instant switch-off: a fall leaves M̃
+/// linearised above the applied activation, which is stable.
 pub fn activation_bounds(
     settings: &InnervationSettings,
     lower: &[f64; 6],

@@ -2,9 +2,11 @@
 //!
 //! Reads the `Model` and the `State`, writes the `Workspace`, then advances the state.
 //! Passive and elastic forces (strand passive stress, tendons, coupling, orbital tissue)
-//! are linearly implicit, M̃ = M − h·∂f/∂v − h²·∂f/∂q; the active force a·f_a stays
-//! explicit, so the new velocities are affine in the activations (the innervation solver
-//! relies on that). The KKT system
+//! are linearly implicit, M̃ = M − h·∂f/∂v − h²·∂f/∂q; the active force a·f_a enters
+//! with its stiffness and damping at the input's activations (the applied ones in a plain
+//! step, an upper bound of the chooser's in a driven one, [`step_driven`]) and its force
+//! at the applied ones, so the new velocities are affine in the activations (the
+//! innervation solver relies on that). The KKT system
 //!
 //! ```text
 //! [ M̃  Gᵀ ] [ Φ⁺ ]   [ (M − h·∂f/∂v)·Φ + h·f ]
@@ -37,7 +39,9 @@ use crate::workspace::{NO_SLOT, Workspace};
 /// What drives one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepInput {
-    /// Activation of each muscle, [`MuscleName::ALL`] order, in \[0, 1\].
+    /// Activation of each muscle, [`MuscleName::ALL`] order, in \[0, 1\]: the applied
+    /// activations of a plain step, and in either kind of step the activations at which
+    /// the active force's stiffness and damping enter M̃ (see [`step_driven`]).
     pub activation: [f64; 6],
     /// Hold the globe still (ω = 0): used to settle fixations.
     pub lock_globe: bool,
@@ -97,8 +101,19 @@ pub fn step(
 /// six columns of H_x, the chooser returns the activations, and the velocities at those
 /// activations are refined from a fourth solve, made in the same pass as the adjoint
 /// ones, at the previous step's activations (no further factorisation; the refined
-/// velocities are checked as every solve's are). `input.activation` then only sets the
-/// force buffers' reported tensions.
+/// velocities are checked as every solve's are).
+///
+/// `input.activation` is where the active force a·f_a is linearised: its stiffness and
+/// damping enter M̃ at those activations, and the force itself at the applied ones (the
+/// chooser's), so that the new velocities stay affine in them. In a plain step the two
+/// are the same and the active force is linearly implicit like the passive ones. In a
+/// driven step M̃ is a W-method's approximate Jacobian (the step stays first-order
+/// consistent whatever it is): linearised above the applied activations it only adds
+/// numerical damping, below them the excess stiffness is explicit and a large enough
+/// jump makes the step unstable. So pass the largest activations the chooser may return
+/// ([`crate::track::track`] passes the reachable upper bounds of
+/// [`crate::innervation::activation_bounds`], and a prescribed muscle's value). It also
+/// sets the force buffers' reported tensions.
 ///
 /// # Errors
 /// As [`step`], plus whatever the chooser returns, and an activation outside \[0, 1\]
@@ -136,12 +151,9 @@ pub fn step_driven(
             .strand_activation_index(s)
             .map_or(0.0, |i| input.activation[i]);
         ws.forces[s].rest_scale = model.rest_scale(state, s);
-        // the active stiffness and damping enter M̃ at the previous step's activation
-        ws.forces[s].lagged_activation = Some(
-            model
-                .strand_activation_index(s)
-                .map_or(0.0, |i| state.activation[i]),
-        );
+        // the active stiffness and damping enter M̃ at the input's activation (the
+        // applied one in a plain step, the caller's upper bound in a driven one)
+        ws.forces[s].folded_activation = Some(a);
         // one band for h²·∂f/∂q + h·∂f/∂q̇, and ∂f/∂q̇·q̇ for the right-hand side
         ws.forces[s].implicit_weights = Some((h * h, h));
         info.strand
@@ -167,9 +179,9 @@ pub fn step_driven(
             .add_value(slot, m - h * tissue.d_omega[(i, j)] - h * h * k_rot[(i, j)]);
     }
     // the active force's damping (force–velocity slope) and stiffness (length slope and
-    // geometric term) use the previous step's activation (lagged, folded into the strand
-    // forces' stiffness and damping), so that the new velocities stay affine in the
-    // current activation
+    // geometric term) use the input's activation (folded into the strand forces'
+    // stiffness and damping), so that the new velocities stay affine in the applied
+    // activation
     let values = ws.kkt.values_mut();
     for (s, info) in model.strands.iter().enumerate() {
         let mass = info.strand.mass().bands();
@@ -252,7 +264,7 @@ pub fn step_driven(
         let n = info.strand.n_ctrl();
         let qd = &state.q_dot[info.ctrl_offset..info.ctrl_offset + n];
         let f = &ws.forces[s];
-        // (M − h·C)·q̇, C the damping with the lagged active part (C·q̇ = damping_force)
+        // (M − h·C)·q̇, C the damping with the folded active part (C·q̇ = damping_force)
         let mv = &mut ws.band_product[..n];
         info.strand.mass().mul_vec3_into(qd, mv);
         for (m, cv) in mv.iter_mut().zip(&f.damping_force) {

@@ -306,12 +306,12 @@ pub struct StrandForces {
     pub stiffness: BandedBlocks,
     /// ∂f_active/∂q̇ per unit activation (the force–velocity slope), block-banded
     /// \[N·s/m\]; zero for elastic strands. The time step treats this damping linearly
-    /// implicitly with the previous step's activation, so the new velocity stays affine in
-    /// the current activation.
+    /// implicitly at its input's activation (an upper bound of the applied one in a
+    /// driven step), so the new velocity stays affine in the applied activation.
     pub active_damping_per_unit_a: BandedBlocks,
     /// ∂f_active/∂q per unit activation (length slope of fl and the geometric term of
-    /// the active tension), block-banded \[N/m\]; zero for elastic strands. Also lagged
-    /// in the time step.
+    /// the active tension), block-banded \[N/m\]; zero for elastic strands. Folded in
+    /// like the damping in the time step.
     pub active_stiffness_per_unit_a: BandedBlocks,
     /// ∂f_passive/∂q̇ (the passive viscosity of contractile strands), block-banded
     /// \[N·s/m\].
@@ -338,9 +338,9 @@ pub struct StrandForces {
     /// Input (default `None`): with `Some(a)`, the active stiffness and damping per unit
     /// activation are folded, times `a`, into [`stiffness`](Self::stiffness) and
     /// [`damping`](Self::damping), and the two per-unit-a matrices are left zero. The
-    /// time step does this with the previous step's activation (its lagged linearisation),
-    /// which halves the banded work per quadrature point.
-    pub lagged_activation: Option<f64>,
+    /// time step does this with its input's activation (`step::step_driven`), which halves
+    /// the banded work per quadrature point.
+    pub folded_activation: Option<f64>,
     /// Input (default `None`): with `Some((w_k, w_c))` the banded work is done once for
     /// the time step's linearly implicit operator: [`stiffness`](Self::stiffness)
     /// receives w_k·∂f/∂q + w_c·∂f/∂q̇ (the step passes (h², h), the part M̃ = M − h·∂f/∂q̇
@@ -349,10 +349,10 @@ pub struct StrandForces {
     /// right-hand side needs, summed per quadrature point instead of through the band.
     pub implicit_weights: Option<(f64, f64)>,
     /// With [`implicit_weights`](Self::implicit_weights): ∂f/∂q̇ · q̇ per control point
-    /// (the passive viscosity and, if lagged, the active damping) \[N\]; zero otherwise.
+    /// (the passive viscosity and, if folded in, the active damping) \[N\]; zero otherwise.
     pub damping_force: Vec<Vector3<f64>>,
-    /// whether the per-unit-a matrices may hold values (a lagged evaluation leaves them
-    /// zero, so the next lagged one need not clear them again)
+    /// whether the per-unit-a matrices may hold values (a folded evaluation leaves them
+    /// zero, so the next folded one need not clear them again)
     per_unit_a_written: bool,
     /// whether `damping` may hold values (likewise for evaluations with implicit weights)
     damping_written: bool,
@@ -376,7 +376,7 @@ impl StrandForces {
             rest_force: 0.0,
             rest_force_dc: 0.0,
             force_dc: vec![Vector3::zeros(); n],
-            lagged_activation: None,
+            folded_activation: None,
             implicit_weights: None,
             damping_force: vec![Vector3::zeros(); n],
             per_unit_a_written: true,
@@ -787,7 +787,7 @@ impl Strand {
             out.active_damping_per_unit_a.fill_zero();
             out.active_stiffness_per_unit_a.fill_zero();
         }
-        out.per_unit_a_written = out.lagged_activation.is_none();
+        out.per_unit_a_written = out.folded_activation.is_none();
         if out.damping_written {
             out.damping.fill_zero();
         }
@@ -921,7 +921,7 @@ impl Strand {
                 let geo_a: [f64; N] =
                     from_fn(|l| if clamp { ta[l].max(0.0) } else { ta[l] } * inv_len[l]);
                 let along_a: [f64; N] = from_fn(|l| dta_de[l] * inv_l[l] - geo_a[l]);
-                match out.lagged_activation {
+                match out.folded_activation {
                     Some(a_lag) => {
                         for l in 0..N {
                             along[l] += along_a[l] * a_lag;
@@ -941,7 +941,7 @@ impl Strand {
             }
             // passive damping from the viscosity, and the active damping per unit a:
             // ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
-            let (c_passive, c_active): ([f64; N], [f64; N]) = match out.lagged_activation {
+            let (c_passive, c_active): ([f64; N], [f64; N]) = match out.folded_activation {
                 Some(a_lag) => (from_fn(|l| dtp_dv[l] + a_lag * dta_dv[l]), zero),
                 None => (dtp_dv, dta_dv),
             };
@@ -1694,7 +1694,7 @@ mod tests {
         );
     }
 
-    /// The lagged linearisation terms of the time step are the Jacobians of the forces
+    /// The folded linearisation terms of the time step are the Jacobians of the forces
     /// they linearise: the active force per unit activation w.r.t. q (length slope and
     /// geometric term; checked at q̇ = 0, because the stiffness omits the q-dependence of
     /// the strain rate inside fv, a velocity-proportional term) and w.r.t. q̇
@@ -1769,7 +1769,7 @@ mod tests {
     }
 
     /// With implicit weights (w_k, w_c) the one band holds w_k·K + w_c·C of the separate
-    /// evaluation (same lagged activation), `damping` stays zero even after a separate
+    /// evaluation (same folded activation), `damping` stays zero even after a separate
     /// evaluation wrote it, and `damping_force` is C·q̇ through the band; the forces are
     /// unchanged.
     #[test]
@@ -1782,7 +1782,7 @@ mod tests {
             .map(|p| Vector3::new(p.x * 2.0, 0.3 * p.y, 0.0))
             .collect();
         let mut sep = StrandForces::new(&c);
-        sep.lagged_activation = Some(0.4);
+        sep.folded_activation = Some(0.4);
         c.forces_into(&q, &qd, 0.7, &law, &mut sep).unwrap();
         // reuse the same buffers: the stale damping band must be cleared
         let mut fused = sep.clone();

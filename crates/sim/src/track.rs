@@ -11,9 +11,14 @@
 //!
 //! (ω_d is the exact angular velocity that carries the desired orientation over the step;
 //! K the experiment's `feedback_gain_per_s`), solves the QP with the paper's lower bounds
-//! and the prescribed muscles fixed, and lets the step combine the velocities. A plan with
+//! and the prescribed muscles fixed, and lets the step combine the velocities. The step
+//! linearises the active force at the top of the QP's box (the reachable upper bound of
+//! [`activation_bounds`], 1 without activation dynamics) so that a jump in activation
+//! only adds numerical damping instead of explicit stiffness (`step_driven`). A plan with
 //! a constant orientation is a fixation ([`crate::fixation`]); pursuit and saccades pass
 //! their trajectories; the saccade's second run prescribes LR.
+
+use std::array::from_fn;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -92,10 +97,17 @@ pub fn track(
     let gain = settings.feedback_gain_per_s;
     for _ in 0..n_steps {
         let prescribed = plan.prescribed(state.t);
+        // the box the QP may choose from this step; the step linearises the active
+        // force at its top (and at a prescribed muscle's value), above every activation
+        // it can apply (`step_driven`)
+        let tonic = lower_bounds_at(settings, &state.globe_q, &state.omega);
+        let (lower, upper) = activation_bounds(settings, &tonic, &state.activation, h);
+        let input = StepInput {
+            activation: from_fn(|i| prescribed[i].unwrap_or(upper[i])),
+            lock_globe: false,
+        };
         let mut choose = |sens: &Sensitivity, s: &State| -> Result<[f64; 6]> {
             let (v_x, _) = step_target(plan, s, h, gain);
-            let tonic = lower_bounds_at(settings, &s.globe_q, &s.omega);
-            let (lower, upper) = activation_bounds(settings, &tonic, &s.activation, h);
             qp.solve(
                 &sens.h_x,
                 &sens.v_f,
@@ -106,10 +118,6 @@ pub fn track(
                 &mut warm,
             )?;
             Ok(warm)
-        };
-        let input = StepInput {
-            activation: state.activation,
-            lock_globe: false,
         };
         let report = step_driven(model, state, ws, &input, Some(&mut choose))?;
         observe(state, &report)?;

@@ -542,6 +542,39 @@ fn velocities_are_affine_in_the_activations() {
     }
 }
 
+/// A plain step linearises the active force at its own activations, not at the previous
+/// step's: from the same configuration, a step that switches LR (and SR) on lands where
+/// a step holding those activations lands, bit for bit, whatever the state's previous
+/// activations were, and the step after it too. Lagging the active stiffness and damping
+/// by a step (as before 2026-12-21) makes the first step of the switch explicit in the
+/// jump, and the two differ (measured: by 15 % of ω after the first step).
+#[test]
+fn a_plain_step_does_not_depend_on_the_previous_activations() {
+    let m = model();
+    let mut a = m.primary_activation;
+    a[MuscleName::LR.index()] = 0.9;
+    a[MuscleName::SR.index()] = 0.6;
+    let input = StepInput {
+        activation: a,
+        lock_globe: false,
+    };
+    let (mut held, _) = run(&m, m.primary_activation, 50);
+    let mut switched = held.clone();
+    held.activation = a;
+    let (mut ws1, mut ws2) = (Workspace::new(&m).unwrap(), Workspace::new(&m).unwrap());
+    for _ in 0..2 {
+        step(&m, &mut held, &mut ws1, &input).unwrap();
+        step(&m, &mut switched, &mut ws2, &input).unwrap();
+        assert_eq!(held.omega, switched.omega);
+        assert_eq!(held.q, switched.q);
+    }
+    assert!(
+        held.omega.norm() > 1e-3,
+        "the switch moves the eye: {}",
+        held.omega
+    );
+}
+
 /// The attachments met by the numbering of the unknowns (the default: fixed control
 /// points without unknowns, joined ones sharing theirs, inserted ones moving with the
 /// globe through ω) are the same physics as the paper's constraint rows: an LR step and
