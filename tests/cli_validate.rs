@@ -99,6 +99,24 @@ fn validate_broken_experiment_names_the_field() {
     let (ok2, _, err2) = sim(&["validate", p.to_str().unwrap()]);
     assert!(!ok && err.contains("dt_s"), "{err}");
     assert!(!ok2 && err2.contains("XO"), "{err2}");
+    // the palsy run's rest criterion: a negative speed, and a cap below the minimum
+    for (from, to, field) in [
+        (
+            "rest_speed_deg_s = 0.01",
+            "rest_speed_deg_s = -0.01",
+            "experiment.rest_speed_deg_s",
+        ),
+        (
+            "max_settle_s = 10.0",
+            "max_settle_s = 0.5",
+            "experiment.max_settle_s",
+        ),
+    ] {
+        assert!(text.contains(from), "{from}");
+        std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
+        let (ok, _, err) = sim(&["validate", p.to_str().unwrap()]);
+        assert!(!ok && err.contains(field), "{to}: {err}");
+    }
     let q = dir.join("nomodel.toml");
     std::fs::write(&q, text).unwrap();
     let (ok, _, err) = sim(&["validate", q.to_str().unwrap()]);

@@ -150,8 +150,24 @@ pub struct SopDef {
     pub grid: GazeGrid,
     /// The palsied muscle, whose activation is set to zero.
     pub palsied: MuscleName,
-    /// Time to let the fixation settle before and after the palsy \[s\].
+    /// Time to let the fixation settle before the palsy, and the shortest palsy run \[s\].
     pub settle_s: f64,
+    /// The palsy run ends once the eye's angular speed has stayed below this for
+    /// [`crate::track::REST_WINDOW_S`] \[deg/s\] (default 0.01).
+    #[serde(default = "default_rest_speed_deg_s")]
+    pub rest_speed_deg_s: f64,
+    /// ... or after this long, and the gaze is then reported as not at rest \[s\]
+    /// (default 10).
+    #[serde(default = "default_max_settle_s")]
+    pub max_settle_s: f64,
+}
+
+fn default_rest_speed_deg_s() -> f64 {
+    0.01
+}
+
+fn default_max_settle_s() -> f64 {
+    10.0
 }
 
 /// Static innervation maps (paper Fig. 5).
@@ -454,6 +470,14 @@ impl ExperimentDef {
             ExperimentKind::Sop(s) => {
                 grid("experiment.grid", &s.grid)?;
                 positive("experiment.settle_s", s.settle_s)?;
+                positive("experiment.rest_speed_deg_s", s.rest_speed_deg_s)?;
+                positive("experiment.max_settle_s", s.max_settle_s)?;
+                if s.max_settle_s < s.settle_s {
+                    return Err(err(
+                        "experiment.max_settle_s",
+                        format!("{} < settle_s {}", s.max_settle_s, s.settle_s),
+                    ));
+                }
             }
             ExperimentKind::InnervationMaps(m) => {
                 grid("experiment.grid", &m.grid)?;

@@ -149,6 +149,55 @@ pub fn hold_activations(
     Ok(())
 }
 
+/// How long the angular speed must stay below the rest threshold for
+/// [`hold_until_rest`] to call the eye at rest \[s\].
+pub const REST_WINDOW_S: f64 = 0.05;
+
+/// How a [`hold_until_rest`] run ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settled {
+    /// Time simulated \[s\].
+    pub duration_s: f64,
+    /// Whether the speed stayed below the threshold for the last [`REST_WINDOW_S`].
+    pub at_rest: bool,
+}
+
+/// Holds constant activations, as [`hold_activations`], for at least `min_s` and until
+/// the angular speed has stayed below `rest_speed_deg_s` for [`REST_WINDOW_S`], or at
+/// most `max_s` seconds.
+///
+/// # Errors
+/// As [`crate::step::step`].
+pub fn hold_until_rest(
+    model: &Model,
+    ws: &mut Workspace,
+    state: &mut State,
+    activation: [f64; 6],
+    (min_s, max_s): (f64, f64),
+    rest_speed_deg_s: f64,
+) -> Result<Settled> {
+    let input = StepInput {
+        activation,
+        lock_globe: false,
+    };
+    let (min_steps, window) = (steps_for(model, min_s), steps_for(model, REST_WINDOW_S));
+    let max_steps = steps_for(model, max_s).max(min_steps);
+    let (mut n, mut quiet) = (0, 0);
+    while n < max_steps && !(n >= min_steps && quiet >= window) {
+        crate::step::step(model, state, ws, &input)?;
+        n += 1;
+        quiet = if state.omega.norm().to_degrees() < rest_speed_deg_s {
+            quiet + 1
+        } else {
+            0
+        };
+    }
+    Ok(Settled {
+        duration_s: n as f64 * model.opt.h,
+        at_rest: quiet >= window,
+    })
+}
+
 /// Number of steps of `model` covering `duration_s` (at least one).
 pub fn steps_for(model: &Model, duration_s: f64) -> usize {
     (duration_s / model.opt.h).round().max(1.0) as usize

@@ -127,12 +127,18 @@ pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<Stri
         ExperimentKind::Sop(sop) => {
             let _ = writeln!(
                 s,
-                "sop: {} palsied, grid {} x {} (h {:?}, v {:?}) deg",
+                "sop: {} palsied, grid {} x {} (h {:?}, v {:?}) deg; fixation {} s, palsy run \
+                 to rest (|omega| < {} deg/s for {} s), {} to {} s",
                 sop.palsied,
                 sop.grid.h_deg.len(),
                 sop.grid.v_deg.len(),
                 sop.grid.h_deg,
-                sop.grid.v_deg
+                sop.grid.v_deg,
+                sop.settle_s,
+                sop.rest_speed_deg_s,
+                crate::track::REST_WINDOW_S,
+                sop.settle_s,
+                sop.max_settle_s
             );
         }
         ExperimentKind::InnervationMaps(m) => {

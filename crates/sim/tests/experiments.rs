@@ -251,6 +251,85 @@ fn sop_is_hypertropic() {
     assert!(points[0].dev_deg[1] > points[1].dev_deg[1]);
 }
 
+/// The palsy run goes on to rest, not for a fixed time: at 10° abduction and 20°
+/// depression, where the palsied eye still moved at 1.8°/s after the 1 s that the runner
+/// used to simulate, the run ends at rest (below `rest_speed_deg_s`) after more than
+/// `settle_s`, and simulating another second moves the eye by less than 0.01° (measured:
+/// 0.004°; after 1 s it moved 0.9° more). With `max_settle_s` too short for rest the gaze
+/// is reported as not at rest and left out of the metrics.
+#[test]
+fn sop_palsy_runs_to_rest() {
+    let mut def = load("sop.toml");
+    let ExperimentKind::Sop(s) = &mut def.experiment else {
+        panic!("not sop")
+    };
+    s.grid.h_deg = vec![10.0];
+    s.grid.v_deg = vec![-20.0];
+    let s = s.clone();
+    let model = runner::compile_model(&def).unwrap();
+    let [p] = &sop::run(&model, &def, &s).unwrap()[..] else {
+        panic!("one gaze")
+    };
+    assert_eq!(p.status, "ok");
+    assert!(p.final_speed_deg_s < s.rest_speed_deg_s, "{p:?}");
+    assert!(
+        p.palsy_s > s.settle_s && p.palsy_s < s.max_settle_s,
+        "{p:?}"
+    );
+
+    // the same run by hand, then one second more
+    let mut ws = Workspace::new(&model).unwrap();
+    let fix = fixate(
+        &model,
+        &mut ws,
+        &def.innervation,
+        &State::primary(&model),
+        (10.0, -20.0),
+        s.settle_s,
+        &[None; 6],
+    )
+    .unwrap();
+    let mut a = fix.activation;
+    a[MuscleName::SO.index()] = 0.0;
+    let mut state = fix.state;
+    let settled = sim::track::hold_until_rest(
+        &model,
+        &mut ws,
+        &mut state,
+        a,
+        (s.settle_s, s.max_settle_s),
+        s.rest_speed_deg_s,
+    )
+    .unwrap();
+    assert!(settled.at_rest);
+    assert_eq!(settled.duration_s, p.palsy_s);
+    let rest = state.globe_q;
+    hold_activations(
+        &model,
+        &mut ws,
+        &mut state,
+        a,
+        steps_for(&model, 1.0),
+        |_, _| Ok(()),
+    )
+    .unwrap();
+    let drift = rest.angle_to(&state.globe_q).to_degrees();
+    assert!(drift < 0.01, "drifted {drift:.4} deg after rest");
+
+    let mut short = s.clone();
+    short.settle_s = 0.3;
+    short.max_settle_s = 0.3;
+    let [p] = &sop::run(&model, &def, &short).unwrap()[..] else {
+        panic!("one gaze")
+    };
+    assert!(p.status.starts_with("not at rest"), "{p:?}");
+    let mut short_def = def.clone();
+    short_def.experiment = ExperimentKind::Sop(short);
+    let out = runner::run(&model, &short_def).unwrap();
+    assert_eq!(out.metrics["failed_points"], 1);
+    assert_eq!(out.metrics["grid"].as_array().map(Vec::len), Some(0));
+}
+
 /// Static fixation activations hold their gaze within 0.2° for 1 s with the solver
 /// switched off.
 #[test]

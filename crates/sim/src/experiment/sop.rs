@@ -2,11 +2,18 @@
 //!
 //! For each gaze of the grid: fixate it from primary position with the innervation QP for
 //! `settle_s` ([`crate::fixation::fixate`]); then set the palsied muscle's activation to
-//! zero, keep the other five at their fixation values, and simulate without the solver for
-//! another `settle_s` ([`crate::track::hold_activations`]). The deviation is the final
-//! orientation minus the fixated one in Fick angles (horizontal abduction +, vertical
-//! elevation +, torsion extorsion +). A gaze whose fixation or palsy run fails is kept
-//! with its error as the status, as in the maps runner.
+//! zero, keep the other five at their fixation values, and simulate without the solver to
+//! rest ([`crate::track::hold_until_rest`]): for at least `settle_s`, then until the
+//! angular speed has stayed below `rest_speed_deg_s` for 50 ms, at most `max_settle_s`.
+//! The deviation is the final orientation minus the fixated one in Fick angles
+//! (horizontal abduction +, vertical elevation +, torsion extorsion +). A gaze whose
+//! fixation or palsy run fails, or that is not at rest by `max_settle_s`, is kept with
+//! that as its status, as in the maps runner, and left out of the metrics.
+//!
+//! Why to rest and not for a fixed time: on the default model the palsied eye creeps
+//! with a time constant of about 0.5 s (at 10° abduction, 20° depression: 7.1°/s after
+//! 0.5 s, 1.8°/s after 1 s, 0.01°/s after 3.5 s), so the deviation after 1 s, which this
+//! runner reported before 2026-12-21, was 0.9° short of the rest value horizontally.
 
 use crate::error::Result;
 use crate::experiment::{ExperimentDef, SopDef};
@@ -15,7 +22,7 @@ use crate::frame::to_fick;
 use crate::model::Model;
 use crate::state::State;
 use crate::table::{CsvText, finite_cell};
-use crate::track::{hold_activations, steps_for};
+use crate::track::{Settled, hold_until_rest};
 use crate::workspace::Workspace;
 
 /// One grid gaze of the palsy experiment.
@@ -31,6 +38,8 @@ pub struct SopPoint {
     pub fixation_error_deg: f64,
     /// Angular speed at the end of the palsy run \[deg/s\].
     pub final_speed_deg_s: f64,
+    /// Duration of the palsy run \[s\].
+    pub palsy_s: f64,
     /// `ok` or the error.
     pub status: String,
 }
@@ -41,7 +50,7 @@ fn one(
     def: &ExperimentDef,
     sop: &SopDef,
     gaze: (f64, f64),
-) -> Result<([f64; 3], f64, f64)> {
+) -> Result<([f64; 3], f64, f64, Settled)> {
     let fix = fixate(
         model,
         ws,
@@ -55,13 +64,13 @@ fn one(
     let mut a = fix.activation;
     a[sop.palsied.index()] = 0.0;
     let mut state = fix.state;
-    hold_activations(
+    let settled = hold_until_rest(
         model,
         ws,
         &mut state,
         a,
-        steps_for(model, sop.settle_s),
-        |_, _| Ok(()),
+        (sop.settle_s, sop.max_settle_s),
+        sop.rest_speed_deg_s,
     )?;
     let after = to_fick(&state.globe_q);
     Ok((
@@ -72,6 +81,7 @@ fn one(
         ],
         fix.error_deg,
         state.omega.norm().to_degrees(),
+        settled,
     ))
 }
 
@@ -84,13 +94,21 @@ pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPo
     let mut out = Vec::new();
     for (h, v) in sop.grid.gazes() {
         out.push(match one(model, &mut ws, def, sop, (h, v)) {
-            Ok((dev, err, speed)) => SopPoint {
+            Ok((dev, err, speed, settled)) => SopPoint {
                 h_deg: h,
                 v_deg: v,
                 dev_deg: dev,
                 fixation_error_deg: err,
                 final_speed_deg_s: speed,
-                status: "ok".into(),
+                palsy_s: settled.duration_s,
+                status: if settled.at_rest {
+                    "ok".into()
+                } else {
+                    format!(
+                        "not at rest: {speed:.4} deg/s after {:.3} s (max_settle_s)",
+                        settled.duration_s
+                    )
+                },
             },
             Err(e) => SopPoint {
                 h_deg: h,
@@ -98,6 +116,7 @@ pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPo
                 dev_deg: [f64::NAN; 3],
                 fixation_error_deg: f64::NAN,
                 final_speed_deg_s: f64::NAN,
+                palsy_s: f64::NAN,
                 status: format!("failed: {e}"),
             },
         });
@@ -120,6 +139,7 @@ pub fn to_csv(points: &[SopPoint], palsied: &str) -> String {
             "dev_t_deg",
             "fixation_error_deg",
             "final_speed_deg_s",
+            "palsy_s",
             "status",
         ],
     );
@@ -132,6 +152,7 @@ pub fn to_csv(points: &[SopPoint], palsied: &str) -> String {
             finite_cell(p.dev_deg[2], 4),
             finite_cell(p.fixation_error_deg, 4),
             finite_cell(p.final_speed_deg_s, 4),
+            finite_cell(p.palsy_s, 3),
             p.status.clone(),
         ]);
     }
