@@ -922,10 +922,10 @@ impl Strand {
                     from_fn(|l| if clamp { ta[l].max(0.0) } else { ta[l] } * inv_len[l]);
                 let along_a: [f64; N] = from_fn(|l| dta_de[l] * inv_l[l] - geo_a[l]);
                 match out.folded_activation {
-                    Some(a_lag) => {
+                    Some(a_fold) => {
                         for l in 0..N {
-                            along[l] += along_a[l] * a_lag;
-                            iso[l] += geo_a[l] * a_lag;
+                            along[l] += along_a[l] * a_fold;
+                            iso[l] += geo_a[l] * a_fold;
                         }
                     }
                     None => subtract_band(
@@ -942,7 +942,7 @@ impl Strand {
             // passive damping from the viscosity, and the active damping per unit a:
             // ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
             let (c_passive, c_active): ([f64; N], [f64; N]) = match out.folded_activation {
-                Some(a_lag) => (from_fn(|l| dtp_dv[l] + a_lag * dta_dv[l]), zero),
+                Some(a_fold) => (from_fn(|l| dtp_dv[l] + a_fold * dta_dv[l]), zero),
                 None => (dtp_dv, dta_dv),
             };
             let c_along = |c: &[f64; N]| -> [f64; N] { from_fn(|l| c[l] * inv_l[l]) };
