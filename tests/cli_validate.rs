@@ -117,6 +117,18 @@ fn validate_broken_experiment_names_the_field() {
         let (ok, _, err) = sim(&["validate", p.to_str().unwrap()]);
         assert!(!ok && err.contains(field), "{to}: {err}");
     }
+    // both are optional: without them the defaults (0.01 deg/s, 10 s) apply
+    let without: String = text
+        .lines()
+        .filter(|l| !l.starts_with("rest_speed_deg_s") && !l.starts_with("max_settle_s"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&p, without).unwrap();
+    let (ok, out, err) = sim(&["validate", p.to_str().unwrap()]);
+    assert!(
+        ok && out.contains("|omega| < 0.01 deg/s") && out.contains("1 to 10 s"),
+        "{out}{err}"
+    );
     let q = dir.join("nomodel.toml");
     std::fs::write(&q, text).unwrap();
     let (ok, _, err) = sim(&["validate", q.to_str().unwrap()]);

@@ -155,6 +155,36 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// A SOP gaze whose palsy run did not come to rest (its status in `sop.csv`) is drawn in
+/// vermillion and labelled, the others in blue: the figure of a run whose every gaze is
+/// at rest has no vermillion pixel, the same run with one row marked not at rest has.
+#[test]
+fn sop_figure_marks_a_gaze_not_at_rest() {
+    let dir = scratch("sop-rest");
+    let out = dir.join("sop");
+    run_experiment("sop.toml", &out, Some((vec![-10.0, 10.0], vec![-10.0])));
+    let vermillion = |dir: &Path| {
+        let (ok, log) = report(dir);
+        assert!(ok, "{log}");
+        let png = dir.join("report/sop_deviation.png");
+        let img = image::open(&png).unwrap().to_rgb8();
+        img.pixels().filter(|p| p.0 == [213, 94, 0]).count()
+    };
+    assert_eq!(vermillion(&out), 0);
+    let csv = out.join("sop.csv");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.matches(",ok\n").count(), 2, "{text}");
+    let marked = text.replacen(
+        ",ok\n",
+        ",not at rest: 0.0200 deg/s after 10.000 s (max_settle_s)\n",
+        1,
+    );
+    std::fs::write(&csv, marked).unwrap();
+    let n = vermillion(&out);
+    assert!(n > 100, "{n} vermillion pixels");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 fn tiny_fit(dir: &Path) -> PathBuf {
     let out = dir.join("fit");
     let opts = fit::run::RunOptions {

@@ -556,12 +556,14 @@ mod tests {
     /// Without activation dynamics (a muscle may reach any activation within a step) and
     /// at 1 ms steps, points of the same corner where the 30° saccade diverged while the
     /// step lagged the active stiffness and damping by one step. From a random sample of
-    /// the corner (seed 1 of the local probe): 14 of 137 valid points diverged then, 4
-    /// with the step linearised at the top of the QP's box; in a second sample, 3 of 140. These
-    /// three still diverge with the lag after rounding θ to 8 digits, and with the
-    /// linearisation at the top they and their 28 neighbours each (every parameter moved
-    /// by ±1e-4 and ±1e-3 in the fit's internal coordinates) run through; the lag lost 37
-    /// of 56 neighbours of four such points, the top of the box 4. Each must run through.
+    /// the corner (a local probe, not in the repository; the same draws both ways): 14 of
+    /// 137 valid points diverged then, 4 with the step linearised at the top of the QP's
+    /// box; in a second sample, 3 of 140. These three still diverge with the lag after
+    /// rounding θ to 8 digits. With the linearisation at the top they and 28 neighbours of
+    /// each (every parameter moved by ±1e-4 and by ±1e-3 in the fit's internal
+    /// coordinates) run through; of the 14 neighbours at ±1e-4 of each of four such points,
+    /// 37 of 56 diverged with the lag and 4 with the top of the box. Each must run through
+    /// (the lag fails the first).
     #[test]
     fn the_30_degree_saccade_without_activation_dynamics_runs_through_at_1_ms() {
         let thetas = [

@@ -436,11 +436,12 @@ pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
     let dh = table.f64s("dev_h_deg")?;
     let dv = table.f64s("dev_v_deg")?;
     let dt = table.f64s("dev_t_deg")?;
+    let status = table.strs("status")?;
     figure!(
         dir,
         stem,
         (900, 820),
-        "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (counter-clockwise = extorsion, right eye).".to_string(),
+        "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (counter-clockwise = extorsion, right eye). A red cross marked \"not at rest\" is where the eye had not come to rest by the run's max_settle_s (left out of the metrics).".to_string(),
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (x0, x1) = finite_range(h.iter().copied().chain(h.iter().zip(&dh).map(|(a, b)| a + b)), 0.12);
             let (y0, y1) = finite_range(v.iter().copied().chain(v.iter().zip(&dv).map(|(a, b)| a + b)), 0.12);
@@ -463,9 +464,16 @@ pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
                 chart
                     .draw_series(std::iter::once(PathElement::new(vec![(h[i], v[i]), (cx, cy)], SKY.stroke_width(1))))
                     .map_err(err)?;
+                let at_rest = status[i] == "ok";
+                let colour = if at_rest { BLUE } else { VERMILLION };
                 chart
-                    .draw_series(arms.into_iter().map(|p| PathElement::new(p, BLUE.stroke_width(3))))
+                    .draw_series(arms.into_iter().map(|p| PathElement::new(p, colour.stroke_width(3))))
                     .map_err(err)?;
+                if !at_rest {
+                    chart
+                        .draw_series(std::iter::once(Text::new("not at rest", (cx + arm, cy + arm), (FONT, 12).into_font().color(&VERMILLION))))
+                        .map_err(err)?;
+                }
                 chart
                     .draw_series(std::iter::once(Circle::new((h[i], v[i]), 2, INK.filled())))
                     .map_err(err)?;

@@ -259,7 +259,8 @@ pub fn lower_bounds_at(
 /// from 0.05 to 0.64 in one 1 ms step once LR saturated, and diverged two steps later,
 /// while the step still lagged the active stiffness and damping by one step. The step
 /// now linearises the active force at the top of this box ([`crate::track::track`]), so
-/// a rise adds numerical damping instead of explicit stiffness; that took the divergent
+/// a rise adds numerical damping instead of explicit stiffness (on the ascending limb of
+/// the force–length curve, where the default model works); that took the divergent
 /// runs of a random strong-muscle sample at 1 ms without the bound from 14 of 137 to 4
 /// (`datasets/experiments/README.md`). With the bound (τ_a = 5 ms) and 1 ms steps 1 of
 /// 277 still diverged, so the shipped saccades also take 0.5 ms steps (none of 277).

@@ -108,12 +108,16 @@ pub fn step(
 /// chooser's), so that the new velocities stay affine in them. In a plain step the two
 /// are the same and the active force is linearly implicit like the passive ones. In a
 /// driven step M̃ is a W-method's approximate Jacobian (the step stays first-order
-/// consistent whatever it is): linearised above the applied activations it only adds
-/// numerical damping, below them the excess stiffness is explicit and a large enough
-/// jump makes the step unstable. So pass the largest activations the chooser may return
+/// consistent whatever it is): where the active stiffness is restoring (the ascending
+/// limb of the force–length curve, where the default model works, and the geometric term
+/// of a tense strand), linearising above the applied activations only adds numerical
+/// damping, and below them the excess stiffness is explicit and a large enough jump makes
+/// the step unstable. So pass the largest activations the chooser may return
 /// ([`crate::track::track`] passes the reachable upper bounds of
-/// [`crate::innervation::activation_bounds`], and a prescribed muscle's value). It also
-/// sets the force buffers' reported tensions.
+/// [`crate::innervation::activation_bounds`], and a prescribed muscle's value). On the
+/// descending limb (dfl/dλ < 0) the over-estimate adds negative stiffness instead. The
+/// force buffers' tensions (`ws.forces[s].tension`) are reported at `input.activation`,
+/// in a driven step the linearisation point, not the applied activations.
 ///
 /// # Errors
 /// As [`step`], plus whatever the chooser returns, and an activation outside \[0, 1\]

@@ -14,11 +14,12 @@
 //! - strain ε = |p'|/L − 1 and strain rate ε̇ = t·ṗ'/L at the quadrature points, t = p'/|p'|;
 //! - tension T(u) and the generalised force f_i = −∫ T t N_i' du (virtual work of the strain
 //!   energy ∫ W(ε) L du with W' = T);
-//! - the stiffness of the **passive/elastic part only**,
+//! - the stiffness of the passive/elastic part,
 //!   K_ij = ∂f_i/∂q_j = −∫ N_i' N_j' \[ (dT/dε)/L · t tᵀ + T/|p'| · (I − t tᵀ) \] du,
-//!   3×3 blocks, block-banded with bandwidth 3. The active term a·fl·fv is treated
-//!   explicitly by the time stepper, and is returned per unit activation so the innervation
-//!   solver sees a force affine in a: f = f_passive + a · f_active_per_unit_a.
+//!   3×3 blocks, block-banded with bandwidth 3, and the active part's per unit activation
+//!   (or folded in at a given activation, [`StrandForces::folded_activation`], as the time
+//!   step does). The active force a·fl·fv itself is returned per unit activation, so the
+//!   innervation solver sees a force affine in a: f = f_passive + a · f_active_per_unit_a.
 //!
 //! The points of one knot span share its four control points, so the evaluation takes
 //! them together: every per-point quantity of a span is an array with one lane per

@@ -164,7 +164,8 @@ pub struct Settled {
 
 /// Holds constant activations, as [`hold_activations`], for at least `min_s` and until
 /// the angular speed has stayed below `rest_speed_deg_s` for [`REST_WINDOW_S`], or at
-/// most `max_s` seconds.
+/// most `max_s` seconds (a `max_s` below `min_s` counts as `min_s`; experiment files
+/// refuse it).
 ///
 /// # Errors
 /// As [`crate::step::step`].

@@ -540,6 +540,27 @@ fn velocities_are_affine_in_the_activations() {
         // keep the two runs on the same trajectory
         s2 = s1.clone();
     }
+    // linearised above the applied activations (as `track` does, at the top of the QP's
+    // box) the velocities are still affine in the applied ones
+    let above = StepInput {
+        activation: a.map(|x| (x + 0.3).min(1.0)),
+        lock_globe: false,
+    };
+    for _ in 0..5 {
+        let mut predicted = Vector3::zeros();
+        let mut choose = |sens: &sim::step::Sensitivity, _: &State| {
+            predicted = sens.v_f + sens.h_x * nalgebra::Vector6::from_column_slice(&a);
+            Ok(a)
+        };
+        sim::step::step_driven(&m, &mut s2, &mut ws2, &above, Some(&mut choose)).unwrap();
+        let scale = s2.omega.norm().max(1e-6);
+        let err = (predicted - s2.omega).norm();
+        assert!(
+            err < 1e-7 * scale.max(1.0),
+            "affine prediction error {err:e} linearised above"
+        );
+        assert_eq!(s2.activation, a);
+    }
 }
 
 /// A plain step linearises the active force at its own activations, not at the previous
@@ -573,6 +594,11 @@ fn a_plain_step_does_not_depend_on_the_previous_activations() {
         "the switch moves the eye: {}",
         held.omega
     );
+    // and the linearisation is at the applied activations, not at some fixed value
+    let lr = &m.muscles[MuscleName::LR.index()];
+    for &s in &lr.bellies {
+        assert_eq!(ws2.forces[s].folded_activation, Some(0.9));
+    }
 }
 
 /// The attachments met by the numbering of the unknowns (the default: fixed control
