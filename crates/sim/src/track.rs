@@ -248,6 +248,58 @@ mod tests {
         );
     }
 
+    /// Each tracking step linearises the active force at the top of the QP's reachable
+    /// box, computed from the state at the step's start (and a prescribed muscle at its
+    /// value), never at the previous or the chosen activations: with the activation bound
+    /// the top differs from both for MR, which falls as the eye abducts to 10°.
+    #[test]
+    fn tracking_steps_linearise_at_the_top_of_the_box() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/orbit/human_right.toml");
+        let model = Model::compile(&crate::spec::ModelSpec::load(&path).unwrap()).unwrap();
+        let mut ws = Workspace::new(&model).unwrap();
+        let mut state = State::primary(&model);
+        let settings = InnervationSettings {
+            w_velocity: 1.0,
+            w_activation: 1e-3,
+            a0: 0.05,
+            v_max_deg_s: 20.0,
+            p_max_deg: 30.0,
+            feedback_gain_per_s: 50.0,
+            activation_time_constant_s: Some(0.005),
+            deactivation_time_constant_s: None,
+        };
+        let mut prescribed = [None; 6];
+        prescribed[crate::spec::MuscleName::SO.index()] = Some(0.2);
+        let plan = Hold {
+            orientation: crate::frame::listing_orientation(&crate::frame::gaze_from_fick(
+                10.0, 0.0,
+            )),
+            prescribed,
+        };
+        let strand_of = |i: usize| model.muscles[i].bellies[0];
+        for _ in 0..5 {
+            let before = state.clone();
+            let tonic = lower_bounds_at(&settings, &before.globe_q, &before.omega);
+            let (_, upper) = activation_bounds(&settings, &tonic, &before.activation, model.opt.h);
+            track(&model, &mut ws, &settings, &mut state, &plan, 1, |_, _| {
+                Ok(())
+            })
+            .unwrap();
+            for i in 0..6 {
+                let want = prescribed[i].unwrap_or(upper[i]);
+                assert_eq!(
+                    ws.forces[strand_of(i)].folded_activation,
+                    Some(want),
+                    "muscle {i}"
+                );
+            }
+            // (the antagonist falls while its top rises above the previous activation)
+            let mr = crate::spec::MuscleName::MR.index();
+            assert!(upper[mr] > state.activation[mr] && upper[mr] > before.activation[mr]);
+        }
+    }
+
     fn blank_state() -> State {
         State {
             t: 0.0,
