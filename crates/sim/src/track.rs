@@ -259,16 +259,14 @@ mod tests {
         let model = Model::compile(&crate::spec::ModelSpec::load(&path).unwrap()).unwrap();
         let mut ws = Workspace::new(&model).unwrap();
         let mut state = State::primary(&model);
-        let settings = InnervationSettings {
-            w_velocity: 1.0,
-            w_activation: 1e-3,
-            a0: 0.05,
-            v_max_deg_s: 20.0,
-            p_max_deg: 30.0,
-            feedback_gain_per_s: 50.0,
-            activation_time_constant_s: Some(0.005),
-            deactivation_time_constant_s: None,
-        };
+        // the shipped innervation settings (τ_a = 5 ms, instant deactivation)
+        let settings = crate::experiment::ExperimentDef::load(
+            &std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../../datasets/experiments/sop.toml"),
+        )
+        .unwrap()
+        .innervation;
+        assert!(settings.activation_time_constant_s.is_some());
         let mut prescribed = [None; 6];
         prescribed[crate::spec::MuscleName::SO.index()] = Some(0.2);
         let plan = Hold {
