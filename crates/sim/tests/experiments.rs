@@ -1,7 +1,7 @@
 //! The paper's experiments (issue #5): pursuit, saccade, SOP and static fixation at
 //! reduced resolution, each checked for the qualitative result the paper reports, and the
 //! shipped `sop.toml` (5 × 5 gazes over ±20°) and `innervation_maps.toml` (±30° in 5°
-//! steps) at full resolution, run exactly as `sim run` runs them (about 5 s and 8 s in
+//! steps) at full resolution, run exactly as `sim run` runs them (about 6 s and 7 s in
 //! release, so ordinary tests).
 
 use std::path::Path;
