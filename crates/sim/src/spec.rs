@@ -1112,6 +1112,7 @@ fn relative_to(base: &Path, target: &Path) -> PathBuf {
     rel.extend(&t[common..]);
     rel
 }
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -126,7 +126,8 @@ pub fn track(
 }
 
 /// Advances `state` by `n_steps` steps with constant activations (no solver), observing
-/// each step as [`track`] does. Used to hold a static innervation or a palsy.
+/// each step as [`track`] does. Used to hold a static innervation for a fixed time;
+/// [`hold_until_rest`] holds until the eye is at rest (the palsy runs).
 ///
 /// # Errors
 /// As [`crate::step::step`], and whatever `observe` returns.

@@ -498,6 +498,24 @@ fn diverging_or_corrupt_states_are_errors() {
     }
 }
 
+/// One step driven by a chooser that returns `a`, linearised at `input.activation`:
+/// the distance between ω⁺ and the chooser's affine prediction v_f + H_x·a \[rad/s\].
+fn driven_prediction_error(
+    m: &Model,
+    s: &mut State,
+    ws: &mut Workspace,
+    input: &StepInput,
+    a: [f64; 6],
+) -> f64 {
+    let mut predicted = Vector3::zeros();
+    let mut choose = |sens: &sim::step::Sensitivity, _: &State| {
+        predicted = sens.v_f + sens.h_x * nalgebra::Vector6::from_column_slice(&a);
+        Ok(a)
+    };
+    sim::step::step_driven(m, s, ws, input, Some(&mut choose)).unwrap();
+    (predicted - s.omega).norm()
+}
+
 /// The new velocities are affine in the activations (paper Eq. 4): the step driven by a
 /// chooser, which gets v_f and the columns of H_x from the adjoint rows of K⁻¹, lands where
 /// the plain step with the same activations lands, and ω⁺ = v_f + H_x·a.
@@ -517,12 +535,7 @@ fn velocities_are_affine_in_the_activations() {
     let mut ws2 = Workspace::new(&m).unwrap();
     for _ in 0..20 {
         step(&m, &mut s1, &mut ws1, &input).unwrap();
-        let mut predicted = Vector3::zeros();
-        let mut choose = |sens: &sim::step::Sensitivity, _: &State| {
-            predicted = sens.v_f + sens.h_x * nalgebra::Vector6::from_column_slice(&a);
-            Ok(a)
-        };
-        sim::step::step_driven(&m, &mut s2, &mut ws2, &input, Some(&mut choose)).unwrap();
+        let err = driven_prediction_error(&m, &mut s2, &mut ws2, &input, a);
         let scale = s1.omega.norm().max(1e-6);
         assert!(
             (s1.omega - s2.omega).norm() < 1e-9 * scale,
@@ -532,7 +545,6 @@ fn velocities_are_affine_in_the_activations() {
         );
         // the prediction uses the unrefined adjoint rows of K⁻¹ (measured 2.7e-8
         // relative), the velocity the refined solve
-        let err = (predicted - s2.omega).norm();
         assert!(
             err < 1e-7 * scale.max(1.0),
             "affine prediction error {err:e}"
@@ -547,14 +559,8 @@ fn velocities_are_affine_in_the_activations() {
         lock_globe: false,
     };
     for _ in 0..5 {
-        let mut predicted = Vector3::zeros();
-        let mut choose = |sens: &sim::step::Sensitivity, _: &State| {
-            predicted = sens.v_f + sens.h_x * nalgebra::Vector6::from_column_slice(&a);
-            Ok(a)
-        };
-        sim::step::step_driven(&m, &mut s2, &mut ws2, &above, Some(&mut choose)).unwrap();
+        let err = driven_prediction_error(&m, &mut s2, &mut ws2, &above, a);
         let scale = s2.omega.norm().max(1e-6);
-        let err = (predicted - s2.omega).norm();
         assert!(
             err < 1e-7 * scale.max(1.0),
             "affine prediction error {err:e} linearised above"
