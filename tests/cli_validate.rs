@@ -138,3 +138,99 @@ fn validate_broken_experiment_names_the_field() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// `sim validate` reads what `sim run` reads, through the same loaders, so a file the run
+/// would refuse is refused by validate with the run's message: the model's curves file,
+/// a pursuit's stretch table (a NaN, a missing column) and a saccade's desired trace (an
+/// amplitude that disagrees with the experiment). Each broken copy passed validate before
+/// (it read the model without its curves, and the data as a loose table), and an I/O
+/// error's reason is said once, not twice.
+#[test]
+fn validate_reads_the_files_the_run_reads() {
+    let dir = scratch("validate-inputs");
+    for sub in [
+        "experiments",
+        "orbit",
+        "curves",
+        "piccirelli2007",
+        "sylvestre_cullen1999",
+    ] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+    }
+    for f in [
+        "experiments/pursuit.toml",
+        "experiments/saccade_10.toml",
+        "orbit/human_right.toml",
+        "piccirelli2007/stretch.csv",
+        "sylvestre_cullen1999/saccade_desired_10.csv",
+    ] {
+        std::fs::copy(root().join("datasets").join(f), dir.join(f)).unwrap();
+    }
+    let pursuit = dir.join("experiments/pursuit.toml");
+    let saccade = dir.join("experiments/saccade_10.toml");
+    let validate = |p: &std::path::Path| sim(&["validate", p.to_str().unwrap()]);
+
+    // the curves file is missing
+    let (ok, _, err) = validate(&pursuit);
+    assert!(!ok && err.contains("force_length.csv"), "{err}");
+    let reason = "No such file or directory";
+    assert_eq!(err.matches(reason).count(), 1, "{err}");
+    std::fs::copy(
+        root().join("datasets/curves/force_length.csv"),
+        dir.join("curves/force_length.csv"),
+    )
+    .unwrap();
+    let (ok, out, err) = validate(&pursuit);
+    assert!(ok, "{out}{err}");
+
+    // the stretch table: a NaN ratio, then no status column
+    let stretch = dir.join("piccirelli2007/stretch.csv");
+    let text = std::fs::read_to_string(&stretch).unwrap();
+    let nan: String = text
+        .lines()
+        .map(|l| match l.strip_prefix("LR,anterior,3,") {
+            // t_s, mean, sd, status: the mean becomes NaN
+            Some(rest) => {
+                let mut cells: Vec<&str> = rest.split(',').collect();
+                cells[1] = "NaN";
+                format!("LR,anterior,3,{}\n", cells.join(","))
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    assert!(nan.contains("LR,anterior,3,0.14,NaN,"), "test setup");
+    std::fs::write(&stretch, &nan).unwrap();
+    let (ok, _, err) = validate(&pursuit);
+    assert!(
+        !ok && err.contains("stretch.csv") && err.contains("row 3, column `mean`"),
+        "{err}"
+    );
+    let no_status: String = text
+        .lines()
+        .map(|l| match l.strip_prefix('#') {
+            Some(_) => format!("{l}\n"),
+            None => format!("{}\n", l.rsplit_once(',').unwrap().0),
+        })
+        .collect();
+    std::fs::write(&stretch, no_status).unwrap();
+    let (ok, _, err) = validate(&pursuit);
+    assert!(
+        !ok && err.contains("stretch.csv") && err.contains("status"),
+        "{err}"
+    );
+    std::fs::write(&stretch, &text).unwrap();
+
+    // the saccade's trace belongs to another amplitude
+    let (ok, out, err) = validate(&saccade);
+    assert!(ok, "{out}{err}");
+    let exp = std::fs::read_to_string(&saccade).unwrap();
+    let wrong = exp.replacen("amplitude_deg = 10.0", "amplitude_deg = 20.0", 1);
+    assert_ne!(wrong, exp, "test setup");
+    std::fs::write(&saccade, wrong).unwrap();
+    let (ok, _, err) = validate(&saccade);
+    assert!(
+        !ok && err.contains("saccade_desired_10.csv") && err.contains("amplitude_deg = 20"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}

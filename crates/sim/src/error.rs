@@ -11,12 +11,15 @@ use std::path::PathBuf;
 #[non_exhaustive]
 pub enum SimError {
     /// A file could not be read or written.
-    #[error("{path}: {source}")]
+    ///
+    /// The message holds the I/O error's text, and the error is not also returned as
+    /// `source()`: a printer of the whole chain (anyhow's `{:#}`) would say it twice.
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying I/O error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// A TOML file did not parse or did not match the expected schema.
     #[error("{path}: {message}")]
@@ -69,6 +72,14 @@ pub enum SimError {
 }
 
 impl SimError {
+    /// [`SimError::Io`] naming `path`, for `map_err`.
+    pub fn io(path: &std::path::Path) -> impl FnOnce(std::io::Error) -> Self + '_ {
+        move |error| SimError::Io {
+            path: path.to_path_buf(),
+            error,
+        }
+    }
+
     /// Shorthand for [`SimError::Invalid`].
     pub fn invalid(
         path: impl Into<PathBuf>,

@@ -230,10 +230,7 @@ impl ExperimentDef {
     /// # Errors
     /// [`SimError::Io`], [`SimError::Parse`] or [`SimError::Invalid`] naming the field.
     pub fn load(path: &Path) -> Result<ExperimentDef> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
         Self::parse(path, &text)
     }
 

@@ -11,10 +11,7 @@ use crate::error::{Result, SimError};
 /// # Errors
 /// [`SimError::Io`] naming the file.
 pub fn file_hash(path: &Path) -> Result<String> {
-    let bytes = std::fs::read(path).map_err(|source| SimError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = std::fs::read(path).map_err(SimError::io(path))?;
     Ok(format!("fnv1a64:{:016x}", fnv1a64(&bytes)))
 }
 

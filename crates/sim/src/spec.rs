@@ -506,10 +506,7 @@ impl ModelSpec {
     /// [`SimError::Io`], [`SimError::Parse`] (with line and column) or
     /// [`SimError::Invalid`] naming the field.
     pub fn load(path: &Path) -> Result<ModelSpec> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
         Self::parse(path, &text)
     }
 
@@ -524,10 +521,7 @@ impl ModelSpec {
         let Some(overrides) = overrides else {
             return Self::load(path);
         };
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
         // the merged table has no source spans, so this path cannot share `parse`'s
         // line-numbered messages; it names the overrides instead
         let parse_err = |message: String| SimError::Parse {
@@ -570,12 +564,7 @@ impl ModelSpec {
     /// [`SimError::Parse`] naming `path` if the spec does not serialise or the text does
     /// not read back as this spec.
     pub fn to_file_text(&self, path: &Path, header: &str) -> Result<String> {
-        let canon = |p: &Path| {
-            p.canonicalize().map_err(|source| SimError::Io {
-                path: p.to_path_buf(),
-                source,
-            })
-        };
+        let canon = |p: &Path| p.canonicalize().map_err(SimError::io(p));
         let bad = |message: String| SimError::Parse {
             path: path.to_path_buf(),
             message,

@@ -35,10 +35,7 @@ impl Table {
     /// [`SimError::Io`] if the file cannot be read; [`SimError::Table`] for a missing,
     /// duplicated or unexpected column, or a row with the wrong number of cells.
     pub fn read(path: &Path, required: &[&str], optional: &[&str]) -> Result<Table> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
         Self::parse(path, &text, required, optional)
     }
 
@@ -48,10 +45,7 @@ impl Table {
     /// # Errors
     /// As [`Table::read`], without the column checks.
     pub fn read_any(path: &Path) -> Result<Table> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
         Self::parse_checked(path, &text, None)
     }
 
@@ -276,10 +270,7 @@ pub fn finite_cell(x: f64, decimals: usize) -> String {
 /// # Errors
 /// [`SimError::Io`] naming the path if any step fails; the target is then untouched.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |source| SimError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
+    let io = |e| SimError::io(path)(e);
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(io)?;
     }

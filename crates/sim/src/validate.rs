@@ -8,6 +8,7 @@
 use std::fmt::Write;
 
 use crate::error::Result;
+use crate::experiment::runner::check_inputs;
 use crate::experiment::{ExperimentDef, ExperimentKind};
 use crate::spec::ModelSpec;
 use crate::table::Table;
@@ -50,12 +51,15 @@ pub fn model_summary(spec: &ModelSpec) -> Result<String> {
     Ok(s)
 }
 
-/// Summary of an experiment file and its model; the data file's `status` column is
-/// reported so a MODELLED stand-in is visible from the first command.
+/// Summary of an experiment file and its model, after reading everything the run reads
+/// ([`check_inputs`]: the compiled model with its curves, the data through the kind's
+/// loader); the data file's `status` column is reported so a MODELLED stand-in is visible
+/// from the first command.
 ///
 /// # Errors
-/// Any error from loading the model summary or the data file.
+/// As [`check_inputs`]: the model, its curves or the data file, each named.
 pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<String> {
+    check_inputs(def)?;
     let mut s = String::new();
     let _ = writeln!(
         s,

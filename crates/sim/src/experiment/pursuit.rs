@@ -161,15 +161,23 @@ fn segment_lengths(q: &[nalgebra::Vector3<f64>], u: &[f64]) -> Result<Vec<f64>> 
         .collect()
 }
 
+/// The pursuit's comparison data (`compare.data`), if it has any, read and checked as
+/// [`StretchTable::load`] does. `sim run` and `sim validate` both read it through here.
+///
+/// # Errors
+/// As [`StretchTable::load`], naming the file and the row and column.
+pub fn load_data(def: &ExperimentDef) -> Result<Option<StretchTable>> {
+    def.data_path()
+        .map(|path| StretchTable::load(&path))
+        .transpose()
+}
+
 /// Runs the pursuit experiment.
 ///
 /// # Errors
 /// [`SimError`] from loading the data, the fixation or a step (naming the step and time).
 pub fn run(model: &Model, def: &ExperimentDef, p: &PursuitDef) -> Result<PursuitResult> {
-    let data = match def.data_path() {
-        Some(path) => Some(StretchTable::load(&path)?),
-        None => None,
-    };
+    let data = load_data(def)?;
     let protocol = PursuitProtocol::new(
         p.amplitude_deg,
         p.duration_s,

@@ -44,6 +44,29 @@ pub fn compile_model(def: &ExperimentDef) -> Result<Model> {
     Model::compile(&spec)?.with_time_step(def.dt_s)
 }
 
+/// Reads everything `def` references the way [`run`] does, without simulating: the
+/// model (compiled at the experiment's time step, so its curves file is read) and the
+/// kind's comparison data through the runner's own loader (the pursuit's stretch table,
+/// the saccade's desired trace and its amplitude check). `sim validate` calls it, so that
+/// a file the run would refuse is refused there, with the same message.
+///
+/// # Errors
+/// As [`compile_model`], [`pursuit::load_data`] and [`saccade::load_desired`].
+pub fn check_inputs(def: &ExperimentDef) -> Result<Model> {
+    let model = compile_model(def)?;
+    match &def.experiment {
+        ExperimentKind::Pursuit(_) => {
+            pursuit::load_data(def)?;
+        }
+        ExperimentKind::Saccade(s) => {
+            saccade::load_desired(def, s)?;
+        }
+        // (the SOP and the maps compare with nothing)
+        ExperimentKind::Sop(_) | ExperimentKind::InnervationMaps(_) => {}
+    }
+    Ok(model)
+}
+
 fn saccade_json(m: &SaccadeMetrics) -> Map<String, Value> {
     let v = json!({
         "position_rmse_deg": m.position_rmse_deg,
@@ -164,10 +187,7 @@ pub fn write_annotated(
     wall_time_s: f64,
     annotations: &Map<String, Value>,
 ) -> Result<()> {
-    std::fs::create_dir_all(out).map_err(|source| SimError::Io {
-        path: out.to_path_buf(),
-        source,
-    })?;
+    std::fs::create_dir_all(out).map_err(SimError::io(out))?;
     for (name, text) in &output.tables {
         write_atomic(&out.join(name), text.as_bytes())?;
     }

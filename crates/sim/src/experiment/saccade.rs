@@ -253,12 +253,14 @@ fn pass(
     Ok(out)
 }
 
-/// Runs the saccade experiment.
+/// The saccade's desired trace (`compare.data`), read and checked against the
+/// experiment: the file as [`DesiredTrace::load`] reads it, and an amplitude within 2 % of
+/// `amplitude_deg`. `sim run` and `sim validate` both read it through here.
 ///
 /// # Errors
-/// [`SimError`] from the trace file (named), an amplitude that disagrees with the
-/// experiment's, the fixation, a step, or the FR scaling.
-pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<SaccadeResult> {
+/// [`SimError::Invalid`] without `compare.data`; as [`DesiredTrace::load`]; a
+/// [`SimError::Table`] naming the file and column `h_deg` for an amplitude that disagrees.
+pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace> {
     let path = def.data_path().ok_or_else(|| {
         SimError::invalid(
             &def.path,
@@ -279,6 +281,16 @@ pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<Saccade
             ),
         });
     }
+    Ok(desired)
+}
+
+/// Runs the saccade experiment.
+///
+/// # Errors
+/// [`SimError`] from the trace file (named), an amplitude that disagrees with the
+/// experiment's, the fixation, a step, or the FR scaling.
+pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<SaccadeResult> {
+    let desired = load_desired(def, s)?;
     let mut ws = Workspace::new(model)?;
     let fix = fixate(
         model,
