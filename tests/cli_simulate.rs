@@ -129,5 +129,13 @@ fn a_bad_activation_file_is_named_and_nothing_is_written() {
         !ok && err.contains("row 1, column `IO`") && err.contains("[0, 1]"),
         "{err}"
     );
+    // neither `primary` nor a file: the option is named, the I/O reason said once
+    let (ok, err) = simulate_short(&dir.join("prmary"), &out);
+    assert!(
+        !ok && err.contains("--activations") && err.contains("prmary"),
+        "{err}"
+    );
+    assert_eq!(err.matches("No such file").count(), 1, "{err}");
+    assert!(!out.join("trajectory.csv").exists());
     std::fs::remove_dir_all(dir).unwrap();
 }

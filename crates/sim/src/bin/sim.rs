@@ -223,7 +223,9 @@ fn simulate(
     let schedule = if activations == "primary" {
         sim::simulate::ActivationSchedule::constant(m.primary_activation)
     } else {
-        sim::simulate::ActivationSchedule::load(Path::new(activations))?
+        sim::simulate::ActivationSchedule::load(Path::new(activations)).with_context(|| {
+            format!("--activations: `{activations}` is not `primary`, so it must be a CSV file")
+        })?
     };
     let traj = sim::simulate::simulate(&m, &schedule, duration, every)?;
     sim::table::write_atomic(&out.join("trajectory.csv"), traj.csv.as_bytes())?;
