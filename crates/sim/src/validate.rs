@@ -59,7 +59,7 @@ pub fn model_summary(spec: &ModelSpec) -> Result<String> {
 /// # Errors
 /// As [`check_inputs`]: the model, its curves or the data file, each named.
 pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<String> {
-    check_inputs(def)?;
+    check_inputs(def, model)?;
     let mut s = String::new();
     let _ = writeln!(
         s,

@@ -22,6 +22,7 @@ use crate::error::{Result, SimError};
 use crate::experiment::saccade::SaccadeMetrics;
 use crate::experiment::{ExperimentDef, ExperimentKind, maps, pursuit, saccade, sop};
 use crate::model::Model;
+use crate::spec::ModelSpec;
 use crate::table::write_atomic;
 
 /// What a run produced, before it is written.
@@ -40,20 +41,25 @@ pub struct RunOutput {
 /// # Errors
 /// As [`ExperimentDef::model_spec`] and [`Model::compile`].
 pub fn compile_model(def: &ExperimentDef) -> Result<Model> {
-    let spec = def.model_spec()?;
-    Model::compile(&spec)?.with_time_step(def.dt_s)
+    compile_spec(def, &def.model_spec()?)
+}
+
+/// `spec` (the experiment's model, already loaded) compiled at the experiment's time step.
+fn compile_spec(def: &ExperimentDef, spec: &ModelSpec) -> Result<Model> {
+    Model::compile(spec)?.with_time_step(def.dt_s)
 }
 
 /// Reads everything `def` references the way [`run`] does, without simulating: the
-/// model (compiled at the experiment's time step, so its curves file is read) and the
+/// model `spec` (loaded by [`ExperimentDef::model_spec`], and compiled here at the
+/// experiment's time step, so its curves file is read) and the
 /// kind's comparison data through the runner's own loader (the pursuit's stretch table,
 /// the saccade's desired trace and its amplitude check). `sim validate` calls it, so that
 /// a file the run would refuse is refused there, with the same message.
 ///
 /// # Errors
-/// As [`compile_model`], [`pursuit::load_data`] and [`saccade::load_desired`].
-pub fn check_inputs(def: &ExperimentDef) -> Result<Model> {
-    let model = compile_model(def)?;
+/// As [`Model::compile`], [`pursuit::load_data`] and [`saccade::load_desired`].
+pub fn check_inputs(def: &ExperimentDef, spec: &ModelSpec) -> Result<Model> {
+    let model = compile_spec(def, spec)?;
     match &def.experiment {
         ExperimentKind::Pursuit(_) => {
             pursuit::load_data(def)?;
