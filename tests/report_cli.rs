@@ -240,9 +240,23 @@ fn fit_report_renders_and_survives_a_missing_file() {
     assert!(html.contains("fit_correlation.png") && html.contains("fit_residuals.png"));
     assert!(!html.contains("fit_cost.png") && !html.contains("fit_parameters.png"));
 
-    // not a run directory at all
-    let (ok, log) = report(&dir.join("nothing-here"));
+    // a mistyped path is said to be missing, and nothing is created there
+    let missing = dir.join("nothing-here");
+    let (ok, log) = report(&missing);
+    assert!(
+        !ok && log.contains("nothing-here: no such directory"),
+        "{log}"
+    );
+    assert!(!missing.exists(), "report created {}", missing.display());
+    // a directory that is not a run directory at all: refused, no report folder left
+    let empty = dir.join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let (ok, log) = report(&empty);
     assert!(!ok && log.contains("neither"), "{log}");
+    assert!(
+        !empty.join("report").exists(),
+        "an empty report folder was left"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -520,9 +520,28 @@ figure{margin:1em 0}img{max-width:100%;height:auto;border:1px solid #ddd}figcapt
 /// Renders `run_dir`.
 ///
 /// # Errors
-/// If `run_dir` is neither a `sim run` nor a `fit` directory, the report folder cannot
-/// be written, or nothing at all could be drawn.
+/// If `run_dir` does not exist or is neither a `sim run` nor a `fit` directory (then
+/// nothing is created: a mistyped path leaves no folder behind), the report folder
+/// cannot be written, or nothing at all could be drawn.
 pub fn render(run_dir: &Path) -> Result<Rendered> {
+    if !run_dir.is_dir() {
+        return Err(anyhow!(
+            "{}: {}",
+            run_dir.display(),
+            if run_dir.exists() {
+                "not a directory"
+            } else {
+                "no such directory"
+            }
+        ));
+    }
+    let is_fit = run_dir.join("result.json").is_file() || run_dir.join("manifest.json").is_file();
+    if !is_fit && !run_dir.join("metrics.json").is_file() {
+        return Err(anyhow!(
+            "{}: neither a `sim run` directory (metrics.json) nor a `fit` directory (result.json, manifest.json)",
+            run_dir.display()
+        ));
+    }
     let out = run_dir.join("report");
     std::fs::create_dir_all(&out).map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
     let mut page = Page {
@@ -536,21 +555,15 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
         Ok(p) => page.paper = Some(p),
         Err(e) => page.problem("the paper's values (columns marked n/a)", &e),
     }
-    let is_fit = run_dir.join("result.json").is_file() || run_dir.join("manifest.json").is_file();
     let title = if is_fit {
         page.fit(run_dir);
         "Fit report"
-    } else if run_dir.join("metrics.json").is_file() {
+    } else {
         let name = run_dir
             .file_name()
             .map_or("run".into(), |n| n.to_string_lossy().into_owned());
         page.experiment(run_dir, &name);
         "Experiment report"
-    } else {
-        return Err(anyhow!(
-            "{}: neither a `sim run` directory (metrics.json) nor a `fit` directory (result.json, manifest.json)",
-            run_dir.display()
-        ));
     };
     if page.figures.is_empty() {
         return Err(anyhow!(
