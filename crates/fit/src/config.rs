@@ -318,7 +318,7 @@ impl FitConfig {
             ("xtol", self.xtol),
         ] {
             if !(x.is_finite() && x > 0.0) {
-                return Err(bad(f, format!("{x}: expected a finite value > 0")));
+                return Err(bad(f, format!("{x:?}: expected a finite value > 0")));
             }
         }
         let w = &self.weights;
@@ -328,7 +328,7 @@ impl FitConfig {
             ("weights.coupling", w.coupling),
         ] {
             if !(x.is_finite() && x >= 0.0) {
-                return Err(bad(f, format!("{x}: expected a finite value >= 0")));
+                return Err(bad(f, format!("{x:?}: expected a finite value >= 0")));
             }
         }
         let s = &self.saccade;

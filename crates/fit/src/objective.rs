@@ -57,7 +57,7 @@ fn sample_stride(interval_s: f64, def: &ExperimentDef) -> Result<usize> {
         Err(FitError::Config {
             field: "saccade.sample_interval_s".into(),
             message: format!(
-                "{interval_s} s is not a whole multiple of {}'s time step {} s",
+                "{interval_s:?} s is not a whole multiple of {}'s time step {:?} s",
                 def.name, def.dt_s
             ),
         })
@@ -337,7 +337,7 @@ pub fn coupling_ratio(
     let (d_io, d_ir) = (y[1].0 - y[0].0, y[1].1 - y[0].1);
     if d_ir.abs() < 1e-6 {
         return Err(FitError::Solver(format!(
-            "IR insertion moved {d_ir} m anteroposteriorly: the ratio is undefined"
+            "IR insertion moved {d_ir:?} m anteroposteriorly: the ratio is undefined"
         )));
     }
     Ok(d_io / d_ir)

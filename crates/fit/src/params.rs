@@ -270,24 +270,28 @@ impl Param {
         let transform = cfg.transform.unwrap_or(Transform::Identity);
         for (what, x) in [("lower", lower), ("upper", upper), ("default", default)] {
             if !x.is_finite() {
-                return Err(bad(format!("{what} = {x} is not finite")));
+                return Err(bad(format!("{what} = {x:?} is not finite")));
             }
         }
         if lower >= upper {
-            return Err(bad(format!("lower {lower} >= upper {upper}")));
+            return Err(bad(format!("lower {lower:?} >= upper {upper:?}")));
         }
         if !(lower..=upper).contains(&default) {
-            return Err(bad(format!("default {default} outside [{lower}, {upper}]")));
+            return Err(bad(format!(
+                "default {default:?} outside [{lower:?}, {upper:?}]"
+            )));
         }
         if transform == Transform::Log && lower <= 0.0 {
-            return Err(bad(format!("a log transform needs lower > 0, got {lower}")));
+            return Err(bad(format!(
+                "a log transform needs lower > 0, got {lower:?}"
+            )));
         }
         let scale = cfg.scale.unwrap_or(match transform {
             Transform::Identity => (upper - lower) / 4.0,
             Transform::Log => 1.0,
         });
         if !(scale.is_finite() && scale > 0.0) {
-            return Err(bad(format!("scale {scale} must be finite and > 0")));
+            return Err(bad(format!("scale {scale:?} must be finite and > 0")));
         }
         Ok(Param {
             name: cfg.name.clone(),

@@ -352,7 +352,7 @@ impl FlScaling {
             if !(v.is_finite() && v > 0.0) {
                 return Err(SimError::model(
                     "FL scaling",
-                    format!("`{name}` must be finite and > 0, got {v}"),
+                    format!("`{name}` must be finite and > 0, got {v:?}"),
                 ));
             }
         }
@@ -396,13 +396,13 @@ impl ForceVelocity {
         if !(self.b.is_finite() && self.b > 0.0) {
             return Err(SimError::model(
                 "force-velocity",
-                format!("`b` must be finite and > 0 m/s, got {}", self.b),
+                format!("`b` must be finite and > 0 m/s, got {:?}", self.b),
             ));
         }
         if !(self.a_over_f0.is_finite() && self.a_over_f0 > 0.0 && self.a_over_f0 <= 1.0) {
             return Err(SimError::model(
                 "force-velocity",
-                format!("`a_over_f0` must be in (0, 1], got {}", self.a_over_f0),
+                format!("`a_over_f0` must be in (0, 1], got {:?}", self.a_over_f0),
             ));
         }
         Ok(())
@@ -665,7 +665,7 @@ impl MuscleLaw {
         if !(eta.is_finite() && eta >= 0.0) {
             return Err(SimError::model(
                 "muscle law",
-                format!("passive viscosity must be finite and >= 0 s/m, got {eta}"),
+                format!("passive viscosity must be finite and >= 0 s/m, got {eta:?}"),
             ));
         }
         self.passive_viscosity = eta;

@@ -3,6 +3,11 @@
 //! Every variant names *where* the problem is: the file and the row or field for bad
 //! input, the step and time for a numerical failure. Nothing in the library panics
 //! on bad input; binaries turn these into messages with `anyhow`.
+//!
+//! A number read from the input is quoted with `{:?}`, Rust's shortest form that reads
+//! back to the same value, in exponent form outside about 1e-5..1e16: a mass of 1e308
+//! is quoted as `1e308`, where `{}` writes out all 309 digits. (The `fit` crate's
+//! messages do the same.)
 
 use std::path::PathBuf;
 

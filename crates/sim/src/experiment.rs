@@ -294,21 +294,21 @@ impl ExperimentDef {
             if x.is_finite() && x > 0.0 {
                 Ok(())
             } else {
-                Err(err(field, format!("{x}: expected a finite value > 0")))
+                Err(err(field, format!("{x:?}: expected a finite value > 0")))
             }
         };
         let non_negative = |field: &str, x: f64| -> Result<()> {
             if x.is_finite() && x >= 0.0 {
                 Ok(())
             } else {
-                Err(err(field, format!("{x}: expected a finite value >= 0")))
+                Err(err(field, format!("{x:?}: expected a finite value >= 0")))
             }
         };
         let finite = |field: &str, x: f64| -> Result<()> {
             if x.is_finite() {
                 Ok(())
             } else {
-                Err(err(field, format!("{x} is not a finite number")))
+                Err(err(field, format!("{x:?} is not a finite number")))
             }
         };
         if self.name.trim().is_empty() {
@@ -375,7 +375,7 @@ impl ExperimentDef {
                     if x.abs() > 45.0 {
                         return Err(err(
                             &format!("{field}.{name}"),
-                            format!("{x} deg: outside the +/-45 deg oculomotor range"),
+                            format!("{x:?} deg: outside the +/-45 deg oculomotor range"),
                         ));
                     }
                     if k > 0 && *x <= xs[k - 1] {
@@ -460,7 +460,7 @@ impl ExperimentDef {
                 if !(a.is_finite() && b.is_finite() && a < b) {
                     return Err(err(
                         "experiment.metric_window_ms",
-                        format!("[{a}, {b}]: expected finite start < end"),
+                        format!("[{a:?}, {b:?}]: expected finite start < end"),
                     ));
                 }
             }

@@ -59,7 +59,7 @@ impl AbnModel {
                 return Err(SimError::invalid(
                     MEMORY,
                     field,
-                    format!("expected a finite coefficient, got {x}"),
+                    format!("expected a finite coefficient, got {x:?}"),
                 ));
             }
         }
@@ -131,7 +131,7 @@ pub fn scale_to_activation(fr: &[f64], a_start: f64, a_end: f64) -> Result<Vec<f
             return Err(SimError::invalid(
                 MEMORY,
                 field,
-                format!("expected a finite activation, got {x}"),
+                format!("expected a finite activation, got {x:?}"),
             ));
         }
     }
@@ -141,8 +141,8 @@ pub fn scale_to_activation(fr: &[f64], a_start: f64, a_end: f64) -> Result<Vec<f
             MEMORY,
             "fr",
             format!(
-                "the first and last firing rates are equal ({fr_start}): \
-                 the affine scaling to [{a_start}, {a_end}] is undefined"
+                "the first and last firing rates are equal ({fr_start:?}): \
+                 the affine scaling to [{a_start:?}, {a_end:?}] is undefined"
             ),
         ));
     }

@@ -79,7 +79,7 @@ impl InnervationQp {
         if !(wx.is_finite() && wx >= 0.0 && wa.is_finite() && wa > 0.0) {
             return Err(SimError::model(
                 "innervation QP",
-                format!("need w_velocity >= 0 and w_activation > 0, got {wx} and {wa}"),
+                format!("need w_velocity >= 0 and w_activation > 0, got {wx:?} and {wa:?}"),
             ));
         }
         Ok(InnervationQp {
@@ -146,7 +146,7 @@ impl InnervationQp {
             match prescribed[i] {
                 Some(value) => {
                     if !value.is_finite() {
-                        return Err(err(format!("prescribed activation {i} is {value}")));
+                        return Err(err(format!("prescribed activation {i} is {value:?}")));
                     }
                     self.l[i] = value;
                     self.u[i] = value;

@@ -841,7 +841,7 @@ impl Model {
         if !(h.is_finite() && h > 0.0) {
             return Err(SimError::model(
                 "time step",
-                format!("h = {h} s must be finite and > 0"),
+                format!("h = {h:?} s must be finite and > 0"),
             ));
         }
         self.opt.h = h;

@@ -93,13 +93,13 @@ impl Muscle {
         if !(f_max.is_finite() && f_max > 0.0) {
             return Err(SimError::model(
                 what,
-                format!("F_max must be finite and > 0 N, got {f_max}"),
+                format!("F_max must be finite and > 0 N, got {f_max:?}"),
             ));
         }
         if !(orbital_fraction.is_finite() && (0.0..=1.0).contains(&orbital_fraction)) {
             return Err(SimError::model(
                 what,
-                format!("orbital fraction must be in [0, 1], got {orbital_fraction}"),
+                format!("orbital fraction must be in [0, 1], got {orbital_fraction:?}"),
             ));
         }
         if strands.is_empty() {

@@ -64,7 +64,7 @@ impl ActivationSchedule {
                 return Err(SimError::Table {
                     path: path.to_path_buf(),
                     location: format!("row {}, column `t_s`", r + 1),
-                    message: format!("{ts} is not after the previous time {prev}"),
+                    message: format!("{ts:?} is not after the previous time {prev:?}"),
                 });
             }
             let mut a = [0.0; 6];
@@ -74,7 +74,7 @@ impl ActivationSchedule {
                     return Err(SimError::Table {
                         path: path.to_path_buf(),
                         location: format!("row {}, column `{m}`", r + 1),
-                        message: format!("activation {v} is not in [0, 1]"),
+                        message: format!("activation {v:?} is not in [0, 1]"),
                     });
                 }
                 a[m.index()] = v;
@@ -129,7 +129,7 @@ pub fn simulate(
     if !(duration_s.is_finite() && duration_s > 0.0) {
         return Err(SimError::model(
             "simulate",
-            format!("duration {duration_s} s must be finite and > 0"),
+            format!("duration {duration_s:?} s must be finite and > 0"),
         ));
     }
     let mut state = State::primary(model);

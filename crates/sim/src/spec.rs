@@ -750,7 +750,7 @@ impl ModelSpec {
         if !(n.baumgarte_beta.is_finite() && n.baumgarte_beta > 0.0 && n.baumgarte_beta <= 1.0) {
             return Err(v.err(
                 "numerics.baumgarte_beta",
-                format!("{}: expected 0 < beta <= 1", n.baumgarte_beta),
+                format!("{:?}: expected 0 < beta <= 1", n.baumgarte_beta),
             ));
         }
         // muscles
@@ -793,7 +793,7 @@ impl Validator<'_> {
             if let Some(x) = xs.iter().find(|x| !x.is_finite()) {
                 return Err(self.err(
                     &format!("{field}.{part}"),
-                    format!("{x} is not a finite number"),
+                    format!("{x:?} is not a finite number"),
                 ));
             }
             Ok(())
@@ -812,7 +812,7 @@ impl Validator<'_> {
                 if a > b {
                     return Err(self.err(
                         &format!("{field}.min"),
-                        format!("min > max in component {k} ({a} > {b})"),
+                        format!("min > max in component {k} ({a:?} > {b:?})"),
                     ));
                 }
             }
@@ -821,13 +821,13 @@ impl Validator<'_> {
             if let Some(lo) = min.as_ref().filter(|lo| *x < lo[k]) {
                 return Err(self.err(
                     &format!("{field}.value"),
-                    format!("component {k} = {x} is below min {}", lo[k]),
+                    format!("component {k} = {x:?} is below min {:?}", lo[k]),
                 ));
             }
             if let Some(hi) = max.as_ref().filter(|hi| *x > hi[k]) {
                 return Err(self.err(
                     &format!("{field}.value"),
-                    format!("component {k} = {x} is above max {}", hi[k]),
+                    format!("component {k} = {x:?} is above max {:?}", hi[k]),
                 ));
             }
         }
@@ -838,24 +838,18 @@ impl Validator<'_> {
         if !q.value.is_finite() {
             return Err(self.err(
                 &format!("{field}.value"),
-                format!("{} is not a finite number", q.value),
+                format!("{:?} is not a finite number", q.value),
             ));
         }
-        let bad = match sign {
-            Sign::Any => false,
-            Sign::Positive => q.value <= 0.0 || q.min.is_some_and(|m| m <= 0.0),
-            Sign::NonNegative => q.value < 0.0 || q.min.is_some_and(|m| m < 0.0),
+        let (ok, what): (fn(f64) -> bool, _) = match sign {
+            Sign::Any => (|_| true, ""),
+            Sign::Positive => (|x| x > 0.0, "> 0"),
+            Sign::NonNegative => (|x| x >= 0.0, ">= 0"),
         };
-        if bad {
-            let what = if sign == Sign::Positive {
-                "> 0"
-            } else {
-                ">= 0"
-            };
-            return Err(self.err(
-                &format!("{field}.value"),
-                format!("{} (min {:?}): must be {what}", q.value, q.min),
-            ));
+        // the value, then its lower bound (a range reaching below the sign is wrong too)
+        let parts = [("value", Some(q.value)), ("min", q.min)];
+        if let Some((part, Some(x))) = parts.into_iter().find(|(_, x)| x.is_some_and(|x| !ok(x))) {
+            return Err(self.err(&format!("{field}.{part}"), format!("{x:?}: must be {what}")));
         }
         self.quantity(field, q)
     }
@@ -885,7 +879,7 @@ impl Validator<'_> {
             if !(v.is_finite() && v > 0.0) {
                 return Err(self.err(
                     &p(&format!("factors.{f}")),
-                    format!("must be a finite number > 0, got {v}"),
+                    format!("must be a finite number > 0, got {v:?}"),
                 ));
             }
         }
@@ -938,7 +932,7 @@ impl Validator<'_> {
             if !(lo <= 0.0 && hi >= 0.0 && lo < hi) {
                 return Err(self.err(
                     &p("pulley_travel_mm.value"),
-                    format!("[{lo}, {hi}]: expected lower <= 0 <= upper, lower < upper"),
+                    format!("[{lo:?}, {hi:?}]: expected lower <= 0 <= upper, lower < upper"),
                 ));
             }
         }
@@ -976,13 +970,13 @@ impl Validator<'_> {
             if !(sv.is_finite() && a.is_finite() && *a > 0.0) {
                 return Err(self.err(
                     &p("csa_profile.points"),
-                    format!("point {k} = [{sv}, {a}]: expected finite s and A/A_max > 0"),
+                    format!("point {k} = [{sv:?}, {a:?}]: expected finite s and A/A_max > 0"),
                 ));
             }
             if k > 0 && *sv <= pts[k - 1][0] {
                 return Err(self.err(
                     &p("csa_profile.points"),
-                    format!("point {k}: s = {sv} is not increasing"),
+                    format!("point {k}: s = {sv:?} is not increasing"),
                 ));
             }
         }
@@ -1263,6 +1257,29 @@ mod tests {
             e.contains("orbital_tissue.k_linear_gf_mm_per_deg") && e.contains(">= 0"),
             "{e}"
         );
+        // a range reaching below zero is named by its bound, not by the value
+        let e = parse(&broken(
+            "k_linear_gf_mm_per_deg = { value = 3.96, min = 1.78,",
+            "k_linear_gf_mm_per_deg = { value = 3.96, min = -1.78,",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("k_linear_gf_mm_per_deg.min") && e.contains("-1.78: must be >= 0"),
+            "{e}"
+        );
+        // an extreme value is quoted as written, not as its 309-digit expansion
+        let e = parse(&broken(
+            "mass_g = { value = 7.5,",
+            "mass_g = { value = 1e308,",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("globe.mass_g.value") && e.contains("= 1e308 is above max 8.5"),
+            "{e}"
+        );
+        assert!(e.len() < 200, "{} characters: {e}", e.len());
     }
 
     #[test]

@@ -229,7 +229,7 @@ fn check_u(u: f64) -> Result<()> {
     } else {
         Err(SimError::model(
             "cubic B-spline",
-            format!("parameter u = {u} is not finite"),
+            format!("parameter u = {u:?} is not finite"),
         ))
     }
 }

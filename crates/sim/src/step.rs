@@ -142,7 +142,7 @@ pub fn step_driven(
         if !(a.is_finite() && (0.0..=1.0).contains(a)) {
             return Err(numerical(
                 format!("{} activation", MuscleName::ALL[i]),
-                format!("{a} is not in [0, 1]"),
+                format!("{a:?} is not in [0, 1]"),
             ));
         }
     }

@@ -93,7 +93,7 @@ impl StrandKind {
             } else {
                 Err(SimError::model(
                     what,
-                    format!("`{name}` must be finite and > 0, got {v}"),
+                    format!("`{name}` must be finite and > 0, got {v:?}"),
                 ))
             }
         };
@@ -118,7 +118,7 @@ impl StrandKind {
                     return Err(SimError::model(
                         what,
                         format!(
-                            "`compressive_fraction` must be in [0, 1], got {compressive_fraction}"
+                            "`compressive_fraction` must be in [0, 1], got {compressive_fraction:?}"
                         ),
                     ));
                 }
@@ -510,13 +510,13 @@ impl Strand {
         }
         if let Some(i) = radii.iter().position(|r| !(r.is_finite() && *r > 0.0)) {
             return Err(err(format!(
-                "radius {i} must be finite and > 0 m, got {}",
+                "radius {i} must be finite and > 0 m, got {:?}",
                 radii[i]
             )));
         }
         if !(density.is_finite() && density > 0.0) {
             return Err(err(format!(
-                "density must be finite and > 0 kg/m³, got {density}"
+                "density must be finite and > 0 kg/m³, got {density:?}"
             )));
         }
         kind.validate(&what)?;
@@ -753,7 +753,7 @@ impl Strand {
         if !(0.0..=1.0).contains(&activation) {
             return Err(SimError::model(
                 format!("strand `{}`", self.name),
-                format!("activation must be in [0, 1], got {activation}"),
+                format!("activation must be in [0, 1], got {activation:?}"),
             ));
         }
         // buffers must come from StrandForces::new(self)

@@ -221,15 +221,15 @@ impl StretchTable {
                 ));
             }
             if !(r.t_s.is_finite() && r.t_s >= 0.0) {
-                let m = format!("expected a finite time >= 0 s, got {}", r.t_s);
+                let m = format!("expected a finite time >= 0 s, got {:?}", r.t_s);
                 return Err(row_error(path, i, Some("t_s"), m));
             }
             if !(r.mean.is_finite() && r.mean > 0.0) {
-                let m = format!("expected a finite stretch ratio > 0, got {}", r.mean);
+                let m = format!("expected a finite stretch ratio > 0, got {:?}", r.mean);
                 return Err(row_error(path, i, Some("mean"), m));
             }
             if !(r.sd.is_finite() && r.sd > 0.0) {
-                let m = format!("expected a finite standard deviation > 0, got {}", r.sd);
+                let m = format!("expected a finite standard deviation > 0, got {:?}", r.sd);
                 return Err(row_error(path, i, Some("sd"), m));
             }
             // across rows: one status, no duplicate key
@@ -415,7 +415,7 @@ impl SegmentWeights {
                 return Err(SimError::invalid(
                     MEMORY,
                     format!("weights.{s}"),
-                    format!("expected a finite share > 0, got {w}"),
+                    format!("expected a finite share > 0, got {w:?}"),
                 ));
             }
         }
@@ -424,7 +424,7 @@ impl SegmentWeights {
             return Err(SimError::invalid(
                 MEMORY,
                 "weights",
-                format!("the segment shares must sum to 1, they sum to {sum}"),
+                format!("the segment shares must sum to 1, they sum to {sum:?}"),
             ));
         }
         Ok(())
@@ -492,7 +492,7 @@ pub fn modelled_standin(
             return Err(SimError::invalid(
                 MEMORY,
                 field,
-                format!("expected a finite length > 0 m, got {x}"),
+                format!("expected a finite length > 0 m, got {x:?}"),
             ));
         }
     }
@@ -516,8 +516,8 @@ pub fn modelled_standin(
                     return Err(SimError::model(
                         format!("{muscle} {segment} frame {}", i + 1),
                         format!(
-                            "stretch ratio {mean} <= 0: the path change {dl_m} m exceeds the \
-                             segment's share of its {rest_m} m rest length"
+                            "stretch ratio {mean:?} <= 0: the path change {dl_m:?} m exceeds the \
+                             segment's share of its {rest_m:?} m rest length"
                         ),
                     ));
                 }
@@ -686,8 +686,8 @@ impl Curve {
                 path: self.path.clone(),
                 location: format!("frame {frame}"),
                 message: format!(
-                    "frame time {t_s} s is outside the digitised range [{x0}, {x1}] s \
-                     by more than {tol_s} s (half a frame interval)"
+                    "frame time {t_s:?} s is outside the digitised range [{x0:?}, {x1:?}] s \
+                     by more than {tol_s:?} s (half a frame interval)"
                 ),
             });
         }
@@ -760,14 +760,14 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
         if !(t.is_finite() && t >= 0.0) {
             return Err(invalid(
                 format!("frames_s[{i}]"),
-                format!("expected a finite time >= 0 s, got {t}"),
+                format!("expected a finite time >= 0 s, got {t:?}"),
             ));
         }
         if i > 0 && t <= frames_s[i - 1] {
             return Err(invalid(
                 format!("frames_s[{i}]"),
                 format!(
-                    "frame times must increase strictly, {t} follows {}",
+                    "frame times must increase strictly, {t:?} follows {:?}",
                     frames_s[i - 1]
                 ),
             ));
@@ -842,7 +842,7 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
                 return Err(SimError::Table {
                     path: mean_c.path.clone(),
                     location: format!("frame {frame}"),
-                    message: format!("mean stretch ratio {mean} at t = {t_s} s is not > 0"),
+                    message: format!("mean stretch ratio {mean:?} at t = {t_s:?} s is not > 0"),
                 });
             }
             let sd = 0.5 * (upper - lower);
@@ -851,8 +851,8 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
                     path: upper_c.path.clone(),
                     location: format!("frame {frame}"),
                     message: format!(
-                        "upper {upper} is not above lower {lower} (from {}) at t = {t_s} s: \
-                         sd = (upper - lower)/2 = {sd} must be > 0",
+                        "upper {upper:?} is not above lower {lower:?} (from {}) at t = {t_s:?} s: \
+                         sd = (upper - lower)/2 = {sd:?} must be > 0",
                         lower_c.path.display()
                     ),
                 });

@@ -217,7 +217,7 @@ impl Table {
     pub fn f64_non_negative(&self, row: usize, col: &str) -> Result<f64> {
         let x = self.f64(row, col)?;
         if x < 0.0 {
-            return Err(self.cell_error(row, col, format!("expected a value >= 0, got {x}")));
+            return Err(self.cell_error(row, col, format!("expected a value >= 0, got {x:?}")));
         }
         Ok(x)
     }

@@ -245,7 +245,7 @@ mod tests {
         let (v, _) = step_target(&Ramp, &behind, 1e-3, 50.0);
         assert!(
             v.z < -10f64.to_radians(),
-            "feedback must speed the eye up: {v}"
+            "feedback must speed the eye up: {v:?}"
         );
     }
 

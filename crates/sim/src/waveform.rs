@@ -89,7 +89,7 @@ fn check_positive(field: &str, x: f64, unit: &str) -> Result<()> {
         Err(SimError::invalid(
             MEMORY,
             field,
-            format!("expected a finite value > 0 {unit}, got {x}"),
+            format!("expected a finite value > 0 {unit}, got {x:?}"),
         ))
     }
 }
@@ -101,7 +101,7 @@ fn check_finite(field: &str, x: f64, unit: &str) -> Result<()> {
         Err(SimError::invalid(
             MEMORY,
             field,
-            format!("expected a finite value {unit}, got {x}"),
+            format!("expected a finite value {unit}, got {x:?}"),
         ))
     }
 }

@@ -428,11 +428,13 @@ fn check_strand_points(model: &Model, c: &Constraint) -> Result<()> {
                 ));
             }
             StrandPoint::Material { u, .. } if !(0.0..=1.0).contains(&u) => {
-                return refuse(format!("material point parameter u = {u} is not in [0, 1]"));
+                return refuse(format!(
+                    "material point parameter u = {u:?} is not in [0, 1]"
+                ));
             }
             StrandPoint::Material { u, basis, .. } if basis != PointBasis::at(knots, u) => {
                 return refuse(format!(
-                    "the material point at u = {u} carries another parameter's basis; build \
+                    "the material point at u = {u:?} carries another parameter's basis; build \
                      it with StrandPoint::material"
                 ));
             }

@@ -82,7 +82,11 @@ impl DesiredTrace {
         for r in 0..t.len() {
             let ts = t.f64(r, "t_s")?;
             if r > 0 && ts <= out.t_s[r - 1] {
-                return Err(err(r, "t_s", format!("{ts} is not after the previous row")));
+                return Err(err(
+                    r,
+                    "t_s",
+                    format!("{ts:?} is not after the previous row"),
+                ));
             }
             out.t_s.push(ts);
             out.h_deg.push(t.f64(r, "h_deg")?);
