@@ -420,6 +420,44 @@ fn summary_prints_errors_and_flags_never_nan() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// The main job, `fit --target pursuit` on the shipped defaults, runs to convergence:
+/// it stops by one of its tolerances, not at the iteration or evaluation cap (so its
+/// standard errors are at the optimum, as DESIGN §7 asks), below its starting cost.
+#[test]
+fn the_main_job_converges_on_its_defaults() {
+    let dir = scratch("main-job");
+    let out = dir.join("run");
+    let (ok, log) = fit(&[
+        "--target",
+        "pursuit",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{log}");
+    let r = result(&out);
+    let why = r["termination"].as_str().unwrap();
+    assert!(
+        why.contains("below ftol") || why.contains("below xtol"),
+        "the main job stopped by `{why}`: {log}"
+    );
+    let config: toml::Table = std::fs::read_to_string(root().join("datasets/fit/pursuit.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let cap = |k: &str| config[k].as_integer().unwrap() as u64;
+    let (iters, evals) = (
+        r["iterations"].as_u64().unwrap(),
+        r["evaluations"].as_u64().unwrap(),
+    );
+    assert!(
+        iters < cap("max_iters") && evals < cap("max_evals"),
+        "{iters} iterations, {evals} evaluations"
+    );
+    assert!(r["cost"].as_f64().unwrap() < r["cost_start"].as_f64().unwrap());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 /// The particle swarm (argmin's, with the seeded generator): identical on 1 and 2
 /// threads, never worse than its start (one particle starts there), and inside the
 /// bounds.

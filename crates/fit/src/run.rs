@@ -327,10 +327,15 @@ fn clamp(obj: &Objective, x: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// Why a start stopped, in words: the solver's own reason, or argmin's text, which for
+/// the iteration limit says that the fit did not converge.
 fn reason(r: Option<&TerminationReason>) -> String {
     match r {
         Some(TerminationReason::SolverExit(s)) => s.clone(),
-        Some(other) => format!("{other:?}"),
+        Some(TerminationReason::MaxItersReached) => {
+            "iteration limit reached (max_iters): not converged".into()
+        }
+        Some(other) => other.text().to_lowercase(),
         None => "not terminated".into(),
     }
 }
