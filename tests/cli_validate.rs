@@ -232,5 +232,93 @@ fn validate_reads_the_files_the_run_reads() {
         !ok && err.contains("saccade_desired_10.csv") && err.contains("amplitude_deg = 20"),
         "{err}"
     );
+
+    // a model file: its curves file is built as the run builds it (a NaN length passed
+    // validate before), and a curve it names must be in that file
+    let model = dir.join("orbit/human_right.toml");
+    let curves = dir.join("curves/force_length.csv");
+    let csv = std::fs::read_to_string(&curves).unwrap();
+    let broken = csv.replacen("active_fl_upat,0.600,", "active_fl_upat,NaN,", 1);
+    assert_ne!(broken, csv, "test setup");
+    std::fs::write(&curves, broken).unwrap();
+    let (ok, _, err) = validate(&model);
+    assert!(
+        !ok && err.contains("force_length.csv") && err.contains("norm_length"),
+        "{err}"
+    );
+    let without_opensim: String = csv
+        .lines()
+        .filter(|l| !l.starts_with("active_fl_opensim_default,"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&curves, without_opensim).unwrap();
+    let spec = std::fs::read_to_string(&model).unwrap();
+    let other = spec.replacen(
+        "active_curve = \"active_fl_upat\"",
+        "active_curve = \"active_fl_opensim_default\"",
+        1,
+    );
+    assert_ne!(other, spec, "test setup");
+    std::fs::write(&model, other).unwrap();
+    let (ok, _, err) = validate(&model);
+    assert!(
+        !ok && err.contains("`active_fl_opensim_default`: missing from the file"),
+        "{err}"
+    );
+    std::fs::write(&curves, &csv).unwrap();
+    let (ok, out, err) = validate(&model);
+    assert!(
+        ok && out.contains("active `active_fl_opensim_default`"),
+        "{out}{err}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The active and passive curves a model names are the ones its muscles use: naming
+/// another curve of the file changes the simulation (the loader took the UPAT curves
+/// whatever the model said).
+#[test]
+fn the_named_curves_are_the_ones_simulated() {
+    let dir = scratch("named-curves");
+    std::fs::create_dir_all(dir.join("orbit")).unwrap();
+    let spec = std::fs::read_to_string(root().join("datasets/orbit/human_right.toml"))
+        .unwrap()
+        .replacen(
+            "curves_file = \"../curves/force_length.csv\"",
+            &format!(
+                "curves_file = {:?}",
+                root()
+                    .join("datasets/curves/force_length.csv")
+                    .display()
+                    .to_string()
+            ),
+            1,
+        );
+    let run = |name: &str, text: &str| {
+        let model = dir.join(format!("orbit/{name}.toml"));
+        std::fs::write(&model, text).unwrap();
+        let out = dir.join(name);
+        let (ok, o, e) = sim(&[
+            "simulate",
+            "--model",
+            model.to_str().unwrap(),
+            "--activations",
+            "primary",
+            "--duration",
+            "0.05",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{o}{e}");
+        std::fs::read_to_string(out.join("trajectory.csv")).unwrap()
+    };
+    let upat = run("upat", &spec);
+    let other = spec.replacen(
+        "active_curve = \"active_fl_upat\"",
+        "active_curve = \"active_fl_opensim_default\"",
+        1,
+    );
+    assert_ne!(other, spec, "test setup");
+    assert_ne!(run("opensim", &other), upat);
     std::fs::remove_dir_all(dir).unwrap();
 }

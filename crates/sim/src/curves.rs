@@ -21,7 +21,9 @@ use crate::error::{Result, SimError};
 use crate::spline::UniformKnots;
 use crate::table::Table;
 
-/// Curve names accepted in `force_length.csv`.
+/// Curve names accepted in `force_length.csv`; a model file names its active and passive
+/// curve among them (`force_model.active_curve`, `force_model.passive_curve`; the first
+/// two are the defaults of [`ForceLengthCurves::load`]).
 pub const CURVE_NAMES: [&str; 3] = [
     "active_fl_upat",
     "passive_fl_upat",
@@ -447,15 +449,14 @@ impl ForceVelocity {
     }
 }
 
-/// The force–length curves of `force_length.csv`.
+/// The force–length curves of `force_length.csv`: the active and the passive curve a
+/// model names.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ForceLengthCurves {
-    /// Active fl, `active_fl_upat` (UPAT EOM parameters).
+    /// Active fl (by default `active_fl_upat`, the UPAT EOM parameters).
     pub active: CurveSpline,
-    /// Passive fp, `passive_fl_upat`.
+    /// Passive fp (by default `passive_fl_upat`).
     pub passive: CurveSpline,
-    /// `active_fl_opensim_default` if present: a plausibility envelope, not EOM.
-    pub active_opensim_default: Option<CurveSpline>,
 }
 
 impl ForceLengthCurves {
@@ -487,18 +488,29 @@ impl ForceLengthCurves {
         Ok(ForceLengthCurves {
             active: build_curve("active fl", &xa, &ya, CurveKind::Active)?,
             passive: build_curve("passive fp", &xp, &yp, CurveKind::Passive)?,
-            active_opensim_default: None,
         })
     }
 
-    /// Loads `force_length.csv` (columns `curve,norm_length,norm_force,force_g_LR,status,source_id`).
+    /// Loads `force_length.csv` (columns `curve,norm_length,norm_force,force_g_LR,status,source_id`)
+    /// with the default curves, `active_fl_upat` and `passive_fl_upat`.
+    ///
+    /// # Errors
+    /// As [`ForceLengthCurves::load_named`].
+    pub fn load(path: &Path) -> Result<Self> {
+        Self::load_named(path, CURVE_NAMES[0], CURVE_NAMES[1])
+    }
+
+    /// Loads `force_length.csv` with the curves named `active` and `passive` (a model's
+    /// `force_model.active_curve` and `force_model.passive_curve`). Every row of the file
+    /// is checked, whichever curve it belongs to.
     ///
     /// # Errors
     /// [`SimError::Io`]/[`SimError::Table`] naming the file (and the row) for a missing
     /// column, an unknown curve name, a non-finite or negative number, or a norm_length
-    /// that does not increase within its curve; [`SimError::Model`] if a UPAT curve is
-    /// missing.
-    pub fn load(path: &Path) -> Result<Self> {
+    /// that does not increase within its curve; [`SimError::Model`] naming the file and
+    /// the curve if a named curve is not among [`CURVE_NAMES`] or not in the file, or a
+    /// named curve cannot be built (fewer than 4 points, all zero).
+    pub fn load_named(path: &Path, active: &str, passive: &str) -> Result<Self> {
         let t = Table::read(
             path,
             &[
@@ -511,15 +523,15 @@ impl ForceLengthCurves {
             ],
             &[],
         )?;
-        Self::from_table(&t)
+        Self::from_table(&t, active, passive)
     }
 
-    /// As [`ForceLengthCurves::load`], from a table already read.
+    /// As [`ForceLengthCurves::load_named`], from a table already read.
     ///
     /// # Errors
-    /// As [`ForceLengthCurves::load`].
-    pub fn from_table(t: &Table) -> Result<Self> {
-        let mut pts: [(Vec<f64>, Vec<f64>); 3] = Default::default();
+    /// As [`ForceLengthCurves::load_named`].
+    pub fn from_table(t: &Table, active: &str, passive: &str) -> Result<Self> {
+        let mut pts: [(Vec<f64>, Vec<f64>); CURVE_NAMES.len()] = Default::default();
         for row in 0..t.len() {
             let name = t.one_of(row, "curve", &CURVE_NAMES)?;
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
@@ -532,7 +544,7 @@ impl ForceLengthCurves {
                     path: t.path().to_path_buf(),
                     location: format!("row {}, column `norm_length`", row + 1),
                     message: format!(
-                        "curve `{name}`: norm_length {x} does not increase (previous {prev})"
+                        "curve `{name}`: norm_length {x:?} does not increase (previous {prev:?})"
                     ),
                 });
             }
@@ -540,21 +552,29 @@ impl ForceLengthCurves {
             pts[c].1.push(y);
         }
         let file = t.path().display().to_string();
-        let get = |c: usize, kind| {
-            let what = format!("{file}: curve `{}`", CURVE_NAMES[c]);
+        let present: Vec<&str> = (0..CURVE_NAMES.len())
+            .filter(|&c| !pts[c].0.is_empty())
+            .map(|c| CURVE_NAMES[c])
+            .collect();
+        let get = |name: &str, kind| {
+            let what = format!("{file}: curve `{name}`");
+            let Some(c) = CURVE_NAMES.iter().position(|n| *n == name) else {
+                return Err(SimError::model(
+                    what,
+                    format!("not a known curve name (known: {})", CURVE_NAMES.join(", ")),
+                ));
+            };
             if pts[c].0.is_empty() {
-                return Err(SimError::model(what, "missing from the file"));
+                return Err(SimError::model(
+                    what,
+                    format!("missing from the file (it has: {})", present.join(", ")),
+                ));
             }
             build_curve(&what, &pts[c].0, &pts[c].1, kind)
         };
         Ok(ForceLengthCurves {
-            active: get(0, CurveKind::Active)?,
-            passive: get(1, CurveKind::Passive)?,
-            active_opensim_default: if pts[2].0.is_empty() {
-                None
-            } else {
-                Some(get(2, CurveKind::Active)?)
-            },
+            active: get(active, CurveKind::Active)?,
+            passive: get(passive, CurveKind::Passive)?,
         })
     }
 
@@ -773,10 +793,27 @@ mod tests {
                 c.fp(x).0
             );
         }
-        let d = c.active_opensim_default.as_ref().unwrap();
+        // a model may name another curve of the file as its active one
+        let d = ForceLengthCurves::load_named(
+            &csv_path(),
+            "active_fl_opensim_default",
+            "passive_fl_upat",
+        )
+        .unwrap();
         for (x, y) in raw("active_fl_opensim_default") {
-            assert!((d.eval(x).0 - y).abs() < 2e-4);
+            assert!((d.fl(x).0 - y).abs() < 2e-4);
         }
+        assert_ne!(d.active, c.active);
+        assert_eq!(d.passive, c.passive);
+        // a name the file does not have, or that no file may have, is refused by name
+        let e = ForceLengthCurves::load_named(&csv_path(), "active_fl_upat", "passive_fl_orbit")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("force_length.csv")
+                && e.contains("`passive_fl_orbit`: not a known curve name"),
+            "{e}"
+        );
     }
 
     /// The power-form evaluation is the same cubic as the B-spline basis combination.

@@ -288,7 +288,11 @@ impl Model {
         let globe = Globe::from_spec(spec)?;
         let radius = globe.radius;
         let fm = &spec.force_model;
-        let curves = ForceLengthCurves::load(&spec.curves_path())?;
+        let curves = ForceLengthCurves::load_named(
+            &spec.curves_path(),
+            &fm.active_curve,
+            &fm.passive_curve,
+        )?;
         let laws = MuscleName::ALL
             .into_iter()
             .map(|m| {

@@ -210,6 +210,11 @@ pub struct LayersSpec {
     pub orbital_layer_inserts_on_pulley: bool,
 }
 
+/// Most control points a strand's belly or tendon may have (`numerics`): the default
+/// model uses 7 and 6; a strand's set-up fits its rest shape with dense matrices of this
+/// size squared, so a mistyped 100000 is refused instead of exhausting memory.
+pub const MAX_CONTROL_POINTS: usize = 200;
+
 /// Force–length and force–velocity model (paper Eq. 3, DESIGN §2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -705,6 +710,20 @@ impl ModelSpec {
         if f.curves_file.trim().is_empty() {
             return Err(v.err("force_model.curves_file", "must name the force-length CSV"));
         }
+        for (field, name) in [
+            ("force_model.active_curve", &f.active_curve),
+            ("force_model.passive_curve", &f.passive_curve),
+        ] {
+            if !crate::curves::CURVE_NAMES.contains(&name.as_str()) {
+                return Err(v.err(
+                    field,
+                    format!(
+                        "`{name}` is not a curve of the force-length CSV format (known: {})",
+                        crate::curves::CURVE_NAMES.join(", ")
+                    ),
+                ));
+            }
+        }
         // coupling, trochlea
         v.scalar(
             "ir_io_coupling.stiffness_gf_per_mm",
@@ -723,23 +742,25 @@ impl ModelSpec {
         )?;
         // numerics
         let n = &self.numerics;
-        if n.belly_control_points < 4 {
-            return Err(v.err(
-                "numerics.belly_control_points",
-                format!(
-                    "{} < 4: a cubic B-spline needs at least 4 control points",
-                    n.belly_control_points
-                ),
-            ));
-        }
-        if n.tendon_control_points < 4 {
-            return Err(v.err(
-                "numerics.tendon_control_points",
-                format!(
-                    "{} < 4: a cubic B-spline needs at least 4 control points",
-                    n.tendon_control_points
-                ),
-            ));
+        for (field, count) in [
+            ("numerics.belly_control_points", n.belly_control_points),
+            ("numerics.tendon_control_points", n.tendon_control_points),
+        ] {
+            if count < 4 {
+                return Err(v.err(
+                    field,
+                    format!("{count} < 4: a cubic B-spline needs at least 4 control points"),
+                ));
+            }
+            if count > MAX_CONTROL_POINTS {
+                return Err(v.err(
+                    field,
+                    format!(
+                        "{count} > {MAX_CONTROL_POINTS}: far finer than the muscle geometry is \
+                         known, and the strands' set-up uses dense matrices of that size squared"
+                    ),
+                ));
+            }
         }
         if !(4..=5).contains(&n.gauss_points_per_span) {
             return Err(v.err(
@@ -1237,6 +1258,16 @@ mod tests {
                 "belly_control_points = 7",
                 "belly_control_points = 3",
                 "numerics.belly_control_points",
+            ),
+            (
+                "belly_control_points = 7",
+                "belly_control_points = 100000",
+                "numerics.belly_control_points",
+            ),
+            (
+                "active_curve = \"active_fl_upat\"",
+                "active_curve = \"active_fl_nope\"",
+                "force_model.active_curve",
             ),
         ];
         for (from, to, field) in cases {

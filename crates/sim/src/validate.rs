@@ -10,34 +10,21 @@ use std::fmt::Write;
 use crate::error::Result;
 use crate::experiment::runner::check_inputs;
 use crate::experiment::{ExperimentDef, ExperimentKind};
+use crate::model::Model;
 use crate::spec::ModelSpec;
 use crate::table::Table;
 
-/// Summary of a model file, after checking that its curves file exists and parses.
+/// Summary of a model file, after compiling it as a run does (its curves file read, the
+/// named curves built, the geometry checked), so that a broken curves file or a curve
+/// name the file lacks fails here rather than in `sim simulate` or `sim run`.
 ///
 /// # Errors
-/// Any error from loading the referenced curves file.
+/// Any error from [`Model::compile`]: the curves file or a curve, named.
 pub fn model_summary(spec: &ModelSpec) -> Result<String> {
+    Model::compile(spec)?;
     let mut s = spec.summary();
     let curves = spec.curves_path();
     let t = Table::read_any(&curves)?;
-    let names = t.distinct("curve")?;
-    for c in [
-        &spec.force_model.active_curve,
-        &spec.force_model.passive_curve,
-    ] {
-        if !names.contains(c) {
-            return Err(crate::SimError::invalid(
-                &spec.path,
-                "force_model",
-                format!(
-                    "curve `{c}` is not in {} (it has: {})",
-                    curves.display(),
-                    names.join(", ")
-                ),
-            ));
-        }
-    }
     let status = t.distinct("status")?;
     let _ = writeln!(
         s,
