@@ -301,7 +301,8 @@ fn same_on_one_and_two_threads(config: &Path, dir: &Path, extra: &[&str]) -> ser
 }
 
 /// `--threads 1` and `--threads 2` give identical results; a run killed after its first
-/// checkpoint and resumed ends with the same θ as one that was not.
+/// checkpoint and resumed (with the config its manifest records) ends with the same θ as
+/// one that was not.
 #[test]
 fn thread_count_and_resume_do_not_change_the_result() {
     let dir = scratch("det");
@@ -330,7 +331,17 @@ fn thread_count_and_resume_do_not_change_the_result() {
     child.kill().unwrap();
     child.wait().unwrap();
     assert!(!killed.join("result.json").exists(), "killed too late");
-    let (ok, log) = fit_pursuit(&config, "--resume", &killed, &["--threads", "2", "--quiet"]);
+    // without --config: the run goes on with the config its manifest records (the twin
+    // config here, not the default one)
+    let (ok, log) = fit(&[
+        "--target",
+        "pursuit",
+        "--resume",
+        killed.to_str().unwrap(),
+        "--threads",
+        "2",
+        "--quiet",
+    ]);
     assert!(ok, "{log}");
     let resumed = result(&killed);
     assert_eq!(thetas(&resumed), thetas(&one));
@@ -519,10 +530,39 @@ fn bad_configs_name_the_field() {
         let (ok, log) = fit_pursuit(&c, "--out", &out, &[]);
         assert!(!ok, "case {i} passed");
         assert!(log.contains(needle), "case {i}: `{needle}` not in: {log}");
+        // the message names the config (it said only `fit config: ...`)
+        assert!(
+            log.contains(&format!("bad{i}.toml")),
+            "case {i}: file not named: {log}"
+        );
         assert!(!out.join("result.json").exists());
     }
     let (ok, log) = fit(&["--target", "saccades"]);
     assert!(!ok && log.contains("unknown target"), "{log}");
+    // options out of range are refused by name before anything runs (an infinite
+    // wall-time budget panicked; 100000 threads hung; 0 starts, threads or evaluations
+    // were taken silently)
+    for (flag, value) in [
+        ("--max-wall-s", "inf"),
+        ("--max-wall-s", "nan"),
+        ("--max-wall-s", "0"),
+        ("--threads", "0"),
+        ("--threads", "100000"),
+        ("--starts", "0"),
+        ("--max-evals", "0"),
+    ] {
+        let out = dir.join("out-flag");
+        let (ok, log) = fit_pursuit(&config, "--out", &out, &[flag, value]);
+        assert!(
+            !ok && log.contains(flag) && !log.contains("panicked"),
+            "{flag} {value}: {log}"
+        );
+        assert!(
+            !out.exists(),
+            "{flag} {value}: {} was created",
+            out.display()
+        );
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -265,7 +265,7 @@ impl FitConfig {
         let mut c: FitConfig =
             toml::from_str(&text).map_err(|e| FitError::file(path, e.to_string()))?;
         c.path = path.to_path_buf();
-        c.check()?;
+        c.check().map_err(|e| e.in_config(path))?;
         Ok(c)
     }
 

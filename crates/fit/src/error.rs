@@ -41,6 +41,19 @@ pub enum FitError {
 pub type Result<T> = std::result::Result<T, FitError>;
 
 impl FitError {
+    /// This error as one of the config file at `path`: a [`FitError::Config`] becomes a
+    /// [`FitError::File`] naming the file and the field (`<path>: field `x`: ...`), so
+    /// that a message says which config is wrong; any other error is returned as it is.
+    pub fn in_config(self, path: &std::path::Path) -> Self {
+        match self {
+            FitError::Config { field, message } => FitError::File {
+                path: path.to_path_buf(),
+                message: format!("field `{field}`: {message}"),
+            },
+            other => other,
+        }
+    }
+
     /// A file error.
     pub fn file(path: &std::path::Path, message: impl Into<String>) -> Self {
         FitError::File {

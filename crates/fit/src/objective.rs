@@ -85,8 +85,12 @@ impl Objective {
     /// and loads the experiments.
     ///
     /// # Errors
-    /// [`FitError`] naming the config field or the file.
+    /// [`FitError`] naming the config file and its field, or the file at fault.
     pub fn new(config: &FitConfig) -> Result<Objective> {
+        Self::build(config).map_err(|e| e.in_config(&config.path))
+    }
+
+    fn build(config: &FitConfig) -> Result<Objective> {
         let base = ModelSpec::load_with_overrides(
             &config.resolve(&config.model),
             config.model_overrides.as_ref(),

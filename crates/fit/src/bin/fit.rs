@@ -25,31 +25,54 @@ struct Cli {
     /// Run directory (default: runs/<target>-<UTC timestamp>, and runs/latest points to it).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Worker threads (results do not depend on it).
-    #[arg(long, default_value_t = 2)]
-    threads: usize,
+    /// Worker threads, 1 to 256 (results do not depend on it).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
+    threads: u16,
     /// Number of starts: the config's defaults plus N-1 Latin-hypercube starts.
-    #[arg(long, default_value_t = 1)]
-    starts: usize,
-    /// Evaluation budget (overrides the config).
-    #[arg(long)]
-    max_evals: Option<usize>,
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    starts: u32,
+    /// Evaluation budget, at least 1 (overrides the config).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    max_evals: Option<u32>,
     /// lm (default), nelder-mead or particle-swarm (overrides the config).
     #[arg(long)]
     solver: Option<String>,
     /// Seed of the Latin-hypercube starts.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Continue the run in this directory from its checkpoints.
+    /// Continue the run in this directory from its checkpoints (with the config its
+    /// manifest records, unless --config is given).
     #[arg(long)]
     resume: Option<PathBuf>,
     /// No per-iteration log lines.
     #[arg(long)]
     quiet: bool,
-    /// Wall-time budget [s]: stop after the iteration that ends past it (nightly jobs; the
-    /// result then depends on the machine's speed).
-    #[arg(long)]
+    /// Wall-time budget [s], finite and > 0: stop after the iteration that ends past it
+    /// (nightly jobs; the result then depends on the machine's speed).
+    #[arg(long, value_parser = positive_seconds)]
     max_wall_s: Option<f64>,
+}
+
+/// A finite number of seconds > 0.
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(_) => Err("expected a finite number of seconds > 0".into()),
+        Err(e) => Err(format!("`{s}`: {e}")),
+    }
+}
+
+/// The config a run directory's `manifest.json` records (`config`), for `--resume`.
+fn manifest_config(dir: &std::path::Path) -> Result<PathBuf, String> {
+    let path = dir.join("manifest.json");
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| format!("{}: nothing to resume: {e}", path.display()))?;
+    let manifest: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| format!("{}: not a manifest: {e}", path.display()))?;
+    manifest["config"]
+        .as_str()
+        .map(PathBuf::from)
+        .ok_or_else(|| format!("{}: no `config` recorded", path.display()))
 }
 
 fn main() -> ExitCode {
@@ -68,11 +91,20 @@ fn main() -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    let config = cli.config.clone().unwrap_or_else(|| {
-        datasets_dir()
+    let config = match (&cli.config, &cli.resume) {
+        (Some(c), _) => c.clone(),
+        // a resumed run goes on with the config it started with
+        (None, Some(dir)) => match manifest_config(dir) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        },
+        (None, None) => datasets_dir()
             .join("fit")
-            .join(format!("{}.toml", target.as_str()))
-    });
+            .join(format!("{}.toml", target.as_str())),
+    };
     let (out, default_out) = match (&cli.resume, &cli.out) {
         (Some(dir), _) => (dir.clone(), false),
         (None, Some(dir)) => (dir.clone(), false),
@@ -88,10 +120,10 @@ fn main() -> ExitCode {
     let opts = RunOptions {
         config,
         out: out.clone(),
-        threads: cli.threads.max(1),
-        starts: cli.starts.max(1),
+        threads: usize::from(cli.threads),
+        starts: cli.starts as usize,
         seed: cli.seed,
-        max_evals: cli.max_evals,
+        max_evals: cli.max_evals.map(|m| m as usize),
         solver,
         quiet: cli.quiet,
         resume: cli.resume.is_some(),
