@@ -232,6 +232,66 @@ fn validate_reads_the_files_the_run_reads() {
         !ok && err.contains("saccade_desired_10.csv") && err.contains("amplitude_deg = 20"),
         "{err}"
     );
+    // every other parameter the experiment states is checked against the trace too
+    // (each was ignored by the run: identical metrics whatever it said)
+    for (from, to, needle) in [
+        (
+            "eta_deg_s = 600.0",
+            "eta_deg_s = 300.0",
+            "not the one these parameters generate",
+        ),
+        (
+            "c_deg = 6.0",
+            "c_deg = 5.0",
+            "not the one these parameters generate",
+        ),
+        (
+            "elevation_deg = 20.0",
+            "elevation_deg = 89.0",
+            "elevation_deg = 89.0",
+        ),
+        (
+            "start_h_deg = 0.0",
+            "start_h_deg = 15.0",
+            "start_h_deg = 15.0",
+        ),
+        ("t_end_ms = 250.0", "t_end_ms = 2500.0", "t_end_ms = 2500.0"),
+        (
+            "onset_threshold_deg_s = 20.0",
+            "onset_threshold_deg_s = 1e6",
+            "experiment.onset_threshold_deg_s",
+        ),
+        (
+            "metric_window_ms = [-20.0, 200.0]",
+            "metric_window_ms = [-20.0, 5000.0]",
+            "reaches outside the trace",
+        ),
+    ] {
+        let wrong = exp.replacen(from, to, 1);
+        assert_ne!(wrong, exp, "test setup: {from}");
+        std::fs::write(&saccade, wrong).unwrap();
+        let (ok, _, err) = validate(&saccade);
+        assert!(!ok && err.contains(needle), "{to}: {err}");
+    }
+    // a trace in milliseconds instead of seconds
+    let trace = dir.join("sylvestre_cullen1999/saccade_desired_10.csv");
+    let text = std::fs::read_to_string(&trace).unwrap();
+    let in_ms: String = text
+        .lines()
+        .map(|l| match l.split_once(',') {
+            Some((t, rest)) if !l.starts_with('#') && t != "t_s" => {
+                format!("{:.1},{rest}\n", t.parse::<f64>().unwrap() * 1e3)
+            }
+            _ => format!("{l}\n"),
+        })
+        .collect();
+    std::fs::write(&trace, in_ms).unwrap();
+    std::fs::write(&saccade, &exp).unwrap();
+    let (ok, _, err) = validate(&saccade);
+    assert!(!ok && err.contains("t_s is in seconds"), "{err}");
+    std::fs::write(&trace, text).unwrap();
+    let (ok, out, err) = validate(&saccade);
+    assert!(ok, "{out}{err}");
 
     // a model file: its curves file is built as the run builds it (a NaN length passed
     // validate before), and a curve it names must be in that file

@@ -443,7 +443,7 @@ impl ExperimentDef {
                 if s.t_end_ms <= s.t_start_ms {
                     return Err(err(
                         "experiment.t_end_ms",
-                        format!("{} <= t_start_ms {}", s.t_end_ms, s.t_start_ms),
+                        format!("{:?} <= t_start_ms {:?}", s.t_end_ms, s.t_start_ms),
                     ));
                 }
                 for (name, x) in [("fr_b", s.fr_b), ("fr_k", s.fr_k), ("fr_r", s.fr_r)] {
@@ -461,6 +461,16 @@ impl ExperimentDef {
                     return Err(err(
                         "experiment.metric_window_ms",
                         format!("[{a:?}, {b:?}]: expected finite start < end"),
+                    ));
+                }
+                if a < s.t_start_ms || b > s.t_end_ms {
+                    return Err(err(
+                        "experiment.metric_window_ms",
+                        format!(
+                            "[{a:?}, {b:?}] reaches outside the trace's [t_start_ms, t_end_ms] = \
+                             [{:?}, {:?}]",
+                            s.t_start_ms, s.t_end_ms
+                        ),
                     ));
                 }
             }

@@ -31,6 +31,7 @@ use crate::spec::MuscleName;
 use crate::state::State;
 use crate::table::{CsvText, Table};
 use crate::track::{Plan, steps_for, track};
+use crate::waveform::DaiSaccade;
 use crate::workspace::Workspace;
 
 /// A desired saccade trace.
@@ -258,12 +259,23 @@ fn pass(
 }
 
 /// The saccade's desired trace (`compare.data`), read and checked against the
-/// experiment: the file as [`DesiredTrace::load`] reads it, and an amplitude within 2 % of
-/// `amplitude_deg`. `sim run` and `sim validate` both read it through here.
+/// experiment, so that every parameter the experiment states is one the trace has.
+/// `sim run` and `sim validate` both read it through here.
+///
+/// Any trace: its amplitude within 2 % of `amplitude_deg`, its first sample within
+/// [`START_TOLERANCE_DEG`] of (`start_h_deg`, `elevation_deg`), and its first and last
+/// times within [`TIME_TOLERANCE_MS`] of `t_start_ms` and `t_end_ms` (a trace in
+/// milliseconds is refused here). A MODELLED trace must moreover be the one its
+/// parameters generate (`sim generate saccade`: the Dai waveform of `amplitude_deg`,
+/// `eta_deg_s`, `c_deg` from `start_h_deg`, onset at `onset_threshold_deg_s`, on the
+/// trace's own sample interval) to the file's printing precision
+/// ([`MODELLED_TOLERANCE_DEG`] in position, ten times that in deg/s of velocity); a
+/// measured or digitised trace has no waveform parameters to agree with.
 ///
 /// # Errors
 /// [`SimError::Invalid`] without `compare.data`; as [`DesiredTrace::load`]; a
-/// [`SimError::Table`] naming the file and column `h_deg` for an amplitude that disagrees.
+/// [`SimError::Table`] naming the file, the column and the experiment field it
+/// disagrees with.
 pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace> {
     let path = def.data_path().ok_or_else(|| {
         SimError::invalid(
@@ -273,20 +285,129 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
         )
     })?;
     let desired = DesiredTrace::load(&path)?;
+    let disagrees = |column: &str, message: String| SimError::Table {
+        path: path.clone(),
+        location: format!("column `{column}`"),
+        message,
+    };
     let n = desired.h_deg.len();
     let amplitude = desired.h_deg[n - 1] - desired.h_deg[0];
     if (amplitude - s.amplitude_deg).abs() > 0.02 * s.amplitude_deg {
-        return Err(SimError::Table {
-            path,
-            location: "column `h_deg`".into(),
-            message: format!(
-                "the trace moves {amplitude:.3} deg; the experiment says amplitude_deg = {}",
+        return Err(disagrees(
+            "h_deg",
+            format!(
+                "the trace moves {amplitude:.3} deg; the experiment says amplitude_deg = {:?}",
                 s.amplitude_deg
             ),
-        });
+        ));
+    }
+    for (column, first, field, value) in [
+        ("h_deg", desired.h_deg[0], "start_h_deg", s.start_h_deg),
+        ("v_deg", desired.v_deg[0], "elevation_deg", s.elevation_deg),
+    ] {
+        if (first - value).abs() > START_TOLERANCE_DEG {
+            return Err(disagrees(
+                column,
+                format!(
+                    "the trace starts at {first:.3} deg; the experiment says {field} = {value:?}"
+                ),
+            ));
+        }
+    }
+    for (at, t_s, field, value) in [
+        ("first", desired.t_s[0], "t_start_ms", s.t_start_ms),
+        ("last", desired.t_s[n - 1], "t_end_ms", s.t_end_ms),
+    ] {
+        if (t_s * 1e3 - value).abs() > TIME_TOLERANCE_MS {
+            return Err(disagrees(
+                "t_s",
+                format!(
+                    "the {at} sample is at {t_s:?} s; the experiment says {field} = {value:?} \
+                     (t_s is in seconds from onset)"
+                ),
+            ));
+        }
+    }
+    if desired.status == "MODELLED" {
+        let dt_ms = (desired.t_s[1] - desired.t_s[0]) * 1e3;
+        // (the waveform's own refusals, e.g. a threshold above the peak velocity, name
+        // the experiment's field)
+        let in_experiment = |e: SimError| match e {
+            SimError::Invalid { field, message, .. } => {
+                let field = match field.as_str() {
+                    "start_deg" => "start_h_deg",
+                    "threshold_deg_s" => "onset_threshold_deg_s",
+                    other => other,
+                };
+                SimError::invalid(&def.path, format!("experiment.{field}"), message)
+            }
+            other => other,
+        };
+        let generated = DaiSaccade::new(s.amplitude_deg, s.eta_deg_s, s.c_deg, s.start_h_deg)
+            .and_then(|w| w.trace(s.onset_threshold_deg_s, s.t_start_ms, s.t_end_ms, dt_ms))
+            .map_err(in_experiment)?;
+        let field_list = "amplitude_deg, eta_deg_s, c_deg, start_h_deg, onset_threshold_deg_s";
+        if generated.len() != n {
+            return Err(disagrees(
+                "t_s",
+                format!(
+                    "{n} samples, where the experiment's waveform ({field_list}, t_start_ms, \
+                     t_end_ms) on the trace's {dt_ms:.3} ms grid has {}",
+                    generated.len()
+                ),
+            ));
+        }
+        for (k, g) in generated.iter().enumerate() {
+            let checks = [
+                ("t_s", desired.t_s[k] * 1e3, g.t_ms, TIME_TOLERANCE_MS),
+                (
+                    "h_deg",
+                    desired.h_deg[k],
+                    g.position_deg,
+                    MODELLED_TOLERANCE_DEG,
+                ),
+                (
+                    "h_vel_deg_s",
+                    desired.h_vel_deg_s[k],
+                    g.velocity_deg_s,
+                    10.0 * MODELLED_TOLERANCE_DEG,
+                ),
+                (
+                    "v_deg",
+                    desired.v_deg[k],
+                    s.elevation_deg,
+                    START_TOLERANCE_DEG,
+                ),
+            ];
+            for (column, file, model, tol) in checks {
+                if (file - model).abs() > tol {
+                    return Err(SimError::Table {
+                        path: path.clone(),
+                        location: format!("row {}, column `{column}`", k + 1),
+                        message: format!(
+                            "{file:?} in a MODELLED trace, where the experiment's waveform \
+                             ({field_list}, elevation_deg) gives {model:.6}: the trace is not \
+                             the one these parameters generate (`sim generate saccade`)"
+                        ),
+                    });
+                }
+            }
+        }
     }
     Ok(desired)
 }
+
+/// How far a trace's first sample may lie from the experiment's start position
+/// (`start_h_deg`, `elevation_deg`) \[deg\]: a fixation, not a generator's precision.
+pub const START_TOLERANCE_DEG: f64 = 0.5;
+
+/// How far a trace's first and last times may lie from `t_start_ms` and `t_end_ms`
+/// \[ms\]: half the shipped traces' 1 ms sample interval.
+pub const TIME_TOLERANCE_MS: f64 = 0.5;
+
+/// How far a MODELLED trace's positions may lie from the waveform its experiment's
+/// parameters generate \[deg\]: the files print 6 decimals of position and 4 of velocity.
+pub const MODELLED_TOLERANCE_DEG: f64 = 1e-4;
 
 /// Runs the saccade experiment.
 ///
