@@ -139,3 +139,59 @@ fn a_bad_activation_file_is_named_and_nothing_is_written() {
     assert!(!out.join("trajectory.csv").exists());
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// A duration that is not a whole number of steps, a step above 10 ms, more than 10⁸
+/// steps, or recording every 0 steps is refused before anything is written (they ran:
+/// 0 steps and a header-only table, a run past the duration its summary reported, a
+/// 0.5 s step with forces above F_max, or a run that would not end).
+#[test]
+fn run_lengths_are_whole_bounded_numbers_of_steps() {
+    let dir = scratch("lengths");
+    let out = dir.join("out");
+    for (args, needle) in [
+        (
+            ["--duration", "1e-9", "--dt", "0.001"],
+            "not a whole number of time steps",
+        ),
+        (
+            ["--duration", "0.01", "--dt", "0.003"],
+            "not a whole number of time steps",
+        ),
+        (["--duration", "1", "--dt", "0.5"], "larger than 0.01 s"),
+        (["--duration", "1e300", "--dt", "0.001"], "more than 1e8"),
+        (["--duration", "0.01", "--every", "0"], "every 0 steps"),
+    ] {
+        let mut a = vec![
+            "simulate",
+            "--model",
+            "datasets/orbit/human_right.toml",
+            "--activations",
+            "primary",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend(args);
+        let (ok, err) = sim(&a);
+        assert!(!ok && err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?}: {} was created", out.display());
+    }
+    // a whole number of steps runs, and ends where its summary says
+    let (ok, err) = sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        "primary",
+        "--duration",
+        "0.0015",
+        "--dt",
+        "0.0005",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let last = csv.lines().last().unwrap();
+    assert!(last.starts_with("0.0015,"), "{last}");
+    std::fs::remove_dir_all(dir).unwrap();
+}

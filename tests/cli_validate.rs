@@ -111,6 +111,10 @@ fn validate_broken_experiment_names_the_field() {
             "max_settle_s = 0.5",
             "experiment.max_settle_s",
         ),
+        // runs that would not end: more than 1e8 steps in all (they passed validate and
+        // then ran for days)
+        ("dt_s = 0.001", "dt_s = 1e-12", "more than 1e8"),
+        ("max_settle_s = 10.0", "max_settle_s = 1e9", "more than 1e8"),
     ] {
         assert!(text.contains(from), "{from}");
         std::fs::write(&p, text.replacen(from, to, 1)).unwrap();

@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, SimError};
 use crate::spec::MuscleName;
+use crate::track::{MAX_STEPS, MAX_TIME_STEP_S};
 
 /// Settings of the innervation QP (paper Eq. 4–6, DESIGN §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -139,6 +140,16 @@ impl GazeGrid {
         self.v_deg
             .iter()
             .flat_map(|&v| self.h_deg.iter().map(move |&h| (h, v)))
+    }
+
+    /// Number of gazes.
+    pub fn len(&self) -> usize {
+        self.h_deg.len() * self.v_deg.len()
+    }
+
+    /// Whether the grid has no gaze.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 }
 
@@ -315,12 +326,12 @@ impl ExperimentDef {
             return Err(err("name", "must not be empty".into()));
         }
         positive("dt_s", self.dt_s)?;
-        if self.dt_s > 0.01 {
+        if self.dt_s > MAX_TIME_STEP_S {
             return Err(err(
                 "dt_s",
                 format!(
-                    "{} s: larger than 10 ms; the plant is validated at 1 ms",
-                    self.dt_s
+                    "{:?} s: larger than {:?} s; the plant is validated at 1 ms",
+                    self.dt_s, MAX_TIME_STEP_S
                 ),
             ));
         }
@@ -491,6 +502,31 @@ impl ExperimentDef {
                 positive("experiment.settle_s", m.settle_s)?;
             }
         }
+        // the whole run, all its parts: at most MAX_STEPS steps
+        let steps = self.simulated_s() / self.dt_s;
+        if steps.is_nan() || steps > MAX_STEPS {
+            return Err(err(
+                "experiment",
+                format!(
+                    "{steps:.3e} steps of dt_s = {:?} s in all ({:.3e} s simulated): more than \
+                     {MAX_STEPS:e}; check the durations, the grid and dt_s",
+                    self.dt_s,
+                    self.simulated_s()
+                ),
+            ));
+        }
         Ok(())
+    }
+
+    /// The simulated time of the whole experiment at most \[s\]: the settling and the
+    /// movement of a pursuit, the fixation and both runs of a saccade, each grid point's
+    /// fixation (and, for the SOP, its palsy run to rest at most).
+    pub fn simulated_s(&self) -> f64 {
+        match &self.experiment {
+            ExperimentKind::Pursuit(p) => p.settle_s + p.duration_s,
+            ExperimentKind::Saccade(s) => s.settle_s + 2.0 * (s.t_end_ms - s.t_start_ms) * 1e-3,
+            ExperimentKind::Sop(s) => s.grid.len() as f64 * (s.settle_s + s.max_settle_s),
+            ExperimentKind::InnervationMaps(m) => m.grid.len() as f64 * m.settle_s,
+        }
     }
 }

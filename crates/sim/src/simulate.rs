@@ -17,6 +17,7 @@ use crate::spline;
 use crate::state::State;
 use crate::step::{StepInput, step};
 use crate::table::{CsvText, Table};
+use crate::track::{MAX_STEPS, MAX_TIME_STEP_S};
 use crate::units::{DEG, GF, MM};
 use crate::workspace::Workspace;
 
@@ -132,6 +133,37 @@ pub fn simulate(
             format!("duration {duration_s:?} s must be finite and > 0"),
         ));
     }
+    let h = model.opt.h;
+    if h > MAX_TIME_STEP_S {
+        return Err(SimError::model(
+            "simulate",
+            format!(
+                "time step {h:?} s is larger than {MAX_TIME_STEP_S:?} s; the plant is validated at 1 ms"
+            ),
+        ));
+    }
+    // a whole number of steps, at least one, so that the run ends at the duration asked
+    let steps = (duration_s / h).round();
+    if steps < 1.0 || (steps * h - duration_s).abs() > 1e-9 * duration_s.max(h) {
+        return Err(SimError::model(
+            "simulate",
+            format!("duration {duration_s:?} s is not a whole number of time steps of {h:?} s"),
+        ));
+    }
+    if steps > MAX_STEPS {
+        return Err(SimError::model(
+            "simulate",
+            format!(
+                "duration {duration_s:?} s is {steps:.3e} steps of {h:?} s, more than {MAX_STEPS:e}"
+            ),
+        ));
+    }
+    if record_every == 0 {
+        return Err(SimError::model(
+            "simulate",
+            "recording every 0 steps: expected every N >= 1 steps",
+        ));
+    }
     let mut state = State::primary(model);
     let mut ws = Workspace::new(model)?;
     let mut header = vec![
@@ -159,8 +191,8 @@ pub fn simulate(
     )];
     let banner_refs: Vec<&str> = banner.iter().map(String::as_str).collect();
     let mut csv = CsvText::new(&banner_refs, &header_refs);
-    let n = (duration_s / model.opt.h).round() as usize;
-    let every = record_every.max(1);
+    let n = steps as usize;
+    let every = record_every;
     let t0 = Instant::now();
     let mut max_violation = 0.0_f64;
     // pulley positions along their axes in the primary state, the zero of the column

@@ -200,6 +200,17 @@ pub fn hold_until_rest(
     })
 }
 
+/// Most steps one command may take (`sim simulate`, and one experiment in all its
+/// parts): 10⁸ steps, about 28 hours of eye movement at 1 ms and 1.5 to 2 hours of
+/// computing. A larger count is a mistyped duration or time step, refused by name rather
+/// than run for days.
+pub const MAX_STEPS: f64 = 1e8;
+
+/// The largest time step a model file's run may take (`dt_s`, `sim simulate --dt`)
+/// \[s\]: the plant is validated at 1 ms and the saccades run at 0.5 ms; the library's
+/// [`Model::with_time_step`] takes any, for tests of larger steps.
+pub const MAX_TIME_STEP_S: f64 = 0.01;
+
 /// Number of steps of `model` covering `duration_s` (at least one).
 pub fn steps_for(model: &Model, duration_s: f64) -> usize {
     (duration_s / model.opt.h).round().max(1.0) as usize
