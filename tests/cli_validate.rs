@@ -115,6 +115,12 @@ fn validate_broken_experiment_names_the_field() {
         // then ran for days)
         ("dt_s = 0.001", "dt_s = 1e-12", "more than 1e8"),
         ("max_settle_s = 10.0", "max_settle_s = 1e9", "more than 1e8"),
+        // a comparison the SOP does not make (it was ignored)
+        (
+            "[experiment]",
+            "[compare]\ndata = \"broken.toml\"\nmetrics = [\"mpd_percent\"]\n\n[experiment]",
+            "a sop experiment compares with no data",
+        ),
     ] {
         assert!(text.contains(from), "{from}");
         std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
@@ -223,6 +229,55 @@ fn validate_reads_the_files_the_run_reads() {
         "{err}"
     );
     std::fs::write(&stretch, &text).unwrap();
+
+    // the pursuit's own settings against its data and its kind (each ran before, with
+    // metrics that silently left the muscle, segment or field out)
+    let pursuit_text = std::fs::read_to_string(&pursuit).unwrap();
+    for (from, to, needle) in [
+        (
+            "amplitude_deg = 20.0",
+            "amplitude_deg = 170.0",
+            "experiment.amplitude_deg",
+        ),
+        (
+            "segments = [\"anterior\", \"middle\", \"posterior\"]",
+            "segments = [\"front\"]",
+            "experiment.segments",
+        ),
+        (
+            "muscles = [\"LR\", \"MR\"]",
+            "muscles = [\"LR\", \"SR\"]",
+            "LR and MR only",
+        ),
+        (
+            "metrics = [\"mpd_percent\", \"rms_sd_residual\"]",
+            "metrics = [\"bogus\"]",
+            "`bogus` is not a metric",
+        ),
+        (
+            "frame_interval_s = 0.070",
+            "frame_interval_s = 0.035",
+            "column `t_s`",
+        ),
+    ] {
+        let wrong = pursuit_text.replacen(from, to, 1);
+        assert_ne!(wrong, pursuit_text, "test setup: {from}");
+        std::fs::write(&pursuit, wrong).unwrap();
+        let (ok, _, err) = validate(&pursuit);
+        assert!(!ok && err.contains(needle), "{to}: {err}");
+    }
+    std::fs::write(&pursuit, &pursuit_text).unwrap();
+    let no_mr: String = text
+        .lines()
+        .filter(|l| !l.starts_with("MR,"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    std::fs::write(&stretch, no_mr).unwrap();
+    let (ok, _, err) = validate(&pursuit);
+    assert!(!ok && err.contains("no rows for MR anterior"), "{err}");
+    std::fs::write(&stretch, &text).unwrap();
+    let (ok, out, err) = validate(&pursuit);
+    assert!(ok, "{out}{err}");
 
     // the saccade's trace belongs to another amplitude
     let (ok, out, err) = validate(&saccade);

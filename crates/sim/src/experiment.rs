@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, SimError};
 use crate::spec::MuscleName;
+use crate::stretch::Segment;
 use crate::track::{MAX_STEPS, MAX_TIME_STEP_S};
 
 /// Settings of the innervation QP (paper Eq. 4–6, DESIGN §5).
@@ -203,6 +204,26 @@ pub enum ExperimentKind {
     Sop(SopDef),
     /// Innervation maps (Fig. 5).
     InnervationMaps(MapsDef),
+}
+
+impl ExperimentKind {
+    /// The metrics of `metrics.json` that compare the run with its data, by kind (what
+    /// `compare.metrics` may name); none for the kinds that compare with no data.
+    pub fn compared_metrics(&self) -> &'static [&'static str] {
+        match self {
+            ExperimentKind::Pursuit(_) => {
+                &["mpd_percent", "rms_sd_residual", "max_tracking_error_deg"]
+            }
+            ExperimentKind::Saccade(_) => &[
+                "position_rmse_deg",
+                "vertical_rmse_deg",
+                "velocity_rmse_deg_s",
+                "peak_velocity_diff_deg_s",
+                "max_torsion_error_deg",
+            ],
+            ExperimentKind::Sop(_) | ExperimentKind::InnervationMaps(_) => &[],
+        }
+    }
 }
 
 /// A complete experiment file.
@@ -402,6 +423,15 @@ impl ExperimentDef {
         match &self.experiment {
             ExperimentKind::Pursuit(p) => {
                 positive("experiment.amplitude_deg", p.amplitude_deg)?;
+                if p.amplitude_deg > 45.0 {
+                    return Err(err(
+                        "experiment.amplitude_deg",
+                        format!(
+                            "{:?} deg: beyond the +/-45 deg oculomotor range",
+                            p.amplitude_deg
+                        ),
+                    ));
+                }
                 positive("experiment.duration_s", p.duration_s)?;
                 positive("experiment.frame_interval_s", p.frame_interval_s)?;
                 non_negative("experiment.settle_s", p.settle_s)?;
@@ -429,10 +459,16 @@ impl ExperimentDef {
                         format!("{m}: only the recti have a global-layer belly to split"),
                     ));
                 }
-                if p.segments.is_empty() {
+                // the thirds of the paper and of the stretch tables, anterior to posterior
+                let thirds: Vec<&str> = Segment::ALL.iter().map(|s| s.as_str()).collect();
+                if p.segments != thirds {
                     return Err(err(
                         "experiment.segments",
-                        "name at least one segment".into(),
+                        format!(
+                            "{:?}: expected {thirds:?}, the three equal thirds of the path in \
+                             primary position that the stretch tables and the paper's metric use",
+                            p.segments
+                        ),
                     ));
                 }
                 if p.stretch_reference != "frame1" {
@@ -500,6 +536,26 @@ impl ExperimentDef {
             ExperimentKind::InnervationMaps(m) => {
                 grid("experiment.grid", &m.grid)?;
                 positive("experiment.settle_s", m.settle_s)?;
+            }
+        }
+        // the comparison: only for a kind that compares, with metrics its runner writes
+        if let Some(c) = &self.compare {
+            let known = self.experiment.compared_metrics();
+            if known.is_empty() {
+                return Err(err(
+                    "compare",
+                    format!("a {} experiment compares with no data", self.kind_name()),
+                ));
+            }
+            if let Some(m) = c.metrics.iter().find(|m| !known.contains(&m.as_str())) {
+                return Err(err(
+                    "compare.metrics",
+                    format!(
+                        "`{m}` is not a metric of a {} run (it writes: {})",
+                        self.kind_name(),
+                        known.join(", ")
+                    ),
+                ));
             }
         }
         // the whole run, all its parts: at most MAX_STEPS steps

@@ -162,14 +162,67 @@ fn segment_lengths(q: &[nalgebra::Vector3<f64>], u: &[f64]) -> Result<Vec<f64>> 
 }
 
 /// The pursuit's comparison data (`compare.data`), if it has any, read and checked as
-/// [`StretchTable::load`] does. `sim run` and `sim validate` both read it through here.
+/// [`StretchTable::load`] does, and against the experiment: every muscle it tracks has
+/// data for every segment (a muscle without data would drop out of the metrics
+/// unnoticed), and every data row's time is its frame's time in the protocol
+/// (frame k at (k − 1)·`frame_interval_s`, within half an interval) and within its
+/// `n_frames`. `sim run` and `sim validate` both read it through here.
 ///
 /// # Errors
-/// As [`StretchTable::load`], naming the file and the row and column.
-pub fn load_data(def: &ExperimentDef) -> Result<Option<StretchTable>> {
-    def.data_path()
-        .map(|path| StretchTable::load(&path))
-        .transpose()
+/// As [`StretchTable::load`], naming the file and the row and column; a
+/// [`SimError::Table`] naming the file for a tracked muscle or segment without data,
+/// or a row whose frame or time disagrees with the protocol.
+pub fn load_data(def: &ExperimentDef, p: &PursuitDef) -> Result<Option<StretchTable>> {
+    let Some(path) = def.data_path() else {
+        return Ok(None);
+    };
+    let table = StretchTable::load(&path)?;
+    for &m in &p.muscles {
+        let muscle = HorizontalRectus::parse(m.as_str()).ok_or_else(|| SimError::Table {
+            path: path.clone(),
+            location: "column `muscle`".into(),
+            message: format!("the experiment tracks {m}, and a stretch table holds LR and MR only"),
+        })?;
+        for seg in &p.segments {
+            let segment = Segment::parse(seg).unwrap_or(Segment::Anterior);
+            if table.series(muscle, segment).is_empty() {
+                return Err(SimError::Table {
+                    path: path.clone(),
+                    location: "column `segment`".into(),
+                    message: format!(
+                        "no rows for {muscle} {segment}, which the experiment tracks \
+                         (experiment.muscles, experiment.segments)"
+                    ),
+                });
+            }
+        }
+    }
+    for (k, r) in table.rows().iter().enumerate() {
+        let t_frame = (r.frame as f64 - 1.0) * p.frame_interval_s;
+        let location = |c: &str| format!("row {}, column `{c}`", k + 1);
+        if r.frame > p.n_frames {
+            return Err(SimError::Table {
+                path: path.clone(),
+                location: location("frame"),
+                message: format!(
+                    "frame {} is past the experiment's n_frames = {}",
+                    r.frame, p.n_frames
+                ),
+            });
+        }
+        if (r.t_s - t_frame).abs() > 0.5 * p.frame_interval_s {
+            return Err(SimError::Table {
+                path: path.clone(),
+                location: location("t_s"),
+                message: format!(
+                    "{:?} s, where frame {} of the experiment's protocol is at {t_frame:?} s \
+                     (frame_interval_s = {:?})",
+                    r.t_s, r.frame, p.frame_interval_s
+                ),
+            });
+        }
+    }
+    Ok(Some(table))
 }
 
 /// Runs the pursuit experiment.
@@ -177,7 +230,7 @@ pub fn load_data(def: &ExperimentDef) -> Result<Option<StretchTable>> {
 /// # Errors
 /// [`SimError`] from loading the data, the fixation or a step (naming the step and time).
 pub fn run(model: &Model, def: &ExperimentDef, p: &PursuitDef) -> Result<PursuitResult> {
-    let data = load_data(def)?;
+    let data = load_data(def, p)?;
     let protocol = PursuitProtocol::new(
         p.amplitude_deg,
         p.duration_s,

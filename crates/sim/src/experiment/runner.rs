@@ -61,8 +61,8 @@ fn compile_spec(def: &ExperimentDef, spec: &ModelSpec) -> Result<Model> {
 pub fn check_inputs(def: &ExperimentDef, spec: &ModelSpec) -> Result<Model> {
     let model = compile_spec(def, spec)?;
     match &def.experiment {
-        ExperimentKind::Pursuit(_) => {
-            pursuit::load_data(def)?;
+        ExperimentKind::Pursuit(p) => {
+            pursuit::load_data(def, p)?;
         }
         ExperimentKind::Saccade(s) => {
             saccade::load_desired(def, s)?;
