@@ -155,6 +155,91 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// A damaged table (a short row, or no rows after its header) is refused, naming the
+/// file and line, and not drawn (polars read the missing cells as NaN and the figure was
+/// drawn); a report that could draw nothing leaves no report folder. Comparing runs with
+/// no score in common says so (it said "no regression"), and a tolerance that is not a
+/// finite number >= 0 is refused (NaN hid every regression).
+#[test]
+fn damaged_tables_and_empty_comparisons_are_said() {
+    let dir = scratch("damaged");
+    let maps = dir.join("maps");
+    run_experiment(
+        "innervation_maps.toml",
+        &maps,
+        Some((vec![-10.0, 10.0], vec![0.0])),
+    );
+    let table = maps.join("maps.csv");
+    let text = std::fs::read_to_string(&table).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let last = lines.len();
+    let short_row: String = lines[..last - 1]
+        .iter()
+        .map(|l| format!("{l}\n"))
+        .chain(std::iter::once(format!(
+            "{}\n",
+            lines[last - 1]
+                .splitn(4, ',')
+                .take(3)
+                .collect::<Vec<_>>()
+                .join(",")
+        )))
+        .collect();
+    let header_only: String = lines
+        .iter()
+        .take_while(|l| l.starts_with('#'))
+        .chain(lines.iter().find(|l| !l.starts_with('#')))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    for (damaged, needle) in [
+        (short_row, format!("line {last} has 3 cells")),
+        (header_only, "has a header and no rows".to_string()),
+    ] {
+        std::fs::write(&table, damaged).unwrap();
+        let (ok, log) = report(&maps);
+        assert!(
+            !ok && log.contains("maps.csv") && log.contains(&needle),
+            "{log}"
+        );
+        assert!(
+            !maps.join("report").exists(),
+            "an empty report folder was left"
+        );
+    }
+    std::fs::write(&table, &text).unwrap();
+
+    let sop = dir.join("sop");
+    run_experiment("sop.toml", &sop, Some((vec![-10.0, 10.0], vec![-10.0])));
+    let compare = |tolerance: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_report"))
+            .arg(&sop)
+            .args([
+                "--compare-with",
+                maps.to_str().unwrap(),
+                "--tolerance",
+                tolerance,
+            ])
+            .current_dir(root())
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned()
+                + &String::from_utf8_lossy(&out.stderr),
+        )
+    };
+    let (ok, log) = compare("0.05");
+    assert!(
+        ok && log.contains("nothing compared") && !log.contains("no regression"),
+        "{log}"
+    );
+    for bad in ["nan", "inf"] {
+        let (ok, log) = compare(bad);
+        assert!(!ok && log.contains("--tolerance"), "{bad}: {log}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 /// A SOP gaze whose palsy run did not come to rest (its status in `sop.csv`) is drawn in
 /// vermillion and labelled, the others in blue: the figure of a run whose every gaze is
 /// at rest has no vermillion pixel, the same run with one row marked not at rest has.

@@ -18,11 +18,42 @@ pub struct Frame {
 impl Frame {
     /// Reads a CSV with a header and `#` comment lines.
     ///
+    /// Every row must have the header's number of cells and the table at least one row:
+    /// an empty cell reads as NaN (a failed grid point), but a short row or a table cut
+    /// after its header is a damaged file, which polars would read as NaN too (and the
+    /// figure be drawn from it).
+    ///
     /// # Errors
-    /// Naming the file, if it is missing or not a CSV.
+    /// Naming the file, if it is missing, not a CSV, has no rows, or has a row (named by
+    /// its line) with another number of cells than its header.
     pub fn read(path: &Path) -> Result<Frame> {
         if !path.is_file() {
             return Err(anyhow!("{} does not exist", path.display()));
+        }
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| anyhow!("{} cannot be read: {e}", path.display()))?;
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.starts_with('#') && !l.trim().is_empty());
+        let Some((_, header)) = lines.next() else {
+            return Err(anyhow!("{} has no header", path.display()));
+        };
+        let width = cells(header);
+        let mut rows = 0;
+        for (i, line) in lines {
+            let n = cells(line);
+            if n != width {
+                return Err(anyhow!(
+                    "{}: line {} has {n} cells, the header {width} (a truncated or damaged table)",
+                    path.display(),
+                    i + 1
+                ));
+            }
+            rows += 1;
+        }
+        if rows == 0 {
+            return Err(anyhow!("{} has a header and no rows", path.display()));
         }
         let df = CsvReadOptions::default()
             .with_has_header(true)
@@ -101,6 +132,20 @@ impl Frame {
             .map_err(|e| anyhow!("{}: column `{col}`: {e}", self.path.display()))?;
         Ok(ca.iter().map(|v| v.unwrap_or("").to_string()).collect())
     }
+}
+
+/// The number of cells of a CSV line: its commas outside double quotes, plus one.
+fn cells(line: &str) -> usize {
+    let mut quoted = false;
+    1 + line
+        .chars()
+        .filter(|&c| {
+            if c == '"' {
+                quoted = !quoted;
+            }
+            c == ',' && !quoted
+        })
+        .count()
 }
 
 /// Reads a JSON file.

@@ -543,6 +543,7 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
         ));
     }
     let out = run_dir.join("report");
+    let created = !out.exists();
     std::fs::create_dir_all(&out).map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
     let mut page = Page {
         html: String::new(),
@@ -566,6 +567,10 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
         "Experiment report"
     };
     if page.figures.is_empty() {
+        // leave no empty report folder behind (one that was there stays)
+        if created {
+            let _ = std::fs::remove_dir_all(&out);
+        }
         return Err(anyhow!(
             "nothing could be drawn from {}: {}",
             run_dir.display(),
@@ -668,9 +673,17 @@ pub struct Comparison {
 /// exceeds the previous value by more than `tolerance` (relative) — all scores are
 /// lower-is-better.
 ///
+/// When the two have no score in common (runs of another kind or target), the line says
+/// that nothing was compared.
+///
 /// # Errors
-/// If either directory has no readable scores.
+/// If either directory has no readable scores, or `tolerance` is not finite and >= 0.
 pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Result<Comparison> {
+    if !(tolerance.is_finite() && tolerance >= 0.0) {
+        return Err(anyhow!(
+            "tolerance {tolerance:?}: expected a finite relative worsening >= 0"
+        ));
+    }
     let now = scores(run_dir)?;
     let first = now
         .first()
@@ -712,7 +725,11 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
         ),
         _ => first,
     };
-    let tail = if regressions.is_empty() {
+    let tail = if compared == 0 {
+        // (runs of another kind or target: saying "no regression" would claim a check
+        // that was not made)
+        "nothing compared: no score in common (another kind of run or fit target)".to_string()
+    } else if regressions.is_empty() {
         format!("no regression beyond {:.0} %", tolerance * 100.0)
     } else {
         format!(

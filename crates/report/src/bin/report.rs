@@ -21,9 +21,18 @@ struct Cli {
     /// Print the one-line score summary even without an earlier run.
     #[arg(long)]
     summary: bool,
-    /// Relative worsening of a score that counts as a regression.
-    #[arg(long, default_value_t = 0.05)]
+    /// Relative worsening of a score that counts as a regression (finite, >= 0).
+    #[arg(long, default_value_t = 0.05, value_parser = relative_tolerance)]
     tolerance: f64,
+}
+
+/// A finite number >= 0.
+fn relative_tolerance(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        Ok(_) => Err("expected a finite relative worsening >= 0".into()),
+        Err(e) => Err(format!("`{s}`: {e}")),
+    }
 }
 
 fn main() -> ExitCode {
