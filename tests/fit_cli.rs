@@ -488,6 +488,9 @@ fn particle_swarm_is_seeded_and_thread_independent() {
 }
 
 /// Bad configs and targets fail with a message naming the field, and write no result.
+/// The `[coupling]` fields besides `elevations_deg`, at the shipped values.
+const COUPLING_REST: &str = "target_ratio = 0.5\ntolerance = 0.05\nsettle_s = 0.5\n";
+
 #[test]
 fn bad_configs_name_the_field() {
     let dir = scratch("bad");
@@ -514,6 +517,23 @@ fn bad_configs_name_the_field() {
         (
             base.replace("max_iters = 8", "max_iters = 8\nparticles = 1"),
             "particles",
+        ),
+        // refused when the config is read (they failed at the first evaluation as
+        // "no start had a successful evaluation", or were taken)
+        (
+            base.replace("max_iters = 8", "max_iters = 0"),
+            "field `max_iters`",
+        ),
+        (
+            format!("{base}\n[coupling]\nelevations_deg = [-80.0, 80.0]\n{COUPLING_REST}"),
+            "coupling.elevations_deg",
+        ),
+        (
+            format!(
+                "{base}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",
+                COUPLING_REST.replace("target_ratio = 0.5", "target_ratio = nan")
+            ),
+            "coupling.target_ratio",
         ),
         (
             base.replace(

@@ -312,6 +312,9 @@ impl FitConfig {
         if self.max_evals == 0 {
             return Err(bad("max_evals", "must be at least 1".into()));
         }
+        if self.max_iters == 0 {
+            return Err(bad("max_iters", "must be at least 1".into()));
+        }
         for (f, x) in [
             ("fd_step", self.fd_step),
             ("ftol", self.ftol),
@@ -332,21 +335,29 @@ impl FitConfig {
             }
         }
         let s = &self.saccade;
-        if !(s.position_scale_deg > 0.0
-            && s.velocity_scale_deg_s > 0.0
-            && s.sample_interval_s > 0.0
-            && s.sample_interval_s.is_finite())
-        {
+        let c = &self.coupling;
+        for (f, x) in [
+            ("saccade.position_scale_deg", s.position_scale_deg),
+            ("saccade.velocity_scale_deg_s", s.velocity_scale_deg_s),
+            ("saccade.sample_interval_s", s.sample_interval_s),
+            ("coupling.tolerance", c.tolerance),
+            ("coupling.settle_s", c.settle_s),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(bad(f, format!("{x:?}: expected a finite value > 0")));
+            }
+        }
+        if !c.target_ratio.is_finite() {
             return Err(bad(
-                "saccade",
-                "position_scale_deg, velocity_scale_deg_s and sample_interval_s must be > 0".into(),
+                "coupling.target_ratio",
+                format!("{:?} is not a finite number", c.target_ratio),
             ));
         }
-        let c = &self.coupling;
-        if !(c.tolerance > 0.0 && c.settle_s > 0.0 && c.elevations_deg[0] < c.elevations_deg[1]) {
+        let [lo, hi] = c.elevations_deg;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi && lo >= -45.0 && hi <= 45.0) {
             return Err(bad(
-                "coupling",
-                "tolerance and settle_s must be > 0 and elevations_deg increasing".into(),
+                "coupling.elevations_deg",
+                format!("[{lo:?}, {hi:?}]: expected increasing elevations within +/-45 deg"),
             ));
         }
         let t = self.target;

@@ -137,7 +137,12 @@ impl Objective {
             let (def, ok) = match part {
                 Part::Pursuit(d) => (d, matches!(d.experiment, ExperimentKind::Pursuit(_))),
                 Part::Saccade(d) => (d, matches!(d.experiment, ExperimentKind::Saccade(_))),
-                Part::Coupling(d) => (d, true),
+                // (the coupling part fixates with an innervation-maps experiment's
+                // settings and time step)
+                Part::Coupling(d) => (
+                    d,
+                    matches!(d.experiment, ExperimentKind::InnervationMaps(_)),
+                ),
             };
             if !ok {
                 return Err(FitError::Config {
@@ -152,6 +157,10 @@ impl Objective {
             if let Part::Saccade(d) = part {
                 sample_stride(config.saccade.sample_interval_s, d)?;
             }
+            // what `sim validate` checks: the model compiles at the experiment's step and
+            // the data read through the runner's loader (a NaN in the data is refused
+            // here, not at the first evaluation)
+            sim::experiment::runner::check_inputs(def, &base)?;
         }
         Ok(Objective {
             params,
