@@ -175,6 +175,22 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
         assert!(!ok && err.contains(needle), "{args:?}: {err}");
         assert!(!out.exists(), "{args:?}: {} was created", out.display());
     }
+    // an --out that is a file is refused before the run (it failed at the end with
+    // only "File exists")
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let (ok, err) = sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        "primary",
+        "--duration",
+        "0.01",
+        "--out",
+        file.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("exists and is not a directory"), "{err}");
     // a whole number of steps runs, and ends where its summary says
     let (ok, err) = sim(&[
         "simulate",

@@ -115,6 +115,12 @@ fn validate_broken_experiment_names_the_field() {
         // then ran for days)
         ("dt_s = 0.001", "dt_s = 1e-12", "more than 1e8"),
         ("max_settle_s = 10.0", "max_settle_s = 1e9", "more than 1e8"),
+        // a bad override is named as one: the model file alone is fine
+        (
+            "[experiment]",
+            "[model_overrides.globe.radius_mm]\nvalue = -1.0\n\n[experiment]",
+            "globe.radius_mm.value`: -1.0: must be > 0 (with the model_overrides of",
+        ),
         // a comparison the SOP does not make (it was ignored)
         (
             "[experiment]",

@@ -94,6 +94,7 @@ impl Objective {
         let base = ModelSpec::load_with_overrides(
             &config.resolve(&config.model),
             config.model_overrides.as_ref(),
+            &config.path,
         )?;
         let params = config
             .parameters

@@ -294,6 +294,7 @@ impl ExperimentDef {
         crate::spec::ModelSpec::load_with_overrides(
             &self.model_path(),
             self.model_overrides.as_ref(),
+            &self.path,
         )
     }
 

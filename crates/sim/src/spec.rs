@@ -517,21 +517,29 @@ impl ModelSpec {
 
     /// Reads a model file, merges `overrides` into it (tables key by key, other values
     /// replaced), then parses and validates the result; without overrides, [`load`](Self::load).
+    /// `from` is the file the overrides come from (an experiment or a fit config), named
+    /// in every message about the merged model.
     ///
     /// # Errors
     /// As [`ModelSpec::load`]; an override that names an unknown field or gives a bad
-    /// value fails the parse or the validation, naming the field (the message says the
-    /// overrides were applied).
-    pub fn load_with_overrides(path: &Path, overrides: Option<&toml::Table>) -> Result<ModelSpec> {
+    /// value fails the parse or the validation, naming the model file and the field and
+    /// saying that the overrides of `from` were applied (the model file alone may be
+    /// fine).
+    pub fn load_with_overrides(
+        path: &Path,
+        overrides: Option<&toml::Table>,
+        from: &Path,
+    ) -> Result<ModelSpec> {
         let Some(overrides) = overrides else {
             return Self::load(path);
         };
         let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
+        let applied = format!("(with the model_overrides of {} applied)", from.display());
         // the merged table has no source spans, so this path cannot share `parse`'s
         // line-numbered messages; it names the overrides instead
         let parse_err = |message: String| SimError::Parse {
             path: path.to_path_buf(),
-            message: format!("{message} (with model_overrides applied)"),
+            message: format!("{message} {applied}"),
         };
         let mut table: toml::Table = toml::from_str(&text).map_err(|e| parse_err(e.to_string()))?;
         merge_tables(&mut table, overrides);
@@ -539,7 +547,18 @@ impl ModelSpec {
             .try_into()
             .map_err(|e: toml::de::Error| parse_err(e.to_string()))?;
         spec.path = path.to_path_buf();
-        spec.validate()?;
+        spec.validate().map_err(|e| match e {
+            SimError::Invalid {
+                path,
+                field,
+                message,
+            } => SimError::Invalid {
+                path,
+                field,
+                message: format!("{message} {applied}"),
+            },
+            other => other,
+        })?;
         Ok(spec)
     }
 

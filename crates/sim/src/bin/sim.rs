@@ -109,13 +109,24 @@ enum Generate {
     },
 }
 
+/// Refuses an `--out` that exists and is not a directory, before anything runs (the
+/// write at the end failed with only "File exists", after the whole simulation).
+fn out_dir(out: &Path) -> Result<()> {
+    if out.exists() && !out.is_dir() {
+        bail!("--out {}: exists and is not a directory", out.display());
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Validate { file } => validate(&file),
         Command::Generate { what } => generate(what),
         Command::ImportDigitised { manifest, out } => import_digitised(&manifest, &out),
-        Command::Run { experiment, out } => run_experiment(&experiment, &out),
+        Command::Run { experiment, out } => {
+            out_dir(&out).and_then(|()| run_experiment(&experiment, &out))
+        }
         Command::Simulate {
             model,
             activations,
@@ -123,7 +134,7 @@ fn main() -> ExitCode {
             dt,
             every,
             out,
-        } => simulate(&model, &activations, duration, dt, every, &out),
+        } => out_dir(&out).and_then(|()| simulate(&model, &activations, duration, dt, every, &out)),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
