@@ -190,7 +190,10 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
         "--out",
         file.to_str().unwrap(),
     ]);
-    assert!(!ok && err.contains("exists and is not a directory"), "{err}");
+    assert!(
+        !ok && err.contains("exists and is not a directory"),
+        "{err}"
+    );
     // a whole number of steps runs, and ends where its summary says
     let (ok, err) = sim(&[
         "simulate",

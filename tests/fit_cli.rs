@@ -383,6 +383,17 @@ fn failed_trial_points_do_not_abort_the_run() {
         ),
         "{log}"
     );
+    // a start that cannot be simulated at all fails the run, naming the cause, and the
+    // new run directory it made is removed again (its manifest was left behind)
+    let start_fails = std::fs::read_to_string(&config)
+        .unwrap()
+        .replace("default = -2.6", "default = -10.0");
+    let bad = dir.join("start-fails.toml");
+    std::fs::write(&bad, start_fails).unwrap();
+    let failed = dir.join("failed-run");
+    let (ok, log) = fit_pursuit(&bad, "--out", &failed, &[]);
+    assert!(!ok && log.contains("below min"), "{log}");
+    assert!(!failed.exists(), "the failed run left {}", failed.display());
     // and result.json keeps them, by iteration, whether the log was quiet or not
     let said: Vec<&str> = r["starts"][0]["trace"]
         .as_array()

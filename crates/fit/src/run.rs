@@ -760,8 +760,19 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
 ///
 /// # Errors
 /// [`FitError`] for a bad config, unreadable data, or no successful evaluation at any
-/// start.
+/// start. A new run directory (not one being resumed) that such a run created is
+/// removed again, so that a failed run leaves no manifest or checkpoint that looks like
+/// a run.
 pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
+    let created = !opts.resume && !opts.out.exists();
+    let outcome = run_in(opts);
+    if outcome.is_err() && created {
+        let _ = std::fs::remove_dir_all(&opts.out);
+    }
+    outcome
+}
+
+fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     let mut config = FitConfig::load(&opts.config)?;
     if let Some(m) = opts.max_evals {
         config.max_evals = m;
