@@ -33,17 +33,7 @@ const COLS: [&str; 18] = [
 fn an_lr_step_abducts_and_the_outputs_are_complete() {
     let dir = scratch("lr");
     // primary activations, then the LR raised to 0.3 at 50 ms
-    let (ok, err) = sim(&[
-        "simulate",
-        "--model",
-        "datasets/orbit/human_right.toml",
-        "--activations",
-        "primary",
-        "--duration",
-        "0.01",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let (ok, err) = simulate_primary(&dir, &["--duration", "0.01"]);
     assert!(ok, "{err}");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
@@ -140,6 +130,22 @@ fn a_bad_activation_file_is_named_and_nothing_is_written() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// `sim simulate` of the shipped model from its primary activations into `out`, with
+/// `args` (the run length) after them: (success, stderr).
+fn simulate_primary(out: &Path, args: &[&str]) -> (bool, String) {
+    let mut a = vec![
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        "primary",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    a.extend(args);
+    sim(&a)
+}
+
 /// A duration that is not a whole number of steps, a step above 10 ms, more than 10⁸
 /// steps, or recording every 0 steps is refused before anything is written (they ran:
 /// 0 steps and a header-only table, a run past the duration its summary reported, a
@@ -161,17 +167,7 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
         (["--duration", "1e300", "--dt", "0.001"], "more than 1e8"),
         (["--duration", "0.01", "--every", "0"], "every 0 steps"),
     ] {
-        let mut a = vec![
-            "simulate",
-            "--model",
-            "datasets/orbit/human_right.toml",
-            "--activations",
-            "primary",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        a.extend(args);
-        let (ok, err) = sim(&a);
+        let (ok, err) = simulate_primary(&out, &args);
         assert!(!ok && err.contains(needle), "{args:?}: {err}");
         assert!(!out.exists(), "{args:?}: {} was created", out.display());
     }
@@ -179,35 +175,13 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
     // only "File exists")
     let file = dir.join("a-file");
     std::fs::write(&file, "").unwrap();
-    let (ok, err) = sim(&[
-        "simulate",
-        "--model",
-        "datasets/orbit/human_right.toml",
-        "--activations",
-        "primary",
-        "--duration",
-        "0.01",
-        "--out",
-        file.to_str().unwrap(),
-    ]);
+    let (ok, err) = simulate_primary(&file, &["--duration", "0.01"]);
     assert!(
         !ok && err.contains("exists and is not a directory"),
         "{err}"
     );
     // a whole number of steps runs, and ends where its summary says
-    let (ok, err) = sim(&[
-        "simulate",
-        "--model",
-        "datasets/orbit/human_right.toml",
-        "--activations",
-        "primary",
-        "--duration",
-        "0.0015",
-        "--dt",
-        "0.0005",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (ok, err) = simulate_primary(&out, &["--duration", "0.0015", "--dt", "0.0005"]);
     assert!(ok, "{err}");
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
     let last = csv.lines().last().unwrap();

@@ -100,45 +100,40 @@ fn validate_broken_experiment_names_the_field() {
     assert!(!ok && err.contains("dt_s"), "{err}");
     assert!(!ok2 && err2.contains("XO"), "{err2}");
     // the palsy run's rest criterion: a negative speed, and a cap below the minimum
-    for (from, to, field) in [
-        (
-            "rest_speed_deg_s = 0.01",
-            "rest_speed_deg_s = -0.01",
-            "experiment.rest_speed_deg_s",
-        ),
-        (
-            "max_settle_s = 10.0",
-            "max_settle_s = 0.5",
-            "experiment.max_settle_s",
-        ),
-        // runs that would not end: more than 1e8 steps in all (they passed validate and
-        // then ran for days)
-        ("dt_s = 0.001", "dt_s = 1e-12", "more than 1e8"),
-        ("max_settle_s = 10.0", "max_settle_s = 1e9", "more than 1e8"),
-        // a bad override is named as one: the model file alone is fine
-        (
-            "[experiment]",
-            "[model_overrides.globe.radius_mm]\nvalue = -1.0\n\n[experiment]",
-            "globe.radius_mm.value`: -1.0: must be > 0 (with the model_overrides of",
-        ),
-        // a comparison the SOP does not make (it was ignored)
-        (
-            "[experiment]",
-            "[compare]\ndata = \"broken.toml\"\nmetrics = [\"mpd_percent\"]\n\n[experiment]",
-            "a sop experiment compares with no data",
-        ),
-    ] {
-        assert!(text.contains(from), "{from}");
-        std::fs::write(&p, text.replacen(from, to, 1)).unwrap();
-        let (ok, _, err) = sim(&["validate", p.to_str().unwrap()]);
-        assert!(!ok && err.contains(field), "{to}: {err}");
-    }
+    refused_each(
+        &p,
+        &text,
+        &[
+            (
+                "rest_speed_deg_s = 0.01",
+                "rest_speed_deg_s = -0.01",
+                "experiment.rest_speed_deg_s",
+            ),
+            (
+                "max_settle_s = 10.0",
+                "max_settle_s = 0.5",
+                "experiment.max_settle_s",
+            ),
+            // runs that would not end: more than 1e8 steps in all (they passed validate and
+            // then ran for days)
+            ("dt_s = 0.001", "dt_s = 1e-12", "more than 1e8"),
+            ("max_settle_s = 10.0", "max_settle_s = 1e9", "more than 1e8"),
+            // a bad override is named as one: the model file alone is fine
+            (
+                "[experiment]",
+                "[model_overrides.globe.radius_mm]\nvalue = -1.0\n\n[experiment]",
+                "globe.radius_mm.value`: -1.0: must be > 0 (with the model_overrides of",
+            ),
+            // a comparison the SOP does not make (it was ignored)
+            (
+                "[experiment]",
+                "[compare]\ndata = \"broken.toml\"\nmetrics = [\"mpd_percent\"]\n\n[experiment]",
+                "a sop experiment compares with no data",
+            ),
+        ],
+    );
     // both are optional: without them the defaults (0.01 deg/s, 10 s) apply
-    let without: String = text
-        .lines()
-        .filter(|l| !l.starts_with("rest_speed_deg_s") && !l.starts_with("max_settle_s"))
-        .map(|l| format!("{l}\n"))
-        .collect();
+    let without = without_lines(&text, &["rest_speed_deg_s", "max_settle_s"]);
     std::fs::write(&p, without).unwrap();
     let (ok, out, err) = sim(&["validate", p.to_str().unwrap()]);
     assert!(
@@ -239,45 +234,38 @@ fn validate_reads_the_files_the_run_reads() {
     // the pursuit's own settings against its data and its kind (each ran before, with
     // metrics that silently left the muscle, segment or field out)
     let pursuit_text = std::fs::read_to_string(&pursuit).unwrap();
-    for (from, to, needle) in [
-        (
-            "amplitude_deg = 20.0",
-            "amplitude_deg = 170.0",
-            "experiment.amplitude_deg",
-        ),
-        (
-            "segments = [\"anterior\", \"middle\", \"posterior\"]",
-            "segments = [\"front\"]",
-            "experiment.segments",
-        ),
-        (
-            "muscles = [\"LR\", \"MR\"]",
-            "muscles = [\"LR\", \"SR\"]",
-            "LR and MR only",
-        ),
-        (
-            "metrics = [\"mpd_percent\", \"rms_sd_residual\"]",
-            "metrics = [\"bogus\"]",
-            "`bogus` is not a metric",
-        ),
-        (
-            "frame_interval_s = 0.070",
-            "frame_interval_s = 0.035",
-            "column `t_s`",
-        ),
-    ] {
-        let wrong = pursuit_text.replacen(from, to, 1);
-        assert_ne!(wrong, pursuit_text, "test setup: {from}");
-        std::fs::write(&pursuit, wrong).unwrap();
-        let (ok, _, err) = validate(&pursuit);
-        assert!(!ok && err.contains(needle), "{to}: {err}");
-    }
-    std::fs::write(&pursuit, &pursuit_text).unwrap();
-    let no_mr: String = text
-        .lines()
-        .filter(|l| !l.starts_with("MR,"))
-        .map(|l| format!("{l}\n"))
-        .collect();
+    refused_each(
+        &pursuit,
+        &pursuit_text,
+        &[
+            (
+                "amplitude_deg = 20.0",
+                "amplitude_deg = 170.0",
+                "experiment.amplitude_deg",
+            ),
+            (
+                "segments = [\"anterior\", \"middle\", \"posterior\"]",
+                "segments = [\"front\"]",
+                "experiment.segments",
+            ),
+            (
+                "muscles = [\"LR\", \"MR\"]",
+                "muscles = [\"LR\", \"SR\"]",
+                "LR and MR only",
+            ),
+            (
+                "metrics = [\"mpd_percent\", \"rms_sd_residual\"]",
+                "metrics = [\"bogus\"]",
+                "`bogus` is not a metric",
+            ),
+            (
+                "frame_interval_s = 0.070",
+                "frame_interval_s = 0.035",
+                "column `t_s`",
+            ),
+        ],
+    );
+    let no_mr = without_lines(&text, &["MR,"]);
     std::fs::write(&stretch, no_mr).unwrap();
     let (ok, _, err) = validate(&pursuit);
     assert!(!ok && err.contains("no rows for MR anterior"), "{err}");
@@ -299,45 +287,43 @@ fn validate_reads_the_files_the_run_reads() {
     );
     // every other parameter the experiment states is checked against the trace too
     // (each was ignored by the run: identical metrics whatever it said)
-    for (from, to, needle) in [
-        (
-            "eta_deg_s = 600.0",
-            "eta_deg_s = 300.0",
-            "not the one these parameters generate",
-        ),
-        (
-            "c_deg = 6.0",
-            "c_deg = 5.0",
-            "not the one these parameters generate",
-        ),
-        (
-            "elevation_deg = 20.0",
-            "elevation_deg = 89.0",
-            "elevation_deg = 89.0",
-        ),
-        (
-            "start_h_deg = 0.0",
-            "start_h_deg = 15.0",
-            "start_h_deg = 15.0",
-        ),
-        ("t_end_ms = 250.0", "t_end_ms = 2500.0", "t_end_ms = 2500.0"),
-        (
-            "onset_threshold_deg_s = 20.0",
-            "onset_threshold_deg_s = 1e6",
-            "experiment.onset_threshold_deg_s",
-        ),
-        (
-            "metric_window_ms = [-20.0, 200.0]",
-            "metric_window_ms = [-20.0, 5000.0]",
-            "reaches outside the trace",
-        ),
-    ] {
-        let wrong = exp.replacen(from, to, 1);
-        assert_ne!(wrong, exp, "test setup: {from}");
-        std::fs::write(&saccade, wrong).unwrap();
-        let (ok, _, err) = validate(&saccade);
-        assert!(!ok && err.contains(needle), "{to}: {err}");
-    }
+    refused_each(
+        &saccade,
+        &exp,
+        &[
+            (
+                "eta_deg_s = 600.0",
+                "eta_deg_s = 300.0",
+                "not the one these parameters generate",
+            ),
+            (
+                "c_deg = 6.0",
+                "c_deg = 5.0",
+                "not the one these parameters generate",
+            ),
+            (
+                "elevation_deg = 20.0",
+                "elevation_deg = 89.0",
+                "elevation_deg = 89.0",
+            ),
+            (
+                "start_h_deg = 0.0",
+                "start_h_deg = 15.0",
+                "start_h_deg = 15.0",
+            ),
+            ("t_end_ms = 250.0", "t_end_ms = 2500.0", "t_end_ms = 2500.0"),
+            (
+                "onset_threshold_deg_s = 20.0",
+                "onset_threshold_deg_s = 1e6",
+                "experiment.onset_threshold_deg_s",
+            ),
+            (
+                "metric_window_ms = [-20.0, 200.0]",
+                "metric_window_ms = [-20.0, 5000.0]",
+                "reaches outside the trace",
+            ),
+        ],
+    );
     // a trace in milliseconds instead of seconds
     let trace = dir.join("sylvestre_cullen1999/saccade_desired_10.csv");
     let text = std::fs::read_to_string(&trace).unwrap();
@@ -371,11 +357,7 @@ fn validate_reads_the_files_the_run_reads() {
         !ok && err.contains("force_length.csv") && err.contains("norm_length"),
         "{err}"
     );
-    let without_opensim: String = csv
-        .lines()
-        .filter(|l| !l.starts_with("active_fl_opensim_default,"))
-        .map(|l| format!("{l}\n"))
-        .collect();
+    let without_opensim = without_lines(&csv, &["active_fl_opensim_default,"]);
     std::fs::write(&curves, without_opensim).unwrap();
     let spec = std::fs::read_to_string(&model).unwrap();
     let other = spec.replacen(
@@ -446,4 +428,25 @@ fn the_named_curves_are_the_ones_simulated() {
     assert_ne!(other, spec, "test setup");
     assert_ne!(run("opensim", &other), upat);
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// For each (from, to, needle): `file` holding `text` with `from` replaced by `to` fails
+/// `sim validate` with a message containing `needle`; `file` holds `text` again after.
+fn refused_each(file: &std::path::Path, text: &str, cases: &[(&str, &str, &str)]) {
+    for (from, to, needle) in cases {
+        let wrong = text.replacen(from, to, 1);
+        assert_ne!(wrong, text, "test setup: {from}");
+        std::fs::write(file, wrong).unwrap();
+        let (ok, _, err) = sim(&["validate", file.to_str().unwrap()]);
+        assert!(!ok && err.contains(needle), "{to}: {err}");
+    }
+    std::fs::write(file, text).unwrap();
+}
+
+/// `text` without the lines that start with any of `prefixes`.
+fn without_lines(text: &str, prefixes: &[&str]) -> String {
+    text.lines()
+        .filter(|l| !prefixes.iter().any(|p| l.starts_with(p)))
+        .map(|l| format!("{l}\n"))
+        .collect()
 }
