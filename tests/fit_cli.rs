@@ -346,6 +346,33 @@ fn thread_count_and_resume_do_not_change_the_result() {
     let resumed = result(&killed);
     assert_eq!(thetas(&resumed), thetas(&one));
     assert_eq!(resumed["evaluations"], one["evaluations"]);
+
+    // resuming the finished run, with neither --target nor --config: the same result,
+    // and the residuals keep their part labels (they became `?`)
+    let residuals = std::fs::read_to_string(killed.join("residuals.csv")).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(ok, "{log}");
+    assert_eq!(thetas(&result(&killed)), thetas(&one));
+    assert_eq!(
+        std::fs::read_to_string(killed.join("residuals.csv")).unwrap(),
+        residuals
+    );
+    // a damaged checkpoint is refused by name (a short x indexed out of bounds)
+    let ck_text = std::fs::read_to_string(&ck).unwrap();
+    let mut damaged: serde_json::Value = serde_json::from_str(&ck_text).unwrap();
+    damaged["x"] = serde_json::json!([0.1]);
+    std::fs::write(&ck, damaged.to_string()).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(
+        !ok && log.contains("checkpoint-0.json") && log.contains("damaged checkpoint"),
+        "{log}"
+    );
+    assert!(!log.contains("panicked"), "{log}");
+    let mut damaged: serde_json::Value = serde_json::from_str(&ck_text).unwrap();
+    damaged["solver"]["mu"] = serde_json::json!(-1.0);
+    std::fs::write(&ck, damaged.to_string()).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(!ok && log.contains("solver.mu = -1.0"), "{log}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -288,6 +288,56 @@ pub struct BoundedLm {
 }
 
 impl BoundedLm {
+    /// Checks a solver restored from a checkpoint for `n` parameters: a finite μ > 0 if
+    /// set, finite tolerances > 0, a cached Jacobian of `n` columns and one row per
+    /// residual, all finite, no more failures than evaluations, and a start cost that
+    /// is finite and not negative. (A hand-edited or damaged checkpoint indexed out of
+    /// bounds, or ran on with a negative damping.)
+    ///
+    /// # Errors
+    /// What is wrong, in words.
+    pub fn check_restored(&self, n: usize) -> Result<(), String> {
+        if let Some(mu) = self.mu
+            && !(mu.is_finite() && mu > 0.0)
+        {
+            return Err(format!("solver.mu = {mu:?}: expected a finite damping > 0"));
+        }
+        for (name, v) in [("ftol", self.ftol), ("xtol", self.xtol)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!(
+                    "solver.{name} = {v:?}: expected a finite value > 0"
+                ));
+            }
+        }
+        if let Some((r, j)) = &self.cache {
+            if r.len() != j.len() || j.iter().any(|row| row.len() != n) {
+                return Err(format!(
+                    "solver.cache: {} residuals and a Jacobian of {} rows, expected as many \
+                     rows of {n} columns",
+                    r.len(),
+                    j.len()
+                ));
+            }
+            if r.iter().chain(j.iter().flatten()).any(|v| !v.is_finite()) {
+                return Err("solver.cache holds a number that is not finite".into());
+            }
+        }
+        if self.counts.1 > self.counts.0 {
+            return Err(format!(
+                "solver.counts: {} failures of {} evaluations",
+                self.counts.1, self.counts.0
+            ));
+        }
+        if let Some(c) = self.cost_start
+            && !(c.is_finite() && c >= 0.0)
+        {
+            return Err(format!(
+                "solver.cost_start = {c:?}: expected a finite cost >= 0"
+            ));
+        }
+        Ok(())
+    }
+
     /// A solver with the given tolerances and budget, μ chosen at the first iteration or
     /// restored from a checkpoint.
     pub fn new(mu: Option<f64>, ftol: f64, xtol: f64, max_evals: usize) -> Self {

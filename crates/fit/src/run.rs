@@ -367,6 +367,30 @@ fn run_start(
                     .map_err(|e| FitError::file(&ck_path, format!("cannot read: {e}")))?;
                 let ck: CheckpointFile = serde_json::from_str(&text)
                     .map_err(|e| FitError::file(&ck_path, format!("not a checkpoint: {e}")))?;
+                let n = objective.params.len();
+                if ck.x.len() != n || ck.x.iter().any(|v| !v.is_finite()) {
+                    return Err(FitError::file(
+                        &ck_path,
+                        format!(
+                            "damaged checkpoint: x must be {n} finite numbers (one per parameter), got {:?}",
+                            ck.x
+                        ),
+                    ));
+                }
+                for (p, theta) in objective.params.iter().zip(objective.theta(&ck.x)) {
+                    if !(theta >= p.lower && theta <= p.upper) {
+                        return Err(FitError::file(
+                            &ck_path,
+                            format!(
+                                "damaged checkpoint: x puts {} at {theta:?}, outside its bounds [{:?}, {:?}]",
+                                p.name, p.lower, p.upper
+                            ),
+                        ));
+                    }
+                }
+                ck.solver
+                    .check_restored(n)
+                    .map_err(|m| FitError::file(&ck_path, format!("damaged checkpoint: {m}")))?;
                 solver = ck.solver;
                 x = ck.x;
             }
@@ -376,8 +400,18 @@ fn run_start(
             let done = solver.trace.len() as u64;
             let finished = solver.stop.is_some() || done >= config.max_iters;
             let (solver, state) = if finished {
-                // the checkpoint is of a start that had already stopped
+                // the checkpoint is of a start that had already stopped: its residuals
+                // are simulated once more, which labels them by part (no evaluation has
+                // run in this process) and checks them against the checkpoint's
                 let r = solver.last().map(|c| c.0.clone()).unwrap_or_default();
+                let again = objective.residuals(&x)?;
+                if again != r {
+                    return Err(FitError::file(
+                        &ck_path,
+                        "the checkpoint's residuals are not what its point simulates to: \
+                         a damaged checkpoint, or the model or data changed; start a new run",
+                    ));
+                }
                 let c = 0.5 * r.iter().map(|v| v * v).sum::<f64>();
                 let state = LmState::new().param(x).cost(c).residuals(r);
                 (solver, state)

@@ -16,9 +16,10 @@ use fit::{SolverKind, Target, datasets_dir};
     about = "Fit strand-model parameters to the shipped data"
 )]
 struct Cli {
-    /// pursuit, saccade, coupling or all.
-    #[arg(long, default_value = "pursuit")]
-    target: String,
+    /// pursuit, saccade, coupling or all [default: pursuit, or with --resume the
+    /// target the run's manifest records].
+    #[arg(long)]
+    target: Option<String>,
     /// Fit config (default: datasets/fit/<target>.toml).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -62,22 +63,29 @@ fn positive_seconds(s: &str) -> Result<f64, String> {
     }
 }
 
-/// The config a run directory's `manifest.json` records (`config`), for `--resume`.
-fn manifest_config(dir: &std::path::Path) -> Result<PathBuf, String> {
+/// A field of a run directory's `manifest.json` (`config`, `target`), for `--resume`.
+fn from_manifest(dir: &std::path::Path, key: &str) -> Result<String, String> {
     let path = dir.join("manifest.json");
     let text = std::fs::read_to_string(&path)
         .map_err(|e| format!("{}: nothing to resume: {e}", path.display()))?;
     let manifest: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| format!("{}: not a manifest: {e}", path.display()))?;
-    manifest["config"]
+    manifest[key]
         .as_str()
-        .map(PathBuf::from)
-        .ok_or_else(|| format!("{}: no `config` recorded", path.display()))
+        .map(str::to_string)
+        .ok_or_else(|| format!("{}: no `{key}` recorded", path.display()))
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let target = match Target::parse(&cli.target) {
+    // a resumed run goes on with the target and the config it started with, unless
+    // they are given
+    let target = match (&cli.target, &cli.resume) {
+        (Some(t), _) => Ok(t.clone()),
+        (None, Some(dir)) => from_manifest(dir, "target"),
+        (None, None) => Ok("pursuit".to_string()),
+    };
+    let target = match target.and_then(|t| Target::parse(&t).map_err(|e| e.to_string())) {
         Ok(t) => t,
         Err(e) => {
             eprintln!("error: {e}");
@@ -93,9 +101,8 @@ fn main() -> ExitCode {
     };
     let config = match (&cli.config, &cli.resume) {
         (Some(c), _) => c.clone(),
-        // a resumed run goes on with the config it started with
-        (None, Some(dir)) => match manifest_config(dir) {
-            Ok(c) => c,
+        (None, Some(dir)) => match from_manifest(dir, "config") {
+            Ok(c) => PathBuf::from(c),
             Err(e) => {
                 eprintln!("error: {e}");
                 return ExitCode::FAILURE;
