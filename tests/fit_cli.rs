@@ -507,6 +507,59 @@ fn the_main_job_converges_on_its_defaults() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// Nelder–Mead keeps the evaluation budget (it counted iterations only and ran 125
+/// simulations on a budget of 8), stopping after the iteration that reaches it, and
+/// writes a convergence trace (its trace.csv had a header and no rows).
+#[test]
+fn nelder_mead_keeps_its_budget_and_traces_its_iterations() {
+    let dir = scratch("nm");
+    let config = twin_setup(&dir, 12, "");
+    let out = dir.join("run");
+    let (ok, log) = fit_pursuit(
+        &config,
+        "--out",
+        &out,
+        &["--solver", "nelder-mead", "--quiet"],
+    );
+    assert!(ok, "{log}");
+    let r = result(&out);
+    // at most one iteration past the budget (a shrink of the 3-point simplex: 2 more
+    // runs), and the re-evaluation of the best point
+    let evals = r["evaluations"].as_u64().unwrap();
+    assert!((12..=12 + 2 + 1).contains(&evals), "{evals} evaluations");
+    assert!(
+        r["termination"]
+            .as_str()
+            .unwrap()
+            .contains("evaluation budget 12"),
+        "{r}"
+    );
+    let trace = std::fs::read_to_string(out.join("trace.csv")).unwrap();
+    let rows: Vec<&str> = trace
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("start,"))
+        .collect();
+    assert_eq!(
+        rows.len() as u64,
+        r["iterations"].as_u64().unwrap(),
+        "{trace}"
+    );
+    // the last row's cost is the result's (the best point so far)
+    let last_cost: f64 = rows
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(2)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        (last_cost - r["cost"].as_f64().unwrap()).abs() <= 1e-9 * last_cost,
+        "{trace}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 /// The particle swarm (argmin's, with the seeded generator): identical on 1 and 2
 /// threads, never worse than its start (one particle starts there), and inside the
 /// bounds.

@@ -10,7 +10,8 @@
 //!   trace) after every iteration; `--resume <dir>` continues from them and ends at the
 //!   same θ as an uninterrupted run (the iteration is a deterministic function of them);
 //! - `trace.csv`: iteration, cost, step norm, μ (trust radius ~ 1/√μ), evaluations,
-//!   failures, wall time, per start;
+//!   failures, wall time, per start (Nelder–Mead and the swarm: the best cost and point
+//!   after each iteration, step norm and μ NaN);
 //! - `result.json`: per parameter name, unit, value, bounds, standard error and 95 %
 //!   interval, the correlation matrix, cost at start and end, evaluations, iterations,
 //!   termination reason, identifiability (JᵀJ eigenvalues, poorly determined directions,
@@ -37,7 +38,10 @@ use std::sync::Arc;
 
 use argmin::core::checkpointing::{Checkpoint, CheckpointingFrequency};
 use argmin::core::observers::{Observe, ObserverMode};
-use argmin::core::{CostFunction, Error, Executor, KV, State, TerminationReason};
+use argmin::core::{
+    CostFunction, Error, Executor, IterState, KV, PopulationState, Problem, Solver, State,
+    TerminationReason, TerminationStatus,
+};
 use argmin::solver::neldermead::NelderMead;
 use argmin::solver::particleswarm::{Particle, ParticleSwarm};
 use argmin_math::ArgminRandom;
@@ -472,6 +476,7 @@ fn run_start(
             let cost_start = cost_problem
                 .cost(&x0)
                 .map_err(|e| FitError::Solver(e.to_string()))?;
+            let nm = Budgeted::new(nm, objective.clone(), max_evals);
             let exec = Executor::new(cost_problem, nm)
                 .configure(|s| s.max_iters(config.max_iters.max(max_evals as u64 / 2)));
             let res = run_within(exec, opts.max_wall_s, start)?;
@@ -480,7 +485,16 @@ fn run_start(
                 .get_best_param()
                 .ok_or_else(|| FitError::Solver("Nelder-Mead returned no point".into()))?;
             let (iters, why) = (res.state.get_iter(), res.state.get_termination_reason());
-            derivative_free_result(&objective, start, theta_start, best, cost_start, iters, why)
+            derivative_free_result(
+                &objective,
+                start,
+                theta_start,
+                best,
+                cost_start,
+                iters,
+                why,
+                res.solver.trace.clone(),
+            )
         }
         SolverKind::ParticleSwarm => {
             // particle 0 at the start point, the others at Latin-hypercube points of the
@@ -513,6 +527,7 @@ fn run_start(
             let pso = ParticleSwarm::new((lo, hi), n_particles).with_rng_generator(rng);
             // the budget: this start's evaluations, one swarm per iteration
             let iters = ((max_evals.saturating_sub(n_particles)) / n_particles).max(1) as u64;
+            let pso = Budgeted::new(pso, objective.clone(), max_evals);
             let exec = Executor::new(cost_problem, pso)
                 .configure(|s| s.population(population).max_iters(iters));
             let res = run_within(exec, opts.max_wall_s, start)?;
@@ -530,6 +545,7 @@ fn run_start(
                 cost_start,
                 iters,
                 why,
+                res.solver.trace.clone(),
             )
         }
     }
@@ -553,8 +569,104 @@ where
         .map_err(|e| FitError::Solver(format!("start {start}: {e}")))
 }
 
+/// The best point of a derivative-free solver's state (internal coordinates).
+trait BestPoint {
+    fn best_x(&self) -> Option<Vec<f64>>;
+}
+
+impl BestPoint for IterState<Vec<f64>, (), (), (), (), f64> {
+    fn best_x(&self) -> Option<Vec<f64>> {
+        self.get_best_param().cloned()
+    }
+}
+
+impl BestPoint for PopulationState<argmin::solver::particleswarm::Particle<Vec<f64>, f64>, f64> {
+    fn best_x(&self) -> Option<Vec<f64>> {
+        self.get_best_param().map(|p| p.position.clone())
+    }
+}
+
+/// A derivative-free argmin solver that stops once the start has used its evaluation
+/// budget (argmin counts iterations, not simulator runs: Nelder–Mead ran 125
+/// evaluations on a budget of 8), after the iteration that reaches it, and that records
+/// a convergence trace row per iteration: the best cost and point so far, the runs
+/// so far (step norm and μ are an LM's and are NaN here).
+struct Budgeted<S> {
+    inner: S,
+    objective: Arc<Objective>,
+    max_evals: usize,
+    started: std::time::Instant,
+    trace: Vec<TraceRow>,
+}
+
+impl<S> Budgeted<S> {
+    fn new(inner: S, objective: Arc<Objective>, max_evals: usize) -> Self {
+        Budgeted {
+            inner,
+            objective,
+            max_evals,
+            started: std::time::Instant::now(),
+            trace: Vec::new(),
+        }
+    }
+}
+
+impl<O, I, S> Solver<O, I> for Budgeted<S>
+where
+    I: State<Float = f64> + BestPoint,
+    S: Solver<O, I>,
+{
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn init(
+        &mut self,
+        problem: &mut Problem<O>,
+        state: I,
+    ) -> std::result::Result<(I, Option<KV>), Error> {
+        self.inner.init(problem, state)
+    }
+
+    fn next_iter(
+        &mut self,
+        problem: &mut Problem<O>,
+        state: I,
+    ) -> std::result::Result<(I, Option<KV>), Error> {
+        let (mut state, kv) = self.inner.next_iter(problem, state)?;
+        // the executor updates the best point after the iteration; the row needs it now
+        // (the update keeps the better of the two, so doing it twice changes nothing)
+        state.update();
+        let (evaluations, failures) = self.objective.counts();
+        self.trace.push(TraceRow {
+            iteration: state.get_iter() + 1,
+            cost: state.get_best_cost(),
+            step_norm: f64::NAN,
+            mu: f64::NAN,
+            accepted: true,
+            evaluations,
+            failures,
+            wall_s: self.started.elapsed().as_secs_f64(),
+            x: state.best_x().unwrap_or_default(),
+            failed: Vec::new(),
+        });
+        Ok((state, kv))
+    }
+
+    fn terminate(&mut self, state: &I) -> TerminationStatus {
+        if self.objective.counts().0 >= self.max_evals {
+            return TerminationStatus::Terminated(TerminationReason::SolverExit(format!(
+                "evaluation budget {} reached",
+                self.max_evals
+            )));
+        }
+        self.inner.terminate(state)
+    }
+}
+
 /// The start's result for a derivative-free solver: the residuals re-evaluated at its
-/// best point (clamped into the box), no Jacobian and no per-iteration trace.
+/// best point (clamped into the box), no Jacobian, and the solver's trace.
+#[allow(clippy::too_many_arguments)]
 fn derivative_free_result(
     objective: &Objective,
     start: usize,
@@ -563,6 +675,7 @@ fn derivative_free_result(
     cost_start: f64,
     iterations: u64,
     why: Option<&TerminationReason>,
+    trace: Vec<TraceRow>,
 ) -> Result<StartResult> {
     let x = clamp(objective, best);
     let r = objective.residuals(&x)?;
@@ -578,7 +691,7 @@ fn derivative_free_result(
         evaluations,
         failures,
         termination: reason(why),
-        trace: Vec::new(),
+        trace,
         parts: objective.residual_parts(r.len()),
         residuals: r,
         jacobian: None,
