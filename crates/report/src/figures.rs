@@ -375,13 +375,27 @@ pub fn maps(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
             })
             .collect()
     };
-    let lr = grid_of(&table.f64s("LR")?);
-    let mr = grid_of(&table.f64s("MR")?);
+    // a gaze that failed or was not reached (status other than `ok`, e.g. `off gaze`)
+    // is left out of the iso-lines and circled; a table without the column has only
+    // its failed points' NaNs
+    let status = if table.has("status") {
+        table.strs("status")?
+    } else {
+        vec!["ok".to_string(); h.len()]
+    };
+    let held = |col: Vec<f64>| -> Vec<f64> {
+        col.into_iter()
+            .zip(&status)
+            .map(|(a, st)| if st == "ok" { a } else { f64::NAN })
+            .collect()
+    };
+    let lr = grid_of(&held(table.f64s("LR")?));
+    let mr = grid_of(&held(table.f64s("MR")?));
     figure!(
         dir,
         stem,
         (1200, 560),
-        "Innervation maps (cf. Wei 2010 Fig. 5): iso-activation lines of LR and MR over the gaze grid (Listing's law); large red circles are gazes the plant could not fixate.".to_string(),
+        "Innervation maps (cf. Wei 2010 Fig. 5): iso-activation lines of LR and MR over the gaze grid (Listing's law); large red circles are gazes the plant could not fixate, or ended more than 0.2 deg from (status in maps.csv), left out of the iso-lines.".to_string(),
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let areas = root.split_evenly((1, 2));
             for (area, (name, z, colour)) in areas.iter().zip([("LR", &lr, VERMILLION), ("MR", &mr, BLUE)])

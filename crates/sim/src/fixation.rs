@@ -7,7 +7,7 @@
 //! orientation error), with the paper's lower bounds. After `settle_s` the eye is at rest
 //! at the gaze and the activations are the static innervation of that gaze.
 
-use crate::error::Result;
+use crate::error::{Result, SimError};
 use crate::experiment::InnervationSettings;
 use crate::frame::{gaze_from_fick, listing_orientation};
 use crate::model::Model;
@@ -26,6 +26,40 @@ pub struct Fixation {
     pub error_deg: f64,
     /// Angular speed at the end \[deg/s\].
     pub speed_deg_s: f64,
+}
+
+/// How far a fixation may end from its gaze and still count as holding it \[deg\]:
+/// the issue's acceptance bound for the grid fixations ("within 0.2°"). A runner
+/// reports a gaze fixated farther off as not reached (maps, SOP: in the point's status)
+/// or refuses to start from it (pursuit, saccade), rather than use activations that do
+/// not hold the gaze they are filed under.
+pub const AT_GAZE_TOLERANCE_DEG: f64 = 0.2;
+
+impl Fixation {
+    /// Whether the fixation ended within [`AT_GAZE_TOLERANCE_DEG`] of its gaze.
+    pub fn at_gaze(&self) -> bool {
+        self.error_deg <= AT_GAZE_TOLERANCE_DEG
+    }
+
+    /// `Ok(self)` at the gaze; otherwise [`SimError::Model`] naming `what` (the start
+    /// of a run), the gaze, the error and the settling time, and what to change.
+    ///
+    /// # Errors
+    /// When the fixation ended farther than [`AT_GAZE_TOLERANCE_DEG`] from its gaze.
+    pub fn at_gaze_or(self, what: &str, gaze_deg: (f64, f64), settle_s: f64) -> Result<Self> {
+        if self.at_gaze() {
+            return Ok(self);
+        }
+        Err(SimError::model(
+            what,
+            format!(
+                "the eye is {:.2} deg from the gaze ({:?}, {:?}) deg after settle_s = {settle_s:?} s \
+                 of fixation (tolerance {AT_GAZE_TOLERANCE_DEG} deg): lengthen settle_s, or \
+                 check the innervation settings (feedback_gain_per_s, weights)",
+                self.error_deg, gaze_deg.0, gaze_deg.1
+            ),
+        ))
+    }
 }
 
 /// Drives `start` to the Listing orientation of the Fick gaze (`h_deg`, `v_deg`) for

@@ -482,3 +482,39 @@ fn innervation_maps_full_grid_are_reciprocal() {
         );
     }
 }
+
+/// A gaze the fixation does not reach within 0.2° is not reported as held: a map point
+/// gets the status `off gaze` (it was `ok` at any error: 47 of the shipped map's 162
+/// `ok` points were 0.2° to 7.6° off), and a pursuit does not start from a fixation
+/// that missed its start gaze (it ran from 0° instead of 20° and reported its metrics).
+#[test]
+fn a_gaze_not_reached_is_not_reported_as_held() {
+    let mut def = load("innervation_maps.toml");
+    let ExperimentKind::InnervationMaps(m) = &mut def.experiment else {
+        panic!("not innervation maps")
+    };
+    m.grid.h_deg = vec![10.0];
+    m.grid.v_deg = vec![0.0];
+    m.settle_s = 0.002;
+    let m = m.clone();
+    let model = runner::compile_model(&def).unwrap();
+    let points = maps::run(&model, &def, &m).unwrap();
+    assert!(points[0].error_deg > 0.2, "{:?}", points[0]);
+    assert!(points[0].status.starts_with("off gaze"), "{:?}", points[0]);
+    let out = runner::run(&model, &def).unwrap();
+    assert_eq!(out.metrics["off_gaze_points"], 1);
+    assert_eq!(out.metrics["failed_points"], 1);
+
+    let mut def = load("pursuit.toml");
+    let ExperimentKind::Pursuit(p) = &mut def.experiment else {
+        panic!("not a pursuit")
+    };
+    p.settle_s = 0.002;
+    let p = p.clone();
+    let model = runner::compile_model(&def).unwrap();
+    let e = pursuit::run(&model, &def, &p).unwrap_err().to_string();
+    assert!(
+        e.contains("pursuit start") && e.contains("lengthen settle_s"),
+        "{e}"
+    );
+}

@@ -4,11 +4,14 @@
 //! Reads a [`MapsDef`] and its model; each grid gaze is fixated from primary position with
 //! the innervation QP ([`crate::fixation::fixate`]) for `settle_s`; writes one tidy row per
 //! gaze: `h_deg, v_deg` (Fick, abduction and elevation +), the six activations, and the
-//! fixation error and final speed, so a badly settled point is visible.
+//! fixation error and final speed, and a status: `ok` only for a gaze held within
+//! [`crate::fixation::AT_GAZE_TOLERANCE_DEG`] (0.2°), `off gaze: …` for one the plant
+//! fixated farther off (activations saturated at an extreme gaze: what the plant did,
+//! not what holds the gaze), `failed: …` for one whose fixation failed.
 
 use crate::error::Result;
 use crate::experiment::{ExperimentDef, MapsDef};
-use crate::fixation::fixate;
+use crate::fixation::{Fixation, fixate};
 use crate::model::Model;
 use crate::spec::MuscleName;
 use crate::state::State;
@@ -28,8 +31,9 @@ pub struct MapPoint {
     pub error_deg: f64,
     /// Angular speed at the end \[deg/s\].
     pub speed_deg_s: f64,
-    /// `ok`, or the error that stopped this fixation (its numbers are then NaN and the
-    /// row's cells are left empty).
+    /// `ok`, `off gaze: <error> deg from it` (see [`gaze_status`]), or the error that
+    /// stopped this fixation (its numbers are then NaN and the row's cells are left
+    /// empty).
     pub status: String,
 }
 
@@ -61,7 +65,7 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
                 activation: f.activation,
                 error_deg: f.error_deg,
                 speed_deg_s: f.speed_deg_s,
-                status: "ok".into(),
+                status: gaze_status(&f),
             },
             Err(e) => MapPoint {
                 h_deg: h,
@@ -74,6 +78,16 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
         });
     }
     Ok(out)
+}
+
+/// `ok` for a fixation at its gaze, else `off gaze: <error> deg` (the activations are
+/// kept: they are what the plant did, not what holds the gaze).
+pub fn gaze_status(f: &Fixation) -> String {
+    if f.at_gaze() {
+        "ok".into()
+    } else {
+        format!("off gaze: {:.3} deg from it", f.error_deg)
+    }
 }
 
 /// The tidy `maps.csv` table.

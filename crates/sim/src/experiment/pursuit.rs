@@ -254,7 +254,8 @@ pub fn run(model: &Model, def: &ExperimentDef, p: &PursuitDef) -> Result<Pursuit
         (p.amplitude_deg, 0.0),
         p.settle_s,
         &[None; 6],
-    )?;
+    )?
+    .at_gaze_or("pursuit start", (p.amplitude_deg, 0.0), p.settle_s)?;
     let mut state = start.state;
     let plan = PursuitPlan {
         protocol,

@@ -11,7 +11,8 @@
 //!   for run 1 under `qp`, and `metric_window_ms` (tables: `trace.csv`);
 //! - sop: `grid` [{h_deg, v_deg, dev_h_deg, dev_v_deg, dev_t_deg}], `failed_points`,
 //!   `mean_abs_dev_deg` (tables: `sop.csv`);
-//! - innervation_maps: `grid_points`, `failed_points`, `max_fixation_error_deg`
+//! - innervation_maps: `grid_points`, `failed_points` (status not `ok`), `off_gaze_points`
+//!   (of those, fixated farther than 0.2° from the gaze), `max_fixation_error_deg`
 //!   (tables: `maps.csv`).
 
 use std::path::Path;
@@ -154,8 +155,15 @@ pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
                 .filter(|e| e.is_finite())
                 .fold(0.0, f64::max);
             let failed = points.iter().filter(|p| p.status != "ok").count();
+            let off_gaze = points
+                .iter()
+                .filter(|p| p.status.starts_with("off gaze"))
+                .count();
             metrics.insert("grid_points".into(), json!(points.len()));
+            // failed: not `ok`, of which off_gaze: fixated, but not within
+            // fixation::AT_GAZE_TOLERANCE_DEG of the gaze
             metrics.insert("failed_points".into(), json!(failed));
+            metrics.insert("off_gaze_points".into(), json!(off_gaze));
             metrics.insert("max_fixation_error_deg".into(), json!(worst));
             (
                 vec![("maps.csv".to_string(), maps::to_csv(&points))],

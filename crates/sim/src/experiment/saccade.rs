@@ -425,6 +425,11 @@ pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<Saccade
         (desired.h_deg[0], desired.v_deg[0]),
         s.settle_s,
         &[None; 6],
+    )?
+    .at_gaze_or(
+        "saccade start",
+        (desired.h_deg[0], desired.v_deg[0]),
+        s.settle_s,
     )?;
     let (t_first, t_last) = desired.span();
     let n_steps = steps_for(model, t_last - t_first);
