@@ -118,6 +118,12 @@ fn validate_broken_experiment_names_the_field() {
             // then ran for days)
             ("dt_s = 0.001", "dt_s = 1e-12", "more than 1e8"),
             ("max_settle_s = 10.0", "max_settle_s = 1e9", "more than 1e8"),
+            // a weight the QP refuses at its first step is refused here
+            (
+                "w_activation = 1.0e-3",
+                "w_activation = 0.0",
+                "innervation.w_activation",
+            ),
             // a bad override is named as one: the model file alone is fine
             (
                 "[experiment]",

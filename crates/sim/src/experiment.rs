@@ -378,13 +378,15 @@ impl ExperimentDef {
         }
         let i = &self.innervation;
         positive("innervation.w_velocity", i.w_velocity)?;
-        non_negative("innervation.w_activation", i.w_activation)?;
+        // (the QP's Hessian is w_velocity·HᵀH + w_activation·I: without the second term
+        // it is singular wherever H has fewer rows than muscles, i.e. always)
+        positive("innervation.w_activation", i.w_activation)?;
         non_negative("innervation.a0", i.a0)?;
         if i.a0 >= 1.0 {
             return Err(err(
                 "innervation.a0",
                 format!(
-                    "{}: expected < 1 (upper bound of every activation is 1)",
+                    "{:?}: expected < 1 (upper bound of every activation is 1)",
                     i.a0
                 ),
             ));

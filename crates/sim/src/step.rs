@@ -356,7 +356,12 @@ pub fn step_driven(
                         .sum();
                 }
             }
-            let a = choose(&sens, state)?;
+            // (an error of the chooser, e.g. a QP that cannot be factored, is named
+            // with the step and time like the step's own)
+            let a = choose(&sens, state).map_err(|e| match e {
+                e @ SimError::Numerical { .. } => e,
+                e => numerical("innervation solver".into(), e.to_string()),
+            })?;
             for (i, ai) in a.iter().enumerate() {
                 if !(ai.is_finite() && (0.0..=1.0).contains(ai)) {
                     return Err(numerical(

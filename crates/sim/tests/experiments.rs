@@ -518,3 +518,22 @@ fn a_gaze_not_reached_is_not_reported_as_held() {
         "{e}"
     );
 }
+
+/// An innervation QP that cannot be solved (a velocity weight so large that its Hessian
+/// is not numerically positive definite) fails naming the step and the time (it said
+/// only "box QP: P is not symmetric positive definite").
+#[test]
+fn an_unsolvable_innervation_qp_names_the_step() {
+    let mut def = load("pursuit.toml");
+    def.innervation.w_velocity = 1e12;
+    let ExperimentKind::Pursuit(p) = &def.experiment else {
+        panic!("not a pursuit")
+    };
+    let p = p.clone();
+    let model = runner::compile_model(&def).unwrap();
+    let e = pursuit::run(&model, &def, &p).unwrap_err().to_string();
+    assert!(
+        e.contains("step ") && e.contains("innervation solver"),
+        "{e}"
+    );
+}
