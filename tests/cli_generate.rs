@@ -82,6 +82,19 @@ fn saccade_traces_are_regenerated_exactly() {
         assert!((end - a.parse::<f64>().unwrap()).abs() < 1e-3, "{end}");
         assert_eq!(t.distinct("status").unwrap(), vec!["MODELLED".to_string()]);
     }
+    // a saccade outside the +/-45 deg range, or at a NaN elevation, is refused and
+    // nothing is written (NaN wrote 302 NaN cells; 1e6 deg a trace that stopped at 142)
+    let out = dir.join("bad.csv");
+    for args in [
+        ["--amplitude-deg", "1e6", "--elevation-deg", "20"],
+        ["--amplitude-deg", "10", "--elevation-deg", "nan"],
+    ] {
+        let mut a = vec!["generate", "saccade", "--out", out.to_str().unwrap()];
+        a.extend(args);
+        let (ok, _, err) = run_sim(&a);
+        assert!(!ok && err.contains("oculomotor range"), "{args:?}: {err}");
+        assert!(!out.exists());
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

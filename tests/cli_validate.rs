@@ -309,8 +309,8 @@ fn validate_reads_the_files_the_run_reads() {
             ),
             (
                 "elevation_deg = 20.0",
-                "elevation_deg = 89.0",
-                "elevation_deg = 89.0",
+                "elevation_deg = 25.0",
+                "elevation_deg = 25.0",
             ),
             (
                 "start_h_deg = 0.0",
@@ -329,6 +329,16 @@ fn validate_reads_the_files_the_run_reads() {
                 "reaches outside the trace",
             ),
         ],
+    );
+    // and a saccade beyond the oculomotor range is refused before its trace is read
+    refused_each(
+        &saccade,
+        &exp,
+        &[(
+            "elevation_deg = 20.0",
+            "elevation_deg = 89.0",
+            "oculomotor range",
+        )],
     );
     // a trace in milliseconds instead of seconds
     let trace = dir.join("sylvestre_cullen1999/saccade_desired_10.csv");

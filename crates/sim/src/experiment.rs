@@ -192,6 +192,10 @@ pub struct MapsDef {
     pub settle_s: f64,
 }
 
+/// The oculomotor range every gaze of an experiment must lie in, ±45° in each Fick
+/// angle \[deg\] (grids, pursuit excursions, saccade start and end, elevations).
+pub const OCULOMOTOR_RANGE_DEG: f64 = 45.0;
+
 /// The experiment-specific part, tagged by `kind`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -407,10 +411,12 @@ impl ExperimentDef {
                 }
                 for (k, x) in xs.iter().enumerate() {
                     finite(&format!("{field}.{name}"), *x)?;
-                    if x.abs() > 45.0 {
+                    if x.abs() > OCULOMOTOR_RANGE_DEG {
                         return Err(err(
                             &format!("{field}.{name}"),
-                            format!("{x:?} deg: outside the +/-45 deg oculomotor range"),
+                            format!(
+                                "{x:?} deg: outside the +/-{OCULOMOTOR_RANGE_DEG} deg oculomotor range"
+                            ),
                         ));
                     }
                     if k > 0 && *x <= xs[k - 1] {
@@ -426,11 +432,11 @@ impl ExperimentDef {
         match &self.experiment {
             ExperimentKind::Pursuit(p) => {
                 positive("experiment.amplitude_deg", p.amplitude_deg)?;
-                if p.amplitude_deg > 45.0 {
+                if p.amplitude_deg > OCULOMOTOR_RANGE_DEG {
                     return Err(err(
                         "experiment.amplitude_deg",
                         format!(
-                            "{:?} deg: beyond the +/-45 deg oculomotor range",
+                            "{:?} deg: beyond the +/-{OCULOMOTOR_RANGE_DEG} deg oculomotor range",
                             p.amplitude_deg
                         ),
                     ));
@@ -488,6 +494,21 @@ impl ExperimentDef {
                 positive("experiment.eta_deg_s", s.eta_deg_s)?;
                 positive("experiment.c_deg", s.c_deg)?;
                 positive("experiment.onset_threshold_deg_s", s.onset_threshold_deg_s)?;
+                for (field, gaze) in [
+                    ("experiment.start_h_deg", s.start_h_deg),
+                    ("experiment.amplitude_deg", s.start_h_deg + s.amplitude_deg),
+                    ("experiment.elevation_deg", s.elevation_deg),
+                ] {
+                    if gaze.abs() > OCULOMOTOR_RANGE_DEG {
+                        return Err(err(
+                            field,
+                            format!(
+                                "the saccade reaches {gaze:?} deg, outside the \
+                                 +/-{OCULOMOTOR_RANGE_DEG} deg oculomotor range"
+                            ),
+                        ));
+                    }
+                }
                 finite("experiment.t_start_ms", s.t_start_ms)?;
                 finite("experiment.t_end_ms", s.t_end_ms)?;
                 if s.t_end_ms <= s.t_start_ms {

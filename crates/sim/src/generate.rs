@@ -6,7 +6,7 @@
 //! so the shipped numbers cannot drift from the stated formulas. Every generated file
 //! starts with `#` banner lines that say MODELLED and give the formula and parameters.
 
-use crate::error::Result;
+use crate::error::{Result, SimError};
 use crate::firing_rate::AbnModel;
 use crate::spec::{ModelSpec, MuscleName};
 use crate::stretch::{ModelledStretch, SegmentWeights, modelled_standin};
@@ -136,6 +136,21 @@ pub struct SaccadeTraceSpec {
 /// As [`DaiSaccade::trace`].
 pub fn saccade_trace_csv(spec: &SaccadeTraceSpec) -> Result<String> {
     let w = &spec.waveform;
+    let range = crate::experiment::OCULOMOTOR_RANGE_DEG;
+    for (field, gaze) in [
+        ("amplitude_deg", w.start_deg + w.amplitude_deg),
+        ("elevation_deg", spec.elevation_deg),
+    ] {
+        if !(gaze.is_finite() && gaze.abs() <= range) {
+            return Err(SimError::invalid(
+                "<generate saccade>",
+                field,
+                format!(
+                    "the saccade reaches {gaze:?} deg, outside the +/-{range} deg oculomotor range"
+                ),
+            ));
+        }
+    }
     let samples = w.trace(
         spec.threshold_deg_s,
         spec.t_start_ms,
