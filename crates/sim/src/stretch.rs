@@ -599,7 +599,7 @@ struct CurveEntry {
     mean: PathBuf,
     upper: PathBuf,
     lower: PathBuf,
-    #[allow(dead_code)] // provenance: required in the manifest, not carried into the table
+    /// provenance: required (non-empty) in the manifest, not carried into the table
     figure: String,
 }
 
@@ -750,10 +750,10 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
         Some(f) => f.clone(),
         None => PursuitProtocol::default().frame_times_s(),
     };
-    if frames_s.is_empty() {
+    if frames_s.len() < 2 {
         return Err(invalid(
             "frames_s".into(),
-            "expected at least one frame time".into(),
+            "expected at least two frame times (the first is the reference of the ratios)".into(),
         ));
     }
     for (i, &t) in frames_s.iter().enumerate() {
@@ -799,6 +799,12 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
                 format!("`{}` is not one of: anterior, middle, posterior", c.segment),
             )
         })?;
+        if c.figure.trim().is_empty() {
+            return Err(invalid(
+                format!("curve[{i}].figure"),
+                "name the figure the curves were read from (provenance)".into(),
+            ));
+        }
         if entries
             .iter()
             .any(|(m, s, _)| *m == muscle && *s == segment)
@@ -855,6 +861,26 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
                          sd = (upper - lower)/2 = {sd:?} must be > 0",
                         lower_c.path.display()
                     ),
+                });
+            }
+            // the mean curve inside its band, and the reference frame's band holding 1
+            // (the ratios are relative to frame 1)
+            let outside = |x: f64| x < lower || x > upper;
+            if outside(mean) || (frame == 1 && outside(1.0)) {
+                return Err(SimError::Table {
+                    path: mean_c.path.clone(),
+                    location: format!("frame {frame}"),
+                    message: if outside(mean) {
+                        format!(
+                            "mean {mean:?} at t = {t_s:?} s lies outside its band [{lower:?}, {upper:?}] \
+                             (the lower and upper curves)"
+                        )
+                    } else {
+                        format!(
+                            "the band [{lower:?}, {upper:?}] at the reference frame 1 does not hold 1: \
+                             stretch ratios are relative to frame 1"
+                        )
+                    },
                 });
             }
             rows.push(StretchRow {
@@ -1253,7 +1279,7 @@ mod tests {
         let e = import_digitised(&mp).unwrap_err().to_string();
         assert!(e.contains("m4.toml") && e.contains("frames_s[1]"), "{e}");
         // an upper edge below the lower one at some frame
-        dir.write("LR_middle_upper.csv", "0,1.2\n0.5,0.9\n1.0,1.3\n");
+        dir.write("LR_middle_upper.csv", "-0.01,0.9\n1.0,1.3\n");
         let mp = dir.write("m5.toml", &manifest("s", None, None));
         let e = import_digitised(&mp).unwrap_err().to_string();
         assert!(
@@ -1262,6 +1288,39 @@ mod tests {
                 && e.contains("frame"),
             "{e}"
         );
+        // a mean curve outside its band, and a reference frame whose band does not
+        // hold 1 (both were taken)
+        write_wpd_set(&dir, 1.0, false);
+        dir.write("LR_middle_mean.csv", "-0.01,1.5\n1.0,1.5\n");
+        let e = import_digitised(&mp).unwrap_err().to_string();
+        assert!(
+            e.contains("LR_middle_mean.csv: frame 1") && e.contains("outside its band"),
+            "{e}"
+        );
+        for kind in ["mean", "upper", "lower"] {
+            let off = match kind {
+                "mean" => 0.1,
+                "upper" => 0.14,
+                _ => 0.06,
+            };
+            dir.write(
+                &format!("LR_middle_{kind}.csv"),
+                &format!("-0.01,{}\n1.0,{}\n", 1.0 + off, 1.0 + off),
+            );
+        }
+        let e = import_digitised(&mp).unwrap_err().to_string();
+        assert!(e.contains("does not hold 1"), "{e}");
+        write_wpd_set(&dir, 1.0, false);
+        // one frame only, and a curve without its figure
+        let mp1 = dir.write("m1f.toml", &manifest("s", Some("[0.0]"), None));
+        let e = import_digitised(&mp1).unwrap_err().to_string();
+        assert!(e.contains("at least two frame times"), "{e}");
+        let nofig =
+            manifest("s", None, None).replacen("figure = \"synthetic\"", "figure = \"\"", 1);
+        let e = import_digitised(&dir.write("mnf.toml", &nofig))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("figure"), "{e}");
         // a bad line in an export names file and line
         write_wpd_set(&dir, 1.0, false);
         dir.write("MR_anterior_mean.csv", "0,1\n0.5,abc\n1,1\n");
