@@ -228,9 +228,11 @@ fn damaged_tables_and_empty_comparisons_are_said() {
                 + &String::from_utf8_lossy(&out.stderr),
         )
     };
+    // (another kind of run: not compared, though both might share a score's name)
     let (ok, log) = compare("0.05");
     assert!(
-        ok && log.contains("nothing compared") && !log.contains("no regression"),
+        ok && log.contains("nothing compared: a sop run against a innervation_maps run")
+            && !log.contains("no regression"),
         "{log}"
     );
     for bad in ["nan", "inf"] {

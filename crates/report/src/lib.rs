@@ -610,6 +610,24 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
     })
 }
 
+/// What a run directory holds, for comparisons: `a fit of target <t>` (result.json) or
+/// `a <kind> run` (metrics.json), else `an unknown run`.
+fn run_kind(run_dir: &Path) -> String {
+    let field = |file: &str, key: &str| {
+        std::fs::read_to_string(run_dir.join(file))
+            .ok()
+            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+            .and_then(|v| v[key].as_str().map(str::to_string))
+    };
+    if let Some(t) = field("result.json", "target") {
+        format!("a fit of target {t}")
+    } else if let Some(k) = field("metrics.json", "kind") {
+        format!("a {k} run")
+    } else {
+        "an unknown run".into()
+    }
+}
+
 /// Lower-is-better numbers of a run directory, by name: a fit's `cost`, and every error
 /// metric of its experiments (or of a `sim run` directory's `metrics.json`).
 pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
@@ -698,6 +716,21 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
             regressions: Vec::new(),
         });
     };
+    // runs of different kinds or fit targets share score names (a fit's `cost`) without
+    // measuring the same thing: they are not compared
+    let (kind_now, kind_before) = (run_kind(run_dir), run_kind(prev_dir));
+    if kind_now != kind_before {
+        return Ok(Comparison {
+            line: format!(
+                "{} vs {}: nothing compared: {} against {}",
+                run_dir.display(),
+                prev_dir.display(),
+                kind_now,
+                kind_before
+            ),
+            regressions: Vec::new(),
+        });
+    }
     let before = scores(prev_dir)?;
     let mut regressions = Vec::new();
     let mut compared = 0;
@@ -726,9 +759,8 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
         _ => first,
     };
     let tail = if compared == 0 {
-        // (runs of another kind or target: saying "no regression" would claim a check
-        // that was not made)
-        "nothing compared: no score in common (another kind of run or fit target)".to_string()
+        // (saying "no regression" would claim a check that was not made)
+        format!("nothing compared: {kind_now} runs have no score in common")
     } else if regressions.is_empty() {
         format!("no regression beyond {:.0} %", tolerance * 100.0)
     } else {
