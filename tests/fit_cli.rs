@@ -616,6 +616,10 @@ fn bad_configs_name_the_field() {
             "field `max_iters`",
         ),
         (
+            format!("{base}\n[weights]\npursuit = 0.0\nsaccade = 1.0\ncoupling = 1.0\n"),
+            "nothing to fit",
+        ),
+        (
             format!("{base}\n[coupling]\nelevations_deg = [-80.0, 80.0]\n{COUPLING_REST}"),
             "coupling.elevations_deg",
         ),

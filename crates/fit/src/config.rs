@@ -334,6 +334,32 @@ impl FitConfig {
                 return Err(bad(f, format!("{x:?}: expected a finite value >= 0")));
             }
         }
+        // the weight of every part the target fits must leave something to fit (a
+        // coupling fit at weight 0 'converged' at cost 0)
+        let parts = [
+            (Target::Pursuit, w.pursuit, "weights.pursuit"),
+            (Target::Saccade, w.saccade, "weights.saccade"),
+            (Target::Coupling, w.coupling, "weights.coupling"),
+        ];
+        if parts
+            .iter()
+            .filter(|(t, ..)| self.target.includes(*t))
+            .all(|(_, x, _)| *x == 0.0)
+        {
+            let fields: Vec<&str> = parts
+                .iter()
+                .filter(|(t, ..)| self.target.includes(*t))
+                .map(|(.., f)| *f)
+                .collect();
+            return Err(bad(
+                fields[0],
+                format!(
+                    "every part of the `{}` target has weight 0 ({}): nothing to fit",
+                    self.target.as_str(),
+                    fields.join(", ")
+                ),
+            ));
+        }
         let s = &self.saccade;
         let c = &self.coupling;
         for (f, x) in [
