@@ -157,8 +157,11 @@ impl Default for SaccadeNorm {
 pub struct CouplingTarget {
     /// Vertical fixations (Fick, elevation +) between which the shifts are taken \[deg\].
     pub elevations_deg: [f64; 2],
-    /// Target ratio IO anteroposterior shift / IR insertion anteroposterior travel.
-    pub target_ratio: f64,
+    /// Target ratio IO anteroposterior shift / IR insertion anteroposterior travel; by
+    /// default (left out) the model's `ir_io_coupling.io_over_ir_ap_shift`, which
+    /// states it with its source (given here, it replaces the model's for this fit).
+    #[serde(default)]
+    pub target_ratio: Option<f64>,
     /// Tolerance: the residual is (ratio − target) / tolerance.
     pub tolerance: f64,
     /// Fixation settle time \[s\].
@@ -169,7 +172,7 @@ impl Default for CouplingTarget {
     fn default() -> Self {
         CouplingTarget {
             elevations_deg: [-20.0, 20.0],
-            target_ratio: 0.5,
+            target_ratio: None,
             tolerance: 0.05,
             settle_s: 0.5,
         }
@@ -373,10 +376,12 @@ impl FitConfig {
                 return Err(bad(f, format!("{x:?}: expected a finite value > 0")));
             }
         }
-        if !c.target_ratio.is_finite() {
+        if let Some(r) = c.target_ratio
+            && !r.is_finite()
+        {
             return Err(bad(
                 "coupling.target_ratio",
-                format!("{:?} is not a finite number", c.target_ratio),
+                format!("{r:?} is not a finite number"),
             ));
         }
         let [lo, hi] = c.elevations_deg;

@@ -174,6 +174,15 @@ impl Objective {
         })
     }
 
+    /// The coupling part's target ratio: the config's `coupling.target_ratio`, or the
+    /// base model's `ir_io_coupling.io_over_ir_ap_shift`.
+    pub fn coupling_target(&self) -> f64 {
+        self.config
+            .coupling
+            .target_ratio
+            .unwrap_or(self.base.ir_io_coupling.io_over_ir_ap_shift.value)
+    }
+
     /// Start point in internal coordinates.
     pub fn x0(&self) -> Vec<f64> {
         self.params
@@ -289,7 +298,7 @@ impl Objective {
                     Part::Coupling(def) => {
                         let c = &self.config.coupling;
                         let ratio = coupling_ratio(&model, def, c.elevations_deg, c.settle_s)?;
-                        vec![(ratio - c.target_ratio) / c.tolerance]
+                        vec![(ratio - self.coupling_target()) / c.tolerance]
                     }
                 })
             };
@@ -408,6 +417,29 @@ mod tests {
             e.contains("saccade.sample_interval_s") && e.contains("saccade_10"),
             "{e}"
         );
+    }
+
+    /// The coupling target is the model's `ir_io_coupling.io_over_ir_ap_shift` unless
+    /// the config gives one (the model's field was validated and never read): changing
+    /// it in the model moves the residual by the change over the tolerance.
+    #[test]
+    fn the_coupling_target_is_the_models_unless_the_config_gives_one() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
+        let mut c = FitConfig::load(&dir.join("coupling.toml")).unwrap();
+        assert_eq!(c.coupling.target_ratio, None);
+        let obj = Objective::new(&c).unwrap();
+        assert_eq!(obj.coupling_target(), 0.5);
+        let r = obj.residuals(&obj.x0()).unwrap();
+        let overrides: toml::Table =
+            toml::from_str("[ir_io_coupling.io_over_ir_ap_shift]\nvalue = 0.6\n").unwrap();
+        c.model_overrides = Some(overrides);
+        let moved = Objective::new(&c).unwrap();
+        assert_eq!(moved.coupling_target(), 0.6);
+        let r6 = moved.residuals(&moved.x0()).unwrap();
+        let tol = c.coupling.tolerance;
+        assert!((r[0] - r6[0] - 0.1 / tol).abs() < 1e-9, "{r:?} {r6:?}");
+        c.coupling.target_ratio = Some(0.4);
+        assert_eq!(Objective::new(&c).unwrap().coupling_target(), 0.4);
     }
 
     /// A part that fails is named in the error (the experiment, before the simulator's

@@ -248,7 +248,9 @@ pub struct ForceModelSpec {
 pub struct CouplingSpec {
     /// Axial stiffness of the coupling strand \[gf/mm\]; to be fitted.
     pub stiffness_gf_per_mm: Scalar,
-    /// Target ratio of the IO anteroposterior shift to the IR insertion's \[1\].
+    /// Target ratio of the IO anteroposterior shift to the IR insertion's \[1\]: the
+    /// target of `fit --target coupling` (its config's `coupling.target_ratio` replaces
+    /// it when given); the simulator itself does not read it.
     pub io_over_ir_ap_shift: Scalar,
 }
 
@@ -321,7 +323,9 @@ pub struct MuscleSpec {
     pub trochlea_mm: Option<Vec3>,
     /// Scleral insertion, on the globe sphere \[mm\].
     pub insertion_mm: Vec3,
-    /// Tendon width at the insertion \[mm\].
+    /// Tendon width at the insertion \[mm\]. Recorded with its source and validated,
+    /// but not simulated: each layer's strand inserts at one point (`insertion_mm`), as
+    /// in Wei 2010; a model that spreads the insertion would read it.
     pub insertion_width_mm: Scalar,
     /// Belly length L0 (relaxed, denervated, without tendon) \[mm\].
     pub belly_length_mm: Scalar,
