@@ -334,11 +334,20 @@ fn validate_reads_the_files_the_run_reads() {
     refused_each(
         &saccade,
         &exp,
-        &[(
-            "elevation_deg = 20.0",
-            "elevation_deg = 89.0",
-            "oculomotor range",
-        )],
+        &[
+            (
+                "elevation_deg = 20.0",
+                "elevation_deg = 89.0",
+                "oculomotor range",
+            ),
+            // a firing rate zero at both ends cannot be scaled (the run failed after
+            // its first pass, naming no file)
+            (
+                "fr_b = 156.0",
+                "fr_b = -1000.0",
+                "experiment.fr_b, fr_k, fr_r",
+            ),
+        ],
     );
     // a trace in milliseconds instead of seconds
     let trace = dir.join("sylvestre_cullen1999/saccade_desired_10.csv");

@@ -328,6 +328,22 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
             ));
         }
     }
+    // the run scales the firing rate between its first and last values: they must differ
+    let abn = AbnModel::new(s.fr_b, s.fr_k, s.fr_r)?;
+    let (fr0, fr1) = (
+        abn.rate(desired.h_deg[0], desired.h_vel_deg_s[0]),
+        abn.rate(desired.h_deg[n - 1], desired.h_vel_deg_s[n - 1]),
+    );
+    if fr0 == fr1 {
+        return Err(SimError::invalid(
+            &def.path,
+            "experiment.fr_b, fr_k, fr_r",
+            format!(
+                "the firing rate max(0, b + kE + rĖ) is {fr0:?} at both ends of the trace: \
+                 the affine scaling to the computed LR innervation is undefined"
+            ),
+        ));
+    }
     if desired.status == "MODELLED" {
         let dt_ms = (desired.t_s[1] - desired.t_s[0]) * 1e3;
         // (the waveform's own refusals, e.g. a threshold above the peak velocity, name
@@ -453,7 +469,15 @@ pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<Saccade
         })
         .collect();
     let i = s.prescribed.index();
-    let fr_scaled = scale_to_activation(&fr, qp[0].activation[i], qp[qp.len() - 1].activation[i])?
+    // (a firing rate that cannot be scaled, e.g. max(0, b + kE + rĖ) zero throughout for
+    // a very negative b, is the experiment's fr_b, fr_k, fr_r)
+    let fr_scaled = scale_to_activation(&fr, qp[0].activation[i], qp[qp.len() - 1].activation[i])
+        .map_err(|e| match e {
+            SimError::Invalid { message, .. } => {
+                SimError::invalid(&def.path, "experiment.fr_b, fr_k, fr_r", message)
+            }
+            other => other,
+        })?
         .into_iter()
         .map(|a| a.clamp(0.0, 1.0))
         .collect::<Vec<_>>();
