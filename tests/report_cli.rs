@@ -477,5 +477,19 @@ fn nightly_script_compares_with_the_previous_night() {
     let (code, line) = night("2026-01-04", "no-such-target");
     assert_eq!(code, Some(2), "{line}");
     assert!(line.contains("FAILED at fit"), "{line}");
+    // a tolerance the report would refuse is refused before the fit runs (it failed
+    // after the fit, whose result then became the next night's previous one)
+    let out = Command::new("bash")
+        .arg(root().join("scripts/nightly"))
+        .env("NIGHTLY_DIR", &dir)
+        .env("NIGHTLY_TOLERANCE", "abc")
+        .env("NIGHTLY_DATE", "2026-01-05")
+        .env("NIGHTLY_BIN_DIR", &bin)
+        .output()
+        .unwrap();
+    let line = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(3), "{line}");
+    assert!(line.contains("NIGHTLY_TOLERANCE=abc"), "{line}");
+    assert!(!dir.join("2026-01-05").exists(), "the fit ran");
     std::fs::remove_dir_all(dir).unwrap();
 }
