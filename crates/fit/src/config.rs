@@ -195,7 +195,10 @@ pub struct FitConfig {
     /// Optimiser.
     #[serde(default = "default_solver")]
     pub solver: SolverKind,
-    /// Evaluation budget (simulator runs, all starts together).
+    /// Evaluation budget (simulator runs, all starts together). A start stops after the
+    /// iteration that reaches it, so it may end a little past it: by an LM iteration's
+    /// trial point and Jacobian (up to 2n + 1 runs for n parameters), or a Nelder–Mead
+    /// shrink (n runs).
     #[serde(default = "default_max_evals")]
     pub max_evals: usize,
     /// Maximum optimiser iterations per start.
