@@ -1,7 +1,7 @@
 //! End-to-end: `sim run` (issue #5): each runner writes its tables and metrics.json.
 
 mod common;
-use common::{root, sim};
+use common::{root, run_sim, sim};
 
 use sim::table::Table;
 
@@ -69,6 +69,34 @@ fn maps_runner_writes_its_table_and_metrics() {
     ] {
         assert!(m.get(key).is_some(), "metrics.json lacks {key}");
     }
+    // a gaze left unsettled (a 2 ms fixation) is `off gaze` in the table, counted in the
+    // metrics and said by the command (it printed only "wrote ...")
+    let short = std::fs::read_to_string(&exp)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            if l.starts_with("settle_s") {
+                "settle_s = 0.002".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&exp, short).unwrap();
+    let out2 = dir.join("out-short");
+    let (ok, said, err) = run_sim(&[
+        "run",
+        exp.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(ok && said.contains("grid points not ok"), "{said}{err}");
+    let t = Table::read(&out2.join("maps.csv"), &cols, &[]).unwrap();
+    assert!(t.str(1, "status").unwrap().starts_with("off gaze"));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("metrics.json")).unwrap()).unwrap();
+    assert!(m["off_gaze_points"].as_u64().unwrap() >= 1, "{m}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -189,7 +189,11 @@ fn validate_reads_the_files_the_run_reads() {
 
     // the curves file is missing
     let (ok, _, err) = validate(&pursuit);
-    assert!(!ok && err.contains("force_length.csv"), "{err}");
+    assert!(
+        !ok && err.contains("force_length.csv")
+            && err.contains("human_right.toml: field `force_model.curves_file`"),
+        "{err}"
+    );
     let reason = "No such file or directory";
     assert_eq!(err.matches(reason).count(), 1, "{err}");
     std::fs::copy(

@@ -452,6 +452,10 @@ fn summary_prints_errors_and_flags_never_nan() {
     assert!(ok, "{log}");
     assert!(!log.contains("NaN"), "{log}");
     let r = result(&out);
+    // one residual for one parameter: no degrees of freedom, so no reduced χ² (it was
+    // χ² / max(n − p, 1), a number for an undetermined quantity)
+    assert_eq!(r["degrees_of_freedom"], 0);
+    assert!(r["reduced_chi2"].is_null(), "{r}");
     for p in r["parameters"].as_array().unwrap() {
         let name = p["name"].as_str().unwrap();
         let line = log

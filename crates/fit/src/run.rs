@@ -1105,7 +1105,10 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         "cost_start": best.cost_start,
         "cost": best.cost,
         "residual_count": best.residuals.len(),
-        "reduced_chi2": 2.0 * best.cost / (best.residuals.len().saturating_sub(best.x.len()).max(1)) as f64,
+        // χ²/(n − p): none without degrees of freedom (it divided by max(n − p, 1))
+        "degrees_of_freedom": best.residuals.len() as i64 - best.x.len() as i64,
+        "reduced_chi2": (best.residuals.len() > best.x.len())
+            .then(|| 2.0 * best.cost / (best.residuals.len() - best.x.len()) as f64),
         "evaluations": ok.iter().map(|s| s.evaluations).sum::<usize>(),
         "failed_evaluations": ok.iter().map(|s| s.failures).sum::<usize>(),
         "iterations": best.iterations,

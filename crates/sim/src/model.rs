@@ -288,11 +288,17 @@ impl Model {
         let globe = Globe::from_spec(spec)?;
         let radius = globe.radius;
         let fm = &spec.force_model;
-        let curves = ForceLengthCurves::load_named(
-            &spec.curves_path(),
-            &fm.active_curve,
-            &fm.passive_curve,
-        )?;
+        // (a curves file that cannot be read is named with the model field naming it)
+        let curves =
+            ForceLengthCurves::load_named(&spec.curves_path(), &fm.active_curve, &fm.passive_curve)
+                .map_err(|e| match e {
+                    SimError::Io { path, error } => SimError::invalid(
+                        &spec.path,
+                        "force_model.curves_file",
+                        format!("{}: {error}", path.display()),
+                    ),
+                    other => other,
+                })?;
         let laws = MuscleName::ALL
             .into_iter()
             .map(|m| {

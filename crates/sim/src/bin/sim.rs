@@ -274,11 +274,17 @@ fn run_experiment(path: &Path, out: &Path) -> Result<()> {
     let output = runner::run(&model, &def)?;
     let wall = t0.elapsed().as_secs_f64();
     runner::write(out, &def, &output, wall)?;
+    // a grid with points that are not `ok` says so here too, not only in its files
+    let not_ok = output.metrics.get("failed_points").and_then(|v| v.as_u64());
     println!(
-        "wrote {} ({} tables, data status {}) in {wall:.1} s",
+        "wrote {} ({} tables, data status {}{}) in {wall:.1} s",
         out.display(),
         output.tables.len(),
-        output.data_status
+        output.data_status,
+        match not_ok {
+            Some(n) if n > 0 => format!("; {n} grid points not ok: see their status"),
+            _ => String::new(),
+        }
     );
     Ok(())
 }
