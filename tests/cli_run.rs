@@ -97,6 +97,31 @@ fn maps_runner_writes_its_table_and_metrics() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out2.join("metrics.json")).unwrap()).unwrap();
     assert!(m["off_gaze_points"].as_u64().unwrap() >= 1, "{m}");
+    // the same run may go to its own directory again; another kind of run may not (it
+    // left its files beside the old run's)
+    let (ok, said, err) = run_sim(&[
+        "run",
+        exp.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(ok, "{said}{err}");
+    let (ok, _, err) = run_sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        "primary",
+        "--duration",
+        "0.01",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("holds a sim run of innervation_maps"),
+        "{err}"
+    );
+    assert!(!out2.join("trajectory.csv").exists());
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -456,6 +456,19 @@ fn summary_prints_errors_and_flags_never_nan() {
     // χ² / max(n − p, 1), a number for an undetermined quantity)
     assert_eq!(r["degrees_of_freedom"], 0);
     assert!(r["reduced_chi2"].is_null(), "{r}");
+    // a new fit into that directory is refused (its checkpoints would mix with these)
+    let (again, again_log) = fit(&[
+        "--target",
+        "coupling",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        !again && again_log.contains("holds a fit") && again_log.contains("--resume"),
+        "{again_log}"
+    );
+    assert_eq!(result(&out), r, "the refused fit changed the run");
     for p in r["parameters"].as_array().unwrap() {
         let name = p["name"].as_str().unwrap();
         let line = log

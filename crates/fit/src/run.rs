@@ -920,6 +920,21 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
 }
 
 fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
+    // a new fit goes to a directory that holds no other run, nor another fit (which
+    // --resume continues): its checkpoints and tables would mix with the old ones
+    if !opts.resume
+        && let Some(held) = sim::provenance::run_dir_holds(&opts.out)
+    {
+        let hint = if held == "a fit" {
+            " (or continue it with --resume)"
+        } else {
+            ""
+        };
+        return Err(FitError::file(
+            &opts.out,
+            format!("--out holds {held}: choose another directory or remove it{hint}"),
+        ));
+    }
     let mut config = FitConfig::load(&opts.config)?;
     if let Some(m) = opts.max_evals {
         config.max_evals = m;

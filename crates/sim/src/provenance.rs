@@ -66,6 +66,48 @@ pub fn utc_now() -> String {
     format!("{y:04}-{m:02}-{d:02} {hh:02}:{mm:02}:{ss:02} UTC")
 }
 
+/// What a run directory already holds, by the files its writers leave: `a fit`
+/// (`manifest.json` or `result.json`), `a sim simulate run` (`summary.json`), `a sim run of
+/// <name>` (`metrics.json`, with the experiment's name), or nothing (`None`: missing,
+/// empty, or none of these).
+pub fn run_dir_holds(dir: &Path) -> Option<String> {
+    let has = |f: &str| dir.join(f).is_file();
+    if has("manifest.json") || has("result.json") {
+        return Some("a fit".into());
+    }
+    if has("summary.json") {
+        return Some("a sim simulate run".into());
+    }
+    if has("metrics.json") {
+        let name = std::fs::read_to_string(dir.join("metrics.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["name"].as_str().map(str::to_string))
+            .unwrap_or_else(|| "an unknown experiment".into());
+        return Some(format!("a sim run of {name}"));
+    }
+    None
+}
+
+/// Refuses an output directory that holds a run other than `expected` (one of
+/// [`run_dir_holds`]'s answers): writing there would leave the other run's files beside
+/// this one's, a folder that belongs to neither. The same run again may be overwritten.
+///
+/// # Errors
+/// [`SimError::Invalid`] naming the directory (`--out`) and what it holds.
+pub fn check_out_dir(dir: &Path, expected: &str) -> Result<()> {
+    match run_dir_holds(dir) {
+        Some(held) if held != expected => Err(SimError::invalid(
+            dir,
+            "--out",
+            format!(
+                "the directory holds {held}; writing {expected} there would mix the two: choose another directory or remove it"
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

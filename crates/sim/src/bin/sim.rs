@@ -229,6 +229,7 @@ fn simulate(
     every: usize,
     out: &Path,
 ) -> Result<()> {
+    sim::provenance::check_out_dir(out, "a sim simulate run")?;
     let spec = ModelSpec::load(model)?;
     let m = sim::model::Model::compile(&spec)?.with_time_step(dt)?;
     let schedule = if activations == "primary" {
@@ -269,6 +270,7 @@ fn simulate(
 fn run_experiment(path: &Path, out: &Path) -> Result<()> {
     use sim::experiment::runner;
     let def = ExperimentDef::load(path)?;
+    sim::provenance::check_out_dir(out, &format!("a sim run of {}", def.name))?;
     let model = runner::compile_model(&def)?;
     let t0 = std::time::Instant::now();
     let output = runner::run(&model, &def)?;
