@@ -923,9 +923,9 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     // a new fit goes to a directory that holds no other run, nor another fit (which
     // --resume continues): its checkpoints and tables would mix with the old ones
     if !opts.resume
-        && let Some(held) = sim::provenance::run_dir_holds(&opts.out)
+        && let Some(held) = sim::provenance::run_dir(&opts.out)
     {
-        let hint = if held == "a fit" {
+        let hint = if matches!(held, sim::provenance::RunDir::Fit { .. }) {
             " (or continue it with --resume)"
         } else {
             ""

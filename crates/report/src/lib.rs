@@ -34,6 +34,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Result, anyhow};
 use serde_json::Value;
+use sim::provenance::RunDir;
 
 use data::{Frame, read_json};
 use figures::Figure;
@@ -535,8 +536,9 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
             }
         ));
     }
-    let is_fit = run_dir.join("result.json").is_file() || run_dir.join("manifest.json").is_file();
-    if !is_fit && !run_dir.join("metrics.json").is_file() {
+    let held = sim::provenance::run_dir(run_dir);
+    let is_fit = matches!(held, Some(RunDir::Fit { .. }));
+    if !matches!(held, Some(RunDir::Fit { .. } | RunDir::Experiment { .. })) {
         return Err(anyhow!(
             "{}: neither a `sim run` directory (metrics.json) nor a `fit` directory (result.json, manifest.json)",
             run_dir.display()
@@ -610,21 +612,14 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
     })
 }
 
-/// What a run directory holds, for comparisons: `a fit of target <t>` (result.json) or
-/// `a <kind> run` (metrics.json), else `an unknown run`.
+/// What a run directory holds, for comparisons: a fit of its target, or a run of its
+/// experiment kind ([`sim::provenance::run_dir`]); runs of one kind compare, whatever
+/// their experiments' names.
 fn run_kind(run_dir: &Path) -> String {
-    let field = |file: &str, key: &str| {
-        std::fs::read_to_string(run_dir.join(file))
-            .ok()
-            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
-            .and_then(|v| v[key].as_str().map(str::to_string))
-    };
-    if let Some(t) = field("result.json", "target") {
-        format!("a fit of target {t}")
-    } else if let Some(k) = field("metrics.json", "kind") {
-        format!("a {k} run")
-    } else {
-        "an unknown run".into()
+    match sim::provenance::run_dir(run_dir) {
+        Some(RunDir::Experiment { kind, .. }) => format!("a {kind} run"),
+        Some(held) => held.to_string(),
+        None => "an unknown run".into(),
     }
 }
 

@@ -35,6 +35,18 @@ pub struct Fixation {
 /// not hold the gaze they are filed under.
 pub const AT_GAZE_TOLERANCE_DEG: f64 = 0.2;
 
+/// How a grid point's status begins when its fixation ended farther than
+/// [`AT_GAZE_TOLERANCE_DEG`] from the gaze ([`off_gaze`]).
+pub const OFF_GAZE: &str = "off gaze";
+
+/// `None` for a fixation error within [`AT_GAZE_TOLERANCE_DEG`]; otherwise the status
+/// of a grid point fixated this far off, `off gaze: <error> deg from it` (the maps and
+/// the SOP report such points so, and keep their numbers: they are what the plant did,
+/// not what holds the gaze).
+pub fn off_gaze(error_deg: f64) -> Option<String> {
+    (error_deg > AT_GAZE_TOLERANCE_DEG).then(|| format!("{OFF_GAZE}: {error_deg:.3} deg from it"))
+}
+
 impl Fixation {
     /// Whether the fixation ended within [`AT_GAZE_TOLERANCE_DEG`] of its gaze.
     pub fn at_gaze(&self) -> bool {

@@ -66,42 +66,83 @@ pub fn utc_now() -> String {
     format!("{y:04}-{m:02}-{d:02} {hh:02}:{mm:02}:{ss:02} UTC")
 }
 
-/// What a run directory already holds, by the files its writers leave: `a fit`
-/// (`manifest.json` or `result.json`), `a sim simulate run` (`summary.json`), `a sim run of
-/// <name>` (`metrics.json`, with the experiment's name), or nothing (`None`: missing,
-/// empty, or none of these).
-pub fn run_dir_holds(dir: &Path) -> Option<String> {
-    let has = |f: &str| dir.join(f).is_file();
-    if has("manifest.json") || has("result.json") {
-        return Some("a fit".into());
+/// What a run directory holds, told by the files its writers leave: a fit
+/// (`manifest.json` or `result.json`, with the target they record), a `sim simulate` run
+/// (`summary.json`), or a `sim run` of an experiment (`metrics.json`, with its name and
+/// kind). `report`, `sim run`, `sim simulate` and `fit` all tell run directories apart
+/// by [`run_dir`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum RunDir {
+    /// A fit, of its target if recorded.
+    Fit {
+        /// `pursuit`, `saccade`, `coupling` or `all`.
+        target: Option<String>,
+    },
+    /// A `sim simulate` run.
+    Simulate,
+    /// A `sim run` of an experiment.
+    Experiment {
+        /// The experiment's `name`.
+        name: String,
+        /// Its kind (`pursuit`, `saccade`, `sop`, `innervation_maps`).
+        kind: String,
+    },
+}
+
+impl std::fmt::Display for RunDir {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunDir::Fit { target: Some(t) } => write!(f, "a fit of target {t}"),
+            RunDir::Fit { target: None } => f.write_str("a fit"),
+            RunDir::Simulate => f.write_str("a sim simulate run"),
+            RunDir::Experiment { name, .. } => write!(f, "a sim run of {name}"),
+        }
     }
-    if has("summary.json") {
-        return Some("a sim simulate run".into());
-    }
-    if has("metrics.json") {
-        let name = std::fs::read_to_string(dir.join("metrics.json"))
+}
+
+/// What `dir` holds ([`RunDir`]), or `None`: missing, empty, or none of these.
+pub fn run_dir(dir: &Path) -> Option<RunDir> {
+    let json = |file: &str| {
+        std::fs::read_to_string(dir.join(file))
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v["name"].as_str().map(str::to_string))
-            .unwrap_or_else(|| "an unknown experiment".into());
-        return Some(format!("a sim run of {name}"));
+    };
+    let text = |v: &Option<serde_json::Value>, key: &str| {
+        v.as_ref().and_then(|v| v[key].as_str().map(str::to_string))
+    };
+    let has = |f: &str| dir.join(f).is_file();
+    if has("manifest.json") || has("result.json") {
+        let target =
+            text(&json("result.json"), "target").or(text(&json("manifest.json"), "target"));
+        return Some(RunDir::Fit { target });
+    }
+    if has("summary.json") {
+        return Some(RunDir::Simulate);
+    }
+    if has("metrics.json") {
+        let m = json("metrics.json");
+        return Some(RunDir::Experiment {
+            name: text(&m, "name").unwrap_or_else(|| "an unknown experiment".into()),
+            kind: text(&m, "kind").unwrap_or_else(|| "unknown".into()),
+        });
     }
     None
 }
 
-/// Refuses an output directory that holds a run other than `expected` (one of
-/// [`run_dir_holds`]'s answers): writing there would leave the other run's files beside
-/// this one's, a folder that belongs to neither. The same run again may be overwritten.
+/// Refuses an output directory that holds a run `may_overwrite` does not accept:
+/// writing there would leave the other run's files beside this one's, a folder that
+/// belongs to neither (the same run may be written again).
 ///
 /// # Errors
 /// [`SimError::Invalid`] naming the directory (`--out`) and what it holds.
-pub fn check_out_dir(dir: &Path, expected: &str) -> Result<()> {
-    match run_dir_holds(dir) {
-        Some(held) if held != expected => Err(SimError::invalid(
+pub fn check_out_dir(dir: &Path, may_overwrite: impl Fn(&RunDir) -> bool) -> Result<()> {
+    match run_dir(dir) {
+        Some(held) if !may_overwrite(&held) => Err(SimError::invalid(
             dir,
             "--out",
             format!(
-                "the directory holds {held}; writing {expected} there would mix the two: choose another directory or remove it"
+                "the directory holds {held}; writing there would mix the two runs: choose \
+                 another directory or remove it"
             ),
         )),
         _ => Ok(()),

@@ -12,6 +12,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 use sim::experiment::ExperimentDef;
+use sim::provenance::RunDir;
 use sim::spec::ModelSpec;
 
 #[derive(Parser)]
@@ -229,7 +230,7 @@ fn simulate(
     every: usize,
     out: &Path,
 ) -> Result<()> {
-    sim::provenance::check_out_dir(out, "a sim simulate run")?;
+    sim::provenance::check_out_dir(out, |held| *held == RunDir::Simulate)?;
     let spec = ModelSpec::load(model)?;
     let m = sim::model::Model::compile(&spec)?.with_time_step(dt)?;
     let schedule = if activations == "primary" {
@@ -270,7 +271,10 @@ fn simulate(
 fn run_experiment(path: &Path, out: &Path) -> Result<()> {
     use sim::experiment::runner;
     let def = ExperimentDef::load(path)?;
-    sim::provenance::check_out_dir(out, &format!("a sim run of {}", def.name))?;
+    sim::provenance::check_out_dir(
+        out,
+        |held| matches!(held, RunDir::Experiment { name, .. } if *name == def.name),
+    )?;
     let model = runner::compile_model(&def)?;
     let t0 = std::time::Instant::now();
     let output = runner::run(&model, &def)?;

@@ -11,7 +11,7 @@
 
 use crate::error::Result;
 use crate::experiment::{ExperimentDef, MapsDef};
-use crate::fixation::{Fixation, fixate};
+use crate::fixation::{fixate, off_gaze};
 use crate::model::Model;
 use crate::spec::MuscleName;
 use crate::state::State;
@@ -31,7 +31,7 @@ pub struct MapPoint {
     pub error_deg: f64,
     /// Angular speed at the end \[deg/s\].
     pub speed_deg_s: f64,
-    /// `ok`, `off gaze: <error> deg from it` (see [`gaze_status`]), or the error that
+    /// `ok`, `off gaze: <error> deg from it` ([`off_gaze`]), or the error that
     /// stopped this fixation (its numbers are then NaN and the row's cells are left
     /// empty).
     pub status: String,
@@ -65,7 +65,7 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
                 activation: f.activation,
                 error_deg: f.error_deg,
                 speed_deg_s: f.speed_deg_s,
-                status: gaze_status(&f),
+                status: off_gaze(f.error_deg).unwrap_or_else(|| "ok".into()),
             },
             Err(e) => MapPoint {
                 h_deg: h,
@@ -78,16 +78,6 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
         });
     }
     Ok(out)
-}
-
-/// `ok` for a fixation at its gaze, else `off gaze: <error> deg` (the activations are
-/// kept: they are what the plant did, not what holds the gaze).
-pub fn gaze_status(f: &Fixation) -> String {
-    if f.at_gaze() {
-        "ok".into()
-    } else {
-        format!("off gaze: {:.3} deg from it", f.error_deg)
-    }
 }
 
 /// The tidy `maps.csv` table.

@@ -183,8 +183,8 @@ pub fn load_data(def: &ExperimentDef, p: &PursuitDef) -> Result<Option<StretchTa
             location: "column `muscle`".into(),
             message: format!("the experiment tracks {m}, and a stretch table holds LR and MR only"),
         })?;
-        for seg in &p.segments {
-            let segment = Segment::parse(seg).unwrap_or(Segment::Anterior);
+        // (the experiment's segments are these thirds: its validation requires them)
+        for segment in Segment::ALL {
             if table.series(muscle, segment).is_empty() {
                 return Err(SimError::Table {
                     path: path.clone(),

@@ -157,7 +157,7 @@ pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
             let failed = points.iter().filter(|p| p.status != "ok").count();
             let off_gaze = points
                 .iter()
-                .filter(|p| p.status.starts_with("off gaze"))
+                .filter(|p| p.status.starts_with(crate::fixation::OFF_GAZE))
                 .count();
             metrics.insert("grid_points".into(), json!(points.len()));
             // failed: not `ok`, of which off_gaze: fixated, but not within

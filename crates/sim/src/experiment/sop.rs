@@ -17,7 +17,7 @@
 
 use crate::error::Result;
 use crate::experiment::{ExperimentDef, SopDef};
-use crate::fixation::{AT_GAZE_TOLERANCE_DEG, fixate};
+use crate::fixation::{fixate, off_gaze};
 use crate::frame::to_fick;
 use crate::model::Model;
 use crate::state::State;
@@ -101,9 +101,9 @@ pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPo
                 fixation_error_deg: err,
                 final_speed_deg_s: speed,
                 palsy_s: settled.duration_s,
-                status: if err > AT_GAZE_TOLERANCE_DEG {
+                status: if let Some(off) = off_gaze(err) {
                     // the palsy started from another gaze than the point's
-                    format!("off gaze: {err:.3} deg from it before the palsy")
+                    format!("{off} before the palsy")
                 } else if settled.at_rest {
                     "ok".into()
                 } else {
