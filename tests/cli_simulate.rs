@@ -77,6 +77,13 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
         "LR step did not abduct"
     );
     assert!(t.f64(last, "force_LR_gf").unwrap() > t.f64(0, "force_LR_gf").unwrap() + 5.0);
+    // every muscle pulls on the globe (sim::insertion), the antagonist too
+    for row in 0..t.len() {
+        for col in &COLS[7..13] {
+            let f = t.f64(row, col).unwrap();
+            assert!(f > 0.0, "row {row}: {col} = {f}");
+        }
+    }
     // during the movement the SO trochlea row lags by up to ~0.15 mm (issue #4 note)
     assert!(t.f64(last, "max_violation_mm").unwrap() < 0.5);
     let summary: serde_json::Value =

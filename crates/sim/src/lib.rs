@@ -29,7 +29,8 @@
 //! - One step, top to bottom in [`step`]: forces → M̃ = M − h∂f/∂v − h²∂f/∂q → rhs →
 //!   constraints → [`kkt`] (faer sparse LDLᵀ, refinement) → active set → integrate →
 //!   trochlea tracking. [`simulate`] runs a prescribed-activation simulation (`sim
-//!   simulate`); [`boxqp`] is the small exact box-constrained QP used for activations.
+//!   simulate`); [`boxqp`] is the small exact box-constrained QP used for activations;
+//!   [`insertion`] gives the force each muscle exerts on the globe at its insertion.
 //! - Activations: [`innervation`] (the per-step QP of paper Eq. 4–6 on v_f and H_x, its
 //!   lower bounds and target velocity), [`track`] (the one tracking driver: a plan of
 //!   desired orientations and prescribed activations, the QP each step), [`fixation`]
@@ -53,6 +54,7 @@ pub mod frame;
 pub mod generate;
 pub mod globe;
 pub mod innervation;
+pub mod insertion;
 pub mod kkt;
 pub mod model;
 pub mod muscle;

@@ -24,9 +24,12 @@
 //!   cross-section, so σ_max is the same in both;
 //! - the normalised fibre length is λ·(belly path length / l_opt), l_opt =
 //!   `lopt_over_belly_length` × `belly_length_mm`;
+//! - the belly's rest shape passes through its pulley (`spline::fit_polyline_pinned`);
 //! - sliding points: up to 3 material points of each tendon (and of the IO's distal part)
 //!   whose rest position lies on the globe; contact candidates: 4 points on a distal strand
-//!   without sliding points, and 2 on the distal belly of each muscle with a tendon;
+//!   without sliding points, else points 0.2 apart from its start (the belly–tendon
+//!   junction) to 0.2 before the first sliding point, where the rest shape is within 1 mm
+//!   of the globe; and 2 on the distal belly of each muscle with a tendon;
 //! - the IR–IO coupling strand is a straight elastic strand of axial stiffness k, attached to
 //!   the nearest IR strand (global belly or tendon) and to the IO at their closest points.
 
@@ -383,14 +386,16 @@ impl Model {
             for (role, f) in &layers {
                 let name = format!("{m} {}", role_name(*role));
                 // the orbital layer ends on its pulley under the active-pulley hypothesis
-                let path_pts = if active_pulley && *role == Role::OrbitalBelly {
+                let (path_pts, pins) = if active_pulley && *role == Role::OrbitalBelly {
                     let s_via = g
                         .path
                         .s_via
                         .ok_or_else(|| SimError::model(&name, "active pulley needs a pulley"))?;
-                    g.path.sub_path(0.0, s_via)
+                    (g.path.sub_path(0.0, s_via), Vec::new())
                 } else {
-                    belly_path.clone()
+                    // through the pulley, where the path has its corner (fit_polyline_pinned)
+                    let pins = g.path.s_via.filter(|&sv| sv < g.s_junction);
+                    (belly_path.clone(), pins.into_iter().collect())
                 };
                 let radii = belly_radii(ms, *f, n_belly);
                 let a_max = MM2.to_si(ms.csa_max_mm2.value) * f;
@@ -400,8 +405,9 @@ impl Model {
                     l_ratio: g.l_ratio,
                     muscle_rest_length: g.s_junction,
                 };
-                let strand =
-                    Strand::from_polyline(&name, &path_pts, n_belly, radii, rho, kind, rule)?;
+                let strand = Strand::from_polyline(
+                    &name, &path_pts, &pins, n_belly, radii, rho, kind, rule,
+                )?;
                 // pre-strain: one uniform tension f·T along the belly at the primary activation
                 let pre = Prestrain::UniformTension {
                     activation: a,
@@ -423,6 +429,7 @@ impl Model {
                         let prox = Strand::from_polyline(
                             "SO tendon (to trochlea)",
                             &pts,
+                            &[],
                             4,
                             vec![r; 4],
                             rho,
@@ -441,7 +448,8 @@ impl Model {
                 } else {
                     n_tendon
                 };
-                let strand = Strand::from_polyline(&name, &pts, n, vec![r; n], rho, kind, rule)?;
+                let strand =
+                    Strand::from_polyline(&name, &pts, &[], n, vec![r; n], rho, kind, rule)?;
                 Some(push(&mut strands, strand, Some(m), Role::Tendon, pre)?)
             } else {
                 None
@@ -1077,9 +1085,14 @@ fn uniform_tension_rest(strand: Strand, law: &MuscleLaw, a: f64, t: f64) -> Resu
     strand.with_rest_length_density(rest)
 }
 
+/// How far from the globe a point of a rest shape may be and still be made a contact
+/// candidate before the first sliding point \[m\].
+const CONTACT_CANDIDATE_REACH_M: f64 = 1e-3;
+
 /// Sliding points (up to 3, on the globe in the rest shape, away from the ends, at least
-/// 0.2 apart in u) and
-/// contact candidates (4, only on a distal strand without sliding points).
+/// 0.2 apart in u) and contact candidates: 4 on a distal strand without sliding points;
+/// otherwise every 0.2 in u from the start up to 0.2 before the first sliding point,
+/// where the rest shape is within [`CONTACT_CANDIDATE_REACH_M`] of the globe.
 fn surface_points(strand: &Strand, radius: f64) -> (Vec<f64>, Vec<f64>) {
     let rest = strand.rest();
     // on-sphere samples away from the ends, picked from the insertion end backwards at
@@ -1107,7 +1120,19 @@ fn surface_points(strand: &Strand, radius: f64) -> (Vec<f64>, Vec<f64>) {
     let contacts = if slides.is_empty() {
         (1..=4).map(|k| k as f64 / 5.0).collect()
     } else {
-        Vec::new()
+        // the part before the first sliding point, from the start (a belly–tendon
+        // junction) on, 0.2 apart, where the rest shape is near the globe: without them
+        // a tense tendon cut the globe's chord there, with its junction 0.2 mm inside
+        let first = slides[0];
+        (0..=4)
+            .map(|k| k as f64 * 0.2)
+            .filter(|&u| u <= first - 0.2 + 1e-9)
+            .filter(|&u| {
+                spline::point(rest, u)
+                    .map(|p| p.norm() - radius < CONTACT_CANDIDATE_REACH_M)
+                    .unwrap_or(false)
+            })
+            .collect()
     };
     (slides, contacts)
 }
@@ -1166,6 +1191,7 @@ fn coupling_strand(
     let strand = Strand::from_polyline(
         "IR-IO coupling",
         &pts,
+        &[],
         4,
         vec![COUPLING_RADIUS; 4],
         rho,

@@ -11,6 +11,7 @@ use std::time::Instant;
 
 use crate::error::{Result, SimError};
 use crate::frame::to_fick;
+use crate::insertion::InsertionForces;
 use crate::model::Model;
 use crate::spec::MuscleName;
 use crate::spline;
@@ -186,7 +187,7 @@ pub fn simulate(
     header.push("max_violation_mm".into());
     let header_refs: Vec<&str> = header.iter().map(String::as_str).collect();
     let banner = [format!(
-        "sim simulate: model `{}`, h = {} s; eye position in Fick coordinates (abduction, elevation, extorsion +); omega in the orbit frame; force = tension at the insertion; pulley = displacement along its axis from primary",
+        "sim simulate: model `{}`, h = {} s; eye position in Fick coordinates (abduction, elevation, extorsion +); omega in the orbit frame; force = what each muscle pulls on the globe with at its insertion (sim::insertion); pulley = displacement along its axis from primary",
         model.name, model.opt.h
     )];
     let banner_refs: Vec<&str> = banner.iter().map(String::as_str).collect();
@@ -205,7 +206,8 @@ pub fn simulate(
             spline::point(state.strand_q(model, strand), u).map(|x| (x - p.point).dot(&p.axis))
         })
         .collect::<Result<_>>()?;
-    let mut record = |state: &State, ws: &Workspace, violation: f64| -> Result<()> {
+    let mut insertion = InsertionForces::new(model);
+    let mut record = |state: &State, violation: f64| -> Result<()> {
         let f = to_fick(&state.globe_q);
         let mut row = vec![
             format!("{:.4}", state.t),
@@ -216,10 +218,8 @@ pub fn simulate(
         for k in 0..3 {
             row.push(format!("{:.4}", DEG.from_si(state.omega[k])));
         }
-        for m in &model.muscles {
-            let distal = m.tendon.unwrap_or(m.bellies[0]);
-            let tension = ws.forces[distal].tension.last().copied().unwrap_or(0.0);
-            row.push(format!("{:.4}", GF.from_si(tension)));
+        for force in insertion.eval(model, state)? {
+            row.push(format!("{:.4}", GF.from_si(force)));
         }
         for (p, x0) in model
             .muscles
@@ -243,7 +243,7 @@ pub fn simulate(
         let r = step(model, &mut state, &mut ws, &input)?;
         max_violation = max_violation.max(r.max_violation);
         if (k + 1) % every == 0 || k + 1 == n {
-            record(&state, &ws, r.max_violation)?;
+            record(&state, r.max_violation)?;
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();

@@ -330,17 +330,19 @@ pub fn fit_points(
         [first, .., last] => Some((*first, *last)),
         _ => None,
     };
-    fit_weighted(points, params, None, ends, n_ctrl)
+    fit_weighted(points, params, None, ends, &[], n_ctrl)
 }
 
 /// [`fit_points`] with a weight per sample (`None`: all 1; the quadrature weights of a
-/// least-squares fit to a curve) and the end points `ends` (q_0, q_{n-1}; `None` only
-/// for fewer than 2 samples, an error).
+/// least-squares fit to a curve), the end points `ends` (q_0, q_{n-1}; `None` only
+/// for fewer than 2 samples, an error) and interior points the curve must pass through,
+/// `pins` (u, p(u)): equality constraints of the least-squares problem.
 fn fit_weighted(
     points: &[Vector3<f64>],
     params: &[f64],
     weights: Option<&[f64]>,
     ends: Option<(Vector3<f64>, Vector3<f64>)>,
+    pins: &[(f64, Vector3<f64>)],
     n_ctrl: usize,
 ) -> Result<Vec<Vector3<f64>>> {
     let what = "B-spline fit";
@@ -403,13 +405,60 @@ fn fit_weighted(
     }
 
     // solve (small, dense, construction time only)
-    let chol = ata.cholesky().ok_or_else(|| {
+    let too_few = || {
         SimError::model(
             what,
             format!("too few distinct samples to determine {n_ctrl} control points"),
         )
-    })?;
-    let sol = chol.solve(&atb);
+    };
+    let sol = if pins.is_empty() {
+        ata.cholesky().ok_or_else(too_few)?.solve(&atb)
+    } else {
+        // [AᵀWA Cᵀ; C 0] [q; λ] = [AᵀWb; d], C the interior basis values at the pins
+        if let Some((u, _)) = pins
+            .iter()
+            .find(|(u, p)| !(*u > 0.0 && *u < 1.0 && p.iter().all(|x| x.is_finite())))
+        {
+            return Err(SimError::model(
+                what,
+                format!("a pinned point must be finite and inside (0, 1), got u = {u:?}"),
+            ));
+        }
+        if ata.clone().cholesky().is_none() {
+            return Err(too_few());
+        }
+        let n_pins = pins.len();
+        let mut kkt = DMatrix::<f64>::zeros(n_free + n_pins, n_free + n_pins);
+        let mut rhs = DMatrix::<f64>::zeros(n_free + n_pins, 3);
+        kkt.view_mut((0, 0), (n_free, n_free)).copy_from(&ata);
+        rhs.view_mut((0, 0), (n_free, 3)).copy_from(&atb);
+        for (j, (u, x)) in pins.iter().enumerate() {
+            let b = knots.basis(*u);
+            let mut d = *x;
+            for k in 0..4 {
+                let i = b.first + k;
+                if i == 0 {
+                    d -= first * b.n[k];
+                } else if i == n_ctrl - 1 {
+                    d -= last * b.n[k];
+                } else {
+                    kkt[(n_free + j, i - 1)] = b.n[k];
+                    kkt[(i - 1, n_free + j)] = b.n[k];
+                }
+            }
+            for c in 0..3 {
+                rhs[(n_free + j, c)] = d[c];
+            }
+        }
+        let full = kkt.full_piv_lu();
+        if !full.is_invertible() {
+            return Err(SimError::model(
+                what,
+                format!("{n_pins} pinned points cannot all be met by {n_ctrl} control points"),
+            ));
+        }
+        full.solve(&rhs).ok_or_else(too_few)?
+    };
     let mut ctrl = Vec::with_capacity(n_ctrl);
     ctrl.push(first);
     for i in 0..n_free {
@@ -445,6 +494,25 @@ fn fit_weighted(
 /// [`SimError::Model`] for `n_ctrl < 4`, fewer than 2 points, non-finite points or a
 /// polyline of zero length.
 pub fn fit_polyline(points: &[Vector3<f64>], n_ctrl: usize) -> Result<Vec<Vector3<f64>>> {
+    fit_polyline_pinned(points, n_ctrl, &[])
+}
+
+/// [`fit_polyline`] through given points of the polyline: `pins` are arc lengths along
+/// it \[m\] where the curve must pass through the polyline exactly, at the same
+/// chord-length parameter (u = arc length / total length). A muscle belly is pinned at
+/// its pulley: the least-squares fit alone rounds the path's corner there (0.44 mm off
+/// the LR pulley in the default model), and moving the fitted curve onto the pulley
+/// afterwards, by the least mass-weighted change, dragged the belly–tendon junction
+/// 0.4 mm into the globe and left a 74° kink between belly and tendon.
+///
+/// # Errors
+/// As [`fit_polyline`], and for a pin outside the polyline's interior or pins the
+/// control points cannot all meet.
+pub fn fit_polyline_pinned(
+    points: &[Vector3<f64>],
+    n_ctrl: usize,
+    pins: &[f64],
+) -> Result<Vec<Vector3<f64>>> {
     let what = "polyline fit";
     UniformKnots::new(n_ctrl)?;
     if points.len() < 2 {
@@ -493,7 +561,23 @@ pub fn fit_polyline(points: &[Vector3<f64>], n_ctrl: usize) -> Result<Vec<Vector
         }
     }
     let ends = Some((points[0], points[points.len() - 1]));
-    fit_weighted(&samples, &params, Some(&weights), ends, n_ctrl)
+    let mut pinned = Vec::with_capacity(pins.len());
+    for &sp in pins {
+        if !(sp > 0.0 && sp < total) {
+            return Err(SimError::model(
+                what,
+                format!("pinned arc length {sp:?} m is not inside the polyline (0, {total:?}) m"),
+            ));
+        }
+        // the polyline's point at arc length sp
+        let seg = s.partition_point(|&si| si <= sp).clamp(1, points.len() - 1) - 1;
+        let f = (sp - s[seg]) / (s[seg + 1] - s[seg]);
+        pinned.push((
+            sp / total,
+            points[seg] + (points[seg + 1] - points[seg]) * f,
+        ));
+    }
+    fit_weighted(&samples, &params, Some(&weights), ends, &pinned, n_ctrl)
 }
 
 /// Closest point of the curve to `x`, by Newton–Raphson on g(u) = (p(u) − x)·p'(u) = 0
@@ -778,6 +862,7 @@ mod tests {
             }
             out
         };
+        // unpinned, and pinned at the corner (its arc length moves with it)
         let fits: Vec<Vec<Vector3<f64>>> = (0..=500)
             .map(|k| {
                 let corner = Vector3::new(0.02 + k as f64 * 1e-6, 0.004, 0.001);
@@ -785,7 +870,14 @@ mod tests {
                 fit_polyline(&pts, 7).unwrap()
             })
             .collect();
-        for i in 1..6 {
+        let pinned: Vec<Vec<Vector3<f64>>> = (0..=500)
+            .map(|k| {
+                let corner = Vector3::new(0.02 + k as f64 * 1e-6, 0.004, 0.001);
+                let pts = cut(&[Vector3::zeros(), corner, Vector3::new(0.04, 0.0, 0.0)]);
+                fit_polyline_pinned(&pts, 7, &[corner.norm()]).unwrap()
+            })
+            .collect();
+        for (i, fits) in (1..6).flat_map(|i| [(i, &fits), (i, &pinned)]) {
             for c in 0..3 {
                 let f: Vec<f64> = fits.iter().map(|q| q[i][c]).collect();
                 let mut d2: Vec<f64> = f
@@ -800,6 +892,32 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A pinned fit passes through the polyline at the pin, where the plain fit rounds
+    /// the corner; a straight line stays straight; pins outside the polyline are refused.
+    #[test]
+    fn pinned_polyline_fit_passes_through_its_pins() {
+        let corner = Vector3::new(0.02, 0.004, 0.001);
+        let end = Vector3::new(0.04, 0.0, 0.0);
+        let pts = [Vector3::zeros(), corner, end];
+        let (l1, total) = (corner.norm(), corner.norm() + (end - corner).norm());
+        let at_corner = |c: &[Vector3<f64>]| (point(c, l1 / total).unwrap() - corner).norm();
+        let plain = fit_polyline(&pts, 7).unwrap();
+        let pinned = fit_polyline_pinned(&pts, 7, &[l1]).unwrap();
+        assert!(at_corner(&plain) > 1e-4, "{}", at_corner(&plain));
+        assert!(at_corner(&pinned) < 1e-15, "{}", at_corner(&pinned));
+        assert_eq!((pinned[0], pinned[6]), (pts[0], end));
+        let line = [Vector3::zeros(), end];
+        let straight = fit_polyline_pinned(&line, 7, &[0.01, 0.03]).unwrap();
+        for u in us() {
+            assert_relative_eq!(point(&straight, u).unwrap(), end * u, epsilon = 1e-12);
+        }
+        for bad in [0.0, -1e-3, total, 1.0, f64::NAN] {
+            assert!(fit_polyline_pinned(&pts, 7, &[bad]).is_err(), "pin {bad}");
+        }
+        // more pins than interior control points
+        assert!(fit_polyline_pinned(&pts, 4, &[0.01, 0.02, 0.03]).is_err());
     }
 
     #[test]

@@ -321,7 +321,9 @@ pub struct StrandForces {
     pub strain: Vec<f64>,
     /// Strain rate ε̇ at each quadrature point \[1/s\].
     pub strain_rate: Vec<f64>,
-    /// Total tension T at each quadrature point (at the given activation) \[N\].
+    /// Total tension T at each quadrature point (at the given activation) \[N\]. Along a
+    /// stiff tendon it can ripple about the force the strand transmits (see
+    /// [`crate::insertion`] for the muscle force at the insertion).
     pub tension: Vec<f64>,
     /// Drop the geometric stiffness where the tension is negative (default true): the
     /// time step needs a positive-definite M̃, and a compressed string's geometric term
@@ -603,20 +605,23 @@ impl Strand {
         Ok(self)
     }
 
-    /// Builds a strand whose rest shape is fitted to a polyline ([`spline::fit_polyline`]).
+    /// Builds a strand whose rest shape is fitted to a polyline, passing through it at
+    /// the arc lengths `pins` \[m\] ([`spline::fit_polyline_pinned`]).
     ///
     /// # Errors
-    /// As [`spline::fit_polyline`] and [`Strand::new`].
+    /// As [`spline::fit_polyline_pinned`] and [`Strand::new`].
+    #[allow(clippy::too_many_arguments)]
     pub fn from_polyline(
         name: &str,
         path: &[Vector3<f64>],
+        pins: &[f64],
         n_ctrl: usize,
         radii: Vec<f64>,
         density: f64,
         kind: StrandKind,
         rule: GaussRule,
     ) -> Result<Self> {
-        let rest = spline::fit_polyline(path, n_ctrl)
+        let rest = spline::fit_polyline_pinned(path, n_ctrl, pins)
             .map_err(|e| SimError::model(format!("strand `{name}`"), e.to_string()))?;
         Self::new(name, rest, radii, density, kind, rule)
     }

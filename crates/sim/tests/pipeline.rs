@@ -9,11 +9,13 @@ use std::path::Path;
 
 use nalgebra::Vector3;
 use sim::frame::to_fick;
+use sim::insertion::InsertionForces;
 use sim::model::Model;
 use sim::spec::{ModelSpec, MuscleName};
 use sim::spline;
 use sim::state::State;
 use sim::step::{StepInput, StepReport, constraint_errors, step};
+use sim::strand::StrandForces;
 use sim::workspace::Workspace;
 
 fn model() -> Model {
@@ -908,6 +910,125 @@ fn row_entries_on_a_shared_unknown_add_up() {
             (ws.kkt.values()[slot] - want).abs() <= tol,
             "axis {axis}: {} vs {want}",
             ws.kkt.values()[slot]
+        );
+    }
+}
+
+/// The length-weighted mean tension of strand `s` in `state` at activation `a` \[N\].
+fn mean_tension(m: &Model, state: &State, s: usize, a: f64) -> f64 {
+    let info = &m.strands[s];
+    let strand = &info.strand;
+    let range = info.ctrl_offset..info.ctrl_offset + strand.n_ctrl();
+    let mut f = StrandForces::new(strand);
+    f.rest_scale = m.rest_scale(state, s);
+    strand
+        .forces_into(
+            &state.q[range.clone()],
+            &state.q_dot[range],
+            a,
+            m.strand_law(s),
+            &mut f,
+        )
+        .unwrap();
+    let dl = strand.rest_length_density();
+    let (mut w, mut wt) = (0.0, 0.0);
+    for (k, p) in strand.quadrature().points().iter().enumerate() {
+        w += p.weight * dl[k];
+        wt += p.weight * dl[k] * f.tension[k];
+    }
+    wt / w
+}
+
+/// The force each muscle exerts at its insertion is the tension its distal strand
+/// carries (its length-weighted mean, from the strand's overall stretch), and it rises
+/// with the muscle's activation. The tension at the tendon's last quadrature point, which
+/// `sim simulate` reported before, is neither: it fell as the SO's activation rose and was
+/// −0.05 N at a = 0.7, against 0.16 N.
+#[test]
+fn insertion_force_is_what_the_distal_strand_carries() {
+    let m = model();
+    for (i, mi) in m.muscles.iter().enumerate() {
+        let distal = mi.tendon.unwrap_or(mi.bellies[0]);
+        // a tendon's tension is elastic, a belly's holds fl, fp and the coupling's pull
+        let tol = if mi.tendon.is_some() { 0.01 } else { 0.03 };
+        let mut last = 0.0;
+        for act in [0.1, 0.4, 0.7] {
+            let mut a = m.primary_activation;
+            a[i] = act;
+            let (s, _) = run(&m, a, 300);
+            let f = InsertionForces::new(&m).eval(&m, &s).unwrap()[i];
+            let carried = mean_tension(&m, &s, distal, act);
+            assert!(
+                (f - carried).abs() < tol * carried,
+                "{} at a = {act}: insertion force {f} N, distal strand {carried} N",
+                mi.name
+            );
+            assert!(
+                f > last,
+                "{} at a = {act}: {f} N, not above {last} N",
+                mi.name
+            );
+            last = f;
+        }
+    }
+}
+
+/// The rest shapes meet at the belly–tendon junction without a corner and keep it on
+/// the globe, and the LR tendon, wrapped on the globe, carries one tension along its
+/// length at a hold. Before the bellies were fitted through their pulleys, moving the
+/// fitted shapes onto the pulleys left a 74° corner at the LR junction, 0.38 mm inside
+/// the globe; the settled tendon ran from −0.18 to 1.14 N at a = 0.7 (mean 0.43 N).
+#[test]
+fn tendons_leave_their_bellies_smoothly_and_stay_on_the_globe() {
+    let m = model();
+    let s = State::primary(&m);
+    let r = m.globe.radius;
+    for mi in m.muscles.iter().filter(|mi| mi.name.is_rectus()) {
+        let t = mi.tendon.unwrap();
+        for &b in &mi.bellies {
+            let belly_end = spline::tangent(m.strands[b].strand.rest(), 1.0).unwrap();
+            let tendon_start = spline::tangent(m.strands[t].strand.rest(), 0.0).unwrap();
+            let corner = belly_end.angle(&tendon_start).to_degrees();
+            assert!(corner < 10.0, "{}: {corner:.1}° at the junction", mi.name);
+        }
+        let q = s.strand_q(&m, t);
+        for k in 0..=100 {
+            let depth = r - spline::point(q, k as f64 / 100.0).unwrap().norm();
+            assert!(
+                depth < 10e-6,
+                "{}: tendon {:.0} µm inside the globe",
+                mi.name,
+                depth * 1e6
+            );
+        }
+    }
+    let lr = MuscleName::LR.index();
+    let t = m.muscles[lr].tendon.unwrap();
+    for act in [0.1, 0.4, 0.7] {
+        let mut a = m.primary_activation;
+        a[lr] = act;
+        let (s, _) = run(&m, a, 300);
+        let info = &m.strands[t];
+        let range = info.ctrl_offset..info.ctrl_offset + info.strand.n_ctrl();
+        let mut f = StrandForces::new(&info.strand);
+        info.strand
+            .forces_into(
+                &s.q[range.clone()],
+                &s.q_dot[range],
+                0.0,
+                m.strand_law(t),
+                &mut f,
+            )
+            .unwrap();
+        let (lo, hi) = f
+            .tension
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+                (lo.min(x), hi.max(x))
+            });
+        assert!(
+            hi - lo < 0.02 * hi,
+            "LR tendon at a = {act}: {lo} .. {hi} N"
         );
     }
 }
