@@ -47,6 +47,23 @@ fn validate_broken_model_names_the_field_and_fails() {
         !ok && err.contains("broken.toml") && err.contains("line"),
         "{err}"
     );
+    // a name is one line of text (it goes into CSV banners and report titles)
+    std::fs::write(
+        &p,
+        text.replacen("name = \"human_right\"", "name = \"human\\nright\"", 1),
+    )
+    .unwrap();
+    let (ok, _, err) = sim(&["validate", p.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("meta.name") && err.contains("control character"),
+        "{err}"
+    );
+    // an endless input is refused at the size limit (it was read until memory ran out)
+    let (ok, _, err) = sim(&["validate", "/dev/zero"]);
+    assert!(
+        !ok && err.contains("/dev/zero") && err.contains("MiB limit"),
+        "{err}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -118,6 +135,12 @@ fn validate_broken_experiment_names_the_field() {
             // then ran for days)
             ("dt_s = 0.001", "dt_s = 1e-12", "more than 1e8"),
             ("max_settle_s = 10.0", "max_settle_s = 1e9", "more than 1e8"),
+            // a name goes into CSV banners: a line break there made a data row of the rest
+            (
+                "name = \"sop\"",
+                "name = \"sop\\n1,2\"",
+                "control character",
+            ),
             // a weight the QP refuses at its first step is refused here
             (
                 "w_activation = 1.0e-3",

@@ -266,7 +266,7 @@ impl FitConfig {
     /// [`FitError::File`] for unreadable or malformed TOML (unknown keys included);
     /// [`FitError::Config`] naming the field for a bad value or a missing file.
     pub fn load(path: &Path) -> Result<FitConfig> {
-        let text = std::fs::read_to_string(path)
+        let text = sim::table::read_text(path)
             .map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
         let mut c: FitConfig =
             toml::from_str(&text).map_err(|e| FitError::file(path, e.to_string()))?;

@@ -367,7 +367,7 @@ fn run_start(
             let mut solver = BoundedLm::new(None, config.ftol, config.xtol, max_evals);
             let mut x = x0;
             if opts.resume && ck_path.is_file() {
-                let text = std::fs::read_to_string(&ck_path)
+                let text = sim::table::read_text(&ck_path)
                     .map_err(|e| FitError::file(&ck_path, format!("cannot read: {e}")))?;
                 let ck: CheckpointFile = serde_json::from_str(&text)
                     .map_err(|e| FitError::file(&ck_path, format!("not a checkpoint: {e}")))?;
@@ -945,7 +945,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     let config_hash = file_hash(&opts.config)?;
     let manifest_path = opts.out.join("manifest.json");
     if opts.resume {
-        let text = std::fs::read_to_string(&manifest_path)
+        let text = sim::table::read_text(&manifest_path)
             .map_err(|e| FitError::file(&manifest_path, format!("nothing to resume: {e}")))?;
         let old: Value = serde_json::from_str(&text)
             .map_err(|e| FitError::file(&manifest_path, e.to_string()))?;
@@ -977,7 +977,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         "command_line": opts.command_line,
         "config": opts.config.display().to_string(),
         "config_hash": config_hash,
-        "config_text": std::fs::read_to_string(&opts.config).unwrap_or_default(),
+        "config_text": sim::table::read_text(&opts.config).unwrap_or_default(),
         "model_overrides": config.model_overrides,
         "target": config.target.as_str(),
         "solver": opts.solver.unwrap_or(config.solver),

@@ -30,7 +30,7 @@ impl Frame {
         if !path.is_file() {
             return Err(anyhow!("{} does not exist", path.display()));
         }
-        let text = std::fs::read_to_string(path)
+        let text = sim::table::read_text(path)
             .map_err(|e| anyhow!("{} cannot be read: {e}", path.display()))?;
         let mut lines = text
             .lines()
@@ -154,6 +154,6 @@ fn cells(line: &str) -> usize {
 /// Naming the file.
 pub fn read_json(path: &Path) -> Result<serde_json::Value> {
     let text =
-        std::fs::read_to_string(path).with_context(|| format!("{} is missing", path.display()))?;
+        sim::table::read_text(path).with_context(|| format!("{} is missing", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("{} is not valid JSON", path.display()))
 }

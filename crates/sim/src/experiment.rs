@@ -266,7 +266,7 @@ impl ExperimentDef {
     /// # Errors
     /// [`SimError::Io`], [`SimError::Parse`] or [`SimError::Invalid`] naming the field.
     pub fn load(path: &Path) -> Result<ExperimentDef> {
-        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
+        let text = crate::table::read_text(path).map_err(SimError::io(path))?;
         Self::parse(path, &text)
     }
 
@@ -348,8 +348,8 @@ impl ExperimentDef {
                 Err(err(field, format!("{x:?} is not a finite number")))
             }
         };
-        if self.name.trim().is_empty() {
-            return Err(err("name", "must not be empty".into()));
+        if let Some(problem) = crate::spec::name_problem(&self.name) {
+            return Err(err("name", problem));
         }
         positive("dt_s", self.dt_s)?;
         if self.dt_s > MAX_TIME_STEP_S {

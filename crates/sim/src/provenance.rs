@@ -103,7 +103,7 @@ impl std::fmt::Display for RunDir {
 /// What `dir` holds ([`RunDir`]), or `None`: missing, empty, or none of these.
 pub fn run_dir(dir: &Path) -> Option<RunDir> {
     let json = |file: &str| {
-        std::fs::read_to_string(dir.join(file))
+        crate::table::read_text(dir.join(file))
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
     };

@@ -508,6 +508,20 @@ pub struct ModelSpec {
     pub path: PathBuf,
 }
 
+/// What is wrong with a model's or an experiment's name, if anything: it is printed in
+/// CSV banners, logs and report titles, so it must be one line of printable text.
+pub(crate) fn name_problem(name: &str) -> Option<String> {
+    if name.trim().is_empty() {
+        Some("must not be empty".into())
+    } else if name.chars().any(char::is_control) {
+        Some(format!(
+            "{name:?} holds a control character (a line break, a tab, ...): a name is one line of text"
+        ))
+    } else {
+        None
+    }
+}
+
 impl ModelSpec {
     /// Reads and validates a model file.
     ///
@@ -515,7 +529,7 @@ impl ModelSpec {
     /// [`SimError::Io`], [`SimError::Parse`] (with line and column) or
     /// [`SimError::Invalid`] naming the field.
     pub fn load(path: &Path) -> Result<ModelSpec> {
-        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
+        let text = crate::table::read_text(path).map_err(SimError::io(path))?;
         Self::parse(path, &text)
     }
 
@@ -537,7 +551,7 @@ impl ModelSpec {
         let Some(overrides) = overrides else {
             return Self::load(path);
         };
-        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
+        let text = crate::table::read_text(path).map_err(SimError::io(path))?;
         let applied = format!("(with the model_overrides of {} applied)", from.display());
         // the merged table has no source spans, so this path cannot share `parse`'s
         // line-numbered messages; it names the overrides instead
@@ -651,6 +665,9 @@ impl ModelSpec {
                     self.meta.schema_version
                 ),
             ));
+        }
+        if let Some(problem) = name_problem(&self.meta.name) {
+            return Err(v.err("meta.name", problem));
         }
         if self.meta.eye != "right" {
             return Err(v.err(

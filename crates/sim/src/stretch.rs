@@ -256,7 +256,7 @@ impl StretchTable {
     /// # Errors
     /// [`SimError::Io`] if the file cannot be read; otherwise as [`StretchTable::parse`].
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
+        let text = crate::table::read_text(path).map_err(SimError::io(path))?;
         Self::parse(path, &text)
     }
 
@@ -614,7 +614,7 @@ struct Curve {
 // reads a WebPlotDigitizer CSV export: `x,y` lines, no header (an optional non-numeric
 // first line is skipped), blank lines ignored
 fn read_wpd(path: &Path, x_scale_s: f64) -> Result<Curve> {
-    let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
+    let text = crate::table::read_text(path).map_err(SimError::io(path))?;
     let err = |line: usize, message: String| SimError::Table {
         path: path.to_path_buf(),
         location: format!("line {line}"),
@@ -733,7 +733,7 @@ impl Curve {
 /// export file and the line for a bad line or repeated x, and naming the file and frame
 /// for a frame out of range, a mean ≤ 0 or sd ≤ 0 (upper ≤ lower).
 pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
-    let text = std::fs::read_to_string(manifest_path).map_err(SimError::io(manifest_path))?;
+    let text = crate::table::read_text(manifest_path).map_err(SimError::io(manifest_path))?;
     let manifest: Manifest = toml::from_str(&text).map_err(|e| SimError::Parse {
         path: manifest_path.to_path_buf(),
         message: e.to_string(),

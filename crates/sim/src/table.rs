@@ -19,6 +19,35 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Result, SimError};
 
+/// The largest input file any command reads \[bytes\]: 64 MiB, far above any model,
+/// experiment, data table, fit config or checkpoint (the largest shipped file is a few
+/// hundred kB).
+pub const MAX_INPUT_BYTES: u64 = 64 << 20;
+
+/// Reads an input file as UTF-8 text, at most [`MAX_INPUT_BYTES`]: a larger file, or a
+/// device that never ends such as `/dev/zero`, is an error instead of a hang or an
+/// exhausted memory. Every input of `sim`, `fit` and `report` is read through it.
+///
+/// # Errors
+/// The I/O error of opening or reading `path`; `InvalidData` for text that is not UTF-8
+/// or longer than the limit.
+pub fn read_text(path: impl AsRef<Path>) -> std::io::Result<String> {
+    use std::io::Read;
+    let file = std::fs::File::open(path)?;
+    let mut text = String::new();
+    file.take(MAX_INPUT_BYTES + 1).read_to_string(&mut text)?;
+    if text.len() as u64 > MAX_INPUT_BYTES {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!(
+                "larger than the {} MiB limit on input files",
+                MAX_INPUT_BYTES >> 20
+            ),
+        ));
+    }
+    Ok(text)
+}
+
 /// A CSV file held in memory with its header checked.
 #[derive(Debug, Clone)]
 pub struct Table {
@@ -35,7 +64,7 @@ impl Table {
     /// [`SimError::Io`] if the file cannot be read; [`SimError::Table`] for a missing,
     /// duplicated or unexpected column, or a row with the wrong number of cells.
     pub fn read(path: &Path, required: &[&str], optional: &[&str]) -> Result<Table> {
-        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
+        let text = read_text(path).map_err(SimError::io(path))?;
         Self::parse(path, &text, required, optional)
     }
 
@@ -45,7 +74,7 @@ impl Table {
     /// # Errors
     /// As [`Table::read`], without the column checks.
     pub fn read_any(path: &Path) -> Result<Table> {
-        let text = std::fs::read_to_string(path).map_err(SimError::io(path))?;
+        let text = read_text(path).map_err(SimError::io(path))?;
         Self::parse_checked(path, &text, None)
     }
 
@@ -334,6 +363,21 @@ impl CsvText {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn inputs_are_read_up_to_the_limit() {
+        let dir = std::env::temp_dir().join(format!("sim-read-text-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("small.csv");
+        std::fs::write(&p, "a,b\n1,2\n").unwrap();
+        assert_eq!(read_text(&p).unwrap(), "a,b\n1,2\n");
+        let e = read_text("/dev/zero").unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+        assert!(e.to_string().contains("64 MiB limit"), "{e}");
+        assert!(read_text(dir.join("missing.csv")).is_err());
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
     use super::*;
 
     fn parse(text: &str) -> Result<Table> {

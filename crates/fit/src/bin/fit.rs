@@ -66,7 +66,7 @@ fn positive_seconds(s: &str) -> Result<f64, String> {
 /// A field of a run directory's `manifest.json` (`config`, `target`), for `--resume`.
 fn from_manifest(dir: &std::path::Path, key: &str) -> Result<String, String> {
     let path = dir.join("manifest.json");
-    let text = std::fs::read_to_string(&path)
+    let text = sim::table::read_text(&path)
         .map_err(|e| format!("{}: nothing to resume: {e}", path.display()))?;
     let manifest: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| format!("{}: not a manifest: {e}", path.display()))?;

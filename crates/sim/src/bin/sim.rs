@@ -149,7 +149,7 @@ fn main() -> ExitCode {
 /// What kind of file this is, from its top-level keys.
 fn validate(path: &Path) -> Result<()> {
     let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        sim::table::read_text(path).with_context(|| format!("cannot read {}", path.display()))?;
     let table: toml::Table =
         toml::from_str(&text).with_context(|| format!("{} is not valid TOML", path.display()))?;
     if table.contains_key("experiment") {
