@@ -261,6 +261,8 @@ fn twin_experiment_recovers_theta_within_its_interval() {
         assert_eq!(predicted["fitted_parameters"][name], p["value"], "{name}");
     }
     assert!(predicted["model_overrides"].is_null());
+    // result.json lists the predicted folders, which the report draws
+    assert_eq!(r["predicted_experiments"], serde_json::json!(["pursuit"]));
     // model.toml is the fitted model: the base with result.json's θ applied, its curves
     // file found from the run directory, and it says it is fitted
     let base = ModelSpec::load(&root().join("datasets/orbit/human_right.toml")).unwrap();

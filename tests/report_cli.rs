@@ -311,8 +311,10 @@ fn fit_report_renders_and_survives_a_missing_file() {
     }
     assert!(html.contains("fnv1a64:"), "provenance hashes");
     assert!(html.contains("model overrides</th><td>none"));
-    // the coupling target has no experiment curves: said, not hidden
-    assert!(html.contains("Not drawn") && html.contains("predicted"));
+    // the coupling target has no experiment curves: said, and not as a failure (it
+    // was listed under "Not drawn" as "predicted has no experiment folders")
+    assert!(html.contains("simulates no experiment"), "{html}");
+    assert!(!html.contains("Not drawn"), "{html}");
 
     std::fs::remove_file(out.join("trace.csv")).unwrap();
     std::fs::remove_dir_all(out.join("report")).unwrap();

@@ -16,7 +16,8 @@
 //!   interval, the correlation matrix, cost at start and end, evaluations, iterations,
 //!   termination reason, identifiability (JᵀJ eigenvalues, poorly determined directions,
 //!   flags), per-start results (with each LM iteration's trace row, including what its
-//!   failed simulations said, `failed`);
+//!   failed simulations said, `failed`), and `predicted_experiments`, the folders of
+//!   `predicted/` (empty for the coupling target, which simulates no experiment);
 //! - `predicted/<experiment>/`: the experiment tables and metrics at the optimum, the
 //!   metrics naming the model that made them (`fitted_parameters`, `model_overrides`);
 //! - `model.toml`: the fitted model, a model file `sim` reads like any other (point an
@@ -1132,6 +1133,8 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         "starts": ok,
         "failed_starts": errors,
         "data_status": manifest["data_status"],
+        // what `predicted/` holds, one folder each (none for the coupling target)
+        "predicted_experiments": probe.experiments().iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
     });
     write_json(&opts.out.join("result.json"), &result)?;
     Ok(FitOutcome {

@@ -484,22 +484,42 @@ impl Page {
             );
         }
         self.html.push_str("</section>\n");
-        // the experiments at the optimum
+        // the experiments at the optimum: the folders result.json lists (older results
+        // without the list: whatever folders there are)
         let predicted = dir.join("predicted");
-        let mut subdirs: Vec<PathBuf> = std::fs::read_dir(&predicted)
-            .map(|rd| {
-                rd.filter_map(|e| e.ok().map(|e| e.path()))
-                    .filter(|p| p.is_dir())
-                    .collect()
-            })
-            .unwrap_or_default();
+        let listed: Option<Vec<String>> = result["predicted_experiments"].as_array().map(|a| {
+            a.iter()
+                .filter_map(|v| v.as_str().map(str::to_string))
+                .collect()
+        });
+        let mut subdirs: Vec<PathBuf> = match &listed {
+            Some(names) => names.iter().map(|n| predicted.join(n)).collect(),
+            None => std::fs::read_dir(&predicted)
+                .map(|rd| {
+                    rd.filter_map(|e| e.ok().map(|e| e.path()))
+                        .filter(|p| p.is_dir())
+                        .collect()
+                })
+                .unwrap_or_default(),
+        };
         subdirs.sort();
-        if subdirs.is_empty() {
+        if listed.as_ref().is_some_and(Vec::is_empty) {
+            self.html.push_str(
+                "<p>This fit's target simulates no experiment: there are no predicted curves.</p>\n",
+            );
+        } else if subdirs.is_empty() {
             self.problem(
                 "predicted curves",
                 &anyhow!("{} has no experiment folders", predicted.display()),
             );
         }
+        if let Some(missing) = subdirs.iter().find(|d| !d.is_dir()) {
+            self.problem(
+                "predicted curves",
+                &anyhow!("{} is missing (result.json lists it)", missing.display()),
+            );
+        }
+        subdirs.retain(|d| d.is_dir());
         for d in subdirs {
             let name = d
                 .file_name()
