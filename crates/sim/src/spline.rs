@@ -371,21 +371,27 @@ fn fit_weighted(
     };
     let n_free = n_ctrl - 2;
 
+    // a point of the curve less the two end control points' share of it
+    let less_ends = |x: &Vector3<f64>, u: f64| {
+        let b = knots.basis(u);
+        let mut rest = *x;
+        for k in 0..4 {
+            let i = b.first + k;
+            if i == 0 {
+                rest -= first * b.n[k];
+            } else if i == n_ctrl - 1 {
+                rest -= last * b.n[k];
+            }
+        }
+        (b, rest)
+    };
+
     // normal equations for the interior control points, ends moved to the right-hand side
     let mut ata = DMatrix::<f64>::zeros(n_free, n_free);
     let mut atb = DMatrix::<f64>::zeros(n_free, 3);
     for (k, (x, &u)) in points.iter().zip(params).enumerate() {
         let w = weights.map_or(1.0, |w| w[k]);
-        let b = knots.basis(u);
-        let mut rhs = *x;
-        for k in 0..4 {
-            let i = b.first + k;
-            if i == 0 {
-                rhs -= first * b.n[k];
-            } else if i == n_ctrl - 1 {
-                rhs -= last * b.n[k];
-            }
-        }
+        let (b, rhs) = less_ends(x, u);
         for ka in 0..4 {
             let ia = b.first + ka;
             if ia == 0 || ia == n_ctrl - 1 {
@@ -433,15 +439,10 @@ fn fit_weighted(
         kkt.view_mut((0, 0), (n_free, n_free)).copy_from(&ata);
         rhs.view_mut((0, 0), (n_free, 3)).copy_from(&atb);
         for (j, (u, x)) in pins.iter().enumerate() {
-            let b = knots.basis(*u);
-            let mut d = *x;
+            let (b, d) = less_ends(x, *u);
             for k in 0..4 {
                 let i = b.first + k;
-                if i == 0 {
-                    d -= first * b.n[k];
-                } else if i == n_ctrl - 1 {
-                    d -= last * b.n[k];
-                } else {
+                if i != 0 && i != n_ctrl - 1 {
                     kkt[(n_free + j, i - 1)] = b.n[k];
                     kkt[(i - 1, n_free + j)] = b.n[k];
                 }
