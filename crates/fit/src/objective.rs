@@ -16,6 +16,7 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use sim::experiment::runner::ExperimentData;
 use sim::experiment::{ExperimentDef, ExperimentKind, pursuit, saccade};
 use sim::fixation::fixate;
 use sim::model::{Model, Role};
@@ -72,7 +73,8 @@ pub struct Objective {
     /// The base model.
     pub base: ModelSpec,
     config: FitConfig,
-    parts: Vec<(Part, f64)>,
+    /// Each part with its data, read once in [`Objective::new`], and its weight.
+    parts: Vec<(Part, ExperimentData, f64)>,
     evals: AtomicUsize,
     failures: AtomicUsize,
     /// (part name, residual count) of the last successful evaluation (the same for
@@ -118,24 +120,25 @@ impl Objective {
         };
         let t = config.target;
         let w = &config.weights;
-        let mut parts = Vec::new();
+        let mut listed = Vec::new();
         if t.includes(Target::Pursuit)
             && let Some(p) = &config.experiments.pursuit
         {
-            parts.push((Part::Pursuit(load(p)?), w.pursuit));
+            listed.push((Part::Pursuit(load(p)?), w.pursuit));
         }
         if t.includes(Target::Saccade) {
             for p in &config.experiments.saccade {
-                parts.push((Part::Saccade(load(p)?), w.saccade));
+                listed.push((Part::Saccade(load(p)?), w.saccade));
             }
         }
         if t.includes(Target::Coupling)
             && let Some(p) = &config.experiments.coupling
         {
-            parts.push((Part::Coupling(load(p)?), w.coupling));
+            listed.push((Part::Coupling(load(p)?), w.coupling));
         }
-        for (part, _) in &parts {
-            let (def, ok) = match part {
+        let mut parts = Vec::new();
+        for (part, weight) in listed {
+            let (def, ok) = match &part {
                 Part::Pursuit(d) => (d, matches!(d.experiment, ExperimentKind::Pursuit(_))),
                 Part::Saccade(d) => (d, matches!(d.experiment, ExperimentKind::Saccade(_))),
                 // (the coupling part fixates with an innervation-maps experiment's
@@ -155,13 +158,14 @@ impl Objective {
                     ),
                 });
             }
-            if let Part::Saccade(d) = part {
+            if let Part::Saccade(d) = &part {
                 sample_stride(config.saccade.sample_interval_s, d)?;
             }
             // what `sim validate` checks: the model compiles at the experiment's step and
             // the data read through the runner's loader (a NaN in the data is refused
-            // here, not at the first evaluation)
-            sim::experiment::runner::check_inputs(def, &base)?;
+            // here, not at the first evaluation); every evaluation runs against these data
+            let data = sim::experiment::runner::check_inputs(def, &base)?;
+            parts.push((part, data, weight));
         }
         Ok(Objective {
             params,
@@ -241,12 +245,13 @@ impl Objective {
         }
     }
 
-    /// The experiments of the objective (for the predicted curves).
-    pub fn experiments(&self) -> Vec<&ExperimentDef> {
+    /// The experiments of the objective, with the data it fits them to (for the
+    /// predicted curves).
+    pub fn experiments(&self) -> Vec<(&ExperimentDef, &ExperimentData)> {
         self.parts
             .iter()
-            .filter_map(|(p, _)| match p {
-                Part::Pursuit(d) | Part::Saccade(d) => Some(d),
+            .filter_map(|(p, data, _)| match p {
+                Part::Pursuit(d) | Part::Saccade(d) => Some((d, data)),
                 Part::Coupling(_) => None,
             })
             .collect()
@@ -270,7 +275,7 @@ impl Objective {
         let compiled = Model::compile(&spec)?;
         let mut r = Vec::new();
         let mut lengths = Vec::new();
-        for (part, weight) in &self.parts {
+        for (part, data, weight) in &self.parts {
             let w = weight.sqrt();
             let name = match part {
                 Part::Pursuit(d) | Part::Saccade(d) => d.name.clone(),
@@ -280,18 +285,22 @@ impl Objective {
                 let model = compiled.clone().with_time_step(part.def().dt_s)?;
                 Ok(match part {
                     Part::Pursuit(def) => {
-                        let ExperimentKind::Pursuit(p) = &def.experiment else {
+                        let (ExperimentKind::Pursuit(p), ExperimentData::Pursuit(table)) =
+                            (&def.experiment, data)
+                        else {
                             unreachable!("checked in new")
                         };
-                        pursuit::run(&model, def, p)?.residuals()
+                        pursuit::run_with_data(&model, def, p, table.as_ref())?.residuals()
                     }
                     Part::Saccade(def) => {
-                        let ExperimentKind::Saccade(s) = &def.experiment else {
+                        let (ExperimentKind::Saccade(s), ExperimentData::Saccade(desired)) =
+                            (&def.experiment, data)
+                        else {
                             unreachable!("checked in new")
                         };
                         let n = &self.config.saccade;
                         let stride = sample_stride(n.sample_interval_s, def)?;
-                        let res = saccade::run(&model, def, s)?
+                        let res = saccade::run_with_desired(&model, def, s, desired.clone())?
                             .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
                         res.chunks(2).step_by(stride).flatten().copied().collect()
                     }
@@ -405,7 +414,7 @@ mod tests {
         let mut obj = Objective::new(&c).unwrap();
         let x = obj.x0();
         let n_half = obj.residuals(&x).unwrap().len();
-        let (Part::Saccade(def), _) = &mut obj.parts[0] else {
+        let (Part::Saccade(def), _, _) = &mut obj.parts[0] else {
             panic!("the saccade config's first part is a saccade")
         };
         assert_eq!(def.dt_s, 0.5e-3);
@@ -449,13 +458,37 @@ mod tests {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
         let c = FitConfig::load(&dir.join("pursuit.toml")).unwrap();
         let mut obj = Objective::new(&c).unwrap();
-        let (Part::Pursuit(def), _) = &mut obj.parts[0] else {
+        let (Part::Pursuit(def), _, _) = &mut obj.parts[0] else {
             panic!("the pursuit config's part is the pursuit")
         };
         def.dt_s = -1.0;
         let e = obj.residuals(&obj.x0()).unwrap_err().to_string();
         assert!(e.starts_with("pursuit: ") && e.contains("time step"), "{e}");
         assert_eq!(obj.counts(), (1, 1));
+    }
+
+    /// Every evaluation runs against the data the objective read when it was built (the
+    /// ones the run's manifest hashes), not the file as it is at that moment: with the
+    /// data file's path pointing nowhere, the residuals are the same to the bit. (They
+    /// were read again at each evaluation: a data file rewritten during a nightly fit
+    /// would have changed the objective under the fitter.)
+    #[test]
+    fn evaluations_use_the_data_read_at_construction() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
+        let c = FitConfig::load(&dir.join("pursuit.toml")).unwrap();
+        let mut obj = Objective::new(&c).unwrap();
+        let x = obj.x0();
+        let before = obj.residuals(&x).unwrap();
+        let (Part::Pursuit(def), _, _) = &mut obj.parts[0] else {
+            panic!("the pursuit config's part is the pursuit")
+        };
+        let compare = def
+            .compare
+            .as_mut()
+            .expect("the pursuit compares with data");
+        compare.data = "no/such/stretch.csv".into();
+        assert!(!def.data_path().unwrap().exists());
+        assert_eq!(obj.residuals(&x).unwrap(), before);
     }
 
     /// The shipped pursuit objective is smooth at the scale the fitter differentiates it:
@@ -538,10 +571,10 @@ mod tests {
             std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit/all.toml");
         let config = FitConfig::load(&path).unwrap();
         let obj = Objective::new(&config).unwrap();
-        let Some((Part::Saccade(def), _)) = obj
+        let Some((Part::Saccade(def), _, _)) = obj
             .parts
             .iter()
-            .find(|(p, _)| matches!(p, Part::Saccade(d) if d.name == "saccade_30"))
+            .find(|(p, _, _)| matches!(p, Part::Saccade(d) if d.name == "saccade_30"))
         else {
             panic!("the all config has saccade_30")
         };

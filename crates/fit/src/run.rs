@@ -845,26 +845,20 @@ fn trace_csv(obj: &Objective, starts: &[StartResult]) -> String {
     w.into_string()
 }
 
-fn data_files(obj: &Objective) -> Vec<(PathBuf, String)> {
+/// The files each fitted experiment read (its own file, and its data file with the
+/// status of the data the objective holds; the experiment file has none).
+fn data_files(obj: &Objective) -> Vec<(PathBuf, Option<String>)> {
     obj.experiments()
-        .iter()
-        .flat_map(|d| {
-            let mut v = vec![d.path.clone()];
-            v.extend(d.data_path());
+        .into_iter()
+        .flat_map(|(d, data)| {
+            let mut v = vec![(d.path.clone(), None)];
+            v.extend(
+                d.data_path()
+                    .map(|p| (p, data.status().map(str::to_string))),
+            );
             v
         })
-        .map(|p| {
-            let status = data_status(&p);
-            (p, status)
-        })
         .collect()
-}
-
-fn data_status(path: &Path) -> String {
-    sim::table::Table::read_any(path)
-        .ok()
-        .and_then(|t| t.distinct("status").ok())
-        .map_or_else(|| "n/a".into(), |s| s.join("+"))
 }
 
 fn write_json(path: &Path, v: &Value) -> Result<()> {
@@ -970,7 +964,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     let mut status = serde_json::Map::new();
     for (p, s) in data_files(&probe) {
         hashes.insert(p.display().to_string(), json!(file_hash(&p)?));
-        if s != "n/a" {
+        if let Some(s) = s {
             status.insert(p.display().to_string(), json!(s));
         }
     }
@@ -1084,10 +1078,10 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         ),
     );
     annotations.insert("model_overrides".into(), json!(config.model_overrides));
-    for def in probe.experiments() {
+    for (def, data) in probe.experiments() {
         let model = fitted.clone().with_time_step(def.dt_s)?;
         let t0 = std::time::Instant::now();
-        let output = sim::experiment::runner::run(&model, def)?;
+        let output = sim::experiment::runner::run_with_data(&model, def, data)?;
         sim::experiment::runner::write_annotated(
             &opts.out.join("predicted").join(&def.name),
             def,
@@ -1134,7 +1128,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         "failed_starts": errors,
         "data_status": manifest["data_status"],
         // what `predicted/` holds, one folder each (none for the coupling target)
-        "predicted_experiments": probe.experiments().iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
+        "predicted_experiments": probe.experiments().iter().map(|(d, _)| d.name.clone()).collect::<Vec<_>>(),
     });
     write_json(&opts.out.join("result.json"), &result)?;
     Ok(FitOutcome {

@@ -537,3 +537,27 @@ fn an_unsolvable_innervation_qp_names_the_step() {
         "{e}"
     );
 }
+
+/// A run against data read beforehand (a fit's) uses those data, not the file: the
+/// shipped pursuit run without data compares with nothing, though its file names
+/// `compare.data`; data of another kind are refused, naming `compare.data`.
+#[test]
+fn a_run_uses_the_data_it_is_given() {
+    let def = load("pursuit.toml");
+    let model = runner::compile_model(&def).unwrap();
+    let data = runner::load_data(&def).unwrap();
+    assert_eq!(data.status(), Some("MODELLED"));
+    let with = runner::run_with_data(&model, &def, &data).unwrap();
+    assert_eq!(with, runner::run(&model, &def).unwrap());
+    assert_eq!(with.data_status, "MODELLED");
+    let without =
+        runner::run_with_data(&model, &def, &runner::ExperimentData::Pursuit(None)).unwrap();
+    assert_eq!(without.data_status, "none");
+    assert_eq!(without.metrics["mpd_percent"], serde_json::json!({}));
+    assert_eq!(with.tables[0].0, without.tables[0].0);
+    assert_ne!(with.tables[0].1, without.tables[0].1);
+    let e = runner::run_with_data(&model, &def, &runner::ExperimentData::None)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("compare.data") && e.contains("pursuit"), "{e}");
+}

@@ -230,7 +230,20 @@ pub fn load_data(def: &ExperimentDef, p: &PursuitDef) -> Result<Option<StretchTa
 /// # Errors
 /// [`SimError`] from loading the data, the fixation or a step (naming the step and time).
 pub fn run(model: &Model, def: &ExperimentDef, p: &PursuitDef) -> Result<PursuitResult> {
-    let data = load_data(def, p)?;
+    run_with_data(model, def, p, load_data(def, p)?.as_ref())
+}
+
+/// Runs the pursuit experiment against `data`, the table [`load_data`] read (a fit reads
+/// it once and runs every evaluation against the same table).
+///
+/// # Errors
+/// [`SimError`] from the fixation or a step (naming the step and time).
+pub fn run_with_data(
+    model: &Model,
+    def: &ExperimentDef,
+    p: &PursuitDef,
+    data: Option<&StretchTable>,
+) -> Result<PursuitResult> {
     let protocol = PursuitProtocol::new(
         p.amplitude_deg,
         p.duration_s,
@@ -314,7 +327,7 @@ pub fn run(model: &Model, def: &ExperimentDef, p: &PursuitDef) -> Result<Pursuit
             for (f, t) in protocol.frame_times_s().iter().enumerate() {
                 let simulated = lengths[k][f][j] / lengths[k][0][j];
                 let lookup = match (
-                    &data,
+                    data,
                     HorizontalRectus::parse(muscle.as_str()),
                     Segment::parse(segment),
                 ) {

@@ -20,10 +20,11 @@ use std::path::Path;
 use serde_json::{Map, Value, json};
 
 use crate::error::{Result, SimError};
-use crate::experiment::saccade::SaccadeMetrics;
+use crate::experiment::saccade::{DesiredTrace, SaccadeMetrics};
 use crate::experiment::{ExperimentDef, ExperimentKind, maps, pursuit, saccade, sop};
 use crate::model::Model;
 use crate::spec::ModelSpec;
+use crate::stretch::StretchTable;
 use crate::table::write_atomic;
 
 /// What a run produced, before it is written.
@@ -50,28 +51,54 @@ fn compile_spec(def: &ExperimentDef, spec: &ModelSpec) -> Result<Model> {
     Model::compile(spec)?.with_time_step(def.dt_s)
 }
 
-/// Reads everything `def` references the way [`run`] does, without simulating: the
-/// model `spec` (loaded by [`ExperimentDef::model_spec`], and compiled here at the
-/// experiment's time step, so its curves file is read) and the
-/// kind's comparison data through the runner's own loader (the pursuit's stretch table,
-/// the saccade's desired trace and its amplitude check). `sim validate` calls it, so that
-/// a file the run would refuse is refused there, with the same message.
+/// An experiment's comparison data, read and checked once: a fit runs every evaluation
+/// against the same table or trace (the one its manifest hashed), not against whatever
+/// the file holds at that moment.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ExperimentData {
+    /// A pursuit's stretch table (`None`: the experiment compares with nothing).
+    Pursuit(Option<StretchTable>),
+    /// A saccade's desired trace.
+    Saccade(DesiredTrace),
+    /// The SOP and the maps compare with nothing.
+    None,
+}
+
+impl ExperimentData {
+    /// The data's status column (MODELLED, DIGITISED, ...), if there are data.
+    pub fn status(&self) -> Option<&str> {
+        match self {
+            ExperimentData::Pursuit(Some(t)) => Some(t.status().as_str()),
+            ExperimentData::Saccade(d) => Some(&d.status),
+            ExperimentData::Pursuit(None) | ExperimentData::None => None,
+        }
+    }
+}
+
+/// The kind's comparison data of `def`, through the kind's own loader (the pursuit's
+/// stretch table, the saccade's desired trace and its checks against the experiment).
 ///
 /// # Errors
-/// As [`Model::compile`], [`pursuit::load_data`] and [`saccade::load_desired`].
-pub fn check_inputs(def: &ExperimentDef, spec: &ModelSpec) -> Result<Model> {
-    let model = compile_spec(def, spec)?;
-    match &def.experiment {
-        ExperimentKind::Pursuit(p) => {
-            pursuit::load_data(def, p)?;
-        }
-        ExperimentKind::Saccade(s) => {
-            saccade::load_desired(def, s)?;
-        }
-        // (the SOP and the maps compare with nothing)
-        ExperimentKind::Sop(_) | ExperimentKind::InnervationMaps(_) => {}
-    }
-    Ok(model)
+/// As [`pursuit::load_data`] and [`saccade::load_desired`].
+pub fn load_data(def: &ExperimentDef) -> Result<ExperimentData> {
+    Ok(match &def.experiment {
+        ExperimentKind::Pursuit(p) => ExperimentData::Pursuit(pursuit::load_data(def, p)?),
+        ExperimentKind::Saccade(s) => ExperimentData::Saccade(saccade::load_desired(def, s)?),
+        ExperimentKind::Sop(_) | ExperimentKind::InnervationMaps(_) => ExperimentData::None,
+    })
+}
+
+/// Reads everything `def` references the way [`run`] does, without simulating: the
+/// model `spec` (loaded by [`ExperimentDef::model_spec`], and compiled here at the
+/// experiment's time step, so its curves file is read) and the kind's comparison data
+/// ([`load_data`]), which it returns. `sim validate` calls it, so that a file the run
+/// would refuse is refused there, with the same message.
+///
+/// # Errors
+/// As [`Model::compile`] and [`load_data`].
+pub fn check_inputs(def: &ExperimentDef, spec: &ModelSpec) -> Result<ExperimentData> {
+    compile_spec(def, spec)?;
+    load_data(def)
 }
 
 fn saccade_json(m: &SaccadeMetrics) -> Map<String, Value> {
@@ -88,15 +115,37 @@ fn saccade_json(m: &SaccadeMetrics) -> Map<String, Value> {
     }
 }
 
-/// Runs `def` on `model`.
+/// Runs `def` on `model`, reading its data first ([`load_data`]).
 ///
 /// # Errors
-/// Whatever the kind's runner returns.
+/// As [`load_data`] and [`run_with_data`].
 pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
+    run_with_data(model, def, &load_data(def)?)
+}
+
+/// Runs `def` on `model` against `data`, as [`load_data`] read it.
+///
+/// # Errors
+/// Whatever the kind's runner returns; [`SimError::Invalid`] if `data` is another kind's.
+pub fn run_with_data(
+    model: &Model,
+    def: &ExperimentDef,
+    data: &ExperimentData,
+) -> Result<RunOutput> {
     let mut metrics = Map::new();
-    let (tables, data_status) = match &def.experiment {
-        ExperimentKind::Pursuit(p) => {
-            let r = pursuit::run(model, def, p)?;
+    let wrong_data = || {
+        SimError::invalid(
+            &def.path,
+            "compare.data",
+            format!(
+                "the data given to the run are not a {} experiment's",
+                def.kind_name()
+            ),
+        )
+    };
+    let (tables, data_status) = match (&def.experiment, data) {
+        (ExperimentKind::Pursuit(p), ExperimentData::Pursuit(table)) => {
+            let r = pursuit::run_with_data(model, def, p, table.as_ref())?;
             metrics.insert("mpd_percent".into(), json!(r.mpd_percent()));
             metrics.insert("rms_sd_residual".into(), json!(r.rms_sd_residual()));
             metrics.insert(
@@ -106,8 +155,8 @@ pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
             let status = r.data_status.clone().unwrap_or_else(|| "none".into());
             (vec![("stretch.csv".to_string(), r.to_csv())], status)
         }
-        ExperimentKind::Saccade(s) => {
-            let r = saccade::run(model, def, s)?;
+        (ExperimentKind::Saccade(s), ExperimentData::Saccade(desired)) => {
+            let r = saccade::run_with_desired(model, def, s, desired.clone())?;
             metrics.insert("amplitude_deg".into(), json!(s.amplitude_deg));
             metrics.extend(saccade_json(&r.metrics_of(&r.driven)));
             metrics.insert(
@@ -119,7 +168,7 @@ pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
             let status = r.desired.status.clone();
             (vec![("trace.csv".to_string(), r.to_csv())], status)
         }
-        ExperimentKind::Sop(s) => {
+        (ExperimentKind::Sop(s), ExperimentData::None) => {
             let points = sop::run(model, def, s)?;
             let ok: Vec<&sop::SopPoint> = points.iter().filter(|p| p.status == "ok").collect();
             let grid: Vec<Value> = ok
@@ -147,7 +196,7 @@ pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
                 "none".to_string(),
             )
         }
-        ExperimentKind::InnervationMaps(m) => {
+        (ExperimentKind::InnervationMaps(m), ExperimentData::None) => {
             let points = maps::run(model, def, m)?;
             let worst = points
                 .iter()
@@ -170,6 +219,7 @@ pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
                 "none".to_string(),
             )
         }
+        _ => return Err(wrong_data()),
     };
     Ok(RunOutput {
         metrics,

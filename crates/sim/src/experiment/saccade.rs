@@ -431,7 +431,20 @@ pub const MODELLED_TOLERANCE_DEG: f64 = 1e-4;
 /// [`SimError`] from the trace file (named), an amplitude that disagrees with the
 /// experiment's, the fixation, a step, or the FR scaling.
 pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<SaccadeResult> {
-    let desired = load_desired(def, s)?;
+    run_with_desired(model, def, s, load_desired(def, s)?)
+}
+
+/// Runs the saccade experiment along `desired`, the trace [`load_desired`] read (a fit
+/// reads it once and runs every evaluation along the same trace).
+///
+/// # Errors
+/// As [`run`], less the trace file's.
+pub fn run_with_desired(
+    model: &Model,
+    def: &ExperimentDef,
+    s: &SaccadeDef,
+    desired: DesiredTrace,
+) -> Result<SaccadeResult> {
     let mut ws = Workspace::new(model)?;
     let fix = fixate(
         model,
