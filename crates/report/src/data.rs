@@ -16,7 +16,8 @@ pub struct Frame {
 }
 
 impl Frame {
-    /// Reads a CSV with a header and `#` comment lines.
+    /// Reads a CSV with a header and `#` comment lines (the file is read once: the text
+    /// checked is the text parsed).
     ///
     /// Every row must have the header's number of cells and the table at least one row:
     /// an empty cell reads as NaN (a failed grid point), but a short row or a table cut
@@ -59,8 +60,9 @@ impl Frame {
             .with_has_header(true)
             .with_infer_schema_length(None)
             .with_parse_options(CsvParseOptions::default().with_comment_prefix(Some("#")))
-            .try_into_reader_with_file_path(Some(path.to_path_buf()))
-            .and_then(|r| r.finish())
+            // (the text checked above, not the file read a second time)
+            .into_reader_with_file_handle(std::io::Cursor::new(text.into_bytes()))
+            .finish()
             .map_err(|e| anyhow!("{} is not a readable CSV table: {e}", path.display()))?;
         Ok(Frame {
             path: path.to_path_buf(),
