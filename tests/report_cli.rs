@@ -106,6 +106,13 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
             "maps",
             Some((vec![-10.0, 0.0, 10.0], vec![-10.0, 0.0, 10.0])),
         ),
+        // (0, 0) held; (-30, 0) and (0, 30) off gaze; (-30, 30) fails: the SO tendon's
+        // slide uses up its proximal part (datasets/experiments/README.md)
+        (
+            "innervation_maps.toml",
+            "maps_edge",
+            Some((vec![-30.0, 0.0], vec![0.0, 30.0])),
+        ),
     ];
     for (file, name, grid) in runs {
         let out = dir.join(name);
@@ -145,9 +152,28 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
                 assert!(html.contains("2.50"), "paper's vertical SOP difference");
                 assert!(html.contains("sop_deviation.png"));
             }
-            _ => {
+            "maps" => {
                 assert!(!banner);
                 assert!(html.contains("maps_maps.png"));
+                assert!(
+                    html.contains("<tr><td>9</td><td>9</td><td>0</td><td>0</td>"),
+                    "{html}"
+                );
+                assert!(!html.contains("whose fixation failed"));
+            }
+            _ => {
+                assert!(html.contains("maps_edge_maps.png"));
+                // 4 points: 1 held, 2 off gaze, 1 failed, and the failure named
+                assert!(
+                    html.contains("<tr><td>4</td><td>1</td><td>2</td><td>1</td>"),
+                    "{html}"
+                );
+                assert!(
+                    html.contains("whose fixation failed")
+                        && html.contains("<li>(-30, 30): step ")
+                        && html.contains("SO trochlea: tendon slide"),
+                    "{html}"
+                );
             }
         }
         assert!(!html.contains("Not drawn"), "{name}: {html}");

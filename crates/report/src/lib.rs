@@ -102,6 +102,25 @@ struct Page {
     paper: Option<Paper>,
 }
 
+/// How many failed gazes a maps section lists by name.
+const MAX_LISTED_FAILURES: usize = 20;
+
+/// `(h, v): reason` of each gaze of a maps table whose fixation failed (status
+/// `failed: …`); none for a table without the columns.
+fn failed_gazes(t: &Frame) -> Vec<String> {
+    let (Ok(h), Ok(v), Ok(status)) = (t.f64s("h_deg"), t.f64s("v_deg"), t.strs("status")) else {
+        return Vec::new();
+    };
+    h.iter()
+        .zip(&v)
+        .zip(&status)
+        .filter_map(|((h, v), s)| {
+            s.strip_prefix("failed: ")
+                .map(|why| format!("({h}, {v}): {why}"))
+        })
+        .collect()
+}
+
 fn num(v: &Value, digits: usize) -> String {
     v.as_f64()
         .map_or_else(|| "n/a".into(), |x| format!("{x:.digits$}"))
@@ -334,16 +353,49 @@ impl Page {
     }
 
     fn maps(&mut self, dir: &Path, name: &str, m: &Value) {
-        let fig = Frame::read(&dir.join("maps.csv"))
-            .and_then(|t| figures::maps(&self.out, &format!("{name}_maps"), &t));
+        let (fig, failed) = match Frame::read(&dir.join("maps.csv")) {
+            Ok(t) => (
+                figures::maps(&self.out, &format!("{name}_maps"), &t),
+                failed_gazes(&t),
+            ),
+            Err(e) => (Err(e), Vec::new()),
+        };
         self.figure(fig, &format!("innervation maps of `{name}`"));
+        // failed_points counts every gaze not `ok`; off_gaze_points those of them that
+        // fixated, but farther than 0.2° from the gaze
+        let count = |k: &str| m[k].as_u64();
+        let (all, not_ok, off) = (
+            count("grid_points"),
+            count("failed_points"),
+            count("off_gaze_points"),
+        );
+        let cell = |x: Option<u64>| x.map_or_else(|| "n/a".into(), |x| x.to_string());
         let _ = writeln!(
             self.html,
-            "<table><tr><th>grid points</th><th>failed</th><th>largest fixation error [deg]</th></tr><tr><td>{}</td><td>{}</td><td>{}</td></tr></table>",
-            num(&m["grid_points"], 0),
-            num(&m["failed_points"], 0),
+            "<table><tr><th>grid points</th><th>held (within 0.2°)</th><th>off gaze (fixated farther off)</th><th>fixation failed</th><th>largest fixation error [deg]</th></tr><tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr></table>",
+            cell(all),
+            cell(all.zip(not_ok).map(|(a, n)| a.saturating_sub(n))),
+            cell(off),
+            cell(not_ok.zip(off).map(|(n, o)| n.saturating_sub(o))),
             num(&m["max_fixation_error_deg"], 4)
         );
+        if !failed.is_empty() {
+            let _ = writeln!(
+                self.html,
+                "<p>Gazes whose fixation failed (h, v in degrees; the simulator's error):</p>\n<ul>"
+            );
+            for f in failed.iter().take(MAX_LISTED_FAILURES) {
+                let _ = writeln!(self.html, "<li>{}</li>", esc(f));
+            }
+            if failed.len() > MAX_LISTED_FAILURES {
+                let _ = writeln!(
+                    self.html,
+                    "<li>and {} more (<code>maps.csv</code>, column <code>status</code>)</li>",
+                    failed.len() - MAX_LISTED_FAILURES
+                );
+            }
+            let _ = writeln!(self.html, "</ul>");
+        }
     }
 
     /// A fit run directory.

@@ -406,7 +406,10 @@ fn sop_full_grid_is_hypertropic_and_excyclotorted_everywhere() {
 /// never falls and MR never rises with abduction, each strictly so over its own field,
 /// and the activation of the muscle that holds a ±20° horizontal gaze changes with
 /// elevation by less than half of its horizontal range (Fig. 5: nearly vertical
-/// iso-lines). Gazes beyond ±20° may be out of reach (reported, not asserted).
+/// iso-lines). Gazes beyond ±20° may be out of reach (off gaze, not asserted); the only
+/// fixations that fail outright are in elevation and adduction, where the SO tendon's
+/// slide through the trochlea uses up its 5.34 mm proximal part
+/// (`datasets/experiments/README.md`).
 #[test]
 fn innervation_maps_full_grid_are_reciprocal() {
     let def = load("innervation_maps.toml");
@@ -431,6 +434,15 @@ fn innervation_maps_full_grid_are_reciprocal() {
             p.h_deg,
             p.v_deg,
             p.error_deg
+        );
+    }
+    for p in points.iter().filter(|p| p.status.starts_with("failed")) {
+        assert!(
+            p.v_deg >= 25.0 && p.h_deg <= -15.0 && p.status.contains("SO trochlea"),
+            "({}, {}): {}",
+            p.h_deg,
+            p.v_deg,
+            p.status
         );
     }
     let (lr, mr) = (MuscleName::LR.index(), MuscleName::MR.index());
