@@ -304,7 +304,8 @@ fn same_on_one_and_two_threads(config: &Path, dir: &Path, extra: &[&str]) -> ser
 
 /// `--threads 1` and `--threads 2` give identical results; a run killed after its first
 /// checkpoint and resumed (with the config its manifest records) ends with the same θ as
-/// one that was not.
+/// one that was not; a damaged checkpoint or a data file changed since the start is
+/// refused by name.
 #[test]
 fn thread_count_and_resume_do_not_change_the_result() {
     let dir = scratch("det");
@@ -375,6 +376,18 @@ fn thread_count_and_resume_do_not_change_the_result() {
     std::fs::write(&ck, damaged.to_string()).unwrap();
     let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
     assert!(!ok && log.contains("solver.mu = -1.0"), "{log}");
+    // a data file that changed since the run started is refused by name (only the
+    // config's hash was compared: the resumed fit went on against the new data)
+    std::fs::write(&ck, &ck_text).unwrap();
+    let data = dir.join("twin_stretch.csv");
+    let mut changed = std::fs::read_to_string(&data).unwrap();
+    changed.push_str("# one more comment line\n");
+    std::fs::write(&data, changed).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(
+        !ok && log.contains("twin_stretch.csv") && log.contains("changed since the run started"),
+        "{log}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -16,6 +16,7 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use sim::curves::ForceLengthCurves;
 use sim::experiment::runner::ExperimentData;
 use sim::experiment::{ExperimentDef, ExperimentKind, pursuit, saccade};
 use sim::fixation::fixate;
@@ -72,6 +73,9 @@ pub struct Objective {
     pub params: Vec<Param>,
     /// The base model.
     pub base: ModelSpec,
+    /// The base model's force–length curves, read once (no parameter changes which
+    /// curves a spec names).
+    curves: ForceLengthCurves,
     config: FitConfig,
     /// Each part with its data, read once in [`Objective::new`], and its weight.
     parts: Vec<(Part, ExperimentData, f64)>,
@@ -83,6 +87,29 @@ pub struct Objective {
 }
 
 impl Objective {
+    /// A copy for another start of the same fit: the same parameters, model, curves and
+    /// data, with its own counters (a start's budget counts its own runs).
+    pub fn for_start(&self) -> Objective {
+        Objective {
+            params: self.params.clone(),
+            base: self.base.clone(),
+            curves: self.curves.clone(),
+            config: self.config.clone(),
+            parts: self.parts.clone(),
+            evals: AtomicUsize::new(0),
+            failures: AtomicUsize::new(0),
+            part_lengths: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+
+    /// The model at an internal point, compiled with the curves read at construction.
+    ///
+    /// # Errors
+    /// As [`Objective::spec_at`] and [`Model::compile_with_curves`].
+    pub fn model_at(&self, x: &[f64]) -> Result<Model> {
+        Ok(Model::compile_with_curves(&self.spec_at(x)?, &self.curves)?)
+    }
+
     /// Builds the objective of a config: resolves the parameters against the base model
     /// and loads the experiments.
     ///
@@ -167,9 +194,11 @@ impl Objective {
             let data = sim::experiment::runner::check_inputs(def, &base)?;
             parts.push((part, data, weight));
         }
+        let curves = Model::load_curves(&base)?;
         Ok(Objective {
             params,
             base,
+            curves,
             config: config.clone(),
             parts,
             evals: AtomicUsize::new(0),
@@ -271,8 +300,7 @@ impl Objective {
     }
 
     fn residuals_inner(&self, x: &[f64]) -> Result<Vec<f64>> {
-        let spec = self.spec_at(x)?;
-        let compiled = Model::compile(&spec)?;
+        let compiled = self.model_at(x)?;
         let mut r = Vec::new();
         let mut lengths = Vec::new();
         for (part, data, weight) in &self.parts {
@@ -467,11 +495,13 @@ mod tests {
         assert_eq!(obj.counts(), (1, 1));
     }
 
-    /// Every evaluation runs against the data the objective read when it was built (the
-    /// ones the run's manifest hashes), not the file as it is at that moment: with the
-    /// data file's path pointing nowhere, the residuals are the same to the bit. (They
-    /// were read again at each evaluation: a data file rewritten during a nightly fit
-    /// would have changed the objective under the fitter.)
+    /// Every evaluation runs against the data and curves the objective read when it was
+    /// built (the files the run's manifest hashes), not the files as they are at that
+    /// moment, and so does each start's copy: with the data file's and the curves file's
+    /// paths pointing nowhere, the residuals are the same to the bit. (The data were read
+    /// again at each evaluation, the curves at each compile, and each start built its
+    /// own objective: a file rewritten during a nightly fit would have changed the
+    /// objective under the fitter.)
     #[test]
     fn evaluations_use_the_data_read_at_construction() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
@@ -488,7 +518,12 @@ mod tests {
             .expect("the pursuit compares with data");
         compare.data = "no/such/stretch.csv".into();
         assert!(!def.data_path().unwrap().exists());
+        obj.base.force_model.curves_file = "no/such/force_length.csv".into();
+        assert!(!obj.base.curves_path().exists());
         assert_eq!(obj.residuals(&x).unwrap(), before);
+        let start = obj.for_start();
+        assert_eq!(start.counts(), (0, 0));
+        assert_eq!(start.residuals(&x).unwrap(), before);
     }
 
     /// The shipped pursuit objective is smooth at the scale the fitter differentiates it:

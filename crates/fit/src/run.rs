@@ -348,13 +348,16 @@ fn reason(r: Option<&TerminationReason>) -> String {
 #[allow(clippy::too_many_arguments)]
 fn run_start(
     config: &FitConfig,
+    probe: &Objective,
     opts: &RunOptions,
     start: usize,
     x0: Vec<f64>,
     max_evals: usize,
     pool: Option<Arc<rayon::ThreadPool>>,
 ) -> Result<StartResult> {
-    let objective = Arc::new(Objective::new(config)?);
+    // (every start runs against the data and curves the probe read, which the manifest
+    // hashed; each counts its own runs)
+    let objective = Arc::new(probe.for_start());
     let theta_start = objective.theta(&x0);
     let problem = FitProblem {
         objective: objective.clone(),
@@ -939,7 +942,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     let probe = Objective::new(&config)?;
     let config_hash = file_hash(&opts.config)?;
     let manifest_path = opts.out.join("manifest.json");
-    if opts.resume {
+    let old_manifest = if opts.resume {
         let text = sim::table::read_text(&manifest_path)
             .map_err(|e| FitError::file(&manifest_path, format!("nothing to resume: {e}")))?;
         let old: Value = serde_json::from_str(&text)
@@ -950,7 +953,10 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
                 "the config changed since the run started; start a new run",
             ));
         }
-    }
+        Some(old)
+    } else {
+        None
+    };
     let mut hashes = serde_json::Map::new();
     hashes.insert(
         opts.config.display().to_string(),
@@ -961,11 +967,33 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         model_path.display().to_string(),
         json!(file_hash(&model_path)?),
     );
+    // the force-length curves file the model names (read once, by the probe)
+    let curves_path = probe.base.curves_path();
+    hashes.insert(
+        curves_path.display().to_string(),
+        json!(file_hash(&curves_path)?),
+    );
     let mut status = serde_json::Map::new();
     for (p, s) in data_files(&probe) {
         hashes.insert(p.display().to_string(), json!(file_hash(&p)?));
         if let Some(s) = s {
             status.insert(p.display().to_string(), json!(s));
+        }
+    }
+    // a resumed fit goes on against the files it started with: a model, curves, experiment
+    // or data file that changed since would be fitted from the middle of another fit
+    // (a file the old manifest does not list, as the curves file before 2026-12-22, is
+    // not compared)
+    if let Some(old) = &old_manifest {
+        for (path, hash) in &hashes {
+            let was = &old["file_hashes"][path];
+            if !was.is_null() && was != hash {
+                return Err(FitError::file(
+                    Path::new(path),
+                    "changed since the run started (its hash in manifest.json differs); \
+                     start a new run",
+                ));
+            }
         }
     }
     let manifest = json!({
@@ -1004,12 +1032,13 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
             x_starts
                 .par_iter()
                 .enumerate()
-                .map(|(k, x)| run_start(&config, opts, k, x.clone(), per_start, None))
+                .map(|(k, x)| run_start(&config, &probe, opts, k, x.clone(), per_start, None))
                 .collect()
         })
     } else {
         vec![run_start(
             &config,
+            &probe,
             opts,
             0,
             x_starts[0].clone(),
@@ -1040,7 +1069,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     let jacobian = match &best.jacobian {
         Some(j) => j.clone(),
         None => FitProblem {
-            objective: Arc::new(Objective::new(&config)?),
+            objective: Arc::new(probe.for_start()),
             pool: Some(pool.clone()),
             fd_step: config.fd_step,
         }
@@ -1064,7 +1093,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         &model_path,
         spec.to_file_text(&model_path, &header)?.as_bytes(),
     )?;
-    let fitted = sim::model::Model::compile(&spec)?;
+    let fitted = probe.model_at(&best.x)?;
     let mut annotations = serde_json::Map::new();
     annotations.insert(
         "fitted_parameters".into(),

@@ -288,20 +288,43 @@ impl Model {
     /// [`SimError`] from validation, the curves file, or an inconsistent geometry.
     pub fn compile(spec: &ModelSpec) -> Result<Model> {
         spec.validate()?;
+        Self::compile_validated(spec, &Self::load_curves(spec)?)
+    }
+
+    /// The force–length curves a spec names (`force_model.curves_file`, `active_curve`,
+    /// `passive_curve`), read from its curves file.
+    ///
+    /// # Errors
+    /// [`SimError::Invalid`] naming `force_model.curves_file` for a file that cannot be
+    /// read; as [`ForceLengthCurves::load_named`].
+    pub fn load_curves(spec: &ModelSpec) -> Result<ForceLengthCurves> {
+        let fm = &spec.force_model;
+        // (a curves file that cannot be read is named with the model field naming it)
+        ForceLengthCurves::load_named(&spec.curves_path(), &fm.active_curve, &fm.passive_curve)
+            .map_err(|e| match e {
+                SimError::Io { path, error } => SimError::invalid(
+                    &spec.path,
+                    "force_model.curves_file",
+                    format!("{}: {error}", path.display()),
+                ),
+                other => other,
+            })
+    }
+
+    /// Compiles a validated spec with `curves`, the ones [`Model::load_curves`] read for
+    /// it (a fit reads them once and compiles a spec per evaluation).
+    ///
+    /// # Errors
+    /// [`SimError`] from validation or an inconsistent geometry.
+    pub fn compile_with_curves(spec: &ModelSpec, curves: &ForceLengthCurves) -> Result<Model> {
+        spec.validate()?;
+        Self::compile_validated(spec, curves)
+    }
+
+    fn compile_validated(spec: &ModelSpec, curves: &ForceLengthCurves) -> Result<Model> {
         let globe = Globe::from_spec(spec)?;
         let radius = globe.radius;
         let fm = &spec.force_model;
-        // (a curves file that cannot be read is named with the model field naming it)
-        let curves =
-            ForceLengthCurves::load_named(&spec.curves_path(), &fm.active_curve, &fm.passive_curve)
-                .map_err(|e| match e {
-                    SimError::Io { path, error } => SimError::invalid(
-                        &spec.path,
-                        "force_model.curves_file",
-                        format!("{}: {error}", path.display()),
-                    ),
-                    other => other,
-                })?;
         let laws = MuscleName::ALL
             .into_iter()
             .map(|m| {
