@@ -141,6 +141,24 @@ fn validate_broken_experiment_names_the_field() {
                 "name = \"sop\\n1,2\"",
                 "control character",
             ),
+            // a fit writes the run to predicted/<name>: a path went outside it
+            (
+                "name = \"sop\"",
+                "name = \"../../escape\"",
+                "is not a plain name",
+            ),
+            ("name = \"sop\"", "name = \"..\"", "is not a plain name"),
+            // a line separator or a direction override passed as printable
+            (
+                "name = \"sop\"",
+                "name = \"sop\\u2028x\"",
+                "invisible formatting character",
+            ),
+            (
+                "name = \"sop\"",
+                "name = \"sop\\u202Ex\"",
+                "invisible formatting character",
+            ),
             // a weight the QP refuses at its first step is refused here
             (
                 "w_activation = 1.0e-3",

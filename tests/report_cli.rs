@@ -181,7 +181,7 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// A damaged table (a short row, or no rows after its header) is refused, naming the
+/// A damaged table (a short row, a line of blanks, or no rows after its header) is refused, naming the
 /// file and line, and not drawn (polars read the missing cells as NaN and the figure was
 /// drawn); a report that could draw nothing leaves no report folder. Comparing runs with
 /// no score in common says so (it said "no regression"), and a tolerance that is not a
@@ -217,9 +217,17 @@ fn damaged_tables_and_empty_comparisons_are_said() {
         .chain(lines.iter().find(|l| !l.starts_with('#')))
         .map(|l| format!("{l}\n"))
         .collect();
+    // a line of blanks between two rows (polars read it as a row of NaN)
+    let blank_line: String = lines[..last - 1]
+        .iter()
+        .chain(std::iter::once(&"   "))
+        .chain(std::iter::once(&lines[last - 1]))
+        .map(|l| format!("{l}\n"))
+        .collect();
     for (damaged, needle) in [
         (short_row, format!("line {last} has 3 cells")),
         (header_only, "has a header and no rows".to_string()),
+        (blank_line, "a line of blanks".to_string()),
     ] {
         std::fs::write(&table, damaged).unwrap();
         let (ok, log) = report(&maps);
@@ -354,6 +362,23 @@ fn fit_report_renders_and_survives_a_missing_file() {
     assert!(html.contains("trace.csv does not exist"));
     assert!(html.contains("fit_correlation.png") && html.contains("fit_residuals.png"));
     assert!(!html.contains("fit_cost.png") && !html.contains("fit_parameters.png"));
+
+    // every listed experiment folder that is missing is named (only the first was), and
+    // a listed name that is not a folder of predicted/ is not followed
+    let result_path = out.join("result.json");
+    let mut result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&result_path).unwrap()).unwrap();
+    result["predicted_experiments"] = serde_json::json!(["gone_a", "gone_b", "../.."]);
+    std::fs::write(&result_path, result.to_string()).unwrap();
+    std::fs::remove_dir_all(out.join("report")).unwrap();
+    let (ok, log) = report(&out);
+    assert!(ok, "{log}");
+    assert!(
+        log.contains("gone_a is missing")
+            && log.contains("gone_b is missing")
+            && log.contains("which is not a folder of"),
+        "{log}"
+    );
 
     // a mistyped path is said to be missing, and nothing is created there
     let missing = dir.join("nothing-here");

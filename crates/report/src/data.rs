@@ -64,6 +64,15 @@ impl Frame {
             .into_reader_with_file_handle(std::io::Cursor::new(text.into_bytes()))
             .finish()
             .map_err(|e| anyhow!("{} is not a readable CSV table: {e}", path.display()))?;
+        // (a line of blanks passes the cell count above as no line at all, and polars
+        // reads it as a row of NaN)
+        if df.height() != rows {
+            return Err(anyhow!(
+                "{} has {} rows where its text has {rows} (a line of blanks, or a damaged table)",
+                path.display(),
+                df.height()
+            ));
+        }
         Ok(Frame {
             path: path.to_path_buf(),
             df,

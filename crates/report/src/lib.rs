@@ -555,6 +555,25 @@ impl Page {
                 .unwrap_or_default(),
         };
         subdirs.sort();
+        // (an experiment's name is one plain path component: a listed name that is not
+        // was not written by a fit, and is not followed out of predicted/)
+        let (plain, odd): (Vec<PathBuf>, Vec<PathBuf>) = subdirs.into_iter().partition(|d| {
+            d.strip_prefix(&predicted).is_ok_and(|rel| {
+                let mut c = rel.components();
+                matches!(c.next(), Some(std::path::Component::Normal(_))) && c.next().is_none()
+            })
+        });
+        for d in odd {
+            self.problem(
+                "predicted curves",
+                &anyhow!(
+                    "result.json lists {}, which is not a folder of {}",
+                    d.display(),
+                    predicted.display()
+                ),
+            );
+        }
+        let mut subdirs = plain;
         if listed.as_ref().is_some_and(Vec::is_empty) {
             self.html.push_str(
                 "<p>This fit's target simulates no experiment: there are no predicted curves.</p>\n",
@@ -565,7 +584,8 @@ impl Page {
                 &anyhow!("{} has no experiment folders", predicted.display()),
             );
         }
-        if let Some(missing) = subdirs.iter().find(|d| !d.is_dir()) {
+        // (every listed folder that is missing is named, not only the first)
+        for missing in subdirs.iter().filter(|d| !d.is_dir()) {
             self.problem(
                 "predicted curves",
                 &anyhow!("{} is missing (result.json lists it)", missing.display()),

@@ -348,7 +348,7 @@ impl ExperimentDef {
                 Err(err(field, format!("{x:?} is not a finite number")))
             }
         };
-        if let Some(problem) = crate::spec::name_problem(&self.name) {
+        if let Some(problem) = crate::spec::dir_name_problem(&self.name) {
             return Err(err("name", problem));
         }
         positive("dt_s", self.dt_s)?;

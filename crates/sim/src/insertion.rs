@@ -20,7 +20,9 @@
 //! | MR (leaves the globe mid-tendon) | 0.4 | −0.13 .. 0.71 | 0.2647 | 0.2655 |
 //! | SR | 0.7 | −0.05 .. 0.65 | 0.3491 | 0.3477 |
 //!
-//! F agrees with the distal strand's mean tension to 1 % (test
+//! F agrees with the distal strand's mean tension to 1 % for the tendons (measured: at
+//! most 0.6 %), and to 3 % for the IO, whose distal strand is its belly (measured: 2.5
+//! to 2.7 % below at a = 0.1, 0.4 and 0.7) (test
 //! `insertion_force_is_what_the_distal_strand_carries`). Before the bellies were fitted
 //! through their pulleys (`spline::fit_polyline_pinned`), every rectus tendon rippled,
 //! the LR's from −0.18 to 1.14 N at a = 0.7, and the SO's last point read −0.05 N

@@ -633,8 +633,11 @@ impl Model {
                     dof: 0,
                 });
             }
-            // sliding points and contact candidates on the distal strand
-            let (slides, contacts) = surface_points(&strands[distal].strand, radius);
+            // sliding points and contact candidates on the distal strand; its start is a
+            // belly-tendon junction (free) for a tendon that is not the SO's (which starts
+            // at the trochlea), and fixed otherwise (the IO's origin)
+            let starts_free = info.tendon.is_some() && info.proximal_tendon.is_none();
+            let (slides, contacts) = surface_points(&strands[distal].strand, radius, starts_free);
             for u in slides {
                 constraints.push(Constraint {
                     name: format!("{m} slide u={u:.2}"),
@@ -1114,9 +1117,10 @@ const CONTACT_CANDIDATE_REACH_M: f64 = 1e-3;
 
 /// Sliding points (up to 3, on the globe in the rest shape, away from the ends, at least
 /// 0.2 apart in u) and contact candidates: 4 on a distal strand without sliding points;
-/// otherwise every 0.2 in u from the start up to 0.2 before the first sliding point,
-/// where the rest shape is within [`CONTACT_CANDIDATE_REACH_M`] of the globe.
-fn surface_points(strand: &Strand, radius: f64) -> (Vec<f64>, Vec<f64>) {
+/// otherwise every 0.2 in u from the start (from 0.2 if the start is fixed, `starts_free`
+/// false) up to 0.2 before the first sliding point, where the rest shape is within
+/// [`CONTACT_CANDIDATE_REACH_M`] of the globe.
+fn surface_points(strand: &Strand, radius: f64, starts_free: bool) -> (Vec<f64>, Vec<f64>) {
     let rest = strand.rest();
     // on-sphere samples away from the ends, picked from the insertion end backwards at
     // least 0.2 apart in u (closer rows would be nearly parallel: an ill-conditioned G)
@@ -1146,8 +1150,9 @@ fn surface_points(strand: &Strand, radius: f64) -> (Vec<f64>, Vec<f64>) {
         // the part before the first sliding point, from the start (a belly–tendon
         // junction) on, 0.2 apart, where the rest shape is near the globe: without them
         // a tense tendon cut the globe's chord there, with its junction 0.2 mm inside
+        // (not at a fixed start, whose row would have no free coefficient)
         let first = slides[0];
-        (0..=4)
+        (usize::from(!starts_free)..=4)
             .map(|k| k as f64 * 0.2)
             .filter(|&u| u <= first - 0.2 + 1e-9)
             .filter(|&u| {
@@ -1235,6 +1240,43 @@ fn coupling_strand(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A strand that lies on the globe from end to end gets three sliding points near its
+    /// insertion and contact candidates before them: from u = 0 when its start is free
+    /// (a belly-tendon junction), from u = 0.2 when it is fixed (a row at a fixed point
+    /// has no free coefficient).
+    #[test]
+    fn contact_candidates_start_after_a_fixed_start() {
+        let r = 0.012;
+        let pts: Vec<Vector3<f64>> = (0..=40)
+            .map(|i| {
+                let a = 1.2 * i as f64 / 40.0;
+                Vector3::new(r * a.cos(), r * a.sin(), 0.0)
+            })
+            .collect();
+        let strand = Strand::from_polyline(
+            "arc",
+            &pts,
+            &[],
+            10,
+            vec![1e-3; 10],
+            1000.0,
+            StrandKind::elastic(1e8),
+            GaussRule::Four,
+        )
+        .unwrap();
+        let (slides, free) = surface_points(&strand, r, true);
+        assert_eq!(slides.len(), 3, "{slides:?}");
+        let first = slides[0];
+        assert!(free.len() >= 2 && free[0] == 0.0, "{free:?}");
+        assert!(
+            free.iter().all(|&u| u <= first - 0.2 + 1e-9),
+            "{free:?} {first}"
+        );
+        let (slides_fixed, fixed) = surface_points(&strand, r, false);
+        assert_eq!(slides_fixed, slides);
+        assert_eq!(fixed, free[1..].to_vec());
+    }
 
     pub(crate) fn default_model() -> Model {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -511,15 +511,35 @@ pub struct ModelSpec {
 /// What is wrong with a model's or an experiment's name, if anything: it is printed in
 /// CSV banners, logs and report titles, so it must be one line of printable text.
 pub(crate) fn name_problem(name: &str) -> Option<String> {
+    // line and paragraph separators, zero-width and direction marks, embeddings and
+    // overrides, isolates, the byte-order mark: invisible, or they reorder what follows
+    let invisible = |c: char| matches!(c, '\u{200B}'..='\u{200F}' | '\u{2028}'..='\u{202E}' | '\u{2060}'..='\u{2069}' | '\u{FEFF}');
     if name.trim().is_empty() {
         Some("must not be empty".into())
     } else if name.chars().any(char::is_control) {
         Some(format!(
             "{name:?} holds a control character (a line break, a tab, ...): a name is one line of text"
         ))
+    } else if name.chars().any(invisible) {
+        Some(format!(
+            "{name:?} holds an invisible formatting character (a line separator, a direction mark, ...): a name is one line of printable text"
+        ))
     } else {
         None
     }
+}
+
+/// What is wrong with a name that also names a directory (an experiment's: a fit writes
+/// its predicted run to `predicted/<name>/`), if anything: as [`name_problem`], and one
+/// path component, neither `.` nor `..`.
+pub(crate) fn dir_name_problem(name: &str) -> Option<String> {
+    name_problem(name).or_else(|| {
+        (name.contains(['/', '\\']) || name == "." || name == "..").then(|| {
+            format!(
+                "{name:?} is not a plain name: it names a directory (predicted/<name>), so it may not hold / or \\ or be . or .."
+            )
+        })
+    })
 }
 
 impl ModelSpec {

@@ -451,8 +451,15 @@ fn fit_weighted(
                 rhs[(n_free + j, c)] = d[c];
             }
         }
+        // C must have full row rank, to a relative tolerance: more pins in a span than its
+        // four basis functions is rank-deficient up to rounding, and an LU then returns
+        // control points metres off a centimetre path, or a curve that misses its pins
+        let c = kkt.view((n_free, 0), (n_pins, n_free)).clone_owned();
+        let sv = c.svd(false, false).singular_values;
+        let (lo, hi) = (sv.min(), sv.max());
         let full = kkt.full_piv_lu();
-        if !full.is_invertible() {
+        // (finite: the samples and pins were checked)
+        if lo <= 1e-10 * hi || !full.is_invertible() {
             return Err(SimError::model(
                 what,
                 format!("{n_pins} pinned points cannot all be met by {n_ctrl} control points"),
@@ -466,6 +473,29 @@ fn fit_weighted(
         ctrl.push(Vector3::new(sol[(i, 0)], sol[(i, 1)], sol[(i, 2)]));
     }
     ctrl.push(last);
+    // the pins are met, or the constraints were inconsistent: an LU of a nearly singular
+    // system (more pins in a span than its four control points can meet) returns a
+    // solution that misses them (by up to 55 µm in a random test with five pins in one
+    // span); within 1e-9 of the samples' extent counts as met
+    let extent = points
+        .iter()
+        .map(|q| (q - first).norm())
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    for (u, x) in pins {
+        let b = knots.basis(*u);
+        let p: Vector3<f64> = (0..4).map(|k| ctrl[b.first + k] * b.n[k]).sum();
+        let miss = (p - x).norm();
+        if miss > 1e-9 * extent || !miss.is_finite() {
+            return Err(SimError::model(
+                what,
+                format!(
+                    "{} pinned points cannot all be met by {n_ctrl} control points (the one at u = {u} is missed by {miss:.3e} m)",
+                    pins.len()
+                ),
+            ));
+        }
+    }
     Ok(ctrl)
 }
 
@@ -919,6 +949,20 @@ mod tests {
         }
         // more pins than interior control points
         assert!(fit_polyline_pinned(&pts, 4, &[0.01, 0.02, 0.03]).is_err());
+        // five pins across a corner, all in one knot span (u from 0.32 to 0.41 of 7
+        // control points' [0.25, 0.5]): four basis functions cannot meet five pins, and
+        // the fit is an error, not a curve off its pins or metres off the path
+        let corner2 = Vector3::new(0.015, 0.004, 0.001);
+        let pts2 = [Vector3::zeros(), corner2, end];
+        for d in [1e-4, 5e-4, 1e-3] {
+            let five: Vec<f64> = (-2..=2)
+                .map(|k| corner2.norm() + d * f64::from(k))
+                .collect();
+            match fit_polyline_pinned(&pts2, 7, &five) {
+                Err(e) => assert!(e.to_string().contains("cannot all be met"), "{e}"),
+                Ok(c) => panic!("five pins {d} apart accepted: {c:?}"),
+            }
+        }
     }
 
     #[test]

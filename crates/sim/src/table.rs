@@ -34,9 +34,11 @@ pub const MAX_INPUT_BYTES: u64 = 64 << 20;
 pub fn read_text(path: impl AsRef<Path>) -> std::io::Result<String> {
     use std::io::Read;
     let file = std::fs::File::open(path)?;
-    let mut text = String::new();
-    file.take(MAX_INPUT_BYTES + 1).read_to_string(&mut text)?;
-    if text.len() as u64 > MAX_INPUT_BYTES {
+    // (the bytes first: a cut at the limit may split a character, and a file over the
+    // limit is to be called that, not invalid UTF-8)
+    let mut bytes = Vec::new();
+    file.take(MAX_INPUT_BYTES + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
         return Err(std::io::Error::new(
             std::io::ErrorKind::InvalidData,
             format!(
@@ -45,7 +47,12 @@ pub fn read_text(path: impl AsRef<Path>) -> std::io::Result<String> {
             ),
         ));
     }
-    Ok(text)
+    String::from_utf8(bytes).map_err(|e| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("not UTF-8 text: {e}"),
+        )
+    })
 }
 
 /// A CSV file held in memory with its header checked.
@@ -375,6 +382,17 @@ mod tests {
         assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
         assert!(e.to_string().contains("64 MiB limit"), "{e}");
         assert!(read_text(dir.join("missing.csv")).is_err());
+        // two-byte characters past the limit: the cut splits one, and the error is still
+        // the limit (it said the file was not UTF-8)
+        let big = dir.join("big.csv");
+        std::fs::write(&big, "é".repeat((MAX_INPUT_BYTES / 2 + 1) as usize)).unwrap();
+        let e = read_text(&big).unwrap_err();
+        assert!(e.to_string().contains("64 MiB limit"), "{e}");
+        std::fs::remove_file(&big).unwrap();
+        std::fs::write(&p, b"a,b\n\xff,2\n").unwrap();
+        let e = read_text(&p).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::InvalidData);
+        assert!(e.to_string().contains("not UTF-8"), "{e}");
         std::fs::remove_dir_all(dir).unwrap();
     }
 

@@ -233,8 +233,10 @@ pub fn run(model: &Model, def: &ExperimentDef, p: &PursuitDef) -> Result<Pursuit
     run_with_data(model, def, p, load_data(def, p)?.as_ref())
 }
 
-/// Runs the pursuit experiment against `data`, the table [`load_data`] read (a fit reads
-/// it once and runs every evaluation against the same table).
+/// Runs the pursuit experiment against `data`, the table [`load_data`] read for `def` and
+/// `p` (a fit reads it once and runs every evaluation against the same table; `None`
+/// compares with nothing); the table's checks against the experiment are
+/// [`load_data`]'s and are not repeated.
 ///
 /// # Errors
 /// [`SimError`] from the fixation or a step (naming the step and time).

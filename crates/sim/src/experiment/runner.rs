@@ -123,7 +123,8 @@ pub fn run(model: &Model, def: &ExperimentDef) -> Result<RunOutput> {
     run_with_data(model, def, &load_data(def)?)
 }
 
-/// Runs `def` on `model` against `data`, as [`load_data`] read it.
+/// Runs `def` on `model` against `data`, as [`load_data`] read it for `def`: only the
+/// data's kind is checked here, its checks against the experiment are [`load_data`]'s.
 ///
 /// # Errors
 /// Whatever the kind's runner returns; [`SimError::Invalid`] if `data` is another kind's.

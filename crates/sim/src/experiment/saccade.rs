@@ -434,11 +434,12 @@ pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<Saccade
     run_with_desired(model, def, s, load_desired(def, s)?)
 }
 
-/// Runs the saccade experiment along `desired`, the trace [`load_desired`] read (a fit
-/// reads it once and runs every evaluation along the same trace).
+/// Runs the saccade experiment along `desired`, the trace [`load_desired`] read for `def`
+/// and `s` (a fit reads it once and runs every evaluation along the same trace); the
+/// trace's checks against the experiment are [`load_desired`]'s and are not repeated.
 ///
 /// # Errors
-/// As [`run`], less the trace file's.
+/// [`SimError`] from the fixation, a step, or the FR scaling.
 pub fn run_with_desired(
     model: &Model,
     def: &ExperimentDef,
