@@ -163,6 +163,13 @@ impl Objective {
         {
             listed.push((Part::Coupling(load(p)?), w.coupling));
         }
+        // what `sim validate` checks (runner::check_inputs), with the base model compiled
+        // and its curves read once for all parts (an experiment's time step was checked
+        // when it loaded): the model compiles, and each part's data read through the
+        // runner's loader (a NaN in the data is refused here, not at the first
+        // evaluation); every evaluation runs against these curves and data
+        let curves = Model::load_curves(&base)?;
+        Model::compile_with_curves(&base, &curves)?;
         let mut parts = Vec::new();
         for (part, weight) in listed {
             let (def, ok) = match &part {
@@ -188,13 +195,9 @@ impl Objective {
             if let Part::Saccade(d) = &part {
                 sample_stride(config.saccade.sample_interval_s, d)?;
             }
-            // what `sim validate` checks: the model compiles at the experiment's step and
-            // the data read through the runner's loader (a NaN in the data is refused
-            // here, not at the first evaluation); every evaluation runs against these data
-            let data = sim::experiment::runner::check_inputs(def, &base)?;
+            let data = sim::experiment::runner::load_data(def)?;
             parts.push((part, data, weight));
         }
-        let curves = Model::load_curves(&base)?;
         Ok(Objective {
             params,
             base,

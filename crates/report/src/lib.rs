@@ -545,7 +545,25 @@ impl Page {
                 .collect()
         });
         let mut subdirs: Vec<PathBuf> = match &listed {
-            Some(names) => names.iter().map(|n| predicted.join(n)).collect(),
+            // (a listed name that is not an experiment's name was not written by a fit,
+            // and is not followed out of predicted/)
+            Some(names) => names
+                .iter()
+                .filter(|n| match sim::spec::dir_name_problem(n) {
+                    Some(why) => {
+                        self.problem(
+                            "predicted curves",
+                            &anyhow!(
+                                "result.json lists {n:?}, which is not a folder of {}: {why}",
+                                predicted.display()
+                            ),
+                        );
+                        false
+                    }
+                    None => true,
+                })
+                .map(|n| predicted.join(n))
+                .collect(),
             None => std::fs::read_dir(&predicted)
                 .map(|rd| {
                     rd.filter_map(|e| e.ok().map(|e| e.path()))
@@ -555,25 +573,6 @@ impl Page {
                 .unwrap_or_default(),
         };
         subdirs.sort();
-        // (an experiment's name is one plain path component: a listed name that is not
-        // was not written by a fit, and is not followed out of predicted/)
-        let (plain, odd): (Vec<PathBuf>, Vec<PathBuf>) = subdirs.into_iter().partition(|d| {
-            d.strip_prefix(&predicted).is_ok_and(|rel| {
-                let mut c = rel.components();
-                matches!(c.next(), Some(std::path::Component::Normal(_))) && c.next().is_none()
-            })
-        });
-        for d in odd {
-            self.problem(
-                "predicted curves",
-                &anyhow!(
-                    "result.json lists {}, which is not a folder of {}",
-                    d.display(),
-                    predicted.display()
-                ),
-            );
-        }
-        let mut subdirs = plain;
         if listed.as_ref().is_some_and(Vec::is_empty) {
             self.html.push_str(
                 "<p>This fit's target simulates no experiment: there are no predicted curves.</p>\n",

@@ -106,14 +106,7 @@ impl PrimaryPath {
 
     /// Point at arc length `s` (linear interpolation) \[m\].
     pub fn point_at(&self, s: f64) -> Vector3<f64> {
-        let s = s.clamp(0.0, self.length());
-        let k = self
-            .s
-            .partition_point(|&x| x < s)
-            .clamp(1, self.s.len() - 1);
-        let (s0, s1) = (self.s[k - 1], self.s[k]);
-        let t = if s1 > s0 { (s - s0) / (s1 - s0) } else { 0.0 };
-        self.points[k - 1] * (1.0 - t) + self.points[k] * t
+        polyline_point(&self.points, &self.s, s)
     }
 
     /// The sub-path between arc lengths `a < b`, resampled to include both ends.
@@ -138,8 +131,18 @@ fn push_segment(points: &mut Vec<Vector3<f64>>, to: Vector3<f64>, spacing: f64) 
     }
 }
 
+/// The point of a polyline (`points`, at least 2, with their cumulative arc lengths `s`,
+/// [`arc_length`]) at arc length `at`, clamped to the polyline (linear interpolation) \[m\].
+pub(crate) fn polyline_point(points: &[Vector3<f64>], s: &[f64], at: f64) -> Vector3<f64> {
+    let at = at.clamp(0.0, s.last().copied().unwrap_or(0.0));
+    let k = s.partition_point(|&x| x < at).clamp(1, s.len() - 1);
+    let (s0, s1) = (s[k - 1], s[k]);
+    let t = if s1 > s0 { (at - s0) / (s1 - s0) } else { 0.0 };
+    points[k - 1] * (1.0 - t) + points[k] * t
+}
+
 /// Cumulative arc length of a polyline.
-fn arc_length(points: &[Vector3<f64>]) -> Vec<f64> {
+pub(crate) fn arc_length(points: &[Vector3<f64>]) -> Vec<f64> {
     let mut s = Vec::with_capacity(points.len());
     let mut acc = 0.0;
     for (k, p) in points.iter().enumerate() {

@@ -530,9 +530,9 @@ pub(crate) fn name_problem(name: &str) -> Option<String> {
 }
 
 /// What is wrong with a name that also names a directory (an experiment's: a fit writes
-/// its predicted run to `predicted/<name>/`), if anything: as [`name_problem`], and one
-/// path component, neither `.` nor `..`.
-pub(crate) fn dir_name_problem(name: &str) -> Option<String> {
+/// its predicted run to `predicted/<name>/`), if anything: it must be one line of
+/// printable text, as any name, and one path component, neither `.` nor `..`.
+pub fn dir_name_problem(name: &str) -> Option<String> {
     name_problem(name).or_else(|| {
         (name.contains(['/', '\\']) || name == "." || name == "..").then(|| {
             format!(

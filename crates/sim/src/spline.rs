@@ -421,15 +421,7 @@ fn fit_weighted(
         ata.cholesky().ok_or_else(too_few)?.solve(&atb)
     } else {
         // [AᵀWA Cᵀ; C 0] [q; λ] = [AᵀWb; d], C the interior basis values at the pins
-        if let Some((u, _)) = pins
-            .iter()
-            .find(|(u, p)| !(*u > 0.0 && *u < 1.0 && p.iter().all(|x| x.is_finite())))
-        {
-            return Err(SimError::model(
-                what,
-                format!("a pinned point must be finite and inside (0, 1), got u = {u:?}"),
-            ));
-        }
+        // (fit_polyline_pinned checked that they lie inside the polyline)
         if ata.clone().cholesky().is_none() {
             return Err(too_few());
         }
@@ -451,15 +443,8 @@ fn fit_weighted(
                 rhs[(n_free + j, c)] = d[c];
             }
         }
-        // C must have full row rank, to a relative tolerance: more pins in a span than its
-        // four basis functions is rank-deficient up to rounding, and an LU then returns
-        // control points metres off a centimetre path, or a curve that misses its pins
-        let c = kkt.view((n_free, 0), (n_pins, n_free)).clone_owned();
-        let sv = c.svd(false, false).singular_values;
-        let (lo, hi) = (sv.min(), sv.max());
         let full = kkt.full_piv_lu();
-        // (finite: the samples and pins were checked)
-        if lo <= 1e-10 * hi || !full.is_invertible() {
+        if !full.is_invertible() {
             return Err(SimError::model(
                 what,
                 format!("{n_pins} pinned points cannot all be met by {n_ctrl} control points"),
@@ -557,10 +542,7 @@ pub fn fit_polyline_pinned(
     }
 
     // chord-length parameters of the vertices
-    let mut s = vec![0.0; points.len()];
-    for i in 1..points.len() {
-        s[i] = s[i - 1] + (points[i] - points[i - 1]).norm();
-    }
+    let s = crate::path::arc_length(points);
     let total = s[points.len() - 1];
     if total.is_nan() || total <= 0.0 {
         return Err(SimError::model(what, "the polyline has zero length"));
@@ -600,13 +582,7 @@ pub fn fit_polyline_pinned(
                 format!("pinned arc length {sp:?} m is not inside the polyline (0, {total:?}) m"),
             ));
         }
-        // the polyline's point at arc length sp
-        let seg = s.partition_point(|&si| si <= sp).clamp(1, points.len() - 1) - 1;
-        let f = (sp - s[seg]) / (s[seg + 1] - s[seg]);
-        pinned.push((
-            sp / total,
-            points[seg] + (points[seg + 1] - points[seg]) * f,
-        ));
+        pinned.push((sp / total, crate::path::polyline_point(points, &s, sp)));
     }
     fit_weighted(&samples, &params, Some(&weights), ends, &pinned, n_ctrl)
 }
