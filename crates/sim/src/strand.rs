@@ -406,6 +406,12 @@ pub struct Strand {
 }
 
 /// The sum of one span's lanes, pairwise for four (the default rule), in order otherwise.
+///
+/// (Measured and not kept, 2026-12-22: the products of [`add_along_tangent`] and
+/// [`subtract_band`] laid out point by point, so that these sums become whole-row vector
+/// adds in the same order; bit for bit the same forces, but 669k instead of 663k
+/// instructions per innervation step and no faster: medians of 15 alternating runs
+/// 62.7 µs against 62.2 µs.)
 #[inline(always)]
 fn lane_sum<const N: usize>(v: [f64; N]) -> f64 {
     if N == 4 {

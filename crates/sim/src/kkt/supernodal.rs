@@ -44,6 +44,22 @@
 //! read–modify–writes scattered over the 41 kB of blocks; the up-looking ones go to the
 //! dense row vector, which stays in L1. Four-row vector updates of that variant, from
 //! a column-major copy of the rows below, did not vectorise (166k instructions).
+//!
+//! Measured and not kept (2026-12-22; instructions per step of the `step_with_innervation`
+//! hold by callgrind, whose totals were 662.6k with the code here; both variants gave
+//! bit for bit the same states):
+//! - The rows of one supernode t factored together, one lane each (`[f64; 4/8/16]` work
+//!   rows): a row's entries of L before t depend only on its row of A and the rows of L
+//!   before t, so the rows of t can go through the union of the supernodes they meet
+//!   side by side, with only t's own triangle row by row. 272k instructions per
+//!   factorisation against 186k, and the hold's step took 72 µs against 64 µs: the
+//!   supernodes are 1 to 13 wide, so most lanes are padding, every lane does the
+//!   union's work, and the scattered stores of each lane's entries and the lane-indexed
+//!   scatter of A cost more than the per-row items they replace.
+//! - The rows below each supernode stored by columns, so that the factorisation's dot
+//!   products run four rows side by side. 272k instructions per factorisation, and the
+//!   solves' strided reads, each with its bounds check, took the multi-right-hand-side
+//!   sweep from 73k to 93k and the single one from 34k to 57k (step: 791k).
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll
