@@ -425,9 +425,20 @@ fn lane_sum<const N: usize>(v: [f64; N]) -> f64 {
 /// the shape every force term along the tangent shares (c per point, `dn` the basis
 /// derivatives, `t` the unit tangents, by lane). Nothing to add where every c is zero
 /// (a tendon's active force and damping, a belly span past the force–length curve).
+///
+/// This and [`subtract_band`] are kept out of line (`#[inline(never)]`; they were
+/// `#[inline(always)]` until 2026-12-22). Inlined, their accumulations and the span's
+/// pointwise terms shared one very large loop body that kept spilling to the stack;
+/// out of line the span loop executes 654.5k instead of 662.5k instructions per
+/// innervation step (callgrind) and takes less time: `step_with_innervation` 57.5 µs
+/// against 59.9 µs and `full_step` 49.0 µs against 51.1 µs (medians of the divan
+/// medians of 8 runs alternating with the inlined build), 0.96× each. The arithmetic is
+/// the same, so are the results, bit for bit. (Only `add_along_tangent` out of line:
+/// 60.6 µs against 62.0 µs in the same kind of runs of the probe loop; `tension_terms`
+/// out of line as well: slower again.)
 // (lanes and control points indexed by position on purpose: the loops unroll)
 #[allow(clippy::needless_range_loop)]
-#[inline(always)]
+#[inline(never)]
 fn add_along_tangent<const N: usize>(
     out: &mut [Vector3<f64>],
     span: usize,
@@ -448,9 +459,10 @@ fn add_along_tangent<const N: usize>(
 /// Subtracts Σ_points w·N'_a·N'_b·D from the blocks (a, b ≥ a) of the span from `span`,
 /// D = α·t tᵀ + β·I per point (`along` α, `iso` β, by lane): the shape every
 /// linearisation term (−∫ N'_i N'_j D du) shares. D is symmetric, and so is each block.
+/// Out of line for the reason given at [`add_along_tangent`].
 // (lanes and control points indexed by position on purpose: the loops unroll)
 #[allow(clippy::needless_range_loop)]
-#[inline(always)]
+#[inline(never)]
 fn subtract_band<const N: usize>(
     blocks: &mut BandedBlocks,
     span: usize,
