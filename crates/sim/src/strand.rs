@@ -429,8 +429,8 @@ fn lane_sum<const N: usize>(v: [f64; N]) -> f64 {
 /// This and [`subtract_band`] are kept out of line (`#[inline(never)]`; they were
 /// `#[inline(always)]` until 2026-12-22). Inlined, their accumulations and the span's
 /// pointwise terms shared one very large loop body that kept spilling to the stack;
-/// out of line the span loop executes 654.5k instead of 662.5k instructions per
-/// innervation step (callgrind) and takes less time: `step_with_innervation` 57.5 µs
+/// out of line, an innervation step executes 654.5k instead of 662.5k instructions
+/// (callgrind) and takes less time: `step_with_innervation` 57.5 µs
 /// against 59.9 µs and `full_step` 49.0 µs against 51.1 µs (medians of the divan
 /// medians of 8 runs alternating with the inlined build), 0.96× each. The arithmetic is
 /// the same, so are the results, bit for bit. (Only `add_along_tangent` out of line:
