@@ -251,6 +251,18 @@ fn twin_experiment_recovers_theta_within_its_interval() {
     ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
+    // the manifest keeps the config as the fit read it, and the hashes of the bytes read
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    let config_bytes = std::fs::read(&config).unwrap();
+    assert_eq!(
+        manifest["config_text"].as_str().unwrap().as_bytes(),
+        &config_bytes[..]
+    );
+    assert_eq!(
+        manifest["config_hash"],
+        format!("fnv1a64:{:016x}", sim::provenance::fnv1a64(&config_bytes)).as_str()
+    );
     // the predicted curves say which model made them: the fitted θ, as in result.json
     let predicted: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("predicted/pursuit/metrics.json")).unwrap(),

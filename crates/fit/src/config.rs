@@ -235,6 +235,9 @@ pub struct FitConfig {
     /// Where the config was read from.
     #[serde(skip)]
     pub path: PathBuf,
+    /// The text it was read from (the run's manifest records it).
+    #[serde(skip)]
+    pub text: String,
 }
 
 fn default_solver() -> SolverKind {
@@ -271,6 +274,7 @@ impl FitConfig {
         let mut c: FitConfig =
             toml::from_str(&text).map_err(|e| FitError::file(path, e.to_string()))?;
         c.path = path.to_path_buf();
+        c.text = text;
         c.check().map_err(|e| e.in_config(path))?;
         Ok(c)
     }

@@ -4,8 +4,10 @@
 //! Run directory (`--out`, default `runs/<target>-<UTC timestamp>/`, with `runs/latest`
 //! pointing at it):
 //! - `manifest.json`: command line, config path and text, content hashes
-//!   (FNV-1a 64, enough to notice a changed file) of the config, model, experiment and
-//!   data files, data status, code version, threads, starts, seed;
+//!   (FNV-1a 64, enough to notice a changed file) of the config, model, curves,
+//!   experiment and data files, data status, code version, threads, starts, seed. The
+//!   text and the hashes are of what the fit read (`sim::provenance::file_hash`), not of
+//!   the files read again when the manifest is written;
 //! - `checkpoint-<start>.json`: the solver (x, μ, residuals and Jacobian at x, counters,
 //!   trace) after every iteration; `--resume <dir>` continues from them and ends at the
 //!   same θ as an uninterrupted run (the iteration is a deterministic function of them);
@@ -1000,7 +1002,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         "command_line": opts.command_line,
         "config": opts.config.display().to_string(),
         "config_hash": config_hash,
-        "config_text": sim::table::read_text(&opts.config).unwrap_or_default(),
+        "config_text": config.text,
         "model_overrides": config.model_overrides,
         "target": config.target.as_str(),
         "solver": opts.solver.unwrap_or(config.solver),

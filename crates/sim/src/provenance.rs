@@ -1,18 +1,49 @@
 //! Provenance stamps shared by every writer of run directories (`sim run`, `fit`,
 //! `report`): a content hash of an input file and the UTC time, without extra crates.
 
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use crate::error::{Result, SimError};
 
+/// FNV-1a 64 of the bytes this process last read from each file through
+/// [`crate::table::read_text`], by canonical path.
+static READ: Mutex<BTreeMap<PathBuf, u64>> = Mutex::new(BTreeMap::new());
+
+/// The key of `path` in [`READ`]: its canonical form, or the path as given when it
+/// cannot be resolved.
+fn read_key(path: &Path) -> PathBuf {
+    std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf())
+}
+
+/// Records the bytes read from `path` (by [`crate::table::read_text`]).
+pub(crate) fn record_read(path: &Path, bytes: &[u8]) {
+    let hash = fnv1a64(bytes);
+    // (a poisoned lock only loses the record: file_hash then reads the file again)
+    if let Ok(mut read) = READ.lock() {
+        read.insert(read_key(path), hash);
+    }
+}
+
 /// FNV-1a 64 of a file's bytes, as `fnv1a64:<16 hex digits>` (a change detector for
-/// manifests, not a cryptographic hash).
+/// manifests, not a cryptographic hash): of the bytes this process last read from it
+/// through [`crate::table::read_text`], which are the ones a run used even if the file
+/// has changed since, and otherwise of the file as it is now (read within
+/// [`crate::table::MAX_INPUT_BYTES`]).
 ///
 /// # Errors
 /// [`SimError::Io`] naming the file.
 pub fn file_hash(path: &Path) -> Result<String> {
-    let bytes = std::fs::read(path).map_err(SimError::io(path))?;
-    Ok(format!("fnv1a64:{:016x}", fnv1a64(&bytes)))
+    let recorded = READ
+        .lock()
+        .ok()
+        .and_then(|read| read.get(&read_key(path)).copied());
+    let hash = match recorded {
+        Some(h) => h,
+        None => fnv1a64(&crate::table::read_bytes(path).map_err(SimError::io(path))?),
+    };
+    Ok(format!("fnv1a64:{hash:016x}"))
 }
 
 /// FNV-1a 64 of bytes.
@@ -152,6 +183,35 @@ pub fn check_out_dir(dir: &Path, may_overwrite: impl Fn(&RunDir) -> bool) -> Res
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A manifest's hash is of the bytes the run read: a file changed after it was read
+    /// keeps the hash of what was read, under any spelling of its path, while a file
+    /// never read is hashed as it is.
+    #[test]
+    fn file_hash_is_of_the_bytes_read() {
+        let dir = std::env::temp_dir().join(format!("sim-provenance-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (read, unread) = (dir.join("read.csv"), dir.join("unread.csv"));
+        std::fs::write(&read, "a\n1\n").unwrap();
+        std::fs::write(&unread, "b\n2\n").unwrap();
+        let as_read = format!("fnv1a64:{:016x}", fnv1a64(b"a\n1\n"));
+        assert_eq!(crate::table::read_text(&read).unwrap(), "a\n1\n");
+        std::fs::write(&read, "a\n9\n").unwrap();
+        assert_eq!(file_hash(&read).unwrap(), as_read);
+        assert_eq!(file_hash(&dir.join(".").join("read.csv")).unwrap(), as_read);
+        assert_eq!(
+            file_hash(&unread).unwrap(),
+            format!("fnv1a64:{:016x}", fnv1a64(b"b\n2\n"))
+        );
+        // read again, the new content is what the process uses and records
+        crate::table::read_text(&read).unwrap();
+        assert_eq!(
+            file_hash(&read).unwrap(),
+            format!("fnv1a64:{:016x}", fnv1a64(b"a\n9\n"))
+        );
+        assert!(file_hash(&dir.join("missing.csv")).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn civil_dates() {

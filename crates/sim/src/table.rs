@@ -26,12 +26,32 @@ pub const MAX_INPUT_BYTES: u64 = 64 << 20;
 
 /// Reads an input file as UTF-8 text, at most [`MAX_INPUT_BYTES`]: a larger file, or a
 /// device that never ends such as `/dev/zero`, is an error instead of a hang or an
-/// exhausted memory. Every input of `sim`, `fit` and `report` is read through it.
+/// exhausted memory. Every input of `sim`, `fit` and `report` is read through it, and
+/// the hash of the bytes it read is kept for [`crate::provenance::file_hash`], so that a
+/// manifest records the content a run used even if the file changes afterwards.
 ///
 /// # Errors
 /// The I/O error of opening or reading `path`; `InvalidData` for text that is not UTF-8
 /// or longer than the limit.
 pub fn read_text(path: impl AsRef<Path>) -> std::io::Result<String> {
+    let path = path.as_ref();
+    let bytes = read_bytes(path)?;
+    crate::provenance::record_read(path, &bytes);
+    String::from_utf8(bytes).map_err(|e| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("not UTF-8 text: {e}"),
+        )
+    })
+}
+
+/// The bytes of a file, at most [`MAX_INPUT_BYTES`] (as [`read_text`], without the
+/// text check).
+///
+/// # Errors
+/// The I/O error of opening or reading `path`; `InvalidData` for a file longer than the
+/// limit.
+pub fn read_bytes(path: impl AsRef<Path>) -> std::io::Result<Vec<u8>> {
     use std::io::Read;
     let file = std::fs::File::open(path)?;
     // (the bytes first: a cut at the limit may split a character, and a file over the
@@ -47,12 +67,7 @@ pub fn read_text(path: impl AsRef<Path>) -> std::io::Result<String> {
             ),
         ));
     }
-    String::from_utf8(bytes).map_err(|e| {
-        std::io::Error::new(
-            std::io::ErrorKind::InvalidData,
-            format!("not UTF-8 text: {e}"),
-        )
-    })
+    Ok(bytes)
 }
 
 /// A CSV file held in memory with its header checked.
