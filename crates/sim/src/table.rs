@@ -51,7 +51,7 @@ pub fn read_text(path: impl AsRef<Path>) -> std::io::Result<String> {
 /// # Errors
 /// The I/O error of opening or reading `path`; `InvalidData` for a file longer than the
 /// limit.
-pub fn read_bytes(path: impl AsRef<Path>) -> std::io::Result<Vec<u8>> {
+pub(crate) fn read_bytes(path: impl AsRef<Path>) -> std::io::Result<Vec<u8>> {
     use std::io::Read;
     let file = std::fs::File::open(path)?;
     // (the bytes first: a cut at the limit may split a character, and a file over the
