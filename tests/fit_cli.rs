@@ -448,6 +448,17 @@ fn failed_trial_points_do_not_abort_the_run() {
     let (ok, log) = fit_pursuit(&bad, "--out", &failed, &[]);
     assert!(!ok && log.contains("below min"), "{log}");
     assert!(!failed.exists(), "the failed run left {}", failed.display());
+    // into a directory that was there before, it removes what it added and nothing else
+    let existing = dir.join("existing");
+    std::fs::create_dir_all(&existing).unwrap();
+    std::fs::write(existing.join("notes.txt"), "mine").unwrap();
+    let (ok, log) = fit_pursuit(&bad, "--out", &existing, &[]);
+    assert!(!ok && log.contains("below min"), "{log}");
+    let left: Vec<_> = std::fs::read_dir(&existing)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(left, ["notes.txt"], "the failed run left its files");
     // and result.json keeps them, by iteration, whether the log was quiet or not
     let said: Vec<&str> = r["starts"][0]["trace"]
         .as_array()
@@ -653,6 +664,21 @@ fn bad_configs_name_the_field() {
             base.replace("max_iters = 8", "max_iters = 8\nparticles = 1"),
             "particles",
         ),
+        // a swarm whose first iteration alone exceeds the budget (a trillion particles
+        // aborted on a failed allocation; 40 with a budget of 3 took 41 evaluations)
+        (
+            base.replace(
+                "max_iters = 8",
+                "max_iters = 8\nsolver = \"particle_swarm\"\nparticles = 11",
+            ),
+            "field `particles`",
+        ),
+        // a finite-difference step wider than half the box (every Jacobian column came
+        // out empty and the fit stopped at its start as converged)
+        (
+            base.replace("fd_step = 0.01", "fd_step = 100.0"),
+            "field `fd_step`",
+        ),
         // refused when the config is read (they failed at the first evaluation as
         // "no start had a successful evaluation", or were taken)
         (
@@ -673,6 +699,13 @@ fn bad_configs_name_the_field() {
                 COUPLING_REST.replace("target_ratio = 0.5", "target_ratio = nan")
             ),
             "coupling.target_ratio",
+        ),
+        (
+            format!(
+                "{base}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",
+                COUPLING_REST.replace("settle_s = 0.5", "settle_s = 1e4")
+            ),
+            "coupling.settle_s",
         ),
         (
             base.replace(
@@ -708,6 +741,9 @@ fn bad_configs_name_the_field() {
         ("--threads", "0"),
         ("--threads", "100000"),
         ("--starts", "0"),
+        // more starts than the budget has evaluations (each makes at least one
+        // iteration: 100 starts on a budget of 3 ran for minutes, 2³² aborted)
+        ("--starts", "11"),
         ("--max-evals", "0"),
     ] {
         let out = dir.join("out-flag");

@@ -164,9 +164,15 @@ pub struct CouplingTarget {
     pub target_ratio: Option<f64>,
     /// Tolerance: the residual is (ratio − target) / tolerance.
     pub tolerance: f64,
-    /// Fixation settle time \[s\].
+    /// Fixation settle time \[s\], at most [`MAX_COUPLING_SETTLE_S`].
     pub settle_s: f64,
 }
+
+/// Longest `coupling.settle_s` a config may give \[s\]: a fixation settles within about
+/// a second, and every evaluation of the coupling part simulates two of them, so a
+/// longer time is a mistyped value (1e4 s made each evaluation 2·10⁷ steps: the fit
+/// seemed to hang) and is refused when the config is read.
+pub const MAX_COUPLING_SETTLE_S: f64 = 10.0;
 
 impl Default for CouplingTarget {
     fn default() -> Self {
@@ -382,6 +388,16 @@ impl FitConfig {
             if !(x.is_finite() && x > 0.0) {
                 return Err(bad(f, format!("{x:?}: expected a finite value > 0")));
             }
+        }
+        if c.settle_s > MAX_COUPLING_SETTLE_S {
+            return Err(bad(
+                "coupling.settle_s",
+                format!(
+                    "{} s: more than {MAX_COUPLING_SETTLE_S} s per fixation (each evaluation \
+                     simulates two)",
+                    c.settle_s
+                ),
+            ));
         }
         if let Some(r) = c.target_ratio
             && !r.is_finite()

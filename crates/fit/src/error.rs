@@ -13,6 +13,14 @@ pub enum FitError {
         /// What is wrong.
         message: String,
     },
+    /// A bad command-line option (or one that does not fit the config).
+    #[error("{option}: {message}")]
+    Option {
+        /// The option, e.g. `--starts`.
+        option: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A file that cannot be read or parsed.
     #[error("{}: {message}", path.display())]
     File {

@@ -907,16 +907,91 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
 ///
 /// # Errors
 /// [`FitError`] for a bad config, unreadable data, or no successful evaluation at any
-/// start. A new run directory (not one being resumed) that such a run created is
-/// removed again, so that a failed run leaves no manifest or checkpoint that looks like
-/// a run.
+/// start. What such a run wrote (not one being resumed) is removed again: the run
+/// directory if the run created it, else the files and folders it added to the existing
+/// one, so that a failed run leaves no manifest or checkpoint that looks like a run.
 pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
-    let created = !opts.resume && !opts.out.exists();
+    // the entries the directory held before (None: no directory)
+    let before = std::fs::read_dir(&opts.out).ok().map(|entries| {
+        entries
+            .filter_map(|e| e.ok().map(|e| e.file_name()))
+            .collect::<std::collections::BTreeSet<_>>()
+    });
     let outcome = run_in(opts);
-    if outcome.is_err() && created {
-        let _ = std::fs::remove_dir_all(&opts.out);
+    if outcome.is_err() && !opts.resume {
+        match &before {
+            None => {
+                let _ = std::fs::remove_dir_all(&opts.out);
+            }
+            Some(before) => {
+                for e in std::fs::read_dir(&opts.out).into_iter().flatten().flatten() {
+                    if !before.contains(&e.file_name()) {
+                        let path = e.path();
+                        let _ = if path.is_dir() {
+                            std::fs::remove_dir_all(&path)
+                        } else {
+                            std::fs::remove_file(&path)
+                        };
+                    }
+                }
+            }
+        }
     }
     outcome
+}
+
+/// Refuses a run whose first iterations alone would spend far more than the evaluation
+/// budget (all starts together): every start makes at least one iteration, and a
+/// particle swarm's first iteration evaluates every particle. Checked before anything
+/// is written or allocated for them.
+fn check_budget(config: &FitConfig, opts: &RunOptions) -> Result<()> {
+    let max_evals = config.max_evals;
+    if opts.starts > max_evals {
+        return Err(FitError::Option {
+            option: "--starts".into(),
+            message: format!(
+                "{} starts need at least as many evaluations, but the budget (max_evals)                  is {max_evals}",
+                opts.starts
+            ),
+        });
+    }
+    let swarm = opts.solver.unwrap_or(config.solver) == SolverKind::ParticleSwarm;
+    if swarm && config.particles.saturating_mul(opts.starts) > max_evals {
+        return Err(FitError::Config {
+            field: "particles".into(),
+            message: format!(
+                "{} particles × {} start(s) evaluations in the first iteration exceed the \
+                 budget (max_evals) of {max_evals}",
+                config.particles, opts.starts
+            ),
+        }
+        .in_config(&opts.config));
+    }
+    Ok(())
+}
+
+/// Refuses a finite-difference step that does not fit the parameters' boxes: at half a
+/// box's width in internal coordinates or more, a central difference no longer fits
+/// inside the bounds on either side and the Jacobian column is empty (the fit then
+/// "converged" at its start); below 10⁻⁸ of it, the difference is rounding.
+fn check_fd_step(config: &FitConfig, probe: &Objective) -> Result<()> {
+    for (i, p) in probe.params.iter().enumerate() {
+        let (lo, hi) = p.internal_bounds();
+        let width = hi - lo;
+        let h = config.fd_step;
+        if !(h < 0.5 * width && h >= 1e-8 * width) {
+            return Err(FitError::Config {
+                field: "fd_step".into(),
+                message: format!(
+                    "{h:e} against parameter[{i}] ({})'s box of width {width:e} in internal \
+                     coordinates (bounds / scale): expected between 1e-8 and 0.5 of it; \
+                     change fd_step or the parameter's scale",
+                    p.name
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
@@ -939,9 +1014,11 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     if let Some(m) = opts.max_evals {
         config.max_evals = m;
     }
+    check_budget(&config, opts)?;
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| FitError::file(&opts.out, format!("cannot create: {e}")))?;
     let probe = Objective::new(&config)?;
+    check_fd_step(&config, &probe).map_err(|e| e.in_config(&opts.config))?;
     let config_hash = file_hash(&opts.config)?;
     let manifest_path = opts.out.join("manifest.json");
     let old_manifest = if opts.resume {

@@ -319,7 +319,8 @@ pub fn finite_cell(x: f64, decimals: usize) -> String {
 /// Writes `bytes` to `path` atomically: a temporary file beside it, then a rename.
 ///
 /// # Errors
-/// [`SimError::Io`] naming the path if any step fails; the target is then untouched.
+/// [`SimError::Io`] naming the path if any step fails; the target is then untouched and
+/// the temporary file removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let io = |e| SimError::io(path)(e);
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -330,11 +331,37 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tmp = path.with_file_name(format!(".{file_name}.{}.tmp", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(io)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        io(e)
-    })
+    // (a failed write, e.g. a full disk, or a failed rename leaves no temporary file)
+    std::fs::write(&tmp, bytes)
+        .and_then(|()| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            io(e)
+        })
+}
+
+/// Writes a run's files into `dir` (created if needed): each of `files` atomically,
+/// then `marker`, the file whose presence says that the directory holds a complete run
+/// ([`crate::provenance::run_dir`]). An old marker is removed first, so a run that fails
+/// part-way leaves a directory without one, never an earlier run's marker beside this
+/// run's files.
+///
+/// # Errors
+/// [`SimError::Io`] naming the file that could not be removed or written; nothing is
+/// written after it.
+pub fn write_run_files(dir: &Path, files: &[(&str, &[u8])], marker: (&str, &[u8])) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(SimError::io(dir))?;
+    let marker_path = dir.join(marker.0);
+    match std::fs::remove_file(&marker_path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            return Err(SimError::io(&marker_path)(e));
+        }
+        _ => {}
+    }
+    for (name, bytes) in files {
+        write_atomic(&dir.join(name), bytes)?;
+    }
+    write_atomic(&marker_path, marker.1)
 }
 
 /// Builds CSV text row by row: a comment banner, a header, then rows of cells.
@@ -476,6 +503,54 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "two");
         let n = std::fs::read_dir(&dir).unwrap().count();
         assert_eq!(n, 1, "temporary file left behind");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A write that fails part-way (the disk full: the temporary file is made a link to
+    /// /dev/full) leaves the old file as it was and no temporary file.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn failed_atomic_write_leaves_the_target_and_no_temp() {
+        let dir = std::env::temp_dir().join(format!("sim-table-full-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("out.csv");
+        write_atomic(&p, b"old").unwrap();
+        let tmp = dir.join(format!(".out.csv.{}.tmp", std::process::id()));
+        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        let e = write_atomic(&p, b"new").unwrap_err().to_string();
+        assert!(e.contains("out.csv"), "{e}");
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["out.csv"], "temporary file left behind");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A run written again into its directory that fails part-way leaves no marker: the
+    /// directory does not pass for a complete run with the old marker beside new files.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_failed_rerun_leaves_no_marker() {
+        let dir = std::env::temp_dir().join(format!("sim-table-run-{}", std::process::id()));
+        let files: [(&str, &[u8]); 2] = [("a.csv", b"a1"), ("b.csv", b"b1")];
+        write_run_files(&dir, &files, ("metrics.json", b"{}")).unwrap();
+        assert_eq!(
+            std::fs::read_to_string(dir.join("metrics.json")).unwrap(),
+            "{}"
+        );
+        // the second table cannot be written (its temporary file is /dev/full)
+        let tmp = dir.join(format!(".b.csv.{}.tmp", std::process::id()));
+        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        let files: [(&str, &[u8]); 2] = [("a.csv", b"a2"), ("b.csv", b"b2")];
+        let e = write_run_files(&dir, &files, ("metrics.json", b"{\"new\": 1}"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("b.csv"), "{e}");
+        assert!(!dir.join("metrics.json").exists(), "old marker left");
+        assert_eq!(std::fs::read_to_string(dir.join("b.csv")).unwrap(), "b1");
+        assert!(!tmp.exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

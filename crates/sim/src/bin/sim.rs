@@ -241,7 +241,6 @@ fn simulate(
         })?
     };
     let traj = sim::simulate::simulate(&m, &schedule, duration, every)?;
-    sim::table::write_atomic(&out.join("trajectory.csv"), traj.csv.as_bytes())?;
     let summary = serde_json::json!({
         "model": model.display().to_string(),
         "activations": activations,
@@ -254,9 +253,14 @@ fn simulate(
         "primary_activation": m.primary_activation,
         "code_version": env!("CARGO_PKG_VERSION"),
     });
-    sim::table::write_atomic(
-        &out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)?.as_bytes(),
+    // summary.json last: its presence marks a complete run directory
+    sim::table::write_run_files(
+        out,
+        &[("trajectory.csv", traj.csv.as_bytes())],
+        (
+            "summary.json",
+            serde_json::to_string_pretty(&summary)?.as_bytes(),
+        ),
     )?;
     println!(
         "wrote {} and {} ({} steps, {:.0} steps/s)",

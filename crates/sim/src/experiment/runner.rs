@@ -25,7 +25,7 @@ use crate::experiment::{ExperimentDef, ExperimentKind, maps, pursuit, saccade, s
 use crate::model::Model;
 use crate::spec::ModelSpec;
 use crate::stretch::StretchTable;
-use crate::table::write_atomic;
+use crate::table::write_run_files;
 
 /// What a run produced, before it is written.
 #[derive(Debug, Clone, PartialEq)]
@@ -230,7 +230,8 @@ pub fn run_with_data(
 }
 
 /// Writes the tables and `metrics.json` into `out` (created if needed), each atomically;
-/// `metrics.json` is written last, so its presence means the run directory is complete.
+/// `metrics.json` is removed first and written last, so its presence means the run
+/// directory is complete ([`write_run_files`]).
 ///
 /// # Errors
 /// [`SimError::Io`] naming the file.
@@ -252,10 +253,6 @@ pub fn write_annotated(
     wall_time_s: f64,
     annotations: &Map<String, Value>,
 ) -> Result<()> {
-    std::fs::create_dir_all(out).map_err(SimError::io(out))?;
-    for (name, text) in &output.tables {
-        write_atomic(&out.join(name), text.as_bytes())?;
-    }
     let mut m = Map::new();
     m.insert("experiment".into(), json!(def.path.display().to_string()));
     m.insert("kind".into(), json!(def.kind_name()));
@@ -308,5 +305,10 @@ pub fn write_annotated(
     let text = serde_json::to_string_pretty(&Value::Object(m)).map_err(|e| {
         SimError::model("metrics.json", format!("cannot serialise the metrics: {e}"))
     })?;
-    write_atomic(&out.join("metrics.json"), text.as_bytes())
+    let tables: Vec<(&str, &[u8])> = output
+        .tables
+        .iter()
+        .map(|(name, text)| (name.as_str(), text.as_bytes()))
+        .collect();
+    write_run_files(out, &tables, ("metrics.json", text.as_bytes()))
 }
