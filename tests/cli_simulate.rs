@@ -193,5 +193,21 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
     let last = csv.lines().last().unwrap();
     assert!(last.starts_with("0.0015,"), "{last}");
+    // steps under 0.1 ms keep their times apart (four decimals wrote 0.0001 twice)
+    let (ok, err) = simulate_primary(&out, &["--duration", "0.0003", "--dt", "0.00005"]);
+    assert!(ok, "{err}");
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    let times: Vec<&str> = csv
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(
+        times,
+        [
+            "0.00005", "0.0001", "0.00015", "0.0002", "0.00025", "0.0003"
+        ]
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }

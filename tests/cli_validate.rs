@@ -58,6 +58,47 @@ fn validate_broken_model_names_the_field_and_fails() {
         !ok && err.contains("meta.name") && err.contains("control character"),
         "{err}"
     );
+    // path points by their fields, ranges taken out (a far origin was cut into pieces
+    // until the memory ran out; a pulley on the origin failed in the spline fit)
+    let lr_origin = "origin_mm = { value = [-13.0, -34.0, -1.0], min = [-14.0, -35.0, -2.0], max = [-12.0, -33.0, 1.6],";
+    let lr_pulley = "pulley_mm = { value = [10.1, -9.0, -0.3], min = [8.6, -11.7, -1.8], max = [14.5, -4.5, 1.83],";
+    let layout = scratch("broken-geometry");
+    for sub in ["orbit", "curves"] {
+        std::fs::create_dir_all(layout.join(sub)).unwrap();
+    }
+    std::fs::copy(
+        root().join("datasets/curves/force_length.csv"),
+        layout.join("curves/force_length.csv"),
+    )
+    .unwrap();
+    let model = layout.join("orbit/geometry.toml");
+    refused_each(
+        &model,
+        &text,
+        &[
+            (
+                lr_origin,
+                "origin_mm = { value = [-1e12, -1e12, 0.0],",
+                "`muscle.LR.origin_mm`: 1.4142e12 mm from the globe centre: more than",
+            ),
+            (
+                lr_pulley,
+                "pulley_mm = { value = [-13.0, -34.0, -1.0],",
+                "`muscle.LR.pulley_mm`: 0.000 mm from the origin",
+            ),
+            (
+                "passive_viscosity_s_per_m = { value = 1.0, min = 0.0, max = 5.0,",
+                "passive_viscosity_s_per_m = { value = -1.0,",
+                "`force_model.passive_viscosity_s_per_m.value`: -1.0: must be >= 0",
+            ),
+            (
+                lr_pulley,
+                "pulley_mm = { value = [1.0, -1.0, 0.0],",
+                "`muscle.LR.pulley_mm`: 1.414 mm from the globe centre: inside",
+            ),
+        ],
+    );
+    std::fs::remove_dir_all(layout).unwrap();
     // an endless input is refused at the size limit (it was read until memory ran out)
     let (ok, _, err) = sim(&["validate", "/dev/zero"]);
     assert!(
@@ -308,6 +349,17 @@ fn validate_reads_the_files_the_run_reads() {
                 "metrics = [\"mpd_percent\", \"rms_sd_residual\"]",
                 "metrics = [\"bogus\"]",
                 "`bogus` is not a metric",
+            ),
+            // listed twice (the stretch table had every LR row twice, and no MR rows)
+            (
+                "muscles = [\"LR\", \"MR\"]",
+                "muscles = [\"LR\", \"LR\"]",
+                "`experiment.muscles`: LR is listed twice",
+            ),
+            (
+                "metrics = [\"mpd_percent\", \"rms_sd_residual\"]",
+                "metrics = [\"mpd_percent\", \"mpd_percent\"]",
+                "`mpd_percent` is listed twice",
             ),
             (
                 "frame_interval_s = 0.070",

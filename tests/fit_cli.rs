@@ -673,6 +673,15 @@ fn bad_configs_name_the_field() {
             ),
             "field `particles`",
         ),
+        // a saccade listed twice (its residuals counted twice, silently)
+        (
+            base.replace("target = \"pursuit\"", "target = \"saccade\"")
+                .replace(
+                    "[experiments]\n",
+                    "[experiments]\nsaccade = [\"a.toml\", \"b.toml\", \"a.toml\"]\n",
+                ),
+            "`a.toml` is listed twice",
+        ),
         // a finite-difference step wider than half the box (every Jacobian column came
         // out empty and the fit stopped at its start as converged)
         (
@@ -729,6 +738,38 @@ fn bad_configs_name_the_field() {
         );
         assert!(!out.join("result.json").exists());
     }
+    // residuals that pass as finite but whose cost overflows (a tolerance of 1e-300: the
+    // fit ended with `cost inf -> inf`, exit 0 and `"cost": null`)
+    let exp = root()
+        .join("datasets/experiments/innervation_maps.toml")
+        .canonicalize()
+        .unwrap();
+    let overflow = format!(
+        "{}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",
+        base.replace("target = \"pursuit\"", "target = \"coupling\"")
+            .replace(
+                "[experiments]\n",
+                &format!(
+                    "[experiments]\ncoupling = {:?}\n",
+                    exp.display().to_string()
+                ),
+            ),
+        COUPLING_REST.replace("tolerance = 0.05", "tolerance = 1e-300")
+    );
+    let c = dir.join("overflow.toml");
+    std::fs::write(&c, overflow).unwrap();
+    let out = dir.join("out-overflow");
+    let (ok, log) = fit(&[
+        "--target",
+        "coupling",
+        "--config",
+        c.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(!ok && log.contains("sum of squares overflows"), "{log}");
+    assert!(!out.exists());
     let (ok, log) = fit(&["--target", "saccades"]);
     assert!(!ok && log.contains("unknown target"), "{log}");
     // options out of range are refused by name before anything runs (an infinite

@@ -425,6 +425,12 @@ impl FitConfig {
             if self.experiments.saccade.is_empty() {
                 return Err(bad("experiments.saccade", "required by the target".into()));
             }
+            if let Some(p) = sim::table::first_repeated(&self.experiments.saccade) {
+                return Err(bad(
+                    "experiments.saccade",
+                    format!("`{p}` is listed twice (its residuals would count twice)"),
+                ));
+            }
             for p in &self.experiments.saccade {
                 exists("experiments.saccade", p)?;
             }

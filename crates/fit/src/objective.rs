@@ -355,6 +355,17 @@ impl Objective {
                 self.theta(x)
             )));
         }
+        // finite residuals whose cost ½‖r‖² overflows (a tolerance or scale of 1e-300):
+        // the fit would report an infinite cost, written as `null`
+        if !r.iter().map(|v| v * v).sum::<f64>().is_finite() {
+            let (i, v) = r.iter().enumerate().fold((0, 0.0_f64), |m, (i, v)| {
+                if v.abs() > m.1 { (i, v.abs()) } else { m }
+            });
+            return Err(FitError::Solver(format!(
+                "the residuals' sum of squares overflows (residual {i} is {v:e}); check the \
+                 config's weights, scales and tolerances"
+            )));
+        }
         if let Ok(mut l) = self.part_lengths.lock() {
             *l = lengths;
         }

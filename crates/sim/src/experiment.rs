@@ -462,6 +462,9 @@ impl ExperimentDef {
                 if p.muscles.is_empty() {
                     return Err(err("experiment.muscles", "name at least one muscle".into()));
                 }
+                if let Some(m) = crate::table::first_repeated(&p.muscles) {
+                    return Err(err("experiment.muscles", format!("{m} is listed twice")));
+                }
                 if let Some(m) = p.muscles.iter().find(|m| !m.is_rectus()) {
                     return Err(err(
                         "experiment.muscles",
@@ -570,6 +573,9 @@ impl ExperimentDef {
                     "compare",
                     format!("a {} experiment compares with no data", self.kind_name()),
                 ));
+            }
+            if let Some(m) = crate::table::first_repeated(&c.metrics) {
+                return Err(err("compare.metrics", format!("`{m}` is listed twice")));
             }
             if let Some(m) = c.metrics.iter().find(|m| !known.contains(&m.as_str())) {
                 return Err(err(

@@ -72,7 +72,7 @@ impl PrimaryPath {
         let mut s_via = None;
         let last_free = match via {
             Some(v) => {
-                push_segment(&mut points, v, spacing);
+                push_segment(&mut points, v, spacing).map_err(err)?;
                 s_via = Some(arc_length(&points).last().copied().unwrap_or(0.0));
                 v
             }
@@ -81,13 +81,13 @@ impl PrimaryPath {
         let (tangent, arc) = wrap(last_free, insertion, radius).ok_or_else(|| {
             err("degenerate wrap geometry (via point, centre and insertion aligned)".into())
         })?;
-        push_segment(&mut points, tangent, spacing);
+        push_segment(&mut points, tangent, spacing).map_err(err)?;
         let s_tangent = arc_length(&points).last().copied().unwrap_or(0.0);
         for p in arc {
             points.push(p);
         }
         if points.last() != Some(&insertion) {
-            push_segment(&mut points, insertion, spacing);
+            push_segment(&mut points, insertion, spacing).map_err(err)?;
         }
         points.dedup_by(|a, b| (*a - *b).norm() < 1e-12);
         let s = arc_length(&points);
@@ -122,13 +122,35 @@ impl PrimaryPath {
     }
 }
 
+/// Most points one straight piece of a path may be cut into: 10⁵ of the model's 0.25 mm
+/// spacing are 25 m (a model checks its points against far smaller bounds; this keeps a
+/// caller that does not from exhausting the memory).
+const MAX_SEGMENT_POINTS: f64 = 1e5;
+
 /// Appends points from the last point of `points` to `to`, about `spacing` apart.
-fn push_segment(points: &mut Vec<Vector3<f64>>, to: Vector3<f64>, spacing: f64) {
+///
+/// # Errors
+/// A message if the piece is not finite or would take more than [`MAX_SEGMENT_POINTS`].
+fn push_segment(
+    points: &mut Vec<Vector3<f64>>,
+    to: Vector3<f64>,
+    spacing: f64,
+) -> std::result::Result<(), String> {
     let from = *points.last().unwrap_or(&to);
-    let n = (((to - from).norm() / spacing).ceil() as usize).max(1);
+    let n = ((to - from).norm() / spacing).ceil().max(1.0);
+    if !(n.is_finite() && n <= MAX_SEGMENT_POINTS) {
+        return Err(format!(
+            "a straight piece of {:.4e} mm is more than {MAX_SEGMENT_POINTS:e} points of \
+             {:.4} mm",
+            (to - from).norm() * 1e3,
+            spacing * 1e3
+        ));
+    }
+    let n = n as usize;
     for k in 1..=n {
         points.push(from + (to - from) * (k as f64 / n as f64));
     }
+    Ok(())
 }
 
 /// The point of a polyline (`points`, at least 2, with their cumulative arc lengths `s`,
@@ -296,6 +318,12 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("MR") && e.contains("not on"), "{e}");
+        // a point too far to cut into pieces (it ran out of memory)
+        let far = Vector3::new(-1e9, -1e9, 0.0);
+        let e = PrimaryPath::new("SR", far, None, ins, R, 2.5e-4)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("SR") && e.contains("points"), "{e}");
     }
 
     #[test]

@@ -210,7 +210,8 @@ pub fn simulate(
     let mut record = |state: &State, violation: f64| -> Result<()> {
         let f = to_fick(&state.globe_q);
         let mut row = vec![
-            format!("{:.4}", state.t),
+            // (to the ns and trimmed: 4 decimals repeated times at steps under 0.1 ms)
+            crate::table::trimmed(state.t, 9),
             format!("{:.5}", f.h_deg),
             format!("{:.5}", f.v_deg),
             format!("{:.5}", f.t_deg),

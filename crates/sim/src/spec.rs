@@ -767,6 +767,12 @@ impl ModelSpec {
         ] {
             v.scalar(name, q, Sign::Positive)?;
         }
+        // (this one was checked only when the strands were built, naming no field)
+        v.scalar(
+            "force_model.passive_viscosity_s_per_m",
+            &f.passive_viscosity_s_per_m,
+            Sign::NonNegative,
+        )?;
         if f.curves_file.trim().is_empty() {
             return Err(v.err("force_model.curves_file", "must name the force-length CSV"));
         }

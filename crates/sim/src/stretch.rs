@@ -147,16 +147,32 @@ pub struct StretchRow {
     pub frame: usize,
     /// Frame time from movement start \[s\], ≥ 0.
     pub t_s: f64,
-    /// Mean stretch ratio over subjects \[1\], > 0 (> 1 = lengthening).
+    /// Mean stretch ratio over subjects \[1\], in (0, [`MAX_STRETCH_RATIO`]] (> 1 =
+    /// lengthening).
     pub mean: f64,
-    /// Standard deviation of the stretch ratio over subjects \[1\], > 0.
+    /// Standard deviation of the stretch ratio over subjects \[1\], in
+    /// [[`MIN_STRETCH_SD`], [`MAX_STRETCH_SD`]].
     pub sd: f64,
     /// Provenance (the same for every row of a table).
     pub status: StretchStatus,
 }
 
+/// Largest stretch ratio a table may hold: a segment three times its frame-1 length
+/// (the paper's and Piccirelli's strains are within ±30 %); a larger value is a wrong
+/// column or unit (10³⁰⁰ passed and made the residuals infinite, written as `null`).
+pub const MAX_STRETCH_RATIO: f64 = 3.0;
+
+/// Smallest standard deviation a table may hold: the SD-normalised residuals divide by
+/// it (10⁻³⁰⁰ would make them overflow); a digitised band is far wider.
+pub const MIN_STRETCH_SD: f64 = 1e-6;
+
+/// Largest standard deviation a table may hold (a stretch ratio's spread of 1 already
+/// spans every physiological value).
+pub const MAX_STRETCH_SD: f64 = 1.0;
+
 /// A validated pursuit stretch table: non-empty, one status, no duplicate
-/// (muscle, segment, frame), finite t_s ≥ 0, mean > 0, sd > 0, frame ≥ 1.
+/// (muscle, segment, frame), finite t_s ≥ 0, mean in (0, [`MAX_STRETCH_RATIO`]], sd in
+/// [[`MIN_STRETCH_SD`], [`MAX_STRETCH_SD`]], frame ≥ 1.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StretchTable {
     rows: Vec<StretchRow>,
@@ -177,13 +193,7 @@ fn row_error(path: &Path, row: usize, column: Option<&str>, message: String) -> 
 
 // numbers in written CSVs: 12 decimals, trailing zeros trimmed (0.35000000000000003 -> 0.35)
 fn fmt_num(x: f64) -> String {
-    let s = format!("{x:.12}");
-    let s = if s.contains('.') {
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
-    } else {
-        s
-    };
-    if s == "-0" { "0".to_string() } else { s }
+    crate::table::trimmed(x, 12)
 }
 
 impl StretchTable {
@@ -224,12 +234,19 @@ impl StretchTable {
                 let m = format!("expected a finite time >= 0 s, got {:?}", r.t_s);
                 return Err(row_error(path, i, Some("t_s"), m));
             }
-            if !(r.mean.is_finite() && r.mean > 0.0) {
-                let m = format!("expected a finite stretch ratio > 0, got {:?}", r.mean);
+            if !(r.mean > 0.0 && r.mean <= MAX_STRETCH_RATIO) {
+                let m = format!(
+                    "expected a stretch ratio in (0, {MAX_STRETCH_RATIO}], got {:?}",
+                    r.mean
+                );
                 return Err(row_error(path, i, Some("mean"), m));
             }
-            if !(r.sd.is_finite() && r.sd > 0.0) {
-                let m = format!("expected a finite standard deviation > 0, got {:?}", r.sd);
+            if !(r.sd >= MIN_STRETCH_SD && r.sd <= MAX_STRETCH_SD) {
+                let m = format!(
+                    "expected a standard deviation in [{MIN_STRETCH_SD:e}, {MAX_STRETCH_SD}], \
+                     got {:?}",
+                    r.sd
+                );
                 return Err(row_error(path, i, Some("sd"), m));
             }
             // across rows: one status, no duplicate key
@@ -265,7 +282,7 @@ impl StretchTable {
     /// # Errors
     /// [`SimError::Table`] naming the file and the header (a missing or unexpected
     /// column), or the row and column of a bad cell: unknown muscle, segment or status, a
-    /// non-number or NaN, negative `t_s`, `mean` ≤ 0, `sd` ≤ 0, frame 0, a duplicate
+    /// non-number or NaN, negative `t_s`, `mean` or `sd` out of range, frame 0, a duplicate
     /// (muscle, segment, frame), a status different from row 1's, or no rows at all.
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
         let t = Table::parse(path, text, &Self::COLUMNS, &[])?;
@@ -1074,12 +1091,21 @@ mod tests {
             ),
             (
                 "LR,middle,1,0,1,0,MODELLED\n",
-                &["row 1, column `sd`", "> 0"],
+                &["row 1, column `sd`", "standard deviation in [1e-6, 1]"],
+            ),
+            // out of any physiological range: the residuals overflowed to `null`
+            (
+                "LR,middle,1,0,1,1e-300,MODELLED\n",
+                &["row 1, column `sd`", "standard deviation in"],
+            ),
+            (
+                "LR,middle,1,0,1e300,0.03,MODELLED\n",
+                &["row 1, column `mean`", "in (0, 3]"],
             ),
             ("LR,middle,1,0,1,-0.1,MODELLED\n", &["row 1, column `sd`"]),
             (
                 "LR,middle,1,0,0,0.03,MODELLED\n",
-                &["row 1, column `mean`", "> 0"],
+                &["row 1, column `mean`", "in (0, 3]"],
             ),
             (
                 "LR,middle,0,0,1,0.03,MODELLED\n",

@@ -134,10 +134,8 @@ impl Table {
             return Err(err("header".into(), "the file has no header row".into()));
         }
         // header: no duplicates, nothing unexpected, nothing missing
-        for (i, h) in headers.iter().enumerate() {
-            if headers[..i].contains(h) {
-                return Err(err("header".into(), format!("column `{h}` appears twice")));
-            }
+        if let Some(h) = first_repeated(&headers) {
+            return Err(err("header".into(), format!("column `{h}` appears twice")));
         }
         let (required, optional) = columns.unwrap_or((&[], &[]));
         for h in headers.iter().filter(|_| columns.is_some()) {
@@ -304,6 +302,28 @@ impl Table {
             ))
         }
     }
+}
+
+/// The first item of `items` that an earlier one equals (a list of names, muscles or
+/// files where each may appear once).
+pub fn first_repeated<T: PartialEq>(items: &[T]) -> Option<&T> {
+    items
+        .iter()
+        .enumerate()
+        .find(|(i, x)| items[..*i].contains(x))
+        .map(|(_, x)| x)
+}
+
+/// `x` with `decimals` decimals, trailing zeros trimmed (0.35000000000000003 at 12 →
+/// `0.35`, 0.00015 at 9 → `0.00015`) and no `-0`.
+pub fn trimmed(x: f64, decimals: usize) -> String {
+    let s = format!("{x:.decimals$}");
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s == "-0" { "0".to_string() } else { s }
 }
 
 /// A number as a CSV cell with `decimals` decimals, or an empty cell if it is not finite
