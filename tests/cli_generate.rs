@@ -95,6 +95,24 @@ fn saccade_traces_are_regenerated_exactly() {
         assert!(!ok && err.contains("oculomotor range"), "{args:?}: {err}");
         assert!(!out.exists());
     }
+    // the waveform's errors name the option (they named a field of `<memory>`), with
+    // numbers in readable form (the peak velocity ran to 300 digits)
+    for (args, needle) in [
+        (
+            ["--amplitude-deg", "0", "--c-deg", "1"],
+            "--amplitude-deg: expected a finite value > 0",
+        ),
+        (
+            ["--amplitude-deg", "10", "--eta-deg-s", "1e-300"],
+            "--eta-deg-s, --c-deg: threshold 20 deg/s is not below the peak velocity 8.1112e-301",
+        ),
+    ] {
+        let mut a = vec!["generate", "saccade", "--out", out.to_str().unwrap()];
+        a.extend(args);
+        let (ok, _, err) = run_sim(&a);
+        assert!(!ok && err.contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("<memory>") && !out.exists(), "{err}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -187,6 +187,16 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
         !ok && err.contains("exists and is not a directory"),
         "{err}"
     );
+    // an --out that cannot be made is refused before the run (after a whole simulation,
+    // at the first write), and a failed run leaves no directory it made
+    let (ok, err) = simulate_primary(Path::new("/proc/no-such-dir"), &["--duration", "0.01"]);
+    assert!(
+        !ok && err.contains("`--out`") && err.contains("cannot create the directory"),
+        "{err}"
+    );
+    let unmade = dir.join("unmade");
+    let (ok, _) = simulate_primary(&unmade, &["--duration", "1e300"]);
+    assert!(!ok && !unmade.exists());
     // a whole number of steps runs, and ends where its summary says
     let (ok, err) = simulate_primary(&out, &["--duration", "0.0015", "--dt", "0.0005"]);
     assert!(ok, "{err}");

@@ -229,10 +229,26 @@ fn validate_broken_experiment_names_the_field() {
         "{out}{err}"
     );
     let q = dir.join("nomodel.toml");
-    std::fs::write(&q, text).unwrap();
+    std::fs::write(&q, &text).unwrap();
     let (ok, _, err) = sim(&["validate", q.to_str().unwrap()]);
     assert!(
         !ok && err.contains("field `model`") && err.contains("does not exist"),
+        "{err}"
+    );
+    // a directory is named as one (it was said not to exist)
+    let at_dir = dir.join("experiments/dirmodel.toml");
+    std::fs::write(
+        &at_dir,
+        text.replacen(
+            "model = \"../orbit/human_right.toml\"",
+            "model = \"../orbit\"",
+            1,
+        ),
+    )
+    .unwrap();
+    let (ok, _, err) = sim(&["validate", at_dir.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("field `model`") && err.contains("orbit is a directory, not a file"),
         "{err}"
     );
     std::fs::remove_dir_all(dir).unwrap();

@@ -382,7 +382,12 @@ fn thread_count_and_resume_do_not_change_the_result() {
         !ok && log.contains("checkpoint-0.json") && log.contains("damaged checkpoint"),
         "{log}"
     );
-    assert!(!log.contains("panicked"), "{log}");
+    // (the file is the error, not the evaluations: it was reported as "no start had a
+    // successful evaluation")
+    assert!(
+        !log.contains("panicked") && !log.contains("no start had"),
+        "{log}"
+    );
     let mut damaged: serde_json::Value = serde_json::from_str(&ck_text).unwrap();
     damaged["solver"]["mu"] = serde_json::json!(-1.0);
     std::fs::write(&ck, damaged.to_string()).unwrap();
@@ -770,6 +775,14 @@ fn bad_configs_name_the_field() {
     ]);
     assert!(!ok && log.contains("sum of squares overflows"), "{log}");
     assert!(!out.exists());
+    // an --out that is a file is named as such (it said only "File exists")
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let (ok, log) = fit_pursuit(&config, "--out", &file, &[]);
+    assert!(
+        !ok && log.contains("`--out`: exists and is not a directory"),
+        "{log}"
+    );
     let (ok, log) = fit(&["--target", "saccades"]);
     assert!(!ok && log.contains("unknown target"), "{log}");
     // options out of range are refused by name before anything runs (an infinite

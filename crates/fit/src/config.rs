@@ -300,11 +300,9 @@ impl FitConfig {
             message,
         };
         let exists = |field: &str, rel: &str| -> Result<()> {
-            let p = self.resolve(rel);
-            if p.is_file() {
-                Ok(())
-            } else {
-                Err(bad(field, format!("file {} does not exist", p.display())))
+            match sim::table::not_a_file(&self.resolve(rel)) {
+                None => Ok(()),
+                Some(m) => Err(bad(field, m)),
             }
         };
         exists("model", &self.model)?;

@@ -51,7 +51,26 @@ impl Part {
 ///
 /// # Errors
 /// [`FitError::Config`] naming `saccade.sample_interval_s` and the experiment otherwise.
+/// Fewest residual samples of a saccade's metric window the fit may use.
+pub const MIN_SACCADE_SAMPLES: usize = 10;
+
 fn sample_stride(interval_s: f64, def: &ExperimentDef) -> Result<usize> {
+    // at least MIN_SACCADE_SAMPLES samples in the metric window (1e300 s was taken, and
+    // the saccade fitted to about one sample)
+    if let ExperimentKind::Saccade(s) = &def.experiment {
+        let window_s = (s.metric_window_ms[1] - s.metric_window_ms[0]) * 1e-3;
+        if interval_s > window_s / MIN_SACCADE_SAMPLES as f64 {
+            return Err(FitError::Config {
+                field: "saccade.sample_interval_s".into(),
+                message: format!(
+                    "{interval_s:?} s leaves fewer than {MIN_SACCADE_SAMPLES} samples in {}'s \
+                     {} ms metric window",
+                    def.name,
+                    window_s * 1e3
+                ),
+            });
+        }
+    }
     let k = interval_s / def.dt_s;
     if k.is_finite() && k.round() >= 1.0 && (k - k.round()).abs() <= 1e-9 * k {
         Ok(k.round() as usize)
@@ -468,6 +487,14 @@ mod tests {
             e.contains("saccade.sample_interval_s") && e.contains("saccade_10"),
             "{e}"
         );
+        // a whole multiple, but too few samples for the window (1e300 s was taken)
+        for interval in [0.025, 1e300] {
+            c.saccade.sample_interval_s = interval;
+            let e = Objective::new(&c).unwrap_err().to_string();
+            assert!(e.contains("fewer than 10 samples in saccade_10"), "{e}");
+        }
+        c.saccade.sample_interval_s = 0.022;
+        assert!(Objective::new(&c).is_ok());
     }
 
     /// The coupling target is the model's `ir_io_coupling.io_over_ir_ap_shift` unless

@@ -1015,8 +1015,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         config.max_evals = m;
     }
     check_budget(&config, opts)?;
-    std::fs::create_dir_all(&opts.out)
-        .map_err(|e| FitError::file(&opts.out, format!("cannot create: {e}")))?;
+    sim::provenance::prepare_out_dir(&opts.out)?;
     let probe = Objective::new(&config)?;
     check_fd_step(&config, &probe).map_err(|e| e.in_config(&opts.config))?;
     let config_hash = file_hash(&opts.config)?;
@@ -1130,6 +1129,10 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     for s in starts {
         match s {
             Ok(s) => ok.push(s),
+            // a file that cannot be read or written (a damaged checkpoint, a full disk)
+            // is the run's failure, not a start's outcome: it was reported as "no start
+            // had a successful evaluation", or dropped when another start succeeded
+            Err(e @ FitError::File { .. }) => return Err(e),
             Err(e) => errors.push(e.to_string()),
         }
     }

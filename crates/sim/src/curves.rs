@@ -34,6 +34,15 @@ pub const CURVE_NAMES: [&str; 3] = [
 /// a curve are trimmed (the passive point 0.825 → 1e-5 is slack), \[1\], default 1e-4.
 pub const ZERO_FORCE_TOL: f64 = 1e-4;
 
+/// Largest `norm_length` (fibre length / l_opt) of `force_length.csv`: the shipped
+/// curves end at 1.85; a muscle at 5 l_opt is torn, so a larger value is a wrong column.
+pub const MAX_NORM_LENGTH: f64 = 5.0;
+
+/// Largest `norm_force` (force / F_max) of `force_length.csv`: the shipped curves reach
+/// 1.7; a value far beyond is a wrong unit (1e300 passed and failed later as a
+/// non-finite QP naming no file).
+pub const MAX_NORM_FORCE: f64 = 100.0;
+
 /// How a curve continues beyond its tabulated (trimmed) range.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Beyond {
@@ -537,6 +546,21 @@ impl ForceLengthCurves {
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
             let x = t.f64(row, "norm_length")?;
             let y = t.f64_non_negative(row, "norm_force")?;
+            for (column, v, lo, hi) in [
+                ("norm_length", x, f64::MIN_POSITIVE, MAX_NORM_LENGTH),
+                ("norm_force", y, 0.0, MAX_NORM_FORCE),
+            ] {
+                if !(v >= lo && v <= hi) {
+                    return Err(SimError::Table {
+                        path: t.path().to_path_buf(),
+                        location: format!("row {}, column `{column}`", row + 1),
+                        message: format!(
+                            "curve `{name}`: {v:?} is outside (0, {hi}] (a length over l_opt \
+                             and a force over F_max)"
+                        ),
+                    });
+                }
+            }
             if let Some(&prev) = pts[c].0.last()
                 && x <= prev
             {
@@ -1046,6 +1070,14 @@ mod tests {
         let e = load_text(&bad.join("\n")).unwrap_err().to_string();
         assert!(
             e.contains("bad-") && e.contains("row 5") && e.contains("norm_force"),
+            "{e}"
+        );
+        // a force far beyond F_max (1e300 failed later as a non-finite QP, naming no file)
+        let mut bad = lines.clone();
+        bad[hdr + 4] = "active_fl_upat,0.575,1e300,10.031,MODELLED,UPAT2018".into();
+        let e = load_text(&bad.join("\n")).unwrap_err().to_string();
+        assert!(
+            e.contains("bad-") && e.contains("row 4, column `norm_force`") && e.contains("outside"),
             "{e}"
         );
         // non-increasing length in data row 7

@@ -361,20 +361,12 @@ impl ExperimentDef {
                 ),
             ));
         }
-        let model = self.model_path();
-        if !model.is_file() {
-            return Err(err(
-                "model",
-                format!("file {} does not exist", model.display()),
-            ));
+        if let Some(m) = crate::table::not_a_file(&self.model_path()) {
+            return Err(err("model", m));
         }
         if let Some(c) = &self.compare {
-            let data = self.resolve(&c.data);
-            if !data.is_file() {
-                return Err(err(
-                    "compare.data",
-                    format!("file {} does not exist", data.display()),
-                ));
+            if let Some(m) = crate::table::not_a_file(&self.resolve(&c.data)) {
+                return Err(err("compare.data", m));
             }
             if c.metrics.is_empty() {
                 return Err(err("compare.metrics", "name at least one metric".into()));

@@ -1137,8 +1137,11 @@ fn uniform_tension_rest(strand: Strand, law: &MuscleLaw, a: f64, t: f64) -> Resu
             return Err(SimError::model(
                 strand.name(),
                 format!(
-                    "cannot carry the primary tension {:.3} gf at its thinnest section",
-                    GF.from_si(t)
+                    "cannot carry the primary tension {} gf at its thinnest section (it \
+                     carries at most {} gf at 1.8 times its rest length); check the muscle's \
+                     force, area and l_opt fields",
+                    crate::table::readable(GF.from_si(t)),
+                    crate::table::readable(GF.from_si(tension(*area, hi)))
                 ),
             ));
         }

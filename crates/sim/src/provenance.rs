@@ -160,6 +160,29 @@ pub fn run_dir(dir: &Path) -> Option<RunDir> {
     None
 }
 
+/// Makes the output directory `dir` (`--out`) before a run starts, so that a path that
+/// cannot hold one (an existing file, an unwritable place) is refused before the run
+/// rather than after it. Returns whether it was created here (the caller removes it
+/// again, if still empty, when the run fails).
+///
+/// # Errors
+/// [`SimError::Invalid`] naming `--out` if `dir` exists and is not a directory or cannot
+/// be created.
+pub fn prepare_out_dir(dir: &Path) -> Result<bool> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(SimError::invalid(
+            dir,
+            "--out",
+            "exists and is not a directory",
+        ));
+    }
+    let created = !dir.exists();
+    std::fs::create_dir_all(dir).map_err(|e| {
+        SimError::invalid(dir, "--out", format!("cannot create the directory: {e}"))
+    })?;
+    Ok(created)
+}
+
 /// Refuses an output directory that holds a run `may_overwrite` does not accept:
 /// writing there would leave the other run's files beside this one's, a folder that
 /// belongs to neither (the same run may be written again).

@@ -442,8 +442,9 @@ pub fn step_driven(
             return Err(numerical(
                 "SO trochlea".into(),
                 format!(
-                    "tendon slide {:.3} mm leaves almost no tendon on one side",
-                    state.trochlea_slide * 1e3
+                    "tendon slide {} mm leaves almost no tendon on one side: the simulation \
+                     diverged (a smaller time step or smoother activations may hold it)",
+                    crate::table::readable(state.trochlea_slide * 1e3)
                 ),
             ));
         }

@@ -326,6 +326,27 @@ pub fn trimmed(x: f64, decimals: usize) -> String {
     if s == "-0" { "0".to_string() } else { s }
 }
 
+/// `x` for a message: three decimals, or in exponent form when it is far from 1 (a
+/// value of 10³⁰⁰ printed with `{:.3}` ran to 300 digits).
+pub fn readable(x: f64) -> String {
+    if x != 0.0 && !(1e-3..1e6).contains(&x.abs()) {
+        format!("{x:.4e}")
+    } else {
+        format!("{x:.3}")
+    }
+}
+
+/// Why `path` is not a file to read, if it is not: it does not exist, or it is a
+/// directory or another kind of entry (for the configs' early file checks).
+pub fn not_a_file(path: &Path) -> Option<String> {
+    match std::fs::metadata(path) {
+        Ok(m) if m.is_file() => None,
+        Ok(m) if m.is_dir() => Some(format!("{} is a directory, not a file", path.display())),
+        Ok(_) => Some(format!("{} is not a regular file", path.display())),
+        Err(_) => Some(format!("file {} does not exist", path.display())),
+    }
+}
+
 /// A number as a CSV cell with `decimals` decimals, or an empty cell if it is not finite
 /// (a failed grid point's values).
 pub fn finite_cell(x: f64, decimals: usize) -> String {
@@ -512,6 +533,20 @@ mod tests {
         w.row(&["1", "2", "x, y"]);
         let t = parse(&w.into_string()).unwrap();
         assert_eq!(t.str(0, "c").unwrap(), "x, y");
+    }
+
+    #[test]
+    fn numbers_for_messages_and_cells() {
+        assert_eq!(readable(6.71), "6.710");
+        assert_eq!(readable(0.0), "0.000");
+        assert_eq!(readable(2.9e300), "2.9000e300");
+        assert_eq!(readable(-1.5e-7), "-1.5000e-7");
+        assert_eq!(trimmed(0.35000000000000003, 12), "0.35");
+        assert_eq!(trimmed(0.00015, 9), "0.00015");
+        assert_eq!(trimmed(-1e-13, 12), "0");
+        assert_eq!(trimmed(2.0, 9), "2");
+        assert_eq!(first_repeated(&["a", "b", "a", "b"]), Some(&"a"));
+        assert_eq!(first_repeated(&[1, 2, 3]), None);
     }
 
     #[test]

@@ -190,8 +190,9 @@ impl DaiSaccade {
                 MEMORY,
                 "threshold_deg_s",
                 format!(
-                    "threshold {threshold_deg_s} deg/s is not below the peak velocity \
-                     {v_peak} deg/s: the saccade never crosses it"
+                    "threshold {threshold_deg_s} deg/s is not below the peak velocity {} \
+                     deg/s: the saccade never crosses it",
+                    crate::table::readable(v_peak)
                 ),
             ));
         }

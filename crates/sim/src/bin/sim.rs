@@ -110,13 +110,17 @@ enum Generate {
     },
 }
 
-/// Refuses an `--out` that exists and is not a directory, before anything runs (the
-/// write at the end failed with only "File exists", after the whole simulation).
-fn out_dir(out: &Path) -> Result<()> {
-    if out.exists() && !out.is_dir() {
-        bail!("--out {}: exists and is not a directory", out.display());
+/// Runs `run` into the output directory `out`, made first: an `--out` that exists and
+/// is not a directory, or cannot be made, is refused before anything runs (the writes at
+/// the end failed, after the whole simulation). A directory made here that the failed
+/// run left empty is removed again.
+fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
+    let created = sim::provenance::prepare_out_dir(out)?;
+    let result = run();
+    if result.is_err() && created {
+        let _ = std::fs::remove_dir(out);
     }
-    Ok(())
+    result
 }
 
 fn main() -> ExitCode {
@@ -126,7 +130,7 @@ fn main() -> ExitCode {
         Command::Generate { what } => generate(what),
         Command::ImportDigitised { manifest, out } => import_digitised(&manifest, &out),
         Command::Run { experiment, out } => {
-            out_dir(&out).and_then(|()| run_experiment(&experiment, &out))
+            into_out_dir(&out, || run_experiment(&experiment, &out))
         }
         Command::Simulate {
             model,
@@ -135,7 +139,9 @@ fn main() -> ExitCode {
             dt,
             every,
             out,
-        } => out_dir(&out).and_then(|()| simulate(&model, &activations, duration, dt, every, &out)),
+        } => into_out_dir(&out, || {
+            simulate(&model, &activations, duration, dt, every, &out)
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -194,8 +200,24 @@ fn generate(what: Generate) -> Result<()> {
             c_deg,
             out,
         } => {
+            // the waveform's errors name its fields: here they are options
+            let as_option = |e: sim::SimError| match e {
+                sim::SimError::Invalid { field, message, .. } => {
+                    let option = match field.as_str() {
+                        "amplitude_deg" => "--amplitude-deg",
+                        "eta_deg_s" => "--eta-deg-s",
+                        "c_deg" => "--c-deg",
+                        "elevation_deg" => "--elevation-deg",
+                        _ => "--amplitude-deg, --eta-deg-s, --c-deg",
+                    };
+                    anyhow::anyhow!("{option}: {message}")
+                }
+                e => e.into(),
+            };
+            let waveform = sim::waveform::DaiSaccade::new(amplitude_deg, eta_deg_s, c_deg, 0.0)
+                .map_err(as_option)?;
             let spec = sim::generate::SaccadeTraceSpec {
-                waveform: sim::waveform::DaiSaccade::new(amplitude_deg, eta_deg_s, c_deg, 0.0)?,
+                waveform,
                 elevation_deg,
                 threshold_deg_s: sim::waveform::SACCADE_THRESHOLD_DEG_S,
                 t_start_ms: -50.0,
@@ -203,7 +225,8 @@ fn generate(what: Generate) -> Result<()> {
                 dt_ms: 1.0,
                 abn: sim::firing_rate::AbnModel::WEI2010,
             };
-            sim::table::write_atomic(&out, sim::generate::saccade_trace_csv(&spec)?.as_bytes())?;
+            let csv = sim::generate::saccade_trace_csv(&spec).map_err(as_option)?;
+            sim::table::write_atomic(&out, csv.as_bytes())?;
             println!("wrote {} (MODELLED)", out.display());
         }
     }
