@@ -79,22 +79,17 @@ fn validate_broken_model_names_the_field_and_fails() {
             (
                 lr_origin,
                 "origin_mm = { value = [-1e12, -1e12, 0.0],",
-                "`muscle.LR.origin_mm`: 1.4142e12 mm from the globe centre: more than",
+                "`muscle.LR.origin_mm.value`: 1.4142e12 mm from the globe centre: more than",
             ),
             (
                 lr_pulley,
                 "pulley_mm = { value = [-13.0, -34.0, -1.0],",
-                "`muscle.LR.pulley_mm`: 0.000 mm from the origin",
+                "`muscle.LR.pulley_mm.value`: 0.000 mm from the origin",
             ),
             (
                 "passive_viscosity_s_per_m = { value = 1.0, min = 0.0, max = 5.0,",
                 "passive_viscosity_s_per_m = { value = -1.0,",
                 "`force_model.passive_viscosity_s_per_m.value`: -1.0: must be >= 0",
-            ),
-            (
-                lr_pulley,
-                "pulley_mm = { value = [1.0, -1.0, 0.0],",
-                "`muscle.LR.pulley_mm`: 1.414 mm from the globe centre: inside",
             ),
         ],
     );

@@ -958,10 +958,6 @@ pub fn role_name(r: Role) -> &'static str {
     }
 }
 
-/// Farthest a muscle's origin, pulley or trochlea may lie from the globe centre \[m\]:
-/// twice the depth of a human orbit and more, so only a mistyped value is refused.
-pub const MAX_PATH_POINT_RADIUS_M: f64 = 0.15;
-
 fn muscle_geometry(spec: &ModelSpec, m: MuscleName, radius: f64) -> Result<MuscleGeometry> {
     let ms = spec.muscle.get(m);
     let mm = MM.to_si(1.0);
@@ -974,46 +970,6 @@ fn muscle_geometry(spec: &ModelSpec, m: MuscleName, radius: f64) -> Result<Muscl
     } else {
         None
     };
-    // the points, by their fields: inside a sphere of MAX_PATH_POINT_RADIUS_M, outside
-    // the globe, and the via point off the origin (a point 10¹² mm away was cut into
-    // 0.25 mm pieces until the memory ran out)
-    let via_field = if ms.trochlea_mm.is_some() {
-        "trochlea_mm"
-    } else {
-        "pulley_mm"
-    };
-    for (field, p) in [("origin_mm", Some(origin)), (via_field, via)] {
-        let Some(p) = p else { continue };
-        let d = p.norm();
-        let problem = if !(d.is_finite() && d <= MAX_PATH_POINT_RADIUS_M) {
-            Some(format!(
-                "{:.4e} mm from the globe centre: more than {} mm (the orbit is about 50 mm \
-                 deep; check the value and its unit)",
-                d * 1e3,
-                MAX_PATH_POINT_RADIUS_M * 1e3
-            ))
-        } else if d <= radius {
-            Some(format!(
-                "{:.3} mm from the globe centre: inside the {:.3} mm globe",
-                d * 1e3,
-                radius * 1e3
-            ))
-        } else if field != "origin_mm" && (p - origin).norm() < 1e-3 {
-            Some(format!(
-                "{:.3} mm from the origin: the path needs its via point at least 1 mm from it",
-                (p - origin).norm() * 1e3
-            ))
-        } else {
-            None
-        };
-        if let Some(message) = problem {
-            return Err(SimError::invalid(
-                &spec.path,
-                format!("muscle.{m}.{field}"),
-                message,
-            ));
-        }
-    }
     let path = PrimaryPath::new(m.as_str(), origin, via, insertion, radius, PATH_SPACING)?;
     let tendon = MM.to_si(ms.tendon_length_mm.value);
     let s_junction = path.length() - tendon;

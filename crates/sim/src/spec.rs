@@ -150,6 +150,36 @@ pub enum Sign {
     NonNegative,
 }
 
+/// Farthest a muscle's origin, pulley or trochlea may lie from the globe centre \[mm\]:
+/// three times the depth of a human orbit, so only a mistyped value is refused.
+pub const MAX_ORBIT_POINT_MM: f64 = 150.0;
+
+/// Largest magnitude of a model value in its field's unit (mm, g, gf, MPa, s, deg, ...):
+/// the default orbit's lie between 10⁻³ and 10⁴. A value beyond is a mistyped one, which
+/// passed when the field had no `{min, max}` and failed later, naming no field (a
+/// tendon modulus of 10³⁰⁰ as a KKT residual of 10¹⁴², 10⁻³⁰⁰ as a NaN in the matrix).
+pub const MAX_MAGNITUDE: f64 = 1e6;
+
+/// Smallest value of a field that must be positive, in its unit (see [`MAX_MAGNITUDE`]).
+pub const MIN_POSITIVE: f64 = 1e-6;
+
+/// Whether `x` is of a magnitude a model field can hold ([`MAX_MAGNITUDE`], and
+/// [`MIN_POSITIVE`] for a positive field); the message says why not.
+fn plausible(x: f64, sign: Sign) -> std::result::Result<(), String> {
+    if x.abs() > MAX_MAGNITUDE {
+        Err(format!(
+            "{x:e}: larger in magnitude than {MAX_MAGNITUDE:e} in the field's unit (a mistyped \
+             value or unit?)"
+        ))
+    } else if sign == Sign::Positive && x < MIN_POSITIVE {
+        Err(format!(
+            "{x:e}: smaller than {MIN_POSITIVE:e} in the field's unit (a mistyped value or unit?)"
+        ))
+    } else {
+        Ok(())
+    }
+}
+
 /// Provenance and file-level metadata.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -938,7 +968,9 @@ impl Validator<'_> {
         if let Some((part, Some(x))) = parts.into_iter().find(|(_, x)| x.is_some_and(|x| !ok(x))) {
             return Err(self.err(&format!("{field}.{part}"), format!("{x:?}: must be {what}")));
         }
-        self.quantity(field, q)
+        // (after the range, whose message says more where the file gives one)
+        self.quantity(field, q)?;
+        plausible(q.value, sign).map_err(|m| self.err(&format!("{field}.value"), m))
     }
 
     fn muscle(&self, m: MuscleName, s: &MuscleSpec, radius_mm: f64) -> Result<()> {
@@ -969,6 +1001,7 @@ impl Validator<'_> {
                     format!("must be a finite number > 0, got {v:?}"),
                 ));
             }
+            plausible(v, Sign::Positive).map_err(|m| self.err(&p(&format!("factors.{f}")), m))?;
         }
         // the origin lies outside the globe, the insertion on it
         let o = s.origin_mm.vector().norm();
@@ -1036,6 +1069,33 @@ impl Validator<'_> {
             }
             (Some(q), true) => self.quantity(&p("trochlea_mm"), q)?,
             (None, false) => {}
+        }
+        // the path's points: within MAX_ORBIT_POINT_MM of the globe centre (an origin
+        // 10¹² mm away was cut into 0.25 mm pieces until the memory ran out), and the
+        // pulley and trochlea off the origin (a pulley may lie within the globe's radius:
+        // the file's range for the LR's reaches 11.1 mm from the centre of the 12 mm
+        // globe, and the path does not run through it there)
+        let origin = s.origin_mm.vector();
+        let points = [
+            ("origin_mm", Some(origin)),
+            ("pulley_mm", s.pulley_mm.as_ref().map(|q| q.vector())),
+            ("trochlea_mm", s.trochlea_mm.as_ref().map(|q| q.vector())),
+        ];
+        for (field, point) in points {
+            let Some(x) = point else { continue };
+            let (d, from_origin) = (x.norm(), (x - origin).norm());
+            let problem = if d > MAX_ORBIT_POINT_MM {
+                format!(
+                    "{} mm from the globe centre: more than {MAX_ORBIT_POINT_MM} mm (the orbit \
+                     is about 50 mm deep; check the value and its unit)",
+                    crate::table::readable(d)
+                )
+            } else if field != "origin_mm" && from_origin < 1.0 {
+                format!("{from_origin:.3} mm from the origin: the path needs at least 1 mm")
+            } else {
+                continue;
+            };
+            return Err(self.err(&p(&format!("{field}.value")), problem));
         }
         // tendon cross-section where there is a tendon
         if s.tendon_length_mm.value > 0.0 {
@@ -1377,6 +1437,32 @@ mod tests {
             "{e}"
         );
         assert!(e.len() < 200, "{} characters: {e}", e.len());
+        // without a range, a mistyped magnitude is refused by its field (10³⁰⁰ failed
+        // as a KKT residual of 10¹⁴², 10⁻³⁰⁰ as a NaN in the matrix)
+        for (to, needle) in [
+            (
+                "tendon_youngs_modulus_mpa = { value = 1e300,",
+                "1e300: larger in magnitude than 1e6",
+            ),
+            (
+                "tendon_youngs_modulus_mpa = { value = 1e-300,",
+                "1e-300: smaller than 1e-6",
+            ),
+        ] {
+            let text = MODEL;
+            let line = text
+                .lines()
+                .find(|l| l.starts_with("tendon_youngs_modulus_mpa = { value = "))
+                .unwrap();
+            let source = &line[line.find("source").unwrap()..];
+            let e = parse(&text.replacen(line, &format!("{to} {source}"), 1))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("materials.tendon_youngs_modulus_mpa.value") && e.contains(needle),
+                "{e}"
+            );
+        }
     }
 
     #[test]
