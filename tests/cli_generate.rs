@@ -104,7 +104,16 @@ fn saccade_traces_are_regenerated_exactly() {
         ),
         (
             ["--amplitude-deg", "10", "--eta-deg-s", "1e-300"],
-            "--eta-deg-s, --c-deg: threshold 20 deg/s is not below the peak velocity 8.1112e-301",
+            "--eta-deg-s: 1e-300 deg/s is outside [1, 5000] deg/s",
+        ),
+        (
+            ["--amplitude-deg", "10", "--eta-deg-s", "1e300"],
+            "--eta-deg-s: 1e300 deg/s is outside",
+        ),
+        // a saccade too slow to reach the onset threshold
+        (
+            ["--amplitude-deg", "0.01", "--eta-deg-s", "10"],
+            "--eta-deg-s, --c-deg: threshold 20 deg/s is not below the peak velocity",
         ),
     ] {
         let mut a = vec!["generate", "saccade", "--out", out.to_str().unwrap()];

@@ -460,6 +460,22 @@ fn validate_reads_the_files_the_run_reads() {
     // a trace in milliseconds instead of seconds
     let trace = dir.join("sylvestre_cullen1999/saccade_desired_10.csv");
     let text = std::fs::read_to_string(&trace).unwrap();
+    // a MODELLED trace's torsion is Listing's, 0 (a 30 deg sample passed, and made the
+    // torsional error metric 31 deg)
+    let twisted = text.replacen(
+        "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,MODELLED",
+        "-0.045,0.000012,0.0025,20.0,0.0,30.0,156.001,MODELLED",
+        1,
+    );
+    assert_ne!(twisted, text, "test setup");
+    std::fs::write(&trace, twisted).unwrap();
+    let (ok, _, err) = validate(&saccade);
+    assert!(
+        !ok && err.contains("row 6, column `torsion_deg`")
+            && err.contains("30.0 in a MODELLED trace"),
+        "{err}"
+    );
+    std::fs::write(&trace, &text).unwrap();
     let in_ms: String = text
         .lines()
         .map(|l| match l.split_once(',') {

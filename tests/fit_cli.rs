@@ -372,6 +372,55 @@ fn thread_count_and_resume_do_not_change_the_result() {
         std::fs::read_to_string(killed.join("residuals.csv")).unwrap(),
         residuals
     );
+    // it goes on as it started: another solver, budget, start count or seed is refused
+    // by its option (--max-evals 40 on a run of 24 said the budget was reached and
+    // recorded 40; another solver re-fitted from scratch into the run's directory)
+    let manifest_before = std::fs::read_to_string(killed.join("manifest.json")).unwrap();
+    for (option, value) in [
+        ("--max-evals", "40"),
+        ("--solver", "nelder-mead"),
+        ("--starts", "2"),
+        ("--seed", "7"),
+    ] {
+        let (ok, log) = fit(&[
+            "--resume",
+            killed.to_str().unwrap(),
+            "--quiet",
+            option,
+            value,
+        ]);
+        assert!(
+            !ok && log.contains(&format!("{option}: "))
+                && log.contains("continues a run as it started"),
+            "{option}: {log}"
+        );
+    }
+    // the same values are taken
+    let (ok, log) = fit(&[
+        "--resume",
+        killed.to_str().unwrap(),
+        "--quiet",
+        "--max-evals",
+        "24",
+    ]);
+    assert!(ok, "{log}");
+    assert_eq!(thetas(&result(&killed)), thetas(&one));
+    let manifest_after = std::fs::read_to_string(killed.join("manifest.json")).unwrap();
+    let budget =
+        |m: &str| serde_json::from_str::<serde_json::Value>(m).unwrap()["max_evals"].clone();
+    assert_eq!(budget(&manifest_after), budget(&manifest_before));
+    // a config path recorded relative to another directory is explained (it said only
+    // "cannot read: No such file")
+    let mut moved: serde_json::Value = serde_json::from_str(&manifest_after).unwrap();
+    moved["config"] = serde_json::json!("elsewhere/fit.toml");
+    std::fs::write(killed.join("manifest.json"), moved.to_string()).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(
+        !ok && log.contains("elsewhere/fit.toml: no such config file here")
+            && log.contains("give --config"),
+        "{log}"
+    );
+    std::fs::write(killed.join("manifest.json"), &manifest_after).unwrap();
     // a damaged checkpoint is refused by name (a short x indexed out of bounds)
     let ck_text = std::fs::read_to_string(&ck).unwrap();
     let mut damaged: serde_json::Value = serde_json::from_str(&ck_text).unwrap();
@@ -683,9 +732,9 @@ fn bad_configs_name_the_field() {
             base.replace("target = \"pursuit\"", "target = \"saccade\"")
                 .replace(
                     "[experiments]\n",
-                    "[experiments]\nsaccade = [\"a.toml\", \"b.toml\", \"a.toml\"]\n",
+                    "[experiments]\nsaccade = [\"a.toml\", \"b.toml\", \"./a.toml\"]\n",
                 ),
-            "`a.toml` is listed twice",
+            "a.toml is listed twice",
         ),
         // a finite-difference step wider than half the box (every Jacobian column came
         // out empty and the fit stopped at its start as converged)

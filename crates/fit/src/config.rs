@@ -423,10 +423,23 @@ impl FitConfig {
             if self.experiments.saccade.is_empty() {
                 return Err(bad("experiments.saccade", "required by the target".into()));
             }
-            if let Some(p) = sim::table::first_repeated(&self.experiments.saccade) {
+            // (the same file under two spellings is the same file)
+            let files: Vec<PathBuf> = self
+                .experiments
+                .saccade
+                .iter()
+                .map(|p| {
+                    let p = self.resolve(p);
+                    p.canonicalize().unwrap_or(p)
+                })
+                .collect();
+            if let Some(f) = sim::table::first_repeated(&files) {
                 return Err(bad(
                     "experiments.saccade",
-                    format!("`{p}` is listed twice (its residuals would count twice)"),
+                    format!(
+                        "{} is listed twice (its residuals would count twice)",
+                        f.display()
+                    ),
                 ));
             }
             for p in &self.experiments.saccade {

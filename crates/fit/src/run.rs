@@ -366,7 +366,7 @@ fn run_start(
         pool,
         fd_step: config.fd_step,
     };
-    let solver_kind = opts.solver.unwrap_or(config.solver);
+    let solver_kind = config.solver;
     match solver_kind {
         SolverKind::Lm => {
             let ck_path = opts.out.join(format!("checkpoint-{start}.json"));
@@ -911,33 +911,49 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
 /// directory if the run created it, else the files and folders it added to the existing
 /// one, so that a failed run leaves no manifest or checkpoint that looks like a run.
 pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
-    // the entries the directory held before (None: no directory)
-    let before = std::fs::read_dir(&opts.out).ok().map(|entries| {
-        entries
-            .filter_map(|e| e.ok().map(|e| e.file_name()))
-            .collect::<std::collections::BTreeSet<_>>()
-    });
+    // the paths the directory held before, at any depth (None: no directory)
+    let before = opts.out.is_dir().then(|| tree(&opts.out));
     let outcome = run_in(opts);
     if outcome.is_err() && !opts.resume {
         match &before {
             None => {
                 let _ = std::fs::remove_dir_all(&opts.out);
             }
-            Some(before) => {
-                for e in std::fs::read_dir(&opts.out).into_iter().flatten().flatten() {
-                    if !before.contains(&e.file_name()) {
-                        let path = e.path();
-                        let _ = if path.is_dir() {
-                            std::fs::remove_dir_all(&path)
-                        } else {
-                            std::fs::remove_file(&path)
-                        };
-                    }
-                }
-            }
+            Some(before) => remove_added(&opts.out, before),
         }
     }
     outcome
+}
+
+/// Removes what is under `dir` now and not in `before` (its [`tree`] then), deepest
+/// first, so that a folder made since is empty when it is reached; a folder that was
+/// there keeps what it held.
+fn remove_added(dir: &Path, before: &std::collections::BTreeSet<PathBuf>) {
+    for path in tree(dir).iter().rev() {
+        if !before.contains(path) {
+            let _ = if path.is_dir() {
+                std::fs::remove_dir(path)
+            } else {
+                std::fs::remove_file(path)
+            };
+        }
+    }
+}
+
+/// Every path under `dir` (not following links), sorted: a folder before what it holds.
+fn tree(dir: &Path) -> std::collections::BTreeSet<PathBuf> {
+    let mut paths = std::collections::BTreeSet::new();
+    let mut pending = vec![dir.to_path_buf()];
+    while let Some(d) = pending.pop() {
+        for e in std::fs::read_dir(&d).into_iter().flatten().flatten() {
+            let path = e.path();
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                pending.push(path.clone());
+            }
+            paths.insert(path);
+        }
+    }
+    paths
 }
 
 /// Refuses a run whose first iterations alone would spend far more than the evaluation
@@ -950,12 +966,13 @@ fn check_budget(config: &FitConfig, opts: &RunOptions) -> Result<()> {
         return Err(FitError::Option {
             option: "--starts".into(),
             message: format!(
-                "{} starts need at least as many evaluations, but the budget (max_evals)                  is {max_evals}",
+                "{} starts need at least as many evaluations, but the budget (max_evals) \
+                 is {max_evals}",
                 opts.starts
             ),
         });
     }
-    let swarm = opts.solver.unwrap_or(config.solver) == SolverKind::ParticleSwarm;
+    let swarm = config.solver == SolverKind::ParticleSwarm;
     if swarm && config.particles.saturating_mul(opts.starts) > max_evals {
         return Err(FitError::Config {
             field: "particles".into(),
@@ -994,6 +1011,59 @@ fn check_fd_step(config: &FitConfig, probe: &Objective) -> Result<()> {
     Ok(())
 }
 
+/// A resumed run goes on as it started: the solver and budget its manifest records
+/// unless they are given, and the starts and seed (which `fit` takes from the manifest
+/// unless given) the same. A different one is refused: `--max-evals 40` on a run of 1
+/// said the budget was reached and recorded 40; another solver or more starts re-fitted
+/// from scratch into the run's directory.
+fn resume_as_started(
+    config: &mut FitConfig,
+    opts: &RunOptions,
+    old: &Value,
+    manifest_path: &Path,
+) -> Result<()> {
+    let recorded = |key: &str| -> Result<&Value> {
+        match &old[key] {
+            Value::Null => Err(FitError::file(
+                manifest_path,
+                format!("no `{key}` recorded"),
+            )),
+            v => Ok(v),
+        }
+    };
+    let was_solver: SolverKind = serde_json::from_value(recorded("solver")?.clone())
+        .map_err(|e| FitError::file(manifest_path, format!("`solver`: {e}")))?;
+    let was_evals = recorded("max_evals")?.as_u64().map(|v| v as usize);
+    if opts.solver.is_none() {
+        config.solver = was_solver;
+    }
+    if opts.max_evals.is_none()
+        && let Some(m) = was_evals
+    {
+        config.max_evals = m;
+    }
+    let now = [
+        ("--solver", json!(config.solver)),
+        ("--max-evals", json!(config.max_evals)),
+        ("--starts", json!(opts.starts)),
+        ("--seed", json!(opts.seed)),
+    ];
+    for ((option, now), key) in now.iter().zip(["solver", "max_evals", "starts", "seed"]) {
+        let was = recorded(key)?;
+        if was != now {
+            return Err(FitError::Option {
+                option: (*option).into(),
+                message: format!(
+                    "{now} differs from the run's {was} ({}): --resume continues a run as it \
+                     started; leave the option out, or start a new run",
+                    manifest_path.display()
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     // a new fit goes to a directory that holds no other run, nor another fit (which
     // --resume continues): its checkpoints and tables would mix with the old ones
@@ -1014,10 +1084,9 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     if let Some(m) = opts.max_evals {
         config.max_evals = m;
     }
-    check_budget(&config, opts)?;
-    sim::provenance::prepare_out_dir(&opts.out)?;
-    let probe = Objective::new(&config)?;
-    check_fd_step(&config, &probe).map_err(|e| e.in_config(&opts.config))?;
+    if let Some(s) = opts.solver {
+        config.solver = s;
+    }
     let config_hash = file_hash(&opts.config)?;
     let manifest_path = opts.out.join("manifest.json");
     let old_manifest = if opts.resume {
@@ -1031,10 +1100,15 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
                 "the config changed since the run started; start a new run",
             ));
         }
+        resume_as_started(&mut config, opts, &old, &manifest_path)?;
         Some(old)
     } else {
         None
     };
+    check_budget(&config, opts)?;
+    sim::provenance::prepare_out_dir(&opts.out)?;
+    let probe = Objective::new(&config)?;
+    check_fd_step(&config, &probe).map_err(|e| e.in_config(&opts.config))?;
     let mut hashes = serde_json::Map::new();
     hashes.insert(
         opts.config.display().to_string(),
@@ -1081,7 +1155,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         "config_text": config.text,
         "model_overrides": config.model_overrides,
         "target": config.target.as_str(),
-        "solver": opts.solver.unwrap_or(config.solver),
+        "solver": config.solver,
         "file_hashes": hashes,
         "data_status": status,
         "code_version": env!("CARGO_PKG_VERSION"),
@@ -1247,4 +1321,36 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         starts: ok,
         result,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A failed fit into a directory that was there removes what it added at any depth
+    /// (a `predicted/` folder that existed kept the run's stretch.csv and metrics.json,
+    /// which made it look like a complete experiment run) and nothing else.
+    #[test]
+    fn remove_added_leaves_what_was_there() {
+        let dir = std::env::temp_dir().join(format!("fit-remove-added-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("predicted/old")).unwrap();
+        std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+        std::fs::write(dir.join("predicted/old/a.csv"), "mine").unwrap();
+        let before = tree(&dir);
+        std::fs::create_dir_all(dir.join("predicted/pursuit/deep")).unwrap();
+        for f in [
+            "manifest.json",
+            "predicted/metrics.json",
+            "predicted/pursuit/stretch.csv",
+            "predicted/pursuit/deep/x",
+            "predicted/old/b.csv",
+        ] {
+            std::fs::write(dir.join(f), "run").unwrap();
+        }
+        remove_added(&dir, &before);
+        assert_eq!(tree(&dir), before);
+        assert_eq!(before.len(), 4);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -546,17 +546,27 @@ impl ForceLengthCurves {
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
             let x = t.f64(row, "norm_length")?;
             let y = t.f64_non_negative(row, "norm_force")?;
-            for (column, v, lo, hi) in [
-                ("norm_length", x, f64::MIN_POSITIVE, MAX_NORM_LENGTH),
-                ("norm_force", y, 0.0, MAX_NORM_FORCE),
+            for (column, v, ok, range) in [
+                (
+                    "norm_length",
+                    x,
+                    x > 0.0 && x <= MAX_NORM_LENGTH,
+                    format!("(0, {MAX_NORM_LENGTH}]"),
+                ),
+                (
+                    "norm_force",
+                    y,
+                    y <= MAX_NORM_FORCE,
+                    format!("[0, {MAX_NORM_FORCE}]"),
+                ),
             ] {
-                if !(v >= lo && v <= hi) {
+                if !ok {
                     return Err(SimError::Table {
                         path: t.path().to_path_buf(),
                         location: format!("row {}, column `{column}`", row + 1),
                         message: format!(
-                            "curve `{name}`: {v:?} is outside (0, {hi}] (a length over l_opt \
-                             and a force over F_max)"
+                            "curve `{name}`: {v:?} is outside {range} (a length over l_opt, a \
+                             force over F_max)"
                         ),
                     });
                 }

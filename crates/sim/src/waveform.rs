@@ -23,6 +23,16 @@ pub const SACCADE_THRESHOLD_DEG_S: f64 = 20.0;
 /// DAI2016CODE; human-oriented example value, not fitted to monkeys).
 pub const DAI_ETA_DEG_S: f64 = 600.0;
 
+/// Largest η \[deg/s\] a [`DaiSaccade`] takes: about 7 times the main sequence's.
+pub const MAX_ETA_DEG_S: f64 = 5000.0;
+
+/// Smallest c \[deg\] a [`DaiSaccade`] takes.
+pub const MIN_C_DEG: f64 = 0.01;
+
+/// Largest c \[deg\] a [`DaiSaccade`] takes (a curvature scale of 100° exceeds the whole
+/// oculomotor range).
+pub const MAX_C_DEG: f64 = 100.0;
+
 /// Dai et al. (2016) code default curvature parameter c \[deg\], 6 (MODELLED, DAI2016CODE).
 pub const DAI_C_DEG: f64 = 6.0;
 
@@ -140,7 +150,25 @@ impl DaiSaccade {
         check_positive("amplitude_deg", self.amplitude_deg, "[deg]")?;
         check_positive("eta_deg_s", self.eta_deg_s, "[deg/s]")?;
         check_positive("c_deg", self.c_deg, "[deg]")?;
-        check_finite("start_deg", self.start_deg, "[deg]")
+        check_finite("start_deg", self.start_deg, "[deg]")?;
+        // (beyond these the two terms of s(t) cancel to rounding: η = 1e300 gave a trace
+        // that jumped to half the amplitude and back to 0)
+        for (field, x, lo, hi, unit) in [
+            ("eta_deg_s", self.eta_deg_s, 1.0, MAX_ETA_DEG_S, "deg/s"),
+            ("c_deg", self.c_deg, MIN_C_DEG, MAX_C_DEG, "deg"),
+        ] {
+            if !(lo..=hi).contains(&x) {
+                return Err(SimError::invalid(
+                    MEMORY,
+                    field,
+                    format!(
+                        "{x:e} {unit} is outside [{lo}, {hi}] {unit} (the main sequence has \
+                         η ≈ 500-700 deg/s, c ≈ 6 deg)"
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Duration parameter τ = A/η \[s\].
@@ -493,6 +521,16 @@ mod tests {
         assert!(DaiSaccade::new(10.0, f64::NAN, 6.0, 0.0).is_err());
         assert!(DaiSaccade::new(10.0, 600.0, -1.0, 0.0).is_err());
         assert!(DaiSaccade::new(10.0, 600.0, 6.0, f64::INFINITY).is_err());
+        // beyond what the formula resolves (1e300 wrote a wrong trace with exit 0)
+        for (eta, c, field) in [
+            (1e300, 6.0, "eta_deg_s"),
+            (600.0, 1e-300, "c_deg"),
+            (600.0, 1e3, "c_deg"),
+        ] {
+            let e = DaiSaccade::new(10.0, eta, c, 0.0).unwrap_err().to_string();
+            assert!(e.contains(field) && e.contains("is outside"), "{e}");
+        }
+        assert!(DaiSaccade::new(10.0, MAX_ETA_DEG_S, MIN_C_DEG, 0.0).is_ok());
         let e = DaiSaccade::new(10.0, 600.0, 0.0, 0.0)
             .unwrap_err()
             .to_string();

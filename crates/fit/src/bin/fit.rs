@@ -29,20 +29,21 @@ struct Cli {
     /// Worker threads, 1 to 256 (results do not depend on it).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
     threads: u16,
-    /// Number of starts: the config's defaults plus N-1 Latin-hypercube starts.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
-    starts: u32,
+    /// Number of starts, 1 to 1000: the config's defaults plus N-1 Latin-hypercube starts
+    /// [default: 1, or with --resume the run's].
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    starts: Option<u32>,
     /// Evaluation budget, at least 1 (overrides the config).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     max_evals: Option<u32>,
     /// lm (default), nelder-mead or particle-swarm (overrides the config).
     #[arg(long)]
     solver: Option<String>,
-    /// Seed of the Latin-hypercube starts.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Continue the run in this directory from its checkpoints (with the config its
-    /// manifest records, unless --config is given).
+    /// Seed of the Latin-hypercube starts [default: 1, or with --resume the run's].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Continue the run in this directory from its checkpoints, with the config, starts,
+    /// seed, solver and budget its manifest records (given, they must be the same).
     #[arg(long)]
     resume: Option<PathBuf>,
     /// No per-iteration log lines.
@@ -63,17 +64,50 @@ fn positive_seconds(s: &str) -> Result<f64, String> {
     }
 }
 
-/// A field of a run directory's `manifest.json` (`config`, `target`), for `--resume`.
-fn from_manifest(dir: &std::path::Path, key: &str) -> Result<String, String> {
+/// A field of a run directory's `manifest.json` (`config`, `target`, `starts`, ...), for
+/// `--resume`.
+fn manifest_field(dir: &std::path::Path, key: &str) -> Result<serde_json::Value, String> {
     let path = dir.join("manifest.json");
     let text = sim::table::read_text(&path)
         .map_err(|e| format!("{}: nothing to resume: {e}", path.display()))?;
     let manifest: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| format!("{}: not a manifest: {e}", path.display()))?;
-    manifest[key]
+    match &manifest[key] {
+        serde_json::Value::Null => Err(format!("{}: no `{key}` recorded", path.display())),
+        v => Ok(v.clone()),
+    }
+}
+
+/// A text field of the manifest.
+fn from_manifest(dir: &std::path::Path, key: &str) -> Result<String, String> {
+    manifest_field(dir, key)?
         .as_str()
         .map(str::to_string)
-        .ok_or_else(|| format!("{}: no `{key}` recorded", path.display()))
+        .ok_or_else(|| {
+            format!(
+                "{}: `{key}` is not text",
+                dir.join("manifest.json").display()
+            )
+        })
+}
+
+/// A count of the manifest (`starts`, `seed`) for a resumed run, or `default` for a new one.
+fn count_or(
+    given: Option<u64>,
+    resume: Option<&PathBuf>,
+    key: &str,
+    default: u64,
+) -> Result<u64, String> {
+    match (given, resume) {
+        (Some(v), _) => Ok(v),
+        (None, Some(dir)) => manifest_field(dir, key)?.as_u64().ok_or_else(|| {
+            format!(
+                "{}: `{key}` is not a count",
+                dir.join("manifest.json").display()
+            )
+        }),
+        (None, None) => Ok(default),
+    }
 }
 
 fn main() -> ExitCode {
@@ -102,6 +136,15 @@ fn main() -> ExitCode {
     let config = match (&cli.config, &cli.resume) {
         (Some(c), _) => c.clone(),
         (None, Some(dir)) => match from_manifest(dir, "config") {
+            // (recorded as given when the run started: relative to where it started)
+            Ok(c) if !std::path::Path::new(&c).is_file() => {
+                eprintln!(
+                    "error: {c}: no such config file here; it is the path {} records, as given \
+                     where the run was started: resume from that directory, or give --config",
+                    dir.join("manifest.json").display()
+                );
+                return ExitCode::FAILURE;
+            }
             Ok(c) => PathBuf::from(c),
             Err(e) => {
                 eprintln!("error: {e}");
@@ -124,12 +167,23 @@ fn main() -> ExitCode {
             true,
         ),
     };
+    // a resumed run also keeps its starts and seed unless they are given (run.rs refuses
+    // different ones, as a different solver or budget)
+    let counts = count_or(cli.starts.map(u64::from), cli.resume.as_ref(), "starts", 1)
+        .and_then(|starts| Ok((starts, count_or(cli.seed, cli.resume.as_ref(), "seed", 1)?)));
+    let (starts, seed) = match counts {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let opts = RunOptions {
         config,
         out: out.clone(),
         threads: usize::from(cli.threads),
-        starts: cli.starts as usize,
-        seed: cli.seed,
+        starts: starts as usize,
+        seed,
         max_evals: cli.max_evals.map(|m| m as usize),
         solver,
         quiet: cli.quiet,

@@ -112,13 +112,14 @@ enum Generate {
 
 /// Runs `run` into the output directory `out`, made first: an `--out` that exists and
 /// is not a directory, or cannot be made, is refused before anything runs (the writes at
-/// the end failed, after the whole simulation). A directory made here that the failed
-/// run left empty is removed again.
+/// the end failed, after the whole simulation). A directory made here for a run that
+/// failed is removed again with what the run wrote into it (a full disk left a
+/// trajectory without its summary).
 fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
     let created = sim::provenance::prepare_out_dir(out)?;
     let result = run();
     if result.is_err() && created {
-        let _ = std::fs::remove_dir(out);
+        let _ = std::fs::remove_dir_all(out);
     }
     result
 }

@@ -394,6 +394,14 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
                     s.elevation_deg,
                     START_TOLERANCE_DEG,
                 ),
+                // the generator's torsion is Listing's, 0 (a 30° sample passed and made
+                // the torsional error metric 31°)
+                (
+                    "torsion_deg",
+                    desired.torsion_deg[k],
+                    0.0,
+                    MODELLED_TOLERANCE_DEG,
+                ),
             ];
             for (column, file, model, tol) in checks {
                 if (file - model).abs() > tol {
