@@ -171,8 +171,9 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
             "not a whole number of time steps",
         ),
         (["--duration", "1", "--dt", "0.5"], "larger than 0.01 s"),
+        (["--duration", "1", "--dt", "0"], "--dt 0: "),
         (["--duration", "1e300", "--dt", "0.001"], "more than 1e8"),
-        (["--duration", "0.01", "--every", "0"], "every 0 steps"),
+        (["--duration", "0.01", "--every", "0"], "--every 0: "),
     ] {
         let (ok, err) = simulate_primary(&out, &args);
         assert!(!ok && err.contains(needle), "{args:?}: {err}");

@@ -37,12 +37,19 @@ pub fn read_text(path: impl AsRef<Path>) -> std::io::Result<String> {
     let path = path.as_ref();
     let bytes = read_bytes(path)?;
     crate::provenance::record_read(path, &bytes);
-    String::from_utf8(bytes).map_err(|e| {
+    let mut text = String::from_utf8(bytes).map_err(|e| {
         std::io::Error::new(
             std::io::ErrorKind::InvalidData,
             format!("not UTF-8 text: {e}"),
         )
-    })
+    })?;
+    // a byte-order mark, as spreadsheet and digitiser exports on Windows write, is not
+    // part of the text (it made the first cell `\u{feff}0.0000` and the first key of a
+    // TOML file unreadable)
+    if text.starts_with('\u{feff}') {
+        text.drain(..'\u{feff}'.len_utf8());
+    }
+    Ok(text)
 }
 
 /// The bytes of a file, at most [`MAX_INPUT_BYTES`] (as [`read_text`], without the
@@ -533,6 +540,19 @@ mod tests {
         w.row(&["1", "2", "x, y"]);
         let t = parse(&w.into_string()).unwrap();
         assert_eq!(t.str(0, "c").unwrap(), "x, y");
+    }
+
+    /// A leading byte-order mark is dropped: the header's first column is found.
+    #[test]
+    fn a_byte_order_mark_is_not_text() {
+        let dir = std::env::temp_dir().join(format!("sim-table-bom-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("bom.csv");
+        std::fs::write(&p, "\u{feff}t_s,x\n0,1\n").unwrap();
+        assert_eq!(read_text(&p).unwrap(), "t_s,x\n0,1\n");
+        let t = Table::read(&p, &["t_s", "x"], &[]).unwrap();
+        assert_eq!(t.f64(0, "x").unwrap(), 1.0);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -256,7 +256,12 @@ fn simulate(
 ) -> Result<()> {
     sim::provenance::check_out_dir(out, |held| *held == RunDir::Simulate)?;
     let spec = ModelSpec::load(model)?;
-    let m = sim::model::Model::compile(&spec)?.with_time_step(dt)?;
+    let m = sim::model::Model::compile(&spec)?
+        .with_time_step(dt)
+        .with_context(|| format!("--dt {dt}"))?;
+    if every == 0 {
+        bail!("--every 0: record every N >= 1 steps");
+    }
     let schedule = if activations == "primary" {
         sim::simulate::ActivationSchedule::constant(m.primary_activation)
     } else {
