@@ -465,6 +465,11 @@ impl ModelledStretch {
     pub fn write(&self, path: &Path) -> Result<()> {
         self.table.write(path, &self.banner)
     }
+
+    /// The CSV text [`write`](Self::write) writes.
+    pub fn csv_text(&self) -> String {
+        self.table.to_csv_text(&self.banner)
+    }
 }
 
 /// Generates the MODELLED stand-in stretch table for the pursuit protocol.

@@ -370,33 +370,62 @@ pub fn finite_cell(x: f64, decimals: usize) -> String {
 /// [`SimError::Io`] naming the path if any step fails; the target is then untouched and
 /// the temporary file removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |e| SimError::io(path)(e);
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io)?;
-    }
-    let file_name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = path.with_file_name(format!(".{file_name}.{}.tmp", std::process::id()));
-    // (a failed write, e.g. a full disk, or a failed rename leaves no temporary file)
-    std::fs::write(&tmp, bytes)
-        .and_then(|()| std::fs::rename(&tmp, path))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            io(e)
-        })
+    write_all_atomic(&[(path, bytes)])
 }
 
-/// Writes a run's files into `dir` (created if needed): each of `files` atomically,
-/// then `marker`, the file whose presence says that the directory holds a complete run
+/// Writes several files together: every one to a temporary file beside it first, then
+/// each renamed into place, in order. A write that fails (a full disk) leaves every
+/// target as it was and no temporary file; only a failed rename, after all the writes
+/// succeeded, can leave the files before it replaced.
+///
+/// # Errors
+/// [`SimError::Io`] naming the file whose write or rename failed.
+pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
+    let tmp_of = |path: &Path| {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+    };
+    let remove_all = |tmps: &[PathBuf]| {
+        for t in tmps {
+            let _ = std::fs::remove_file(t);
+        }
+    };
+    let mut tmps = Vec::with_capacity(files.len());
+    for (path, bytes) in files {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| {
+                remove_all(&tmps);
+                SimError::io(path)(e)
+            })?;
+        }
+        let tmp = tmp_of(path);
+        tmps.push(tmp.clone());
+        std::fs::write(&tmp, bytes).map_err(|e| {
+            remove_all(&tmps);
+            SimError::io(path)(e)
+        })?;
+    }
+    for (k, (path, _)) in files.iter().enumerate() {
+        std::fs::rename(&tmps[k], path).map_err(|e| {
+            remove_all(&tmps[k..]);
+            SimError::io(path)(e)
+        })?;
+    }
+    Ok(())
+}
+
+/// Writes a run's files into `dir` (created if needed), together ([`write_all_atomic`]),
+/// `marker` last: the file whose presence says that the directory holds a complete run
 /// ([`crate::provenance::run_dir`]). An old marker is removed first, so a run that fails
 /// part-way leaves a directory without one, never an earlier run's marker beside this
-/// run's files.
+/// run's files; a failed write leaves the earlier files as they were.
 ///
 /// # Errors
 /// [`SimError::Io`] naming the file that could not be removed or written; nothing is
-/// written after it.
+/// replaced then.
 pub fn write_run_files(dir: &Path, files: &[(&str, &[u8])], marker: (&str, &[u8])) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(SimError::io(dir))?;
     let marker_path = dir.join(marker.0);
@@ -406,10 +435,14 @@ pub fn write_run_files(dir: &Path, files: &[(&str, &[u8])], marker: (&str, &[u8]
         }
         _ => {}
     }
-    for (name, bytes) in files {
-        write_atomic(&dir.join(name), bytes)?;
-    }
-    write_atomic(&marker_path, marker.1)
+    let paths: Vec<PathBuf> = files.iter().map(|(name, _)| dir.join(name)).collect();
+    let mut all: Vec<(&Path, &[u8])> = paths
+        .iter()
+        .zip(files)
+        .map(|(p, (_, bytes))| (p.as_path(), *bytes))
+        .collect();
+    all.push((&marker_path, marker.1));
+    write_all_atomic(&all)
 }
 
 /// Builds CSV text row by row: a comment banner, a header, then rows of cells.
@@ -603,6 +636,30 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// Files written together: a failed write of the second leaves the first as it was.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn files_written_together_change_together() {
+        let dir = std::env::temp_dir().join(format!("sim-table-pair-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (a, b) = (dir.join("protocol.csv"), dir.join("stretch.csv"));
+        write_all_atomic(&[(&a, b"a1"), (&b, b"b1")]).unwrap();
+        let tmp = dir.join(format!(".stretch.csv.{}.tmp", std::process::id()));
+        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        let e = write_all_atomic(&[(&a, b"a2"), (&b, b"b2")])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("stretch.csv"), "{e}");
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "a1");
+        assert_eq!(std::fs::read_to_string(&b).unwrap(), "b1");
+        assert_eq!(
+            std::fs::read_dir(&dir).unwrap().count(),
+            2,
+            "temporary file left"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     /// A run written again into its directory that fails part-way leaves no marker: the
     /// directory does not pass for a complete run with the old marker beside new files.
     #[cfg(target_os = "linux")]
@@ -624,7 +681,13 @@ mod tests {
             .to_string();
         assert!(e.contains("b.csv"), "{e}");
         assert!(!dir.join("metrics.json").exists(), "old marker left");
+        // (both tables as they were: the writes all come before any rename)
+        assert_eq!(std::fs::read_to_string(dir.join("a.csv")).unwrap(), "a1");
         assert_eq!(std::fs::read_to_string(dir.join("b.csv")).unwrap(), "b1");
+        assert!(
+            !dir.join(format!(".a.csv.{}.tmp", std::process::id()))
+                .exists()
+        );
         assert!(!tmp.exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -182,12 +182,15 @@ fn generate(what: Generate) -> Result<()> {
             let spec = ModelSpec::load(&model)?;
             let protocol = sim::waveform::PursuitProtocol::default();
             let protocol_path = out_dir.join("protocol.csv");
-            sim::table::write_atomic(
-                &protocol_path,
-                sim::generate::pursuit_protocol_csv(&protocol).as_bytes(),
-            )?;
             let stretch_path = out_dir.join("stretch.csv");
-            sim::generate::pursuit_standin(&spec, &protocol)?.write(&stretch_path)?;
+            let protocol_csv = sim::generate::pursuit_protocol_csv(&protocol);
+            let stretch_csv = sim::generate::pursuit_standin(&spec, &protocol)?.csv_text();
+            // the pair together: a full disk leaves both as they were (the protocol was
+            // replaced without its stretch table)
+            sim::table::write_all_atomic(&[
+                (&protocol_path, protocol_csv.as_bytes()),
+                (&stretch_path, stretch_csv.as_bytes()),
+            ])?;
             println!(
                 "wrote {} and {} (MODELLED stand-in)",
                 protocol_path.display(),
