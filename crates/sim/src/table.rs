@@ -614,38 +614,29 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
-    /// A write that fails part-way (the disk full: the temporary file is made a link to
-    /// /dev/full) leaves the old file as it was and no temporary file.
+    /// Makes the temporary file of `name` in `dir` a link to /dev/full, so that writing
+    /// it fails part-way as on a full disk; returns its path.
     #[cfg(target_os = "linux")]
-    #[test]
-    fn failed_atomic_write_leaves_the_target_and_no_temp() {
-        let dir = std::env::temp_dir().join(format!("sim-table-full-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("out.csv");
-        write_atomic(&p, b"old").unwrap();
-        let tmp = dir.join(format!(".out.csv.{}.tmp", std::process::id()));
+    fn full_disk_for(dir: &Path, name: &str) -> PathBuf {
+        let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
         std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
-        let e = write_atomic(&p, b"new").unwrap_err().to_string();
-        assert!(e.contains("out.csv"), "{e}");
-        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
-        let names: Vec<_> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(names, ["out.csv"], "temporary file left behind");
-        std::fs::remove_dir_all(&dir).unwrap();
+        tmp
     }
 
-    /// Files written together: a failed write of the second leaves the first as it was.
+    /// A write that fails part-way leaves the old file as it was and no temporary file;
+    /// files written together change together (a failed write of the second leaves the
+    /// first as it was).
     #[cfg(target_os = "linux")]
     #[test]
-    fn files_written_together_change_together() {
+    fn failed_writes_leave_the_targets_and_no_temp() {
         let dir = std::env::temp_dir().join(format!("sim-table-pair-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let (a, b) = (dir.join("protocol.csv"), dir.join("stretch.csv"));
         write_all_atomic(&[(&a, b"a1"), (&b, b"b1")]).unwrap();
-        let tmp = dir.join(format!(".stretch.csv.{}.tmp", std::process::id()));
-        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        full_disk_for(&dir, "protocol.csv");
+        let e = write_atomic(&a, b"a2").unwrap_err().to_string();
+        assert!(e.contains("protocol.csv"), "{e}");
+        full_disk_for(&dir, "stretch.csv");
         let e = write_all_atomic(&[(&a, b"a2"), (&b, b"b2")])
             .unwrap_err()
             .to_string();
@@ -673,8 +664,7 @@ mod tests {
             "{}"
         );
         // the second table cannot be written (its temporary file is /dev/full)
-        let tmp = dir.join(format!(".b.csv.{}.tmp", std::process::id()));
-        std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
+        let tmp = full_disk_for(&dir, "b.csv");
         let files: [(&str, &[u8]); 2] = [("a.csv", b"a2"), ("b.csv", b"b2")];
         let e = write_run_files(&dir, &files, ("metrics.json", b"{\"new\": 1}"))
             .unwrap_err()
