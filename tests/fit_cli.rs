@@ -679,7 +679,35 @@ fn particle_swarm_is_seeded_and_thread_independent() {
     let one = same_on_one_and_two_threads(&config, &dir, &["--solver", "particle-swarm"]);
     let cost = one["cost"].as_f64().unwrap();
     assert!(cost <= one["cost_start"].as_f64().unwrap());
-    assert!(one["evaluations"].as_u64().unwrap() >= 16);
+    // the budget of 20 has room for the first swarm and 4 more (then one re-evaluation
+    // at the best point), and the stop says it was the budget (it named max_iters)
+    assert_eq!(one["evaluations"].as_u64().unwrap(), 21);
+    assert!(
+        one["termination"]
+            .as_str()
+            .unwrap()
+            .contains("evaluation budget 20 reached"),
+        "{}",
+        one["termination"]
+    );
+    // max_iters below what the budget allows is kept (it was ignored): 4 + 2·4 + 1
+    let text = std::fs::read_to_string(&config).unwrap();
+    let capped = dir.join("capped.toml");
+    std::fs::write(&capped, text.replace("max_iters = 8", "max_iters = 2")).unwrap();
+    let out = dir.join("capped");
+    let (ok, log) = fit_pursuit(
+        &capped,
+        "--out",
+        &out,
+        &["--solver", "particle-swarm", "--quiet"],
+    );
+    assert!(ok, "{log}");
+    let r = result(&out);
+    assert_eq!(r["evaluations"].as_u64().unwrap(), 13, "{r}");
+    assert!(
+        r["termination"].as_str().unwrap().contains("max_iters"),
+        "{r}"
+    );
     for p in one["parameters"].as_array().unwrap() {
         let v = p["value"].as_f64().unwrap();
         assert!(v >= p["lower"].as_f64().unwrap() && v <= p["upper"].as_f64().unwrap());

@@ -531,18 +531,32 @@ fn run_start(
                 })
                 .collect();
             let pso = ParticleSwarm::new((lo, hi), n_particles).with_rng_generator(rng);
-            // the budget: this start's evaluations, one swarm per iteration
-            let iters = ((max_evals.saturating_sub(n_particles)) / n_particles).max(1) as u64;
+            // the iterations: the config's, or fewer if this start's budget has room for
+            // fewer swarms after the first (it ignored max_iters, and ran one swarm past
+            // a budget the first had used up)
+            let budget_iters = (max_evals.saturating_sub(n_particles) / n_particles) as u64;
+            let iters = budget_iters.min(config.max_iters);
             let pso = Budgeted::new(pso, objective.clone(), max_evals);
             let exec = Executor::new(cost_problem, pso)
                 .configure(|s| s.population(population).max_iters(iters));
             let res = run_within(exec, opts.max_wall_s, start)?;
+            // (stopped at an iteration count the budget set: say so, not max_iters)
+            let budget_stop = TerminationReason::SolverExit(format!(
+                "evaluation budget {max_evals} reached (no room for another swarm of \
+                 {n_particles})"
+            ));
             let best = res
                 .state
                 .get_best_param()
                 .map(|p| p.position.clone())
                 .ok_or_else(|| FitError::Solver("particle swarm returned no point".into()))?;
             let (iters, why) = (res.state.get_iter(), res.state.get_termination_reason());
+            let why = match why {
+                Some(TerminationReason::MaxItersReached) if budget_iters < config.max_iters => {
+                    Some(&budget_stop)
+                }
+                other => other,
+            };
             derivative_free_result(
                 &objective,
                 start,
