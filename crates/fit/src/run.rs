@@ -902,19 +902,20 @@ pub struct FitOutcome {
 /// each fitted parameter's value with its start value.
 fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
     let mut text = format!(
-        "# FITTED model, written by `fit --target {target}` ({}): the base model {}\n\
-         # with the config's model overrides and these fitted values (start value in brackets);\n\
-         # every other number, and every `source`, is the base model's",
+        "FITTED model, written by `fit --target {target}` ({}): the base model {}\n\
+         with the config's model overrides and these fitted values (start value in brackets);\n\
+         every other number, and every `source`, is the base model's",
         env!("CARGO_PKG_VERSION"),
         probe.base.path.display()
     );
     for (p, v) in probe.params.iter().zip(probe.theta(x)) {
         text.push_str(&format!(
-            "\n#   {} = {v:.9e} {} [{}]",
+            "\n  {} = {v:.9e} {} [{}]",
             p.name, p.unit, p.default
         ));
     }
-    text
+    // (every line a comment, whatever the base model's path holds)
+    sim::table::comment(&text)
 }
 
 /// Runs a fit into `opts.out`.

@@ -445,6 +445,16 @@ pub fn write_run_files(dir: &Path, files: &[(&str, &[u8])], marker: (&str, &[u8]
     write_all_atomic(&all)
 }
 
+/// `text` as `# ` comment lines, one per line of it: a line break inside (a file name
+/// with a newline in a banner) stays inside the comment instead of starting a line the
+/// reader takes for data.
+pub fn comment(text: &str) -> String {
+    text.split(['\n', '\r'])
+        .map(|line| format!("# {line}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 /// Builds CSV text row by row: a comment banner, a header, then rows of cells.
 #[derive(Debug, Default, Clone)]
 pub struct CsvText {
@@ -456,8 +466,7 @@ impl CsvText {
     pub fn new(banner: &[&str], header: &[&str]) -> Self {
         let mut text = String::new();
         for line in banner {
-            text.push_str("# ");
-            text.push_str(line);
+            text.push_str(&comment(line));
             text.push('\n');
         }
         text.push_str(&header.join(","));
@@ -569,7 +578,9 @@ mod tests {
 
     #[test]
     fn csv_text_round_trips_through_the_reader() {
-        let mut w = CsvText::new(&["MODELLED"], &["a", "b", "c"]);
+        // (a banner line with line breaks in it stays a comment: a manifest path with a
+        // newline wrote a line the reader took for the header)
+        let mut w = CsvText::new(&["MODELLED", "from dir/a\nb.toml\r\nx"], &["a", "b", "c"]);
         w.row(&["1", "2", "x, y"]);
         let t = parse(&w.into_string()).unwrap();
         assert_eq!(t.str(0, "c").unwrap(), "x, y");
