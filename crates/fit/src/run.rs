@@ -926,8 +926,9 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
 /// directory if the run created it, else the files and folders it added to the existing
 /// one, so that a failed run leaves no manifest or checkpoint that looks like a run.
 pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
-    // the paths the directory held before, at any depth (None: no directory)
-    let before = opts.out.is_dir().then(|| tree(&opts.out));
+    // the paths the directory held before, at any depth (None: no directory); a resumed
+    // run's are its own, and stay
+    let before = (!opts.resume && opts.out.is_dir()).then(|| tree(&opts.out));
     let outcome = run_in(opts);
     if outcome.is_err() && !opts.resume {
         match &before {

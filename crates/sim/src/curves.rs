@@ -546,21 +546,18 @@ impl ForceLengthCurves {
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
             let x = t.f64(row, "norm_length")?;
             let y = t.f64_non_negative(row, "norm_force")?;
-            for (column, v, ok, range) in [
+            for (column, v, ok, open_low, hi) in [
                 (
                     "norm_length",
                     x,
                     x > 0.0 && x <= MAX_NORM_LENGTH,
-                    format!("(0, {MAX_NORM_LENGTH}]"),
+                    true,
+                    MAX_NORM_LENGTH,
                 ),
-                (
-                    "norm_force",
-                    y,
-                    y <= MAX_NORM_FORCE,
-                    format!("[0, {MAX_NORM_FORCE}]"),
-                ),
+                ("norm_force", y, y <= MAX_NORM_FORCE, false, MAX_NORM_FORCE),
             ] {
                 if !ok {
+                    let range = format!("{}0, {hi}]", if open_low { "(" } else { "[" });
                     return Err(SimError::Table {
                         path: t.path().to_path_buf(),
                         location: format!("row {}, column `{column}`", row + 1),

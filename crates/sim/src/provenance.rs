@@ -162,8 +162,8 @@ pub fn run_dir(dir: &Path) -> Option<RunDir> {
 
 /// Makes the output directory `dir` (`--out`) before a run starts, so that a path that
 /// cannot hold one (an existing file, an unwritable place) is refused before the run
-/// rather than after it. Returns whether it was created here (the caller removes it
-/// again, if still empty, when the run fails).
+/// rather than after it. Returns whether it was created here (so that the caller can
+/// remove it again when the run fails).
 ///
 /// # Errors
 /// [`SimError::Invalid`] naming `--out` if `dir` exists and is not a directory or cannot

@@ -381,13 +381,6 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// # Errors
 /// [`SimError::Io`] naming the file whose write or rename failed.
 pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
-    let tmp_of = |path: &Path| {
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
-    };
     let remove_all = |tmps: &[PathBuf]| {
         for t in tmps {
             let _ = std::fs::remove_file(t);
@@ -401,7 +394,7 @@ pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
                 SimError::io(path)(e)
             })?;
         }
-        let tmp = tmp_of(path);
+        let tmp = temp_path(path);
         tmps.push(tmp.clone());
         std::fs::write(&tmp, bytes).map_err(|e| {
             remove_all(&tmps);
@@ -417,6 +410,16 @@ pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
     Ok(())
 }
 
+/// The temporary file [`write_all_atomic`] writes `path`'s bytes to first: hidden, beside
+/// it, named by the process.
+fn temp_path(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
 /// Writes a run's files into `dir` (created if needed), together ([`write_all_atomic`]),
 /// `marker` last: the file whose presence says that the directory holds a complete run
 /// ([`crate::provenance::run_dir`]). An old marker is removed first, so a run that fails
@@ -427,7 +430,7 @@ pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
 /// [`SimError::Io`] naming the file that could not be removed or written; nothing is
 /// replaced then.
 pub fn write_run_files(dir: &Path, files: &[(&str, &[u8])], marker: (&str, &[u8])) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(SimError::io(dir))?;
+    // (write_all_atomic makes the directory)
     let marker_path = dir.join(marker.0);
     match std::fs::remove_file(&marker_path) {
         Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
@@ -629,7 +632,7 @@ mod tests {
     /// it fails part-way as on a full disk; returns its path.
     #[cfg(target_os = "linux")]
     fn full_disk_for(dir: &Path, name: &str) -> PathBuf {
-        let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+        let tmp = temp_path(&dir.join(name));
         std::os::unix::fs::symlink("/dev/full", &tmp).unwrap();
         tmp
     }
@@ -685,10 +688,7 @@ mod tests {
         // (both tables as they were: the writes all come before any rename)
         assert_eq!(std::fs::read_to_string(dir.join("a.csv")).unwrap(), "a1");
         assert_eq!(std::fs::read_to_string(dir.join("b.csv")).unwrap(), "b1");
-        assert!(
-            !dir.join(format!(".a.csv.{}.tmp", std::process::id()))
-                .exists()
-        );
+        assert!(!temp_path(&dir.join("a.csv")).exists());
         assert!(!tmp.exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
