@@ -73,6 +73,30 @@
 //! first refinement step takes its residual as P·x instead of a product with K; the
 //! product with K that checks the result is never skipped.
 //!
+//! Measured and not kept (2026-12-22): refinement only where the first solve misses
+//! [`REFINE_TOL_REL`]. The first solve's error is about δ relative (residual 5e-10·‖b‖∞
+//! in the bench's steady hold; 5e-12 with δ = 1e-12), so a smaller δ would let most
+//! solves skip the refinement step. With δ = 1e-12, the refinement only while the
+//! residual is above the tolerance, and the innervation rows from forward solves alone
+//! (row r of K⁻¹b is (L⁻¹Pe_r)ᵀ D⁻¹ (L⁻¹P b): each muscle's column solved over its own
+//! supernodes, the globe rows' part on the 48-column trunk at the root, the velocities
+//! at the chosen activations combined from those forward solves before one backward
+//! sweep), the hold's `step_with_innervation` took 53.6–54.7 µs against 57.6–59.3 µs
+//! (alternating runs) and the SOP deviations came nearer to a run refined to 1e-14
+//! (3.4e-7° against 6.6e-6°). But: a first solve accepted at 1e-10·‖b‖∞ let one of the
+//! corner points of the 30° saccade test (`fit` objective.rs) diverge at step 596 (the
+//! SO trochlea slide; a normwise residual does not see the error of a small component),
+//! which one forced refinement step holds; rounding amplified by 1/δ took the random
+//! test system's unrefined solves 2.5e-7, 2.7e-6 and 2e-5 off the dense solution at
+//! δ = 1e-10, 1e-11 and 1e-12 (the duplicate-row split 4e-5 instead of 2e-6); at
+//! δ = 1e-11, which holds the saccade, 99 % of the pursuit and SOP solves still missed
+//! the tolerance (only the bench's hold is that clean); and with contradictory
+//! duplicate rows (λ ∼ 1/δ) the normwise rounding floor of the residual check grew past
+//! their O(1) residual (a floor per row, 1e3·ε·(|K|·|x|)ᵢ, keeps the error). With δ and
+//! the first refinement step as they are, the forward-solve rows (4.8 µs against 7.7 µs
+//! for the four-column pass) left about 0.7 µs per step once the velocities needed their
+//! own first solve again: not kept for some 300 lines.
+//!
 //! Reads: nothing of `Model`/`State` directly; the caller (`step.rs`) fills the values.
 //! Writes: only its own buffers (it is the KKT part of the `Workspace`, STYLE §6.2).
 //! Everything runs with `Par::Seq` (one simulation is single-threaded).

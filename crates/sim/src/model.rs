@@ -1188,16 +1188,22 @@ fn coupling_strand(
     let io_s = io.bellies[0];
     let mut best = (f64::INFINITY, 0, 0.0, 0.0);
     let samples = 200;
+    let at = |i: usize| i as f64 / samples as f64;
+    // the closest pair of the sampled points (each strand's points evaluated once: the
+    // search ran at 5 % of a pursuit fit's time when the IO points were evaluated again
+    // for every IR point)
+    let sampled = |s: usize| -> Result<Vec<Vector3<f64>>> {
+        (0..=samples)
+            .map(|i| spline::point(strands[s].strand.rest(), at(i)))
+            .collect()
+    };
+    let io_points = sampled(io_s)?;
     for &s in &candidates {
-        for i in 0..=samples {
-            let u = i as f64 / samples as f64;
-            let p = spline::point(strands[s].strand.rest(), u)?;
-            for j in 0..=samples {
-                let v = j as f64 / samples as f64;
-                let q = spline::point(strands[io_s].strand.rest(), v)?;
+        for (i, p) in sampled(s)?.iter().enumerate() {
+            for (j, q) in io_points.iter().enumerate() {
                 let d = (p - q).norm();
                 if d < best.0 {
-                    best = (d, s, u, v);
+                    best = (d, s, at(i), at(j));
                 }
             }
         }
