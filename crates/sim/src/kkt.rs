@@ -87,15 +87,16 @@
 //! corner points of the 30° saccade test (`fit` objective.rs) diverge at step 596 (the
 //! SO trochlea slide; a normwise residual does not see the error of a small component),
 //! which one forced refinement step holds; rounding amplified by 1/δ took the random
-//! test system's unrefined solves 2.5e-7, 2.7e-6 and 2e-5 off the dense solution at
-//! δ = 1e-10, 1e-11 and 1e-12 (the duplicate-row split 4e-5 instead of 2e-6); at
+//! test system's unrefined solves up to 2.8e-7, 2.8e-6 and 2.5e-5 off the dense solution
+//! at δ = 1e-10, 1e-11 and 1e-12 (the duplicate-row split 4e-5 instead of 2e-6); at
 //! δ = 1e-11, which holds the saccade, 99 % of the pursuit and SOP solves still missed
 //! the tolerance (only the bench's hold is that clean); and with contradictory
 //! duplicate rows (λ ∼ 1/δ) the normwise rounding floor of the residual check grew past
 //! their O(1) residual (a floor per row, 1e3·ε·(|K|·|x|)ᵢ, keeps the error). With δ and
 //! the first refinement step as they are, the forward-solve rows (4.8 µs against 7.7 µs
-//! for the four-column pass) left about 0.7 µs per step once the velocities needed their
-//! own first solve again: not kept for some 300 lines.
+//! for the four-column pass, timed alone) would leave about 0.7 µs per step by those
+//! stage timings once the velocities need their own first solve again (not measured as
+//! a whole): not kept for some 300 lines.
 //!
 //! Reads: nothing of `Model`/`State` directly; the caller (`step.rs`) fills the values.
 //! Writes: only its own buffers (it is the KKT part of the `Workspace`, STYLE §6.2).
