@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use sim::curves::ForceLengthCurves;
 use sim::experiment::runner::ExperimentData;
 use sim::experiment::{ExperimentDef, ExperimentKind, pursuit, saccade};
-use sim::fixation::fixate;
+use sim::fixation::{Fixation, fixate};
 use sim::model::{Model, Role};
 use sim::spec::{ModelSpec, MuscleName};
 use sim::state::State;
@@ -325,13 +325,17 @@ impl Objective {
         let compiled = self.model_at(x)?;
         let mut r = Vec::new();
         let mut lengths = Vec::new();
+        // the saccades' start fixations, each computed once for the parts that start
+        // alike (the shipped three: the same gaze, settings, settling time and step; a
+        // third of the saccade target's time went into fixating the same start thrice)
+        let mut starts: Vec<(StartKey, Fixation)> = Vec::new();
         for (part, data, weight) in &self.parts {
             let w = weight.sqrt();
             let name = match part {
                 Part::Pursuit(d) | Part::Saccade(d) => d.name.clone(),
                 Part::Coupling(_) => "coupling".to_string(),
             };
-            let run = || -> Result<Vec<f64>> {
+            let mut run = || -> Result<Vec<f64>> {
                 let model = compiled.clone().with_time_step(part.def().dt_s)?;
                 Ok(match part {
                     Part::Pursuit(def) => {
@@ -350,8 +354,23 @@ impl Objective {
                         };
                         let n = &self.config.saccade;
                         let stride = sample_stride(n.sample_interval_s, def)?;
-                        let res = saccade::run_with_desired(&model, def, s, desired.clone())?
-                            .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
+                        let key = StartKey {
+                            dt_s: def.dt_s,
+                            innervation: def.innervation.clone(),
+                            gaze: (desired.h_deg[0], desired.v_deg[0]),
+                            settle_s: s.settle_s,
+                        };
+                        let fix = match starts.iter().find(|(k, _)| *k == key) {
+                            Some((_, f)) => f.clone(),
+                            None => {
+                                let f = saccade::start_fixation(&model, def, s, desired)?;
+                                starts.push((key, f.clone()));
+                                f
+                            }
+                        };
+                        let res =
+                            saccade::run_from_fixation(&model, def, s, desired.clone(), &fix)?
+                                .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
                         res.chunks(2).step_by(stride).flatten().copied().collect()
                     }
                     Part::Coupling(def) => {
@@ -390,6 +409,16 @@ impl Objective {
         }
         Ok(r)
     }
+}
+
+/// What a saccade's start fixation depends on besides the model
+/// ([`saccade::start_fixation`]).
+#[derive(Debug, PartialEq)]
+struct StartKey {
+    dt_s: f64,
+    innervation: sim::experiment::InnervationSettings,
+    gaze: (f64, f64),
+    settle_s: f64,
 }
 
 /// IO anteroposterior shift over IR insertion anteroposterior travel between two
@@ -495,6 +524,45 @@ mod tests {
         }
         c.saccade.sample_interval_s = 0.022;
         assert!(Objective::new(&c).is_ok());
+    }
+
+    /// The saccade parts share a start fixation only where it is the same: the shipped
+    /// three (one start gaze, settings, settling time and step) give the residuals of
+    /// each saccade evaluated alone, bit for bit; with one part's settling time changed
+    /// it fixates on its own, and all three still match their lone evaluations.
+    #[test]
+    fn saccades_share_only_the_same_start_fixation() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
+        let c = FitConfig::load(&dir.join("saccade.toml")).unwrap();
+        assert_eq!(c.experiments.saccade.len(), 3);
+        let settle = |obj: &mut Objective, part: usize, settle_s: f64| {
+            let (Part::Saccade(def), _, _) = &mut obj.parts[part] else {
+                panic!("part {part} of the saccade config is a saccade")
+            };
+            let ExperimentKind::Saccade(s) = &mut def.experiment else {
+                panic!("a saccade part runs a saccade")
+            };
+            s.settle_s = settle_s;
+        };
+        let mut obj = Objective::new(&c).unwrap();
+        let x = obj.x0();
+        for changed in [None, Some(0.3)] {
+            if let Some(t) = changed {
+                settle(&mut obj, 1, t);
+            }
+            let together = obj.residuals(&x).unwrap();
+            let mut alone = Vec::new();
+            for k in 0..3 {
+                let mut ck = c.clone();
+                ck.experiments.saccade = vec![c.experiments.saccade[k].clone()];
+                let mut one = Objective::new(&ck).unwrap();
+                if let (1, Some(t)) = (k, changed) {
+                    settle(&mut one, 0, t);
+                }
+                alone.extend(one.residuals(&x).unwrap());
+            }
+            assert_eq!(together, alone, "settle_s of part 1 changed to {changed:?}");
+        }
     }
 
     /// The coupling target is the model's `ir_io_coupling.io_over_ir_ap_shift` unless

@@ -23,7 +23,7 @@
 use crate::error::{Result, SimError};
 use crate::experiment::{ExperimentDef, SaccadeDef};
 use crate::firing_rate::{AbnModel, scale_to_activation};
-use crate::fixation::fixate;
+use crate::fixation::{Fixation, fixate};
 use crate::frame::{gaze_from_fick, listing_orientation, to_fick, to_listing};
 use crate::generate::SACCADE_TRACE_COLUMNS;
 use crate::model::Model;
@@ -445,6 +445,7 @@ pub fn run(model: &Model, def: &ExperimentDef, s: &SaccadeDef) -> Result<Saccade
 /// Runs the saccade experiment along `desired`, the trace [`load_desired`] read for `def`
 /// and `s` (a fit reads it once and runs every evaluation along the same trace); the
 /// trace's checks against the experiment are [`load_desired`]'s and are not repeated.
+/// [`start_fixation`], then [`run_from_fixation`].
 ///
 /// # Errors
 /// [`SimError`] from the fixation, a step, or the FR scaling.
@@ -454,8 +455,27 @@ pub fn run_with_desired(
     s: &SaccadeDef,
     desired: DesiredTrace,
 ) -> Result<SaccadeResult> {
+    let fix = start_fixation(model, def, s, &desired)?;
+    run_from_fixation(model, def, s, desired, &fix)
+}
+
+/// The fixation a saccade run starts from: the first gaze of `desired` held from
+/// primary position for `s.settle_s` with the experiment's innervation settings. It
+/// depends on nothing else of the experiment, so runs that share the model, those
+/// settings, the start gaze and the settling time can share it (the fitter's three
+/// saccades start at the same gaze: `fit` objective.rs).
+///
+/// # Errors
+/// [`SimError`] from the fixation, or a start it does not reach within
+/// [`crate::fixation::AT_GAZE_TOLERANCE_DEG`].
+pub fn start_fixation(
+    model: &Model,
+    def: &ExperimentDef,
+    s: &SaccadeDef,
+    desired: &DesiredTrace,
+) -> Result<Fixation> {
     let mut ws = Workspace::new(model)?;
-    let fix = fixate(
+    fixate(
         model,
         &mut ws,
         &def.innervation,
@@ -468,7 +488,23 @@ pub fn run_with_desired(
         "saccade start",
         (desired.h_deg[0], desired.v_deg[0]),
         s.settle_s,
-    )?;
+    )
+}
+
+/// The saccade experiment from `fix`, its [`start_fixation`]: (1) the QP tracks
+/// `desired`, (2) the firing rate is scaled to the computed innervation, (3) the run
+/// is repeated with the prescribed muscle driven by it.
+///
+/// # Errors
+/// [`SimError`] from a step or the FR scaling.
+pub fn run_from_fixation(
+    model: &Model,
+    def: &ExperimentDef,
+    s: &SaccadeDef,
+    desired: DesiredTrace,
+    fix: &Fixation,
+) -> Result<SaccadeResult> {
+    let mut ws = Workspace::new(model)?;
     let (t_first, t_last) = desired.span();
     let n_steps = steps_for(model, t_last - t_first);
     let h = model.opt.h;
