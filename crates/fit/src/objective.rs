@@ -326,8 +326,8 @@ impl Objective {
         let mut r = Vec::new();
         let mut lengths = Vec::new();
         // the saccades' start fixations, each computed once for the parts that start
-        // alike (the shipped three: the same gaze, settings, settling time and step; a
-        // third of the saccade target's time went into fixating the same start thrice)
+        // alike (the shipped three: the same gaze, settings, settling time and step;
+        // fixating was 40 % of a saccade evaluation, two thirds of it repeating the first)
         let mut starts: Vec<(StartKey, Fixation)> = Vec::new();
         for (part, data, weight) in &self.parts {
             let w = weight.sqrt();
