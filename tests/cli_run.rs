@@ -69,6 +69,32 @@ fn maps_runner_writes_its_table_and_metrics() {
     ] {
         assert!(m.get(key).is_some(), "metrics.json lacks {key}");
     }
+    // the gazes ran side by side on the default 2 threads; one thread writes the same
+    // table, and 0 threads is refused by name
+    assert_eq!(m["threads"], 2, "{m}");
+    let out1 = dir.join("out-1-thread");
+    let (ok, err) = sim(&[
+        "run",
+        exp.to_str().unwrap(),
+        "--out",
+        out1.to_str().unwrap(),
+        "--threads",
+        "1",
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(
+        std::fs::read(out1.join("maps.csv")).unwrap(),
+        std::fs::read(out.join("maps.csv")).unwrap()
+    );
+    let (ok, err) = sim(&[
+        "run",
+        exp.to_str().unwrap(),
+        "--out",
+        dir.join("out-0").to_str().unwrap(),
+        "--threads",
+        "0",
+    ]);
+    assert!(!ok && err.contains("--threads"), "{err}");
     // a gaze left unsettled (a 2 ms fixation) is `off gaze` in the table, counted in the
     // metrics and said by the command (it printed only "wrote ...")
     let short = std::fs::read_to_string(&exp)

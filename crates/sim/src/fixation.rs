@@ -14,6 +14,7 @@ use crate::model::Model;
 use crate::state::State;
 use crate::track::{Hold, orientation_error_deg, steps_for, track};
 use crate::workspace::Workspace;
+use rayon::prelude::*;
 
 /// The result of a fixation.
 #[derive(Debug, Clone, PartialEq)]
@@ -101,4 +102,31 @@ pub fn fixate(
         activation: state.activation,
         state,
     })
+}
+
+/// `f` at every gaze of `gazes`, on the current rayon pool, each call with a workspace
+/// of its own thread; the results in the gazes' order. The grid experiments (maps, SOP)
+/// run their independent fixations this way: a gaze's result does not depend on which
+/// workspace ran it or what it ran before (every step refills what it reads), so the
+/// numbers are the same for any thread count (tested).
+///
+/// # Errors
+/// As [`Workspace::new`].
+pub fn per_gaze<T: Send>(
+    model: &Model,
+    gazes: &[(f64, f64)],
+    f: impl Fn(&mut Workspace, (f64, f64)) -> T + Sync + Send,
+) -> Result<Vec<T>> {
+    // a workspace that cannot be built is the run's error, reported once
+    Workspace::new(model)?;
+    gazes
+        .par_iter()
+        .map_init(
+            || Workspace::new(model),
+            |ws, &gaze| match ws {
+                Ok(ws) => Ok(f(ws, gaze)),
+                Err(e) => Err(SimError::model("workspace", e.to_string())),
+            },
+        )
+        .collect()
 }

@@ -36,7 +36,10 @@
 //!   desired orientations and prescribed activations, the QP each step), [`fixation`]
 //!   (static activations holding a gaze).
 //! - Experiments (`sim run`, [`experiment::runner`]): [`experiment::pursuit`],
-//!   [`experiment::saccade`], [`experiment::sop`], [`experiment::maps`].
+//!   [`experiment::saccade`], [`experiment::sop`], [`experiment::maps`]. Every
+//!   simulation runs on one thread; the grid experiments run their gazes side by side
+//!   on the rayon pool ([`fixation::per_gaze`]; `sim run --threads`, default 2), with
+//!   the same numbers for any thread count.
 //! - Run directories: [`provenance`] (file hashes and UTC stamps shared with `fit` and
 //!   `report`).
 //! - Errors: [`error::SimError`], one enum for the crate.

@@ -573,3 +573,62 @@ fn a_run_uses_the_data_it_is_given() {
         .to_string();
     assert!(e.contains("compare.data") && e.contains("pursuit"), "{e}");
 }
+
+/// The grid experiments run their gazes side by side (`fixation::per_gaze`): a gaze's
+/// result does not depend on the thread that ran it or on what its workspace ran
+/// before, so one thread and three give the same points, bit for bit (maps and SOP on a
+/// few gazes of their shipped grids, in the grids' order).
+#[test]
+fn grid_experiments_do_not_depend_on_the_thread_count() {
+    let on = |threads: usize, f: &(dyn Fn() + Sync)| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(f)
+    };
+    let mut def = load("innervation_maps.toml");
+    let ExperimentKind::InnervationMaps(m) = &mut def.experiment else {
+        panic!("not innervation maps")
+    };
+    m.grid.h_deg = vec![-10.0, 0.0, 15.0];
+    m.grid.v_deg = vec![-10.0, 5.0];
+    let m = m.clone();
+    let model = runner::compile_model(&def).unwrap();
+    let runs: Vec<Vec<maps::MapPoint>> = [1, 3]
+        .iter()
+        .map(|&t| {
+            let out = std::sync::Mutex::new(Vec::new());
+            on(t, &|| {
+                *out.lock().unwrap() = maps::run(&model, &def, &m).unwrap()
+            });
+            out.into_inner().unwrap()
+        })
+        .collect();
+    assert_eq!(runs[0].len(), 6);
+    assert!(runs[0].iter().all(|p| p.status == "ok"), "{:?}", runs[0]);
+    assert_eq!(runs[0], runs[1]);
+    assert_eq!((runs[0][1].h_deg, runs[0][1].v_deg), (0.0, -10.0));
+
+    let mut def = load("sop.toml");
+    let ExperimentKind::Sop(s) = &mut def.experiment else {
+        panic!("not sop")
+    };
+    s.grid.h_deg = vec![-20.0, 10.0];
+    s.grid.v_deg = vec![0.0, 20.0];
+    let s = s.clone();
+    let model = runner::compile_model(&def).unwrap();
+    let runs: Vec<Vec<sop::SopPoint>> = [1, 3]
+        .iter()
+        .map(|&t| {
+            let out = std::sync::Mutex::new(Vec::new());
+            on(t, &|| {
+                *out.lock().unwrap() = sop::run(&model, &def, &s).unwrap()
+            });
+            out.into_inner().unwrap()
+        })
+        .collect();
+    assert_eq!(runs[0].len(), 4);
+    assert!(runs[0].iter().all(|p| p.status == "ok"), "{:?}", runs[0]);
+    assert_eq!(runs[0], runs[1]);
+}

@@ -45,6 +45,10 @@ enum Command {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+        /// Worker threads for the grid experiments' gazes (maps, SOP), 1 to 256; each
+        /// simulation runs on one thread and the results do not depend on it.
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
+        threads: u16,
     },
     /// Simulate the plant with prescribed activations; writes trajectory.csv and summary.json.
     Simulate {
@@ -130,9 +134,13 @@ fn main() -> ExitCode {
         Command::Validate { file } => validate(&file),
         Command::Generate { what } => generate(what),
         Command::ImportDigitised { manifest, out } => import_digitised(&manifest, &out),
-        Command::Run { experiment, out } => {
-            into_out_dir(&out, || run_experiment(&experiment, &out))
-        }
+        Command::Run {
+            experiment,
+            out,
+            threads,
+        } => into_out_dir(&out, || {
+            run_experiment(&experiment, &out, usize::from(threads))
+        }),
         Command::Simulate {
             model,
             activations,
@@ -304,7 +312,7 @@ fn simulate(
     Ok(())
 }
 
-fn run_experiment(path: &Path, out: &Path) -> Result<()> {
+fn run_experiment(path: &Path, out: &Path, threads: usize) -> Result<()> {
     use sim::experiment::runner;
     let def = ExperimentDef::load(path)?;
     sim::provenance::check_out_dir(
@@ -312,10 +320,16 @@ fn run_experiment(path: &Path, out: &Path) -> Result<()> {
         |held| matches!(held, RunDir::Experiment { name, .. } if *name == def.name),
     )?;
     let model = runner::compile_model(&def)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| anyhow::anyhow!("--threads {threads}: {e}"))?;
     let t0 = std::time::Instant::now();
-    let output = runner::run(&model, &def)?;
+    let output = pool.install(|| runner::run(&model, &def))?;
     let wall = t0.elapsed().as_secs_f64();
-    runner::write(out, &def, &output, wall)?;
+    let mut extra = serde_json::Map::new();
+    extra.insert("threads".into(), serde_json::json!(threads));
+    runner::write_annotated(out, &def, &output, wall, &extra)?;
     // a grid with points that are not `ok` says so here too, not only in its files
     let not_ok = output.metrics.get("failed_points").and_then(|v| v.as_u64());
     println!(

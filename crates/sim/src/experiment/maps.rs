@@ -11,12 +11,11 @@
 
 use crate::error::Result;
 use crate::experiment::{ExperimentDef, MapsDef};
-use crate::fixation::{fixate, off_gaze};
+use crate::fixation::{fixate, off_gaze, per_gaze};
 use crate::model::Model;
 use crate::spec::MuscleName;
 use crate::state::State;
 use crate::table::{CsvText, finite_cell};
-use crate::workspace::Workspace;
 
 /// One grid gaze.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,28 +36,28 @@ pub struct MapPoint {
     pub status: String,
 }
 
-/// Fixates every gaze of the grid (vertical-major order). A gaze whose fixation fails
+/// Fixates every gaze of the grid (vertical-major order; the gazes side by side on the
+/// current rayon pool, [`per_gaze`]). A gaze whose fixation fails
 /// (for example the SO tendon sliding out of its proximal strand at an extreme gaze) is
 /// kept as a failed point with the error as its status; the others still run.
 ///
 /// # Errors
-/// As [`Workspace::new`].
+/// As [`Workspace::new`](crate::workspace::Workspace::new).
 pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<MapPoint>> {
-    let mut ws = Workspace::new(model)?;
     let start = State::primary(model);
-    let mut out = Vec::with_capacity(maps.grid.h_deg.len() * maps.grid.v_deg.len());
-    for (h, v) in maps.grid.gazes() {
+    let gazes: Vec<(f64, f64)> = maps.grid.gazes().collect();
+    per_gaze(model, &gazes, |ws, (h, v)| {
         // a gaze the plant cannot reach is recorded as failed, with its reason
         let fixed = fixate(
             model,
-            &mut ws,
+            ws,
             &def.innervation,
             &start,
             (h, v),
             maps.settle_s,
             &[None; 6],
         );
-        out.push(match fixed {
+        match fixed {
             Ok(f) => MapPoint {
                 h_deg: h,
                 v_deg: v,
@@ -75,9 +74,8 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
                 speed_deg_s: f64::NAN,
                 status: format!("failed: {e}"),
             },
-        });
-    }
-    Ok(out)
+        }
+    })
 }
 
 /// The tidy `maps.csv` table.

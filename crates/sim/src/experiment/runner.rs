@@ -3,7 +3,8 @@
 //!
 //! `metrics.json` always holds `experiment`, `kind`, `model`, `data`, `data_status`
 //! (MODELLED / DIGITISED / ... from the data file, or `none`), `dt_s`, `wall_time_s`,
-//! `code_version`, `date` and `file_hashes` (experiment, model, data), then the kind's own keys (issue #5):
+//! `code_version`, `date` and `file_hashes` (experiment, model, data) (`sim run` adds the
+//! `threads` it ran the grid gazes on), then the kind's own keys (issue #5):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
 //!   `max_tracking_error_deg` (tables: `stretch.csv`);
 //! - saccade: `amplitude_deg`, `position_rmse_deg`, `velocity_rmse_deg_s`,

@@ -17,7 +17,7 @@
 
 use crate::error::Result;
 use crate::experiment::{ExperimentDef, SopDef};
-use crate::fixation::{fixate, off_gaze};
+use crate::fixation::{fixate, off_gaze, per_gaze};
 use crate::frame::to_fick;
 use crate::model::Model;
 use crate::state::State;
@@ -85,15 +85,15 @@ fn one(
     ))
 }
 
-/// Runs the palsy experiment on every grid gaze (vertical-major order).
+/// Runs the palsy experiment on every grid gaze (vertical-major order; the gazes side
+/// by side on the current rayon pool, [`per_gaze`]).
 ///
 /// # Errors
 /// As [`Workspace::new`]; failures at a gaze are recorded in its status.
 pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPoint>> {
-    let mut ws = Workspace::new(model)?;
-    let mut out = Vec::new();
-    for (h, v) in sop.grid.gazes() {
-        out.push(match one(model, &mut ws, def, sop, (h, v)) {
+    let gazes: Vec<(f64, f64)> = sop.grid.gazes().collect();
+    per_gaze(model, &gazes, |ws, (h, v)| {
+        match one(model, ws, def, sop, (h, v)) {
             Ok((dev, err, speed, settled)) => SopPoint {
                 h_deg: h,
                 v_deg: v,
@@ -122,9 +122,8 @@ pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPo
                 palsy_s: f64::NAN,
                 status: format!("failed: {e}"),
             },
-        });
-    }
-    Ok(out)
+        }
+    })
 }
 
 /// The tidy `sop.csv` table.
