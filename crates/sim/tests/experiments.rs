@@ -580,13 +580,16 @@ fn a_run_uses_the_data_it_is_given() {
 /// few gazes of their shipped grids, in the grids' order).
 #[test]
 fn grid_experiments_do_not_depend_on_the_thread_count() {
-    let on = |threads: usize, f: &(dyn Fn() + Sync)| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap()
-            .install(f)
-    };
+    // `f` on one thread and on three
+    fn on_1_and_3<T: Send>(f: impl Fn() -> T + Sync + Send) -> [T; 2] {
+        [1, 3].map(|t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+                .install(&f)
+        })
+    }
     let mut def = load("innervation_maps.toml");
     let ExperimentKind::InnervationMaps(m) = &mut def.experiment else {
         panic!("not innervation maps")
@@ -595,20 +598,11 @@ fn grid_experiments_do_not_depend_on_the_thread_count() {
     m.grid.v_deg = vec![-10.0, 5.0];
     let m = m.clone();
     let model = runner::compile_model(&def).unwrap();
-    let runs: Vec<Vec<maps::MapPoint>> = [1, 3]
-        .iter()
-        .map(|&t| {
-            let out = std::sync::Mutex::new(Vec::new());
-            on(t, &|| {
-                *out.lock().unwrap() = maps::run(&model, &def, &m).unwrap()
-            });
-            out.into_inner().unwrap()
-        })
-        .collect();
-    assert_eq!(runs[0].len(), 6);
-    assert!(runs[0].iter().all(|p| p.status == "ok"), "{:?}", runs[0]);
-    assert_eq!(runs[0], runs[1]);
-    assert_eq!((runs[0][1].h_deg, runs[0][1].v_deg), (0.0, -10.0));
+    let [one, three] = on_1_and_3(|| maps::run(&model, &def, &m).unwrap());
+    assert_eq!(one.len(), 6);
+    assert!(one.iter().all(|p| p.status == "ok"), "{one:?}");
+    assert_eq!(one, three);
+    assert_eq!((one[1].h_deg, one[1].v_deg), (0.0, -10.0));
 
     let mut def = load("sop.toml");
     let ExperimentKind::Sop(s) = &mut def.experiment else {
@@ -618,17 +612,8 @@ fn grid_experiments_do_not_depend_on_the_thread_count() {
     s.grid.v_deg = vec![0.0, 20.0];
     let s = s.clone();
     let model = runner::compile_model(&def).unwrap();
-    let runs: Vec<Vec<sop::SopPoint>> = [1, 3]
-        .iter()
-        .map(|&t| {
-            let out = std::sync::Mutex::new(Vec::new());
-            on(t, &|| {
-                *out.lock().unwrap() = sop::run(&model, &def, &s).unwrap()
-            });
-            out.into_inner().unwrap()
-        })
-        .collect();
-    assert_eq!(runs[0].len(), 4);
-    assert!(runs[0].iter().all(|p| p.status == "ok"), "{:?}", runs[0]);
-    assert_eq!(runs[0], runs[1]);
+    let [one, three] = on_1_and_3(|| sop::run(&model, &def, &s).unwrap());
+    assert_eq!(one.len(), 4);
+    assert!(one.iter().all(|p| p.status == "ok"), "{one:?}");
+    assert_eq!(one, three);
 }
