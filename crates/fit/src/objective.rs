@@ -360,17 +360,25 @@ impl Objective {
                             gaze: (desired.h_deg[0], desired.v_deg[0]),
                             settle_s: s.settle_s,
                         };
-                        let fix = match starts.iter().find(|(k, _)| *k == key) {
-                            Some((_, f)) => f.clone(),
+                        let mut ws = Workspace::new(&model)?;
+                        let i = match starts.iter().position(|(k, _)| *k == key) {
+                            Some(i) => i,
                             None => {
-                                let f = saccade::start_fixation(&model, def, s, desired)?;
-                                starts.push((key, f.clone()));
-                                f
+                                let f = saccade::start_fixation(&model, &mut ws, def, s, desired)?;
+                                starts.push((key, f));
+                                starts.len() - 1
                             }
                         };
-                        let res =
-                            saccade::run_from_fixation(&model, def, s, desired.clone(), &fix)?
-                                .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
+                        let fix = &starts[i].1;
+                        let res = saccade::run_from_fixation(
+                            &model,
+                            &mut ws,
+                            def,
+                            s,
+                            desired.clone(),
+                            fix,
+                        )?
+                        .residuals(n.position_scale_deg, n.velocity_scale_deg_s);
                         res.chunks(2).step_by(stride).flatten().copied().collect()
                     }
                     Part::Coupling(def) => {

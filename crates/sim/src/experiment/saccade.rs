@@ -455,29 +455,30 @@ pub fn run_with_desired(
     s: &SaccadeDef,
     desired: DesiredTrace,
 ) -> Result<SaccadeResult> {
-    let fix = start_fixation(model, def, s, &desired)?;
-    run_from_fixation(model, def, s, desired, &fix)
+    let mut ws = Workspace::new(model)?;
+    let fix = start_fixation(model, &mut ws, def, s, &desired)?;
+    run_from_fixation(model, &mut ws, def, s, desired, &fix)
 }
 
 /// The fixation a saccade run starts from: the first gaze of `desired` held from
 /// primary position for `s.settle_s` with the experiment's innervation settings. It
 /// depends on nothing else of the experiment, so runs that share the model, those
 /// settings, the start gaze and the settling time can share it (the fitter's three
-/// saccades start at the same gaze: `fit` objective.rs).
+/// saccades start at the same gaze: `fit` objective.rs). `ws` is `model`'s.
 ///
 /// # Errors
 /// [`SimError`] from the fixation, or a start it does not reach within
 /// [`crate::fixation::AT_GAZE_TOLERANCE_DEG`].
 pub fn start_fixation(
     model: &Model,
+    ws: &mut Workspace,
     def: &ExperimentDef,
     s: &SaccadeDef,
     desired: &DesiredTrace,
 ) -> Result<Fixation> {
-    let mut ws = Workspace::new(model)?;
     fixate(
         model,
-        &mut ws,
+        ws,
         &def.innervation,
         &State::primary(model),
         (desired.h_deg[0], desired.v_deg[0]),
@@ -493,18 +494,19 @@ pub fn start_fixation(
 
 /// The saccade experiment from `fix`, its [`start_fixation`]: (1) the QP tracks
 /// `desired`, (2) the firing rate is scaled to the computed innervation, (3) the run
-/// is repeated with the prescribed muscle driven by it.
+/// is repeated with the prescribed muscle driven by it. `ws` is `model`'s (the one that
+/// fixated or another: the run does not depend on what it ran before).
 ///
 /// # Errors
 /// [`SimError`] from a step or the FR scaling.
 pub fn run_from_fixation(
     model: &Model,
+    ws: &mut Workspace,
     def: &ExperimentDef,
     s: &SaccadeDef,
     desired: DesiredTrace,
     fix: &Fixation,
 ) -> Result<SaccadeResult> {
-    let mut ws = Workspace::new(model)?;
     let (t_first, t_last) = desired.span();
     let n_steps = steps_for(model, t_last - t_first);
     let h = model.opt.h;
@@ -514,7 +516,7 @@ pub fn run_from_fixation(
         h,
         prescribed: None,
     };
-    let qp = pass(model, &mut ws, def, &fix.state, &plan, n_steps)?;
+    let qp = pass(model, ws, def, &fix.state, &plan, n_steps)?;
 
     let abn = AbnModel::new(s.fr_b, s.fr_k, s.fr_r)?;
     let fr: Vec<f64> = qp
@@ -540,7 +542,7 @@ pub fn run_from_fixation(
         .map(|a| a.clamp(0.0, 1.0))
         .collect::<Vec<_>>();
     plan.prescribed = Some((s.prescribed, &fr_scaled));
-    let driven = pass(model, &mut ws, def, &fix.state, &plan, n_steps)?;
+    let driven = pass(model, ws, def, &fix.state, &plan, n_steps)?;
     Ok(SaccadeResult {
         desired,
         qp,
