@@ -60,6 +60,22 @@
 //!   products run four rows side by side. 272k instructions per factorisation, and the
 //!   solves' strided reads, each with its bounds check, took the multi-right-hand-side
 //!   sweep from 73k to 93k and the single one from 34k to 57k (step: 791k).
+//!
+//! Measured and not kept (2026-12-24): each supernode's unit triangle stored as its
+//! inverse X = L₁₁⁻¹, so that the triangular solves of the factorisation's rows below a
+//! supernode and of both sweeps become products with X, whose rows are independent (no
+//! chain of dependent substitutions). A row inside the supernode then also forms its row
+//! of X, X(c, u) = −(l_u + Σ_{u<t<c} l_t·X(t, u)): about Σ w³/6 ≈ 5k more multiply–adds
+//! per factorisation. The same solutions to rounding (the `kkt.rs` tests passed). On the
+//! bench's settled hold (minimum over 200 batches of 50 calls, two binaries alternating,
+//! three runs each): single solve 3.90–3.94 → 2.91–3.02 µs, four-lane pass 7.54–7.93 →
+//! 6.30–6.58 µs, but factorisation 14.3–14.8 → 17.5–18.8 µs, so the innervation step
+//! (one of each) about 1.3 µs slower. The factorisation is bound by its instruction
+//! count, not by the substitutions' latency: callgrind counts about 194k instructions
+//! per factorisation for its 22.2k multiply–adds, 29k of them scattering A's rows into
+//! the work vector (about nine per entry, two of them bounds checks) and about 34k
+//! slice indexing and bounds checks elsewhere, which safe Rust keeps for indices read
+//! from the plan (the workspace forbids `unsafe`).
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll
