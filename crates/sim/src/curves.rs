@@ -375,7 +375,7 @@ impl FlScaling {
 ///
 /// - Lengthening, V ≥ 0 (paper, exactly as published for b = 0.18, a = 0.5):
 ///   fv = 2 − (b + a·V)/(V + b); fv(0) = 1, fv → 2 − a = 1.5 as V → ∞.
-/// - Shortening, V < 0, s = −V: **ESTIMATED placeholder** (`force_length.md` §2): the paper
+/// - Shortening, V < 0, s = −V: **ESTIMATED placeholder** (`datasets/curves/force_length.md` §2): the paper
 ///   uses Robinson (1981), which is not public. Hill hyperbola with the same constants,
 ///   fv = (b − a·s)/(s + b), clamped at 0 for s ≥ b/a (= 0.36 m/s by default).
 ///

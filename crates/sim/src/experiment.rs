@@ -53,7 +53,7 @@ pub struct InnervationSettings {
     pub activation_time_constant_s: Option<f64>,
     /// Deactivation time constant τ_d \[s\], or none: a muscle can then be switched off
     /// within one step, as in the paper (an antagonist drops to zero at saccade onset,
-    /// Fig. 9). The shipped experiments leave it out; the UPAT model uses 5 ms.
+    /// Fig. 8(c)). The shipped experiments leave it out; the UPAT model uses 5 ms.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub deactivation_time_constant_s: Option<f64>,
 }

@@ -1292,7 +1292,7 @@ mod tests {
     }
 
     /// Primary-position pulling directions have the textbook signs and match the
-    /// reference dossier (notes-model-parameters.md §3.3, S1a) to ±0.05; the IO runs
+    /// reference dossier (`datasets/orbit/notes-model-parameters.md` §3.3, S1a) to ±0.05; the IO runs
     /// without its pulley (Wei 2010), so it is compared to the origin-based axis ±0.1.
     #[test]
     fn pulling_directions_have_textbook_signs() {
