@@ -69,6 +69,18 @@ fn maps_runner_writes_its_table_and_metrics() {
     ] {
         assert!(m.get(key).is_some(), "metrics.json lacks {key}");
     }
+    // no comparison data, but the MODELLED force–length curves are an input: named,
+    // with their rows' status, and hashed with the other inputs
+    assert_eq!(m["data_status"], "none", "{m}");
+    assert_eq!(m["curves_status"], "MODELLED", "{m}");
+    let curves = m["curves"].as_str().unwrap();
+    assert!(curves.ends_with("force_length.csv"), "{curves}");
+    assert!(
+        m["file_hashes"][curves]
+            .as_str()
+            .is_some_and(|h| h.starts_with("fnv1a64:")),
+        "{m}"
+    );
     // the gazes ran side by side on the default 2 threads; one thread writes the same
     // table, and 0 threads is refused by name
     assert_eq!(m["threads"], 2, "{m}");

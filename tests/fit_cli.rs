@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use fit::params::{Param, ParamConfig, Transform, apply};
+use fit::params::{Param, ParamConfig, Transform, apply, mark_fitted};
 use sim::experiment::{ExperimentDef, ExperimentKind, pursuit};
 use sim::model::Model;
 use sim::spec::ModelSpec;
@@ -276,7 +276,9 @@ fn twin_experiment_recovers_theta_within_its_interval() {
     // result.json lists the predicted folders, which the report draws
     assert_eq!(r["predicted_experiments"], serde_json::json!(["pursuit"]));
     // model.toml is the fitted model: the base with result.json's θ applied, its curves
-    // file found from the run directory, and it says it is fitted
+    // file found from the run directory, and it says it is fitted, against what data of
+    // which status, and which of its values the fit set (their source FITTED, the base
+    // model's kept after `base:`)
     let base = ModelSpec::load(&root().join("datasets/orbit/human_right.toml")).unwrap();
     let params: Vec<Param> = param_configs()
         .iter()
@@ -285,7 +287,39 @@ fn twin_experiment_recovers_theta_within_its_interval() {
     let mut want = apply(&params, &thetas(&r), &base).unwrap();
     let text = std::fs::read_to_string(out.join("model.toml")).unwrap();
     assert!(text.starts_with("# FITTED model"), "{}", &text[..80]);
+    assert!(
+        text.contains("# Fitted against: ")
+            && text.contains("stretch.csv (MODELLED)")
+            && text.contains("force_length.csv (MODELLED)")
+            && text.contains("not facts about eyes"),
+        "{text}"
+    );
     let mut got = ModelSpec::load(&out.join("model.toml")).unwrap();
+    let how = "`fit --target pursuit` against MODELLED data";
+    assert_eq!(
+        got.force_model.fl_passive_force_scale.source,
+        format!(
+            "FITTED; fl_passive_force_scale by {how} (start 1); base: {}",
+            base.force_model.fl_passive_force_scale.source
+        )
+    );
+    let pulley = |s: &ModelSpec| {
+        s.muscle
+            .get(sim::spec::MuscleName::LR)
+            .pulley_mm
+            .clone()
+            .unwrap()
+    };
+    assert!(
+        pulley(&got)
+            .source
+            .starts_with("FITTED; pulley_ap_offset.LR by ")
+            && pulley(&got)
+                .source
+                .ends_with(&format!("; base: {}", pulley(&base).source))
+    );
+    assert!(got.sources.contains_key("FITTED"));
+    mark_fitted(&params, &mut want, how);
     assert_eq!(
         std::fs::read(got.curves_path()).unwrap(),
         std::fs::read(base.curves_path()).unwrap()

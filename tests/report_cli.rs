@@ -92,7 +92,9 @@ fn check_report(dir: &Path) -> String {
 }
 
 /// The four experiment kinds render with their figure, their metric table beside the
-/// paper's values, and a MODELLED banner exactly where the data are MODELLED.
+/// paper's values, a MODELLED data banner exactly where the data are MODELLED, and the
+/// MODELLED force–length curves said in every section, in its provenance table, and
+/// under and after every figure.
 #[test]
 fn experiment_reports_have_valid_figures_tables_and_banners() {
     let dir = scratch("exp");
@@ -120,7 +122,30 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
         let (ok, log) = report(&out);
         assert!(ok, "{name}: {log}");
         let html = check_report(&out);
-        let banner = html.contains("class=\"banner\"");
+        let banner = html.contains("class=\"banner\">MODELLED data:");
+        assert!(
+            html.contains("class=\"banner\">MODELLED input: the model's force–length curves")
+                && html.contains("curves status</th><td>MODELLED"),
+            "{name}: {html}"
+        );
+        let figs: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join("report/figures.json")).unwrap(),
+        )
+        .unwrap();
+        for f in figs.as_array().unwrap() {
+            let svg = std::fs::read_to_string(out.join("report").join(f["svg"].as_str().unwrap()))
+                .unwrap();
+            let stamp = if banner {
+                "Inputs: data MODELLED; force–length curves MODELLED"
+            } else {
+                "Inputs: force–length curves MODELLED"
+            };
+            assert!(svg.contains(stamp), "{name}: {} lacks {stamp:?}", f["svg"]);
+            assert!(
+                html.contains(&format!("{stamp} (MODELLED:")),
+                "{name}: caption"
+            );
+        }
         match name {
             "pursuit" => {
                 assert!(banner);
@@ -345,6 +370,23 @@ fn fit_report_renders_and_survives_a_missing_file() {
     }
     assert!(html.contains("fnv1a64:"), "provenance hashes");
     assert!(html.contains("model overrides</th><td>none"));
+    // the coupling target has no data file; its MODELLED curves are said, on the page
+    // and in every figure
+    assert!(
+        html.contains("force–length curves status</th><td>MODELLED")
+            && html.contains("class=\"banner\">MODELLED input:")
+            && !html.contains("class=\"banner\">MODELLED data:"),
+        "{html}"
+    );
+    for f in [
+        "fit_cost",
+        "fit_correlation",
+        "fit_parameters",
+        "fit_residuals",
+    ] {
+        let svg = std::fs::read_to_string(out.join("report").join(format!("{f}.svg"))).unwrap();
+        assert!(svg.contains("Inputs: force–length curves MODELLED"), "{f}");
+    }
     // the coupling target has no experiment curves: said, and not as a failure (it
     // was listed under "Not drawn" as "predicted has no experiment folders")
     assert!(html.contains("simulates no experiment"), "{html}");

@@ -238,6 +238,12 @@ impl Objective {
             .unwrap_or(self.base.ir_io_coupling.io_over_ir_ap_shift.value)
     }
 
+    /// Where the force–length curves every evaluation uses were read from, and the
+    /// status of their rows (MODELLED as shipped).
+    pub fn curves_source(&self) -> Option<&sim::curves::CurvesSource> {
+        self.curves.source.as_ref()
+    }
+
     /// Start point in internal coordinates.
     pub fn x0(&self) -> Vec<f64> {
         self.params

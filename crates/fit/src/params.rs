@@ -387,6 +387,53 @@ impl Param {
     }
 }
 
+/// The `[sources]` key of a value a fit set ([`mark_fitted`]), and what it means.
+pub const FITTED_SOURCE: (&str, &str) = (
+    "FITTED",
+    "a value set by `fit` (this file's header names the fit, its data and their status); \
+     after ';' the parameter, the fit, its start value and the base model's source",
+);
+
+/// Marks the fields θ set in `spec` as fitted, so that the written model does not pass
+/// a fitted value off as the base model's sourced one: each field's `source` becomes
+/// `FITTED; <parameter> by <how> (start <start value>); base: <its source>` (a field that
+/// two parameters set, a pulley axis's azimuth and elevation, names both, each with its
+/// start value), and
+/// [`FITTED_SOURCE`] joins the spec's `[sources]`. The muscles' `factors` carry no source;
+/// the file's header lists them with every other fitted value.
+pub fn mark_fitted(params: &[Param], spec: &mut ModelSpec, how: &str) {
+    spec.sources
+        .insert(FITTED_SOURCE.0.into(), FITTED_SOURCE.1.into());
+    for p in params {
+        let source = match p.slot {
+            Slot::Scalar(f) => Some(&mut f(spec).source),
+            Slot::MuscleFactor(..) => None,
+            Slot::PulleyOffset(m) => spec
+                .muscle
+                .get_mut(m)
+                .pulley_mm
+                .as_mut()
+                .map(|v| &mut v.source),
+            Slot::PulleyAzimuth(m) | Slot::PulleyElevation(m) => spec
+                .muscle
+                .get_mut(m)
+                .pulley_axis
+                .as_mut()
+                .map(|v| &mut v.source),
+        };
+        if let Some(source) = source {
+            let prefix = format!("{}; ", FITTED_SOURCE.0);
+            *source = match source.strip_prefix(&prefix) {
+                Some(rest) => format!("{prefix}{} (start {}) and {rest}", p.name, p.default),
+                None => format!(
+                    "{prefix}{} by {how} (start {}); base: {source}",
+                    p.name, p.default
+                ),
+            };
+        }
+    }
+}
+
 /// Applies θ (one value per parameter, in order) to a copy of `base`, validates it and
 /// returns it. This is the only place a fit changes a model.
 ///

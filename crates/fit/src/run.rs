@@ -898,15 +898,63 @@ pub struct FitOutcome {
     pub result: Value,
 }
 
-/// The header of a run's `model.toml`: which fit wrote it, from which base model, and
-/// each fitted parameter's value with its start value.
+/// The distinct statuses of a fit's data files, joined by `/` (`no` without data).
+fn fitted_data_status(probe: &Objective) -> String {
+    let mut distinct: Vec<String> = Vec::new();
+    for s in data_files(probe).into_iter().filter_map(|(_, s)| s) {
+        if !distinct.contains(&s) {
+            distinct.push(s);
+        }
+    }
+    if distinct.is_empty() {
+        "no".into()
+    } else {
+        distinct.join("/")
+    }
+}
+
+/// What a fit was fitted against: each data file with its status, and the force–length
+/// curves with theirs (for the headers of `model.toml` and `residuals.csv`).
+fn fitted_against(probe: &Objective) -> String {
+    let mut parts: Vec<String> = data_files(probe)
+        .into_iter()
+        .filter_map(|(p, s)| s.map(|s| format!("{} ({s})", p.display())))
+        .collect();
+    if parts.is_empty() {
+        parts.push(
+            "no data file (the target's reference values are in its config and the model)".into(),
+        );
+    }
+    if let Some(c) = probe.curves_source() {
+        parts.push(format!(
+            "force-length curves {} ({})",
+            c.path.display(),
+            c.status
+        ));
+    }
+    let mut text = parts.join("; ");
+    if text.contains("MODELLED") {
+        text.push_str(
+            "; MODELLED inputs are stand-ins from stated formulas or a published model, not \
+             measurements, so the fitted values show the machinery working, not facts about eyes",
+        );
+    }
+    text
+}
+
+/// The header of a run's `model.toml`: which fit wrote it, from which base model,
+/// against which data (with their status), and each fitted parameter's value with its
+/// start value.
 fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
     let mut text = format!(
         "FITTED model, written by `fit --target {target}` ({}): the base model {}\n\
          with the config's model overrides and these fitted values (start value in brackets);\n\
-         every other number, and every `source`, is the base model's",
+         every other number is the base model's. A fitted field's `source` is FITTED (the\n\
+         base model's source after `base:`).\n\
+         Fitted against: {}",
         env!("CARGO_PKG_VERSION"),
-        probe.base.path.display()
+        probe.base.path.display(),
+        fitted_against(probe)
     );
     for (p, v) in probe.params.iter().zip(probe.theta(x)) {
         text.push_str(&format!(
@@ -1174,6 +1222,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         "solver": config.solver,
         "file_hashes": hashes,
         "data_status": status,
+        "curves_status": probe.curves_source().map_or("none", |c| c.status.as_str()),
         "code_version": env!("CARGO_PKG_VERSION"),
         "threads": opts.threads,
         "starts": opts.starts,
@@ -1258,7 +1307,16 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
 
     // predicted curves at the optimum
     // (simulated on the fitted model: its metrics say so, with θ and the model overrides)
-    let spec = probe.spec_at(&best.x)?;
+    let mut spec = probe.spec_at(&best.x)?;
+    crate::params::mark_fitted(
+        &probe.params,
+        &mut spec,
+        &format!(
+            "`fit --target {}` against {} data",
+            config.target.as_str(),
+            fitted_data_status(&probe)
+        ),
+    );
     let model_path = opts.out.join("model.toml");
     let header = fitted_model_header(&probe, &best.x, config.target.as_str());
     write_atomic(
@@ -1298,6 +1356,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
     let mut res = sim::table::CsvText::new(
         &[
             "residuals r_i of the best start at the optimum (normalised: by the data SD, or by the stated scales)",
+            &format!("fitted against: {}", fitted_against(&probe)),
         ],
         &["index", "part", "residual"],
     );

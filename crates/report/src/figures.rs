@@ -62,16 +62,45 @@ pub struct Figure {
     pub caption: String,
 }
 
-/// Draws `draw` into `<dir>/<stem>.png` and `<dir>/<stem>.svg`.
+/// Height of the strip under a figure that carries its inputs' statuses \[px\].
+const STAMP_PX: u32 = 22;
+
+/// `draw` on `area`, with `stamp` (the inputs' statuses, e.g. MODELLED) written in a strip
+/// along the bottom when there is one, so that the image says it wherever it is shown.
+fn stamped<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    stamp: &str,
+    draw: impl Fn(&DrawingArea<DB, Shift>) -> Result<()>,
+) -> Result<()> {
+    if stamp.is_empty() {
+        return draw(area);
+    }
+    let height = area.dim_in_pixel().1;
+    let (body, strip) = area.split_vertically(height.saturating_sub(STAMP_PX));
+    strip
+        .draw_text(stamp, &(FONT, 12).into_font().color(&INK), (8, 4))
+        .map_err(err)?;
+    draw(&body)
+}
+
+/// Draws `draw` into `<dir>/<stem>.png` and `<dir>/<stem>.svg`, with `stamp` (the
+/// statuses of the data and curves behind it, or empty) under the plot and at the end
+/// of the caption.
 fn both(
     dir: &Path,
     stem: &str,
     size: (u32, u32),
     caption: String,
+    stamp: &str,
     draw_png: impl Fn(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
     draw_svg: impl Fn(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<()>,
 ) -> Result<Figure> {
     register_font();
+    let caption = if stamp.is_empty() {
+        caption
+    } else {
+        format!("{caption} {stamp}.")
+    };
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
     // draw to temporary names, then rename: no half-written figure is left behind
@@ -82,13 +111,13 @@ fn both(
     {
         let area = BitMapBackend::new(&png_tmp, size).into_drawing_area();
         area.fill(&WHITE).map_err(err)?;
-        draw_png(&area)?;
+        stamped(&area, stamp, &draw_png)?;
         area.present().map_err(err)?;
     }
     {
         let area = SVGBackend::new(&svg_tmp, size).into_drawing_area();
         area.fill(&WHITE).map_err(err)?;
-        draw_svg(&area)?;
+        stamped(&area, stamp, &draw_svg)?;
         area.present().map_err(err)?;
     }
     std::fs::rename(&png_tmp, &png)?;
@@ -102,8 +131,8 @@ fn both(
 
 /// Calls `both` with one generic drawing function.
 macro_rules! figure {
-    ($dir:expr, $stem:expr, $size:expr, $caption:expr, $f:expr) => {
-        both($dir, $stem, $size, $caption, |a| $f(a), |a| $f(a))
+    ($dir:expr, $stem:expr, $size:expr, $caption:expr, $stamp:expr, $f:expr) => {
+        both($dir, $stem, $size, $caption, $stamp, |a| $f(a), |a| $f(a))
     };
 }
 
@@ -161,7 +190,7 @@ fn panel<'a, DB: DrawingBackend>(
 
 /// Pursuit strain (paper Fig. 7): LR and MR × anterior/middle/posterior, simulated
 /// stretch vs time over the data's mean ± SD band.
-pub fn pursuit(dir: &Path, stem: &str, table: &Frame, status: &str) -> Result<Figure> {
+pub fn pursuit(dir: &Path, stem: &str, stamp: &str, table: &Frame, status: &str) -> Result<Figure> {
     let muscle = table.strs("muscle")?;
     let segment = table.strs("segment")?;
     let t = table.f64s("t_s")?;
@@ -178,6 +207,7 @@ pub fn pursuit(dir: &Path, stem: &str, table: &Frame, status: &str) -> Result<Fi
         format!(
             "Pursuit strain (cf. Wei 2010 Fig. 7): simulated stretch ratio relative to frame 1 over the data band; data status {status}."
         ),
+        stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let panels = root.split_evenly((2, 3));
             for (k, area) in panels.iter().enumerate() {
@@ -259,7 +289,14 @@ type Line<'a> = (&'a str, &'a Vec<f64>, RGBColor, u32);
 
 /// Saccade (paper Figs. 8–10): position and velocity, desired vs simulated; LR and MR
 /// activations with the scaled firing rate; torsion.
-pub fn saccade(dir: &Path, stem: &str, table: &Frame, title: &str, status: &str) -> Result<Figure> {
+pub fn saccade(
+    dir: &Path,
+    stem: &str,
+    stamp: &str,
+    table: &Frame,
+    title: &str,
+    status: &str,
+) -> Result<Figure> {
     let t: Vec<f64> = table.f64s("t_s")?.iter().map(|t| t * 1e3).collect();
     let series = |c: &str| table.f64s(c);
     let (h_des, h_sim) = (series("h_desired_deg")?, series("h_sim_deg")?);
@@ -311,6 +348,7 @@ pub fn saccade(dir: &Path, stem: &str, table: &Frame, title: &str, status: &str)
         format!(
             "{title} (cf. Wei 2010 Figs. 8-10): desired trace status {status}; run 2 drives LR with the scaled firing rate."
         ),
+        stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let areas = root.split_evenly((2, 2));
             for (area, (name, unit, lines)) in areas.iter().zip(&panels) {
@@ -357,7 +395,7 @@ pub fn saccade(dir: &Path, stem: &str, table: &Frame, title: &str, status: &str)
 }
 
 /// Iso-innervation contours of LR and MR over the gaze grid (paper Fig. 5).
-pub fn maps(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
+pub fn maps(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure> {
     let h = table.f64s("h_deg")?;
     let v = table.f64s("v_deg")?;
     let xs = distinct_sorted(&h);
@@ -396,6 +434,7 @@ pub fn maps(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
         stem,
         (1200, 560),
         "Innervation maps (cf. Wei 2010 Fig. 5): iso-activation lines of LR and MR over the gaze grid (Listing's law); large red circles are gazes the plant could not fixate, or ended more than 0.2 deg from (status in maps.csv), left out of the iso-lines.".to_string(),
+        stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let areas = root.split_evenly((1, 2));
             for (area, (name, z, colour)) in areas.iter().zip([("LR", &lr, VERMILLION), ("MR", &mr, BLUE)])
@@ -444,7 +483,7 @@ pub fn maps(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
 
 /// SOP deviations (paper Fig. 11): at each grid gaze a cross displaced by the deviation
 /// (to scale) and tilted by the torsional deviation.
-pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
+pub fn sop(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure> {
     let h = table.f64s("h_deg")?;
     let v = table.f64s("v_deg")?;
     let dh = table.f64s("dev_h_deg")?;
@@ -456,6 +495,7 @@ pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
         stem,
         (900, 820),
         "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (counter-clockwise = extorsion, right eye). A red cross marked \"not at rest\" is where the eye had not come to rest by the run's max_settle_s (left out of the metrics).".to_string(),
+        stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (x0, x1) = finite_range(h.iter().copied().chain(h.iter().zip(&dh).map(|(a, b)| a + b)), 0.12);
             let (y0, y1) = finite_range(v.iter().copied().chain(v.iter().zip(&dv).map(|(a, b)| a + b)), 0.12);
@@ -498,7 +538,7 @@ pub fn sop(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
 }
 
 /// Fit convergence: cost vs iteration (log scale), one line per start.
-pub fn fit_cost(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
+pub fn fit_cost(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Figure> {
     let start = trace.f64s("start")?;
     let it = trace.f64s("iteration")?;
     let cost = trace.f64s("cost")?;
@@ -510,6 +550,7 @@ pub fn fit_cost(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
         stem,
         (900, 560),
         "Cost after each iteration (filled = step accepted, open = rejected).".to_string(),
+        stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (c0, c1) = finite_range(cost.iter().copied().filter(|c| *c > 0.0), 0.0);
             let (c0, c1) = (c0.max(1e-12) * 0.8, c1 * 1.25);
@@ -571,7 +612,7 @@ pub fn fit_cost(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
 
 /// Parameter trajectories: each `theta.<name>` column of a fit trace against the
 /// iteration, one panel per parameter, one line per start.
-pub fn fit_params(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
+pub fn fit_params(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Figure> {
     let names: Vec<String> = trace
         .columns()
         .into_iter()
@@ -595,6 +636,7 @@ pub fn fit_params(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
         stem,
         (1200, 300 * rows as u32),
         "Parameter values after each iteration (one line per start).".to_string(),
+        stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let areas = root.split_evenly((rows, cols));
             for (k, (name, ys)) in names.iter().zip(&values).enumerate() {
@@ -628,7 +670,7 @@ pub fn fit_params(dir: &Path, stem: &str, trace: &Frame) -> Result<Figure> {
 
 /// Residuals at the optimum against their index, coloured by part, with the ±1 and ±2
 /// bands of SD-normalised residuals.
-pub fn fit_residuals(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
+pub fn fit_residuals(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure> {
     let idx = table.f64s("index")?;
     let r = table.f64s("residual")?;
     let part = table.strs("part")?;
@@ -640,6 +682,7 @@ pub fn fit_residuals(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
         stem,
         (1200, 460),
         "Normalised residuals at the optimum (simulated − data, over the data SD or the stated scale), by part; grey lines at ±1 and ±2.".to_string(),
+        stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (x0, x1) = finite_range(idx.iter().copied(), 0.02);
             let (y0, y1) = finite_range(r.iter().copied().chain([-2.5, 2.5]), 0.05);
@@ -686,7 +729,13 @@ pub fn fit_residuals(dir: &Path, stem: &str, table: &Frame) -> Result<Figure> {
 
 /// The parameter correlation matrix as a heat map (blue −1 … white 0 … vermillion +1);
 /// rows carry the names, columns their numbers.
-pub fn correlation(dir: &Path, stem: &str, names: &[String], corr: &[Vec<f64>]) -> Result<Figure> {
+pub fn correlation(
+    dir: &Path,
+    stem: &str,
+    stamp: &str,
+    names: &[String],
+    corr: &[Vec<f64>],
+) -> Result<Figure> {
     let n = names.len();
     let colour = |c: f64| -> RGBColor {
         if !c.is_finite() {
@@ -705,6 +754,7 @@ pub fn correlation(dir: &Path, stem: &str, names: &[String], corr: &[Vec<f64>]) 
         stem,
         (900, 820),
         "Correlation of the fitted parameters from (JᵀJ)⁻¹ at the optimum; grey = not identifiable (zero standard error). Column k is the parameter of row k.".to_string(),
+        stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let nf = n.max(1) as f64;
             let mut chart = ChartBuilder::on(root)

@@ -100,6 +100,27 @@ struct Page {
     problems: Vec<String>,
     out: PathBuf,
     paper: Option<Paper>,
+    /// The statuses of the current section's inputs, written under each of its figures
+    /// and after their captions ([`stamp`]).
+    stamp: String,
+}
+
+/// One line naming the statuses of a section's inputs, for its figures: the comparison
+/// data (`none`: no data) and the force–length curves; empty if neither is known.
+fn stamp(data: &str, curves: &str) -> String {
+    let parts: Vec<String> = [("data", data), ("force–length curves", curves)]
+        .into_iter()
+        .filter(|(_, s)| !s.is_empty() && *s != "none")
+        .map(|(what, s)| format!("{what} {s}"))
+        .collect();
+    if parts.is_empty() {
+        return String::new();
+    }
+    let mut line = format!("Inputs: {}", parts.join("; "));
+    if is_modelled(&line) {
+        line.push_str(" (MODELLED: from stated formulas or a published model, not measurements)");
+    }
+    line
 }
 
 /// How many failed gazes a maps section lists by name.
@@ -141,6 +162,15 @@ impl Page {
         if is_modelled(status) {
             self.html.push_str(
                 "<div class=\"banner\">MODELLED data: the comparison data of this section are a stand-in generated from stated formulas (see the data folder's README), not measurements. Agreement with them says nothing about real eyes.</div>\n",
+            );
+        }
+    }
+
+    /// The banner of a model input that is MODELLED: the force–length curves.
+    fn curves_banner(&mut self, curves_status: &str) {
+        if is_modelled(curves_status) {
+            self.html.push_str(
+                "<div class=\"banner\">MODELLED input: the model's force–length curves are a published parametric model's output (the UPAT OpenSim eye model's, see <code>datasets/curves/README.md</code>), not measurements of extraocular muscle; every result of this section depends on them.</div>\n",
             );
         }
     }
@@ -200,7 +230,13 @@ impl Page {
             n = esc(name),
             k = esc(&kind)
         );
+        let curves_status = metrics["curves_status"]
+            .as_str()
+            .unwrap_or("not recorded")
+            .to_string();
+        self.stamp = stamp(&status, &curves_status);
         self.banner(&status);
+        self.curves_banner(&curves_status);
         self.provenance(
             &[
                 (
@@ -227,6 +263,11 @@ impl Page {
                 ("data", metrics["data"].as_str().unwrap_or("none").into()),
                 ("data status", status.clone()),
                 (
+                    "force–length curves",
+                    metrics["curves"].as_str().unwrap_or("not recorded").into(),
+                ),
+                ("curves status", curves_status.clone()),
+                (
                     "run date",
                     metrics["date"].as_str().unwrap_or("not recorded").into(),
                 ),
@@ -251,8 +292,15 @@ impl Page {
     }
 
     fn pursuit(&mut self, dir: &Path, name: &str, m: &Value, status: &str) {
-        let fig = Frame::read(&dir.join("stretch.csv"))
-            .and_then(|t| figures::pursuit(&self.out, &format!("{name}_strain"), &t, status));
+        let fig = Frame::read(&dir.join("stretch.csv")).and_then(|t| {
+            figures::pursuit(
+                &self.out,
+                &format!("{name}_strain"),
+                &self.stamp,
+                &t,
+                status,
+            )
+        });
         self.figure(fig, &format!("pursuit strain of `{name}`"));
         self.html.push_str(
             "<h3>Mean percentage difference |S<sub>s</sub> − S<sub>e</sub>| / S<sub>e</sub> · 100 (Table 2)</h3>\n<table><tr><th>muscle</th><th>segment</th><th>this run [%]</th><th>Wei 2010 Table 2 (the paper's, against the real data) [%]</th></tr>\n",
@@ -281,8 +329,16 @@ impl Page {
     }
 
     fn saccade(&mut self, dir: &Path, name: &str, m: &Value, status: &str) {
-        let fig = Frame::read(&dir.join("trace.csv"))
-            .and_then(|t| figures::saccade(&self.out, &format!("{name}_trace"), &t, name, status));
+        let fig = Frame::read(&dir.join("trace.csv")).and_then(|t| {
+            figures::saccade(
+                &self.out,
+                &format!("{name}_trace"),
+                &self.stamp,
+                &t,
+                name,
+                status,
+            )
+        });
         self.figure(fig, &format!("saccade trace of `{name}`"));
         let amp = m["amplitude_deg"].as_f64().unwrap_or(f64::NAN);
         let condition = format!("{amp:.0} deg abduction saccade in 20 deg elevation");
@@ -330,7 +386,7 @@ impl Page {
 
     fn sop(&mut self, dir: &Path, name: &str, m: &Value) {
         let fig = Frame::read(&dir.join("sop.csv"))
-            .and_then(|t| figures::sop(&self.out, &format!("{name}_deviation"), &t));
+            .and_then(|t| figures::sop(&self.out, &format!("{name}_deviation"), &self.stamp, &t));
         self.figure(fig, &format!("SOP deviations of `{name}`"));
         let paper = |metric: &str| {
             self.paper
@@ -355,7 +411,7 @@ impl Page {
     fn maps(&mut self, dir: &Path, name: &str, m: &Value) {
         let (fig, failed) = match Frame::read(&dir.join("maps.csv")) {
             Ok(t) => (
-                figures::maps(&self.out, &format!("{name}_maps"), &t),
+                figures::maps(&self.out, &format!("{name}_maps"), &self.stamp, &t),
                 failed_gazes(&t),
             ),
             Err(e) => (Err(e), Vec::new()),
@@ -420,12 +476,29 @@ impl Page {
             })
             .unwrap_or_default();
         let status = statuses.join("; ");
+        // (the figures name each distinct status once)
+        let mut distinct: Vec<&str> = Vec::new();
+        for s in manifest["data_status"]
+            .as_object()
+            .into_iter()
+            .flat_map(|o| o.values().filter_map(Value::as_str))
+        {
+            if !distinct.contains(&s) {
+                distinct.push(s);
+            }
+        }
+        let curves_status = manifest["curves_status"]
+            .as_str()
+            .unwrap_or("not recorded")
+            .to_string();
+        self.stamp = stamp(&distinct.join("/"), &curves_status);
         let _ = writeln!(
             self.html,
             "<section id=\"fit\"><h2>Fit <code>--target {}</code></h2>",
             esc(result["target"].as_str().unwrap_or("?"))
         );
         self.banner(&status);
+        self.curves_banner(&curves_status);
         self.provenance(
             &[
                 (
@@ -435,6 +508,7 @@ impl Page {
                 ("config", manifest["config"].as_str().unwrap_or("?").into()),
                 overrides_row(&manifest),
                 ("data status", status.clone()),
+                ("force–length curves status", curves_status.clone()),
                 (
                     "code version",
                     manifest["code_version"].as_str().unwrap_or("?").into(),
@@ -504,15 +578,15 @@ impl Page {
         }
         match Frame::read(&dir.join("trace.csv")) {
             Ok(trace) => {
-                let fig = figures::fit_cost(&self.out, "fit_cost", &trace);
+                let fig = figures::fit_cost(&self.out, "fit_cost", &self.stamp, &trace);
                 self.figure(fig, "fit convergence");
-                let fig = figures::fit_params(&self.out, "fit_parameters", &trace);
+                let fig = figures::fit_params(&self.out, "fit_parameters", &self.stamp, &trace);
                 self.figure(fig, "parameter trajectories");
             }
             Err(e) => self.problem("fit convergence and parameter trajectories", &e),
         }
         let fig = Frame::read(&dir.join("residuals.csv"))
-            .and_then(|t| figures::fit_residuals(&self.out, "fit_residuals", &t));
+            .and_then(|t| figures::fit_residuals(&self.out, "fit_residuals", &self.stamp, &t));
         self.figure(fig, "residuals at the optimum");
         let corr: Vec<Vec<f64>> = result["correlation"]
             .as_array()
@@ -527,7 +601,8 @@ impl Page {
             })
             .unwrap_or_default();
         if corr.len() == names.len() && !names.is_empty() {
-            let fig = figures::correlation(&self.out, "fit_correlation", &names, &corr);
+            let fig =
+                figures::correlation(&self.out, "fit_correlation", &self.stamp, &names, &corr);
             self.figure(fig, "parameter correlations");
         } else {
             self.problem(
@@ -644,6 +719,7 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
         problems: Vec::new(),
         out: out.clone(),
         paper: None,
+        stamp: String::new(),
     };
     match Paper::load() {
         Ok(p) => page.paper = Some(p),

@@ -466,6 +466,21 @@ pub struct ForceLengthCurves {
     pub active: CurveSpline,
     /// Passive fp (by default `passive_fl_upat`).
     pub passive: CurveSpline,
+    /// The file they were read from and the status of their rows; `None` for curves
+    /// built from points in code ([`ForceLengthCurves::from_points`]).
+    pub source: Option<CurvesSource>,
+}
+
+/// Where a model's force–length curves came from, for the provenance of every output
+/// that uses them (the shipped curves are MODELLED: `metrics.json` and the reports say
+/// so, as `datasets/README.md` asks of a MODELLED input).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CurvesSource {
+    /// The curves file as the model named it.
+    pub path: std::path::PathBuf,
+    /// The distinct `status` values of the two named curves' rows, in the order they
+    /// first appear, joined by `/` (e.g. `MODELLED`).
+    pub status: String,
 }
 
 impl ForceLengthCurves {
@@ -497,6 +512,7 @@ impl ForceLengthCurves {
         Ok(ForceLengthCurves {
             active: build_curve("active fl", &xa, &ya, CurveKind::Active)?,
             passive: build_curve("passive fp", &xp, &yp, CurveKind::Passive)?,
+            source: None,
         })
     }
 
@@ -541,11 +557,27 @@ impl ForceLengthCurves {
     /// As [`ForceLengthCurves::load_named`].
     pub fn from_table(t: &Table, active: &str, passive: &str) -> Result<Self> {
         let mut pts: [(Vec<f64>, Vec<f64>); CURVE_NAMES.len()] = Default::default();
+        // each curve's row statuses, distinct, in order of first appearance
+        let mut statuses: [Vec<String>; CURVE_NAMES.len()] = Default::default();
         for row in 0..t.len() {
             let name = t.one_of(row, "curve", &CURVE_NAMES)?;
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
             let x = t.f64(row, "norm_length")?;
             let y = t.f64_non_negative(row, "norm_force")?;
+            let status = t.str(row, "status")?.trim();
+            if status.is_empty() {
+                return Err(SimError::Table {
+                    path: t.path().to_path_buf(),
+                    location: format!("row {}, column `status`", row + 1),
+                    message: format!(
+                        "curve `{name}`: the status is empty (every row says where it \
+                         came from: MODELLED, TEXT, DIGITISED, ...; datasets/README.md)"
+                    ),
+                });
+            }
+            if !statuses[c].iter().any(|s| s == status) {
+                statuses[c].push(status.to_string());
+            }
             for (column, v, ok, open_low, hi) in [
                 (
                     "norm_length",
@@ -601,11 +633,25 @@ impl ForceLengthCurves {
                     format!("missing from the file (it has: {})", present.join(", ")),
                 ));
             }
-            build_curve(&what, &pts[c].0, &pts[c].1, kind)
+            build_curve(&what, &pts[c].0, &pts[c].1, kind).map(|curve| (curve, c))
         };
+        let ((active, a), (passive, p)) = (
+            get(active, CurveKind::Active)?,
+            get(passive, CurveKind::Passive)?,
+        );
+        let mut status = statuses[a].clone();
+        for s in &statuses[p] {
+            if !status.contains(s) {
+                status.push(s.clone());
+            }
+        }
         Ok(ForceLengthCurves {
-            active: get(active, CurveKind::Active)?,
-            passive: get(passive, CurveKind::Passive)?,
+            active,
+            passive,
+            source: Some(CurvesSource {
+                path: t.path().to_path_buf(),
+                status: status.join("/"),
+            }),
         })
     }
 
@@ -1099,5 +1145,56 @@ mod tests {
         lines[hdr + 2] = "active_fl_upat,0.525,-0.1,0,MODELLED,UPAT2018".into();
         let e = load_text(&lines.join("\n")).unwrap_err().to_string();
         assert!(e.contains("row 2") && e.contains(">= 0"), "{e}");
+    }
+
+    /// The curves keep their file and the status of their own rows (the shipped ones:
+    /// MODELLED), which every run's metrics and report state; the rows of a curve the
+    /// model does not use do not count, and an empty status is refused by row.
+    #[test]
+    fn curves_carry_the_status_of_their_own_rows() {
+        let source = curves().source.unwrap();
+        assert_eq!(source.path, csv_path());
+        assert_eq!(source.status, "MODELLED");
+        let lines: Vec<String> = good_text().lines().map(str::to_string).collect();
+        let relabel = |curve: &str, status: &str, only_first: bool| -> String {
+            let mut done = false;
+            lines
+                .iter()
+                .map(|l| {
+                    if l.starts_with(curve) && !(only_first && done) {
+                        done = true;
+                        l.replace(",MODELLED,", &format!(",{status},"))
+                    } else {
+                        l.clone()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join("\n")
+        };
+        let other = relabel("active_fl_opensim_default,", "TEXT", false);
+        assert!(other.contains(",TEXT,"));
+        assert_eq!(
+            load_text(&other).unwrap().source.unwrap().status,
+            "MODELLED"
+        );
+        let mixed = relabel("passive_fl_upat,", "DIGITISED", true);
+        assert_eq!(
+            load_text(&mixed).unwrap().source.unwrap().status,
+            "MODELLED/DIGITISED"
+        );
+        let hdr = lines.iter().position(|l| l.starts_with("curve,")).unwrap();
+        let mut empty = lines.clone();
+        empty[hdr + 2] = empty[hdr + 2].replace(",MODELLED,", ",,");
+        let e = load_text(&empty.join("\n")).unwrap_err().to_string();
+        assert!(
+            e.contains("bad-") && e.contains("row 2, column `status`") && e.contains("empty"),
+            "{e}"
+        );
+        assert!(
+            ForceLengthCurves::from_points(&raw("active_fl_upat"), &raw("passive_fl_upat"))
+                .unwrap()
+                .source
+                .is_none()
+        );
     }
 }

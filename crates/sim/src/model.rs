@@ -311,6 +311,12 @@ impl Model {
             })
     }
 
+    /// Where the force–length curves of the model came from (every muscle's law shares
+    /// them), for the provenance of its outputs.
+    pub fn curves_source(&self) -> Option<&crate::curves::CurvesSource> {
+        self.laws.first().and_then(|l| l.curves().source.as_ref())
+    }
+
     /// Compiles a validated spec with `curves`, the ones [`Model::load_curves`] read for
     /// it (a fit reads them once and compiles a spec per evaluation).
     ///

@@ -2,8 +2,10 @@
 //! outputs: the tidy tables and `metrics.json` with its provenance stamp.
 //!
 //! `metrics.json` always holds `experiment`, `kind`, `model`, `data`, `data_status`
-//! (MODELLED / DIGITISED / ... from the data file, or `none`), `dt_s`, `wall_time_s`,
-//! `code_version`, `date` and `file_hashes` (experiment, model, data) (`sim run` adds the
+//! (MODELLED / DIGITISED / ... from the data file, or `none`), `curves` and
+//! `curves_status` (the model's force–length curves file and the status of the rows its
+//! two curves take, MODELLED as shipped), `dt_s`, `wall_time_s`, `code_version`, `date`
+//! and `file_hashes` (experiment, model, curves, data) (`sim run` adds the
 //! `threads` it ran the grid gazes on), then the kind's own keys (issue #5):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
 //!   `max_tracking_error_deg` (tables: `stretch.csv`);
@@ -20,6 +22,7 @@ use std::path::Path;
 
 use serde_json::{Map, Value, json};
 
+use crate::curves::CurvesSource;
 use crate::error::{Result, SimError};
 use crate::experiment::saccade::{DesiredTrace, SaccadeMetrics};
 use crate::experiment::{ExperimentDef, ExperimentKind, maps, pursuit, saccade, sop};
@@ -37,6 +40,8 @@ pub struct RunOutput {
     pub tables: Vec<(String, String)>,
     /// Status of the comparison data, `none` without data.
     pub data_status: String,
+    /// The model's force–length curves file and the status of the rows used.
+    pub curves: Option<CurvesSource>,
 }
 
 /// Loads the experiment's model and compiles it at the experiment's time step.
@@ -227,6 +232,7 @@ pub fn run_with_data(
         metrics,
         tables,
         data_status,
+        curves: model.curves_source().cloned(),
     })
 }
 
@@ -278,6 +284,16 @@ pub fn write_annotated(
         json!(def.data_path().map(|p| p.display().to_string())),
     );
     m.insert("data_status".into(), json!(output.data_status));
+    // the curves are an input of every run, MODELLED as shipped: said here as the data's
+    // status is (`datasets/README.md`: every output that uses a MODELLED input says so)
+    m.insert(
+        "curves".into(),
+        json!(output.curves.as_ref().map(|c| c.path.display().to_string())),
+    );
+    m.insert(
+        "curves_status".into(),
+        json!(output.curves.as_ref().map_or("none", |c| c.status.as_str())),
+    );
     m.insert("dt_s".into(), json!(def.dt_s));
     m.insert("wall_time_s".into(), json!(wall_time_s));
     m.insert("code_version".into(), json!(env!("CARGO_PKG_VERSION")));
@@ -285,6 +301,7 @@ pub fn write_annotated(
     for p in [
         Some(def.path.clone()),
         Some(def.model_path()),
+        output.curves.as_ref().map(|c| c.path.clone()),
         def.data_path(),
     ]
     .into_iter()
