@@ -818,6 +818,11 @@ fn bad_configs_name_the_field() {
             format!("{base}\n[coupling]\nelevations_deg = [-80.0, 80.0]\n{COUPLING_REST}"),
             "coupling.elevations_deg",
         ),
+        // three elevations (the first two were fitted, the third dropped in silence)
+        (
+            format!("{base}\n[coupling]\nelevations_deg = [-20.0, 0.0, 20.0]\n{COUPLING_REST}"),
+            "invalid length 3, expected an array of 2 numbers",
+        ),
         (
             format!(
                 "{base}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",

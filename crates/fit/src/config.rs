@@ -156,6 +156,7 @@ impl Default for SaccadeNorm {
 #[serde(deny_unknown_fields)]
 pub struct CouplingTarget {
     /// Vertical fixations (Fick, elevation +) between which the shifts are taken \[deg\].
+    #[serde(deserialize_with = "sim::spec::exact::value")]
     pub elevations_deg: [f64; 2],
     /// Target ratio IO anteroposterior shift / IR insertion anteroposterior travel; by
     /// default (left out) the model's `ir_io_coupling.io_over_ir_ap_shift`, which

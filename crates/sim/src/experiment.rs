@@ -119,6 +119,7 @@ pub struct SaccadeDef {
     /// The muscle driven by the scaled firing rate in the second run.
     pub prescribed: MuscleName,
     /// Metric window relative to onset, `\[start, end\]` \[ms\].
+    #[serde(deserialize_with = "crate::spec::exact::value")]
     pub metric_window_ms: [f64; 2],
     /// Time the eye fixates the trace's first sample before the saccade \[s\].
     pub settle_s: f64,

@@ -92,17 +92,97 @@ impl std::fmt::Display for MuscleName {
     }
 }
 
+/// Serde readers of numbers and fixed-size arrays of numbers that take an array only
+/// when the file gives exactly its length. With serde's own `[f64; N]`, the toml crate
+/// (1.2) handed over the first N numbers of a longer array and dropped the rest, in a
+/// model's inline tables and a fit config's tables alike: a comma typo in a point,
+/// `value = [-13.0, -34, 0, -1.0]`, gave the point `[-13, -34, 0]` without a word. Used
+/// for every fixed-size array of the model, experiment and fit files.
+pub mod exact {
+    use serde::de::Error;
+    use serde::{Deserialize, Deserializer};
+
+    /// A value a file gives as a number or as an array of exactly `N` numbers.
+    pub trait Exact: Sized {
+        /// Reads the value, refusing an array of another length.
+        ///
+        /// # Errors
+        /// The deserialiser's error, or `invalid length` naming both lengths.
+        fn read<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error>;
+    }
+
+    impl Exact for f64 {
+        fn read<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            f64::deserialize(d)
+        }
+    }
+
+    impl<const N: usize> Exact for [f64; N] {
+        fn read<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            let v = Vec::<f64>::deserialize(d)?;
+            let n = v.len();
+            v.try_into().map_err(|_| {
+                D::Error::invalid_length(n, &format!("an array of {N} numbers").as_str())
+            })
+        }
+    }
+
+    struct Read<T>(T);
+
+    impl<'de, T: Exact> Deserialize<'de> for Read<T> {
+        fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            T::read(d).map(Read)
+        }
+    }
+
+    /// `deserialize_with` for a value.
+    ///
+    /// # Errors
+    /// As [`Exact::read`].
+    pub fn value<'de, D: Deserializer<'de>, T: Exact>(d: D) -> Result<T, D::Error> {
+        T::read(d)
+    }
+
+    /// `deserialize_with` for an optional value (with `#[serde(default)]`).
+    ///
+    /// # Errors
+    /// As [`Exact::read`].
+    pub fn option<'de, D: Deserializer<'de>, T: Exact>(d: D) -> Result<Option<T>, D::Error> {
+        Ok(Option::<Read<T>>::deserialize(d)?.map(|r| r.0))
+    }
+
+    /// `deserialize_with` for a list of values.
+    ///
+    /// # Errors
+    /// As [`Exact::read`].
+    pub fn list<'de, D: Deserializer<'de>, T: Exact>(d: D) -> Result<Vec<T>, D::Error> {
+        Ok(Vec::<Read<T>>::deserialize(d)?
+            .into_iter()
+            .map(|r| r.0)
+            .collect())
+    }
+}
+
 /// A number (or a fixed-size array of numbers) with its range and source.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, bound(deserialize = "T: exact::Exact"))]
 pub struct Quantity<T> {
     /// The default value, in the unit named by the field.
+    #[serde(deserialize_with = "exact::value")]
     pub value: T,
     /// Lower bound of the plausible range (fitter bound), where a source gives one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "exact::option",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub min: Option<T>,
     /// Upper bound of the plausible range (fitter bound), where a source gives one.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "exact::option",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub max: Option<T>,
     /// Key into the file's `\[sources\]` table, optionally followed by a free-text note
     /// after `;` (e.g. `"S1a; projected radially onto the globe"`).
@@ -323,6 +403,7 @@ fn exact_attachments_default() -> bool {
 #[serde(deny_unknown_fields)]
 pub struct ProfileSpec {
     /// The `\[s, A/A_max\]` points, s strictly increasing from 0 to 1.
+    #[serde(deserialize_with = "exact::list")]
     pub points: Vec<[f64; 2]>,
     /// Source key.
     pub source: String,
@@ -1283,6 +1364,44 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("spec-file-text-"), "{e}");
+    }
+
+    /// An array of the wrong length is refused, naming the field and both lengths: the
+    /// toml crate handed serde's `[f64; N]` the first N numbers of a longer array and
+    /// dropped the rest (a comma typo in a point changed the model silently), and a
+    /// shorter one must not be padded either.
+    #[test]
+    fn arrays_of_the_wrong_length_are_refused() {
+        for (from, to) in [
+            // value, min and max of a point; a pulley's travel; a profile point
+            (
+                "value = [-13.0, -34.0, -1.0]",
+                "value = [-13.0, -34, 0, -1.0]",
+            ),
+            (
+                "min = [-14.0, -35.0, -2.0]",
+                "min = [-14.0, -35.0, -2.0, 0.0]",
+            ),
+            ("max = [-12.0, -33.0, 1.6]", "max = [-12.0, -33.0]"),
+            (
+                "pulley_travel_mm = { value = [-6.0, 6.0]",
+                "pulley_travel_mm = { value = [-6.0, 6.0, 1.0]",
+            ),
+            (
+                "points = [[0.0, 0.3], [0.2, 0.65]",
+                "points = [[0.0, 0.3, 0.1], [0.2, 0.65]",
+            ),
+        ] {
+            let text = MODEL.replacen(from, to, 1);
+            assert_ne!(text, MODEL, "{from}");
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(
+                e.contains("human_right.toml")
+                    && e.contains("invalid length")
+                    && e.contains("numbers"),
+                "{to}: {e}"
+            );
+        }
     }
 
     #[test]
