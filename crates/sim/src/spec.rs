@@ -1101,6 +1101,50 @@ impl Validator<'_> {
             (Some(q), _) => self.quantity(&p("pulley_mm"), q)?,
             (None, false) => {}
         }
+        if !m.is_rectus() {
+            // only the recti have (prismatic) pulleys in the model: an oblique's pulley
+            // fields would be read by nothing, so they are refused rather than ignored
+            // (the IO may record its pulley with use_pulley = false, as Wei's straight
+            // IO path; the SO runs through the trochlea)
+            for (field, given) in [
+                ("pulley_axis", s.pulley_axis.is_some()),
+                ("pulley_travel_mm", s.pulley_travel_mm.is_some()),
+            ] {
+                if given {
+                    return Err(self.err(
+                        &p(field),
+                        "only the recti have prismatic pulleys in this model; the field \
+                         would not be used",
+                    ));
+                }
+            }
+            if m == MuscleName::SO && (s.pulley_mm.is_some() || s.use_pulley.is_some()) {
+                let field = if s.pulley_mm.is_some() {
+                    "pulley_mm"
+                } else {
+                    "use_pulley"
+                };
+                return Err(self.err(
+                    &p(field),
+                    "the SO runs through the trochlea (trochlea_mm) and has no pulley in \
+                     this model; the field would not be used",
+                ));
+            }
+            if s.pulley_mm.is_some() && s.use_pulley != Some(false) {
+                return Err(self.err(
+                    &p("use_pulley"),
+                    "must be false where an oblique muscle gives pulley_mm: only the recti \
+                     have pulleys in this model (a path bent at an unconstrained point would \
+                     straighten); the IO runs straight, as in Wei 2010",
+                ));
+            }
+            if s.pulley_mm.is_none() && s.use_pulley == Some(true) {
+                return Err(self.err(
+                    &p("use_pulley"),
+                    "true, but only the recti have pulleys in this model",
+                ));
+            }
+        }
         if m.is_rectus() {
             if s.use_pulley == Some(false) {
                 return Err(self.err(
@@ -1632,5 +1676,34 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("trochlea"), "{e}");
+        // pulley fields of an oblique muscle, which nothing would read, are refused
+        let so = "innervation = \"IV (trochlear)\"\n";
+        let io = "use_pulley = false   # Wei 2010";
+        for (from, to, field) in [
+            (so, format!("{so}use_pulley = true\n"), "muscle.SO.use_pulley"),
+            (
+                so,
+                format!("{so}pulley_mm = {{ value = [-10.0, 0.0, 10.0], source = \"ASSUMED\" }}\n"),
+                "muscle.SO.pulley_mm",
+            ),
+            (
+                so,
+                format!("{so}pulley_axis = {{ value = [0.0, 1.0, 0.0], source = \"ASSUMED\" }}\n"),
+                "muscle.SO.pulley_axis",
+            ),
+            (io, "use_pulley = true   # Wei 2010".to_string(), "muscle.IO.use_pulley"),
+            (io, "# Wei 2010".to_string(), "muscle.IO.use_pulley"),
+            (
+                "IR-IO coupling strand\n",
+                "IR-IO coupling strand\npulley_travel_mm = { value = [-1.0, 1.0], source = \"ASSUMED\" }\n".to_string(),
+                "muscle.IO.pulley_travel_mm",
+            ),
+        ] {
+            let e = parse(&broken(from, &to)).unwrap_err().to_string();
+            assert!(
+                e.contains(field) && (e.contains("would") || e.contains("recti")),
+                "{to}: {e}"
+            );
+        }
     }
 }
