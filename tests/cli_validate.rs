@@ -475,6 +475,46 @@ fn validate_reads_the_files_the_run_reads() {
             && err.contains("30.0 in a MODELLED trace"),
         "{err}"
     );
+    // whatever its status, a trace stays within the oculomotor range and a plausible
+    // speed (a DIGITISED trace skipped every check: a 5000 deg sample drove LR to full
+    // activation), and its status is one of the comparison-data vocabulary
+    let digitised = text.replace(",MODELLED", ",DIGITISED");
+    for (from, to, needle) in [
+        (
+            "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,DIGITISED",
+            "-0.045,5000.0,0.0025,20.0,0.0,0.0,156.001,DIGITISED",
+            "row 6, column `h_deg`",
+        ),
+        (
+            "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,DIGITISED",
+            "-0.045,0.000012,1e9,20.0,0.0,0.0,156.001,DIGITISED",
+            "row 6, column `h_vel_deg_s`",
+        ),
+        (
+            "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,DIGITISED",
+            "-0.045,0.000012,0.0025,20.0,0.0,400.0,156.001,DIGITISED",
+            "row 6, column `torsion_deg`",
+        ),
+        (
+            "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,DIGITISED",
+            "-0.045,0.000012,0.0025,20.0,0.0,0.0,-156.0,DIGITISED",
+            "row 6, column `fr_spikes_s`",
+        ),
+        (",DIGITISED", ",WHATEVER", "not a status of comparison data"),
+    ] {
+        let bad = digitised.replace(from, to);
+        assert_ne!(bad, digitised, "test setup: {from}");
+        std::fs::write(&trace, bad).unwrap();
+        let (ok, _, err) = validate(&saccade);
+        assert!(
+            !ok && err.contains("saccade_desired_10.csv") && err.contains(needle),
+            "{to}: {err}"
+        );
+    }
+    // (the DIGITISED trace itself is taken: no waveform to agree with)
+    std::fs::write(&trace, &digitised).unwrap();
+    let (ok, out, err) = validate(&saccade);
+    assert!(ok, "{out}{err}");
     std::fs::write(&trace, &text).unwrap();
     let in_ms: String = text
         .lines()

@@ -21,7 +21,7 @@
 //! shipped Dai-waveform stand-ins) is carried into every output.
 
 use crate::error::{Result, SimError};
-use crate::experiment::{ExperimentDef, SaccadeDef};
+use crate::experiment::{ExperimentDef, OCULOMOTOR_RANGE_DEG, SaccadeDef};
 use crate::firing_rate::{AbnModel, scale_to_activation};
 use crate::fixation::{Fixation, fixate};
 use crate::frame::{gaze_from_fick, listing_orientation, to_fick, to_listing};
@@ -29,6 +29,7 @@ use crate::generate::SACCADE_TRACE_COLUMNS;
 use crate::model::Model;
 use crate::spec::MuscleName;
 use crate::state::State;
+use crate::stretch::StretchStatus;
 use crate::table::{CsvText, Table};
 use crate::track::{Plan, steps_for, track};
 use crate::waveform::DaiSaccade;
@@ -80,6 +81,19 @@ impl DesiredTrace {
             torsion_deg: Vec::with_capacity(t.len()),
             status: t.str(0, "status")?.to_string(),
         };
+        // the comparison-data vocabulary of `datasets/README.md` (a free word passed, and
+        // skipped the MODELLED trace's checks below while the metrics carried it on)
+        if !StretchStatus::ALL.iter().any(|s| s.as_str() == out.status) {
+            return Err(err(
+                0,
+                "status",
+                format!(
+                    "`{}` is not a status of comparison data (expected one of {})",
+                    out.status,
+                    StretchStatus::ALL.map(StretchStatus::as_str).join(", ")
+                ),
+            ));
+        }
         for r in 0..t.len() {
             let ts = t.f64(r, "t_s")?;
             if r > 0 && ts <= out.t_s[r - 1] {
@@ -90,10 +104,43 @@ impl DesiredTrace {
                 ));
             }
             out.t_s.push(ts);
-            out.h_deg.push(t.f64(r, "h_deg")?);
-            out.h_vel_deg_s.push(t.f64(r, "h_vel_deg_s")?);
-            out.v_deg.push(t.f64(r, "v_deg")?);
-            out.torsion_deg.push(t.f64(r, "torsion_deg")?);
+            // whatever the status: an eye within the oculomotor range, at a speed below
+            // MAX_EYE_SPEED_DEG_S (a 5000 deg sample of a DIGITISED trace drove LR to
+            // full activation, and a 400 deg torsion became the torsional error metric)
+            let angle = |col: &str, limit: f64, what: &str| -> Result<f64> {
+                let x = t.f64(r, col)?;
+                if x.abs() > limit {
+                    return Err(err(r, col, format!("{x:?}: outside +/-{limit} {what}")));
+                }
+                Ok(x)
+            };
+            let range = "deg, the oculomotor range";
+            let h = angle("h_deg", OCULOMOTOR_RANGE_DEG, range)?;
+            let h_vel = angle(
+                "h_vel_deg_s",
+                MAX_EYE_SPEED_DEG_S,
+                "deg/s (MAX_EYE_SPEED_DEG_S)",
+            )?;
+            let v = angle("v_deg", OCULOMOTOR_RANGE_DEG, range)?;
+            let torsion = angle("torsion_deg", OCULOMOTOR_RANGE_DEG, range)?;
+            // (read by nothing here, but part of the trace: checked alike)
+            angle(
+                "v_vel_deg_s",
+                MAX_EYE_SPEED_DEG_S,
+                "deg/s (MAX_EYE_SPEED_DEG_S)",
+            )?;
+            let fr = t.f64(r, "fr_spikes_s")?;
+            if fr < 0.0 {
+                return Err(err(
+                    r,
+                    "fr_spikes_s",
+                    format!("{fr:?}: a firing rate is not negative"),
+                ));
+            }
+            out.h_deg.push(h);
+            out.h_vel_deg_s.push(h_vel);
+            out.v_deg.push(v);
+            out.torsion_deg.push(torsion);
             let st = t.str(r, "status")?;
             if st != out.status {
                 return Err(err(
@@ -262,7 +309,10 @@ fn pass(
 /// experiment, so that every parameter the experiment states is one the trace has.
 /// `sim run` and `sim validate` both read it through here.
 ///
-/// Any trace: its amplitude within 2 % of `amplitude_deg`, its first sample within
+/// Any trace ([`DesiredTrace::load`]): a status of the comparison-data vocabulary
+/// (MODELLED, DIGITISED, MEASURED), every angle within the ±45° oculomotor range, every
+/// speed within [`MAX_EYE_SPEED_DEG_S`], no negative firing rate; its amplitude within
+/// 2 % of `amplitude_deg`, its first sample within
 /// [`START_TOLERANCE_DEG`] of (`start_h_deg`, `elevation_deg`), and its first and last
 /// times within [`TIME_TOLERANCE_MS`] of `t_start_ms` and `t_end_ms` (a trace in
 /// milliseconds is refused here). A MODELLED trace must moreover be the one its
@@ -424,6 +474,11 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
 /// How far a trace's first sample may lie from the experiment's start position
 /// (`start_h_deg`, `elevation_deg`) \[deg\]: a fixation, not a generator's precision.
 pub const START_TOLERANCE_DEG: f64 = 0.5;
+
+/// Fastest horizontal eye velocity a desired trace may give \[deg/s\] (ASSUMED, a
+/// plausibility bound rather than a physiological limit: over three times the peak of
+/// the shipped 30° MODELLED trace, about 600 deg/s).
+pub const MAX_EYE_SPEED_DEG_S: f64 = 2000.0;
 
 /// How far a trace's first and last times may lie from `t_start_ms` and `t_end_ms`
 /// \[ms\]: half the shipped traces' 1 ms sample interval.
