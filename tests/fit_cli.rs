@@ -454,6 +454,15 @@ fn thread_count_and_resume_do_not_change_the_result() {
             && log.contains("give --config"),
         "{log}"
     );
+    // a manifest's count of starts is held to --starts' range (0 ran on)
+    let mut zero: serde_json::Value = serde_json::from_str(&manifest_after).unwrap();
+    zero["starts"] = serde_json::json!(0);
+    std::fs::write(killed.join("manifest.json"), zero.to_string()).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(
+        !ok && log.contains("manifest.json: `starts` = 0 is outside 1 to 1000"),
+        "{log}"
+    );
     std::fs::write(killed.join("manifest.json"), &manifest_after).unwrap();
     // a damaged checkpoint is refused by name (a short x indexed out of bounds)
     let ck_text = std::fs::read_to_string(&ck).unwrap();
@@ -476,6 +485,23 @@ fn thread_count_and_resume_do_not_change_the_result() {
     std::fs::write(&ck, damaged.to_string()).unwrap();
     let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
     assert!(!ok && log.contains("solver.mu = -1.0"), "{log}");
+    // the run's tolerances and budget are the config's and the manifest's, not an edited
+    // checkpoint's (an ftol of 0.5 there stopped the resumed fit after 2 iterations)
+    for (key, value) in [
+        ("ftol", serde_json::json!(0.5)),
+        ("max_evals", serde_json::json!(1)),
+    ] {
+        let mut edited: serde_json::Value = serde_json::from_str(&ck_text).unwrap();
+        edited["solver"][key] = value;
+        std::fs::write(&ck, edited.to_string()).unwrap();
+        let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+        assert!(
+            !ok && log.contains("checkpoint-0.json")
+                && log.contains(&format!("its {key} "))
+                && log.contains("is not the run's"),
+            "{key}: {log}"
+        );
+    }
     // a data file that changed since the run started is refused by name (only the
     // config's hash was compared: the resumed fit went on against the new data)
     std::fs::write(&ck, &ck_text).unwrap();

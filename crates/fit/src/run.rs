@@ -401,6 +401,28 @@ fn run_start(
                 ck.solver
                     .check_restored(n)
                     .map_err(|m| FitError::file(&ck_path, format!("damaged checkpoint: {m}")))?;
+                // the run's settings are the manifest's and the config's (checked by
+                // resume_as_started and the file hashes), not the checkpoint's: an edited
+                // ftol or budget there changed where the fit stopped without a word
+                for (what, was, now) in [
+                    ("ftol", json!(ck.solver.ftol), json!(solver.ftol)),
+                    ("xtol", json!(ck.solver.xtol), json!(solver.xtol)),
+                    (
+                        "max_evals",
+                        json!(ck.solver.max_evals),
+                        json!(solver.max_evals),
+                    ),
+                ] {
+                    if was != now {
+                        return Err(FitError::file(
+                            &ck_path,
+                            format!(
+                                "damaged checkpoint: its {what} {was} is not the run's {now} \
+                                 (the config and manifest.json); start a new run"
+                            ),
+                        ));
+                    }
+                }
                 solver = ck.solver;
                 x = ck.x;
             }

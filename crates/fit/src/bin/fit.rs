@@ -31,7 +31,7 @@ struct Cli {
     threads: u16,
     /// Number of starts, 1 to 1000: the config's defaults plus N-1 Latin-hypercube starts
     /// [default: 1, or with --resume the run's].
-    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_STARTS as i64))]
     starts: Option<u32>,
     /// Evaluation budget, at least 1 (overrides the config).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
@@ -90,6 +90,9 @@ fn from_manifest(dir: &std::path::Path, key: &str) -> Result<String, String> {
             )
         })
 }
+
+/// Most starts a run may have (`--starts`, and a resumed run's manifest).
+const MAX_STARTS: u64 = 1000;
 
 /// A count of the manifest (`starts`, `seed`) for a resumed run, or `default` for a new one.
 fn count_or(
@@ -169,7 +172,21 @@ fn main() -> ExitCode {
     };
     // a resumed run also keeps its starts and seed unless they are given (run.rs refuses
     // different ones, as a different solver or budget)
+    // (a manifest's count is held to the option's range: an edited `starts = 0` ran on)
     let counts = count_or(cli.starts.map(u64::from), cli.resume.as_ref(), "starts", 1)
+        .and_then(|starts| {
+            if (1..=MAX_STARTS).contains(&starts) {
+                Ok(starts)
+            } else {
+                Err(format!(
+                    "{}: `starts` = {starts} is outside 1 to {MAX_STARTS} (as --starts)",
+                    cli.resume.as_ref().map_or_else(String::new, |d| d
+                        .join("manifest.json")
+                        .display()
+                        .to_string())
+                ))
+            }
+        })
         .and_then(|starts| Ok((starts, count_or(cli.seed, cli.resume.as_ref(), "seed", 1)?)));
     let (starts, seed) = match counts {
         Ok(c) => c,
