@@ -249,10 +249,26 @@ fn damaged_tables_and_empty_comparisons_are_said() {
         .chain(std::iter::once(&lines[last - 1]))
         .map(|l| format!("{l}\n"))
         .collect();
+    // a cell that is not a number, or an explicit NaN or infinity, in the LR column of
+    // the last row (the cast read them as NaN and the figure was drawn from them)
+    let with_lr = |cell: &str| -> String {
+        let mut row: Vec<&str> = lines[last - 1].split(',').collect();
+        row[2] = cell;
+        lines[..last - 1]
+            .iter()
+            .map(|l| format!("{l}\n"))
+            .chain(std::iter::once(format!("{}\n", row.join(","))))
+            .collect()
+    };
+    let rows = lines.iter().filter(|l| !l.starts_with('#')).count() - 1;
+    let bad_cell = |cell: &str| (with_lr(cell), format!("row {rows}, column `LR`: `{cell}`"));
     for (damaged, needle) in [
         (short_row, format!("line {last} has 3 cells")),
         (header_only, "has a header and no rows".to_string()),
         (blank_line, "a line of blanks".to_string()),
+        bad_cell("abc"),
+        bad_cell("NaN"),
+        bad_cell("inf"),
     ] {
         std::fs::write(&table, damaged).unwrap();
         let (ok, log) = report(&maps);

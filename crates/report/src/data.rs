@@ -109,10 +109,13 @@ impl Frame {
             .map_err(|_| anyhow!("{}: no column `{col}`", self.path.display()))
     }
 
-    /// A numeric column; empty cells are NaN.
+    /// A numeric column; empty cells are NaN (the runs write an empty cell where they
+    /// have no number, e.g. a failed grid point's).
     ///
     /// # Errors
-    /// Naming the file and column, if it is missing or not numeric.
+    /// Naming the file and column, if it is missing or not numeric; naming the row too
+    /// for a cell that is not a number (`abc`) or an explicit non-finite one (`NaN`,
+    /// `inf`): the cast read both as NaN, and the figure drew a dip where the damage was.
     pub fn f64s(&self, col: &str) -> Result<Vec<f64>> {
         let c = self.column(col)?.cast(&DataType::Float64).map_err(|e| {
             anyhow!(
@@ -126,7 +129,21 @@ impl Frame {
                 self.path.display()
             )
         })?;
-        Ok(ca.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+        let raw = self.strs(col)?;
+        ca.iter()
+            .zip(&raw)
+            .enumerate()
+            .map(|(i, (v, text))| match v {
+                _ if text.trim().is_empty() => Ok(f64::NAN),
+                Some(x) if x.is_finite() => Ok(x),
+                _ => Err(anyhow!(
+                    "{}: row {}, column `{col}`: `{text}` is not a finite number (a run \
+                     writes an empty cell where it has none: a damaged table)",
+                    self.path.display(),
+                    i + 1
+                )),
+            })
+            .collect()
     }
 
     /// A text column; empty cells are "".
