@@ -153,6 +153,22 @@ fn import_digitised_writes_a_digitised_table() {
     ]);
     let t = StretchTable::load(&out).unwrap();
     assert_eq!(t.status(), StretchStatus::Digitised);
+    // an output over one of the inputs is refused, and the input left as it was
+    for input in ["LR_middle_mean.csv", "manifest.toml"] {
+        let path = dir.join(input);
+        let before = std::fs::read(&path).unwrap();
+        let (ok, _, err) = run_sim(&[
+            "import-digitised",
+            dir.join("manifest.toml").to_str().unwrap(),
+            "--out",
+            path.to_str().unwrap(),
+        ]);
+        assert!(
+            !ok && err.contains("is one of the files this import read"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read(&path).unwrap(), before, "{input}");
+    }
     let r = t.get(HorizontalRectus::Lr, Segment::Middle, 3).unwrap();
     assert!(
         (r.mean - (1.0 + 0.001 * 1.4)).abs() < 1e-9 && (r.sd - 0.02).abs() < 1e-9,

@@ -26,6 +26,14 @@ pub(crate) fn record_read(path: &Path, bytes: &[u8]) {
     }
 }
 
+/// Whether this process read `path` through [`crate::table::read_text`] (an input):
+/// a command refuses to write its output over one of its inputs.
+pub fn was_read(path: &Path) -> bool {
+    READ.lock()
+        .map(|read| read.contains_key(&read_key(path)))
+        .unwrap_or(false)
+}
+
 /// FNV-1a 64 of a file's bytes, as `fnv1a64:<16 hex digits>` (a change detector for
 /// manifests, not a cryptographic hash): of the bytes this process last read from it
 /// through [`crate::table::read_text`], which are the ones a run used even if the file

@@ -87,7 +87,8 @@ impl ActivationSchedule {
         Ok(out)
     }
 
-    /// Activations at time `t`.
+    /// Activations at time `t`: linear between the rows, held at the first row before
+    /// it and at the last row after it (a run longer than the schedule holds its end).
     pub fn at(&self, t: f64) -> [f64; 6] {
         let k = self.t_s.partition_point(|&x| x <= t);
         if k == 0 {

@@ -56,7 +56,8 @@ enum Command {
         #[arg(long)]
         model: PathBuf,
         /// Activations: a CSV with t_s and one column per muscle (LR, MR, SR, IR, SO, IO),
-        /// linear in time, or `primary` for the model's primary-position activations.
+        /// linear in time between its rows and held at its first and last row before and
+        /// after them, or `primary` for the model's primary-position activations.
         #[arg(long)]
         activations: String,
         /// Simulated time [s].
@@ -247,6 +248,13 @@ fn generate(what: Generate) -> Result<()> {
 
 fn import_digitised(manifest: &Path, out: &Path) -> Result<()> {
     let table = sim::stretch::import_digitised(manifest)?;
+    // (`--out` naming one of the exports replaced it with the table)
+    if sim::provenance::was_read(out) {
+        bail!(
+            "--out {}: is one of the files this import read; write the table elsewhere",
+            out.display()
+        );
+    }
     let banner = [
         "DIGITISED pursuit stretch ratios (mean = mean curve, sd = half the band width) read with WebPlotDigitizer".to_string(),
         format!("manifest: {}", manifest.display()),
