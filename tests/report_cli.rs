@@ -314,6 +314,33 @@ fn damaged_tables_and_empty_comparisons_are_said() {
         let (ok, log) = compare(bad);
         assert!(!ok && log.contains("--tolerance"), "{bad}: {log}");
     }
+    // a previous score below zero is a damaged file, not a score to beat; from a
+    // previous 0 the relative change is undefined (it printed +0.0 % beside REGRESSION)
+    let previous = dir.join("maps-previous");
+    std::fs::create_dir_all(&previous).unwrap();
+    for f in ["maps.csv", "metrics.json"] {
+        std::fs::copy(maps.join(f), previous.join(f)).unwrap();
+    }
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(maps.join("metrics.json")).unwrap()).unwrap();
+    let now = metrics["max_fixation_error_deg"].as_f64().unwrap();
+    assert!(now > 0.0, "test setup: {now}");
+    for (score, needle) in [
+        (-1.0, "score `max_fixation_error_deg` = -1.0"),
+        (0.0, "previous 0, relative change undefined"),
+    ] {
+        let mut m = metrics.clone();
+        m["max_fixation_error_deg"] = serde_json::json!(score);
+        std::fs::write(previous.join("metrics.json"), m.to_string()).unwrap();
+        let line = match report::compare(&maps, Some(&previous), 0.05) {
+            Ok(c) => {
+                assert_eq!(c.regressions.len(), 1, "{}", c.line);
+                c.line
+            }
+            Err(e) => e.to_string(),
+        };
+        assert!(line.contains(needle), "{score}: {line}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

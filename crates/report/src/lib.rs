@@ -837,6 +837,15 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
     } else {
         from_metrics("", &read_json(&run_dir.join("metrics.json"))?);
     }
+    // every score is an error or a cost: finite and >= 0 (a previous cost of -1 was taken
+    // as a score to beat)
+    if let Some((k, v)) = out.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        return Err(anyhow!(
+            "{}: score `{k}` = {v:?}: an error or a cost is finite and >= 0 (a damaged \
+             metrics.json or result.json)",
+            run_dir.display()
+        ));
+    }
     Ok(out)
 }
 
@@ -910,14 +919,17 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
             .iter()
             .find(|(k, _)| Some(k) == now.first().map(|f| &f.0)),
     ) {
-        (Some((k, v)), Some((_, p))) => format!(
-            "{k} {v:.6} (previous {p:.6}, {:+.1} %)",
-            if *p != 0.0 {
+        // (from a previous 0 the relative change is undefined: it printed +0.0 % beside
+        // the REGRESSION of any worse value)
+        (Some((k, v)), Some((_, p))) if *p == 0.0 => {
+            format!("{k} {v:.6} (previous 0, relative change undefined)")
+        }
+        (Some((k, v)), Some((_, p))) => {
+            format!(
+                "{k} {v:.6} (previous {p:.6}, {:+.1} %)",
                 (v - p) / p.abs() * 100.0
-            } else {
-                0.0
-            }
-        ),
+            )
+        }
         _ => first,
     };
     let tail = if compared == 0 {
