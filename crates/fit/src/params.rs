@@ -404,7 +404,19 @@ pub const FITTED_SOURCE: (&str, &str) = (
 pub fn mark_fitted(params: &[Param], spec: &mut ModelSpec, how: &str) {
     spec.sources
         .insert(FITTED_SOURCE.0.into(), FITTED_SOURCE.1.into());
+    // the one field two parameters share: a pulley axis (azimuth and elevation); a
+    // field marked by an earlier fit (a fitted model fitted again) is marked anew, with
+    // that fit's source after `base:`
+    let mut axes_marked: Vec<MuscleName> = Vec::new();
     for p in params {
+        let shared = match p.slot {
+            Slot::PulleyAzimuth(m) | Slot::PulleyElevation(m) => {
+                let seen = axes_marked.contains(&m);
+                axes_marked.push(m);
+                seen
+            }
+            _ => false,
+        };
         let source = match p.slot {
             Slot::Scalar(f) => Some(&mut f(spec).source),
             Slot::MuscleFactor(..) => None,
@@ -423,7 +435,7 @@ pub fn mark_fitted(params: &[Param], spec: &mut ModelSpec, how: &str) {
         };
         if let Some(source) = source {
             let prefix = format!("{}; ", FITTED_SOURCE.0);
-            *source = match source.strip_prefix(&prefix) {
+            *source = match source.strip_prefix(&prefix).filter(|_| shared) {
                 Some(rest) => format!("{prefix}{} (start {}) and {rest}", p.name, p.default),
                 None => format!(
                     "{prefix}{} by {how} (start {}); base: {source}",
@@ -491,6 +503,64 @@ mod tests {
         let e = Param::resolve(&cfg("tendon_stiffness_factor.IO"), &b, "p").unwrap_err();
         assert!(e.to_string().contains("no tendon"), "{e}");
         assert!(catalogue().contains(&"fl_passive_force_factor.IO".to_string()));
+    }
+
+    /// The fields θ set say so: FITTED with the parameter, the fit and its start value,
+    /// the base model's source kept after `base:`; a pulley axis that two parameters set
+    /// names both, once; a fitted model fitted again keeps the first fit after `base:`;
+    /// the marked spec still validates (FITTED is a key of its sources).
+    #[test]
+    fn fitted_fields_are_marked_as_fitted() {
+        let b = base();
+        let names = [
+            "tendon_youngs_modulus",
+            "pulley_azimuth.LR",
+            "pulley_elevation.LR",
+            "fl_passive_force_factor.IO",
+        ];
+        let ps: Vec<Param> = names
+            .iter()
+            .map(|n| Param::resolve(&cfg(n), &b, "p").unwrap())
+            .collect();
+        let mut s = apply(&ps, &[800.0, 5.0, 2.0, 1.2], &b).unwrap();
+        mark_fitted(&ps, &mut s, "fit A");
+        let tendon = |s: &ModelSpec| s.materials.tendon_youngs_modulus_mpa.source.clone();
+        let axis = |s: &ModelSpec| s.muscle.LR.pulley_axis.as_ref().unwrap().source.clone();
+        let (t0, a0) = (tendon(&b), axis(&b));
+        let start = ps[0].default;
+        assert_eq!(
+            tendon(&s),
+            format!("FITTED; tendon_youngs_modulus by fit A (start {start}); base: {t0}")
+        );
+        assert_eq!(
+            axis(&s),
+            format!(
+                "FITTED; pulley_elevation.LR (start 0) and pulley_azimuth.LR by fit A \
+                 (start 0); base: {a0}"
+            )
+        );
+        assert!(s.sources.contains_key("FITTED"));
+        s.validate().unwrap();
+        // only the fitted fields changed their source (the factor has none)
+        let mut back = s.clone();
+        back.materials.tendon_youngs_modulus_mpa = b.materials.tendon_youngs_modulus_mpa.clone();
+        back.muscle.LR.pulley_axis = b.muscle.LR.pulley_axis.clone();
+        back.muscle.IO.factors = b.muscle.IO.factors.clone();
+        back.sources = b.sources.clone();
+        assert_eq!(back, b);
+        // fitted again: the new fit, then the first one after `base:`
+        let once = tendon(&s);
+        mark_fitted(&ps, &mut s, "fit B");
+        assert_eq!(
+            tendon(&s),
+            format!("FITTED; tendon_youngs_modulus by fit B (start {start}); base: {once}")
+        );
+        assert!(
+            axis(&s).starts_with(
+                "FITTED; pulley_elevation.LR (start 0) and pulley_azimuth.LR by fit B"
+            )
+        );
+        s.validate().unwrap();
     }
 
     #[test]
