@@ -545,7 +545,7 @@ mod tests {
         let mut back = s.clone();
         back.materials.tendon_youngs_modulus_mpa = b.materials.tendon_youngs_modulus_mpa.clone();
         back.muscle.LR.pulley_axis = b.muscle.LR.pulley_axis.clone();
-        back.muscle.IO.factors = b.muscle.IO.factors.clone();
+        back.muscle.IO.factors = b.muscle.IO.factors;
         back.sources = b.sources.clone();
         assert_eq!(back, b);
         // fitted again: the new fit, then the first one after `base:`
