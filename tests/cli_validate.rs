@@ -515,6 +515,27 @@ fn validate_reads_the_files_the_run_reads() {
     std::fs::write(&trace, &digitised).unwrap();
     let (ok, out, err) = validate(&saccade);
     assert!(ok, "{out}{err}");
+    // and every trace `sim generate saccade` writes passes the speed bound: eta = 3000
+    // deg/s peaks at 2433 deg/s, which a 2000 deg/s bound refused
+    let (ok, _, err) = sim(&[
+        "generate",
+        "saccade",
+        "--amplitude-deg",
+        "10",
+        "--eta-deg-s",
+        "3000",
+        "--out",
+        trace.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    std::fs::write(
+        &saccade,
+        exp.replacen("eta_deg_s = 600.0", "eta_deg_s = 3000.0", 1),
+    )
+    .unwrap();
+    let (ok, out, err) = validate(&saccade);
+    assert!(ok, "{out}{err}");
+    std::fs::write(&saccade, &exp).unwrap();
     std::fs::write(&trace, &text).unwrap();
     let in_ms: String = text
         .lines()

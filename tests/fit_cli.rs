@@ -713,6 +713,13 @@ fn nelder_mead_keeps_its_budget_and_traces_its_iterations() {
         r["iterations"].as_u64().unwrap(),
         "{trace}"
     );
+    // no step norm or damping of its own: empty cells, as every run table writes what it
+    // has no finite number for (it wrote NaN, which the report refuses as damage)
+    assert!(
+        rows.iter()
+            .all(|l| !l.contains("NaN") && !l.contains("inf") && l.contains(",,")),
+        "{trace}"
+    );
     // the last row's cost is the result's (the best point so far)
     let last_cost: f64 = rows
         .last()

@@ -859,19 +859,29 @@ fn trace_csv(obj: &Objective, starts: &[StartResult]) -> String {
     let mut w = sim::table::CsvText::new(
         &[
             "fit convergence trace: cost = ½‖r‖², step norm and mu in internal coordinates (trust radius ~ 1/sqrt(mu)); theta.<name> = the parameter after the iteration",
+            "an empty cell has no finite value: the best cost while every point tried so far failed, or a step norm and mu a direct-search solver does not have",
         ],
         &header,
     );
+    // (non-finite values as empty cells, as every table of a run: the report refuses an
+    // explicit NaN or inf as damage)
+    let sci = |x: f64, digits: usize| {
+        if x.is_finite() {
+            format!("{x:.digits$e}")
+        } else {
+            String::new()
+        }
+    };
     for s in starts {
         for t in &s.trace {
             w.row(
                 &[
                     s.start.to_string(),
                     t.iteration.to_string(),
-                    format!("{:.9e}", t.cost),
-                    format!("{:.6e}", t.step_norm),
-                    format!("{:.6e}", 1.0 / t.mu.sqrt()),
-                    format!("{:.6e}", t.mu),
+                    sci(t.cost, 9),
+                    sci(t.step_norm, 6),
+                    sci(1.0 / t.mu.sqrt(), 6),
+                    sci(t.mu, 6),
                     t.accepted.to_string(),
                     t.evaluations.to_string(),
                     t.failures.to_string(),

@@ -572,7 +572,10 @@ pub fn fit_cost(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Fi
                 .map_err(err)?;
             for (k, s) in starts.iter().enumerate() {
                 let colour = palette[k % palette.len()];
-                let rows: Vec<usize> = (0..it.len()).filter(|&i| start[i] == *s).collect();
+                // (an empty cost, no finite best yet, is not drawn)
+                let rows: Vec<usize> = (0..it.len())
+                    .filter(|&i| start[i] == *s && cost[i].is_finite() && cost[i] > 0.0)
+                    .collect();
                 chart
                     .draw_series(LineSeries::new(
                         rows.iter().map(|&i| (it[i], cost[i])),

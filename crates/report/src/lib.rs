@@ -170,7 +170,7 @@ impl Page {
     fn curves_banner(&mut self, curves_status: &str) {
         if is_modelled(curves_status) {
             self.html.push_str(
-                "<div class=\"banner\">MODELLED input: the model's force–length curves are a published parametric model's output (the UPAT OpenSim eye model's, see <code>datasets/curves/README.md</code>), not measurements of extraocular muscle; every result of this section depends on them.</div>\n",
+                "<div class=\"banner\">MODELLED input: the model's force–length curves are a published parametric model's output (see the curves file's README, <code>datasets/curves/README.md</code> for the shipped ones), not measurements of extraocular muscle; every result of this section depends on them.</div>\n",
             );
         }
     }

@@ -81,8 +81,9 @@ impl DesiredTrace {
             torsion_deg: Vec::with_capacity(t.len()),
             status: t.str(0, "status")?.to_string(),
         };
-        // the comparison-data vocabulary of `datasets/README.md` (a free word passed, and
-        // skipped the MODELLED trace's checks below while the metrics carried it on)
+        // the statuses of comparison data, as for the pursuit's stretch tables
+        // (`StretchStatus`: MODELLED, DIGITISED, MEASURED; a free word passed, and skipped
+        // the MODELLED trace's checks while the metrics carried it on)
         if !StretchStatus::ALL.iter().any(|s| s.as_str() == out.status) {
             return Err(err(
                 0,
@@ -309,8 +310,8 @@ fn pass(
 /// experiment, so that every parameter the experiment states is one the trace has.
 /// `sim run` and `sim validate` both read it through here.
 ///
-/// Any trace ([`DesiredTrace::load`]): a status of the comparison-data vocabulary
-/// (MODELLED, DIGITISED, MEASURED), every angle within the ±45° oculomotor range, every
+/// Any trace ([`DesiredTrace::load`]): a status of comparison data (MODELLED,
+/// DIGITISED, MEASURED, as [`crate::stretch::StretchStatus`]), every angle within the ±45° oculomotor range, every
 /// speed within [`MAX_EYE_SPEED_DEG_S`], no negative firing rate; its amplitude within
 /// 2 % of `amplitude_deg`, its first sample within
 /// [`START_TOLERANCE_DEG`] of (`start_h_deg`, `elevation_deg`), and its first and last
@@ -475,10 +476,12 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
 /// (`start_h_deg`, `elevation_deg`) \[deg\]: a fixation, not a generator's precision.
 pub const START_TOLERANCE_DEG: f64 = 0.5;
 
-/// Fastest horizontal eye velocity a desired trace may give \[deg/s\] (ASSUMED, a
-/// plausibility bound rather than a physiological limit: over three times the peak of
-/// the shipped 30° MODELLED trace, about 600 deg/s).
-pub const MAX_EYE_SPEED_DEG_S: f64 = 2000.0;
+/// Fastest eye velocity a desired trace may give \[deg/s\]: the largest η a generated
+/// waveform may take ([`crate::waveform::MAX_ETA_DEG_S`], about 7 times the main
+/// sequence's), above every speed `sim generate saccade` writes (its peak is below η), so
+/// a plausibility bound rather than a physiological limit (the shipped 30° trace peaks at
+/// about 600 deg/s).
+pub const MAX_EYE_SPEED_DEG_S: f64 = crate::waveform::MAX_ETA_DEG_S;
 
 /// How far a trace's first and last times may lie from `t_start_ms` and `t_end_ms`
 /// \[ms\]: half the shipped traces' 1 ms sample interval.
