@@ -282,6 +282,19 @@ fn damaged_tables_and_empty_comparisons_are_said() {
         );
     }
     std::fs::write(&table, &text).unwrap();
+    // a metric that is there but not a number is said, not only shown as n/a
+    let metrics_path = maps.join("metrics.json");
+    let metrics_text = std::fs::read_to_string(&metrics_path).unwrap();
+    let mut m: serde_json::Value = serde_json::from_str(&metrics_text).unwrap();
+    m["max_fixation_error_deg"] = serde_json::json!("abc");
+    std::fs::write(&metrics_path, m.to_string()).unwrap();
+    let (ok, log) = report(&maps);
+    assert!(
+        ok && log.contains("`/max_fixation_error_deg` is \"abc\", not a number"),
+        "{log}"
+    );
+    std::fs::write(&metrics_path, metrics_text).unwrap();
+    std::fs::remove_dir_all(maps.join("report")).unwrap();
 
     let sop = dir.join("sop");
     run_experiment("sop.toml", &sop, Some((vec![-10.0, 10.0], vec![-10.0])));

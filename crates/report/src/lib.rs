@@ -142,6 +142,50 @@ fn failed_gazes(t: &Frame) -> Vec<String> {
         .collect()
 }
 
+/// The JSON pointers of the numbers the report shows from a `metrics.json` of `kind`.
+fn shown_numbers(kind: &str) -> Vec<String> {
+    const SACCADE: [&str; 5] = [
+        "position_rmse_deg",
+        "velocity_rmse_deg_s",
+        "peak_velocity_diff_deg_s",
+        "max_torsion_error_deg",
+        "vertical_rmse_deg",
+    ];
+    match kind {
+        "pursuit" => ["LR", "MR"]
+            .iter()
+            .flat_map(|m| {
+                ["anterior", "middle", "posterior"]
+                    .iter()
+                    .map(move |s| format!("/mpd_percent/{m}/{s}"))
+            })
+            .chain(["/rms_sd_residual".into(), "/max_tracking_error_deg".into()])
+            .collect(),
+        "saccade" => SACCADE
+            .iter()
+            .flat_map(|k| [format!("/{k}"), format!("/qp/{k}")])
+            .chain(["/amplitude_deg".into()])
+            .collect(),
+        "sop" => [
+            "/mean_abs_dev_deg/h",
+            "/mean_abs_dev_deg/v",
+            "/mean_abs_dev_deg/t",
+            "/failed_points",
+        ]
+        .map(String::from)
+        .to_vec(),
+        "innervation_maps" => [
+            "/grid_points",
+            "/failed_points",
+            "/off_gaze_points",
+            "/max_fixation_error_deg",
+        ]
+        .map(String::from)
+        .to_vec(),
+        _ => Vec::new(),
+    }
+}
+
 fn num(v: &Value, digits: usize) -> String {
     v.as_f64()
         .map_or_else(|| "n/a".into(), |x| format!("{x:.digits$}"))
@@ -278,6 +322,21 @@ impl Page {
             ],
             metrics.get("file_hashes"),
         );
+        // the numbers each kind's section shows: one that is there but not a number is
+        // said (it was shown as n/a without a word; an absent one is n/a as before)
+        for pointer in shown_numbers(&kind) {
+            if let Some(v) = metrics.pointer(&pointer)
+                && !(v.is_number() || v.is_null())
+            {
+                self.problem(
+                    &format!("experiment `{name}`"),
+                    &anyhow!(
+                        "{}: `{pointer}` is {v}, not a number (shown as n/a)",
+                        dir.join("metrics.json").display()
+                    ),
+                );
+            }
+        }
         match kind.as_str() {
             "pursuit" => self.pursuit(dir, name, &metrics, &status),
             "saccade" => self.saccade(dir, name, &metrics, &status),

@@ -211,7 +211,10 @@ pub const MAX_STEPS: f64 = 1e8;
 /// [`Model::with_time_step`] takes any, for tests of larger steps.
 pub const MAX_TIME_STEP_S: f64 = 0.01;
 
-/// Number of steps of `model` covering `duration_s` (at least one).
+/// Number of steps of `model` covering `duration_s` (at least one), rounded to the
+/// nearest whole step: an experiment's settling and movement times need not be whole
+/// multiples of its `dt_s` (at 0.7 ms a 0.5 s settle runs 714 steps, 0.4998 s), whereas
+/// `sim simulate` refuses such a duration so that its trajectory ends at the time asked.
 pub fn steps_for(model: &Model, duration_s: f64) -> usize {
     (duration_s / model.opt.h).round().max(1.0) as usize
 }
