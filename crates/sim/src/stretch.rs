@@ -885,6 +885,20 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
                     ),
                 });
             }
+            // (the table's own range, checked here so that the message names the curves:
+            // it named the manifest and a row of the table being built)
+            if !(MIN_STRETCH_SD..=MAX_STRETCH_SD).contains(&sd) {
+                return Err(SimError::Table {
+                    path: upper_c.path.clone(),
+                    location: format!("frame {frame}"),
+                    message: format!(
+                        "the band from lower {lower:?} (from {}) to upper {upper:?} at \
+                         t = {t_s:?} s gives sd = (upper - lower)/2 = {sd:?}, outside \
+                         [{MIN_STRETCH_SD:e}, {MAX_STRETCH_SD}]",
+                        lower_c.path.display()
+                    ),
+                });
+            }
             // the mean curve inside its band, and the reference frame's band holding 1
             // (the ratios are relative to frame 1)
             let outside = |x: f64| x < lower || x > upper;
@@ -1317,6 +1331,18 @@ mod tests {
             e.contains("LR_middle_upper.csv")
                 && e.contains("LR_middle_lower.csv")
                 && e.contains("frame"),
+            "{e}"
+        );
+        // a band too wide for a standard deviation (sd > 1) is named by its curves, not
+        // by the manifest and a row of the table being built
+        write_wpd_set(&dir, 1.0, false);
+        dir.write("LR_middle_upper.csv", "-0.01,3.5\n1.0,3.5\n");
+        let e = import_digitised(&mp).unwrap_err().to_string();
+        assert!(
+            e.contains("LR_middle_upper.csv: frame 1")
+                && e.contains("LR_middle_lower.csv")
+                && e.contains("outside [1e-6, 1]")
+                && !e.contains("m5.toml"),
             "{e}"
         );
         // a mean curve outside its band, and a reference frame whose band does not
