@@ -142,15 +142,29 @@ fn failed_gazes(t: &Frame) -> Vec<String> {
         .collect()
 }
 
+/// The rows of a saccade section's Table 3 comparison: metric key, label, the paper's
+/// name of the metric.
+const SACCADE_ROWS: [(&str, &str, &str); 4] = [
+    ("position_rmse_deg", "position RMSE [deg]", "position RMSE"),
+    (
+        "velocity_rmse_deg_s",
+        "velocity RMSE [deg/s]",
+        "velocity RMSE",
+    ),
+    (
+        "peak_velocity_diff_deg_s",
+        "peak velocity difference [deg/s]",
+        "max velocity difference",
+    ),
+    (
+        "max_torsion_error_deg",
+        "max torsional error [deg]",
+        "max torsional error",
+    ),
+];
+
 /// The JSON pointers of the numbers the report shows from a `metrics.json` of `kind`.
 fn shown_numbers(kind: &str) -> Vec<String> {
-    const SACCADE: [&str; 5] = [
-        "position_rmse_deg",
-        "velocity_rmse_deg_s",
-        "peak_velocity_diff_deg_s",
-        "max_torsion_error_deg",
-        "vertical_rmse_deg",
-    ];
     match kind {
         "pursuit" => ["LR", "MR"]
             .iter()
@@ -161,9 +175,9 @@ fn shown_numbers(kind: &str) -> Vec<String> {
             })
             .chain(["/rms_sd_residual".into(), "/max_tracking_error_deg".into()])
             .collect(),
-        "saccade" => SACCADE
+        "saccade" => SACCADE_ROWS
             .iter()
-            .flat_map(|k| [format!("/{k}"), format!("/qp/{k}")])
+            .flat_map(|(k, ..)| [format!("/{k}"), format!("/qp/{k}")])
             .chain(["/amplitude_deg".into()])
             .collect(),
         "sop" => [
@@ -406,24 +420,7 @@ impl Page {
             "<h3>Saccade errors over {} ms (Table 3)</h3>\n<table><tr><th>metric</th><th>this run, run 2</th><th>run 1 (QP only)</th><th>Wei 2010 Table 3 (the paper's, against monkey data)</th></tr>",
             esc(&m["metric_window_ms"].to_string())
         );
-        for (key, label, paper_metric) in [
-            ("position_rmse_deg", "position RMSE [deg]", "position RMSE"),
-            (
-                "velocity_rmse_deg_s",
-                "velocity RMSE [deg/s]",
-                "velocity RMSE",
-            ),
-            (
-                "peak_velocity_diff_deg_s",
-                "peak velocity difference [deg/s]",
-                "max velocity difference",
-            ),
-            (
-                "max_torsion_error_deg",
-                "max torsional error [deg]",
-                "max torsional error",
-            ),
-        ] {
+        for (key, label, paper_metric) in SACCADE_ROWS {
             let paper = self
                 .paper
                 .as_ref()
