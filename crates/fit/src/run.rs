@@ -932,16 +932,12 @@ pub struct FitOutcome {
 
 /// The distinct statuses of a fit's data files, joined by `/` (`no` without data).
 fn fitted_data_status(probe: &Objective) -> String {
-    let mut distinct: Vec<String> = Vec::new();
-    for s in data_files(probe).into_iter().filter_map(|(_, s)| s) {
-        if !distinct.contains(&s) {
-            distinct.push(s);
-        }
-    }
-    if distinct.is_empty() {
+    let files = data_files(probe);
+    let status = sim::provenance::join_distinct(files.iter().filter_map(|(_, s)| s.as_deref()));
+    if status.is_empty() {
         "no".into()
     } else {
-        distinct.join("/")
+        status
     }
 }
 

@@ -533,21 +533,17 @@ impl Page {
             .unwrap_or_default();
         let status = statuses.join("; ");
         // (the figures name each distinct status once)
-        let mut distinct: Vec<&str> = Vec::new();
-        for s in manifest["data_status"]
-            .as_object()
-            .into_iter()
-            .flat_map(|o| o.values().filter_map(Value::as_str))
-        {
-            if !distinct.contains(&s) {
-                distinct.push(s);
-            }
-        }
+        let distinct = sim::provenance::join_distinct(
+            manifest["data_status"]
+                .as_object()
+                .into_iter()
+                .flat_map(|o| o.values().filter_map(Value::as_str)),
+        );
         let curves_status = manifest["curves_status"]
             .as_str()
             .unwrap_or("not recorded")
             .to_string();
-        self.stamp = stamp(&distinct.join("/"), &curves_status);
+        self.stamp = stamp(&distinct, &curves_status);
         let _ = writeln!(
             self.html,
             "<section id=\"fit\"><h2>Fit <code>--target {}</code></h2>",

@@ -557,8 +557,8 @@ impl ForceLengthCurves {
     /// As [`ForceLengthCurves::load_named`].
     pub fn from_table(t: &Table, active: &str, passive: &str) -> Result<Self> {
         let mut pts: [(Vec<f64>, Vec<f64>); CURVE_NAMES.len()] = Default::default();
-        // each curve's row statuses, distinct, in order of first appearance
-        let mut statuses: [Vec<String>; CURVE_NAMES.len()] = Default::default();
+        // the statuses of the two named curves' rows
+        let mut statuses: Vec<&str> = Vec::new();
         for row in 0..t.len() {
             let name = t.one_of(row, "curve", &CURVE_NAMES)?;
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
@@ -575,8 +575,8 @@ impl ForceLengthCurves {
                     ),
                 });
             }
-            if !statuses[c].iter().any(|s| s == status) {
-                statuses[c].push(status.to_string());
+            if name == active || name == passive {
+                statuses.push(status);
             }
             for (column, v, ok, open_low, hi) in [
                 (
@@ -633,24 +633,14 @@ impl ForceLengthCurves {
                     format!("missing from the file (it has: {})", present.join(", ")),
                 ));
             }
-            build_curve(&what, &pts[c].0, &pts[c].1, kind).map(|curve| (curve, c))
+            build_curve(&what, &pts[c].0, &pts[c].1, kind)
         };
-        let ((active, a), (passive, p)) = (
-            get(active, CurveKind::Active)?,
-            get(passive, CurveKind::Passive)?,
-        );
-        let mut status = statuses[a].clone();
-        for s in &statuses[p] {
-            if !status.contains(s) {
-                status.push(s.clone());
-            }
-        }
         Ok(ForceLengthCurves {
-            active,
-            passive,
+            active: get(active, CurveKind::Active)?,
+            passive: get(passive, CurveKind::Passive)?,
             source: Some(CurvesSource {
                 path: t.path().to_path_buf(),
-                status: status.join("/"),
+                status: crate::provenance::join_distinct(statuses),
             }),
         })
     }

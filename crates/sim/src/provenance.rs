@@ -26,6 +26,18 @@ pub(crate) fn record_read(path: &Path, bytes: &[u8]) {
     }
 }
 
+/// The distinct `items` in the order they first appear, joined by `/`: the one spelling
+/// of a set of statuses (`MODELLED/DIGITISED`) in metrics, manifests, headers and reports.
+pub fn join_distinct<'a>(items: impl IntoIterator<Item = &'a str>) -> String {
+    let mut seen: Vec<&str> = Vec::new();
+    for s in items {
+        if !seen.contains(&s) {
+            seen.push(s);
+        }
+    }
+    seen.join("/")
+}
+
 /// Whether this process read `path` through [`crate::table::read_text`] (an input):
 /// a command refuses to write its output over one of its inputs.
 pub fn was_read(path: &Path) -> bool {
