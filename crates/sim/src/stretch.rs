@@ -873,28 +873,23 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
                     message: format!("mean stretch ratio {mean:?} at t = {t_s:?} s is not > 0"),
                 });
             }
+            // the table's own range of sd, checked here so that the message names the
+            // curves (the table's check named the manifest and a row of the table being
+            // built)
             let sd = 0.5 * (upper - lower);
-            if !(sd.is_finite() && sd > 0.0) {
-                return Err(SimError::Table {
-                    path: upper_c.path.clone(),
-                    location: format!("frame {frame}"),
-                    message: format!(
-                        "upper {upper:?} is not above lower {lower:?} (from {}) at t = {t_s:?} s: \
-                         sd = (upper - lower)/2 = {sd:?} must be > 0",
-                        lower_c.path.display()
-                    ),
-                });
-            }
-            // (the table's own range, checked here so that the message names the curves:
-            // it named the manifest and a row of the table being built)
             if !(MIN_STRETCH_SD..=MAX_STRETCH_SD).contains(&sd) {
+                let why = if sd > 0.0 {
+                    ""
+                } else {
+                    " (upper is not above lower)"
+                };
                 return Err(SimError::Table {
                     path: upper_c.path.clone(),
                     location: format!("frame {frame}"),
                     message: format!(
                         "the band from lower {lower:?} (from {}) to upper {upper:?} at \
                          t = {t_s:?} s gives sd = (upper - lower)/2 = {sd:?}, outside \
-                         [{MIN_STRETCH_SD:e}, {MAX_STRETCH_SD}]",
+                         [{MIN_STRETCH_SD:e}, {MAX_STRETCH_SD}]{why}",
                         lower_c.path.display()
                     ),
                 });
