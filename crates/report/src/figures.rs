@@ -62,24 +62,70 @@ pub struct Figure {
     pub caption: String,
 }
 
-/// Height of the strip under a figure that carries its inputs' statuses \[px\].
-const STAMP_PX: u32 = 22;
+/// Height of one line of the strip under a figure that carries its inputs' statuses
+/// \[px\]; the strip is [`STAMP_PAD_PX`] taller than its lines.
+const STAMP_LINE_PX: u32 = 16;
+/// The strip's margin: above its first line, and left and right of its text \[px\].
+const STAMP_PAD_PX: u32 = 6;
+/// Size of the strip's text \[px\].
+const STAMP_FONT_PX: u32 = 12;
+
+/// `stamp` broken at spaces into lines that each fit `max_width` pixels in `style`, as
+/// measured on `area` (greedily: each line takes as many words as fit; a word wider than
+/// the whole line stands alone on its line).
+fn stamp_lines<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    stamp: &str,
+    style: &TextStyle<'_>,
+    max_width: u32,
+) -> Result<Vec<String>> {
+    let mut lines = Vec::new();
+    let mut line = String::new();
+    for word in stamp.split_whitespace() {
+        if line.is_empty() {
+            line.push_str(word);
+            continue;
+        }
+        let longer = format!("{line} {word}");
+        if area.estimate_text_size(&longer, style).map_err(err)?.0 > max_width {
+            lines.push(std::mem::replace(&mut line, word.to_string()));
+        } else {
+            line = longer;
+        }
+    }
+    if !line.is_empty() {
+        lines.push(line);
+    }
+    Ok(lines)
+}
 
 /// `draw` on `area`, with `stamp` (the inputs' statuses, e.g. MODELLED) written in a strip
 /// along the bottom when there is one, so that the image says it wherever it is shown.
+/// The stamp is wrapped to the figure's width, and the strip is as tall as its lines.
 fn stamped<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     stamp: &str,
     draw: impl Fn(&DrawingArea<DB, Shift>) -> Result<()>,
 ) -> Result<()> {
-    if stamp.is_empty() {
+    if stamp.trim().is_empty() {
         return draw(area);
     }
-    let height = area.dim_in_pixel().1;
-    let (body, strip) = area.split_vertically(height.saturating_sub(STAMP_PX));
-    strip
-        .draw_text(stamp, &(FONT, 12).into_font().color(&INK), (8, 4))
-        .map_err(err)?;
+    let (width, height) = area.dim_in_pixel();
+    let style = (FONT, STAMP_FONT_PX).into_font().color(&INK);
+    let lines = stamp_lines(
+        area,
+        stamp,
+        &style,
+        width.saturating_sub(2 * STAMP_PAD_PX + 2),
+    )?;
+    let strip_px = STAMP_PAD_PX + STAMP_LINE_PX * lines.len() as u32;
+    let (body, strip) = area.split_vertically(height.saturating_sub(strip_px));
+    for (k, line) in lines.iter().enumerate() {
+        let y = (STAMP_PAD_PX - 2 + STAMP_LINE_PX * k as u32) as i32;
+        strip
+            .draw_text(line, &style, (STAMP_PAD_PX as i32 + 2, y))
+            .map_err(err)?;
+    }
     draw(&body)
 }
 
@@ -144,6 +190,11 @@ fn distinct_sorted(v: &[f64]) -> Vec<f64> {
     out
 }
 
+/// The range of the finite `vals`, widened by `pad` of its span on each side (0..1 when
+/// there are none). A span below a thousandth of the values' magnitude (a parameter a fit
+/// left where it was, a flat line) is widened about its middle to that thousandth, so
+/// that the axis ticks differ in the digits they print; the absolute floor 1e-9 serves
+/// values at zero.
 fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
     let (lo, hi) = vals
         .into_iter()
@@ -154,8 +205,101 @@ fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let span = (hi - lo).max(1e-9);
+    let floor = (1e-3 * lo.abs().max(hi.abs())).max(1e-9);
+    let (lo, hi) = if hi - lo < floor {
+        let mid = 0.5 * (lo + hi);
+        (mid - 0.5 * floor, mid + 0.5 * floor)
+    } else {
+        (lo, hi)
+    };
+    let span = hi - lo;
     (lo - pad * span, hi + pad * span)
+}
+
+/// Most labelled ticks on an axis of whole numbers (iterations, residual indices).
+const MAX_WHOLE_TICKS: usize = 10;
+
+/// How many labelled ticks an axis of whole numbers over `lo..hi` asks plotters for: the
+/// whole numbers in the range, at most [`MAX_WHOLE_TICKS`], so that its steps (1, 2 or
+/// 5 × 10^k, the smallest giving no more ticks than asked) are never below 1.
+fn whole_tick_count(lo: f64, hi: f64) -> usize {
+    let count = (hi.floor() - lo.ceil() + 1.0).max(1.0);
+    (count as usize).min(MAX_WHOLE_TICKS)
+}
+
+/// The label of a tick on an axis of whole numbers: the number, or nothing between them.
+fn whole_label(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 {
+        // (+ 0.0: −0 prints as 0)
+        format!("{:.0}", v.round() + 0.0)
+    } else {
+        String::new()
+    }
+}
+
+/// Ticks of a logarithmic axis over `lo..hi` (0 < lo < hi): 1, 2 and 5 × 10^k when at
+/// least three of them fall in the range, the decades alone when those are more than
+/// [`MAX_WHOLE_TICKS`]; otherwise (a range within about one decade, where plotters' own
+/// log ticks, the powers of ten, may be none at all) evenly spaced ticks of a 1, 2 or 5 ×
+/// 10^k step, at most six. Each tick comes with its label.
+fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
+    let k0 = lo.log10().floor() as i32;
+    let k1 = hi.log10().ceil() as i32;
+    let mut ticks = Vec::new();
+    for k in k0..=k1 {
+        for m in [1.0, 2.0, 5.0] {
+            let v = tick_value(m, k);
+            if (lo..=hi).contains(&v) {
+                ticks.push((v, tick_label(v, k)));
+            }
+        }
+    }
+    if ticks.len() > MAX_WHOLE_TICKS {
+        ticks.retain(|(v, _)| (v.log10() - v.log10().round()).abs() < 1e-9);
+    }
+    if ticks.len() >= 3 {
+        return ticks;
+    }
+    let span = hi - lo;
+    let k = span.log10().floor() as i32;
+    // the smallest of 1, 2 and 5 × 10^(k−1) and 10^k, … that gives at most six ticks
+    // (10^k ≤ span < 10^(k+1))
+    let (step, k) = [(1.0, k - 1), (2.0, k - 1), (5.0, k - 1), (1.0, k), (2.0, k)]
+        .into_iter()
+        .map(|(m, k)| (tick_value(m, k), k))
+        .find(|&(step, _)| span / step <= 6.0)
+        .unwrap_or((tick_value(5.0, k), k));
+    let (first, last) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
+    (first..=last)
+        .map(|i| {
+            let v = i as f64 * step;
+            (v, tick_label(v, k))
+        })
+        .collect()
+}
+
+/// m × 10^k, rounded to the nearest double of its decimal spelling.
+fn tick_value(m: f64, k: i32) -> f64 {
+    format!("{m}e{k}").parse().unwrap_or(m * 10f64.powi(k))
+}
+
+/// A tick's label, with the decimals that a step of 10^k needs (none for k ≥ 0), in
+/// scientific notation below 1e-3 and from 1e6.
+fn tick_label(v: f64, k: i32) -> String {
+    let a = v.abs();
+    if a != 0.0 && !(1e-3..1e6).contains(&a) {
+        format!("{v:.1e}")
+    } else {
+        format!("{v:.*}", (-k).max(0) as usize)
+    }
+}
+
+/// Whether a panel's x axis counts (iterations, residual indices: ticks on whole numbers,
+/// labelled without decimals) or measures.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum XAxis {
+    Whole,
+    Real,
 }
 
 /// A chart with linear f64 axes, its caption, and a mesh with both axis descriptions,
@@ -164,12 +308,13 @@ fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
 fn panel<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
     caption: impl AsRef<str>,
-    caption_px: u32,
-    margin: u32,
-    y_label_px: u32,
+    sizes: (u32, u32, u32),
     range: (std::ops::Range<f64>, std::ops::Range<f64>),
+    x_axis: XAxis,
     desc: (&str, &str),
 ) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+    let (caption_px, margin, y_label_px) = sizes;
+    let (x0, x1) = (range.0.start, range.0.end);
     let mut chart = ChartBuilder::on(area)
         .caption(caption.as_ref(), (FONT, caption_px))
         .margin(margin)
@@ -177,14 +322,16 @@ fn panel<'a, DB: DrawingBackend>(
         .y_label_area_size(y_label_px)
         .build_cartesian_2d(range.0, range.1)
         .map_err(err)?;
-    chart
-        .configure_mesh()
-        .x_desc(desc.0)
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(desc.0)
         .y_desc(desc.1)
         .label_style((FONT, 13))
-        .axis_desc_style((FONT, 13))
-        .draw()
-        .map_err(err)?;
+        .axis_desc_style((FONT, 13));
+    if x_axis == XAxis::Whole {
+        mesh.x_labels(whole_tick_count(x0, x1))
+            .x_label_formatter(&whole_label);
+    }
+    mesh.draw().map_err(err)?;
     Ok(chart)
 }
 
@@ -224,10 +371,9 @@ pub fn pursuit(dir: &Path, stem: &str, stamp: &str, table: &Frame, status: &str)
                 let mut chart = panel(
                     area,
                     format!("{m} {s}"),
-                    18,
-                    8,
-                    52,
+                    (18, 8, 52),
                     (x0..x1, y0..y1),
+                    XAxis::Real,
                     ("time from movement start [s]", "stretch ratio [1]"),
                 )?;
                 let band: Vec<(f64, f64)> = rows
@@ -357,10 +503,9 @@ pub fn saccade(
                 let mut chart = panel(
                     area,
                     format!("{title}: {name}"),
-                    17,
-                    8,
-                    56,
+                    (17, 8, 56),
                     (x0..x1, y0..y1),
+                    XAxis::Real,
                     ("time from onset [ms]", *unit),
                 )?;
                 for (label, ys, colour, w) in lines {
@@ -441,7 +586,7 @@ pub fn maps(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure
             {
                 let (x0, x1) = finite_range(xs.iter().copied(), 0.02);
                 let (y0, y1) = finite_range(ys.iter().copied(), 0.02);
-                let mut chart = panel(area, format!("{name} static activation"), 18, 10, 46, (x0..x1, y0..y1), ("horizontal gaze, abduction + [deg Fick]", "vertical gaze, elevation + [deg]"))?;
+                let mut chart = panel(area, format!("{name} static activation"), (18, 10, 46), (x0..x1, y0..y1), XAxis::Real, ("horizontal gaze, abduction + [deg Fick]", "vertical gaze, elevation + [deg]"))?;
                 for level in contour::levels(z, 8) {
                     let segs = contour::contour(&xs, &ys, z, level);
                     chart
@@ -499,7 +644,7 @@ pub fn sop(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure>
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (x0, x1) = finite_range(h.iter().copied().chain(h.iter().zip(&dh).map(|(a, b)| a + b)), 0.12);
             let (y0, y1) = finite_range(v.iter().copied().chain(v.iter().zip(&dv).map(|(a, b)| a + b)), 0.12);
-            let mut chart = panel(root, "Superior oblique palsy: deviation at each gaze", 18, 12, 48, (x0..x1, y0..y1), ("horizontal, abduction + [deg Fick]", "vertical, elevation + [deg]"))?;
+            let mut chart = panel(root, "Superior oblique palsy: deviation at each gaze", (18, 12, 48), (x0..x1, y0..y1), XAxis::Real, ("horizontal, abduction + [deg Fick]", "vertical, elevation + [deg]"))?;
             let arm = 1.5;
             for i in 0..h.len() {
                 if !(dh[i].is_finite() && dv[i].is_finite() && dt[i].is_finite()) {
@@ -555,17 +700,34 @@ pub fn fit_cost(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Fi
             let (c0, c1) = finite_range(cost.iter().copied().filter(|c| *c > 0.0), 0.0);
             let (c0, c1) = (c0.max(1e-12) * 0.8, c1 * 1.25);
             let (x0, x1) = finite_range(it.iter().copied(), 0.02);
+            // (the cost's own ticks: plotters labels the powers of ten only, and a fit's
+            // cost often stays within one decade)
+            let ticks = log_ticks(c0, c1);
+            let y_label = |v: &f64| {
+                ticks
+                    .iter()
+                    .find(|(t, _)| t == v)
+                    .map_or_else(String::new, |(_, label)| label.clone())
+            };
             let mut chart = ChartBuilder::on(root)
                 .caption("Fit convergence", (FONT, 18))
                 .margin(12)
                 .x_label_area_size(38)
                 .y_label_area_size(70)
-                .build_cartesian_2d(x0..x1, (c0..c1).log_scale())
+                .build_cartesian_2d(
+                    x0..x1,
+                    (c0..c1)
+                        .log_scale()
+                        .with_key_points(ticks.iter().map(|(t, _)| *t).collect()),
+                )
                 .map_err(err)?;
             chart
                 .configure_mesh()
                 .x_desc("iteration")
                 .y_desc("cost ½‖r‖² [1] (log)")
+                .x_labels(whole_tick_count(x0, x1))
+                .x_label_formatter(&whole_label)
+                .y_label_formatter(&y_label)
                 .label_style((FONT, 13))
                 .axis_desc_style((FONT, 13))
                 .draw()
@@ -648,10 +810,9 @@ pub fn fit_params(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<
                 let mut chart = panel(
                     &areas[k],
                     name.trim_start_matches("theta."),
-                    15,
-                    8,
-                    70,
+                    (15, 8, 70),
                     (x0..x1, y0..y1),
+                    XAxis::Whole,
                     ("iteration", "value"),
                 )?;
                 for (j, s) in starts.iter().enumerate() {
@@ -692,10 +853,9 @@ pub fn fit_residuals(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Resu
             let mut chart = panel(
                 root,
                 "Residuals at the optimum",
-                18,
-                12,
-                50,
+                (18, 12, 50),
                 (x0..x1, y0..y1),
+                XAxis::Whole,
                 ("residual index", "normalised residual [1]"),
             )?;
             for level in [-2.0, -1.0, 1.0, 2.0] {
@@ -806,4 +966,137 @@ pub fn correlation(
             Ok(())
         }
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::Cell;
+
+    use super::*;
+
+    /// A stamp longer than the figure is wide wraps at spaces: every line fits, no word
+    /// is lost or split, the plot gives up one line's height per line, and each line is
+    /// its own text in the SVG.
+    #[test]
+    fn a_long_stamp_wraps_to_the_figure_width() {
+        register_font();
+        let stamp = "Inputs: data MODELLED/DIGITISED/QUOTED; force–length curves \
+                     MODELLED/DIGITISED (MODELLED: from stated formulas or a published \
+                     model, not measurements)";
+        let (width, height) = (320, 240);
+        let mut svg = String::new();
+        let body_height = Cell::new(0);
+        let lines = {
+            let area = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
+            let style = (FONT, STAMP_FONT_PX).into_font().color(&INK);
+            let max_width = width - 2 * STAMP_PAD_PX - 2;
+            let whole = area.estimate_text_size(stamp, &style).unwrap().0;
+            assert!(
+                whole > 2 * max_width,
+                "the test stamp needs three lines: {whole} px"
+            );
+            let lines = stamp_lines(&area, stamp, &style, max_width).unwrap();
+            assert!(lines.len() >= 3, "{lines:?}");
+            for line in &lines {
+                let w = area.estimate_text_size(line, &style).unwrap().0;
+                assert!(w <= max_width, "{line:?} is {w} px, more than {max_width}");
+            }
+            let words: Vec<&str> = stamp.split_whitespace().collect();
+            assert_eq!(lines.join(" "), words.join(" "));
+            stamped(&area, stamp, |body| {
+                body_height.set(body.dim_in_pixel().1);
+                Ok(())
+            })
+            .unwrap();
+            area.present().unwrap();
+            let strip = STAMP_PAD_PX + STAMP_LINE_PX * lines.len() as u32;
+            assert_eq!(body_height.get(), height - strip);
+            lines
+        };
+        for line in &lines {
+            // (the SVG backend writes each text's content on a line of its own)
+            assert!(
+                svg.lines().any(|l| l.trim() == line),
+                "{line:?} is not one text: {svg}"
+            );
+        }
+    }
+
+    /// A stamp that fits stays one line in a strip of the one-line height, and no
+    /// stamp leaves the whole figure to the plot.
+    #[test]
+    fn a_short_stamp_is_one_line_and_none_takes_no_strip() {
+        register_font();
+        let mut svg = String::new();
+        let area = SVGBackend::with_string(&mut svg, (900, 300)).into_drawing_area();
+        let style = (FONT, STAMP_FONT_PX).into_font().color(&INK);
+        let lines = stamp_lines(&area, "Inputs: data MODELLED", &style, 880).unwrap();
+        assert_eq!(lines, vec!["Inputs: data MODELLED".to_string()]);
+        let body_height = Cell::new(0);
+        let record = |body: &DrawingArea<SVGBackend<'_>, Shift>| {
+            body_height.set(body.dim_in_pixel().1);
+            Ok(())
+        };
+        stamped(&area, "Inputs: data MODELLED", record).unwrap();
+        assert_eq!(body_height.get(), 300 - STAMP_PAD_PX - STAMP_LINE_PX);
+        stamped(&area, "", record).unwrap();
+        assert_eq!(body_height.get(), 300);
+    }
+
+    /// A log axis within one decade gets evenly spaced labelled ticks (plotters' own
+    /// would be the powers of ten, here none); across decades it gets 1, 2, 5 × 10^k,
+    /// and across many decades the decades alone. Labels carry the step's decimals.
+    #[test]
+    fn log_ticks_label_every_range() {
+        let within = log_ticks(33.6, 59.6);
+        let labels: Vec<&str> = within.iter().map(|(_, l)| l.as_str()).collect();
+        assert_eq!(labels, ["35", "40", "45", "50", "55"]);
+        let narrow = log_ticks(0.4201, 0.4209);
+        assert!(narrow.len() >= 3, "{narrow:?}");
+        assert!(narrow.iter().all(|(v, _)| (0.4201..=0.4209).contains(v)));
+        let labels: Vec<&String> = narrow.iter().map(|(_, l)| l).collect();
+        let mut distinct = labels.clone();
+        distinct.dedup();
+        assert_eq!(distinct, labels, "labels differ");
+        let across = log_ticks(0.03, 20.0);
+        let labels: Vec<&str> = across.iter().map(|(_, l)| l.as_str()).collect();
+        assert_eq!(
+            labels,
+            ["0.05", "0.1", "0.2", "0.5", "1", "2", "5", "10", "20"]
+        );
+        let many = log_ticks(1e-9, 1e3);
+        assert_eq!(many.len(), 13, "{many:?}");
+        assert_eq!(many[0].1, "1.0e-9");
+        assert_eq!(many[12].1, "1000");
+    }
+
+    /// A flat series gets a range a thousandth of its value wide, centred on it (not
+    /// 1e-9, where every tick printed the same digits); a varying one keeps its own.
+    #[test]
+    fn flat_series_get_a_readable_range() {
+        let (lo, hi) = finite_range([4.0, 4.0], 0.0);
+        assert!(
+            (lo - 3.998).abs() < 1e-12 && (hi - 4.002).abs() < 1e-12,
+            "{lo} {hi}"
+        );
+        let (lo, hi) = finite_range([1499.99998, 1500.0], 0.0);
+        assert!((hi - lo - 1.5).abs() < 1e-9 && ((lo + hi) / 2.0 - 1499.99999).abs() < 1e-9);
+        let (lo, hi) = finite_range([0.0, 0.0], 0.0);
+        assert!(hi - lo >= 1e-9 && lo < 0.0 && hi > 0.0);
+        assert_eq!(finite_range([1.0, 3.0], 0.5), (0.0, 4.0));
+        assert_eq!(finite_range([f64::NAN], 0.1), (0.0, 1.0));
+    }
+
+    /// An axis of whole numbers asks for no more ticks than it has whole numbers, so
+    /// that plotters' steps stay at 1 or more, and labels only whole numbers.
+    #[test]
+    fn whole_number_axes_tick_on_whole_numbers() {
+        assert_eq!(whole_tick_count(0.9, 6.1), 6);
+        assert_eq!(whole_tick_count(0.0, 500.0), MAX_WHOLE_TICKS);
+        assert_eq!(whole_tick_count(0.99, 1.01), 1);
+        assert_eq!(whole_label(&3.0), "3");
+        assert_eq!(whole_label(&2.5), "");
+        assert_eq!(whole_label(&-0.0), "0");
+        assert_eq!(whole_label(&-2.0), "-2");
+    }
 }
