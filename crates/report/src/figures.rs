@@ -216,6 +216,39 @@ fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
     (lo - pad * span, hi + pad * span)
 }
 
+/// A text's box in pixels, with a margin of [`LABEL_GAP_PX`] on each side.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct PixelBox {
+    x0: i32,
+    y0: i32,
+    x1: i32,
+    y1: i32,
+}
+
+/// Space kept clear around a contour label \[px\].
+const LABEL_GAP_PX: i32 = 3;
+
+impl PixelBox {
+    /// The box of a `w` × `h` text whose top left corner is at (`x`, `y`).
+    fn at(x: i32, y: i32, w: u32, h: u32) -> PixelBox {
+        let (w, h) = (
+            i32::try_from(w).unwrap_or(i32::MAX / 4),
+            i32::try_from(h).unwrap_or(i32::MAX / 4),
+        );
+        PixelBox {
+            x0: x - LABEL_GAP_PX,
+            y0: y - LABEL_GAP_PX,
+            x1: x + w + LABEL_GAP_PX,
+            y1: y + h + LABEL_GAP_PX,
+        }
+    }
+
+    /// Whether the two boxes share any pixel (touching edges do not).
+    fn overlaps(&self, other: &PixelBox) -> bool {
+        self.x0 < other.x1 && other.x0 < self.x1 && self.y0 < other.y1 && other.y0 < self.y1
+    }
+}
+
 /// Most labelled ticks on an axis of whole numbers (iterations, residual indices).
 const MAX_WHOLE_TICKS: usize = 10;
 
@@ -587,6 +620,9 @@ pub fn maps(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure
                 let (x0, x1) = finite_range(xs.iter().copied(), 0.02);
                 let (y0, y1) = finite_range(ys.iter().copied(), 0.02);
                 let mut chart = panel(area, format!("{name} static activation"), (18, 10, 46), (x0..x1, y0..y1), XAxis::Real, ("horizontal gaze, abduction + [deg Fick]", "vertical gaze, elevation + [deg]"))?;
+                let label_style = (FONT, 12).into_font().color(&INK);
+                // pixel boxes of the labels drawn so far in this panel
+                let mut placed: Vec<PixelBox> = Vec::new();
                 for level in contour::levels(z, 8) {
                     let segs = contour::contour(&xs, &ys, z, level);
                     chart
@@ -595,18 +631,25 @@ pub fn maps(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure
                                 .map(|s| PathElement::new(vec![s[0], s[1]], colour.stroke_width(2))),
                         )
                         .map_err(err)?;
-                    // label each level once, where it crosses the middle of the vertical range
+                    // label each level once: at the segment start nearest the middle of
+                    // the vertical range whose label overlaps no label drawn before (close
+                    // levels, e.g. where a muscle's activation climbs steeply, would
+                    // otherwise print over each other); a level with no free place goes
+                    // unlabelled
+                    let text = format!("{level:.2}");
+                    let (tw, th) = area.estimate_text_size(&text, &label_style).map_err(err)?;
                     let mid = 0.5 * (y0 + y1);
-                    if let Some(s) = segs
-                        .iter()
-                        .min_by(|a, b| (a[0].1 - mid).abs().total_cmp(&(b[0].1 - mid).abs()))
-                    {
+                    let mut starts: Vec<(f64, f64)> = segs.iter().map(|s| s[0]).collect();
+                    starts.sort_by(|a, b| (a.1 - mid).abs().total_cmp(&(b.1 - mid).abs()));
+                    let free = starts.into_iter().find_map(|p| {
+                        let (px, py) = chart.backend_coord(&p);
+                        let b = PixelBox::at(px, py, tw, th);
+                        placed.iter().all(|q| !q.overlaps(&b)).then_some((p, b))
+                    });
+                    if let Some((p, b)) = free {
+                        placed.push(b);
                         chart
-                            .draw_series(std::iter::once(Text::new(
-                                format!("{level:.2}"),
-                                s[0],
-                                (FONT, 12).into_font().color(&INK),
-                            )))
+                            .draw_series(std::iter::once(Text::new(text, p, label_style.clone())))
                             .map_err(err)?;
                     }
                 }
@@ -1098,5 +1141,62 @@ mod tests {
         assert_eq!(whole_label(&2.5), "");
         assert_eq!(whole_label(&-0.0), "0");
         assert_eq!(whole_label(&-2.0), "-2");
+    }
+
+    /// Boxes overlap when they share pixels, not when they only touch.
+    #[test]
+    fn pixel_boxes_overlap_only_when_they_share_pixels() {
+        let a = PixelBox::at(0, 0, 20, 10);
+        assert!(a.overlaps(&PixelBox::at(10, 5, 20, 10)));
+        assert!(a.overlaps(&a));
+        // 20 px + the gaps on both sides
+        let touching = 20 + 2 * LABEL_GAP_PX;
+        assert!(!a.overlaps(&PixelBox::at(touching, 0, 20, 10)));
+        assert!(a.overlaps(&PixelBox::at(touching - 1, 0, 20, 10)));
+        assert!(!a.overlaps(&PixelBox::at(0, 10 + 2 * LABEL_GAP_PX, 20, 10)));
+    }
+
+    /// Where the iso-lines crowd (an activation that climbs steeply towards one side),
+    /// the level labels of the innervation maps still do not print over each other.
+    #[test]
+    fn crowded_contour_labels_do_not_overlap() {
+        let dir = std::env::temp_dir().join(format!("report-maps-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut csv = String::from("h_deg,v_deg,LR,MR,status\n");
+        for v in (-20..=20).step_by(5) {
+            for h in (-30..=30).step_by(5) {
+                let lr = ((f64::from(h) + 30.0) / 60.0).powi(6);
+                csv.push_str(&format!("{h},{v},{lr},{},ok\n", 1.0 - lr));
+            }
+        }
+        let table = dir.join("maps.csv");
+        std::fs::write(&table, csv).unwrap();
+        let frame = Frame::read(&table).unwrap();
+        maps(&dir, "crowded", "", &frame).unwrap();
+        let svg = std::fs::read_to_string(dir.join("crowded.svg")).unwrap();
+        let doc = roxmltree::Document::parse(&svg).unwrap();
+        let labels: Vec<(f64, f64, String)> = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .filter_map(|n| {
+                let t = n.text()?.trim().to_string();
+                // level labels have two decimals, the axis ticks one
+                let is_level = t.len() == 4
+                    && t.starts_with("0.")
+                    && t[2..].chars().all(|c| c.is_ascii_digit());
+                let x: f64 = n.attribute("x")?.parse().ok()?;
+                let y: f64 = n.attribute("y")?.parse().ok()?;
+                is_level.then_some((x, y, t))
+            })
+            .collect();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(labels.len() >= 8, "both panels label levels: {labels:?}");
+        // (12 px DejaVu digits are about 7 px wide: a 4-character label about 26 px)
+        for (i, a) in labels.iter().enumerate() {
+            for b in &labels[i + 1..] {
+                let apart = (a.0 - b.0).abs() >= 26.0 || (a.1 - b.1).abs() >= 12.0;
+                assert!(apart, "labels {a:?} and {b:?} overlap");
+            }
+        }
     }
 }
