@@ -818,9 +818,31 @@ pub fn fit_cost(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Fi
     )
 }
 
+/// What a fit's `result.json` says of one parameter, for its trajectory panel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParamInfo {
+    /// Catalogue name, e.g. `pulley_ap_offset.LR` (the trace's column is `theta.<name>`).
+    pub name: String,
+    /// Unit, e.g. `mm` (`1` for a dimensionless factor).
+    pub unit: String,
+    /// Lower bound of the fit.
+    pub lower: f64,
+    /// Upper bound of the fit.
+    pub upper: f64,
+}
+
 /// Parameter trajectories: each `theta.<name>` column of a fit trace against the
-/// iteration, one panel per parameter, one line per start.
-pub fn fit_params(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Figure> {
+/// iteration, one panel per parameter, one line per start. A parameter that `params`
+/// describes gets its unit on the axis and its bounds, where they fall in the panel, as
+/// dashed lines labelled "lower bound" / "upper bound" (a parameter that ends on one is
+/// seen to).
+pub fn fit_params(
+    dir: &Path,
+    stem: &str,
+    stamp: &str,
+    trace: &Frame,
+    params: &[ParamInfo],
+) -> Result<Figure> {
     let names: Vec<String> = trace
         .columns()
         .into_iter()
@@ -839,25 +861,43 @@ pub fn fit_params(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<
     let cols = names.len().min(3);
     let rows = names.len().div_ceil(cols);
     let palette = [BLUE, VERMILLION, GREEN, ORANGE, PURPLE, SKY, INK];
+    let grey = RGBColor(120, 120, 120);
     figure!(
         dir,
         stem,
         (1200, 300 * rows as u32),
-        "Parameter values after each iteration (one line per start).".to_string(),
+        "Parameter values after each iteration (one line per start); dashed: the fit's bounds, where they fall in a panel.".to_string(),
         stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let areas = root.split_evenly((rows, cols));
             for (k, (name, ys)) in names.iter().zip(&values).enumerate() {
+                let name = name.trim_start_matches("theta.");
+                let info = params.iter().find(|p| p.name == name);
+                let y_desc = info.map_or_else(|| "value".to_string(), |p| format!("value [{}]", p.unit));
                 let (x0, x1) = finite_range(it.iter().copied(), 0.02);
                 let (y0, y1) = finite_range(ys.iter().copied(), 0.08);
                 let mut chart = panel(
                     &areas[k],
-                    name.trim_start_matches("theta."),
+                    name,
                     (15, 8, 70),
                     (x0..x1, y0..y1),
                     XAxis::Whole,
-                    ("iteration", "value"),
+                    ("iteration", &y_desc),
                 )?;
+                let bounds = info.map_or_else(Vec::new, |p| vec![(p.lower, "lower bound"), (p.upper, "upper bound")]);
+                for (b, label) in bounds {
+                    if !(b.is_finite() && (y0..=y1).contains(&b)) {
+                        continue;
+                    }
+                    chart
+                        .draw_series(DashedLineSeries::new([(x0, b), (x1, b)], 6, 4, grey.stroke_width(1)))
+                        .map_err(err)?;
+                    // (the label above the line at the panel's right end, right-aligned)
+                    let style = (FONT, 12).into_font().color(&grey).pos(Pos::new(HPos::Right, VPos::Bottom));
+                    chart
+                        .draw_series(std::iter::once(Text::new(label, (x1, b), style)))
+                        .map_err(err)?;
+                }
                 for (j, s) in starts.iter().enumerate() {
                     let c = palette[j % palette.len()];
                     chart
@@ -1198,5 +1238,49 @@ mod tests {
                 assert!(apart, "labels {a:?} and {b:?} overlap");
             }
         }
+    }
+
+    /// A parameter's panel names its unit and draws its bounds where they fall in the
+    /// panel: one that ends on its upper bound shows the upper bound, one far from both
+    /// shows neither, and one the result does not describe is plain "value".
+    #[test]
+    fn parameter_panels_show_units_and_the_bounds_in_view() {
+        let dir = std::env::temp_dir().join(format!("report-params-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut csv = String::from("start,iteration,theta.pinned,theta.free,theta.other\n");
+        for (i, (a, b)) in [(1.2, 0.5), (1.4, 0.45), (1.5, 0.42), (1.5, 0.41)]
+            .iter()
+            .enumerate()
+        {
+            csv.push_str(&format!("0,{},{a},{b},{}\n", i + 1, i as f64));
+        }
+        let path = dir.join("trace.csv");
+        std::fs::write(&path, csv).unwrap();
+        let trace = Frame::read(&path).unwrap();
+        let info = |name: &str, unit: &str, lower: f64, upper: f64| ParamInfo {
+            name: name.into(),
+            unit: unit.into(),
+            lower,
+            upper,
+        };
+        let params = [
+            info("pinned", "mm", -2.7, 1.5),
+            info("free", "1", 0.0, 10.0),
+        ];
+        fit_params(&dir, "params", "", &trace, &params).unwrap();
+        let svg = std::fs::read_to_string(dir.join("params.svg")).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        let texts: Vec<String> = roxmltree::Document::parse(&svg)
+            .unwrap()
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .filter_map(|n| n.text().map(|t| t.trim().to_string()))
+            .collect();
+        let count = |t: &str| texts.iter().filter(|x| x.as_str() == t).count();
+        assert_eq!(count("upper bound"), 1, "{texts:?}");
+        assert_eq!(count("lower bound"), 0, "{texts:?}");
+        assert_eq!(count("value [mm]"), 1);
+        assert_eq!(count("value [1]"), 1);
+        assert_eq!(count("value"), 1, "the undescribed parameter");
     }
 }

@@ -105,6 +105,22 @@ struct Page {
     stamp: String,
 }
 
+/// The unit and bounds of each parameter of a fit's `result.json` that has a name
+/// (a missing unit reads as empty, a missing bound as NaN, which draws no line).
+fn param_infos(params: &[Value]) -> Vec<figures::ParamInfo> {
+    params
+        .iter()
+        .filter_map(|p| {
+            Some(figures::ParamInfo {
+                name: p["name"].as_str()?.to_string(),
+                unit: p["unit"].as_str().unwrap_or("").to_string(),
+                lower: p["lower"].as_f64().unwrap_or(f64::NAN),
+                upper: p["upper"].as_f64().unwrap_or(f64::NAN),
+            })
+        })
+        .collect()
+}
+
 /// One line naming the statuses of a section's inputs, for its figures: the comparison
 /// data (`none`: no data) and the force–length curves; empty if neither is known.
 fn stamp(data: &str, curves: &str) -> String {
@@ -632,7 +648,13 @@ impl Page {
             Ok(trace) => {
                 let fig = figures::fit_cost(&self.out, "fit_cost", &self.stamp, &trace);
                 self.figure(fig, "fit convergence");
-                let fig = figures::fit_params(&self.out, "fit_parameters", &self.stamp, &trace);
+                let fig = figures::fit_params(
+                    &self.out,
+                    "fit_parameters",
+                    &self.stamp,
+                    &trace,
+                    &param_infos(&params),
+                );
                 self.figure(fig, "parameter trajectories");
             }
             Err(e) => self.problem("fit convergence and parameter trajectories", &e),
