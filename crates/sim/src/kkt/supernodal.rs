@@ -76,6 +76,17 @@
 //! the work vector (about nine per entry, two of them bounds checks) and about 34k
 //! slice indexing and bounds checks elsewhere, which safe Rust keeps for indices read
 //! from the plan (the workspace forbids `unsafe`).
+//!
+//! Measured and not kept (2026-12-24, later; callgrind instructions per step of the
+//! same hold, 654.8k with the code here):
+//! - Skipping a row's item when its entries in the supernode's columns are all zero
+//!   (an inactive contact row has zero coefficients, 18 of the hold's 68 rows): only 24
+//!   of the 678 items of a factorisation were zero, about 5 % of its multiply–adds, and
+//!   the test on every item cost more than they did (660.4k).
+//! - Starting each right-hand side of the four-lane sweep at its first nonzero
+//!   supernode, the dense guess alone until the adjoint unit vectors join at the globe's
+//!   rows (supernode 41 of 49; what it skips is products with zeros): the same 654.8k
+//!   instructions, since the four lanes are one AVX2 vector and cost what one lane does.
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll
