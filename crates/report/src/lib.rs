@@ -10,11 +10,13 @@
 //!   side by side with the paper's published values where the paper has them
 //!   (`datasets/wei2010/benchmarks.csv`, labelled as the paper's).
 //! - A `fit` directory (`result.json`, `manifest.json`): fitted parameters with units,
-//!   intervals and flags, the convergence plot, the correlation heat map, then every
-//!   experiment under `predicted/` as above.
+//!   intervals and flags, the convergence plot, the parameter trajectories (each with its
+//!   unit and, dashed, the bounds in view, so a parameter that ends on a bound shows it),
+//!   the correlation heat map, then every experiment under `predicted/` as above.
 //!
 //! Every section whose data are MODELLED carries a visible banner saying so, and the
-//! figure captions repeat the data status. A missing or unreadable file is reported in
+//! figure captions repeat the data status; so does a strip under every figure, wrapped to
+//! its width, so that the image says it wherever it is shown. A missing or unreadable file is reported in
 //! the page's "Not drawn" list (and on stderr) and the rest is still rendered.
 //!
 //! [`compare`] turns two run directories into the one-line regression check of the nightly
