@@ -270,9 +270,12 @@ fn whole_label(v: &f64) -> String {
     }
 }
 
+/// Most 1, 2, 5 × 10^k ticks on a logarithmic axis before it keeps the decades only.
+const MAX_LOG_TICKS: usize = 10;
+
 /// Ticks of a logarithmic axis over `lo..hi` (0 < lo < hi): 1, 2 and 5 × 10^k when at
 /// least three of them fall in the range, the decades alone when those are more than
-/// [`MAX_WHOLE_TICKS`]; otherwise (a range within about one decade, where plotters' own
+/// [`MAX_LOG_TICKS`] (every n-th decade when those are too); otherwise (a range within about one decade, where plotters' own
 /// log ticks, the powers of ten, may be none at all) evenly spaced ticks of a 1, 2 or 5 ×
 /// 10^k step, at most six. Each tick comes with its label.
 fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
@@ -287,8 +290,11 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
             }
         }
     }
-    if ticks.len() > MAX_WHOLE_TICKS {
+    if ticks.len() > MAX_LOG_TICKS {
         ticks.retain(|(v, _)| (v.log10() - v.log10().round()).abs() < 1e-9);
+        // (and every second, third, … decade when even those are too many)
+        let stride = ticks.len().div_ceil(MAX_LOG_TICKS);
+        ticks = ticks.into_iter().step_by(stride).collect();
     }
     if ticks.len() >= 3 {
         return ticks;
@@ -1148,9 +1154,13 @@ mod tests {
             ["0.05", "0.1", "0.2", "0.5", "1", "2", "5", "10", "20"]
         );
         let many = log_ticks(1e-9, 1e3);
-        assert_eq!(many.len(), 13, "{many:?}");
-        assert_eq!(many[0].1, "1.0e-9");
-        assert_eq!(many[12].1, "1000");
+        let labels: Vec<&str> = many.iter().map(|(_, l)| l.as_str()).collect();
+        assert_eq!(
+            labels,
+            ["1.0e-9", "1.0e-7", "1.0e-5", "0.001", "0.1", "10", "1000"]
+        );
+        let decades = log_ticks(0.5e-3, 2e5);
+        assert_eq!(decades.len(), 9, "{decades:?}");
     }
 
     /// A flat series gets a range a thousandth of its value wide, centred on it (not
