@@ -218,9 +218,39 @@ fn shown_numbers(kind: &str) -> Vec<String> {
     }
 }
 
+/// A JSON number with `digits` decimals, or in scientific notation (four significant
+/// digits) when it is 1e6 or more in magnitude, or nonzero but too small to show a digit
+/// (a confidence bound of 6e152 had printed as 153 digits, one of 4e-147 as 0.0000);
+/// `n/a` for anything else.
 fn num(v: &Value, digits: usize) -> String {
-    v.as_f64()
-        .map_or_else(|| "n/a".into(), |x| format!("{x:.digits$}"))
+    v.as_f64().map_or_else(
+        || "n/a".into(),
+        |x| {
+            let smallest_shown = 0.5 * 10f64.powi(-i32::try_from(digits).unwrap_or(i32::MAX));
+            if x.is_finite() && x != 0.0 && (x.abs() >= 1e6 || x.abs() < smallest_shown) {
+                format!("{x:.3e}")
+            } else {
+                format!("{x:.digits$}")
+            }
+        },
+    )
+}
+
+/// A poorly determined direction of a fit (`[{component, parameter}, …]`) as a signed
+/// combination, e.g. `+0.9737 pulley_ap_offset.LR +0.2109 fl_passive_force_scale`; the
+/// JSON itself if it is not of that shape.
+fn direction(v: &Value) -> String {
+    let terms: Option<Vec<String>> = v.as_array().and_then(|parts| {
+        parts
+            .iter()
+            .map(|p| {
+                let c = p["component"].as_f64()?;
+                let name = p["parameter"].as_str()?;
+                Some(format!("{c:+.4} {name}"))
+            })
+            .collect()
+    });
+    terms.map_or_else(|| v.to_string(), |t| t.join(" "))
 }
 
 fn is_modelled(status: &str) -> bool {
@@ -640,7 +670,7 @@ impl Page {
                         self.html,
                         "<li>eigenvalue {}: {}</li>",
                         num(&w["eigenvalue"], 4),
-                        esc(&w["direction"].to_string())
+                        esc(&direction(&w["direction"]))
                     );
                 }
                 self.html.push_str("</ul>\n");
@@ -1042,4 +1072,46 @@ fn overrides_row(record: &Value) -> (&'static str, String) {
         Some(v) => v.to_string(),
     };
     ("model overrides", text)
+}
+
+#[cfg(test)]
+mod tests {
+    use serde_json::json;
+
+    use super::*;
+
+    /// Numbers too large or too small for their decimals go to scientific notation;
+    /// ordinary ones, zero and non-numbers print as before.
+    #[test]
+    fn numbers_print_readably_at_any_magnitude() {
+        assert_eq!(num(&json!(5.888054194068112e152), 4), "5.888e152");
+        assert_eq!(num(&json!(3.821296349931851e-147), 4), "3.821e-147");
+        assert_eq!(num(&json!(-2.7), 4), "-2.7000");
+        assert_eq!(num(&json!(263611.7137756393), 4), "263611.7138");
+        assert_eq!(num(&json!(0.0), 4), "0.0000");
+        // (below half the last decimal it would print as zero)
+        assert_eq!(num(&json!(0.00004), 4), "4.000e-5");
+        assert_eq!(num(&json!(0.00006), 4), "0.0001");
+        assert_eq!(num(&json!(0.004), 2), "4.000e-3");
+        assert_eq!(num(&json!(-1.5e7), 1), "-1.500e7");
+        assert_eq!(num(&json!(58), 0), "58");
+        assert_eq!(num(&json!("abc"), 4), "n/a");
+        assert_eq!(num(&Value::Null, 2), "n/a");
+    }
+
+    /// A direction reads as a signed combination of named parameters; anything else is
+    /// shown as its JSON.
+    #[test]
+    fn directions_read_as_combinations() {
+        let d = json!([
+            {"component": 0.9737, "parameter": "pulley_ap_offset.LR"},
+            {"component": -0.21085588, "parameter": "fl_passive_force_scale"}
+        ]);
+        assert_eq!(
+            direction(&d),
+            "+0.9737 pulley_ap_offset.LR -0.2109 fl_passive_force_scale"
+        );
+        assert_eq!(direction(&json!([1, 2])), "[1,2]");
+        assert_eq!(direction(&json!("x")), "\"x\"");
+    }
 }
