@@ -192,10 +192,19 @@ fn distinct_sorted(v: &[f64]) -> Vec<f64> {
 
 /// The range of the finite `vals`, widened by `pad` of its span on each side (0..1 when
 /// there are none). A span below a thousandth of the values' magnitude (a parameter a fit
-/// left where it was, a flat line) is widened about its middle to that thousandth, so
-/// that the axis ticks differ in the digits they print; the absolute floor 1e-9 serves
-/// values at zero.
+/// left where it was, a flat line) is widened about its middle to that thousandth; the
+/// absolute floor 1e-9 serves values at zero ([`finite_range_at_least`] takes a floor of
+/// the caller's, e.g. from a parameter's bounds).
 fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
+    finite_range_at_least(vals, pad, 0.0)
+}
+
+/// [`finite_range`] with a span of at least `min_span` before the padding.
+fn finite_range_at_least(
+    vals: impl IntoIterator<Item = f64>,
+    pad: f64,
+    min_span: f64,
+) -> (f64, f64) {
     let (lo, hi) = vals
         .into_iter()
         .filter(|v| v.is_finite())
@@ -205,15 +214,39 @@ fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let floor = (1e-3 * lo.abs().max(hi.abs())).max(1e-9);
+    let floor = (1e-3 * lo.abs().max(hi.abs())).max(1e-9).max(min_span);
     let (lo, hi) = if hi - lo < floor {
-        let mid = 0.5 * (lo + hi);
+        // (lo + half the span, not half the sum, which overflows near f64::MAX)
+        let mid = lo + 0.5 * (hi - lo);
         (mid - 0.5 * floor, mid + 0.5 * floor)
     } else {
         (lo, hi)
     };
     let span = hi - lo;
-    (lo - pad * span, hi + pad * span)
+    let (a, b) = (lo - pad * span, hi + pad * span);
+    if a.is_finite() && b.is_finite() {
+        (a, b)
+    } else {
+        (lo, hi)
+    }
+}
+
+/// The label of a tick on a linear axis over `lo..hi`, as [`tick_label`] writes it, with
+/// the decimals of the smallest step plotters may choose: 1, 2 or 5 × 10^k, at least a
+/// tenth of the span (it puts at most 11 labelled ticks on an axis), so that the labels
+/// of one axis share their decimals and no two print alike.
+fn axis_label(v: f64, (lo, hi): (f64, f64)) -> String {
+    let span = hi - lo;
+    if !(span.is_finite() && span > 0.0) {
+        return format!("{v}");
+    }
+    // (a little below a tenth: the ticks are aligned inside the range, which can fit
+    // 11 of a step just under it)
+    let least = span / 11.0;
+    let k = least.log10().floor() as i32;
+    let m = least / 10f64.powi(k);
+    let k = if m > 5.0 { k + 1 } else { k };
+    tick_label(v, k)
 }
 
 /// A text's box in pixels, with a margin of [`LABEL_GAP_PX`] on each side.
@@ -277,8 +310,12 @@ const MAX_LOG_TICKS: usize = 10;
 /// least three of them fall in the range, the decades alone when those are more than
 /// [`MAX_LOG_TICKS`] (every n-th decade when those are too); otherwise (a range within about one decade, where plotters' own
 /// log ticks, the powers of ten, may be none at all) evenly spaced ticks of a 1, 2 or 5 ×
-/// 10^k step, at most six. Each tick comes with its label.
+/// 10^k step, at most seven. Each tick comes with its label; there are none unless
+/// 0 < lo < hi < ∞.
 fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
+    if !(lo > 0.0 && lo < hi && hi.is_finite()) {
+        return Vec::new();
+    }
     let k0 = lo.log10().floor() as i32;
     let k1 = hi.log10().ceil() as i32;
     let mut ticks = Vec::new();
@@ -301,7 +338,7 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
     }
     let span = hi - lo;
     let k = span.log10().floor() as i32;
-    // the smallest of 1, 2 and 5 × 10^(k−1) and 10^k, … that gives at most six ticks
+    // the smallest of 1, 2 and 5 × 10^(k−1) and 10^k, … that gives at most seven ticks
     // (10^k ≤ span < 10^(k+1))
     let (step, k) = [(1.0, k - 1), (2.0, k - 1), (5.0, k - 1), (1.0, k), (2.0, k)]
         .into_iter()
@@ -322,14 +359,21 @@ fn tick_value(m: f64, k: i32) -> f64 {
     format!("{m}e{k}").parse().unwrap_or(m * 10f64.powi(k))
 }
 
-/// A tick's label, with the decimals that a step of 10^k needs (none for k ≥ 0), in
-/// scientific notation below 1e-3 and from 1e6.
+/// A tick's label, with the decimals that a step of 10^k needs (none for k ≥ 0; zero is
+/// `0` when that is more than three), and in scientific notation below 1e-3 and from 1e6, with the mantissa
+/// decimals the step needs at the tick's own exponent (at least one), so that ticks
+/// 1.25e6 and 1.3e6 do not both read 1.3e6.
 fn tick_label(v: f64, k: i32) -> String {
     let a = v.abs();
-    if a != 0.0 && !(1e-3..1e6).contains(&a) {
-        format!("{v:.1e}")
+    if a == 0.0 && k < -3 {
+        // (beside scientific labels)
+        "0".to_string()
+    } else if a != 0.0 && !(1e-3..1e6).contains(&a) {
+        let e = a.log10().floor() as i32;
+        let decimals = e.saturating_sub(k).clamp(1, 15) as usize;
+        format!("{v:.decimals$e}")
     } else {
-        format!("{v:.*}", (-k).max(0) as usize)
+        format!("{v:.*}", k.saturating_neg().clamp(0, 17) as usize)
     }
 }
 
@@ -354,6 +398,7 @@ fn panel<'a, DB: DrawingBackend>(
 ) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
     let (caption_px, margin, y_label_px) = sizes;
     let (x0, x1) = (range.0.start, range.0.end);
+    let range_y = (range.1.start, range.1.end);
     let mut chart = ChartBuilder::on(area)
         .caption(caption.as_ref(), (FONT, caption_px))
         .margin(margin)
@@ -361,14 +406,20 @@ fn panel<'a, DB: DrawingBackend>(
         .y_label_area_size(y_label_px)
         .build_cartesian_2d(range.0, range.1)
         .map_err(err)?;
+    let y_range = (range_y.0, range_y.1);
+    let y_label = |v: &f64| axis_label(*v, y_range);
+    let x_label = |v: &f64| axis_label(*v, (x0, x1));
     let mut mesh = chart.configure_mesh();
     mesh.x_desc(desc.0)
         .y_desc(desc.1)
+        .y_label_formatter(&y_label)
         .label_style((FONT, 13))
         .axis_desc_style((FONT, 13));
     if x_axis == XAxis::Whole {
         mesh.x_labels(whole_tick_count(x0, x1))
             .x_label_formatter(&whole_label);
+    } else {
+        mesh.x_label_formatter(&x_label);
     }
     mesh.draw().map_err(err)?;
     Ok(chart)
@@ -747,7 +798,7 @@ pub fn fit_cost(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Fi
         stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (c0, c1) = finite_range(cost.iter().copied().filter(|c| *c > 0.0), 0.0);
-            let (c0, c1) = (c0.max(1e-12) * 0.8, c1 * 1.25);
+            let (c0, c1) = (c0.max(1e-12) * 0.8, (c1 * 1.25).min(f64::MAX));
             let (x0, x1) = finite_range(it.iter().copied(), 0.02);
             // (the cost's own ticks: plotters labels the powers of ten only, and a fit's
             // cost often stays within one decade)
@@ -879,9 +930,15 @@ pub fn fit_params(
             for (k, (name, ys)) in names.iter().zip(&values).enumerate() {
                 let name = name.trim_start_matches("theta.");
                 let info = params.iter().find(|p| p.name == name);
-                let y_desc = info.map_or_else(|| "value".to_string(), |p| format!("value [{}]", p.unit));
+                let y_desc = match info {
+                    Some(p) if !p.unit.is_empty() => format!("value [{}]", p.unit),
+                    _ => "value".to_string(),
+                };
                 let (x0, x1) = finite_range(it.iter().copied(), 0.02);
-                let (y0, y1) = finite_range(ys.iter().copied(), 0.08);
+                // (a parameter that stays put, at 0 say, spans a thousandth of its bounds)
+                let min_span = info.map_or(0.0, |p| 1e-3 * (p.upper - p.lower)).max(0.0);
+                let min_span = if min_span.is_finite() { min_span } else { 0.0 };
+                let (y0, y1) = finite_range_at_least(ys.iter().copied(), 0.08, min_span);
                 let mut chart = panel(
                     &areas[k],
                     name,
@@ -1292,5 +1349,72 @@ mod tests {
         assert_eq!(count("value [mm]"), 1);
         assert_eq!(count("value [1]"), 1);
         assert_eq!(count("value"), 1, "the undescribed parameter");
+    }
+
+    /// The edges the review found: a log axis without a finite positive range has no
+    /// ticks (an infinite end had looped over 2^31 decades), values near f64::MAX keep
+    /// a finite range, and scientific labels keep the digits their step needs.
+    #[test]
+    fn axes_survive_extreme_ranges() {
+        assert!(log_ticks(1.2e308, f64::INFINITY).is_empty());
+        assert!(log_ticks(0.0, 1.0).is_empty());
+        assert!(log_ticks(-1.0, 1.0).is_empty());
+        assert!(log_ticks(2.0, 1.0).is_empty());
+        let (lo, hi) = finite_range([1.7e308, 1.7e308], 0.08);
+        assert!(lo.is_finite() && hi.is_finite() && lo < hi, "{lo} {hi}");
+        let (lo, hi) = finite_range([-1.7e308, 1.7e308], 0.08);
+        assert!(lo.is_finite() && hi.is_finite() && lo < hi, "{lo} {hi}");
+        let labels: Vec<String> = [1.2e6, 1.25e6, 1.3e6]
+            .iter()
+            .map(|&v| tick_label(v, 4))
+            .collect();
+        assert_eq!(labels, ["1.20e6", "1.25e6", "1.30e6"]);
+        assert_eq!(tick_label(0.0, -12), "0");
+        assert_eq!(tick_label(0.0, -2), "0.00");
+        assert_eq!(tick_label(-0.00025, -5), "-2.5e-4");
+        assert_eq!(tick_label(-0.0025, -4), "-0.0025");
+        assert_eq!(axis_label(0.2, (0.0, 1.0)), "0.2");
+        assert_eq!(axis_label(0.2, (0.0, 0.98)), "0.2");
+        assert_eq!(axis_label(0.15, (0.0, 0.3)), "0.15");
+        assert_eq!(axis_label(1.05, (0.97, 1.36)), "1.05");
+        assert_eq!(axis_label(20.0, (-25.0, 25.0)), "20");
+    }
+
+    /// A parameter the fit leaves at zero gets a range a thousandth of its bounds wide
+    /// and tick labels that differ (they had read 0.0 and -0.0 over and over); a
+    /// parameter with an empty unit is plain "value".
+    #[test]
+    fn a_parameter_at_zero_gets_distinct_ticks() {
+        let dir = std::env::temp_dir().join(format!("report-zero-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = "start,iteration,theta.offset\n0,1,0\n0,2,0\n0,3,0\n";
+        std::fs::write(dir.join("trace.csv"), csv).unwrap();
+        let trace = Frame::read(&dir.join("trace.csv")).unwrap();
+        let params = [ParamInfo {
+            name: "offset".into(),
+            unit: String::new(),
+            lower: -2.7,
+            upper: 4.5,
+        }];
+        fit_params(&dir, "zero", "", &trace, &params).unwrap();
+        let svg = std::fs::read_to_string(dir.join("zero.svg")).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        let texts: Vec<String> = roxmltree::Document::parse(&svg)
+            .unwrap()
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .filter_map(|n| n.text().map(|t| t.trim().to_string()))
+            .collect();
+        assert!(texts.iter().any(|t| t == "value"), "{texts:?}");
+        // the y ticks: the numbers with a decimal point (the x ticks are whole)
+        let ys: Vec<&String> = texts
+            .iter()
+            .filter(|t| t.contains('.') && t.parse::<f64>().is_ok())
+            .collect();
+        assert!(ys.len() >= 3, "{texts:?}");
+        let mut distinct = ys.clone();
+        distinct.sort();
+        distinct.dedup();
+        assert_eq!(distinct.len(), ys.len(), "repeated y labels: {ys:?}");
     }
 }

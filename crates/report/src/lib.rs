@@ -218,8 +218,8 @@ fn shown_numbers(kind: &str) -> Vec<String> {
     }
 }
 
-/// A JSON number with `digits` decimals, or in scientific notation (four significant
-/// digits) when it is 1e6 or more in magnitude, or nonzero but too small to show a digit
+/// A JSON number with `digits` decimals, or in scientific notation (six significant
+/// digits) when it is 1e9 or more in magnitude, or nonzero but too small to show a digit
 /// (a confidence bound of 6e152 had printed as 153 digits, one of 4e-147 as 0.0000);
 /// `n/a` for anything else.
 fn num(v: &Value, digits: usize) -> String {
@@ -227,8 +227,8 @@ fn num(v: &Value, digits: usize) -> String {
         || "n/a".into(),
         |x| {
             let smallest_shown = 0.5 * 10f64.powi(-i32::try_from(digits).unwrap_or(i32::MAX));
-            if x.is_finite() && x != 0.0 && (x.abs() >= 1e6 || x.abs() < smallest_shown) {
-                format!("{x:.3e}")
+            if x.is_finite() && x != 0.0 && (x.abs() >= 1e9 || x.abs() < smallest_shown) {
+                format!("{x:.5e}")
             } else {
                 format!("{x:.digits$}")
             }
@@ -236,9 +236,10 @@ fn num(v: &Value, digits: usize) -> String {
     )
 }
 
-/// A poorly determined direction of a fit (`[{component, parameter}, …]`) as a signed
-/// combination, e.g. `+0.9737 pulley_ap_offset.LR +0.2109 fl_passive_force_scale`; the
-/// JSON itself if it is not of that shape.
+/// A poorly determined direction of a fit (`[{component, parameter}, …]`: the fit lists
+/// its three largest components above 0.2 in magnitude) as a signed combination, e.g.
+/// `+0.9737 pulley_ap_offset.LR +0.2109 fl_passive_force_scale`; the JSON itself if it
+/// is not of that shape.
 fn direction(v: &Value) -> String {
     let terms: Option<Vec<String>> = v.as_array().and_then(|parts| {
         parts
@@ -250,7 +251,11 @@ fn direction(v: &Value) -> String {
             })
             .collect()
     });
-    terms.map_or_else(|| v.to_string(), |t| t.join(" "))
+    match terms {
+        Some(t) if t.is_empty() => "(no component above 0.2)".to_string(),
+        Some(t) => t.join(" "),
+        None => v.to_string(),
+    }
 }
 
 fn is_modelled(status: &str) -> bool {
@@ -664,7 +669,7 @@ impl Page {
                 );
             } else {
                 self.html
-                    .push_str("<p>Poorly determined directions (JᵀJ eigenvalue < 1):</p><ul>\n");
+                    .push_str("<p>Poorly determined directions (JᵀJ eigenvalue < 1; their largest components, at most three, above 0.2 in magnitude):</p><ul>\n");
                 for w in weak {
                     let _ = writeln!(
                         self.html,
@@ -1084,16 +1089,17 @@ mod tests {
     /// ordinary ones, zero and non-numbers print as before.
     #[test]
     fn numbers_print_readably_at_any_magnitude() {
-        assert_eq!(num(&json!(5.888054194068112e152), 4), "5.888e152");
-        assert_eq!(num(&json!(3.821296349931851e-147), 4), "3.821e-147");
+        assert_eq!(num(&json!(5.888054194068112e152), 4), "5.88805e152");
+        assert_eq!(num(&json!(3.821296349931851e-147), 4), "3.82130e-147");
+        assert_eq!(num(&json!(1234567), 0), "1234567");
         assert_eq!(num(&json!(-2.7), 4), "-2.7000");
         assert_eq!(num(&json!(263611.7137756393), 4), "263611.7138");
         assert_eq!(num(&json!(0.0), 4), "0.0000");
         // (below half the last decimal it would print as zero)
-        assert_eq!(num(&json!(0.00004), 4), "4.000e-5");
+        assert_eq!(num(&json!(0.00004), 4), "4.00000e-5");
         assert_eq!(num(&json!(0.00006), 4), "0.0001");
-        assert_eq!(num(&json!(0.004), 2), "4.000e-3");
-        assert_eq!(num(&json!(-1.5e7), 1), "-1.500e7");
+        assert_eq!(num(&json!(0.004), 2), "4.00000e-3");
+        assert_eq!(num(&json!(-1.5e10), 1), "-1.50000e10");
         assert_eq!(num(&json!(58), 0), "58");
         assert_eq!(num(&json!("abc"), 4), "n/a");
         assert_eq!(num(&Value::Null, 2), "n/a");
@@ -1111,6 +1117,7 @@ mod tests {
             direction(&d),
             "+0.9737 pulley_ap_offset.LR -0.2109 fl_passive_force_scale"
         );
+        assert_eq!(direction(&json!([])), "(no component above 0.2)");
         assert_eq!(direction(&json!([1, 2])), "[1,2]");
         assert_eq!(direction(&json!("x")), "\"x\"");
     }
