@@ -1307,13 +1307,29 @@ mod tests {
         }
     }
 
+    /// The texts of the parameter-trajectory figure drawn from the fit trace `csv` with
+    /// `params`, in a scratch folder named by `tag` (removed after).
+    fn param_figure_texts(tag: &str, csv: &str, params: &[ParamInfo]) -> Vec<String> {
+        let dir = std::env::temp_dir().join(format!("report-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("trace.csv"), csv).unwrap();
+        let trace = Frame::read(&dir.join("trace.csv")).unwrap();
+        fit_params(&dir, tag, "", &trace, params).unwrap();
+        let svg = std::fs::read_to_string(dir.join(format!("{tag}.svg"))).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        roxmltree::Document::parse(&svg)
+            .unwrap()
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .filter_map(|n| n.text().map(|t| t.trim().to_string()))
+            .collect()
+    }
+
     /// A parameter's panel names its unit and draws its bounds where they fall in the
     /// panel: one that ends on its upper bound shows the upper bound, one far from both
     /// shows neither, and one the result does not describe is plain "value".
     #[test]
     fn parameter_panels_show_units_and_the_bounds_in_view() {
-        let dir = std::env::temp_dir().join(format!("report-params-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
         let mut csv = String::from("start,iteration,theta.pinned,theta.free,theta.other\n");
         for (i, (a, b)) in [(1.2, 0.5), (1.4, 0.45), (1.5, 0.42), (1.5, 0.41)]
             .iter()
@@ -1321,9 +1337,6 @@ mod tests {
         {
             csv.push_str(&format!("0,{},{a},{b},{}\n", i + 1, i as f64));
         }
-        let path = dir.join("trace.csv");
-        std::fs::write(&path, csv).unwrap();
-        let trace = Frame::read(&path).unwrap();
         let info = |name: &str, unit: &str, lower: f64, upper: f64| ParamInfo {
             name: name.into(),
             unit: unit.into(),
@@ -1334,15 +1347,7 @@ mod tests {
             info("pinned", "mm", -2.7, 1.5),
             info("free", "1", 0.0, 10.0),
         ];
-        fit_params(&dir, "params", "", &trace, &params).unwrap();
-        let svg = std::fs::read_to_string(dir.join("params.svg")).unwrap();
-        std::fs::remove_dir_all(&dir).unwrap();
-        let texts: Vec<String> = roxmltree::Document::parse(&svg)
-            .unwrap()
-            .descendants()
-            .filter(|n| n.has_tag_name("text"))
-            .filter_map(|n| n.text().map(|t| t.trim().to_string()))
-            .collect();
+        let texts = param_figure_texts("params", &csv, &params);
         let count = |t: &str| texts.iter().filter(|x| x.as_str() == t).count();
         assert_eq!(count("upper bound"), 1, "{texts:?}");
         assert_eq!(count("lower bound"), 0, "{texts:?}");
@@ -1385,26 +1390,14 @@ mod tests {
     /// parameter with an empty unit is plain "value".
     #[test]
     fn a_parameter_at_zero_gets_distinct_ticks() {
-        let dir = std::env::temp_dir().join(format!("report-zero-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
         let csv = "start,iteration,theta.offset\n0,1,0\n0,2,0\n0,3,0\n";
-        std::fs::write(dir.join("trace.csv"), csv).unwrap();
-        let trace = Frame::read(&dir.join("trace.csv")).unwrap();
         let params = [ParamInfo {
             name: "offset".into(),
             unit: String::new(),
             lower: -2.7,
             upper: 4.5,
         }];
-        fit_params(&dir, "zero", "", &trace, &params).unwrap();
-        let svg = std::fs::read_to_string(dir.join("zero.svg")).unwrap();
-        std::fs::remove_dir_all(&dir).unwrap();
-        let texts: Vec<String> = roxmltree::Document::parse(&svg)
-            .unwrap()
-            .descendants()
-            .filter(|n| n.has_tag_name("text"))
-            .filter_map(|n| n.text().map(|t| t.trim().to_string()))
-            .collect();
+        let texts = param_figure_texts("zero", csv, &params);
         assert!(texts.iter().any(|t| t == "value"), "{texts:?}");
         // the y ticks: the numbers with a decimal point (the x ticks are whole)
         let ys: Vec<&String> = texts
