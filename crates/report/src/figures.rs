@@ -199,7 +199,8 @@ fn finite_range(vals: impl IntoIterator<Item = f64>, pad: f64) -> (f64, f64) {
     finite_range_at_least(vals, pad, 0.0)
 }
 
-/// [`finite_range`] with a span of at least `min_span` before the padding.
+/// [`finite_range`] with a span of at least `min_span` before the padding (a negative or
+/// non-finite `min_span` asks for nothing more).
 fn finite_range_at_least(
     vals: impl IntoIterator<Item = f64>,
     pad: f64,
@@ -214,6 +215,7 @@ fn finite_range_at_least(
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
+    let min_span = if min_span.is_finite() { min_span } else { 0.0 };
     let floor = (1e-3 * lo.abs().max(hi.abs())).max(1e-9).max(min_span);
     let (lo, hi) = if hi - lo < floor {
         // (lo + half the span, not half the sum, which overflows near f64::MAX)
@@ -242,11 +244,18 @@ fn axis_label(v: f64, (lo, hi): (f64, f64)) -> String {
     }
     // (a little below a tenth: the ticks are aligned inside the range, which can fit
     // 11 of a step just under it)
-    let least = span / 11.0;
+    tick_label(v, nice_step(span / 11.0).1)
+}
+
+/// The smallest step of 1, 2 or 5 × 10^k that is at least `least` (> 0, finite), with
+/// the k of its decimals (5 × 10^k has k, 10^(k+1) has k + 1).
+fn nice_step(least: f64) -> (f64, i32) {
     let k = least.log10().floor() as i32;
-    let m = least / 10f64.powi(k);
-    let k = if m > 5.0 { k + 1 } else { k };
-    tick_label(v, k)
+    [(1.0, k), (2.0, k), (5.0, k), (1.0, k + 1)]
+        .into_iter()
+        .map(|(m, k)| (tick_value(m, k), k))
+        .find(|&(step, _)| step >= least)
+        .unwrap_or((tick_value(1.0, k + 1), k + 1))
 }
 
 /// A text's box in pixels, with a margin of [`LABEL_GAP_PX`] on each side.
@@ -308,9 +317,9 @@ const MAX_LOG_TICKS: usize = 10;
 
 /// Ticks of a logarithmic axis over `lo..hi` (0 < lo < hi): 1, 2 and 5 × 10^k when at
 /// least three of them fall in the range, the decades alone when those are more than
-/// [`MAX_LOG_TICKS`] (every n-th decade when those are too); otherwise (a range within about one decade, where plotters' own
-/// log ticks, the powers of ten, may be none at all) evenly spaced ticks of a 1, 2 or 5 ×
-/// 10^k step, at most seven. Each tick comes with its label; there are none unless
+/// [`MAX_LOG_TICKS`] (every n-th decade when those are too); otherwise (a range within
+/// about one decade, where plotters' own log ticks, the powers of ten, may be none at
+/// all) evenly spaced ticks of a 1, 2 or 5 × 10^k step, at most seven. Each tick comes with its label; there are none unless
 /// 0 < lo < hi < ∞.
 fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
     if !(lo > 0.0 && lo < hi && hi.is_finite()) {
@@ -336,15 +345,8 @@ fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
     if ticks.len() >= 3 {
         return ticks;
     }
-    let span = hi - lo;
-    let k = span.log10().floor() as i32;
-    // the smallest of 1, 2 and 5 × 10^(k−1) and 10^k, … that gives at most seven ticks
-    // (10^k ≤ span < 10^(k+1))
-    let (step, k) = [(1.0, k - 1), (2.0, k - 1), (5.0, k - 1), (1.0, k), (2.0, k)]
-        .into_iter()
-        .map(|(m, k)| (tick_value(m, k), k))
-        .find(|&(step, _)| span / step <= 6.0)
-        .unwrap_or((tick_value(5.0, k), k));
+    // the smallest step that gives at most seven ticks
+    let (step, k) = nice_step((hi - lo) / 6.0);
     let (first, last) = ((lo / step).ceil() as i64, (hi / step).floor() as i64);
     (first..=last)
         .map(|i| {
@@ -360,9 +362,9 @@ fn tick_value(m: f64, k: i32) -> f64 {
 }
 
 /// A tick's label, with the decimals that a step of 10^k needs (none for k ≥ 0; zero is
-/// `0` when that is more than three), and in scientific notation below 1e-3 and from 1e6, with the mantissa
-/// decimals the step needs at the tick's own exponent (at least one), so that ticks
-/// 1.25e6 and 1.3e6 do not both read 1.3e6.
+/// `0` when that is more than three), and in scientific notation below 1e-3 and from
+/// 1e6, with the mantissa decimals the step needs at the tick's own exponent (at least
+/// one), so that ticks 1.25e6 and 1.3e6 do not both read 1.3e6.
 fn tick_label(v: f64, k: i32) -> String {
     let a = v.abs();
     if a == 0.0 && k < -3 {
@@ -398,7 +400,7 @@ fn panel<'a, DB: DrawingBackend>(
 ) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
     let (caption_px, margin, y_label_px) = sizes;
     let (x0, x1) = (range.0.start, range.0.end);
-    let range_y = (range.1.start, range.1.end);
+    let y_range = (range.1.start, range.1.end);
     let mut chart = ChartBuilder::on(area)
         .caption(caption.as_ref(), (FONT, caption_px))
         .margin(margin)
@@ -406,7 +408,6 @@ fn panel<'a, DB: DrawingBackend>(
         .y_label_area_size(y_label_px)
         .build_cartesian_2d(range.0, range.1)
         .map_err(err)?;
-    let y_range = (range_y.0, range_y.1);
     let y_label = |v: &f64| axis_label(*v, y_range);
     let x_label = |v: &f64| axis_label(*v, (x0, x1));
     let mut mesh = chart.configure_mesh();
@@ -936,8 +937,7 @@ pub fn fit_params(
                 };
                 let (x0, x1) = finite_range(it.iter().copied(), 0.02);
                 // (a parameter that stays put, at 0 say, spans a thousandth of its bounds)
-                let min_span = info.map_or(0.0, |p| 1e-3 * (p.upper - p.lower)).max(0.0);
-                let min_span = if min_span.is_finite() { min_span } else { 0.0 };
+                let min_span = info.map_or(0.0, |p| 1e-3 * (p.upper - p.lower));
                 let (y0, y1) = finite_range_at_least(ys.iter().copied(), 0.08, min_span);
                 let mut chart = panel(
                     &areas[k],

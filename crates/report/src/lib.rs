@@ -16,8 +16,9 @@
 //!
 //! Every section whose data are MODELLED carries a visible banner saying so, and the
 //! figure captions repeat the data status; so does a strip under every figure, wrapped to
-//! its width, so that the image says it wherever it is shown. A missing or unreadable file is reported in
-//! the page's "Not drawn" list (and on stderr) and the rest is still rendered.
+//! its width, so that the image says it wherever it is shown. A missing or unreadable
+//! file is reported in the page's "Not drawn" list (and on stderr) and the rest is still
+//! rendered.
 //!
 //! [`compare`] turns two run directories into the one-line regression check of the nightly
 //! job (`scripts/nightly`): every score is lower-is-better (fit cost, RMSEs, MPDs) and a
