@@ -98,6 +98,23 @@
 //! stage timings once the velocities need their own first solve again (not measured as
 //! a whole): not kept for some 300 lines.
 //!
+//! Measured and not kept (2026-12-24): keeping a factorisation for more than one step,
+//! as implicit integrators keep a Jacobian, and refining each step's velocity solve
+//! against that step's exact K from it. A factor one step old saves the factorisation
+//! (about 14 µs), but its first residual then needs a product with K (the P·x shortcut
+//! above is exact only for the step's own factor), about 2.4 µs. So it pays only if one
+//! refinement step still reaches [`REFINE_TOL_REL`]. A throwaway test counted the steps
+//! a first solve of b needs, with factors of every age, along innervation-driven tracks
+//! from a settled 10° hold. The steps that took more than one with a one-step-old factor:
+//! - 18 of 100 in the steady hold;
+//! - all 150 in a 20° refixation, 101 of them four or more.
+//!
+//! Older factors took more steps. Even the hold's K changes by more than the refinement
+//! contracts: the QP's box, at whose top the step linearises the active force, moves
+//! with the activation dynamics every step. So only a steady hold could gain, and every
+//! moving experiment would lose. The velocities would also depend on the history of
+//! refactorisations, and the fit's finite differences would see that.
+//!
 //! Reads: nothing of `Model`/`State` directly; the caller (`step.rs`) fills the values.
 //! Writes: only its own buffers (it is the KKT part of the `Workspace`, STYLE §6.2).
 //! Everything runs with `Par::Seq` (one simulation is single-threaded).
