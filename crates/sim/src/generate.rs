@@ -174,6 +174,10 @@ pub fn saccade_trace_csv(spec: &SaccadeTraceSpec) -> Result<String> {
             "fr_spikes_s = max(0, b + k E + r dE/dt), b = {}, k = {}, r = {} (TEXT, Wei 2010 s3.2; units ASSUMED)",
             spec.abn.b, spec.abn.k, spec.abn.r
         ),
+        "sources (datasets/sources.csv): DAI2016 and DAI2016CODE (the waveform; eta and c are \
+         the defaults of the authors' code), SC1999 (the firing-rate model's form), WEI2010 \
+         (b, k, r and the 20 deg elevation)"
+            .to_string(),
         "generator: sim generate saccade (sim::generate::saccade_trace_csv)".to_string(),
     ];
     let banner: Vec<&str> = banner.iter().map(String::as_str).collect();

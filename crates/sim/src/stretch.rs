@@ -562,8 +562,12 @@ pub fn modelled_standin(
          (Wei 2010 Fig. 7): NOT a measurement and NOT digitised"
             .to_string(),
         "generator: sim::stretch::modelled_standin".to_string(),
+        "sources (datasets/sources.csv): PIC2007 (the protocol), WEI2010 (three equal segments \
+         and their ordering), THIS (the formula and its ASSUMED values)"
+            .to_string(),
         "formula: dL(t) = R * (E(0) - E(t)) with E in rad (+ = abduction); \
-         L_s = belly_length / 3; mean_s = 1 + w_s * dL / L_s (LR) or 1 - w_s * dL / L_s (MR); \
+         L_s = belly_length / 3 (equal thirds TEXT, WEI2010 s3.1; the model's belly length as \
+         the muscle path ASSUMED); mean_s = 1 + w_s * dL / L_s (LR) or 1 - w_s * dL / L_s (MR); \
          sd = 0.03 + 0.1 * |mean - 1| (ASSUMED)"
             .to_string(),
         "stretch ratio relative to frame 1 (dL = 0, mean = 1 there; reference state ASSUMED)"
