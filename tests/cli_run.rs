@@ -81,6 +81,42 @@ fn maps_runner_writes_its_table_and_metrics() {
             .is_some_and(|h| h.starts_with("fnv1a64:")),
         "{m}"
     );
+    // the pulleys' extremes at the end states, within the model's travel limits (the
+    // LR pulley slides back in abduction)
+    assert_eq!(m["pulleys_beyond_travel"], serde_json::json!([]), "{m}");
+    let lr = &m["pulley_travel_mm"]["LR"];
+    assert!(lr["min_mm"].as_f64().unwrap() < -0.5, "{lr}");
+    assert_eq!(lr["limits_mm"], serde_json::json!([-6.0, 6.0]), "{lr}");
+    // a travel limit the run leaves (not enforced) is named in the metrics and warned
+    // about (it was required, checked and then ignored: the same table, no word)
+    let narrow = dir.join("maps-narrow.toml");
+    std::fs::write(
+        &narrow,
+        format!(
+            "{}\n[model_overrides.muscle.LR.pulley_travel_mm]\nvalue = [-0.1, 0.1]\n",
+            std::fs::read_to_string(&exp).unwrap()
+        ),
+    )
+    .unwrap();
+    let out_narrow = dir.join("out-narrow");
+    let (ok, _, err) = run_sim(&[
+        "run",
+        narrow.to_str().unwrap(),
+        "--out",
+        out_narrow.to_str().unwrap(),
+    ]);
+    assert!(
+        ok && err.contains("warning: the LR pulley went beyond the model's pulley_travel_mm"),
+        "{err}"
+    );
+    let m_narrow: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_narrow.join("metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        m_narrow["pulleys_beyond_travel"],
+        serde_json::json!(["LR"]),
+        "{m_narrow}"
+    );
     // the gazes ran side by side on the default 2 threads; one thread writes the same
     // table, and 0 threads is refused by name
     assert_eq!(m["threads"], 2, "{m}");

@@ -90,6 +90,22 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["steps"], 300);
     assert!(summary["steps_per_second"].as_f64().unwrap() > 0.0);
+    // the pulleys' extremes over every step agree with the recorded column (recorded
+    // every 10 steps: within its range), inside the model's limits
+    let lr = &summary["pulley_travel_mm"]["LR"];
+    let column: Vec<f64> = (0..t.len())
+        .map(|r| t.f64(r, "pulley_LR_mm").unwrap())
+        .collect();
+    let col_min = column.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(
+        lr["min_mm"].as_f64().unwrap() <= col_min + 1e-5,
+        "{lr} {col_min}"
+    );
+    assert!(
+        col_min < -0.1,
+        "the LR pulley slides back in abduction: {col_min}"
+    );
+    assert_eq!(summary["pulleys_beyond_travel"], serde_json::json!([]));
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -436,6 +436,9 @@ fn validate_reads_the_files_the_run_reads() {
                 "metric_window_ms = [-20.0, 5000.0]",
                 "reaches outside the trace",
             ),
+            // the trace's firing rates are those of the experiment's b, k, r (a trace
+            // made with k = 4.2 ran under k = 40 unnoticed)
+            ("fr_k = 4.2", "fr_k = 40.0", "column `fr_spikes_s`"),
         ],
     );
     // and a saccade beyond the oculomotor range is refused before its trace is read
@@ -473,6 +476,21 @@ fn validate_reads_the_files_the_run_reads() {
     assert!(
         !ok && err.contains("row 6, column `torsion_deg`")
             && err.contains("30.0 in a MODELLED trace"),
+        "{err}"
+    );
+    // nor a firing rate other than its samples' (a cell of 999 passed, and so did a
+    // halved column: the run computes the rate, so its metrics did not change)
+    let fired = text.replacen(
+        "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,MODELLED",
+        "-0.045,0.000012,0.0025,20.0,0.0,0.0,999.0,MODELLED",
+        1,
+    );
+    assert_ne!(fired, text, "test setup");
+    std::fs::write(&trace, fired).unwrap();
+    let (ok, _, err) = validate(&saccade);
+    assert!(
+        !ok && err.contains("row 6, column `fr_spikes_s`")
+            && err.contains("999.0 in a MODELLED trace"),
         "{err}"
     );
     // whatever its status, a trace stays within the oculomotor range and a plausible

@@ -18,6 +18,7 @@ use std::path::Path;
 use nalgebra::DMatrix;
 
 use crate::error::{Result, SimError};
+use crate::provenance::STATUS_VOCABULARY;
 use crate::spline::UniformKnots;
 use crate::table::Table;
 
@@ -565,13 +566,19 @@ impl ForceLengthCurves {
             let x = t.f64(row, "norm_length")?;
             let y = t.f64_non_negative(row, "norm_force")?;
             let status = t.str(row, "status")?.trim();
-            if status.is_empty() {
+            if !STATUS_VOCABULARY.contains(&status) {
+                let what = if status.is_empty() {
+                    "the status is empty".to_string()
+                } else {
+                    format!("the status `{status}` is not a status")
+                };
                 return Err(SimError::Table {
                     path: t.path().to_path_buf(),
                     location: format!("row {}, column `status`", row + 1),
                     message: format!(
-                        "curve `{name}`: the status is empty (every row says where it \
-                         came from: MODELLED, TEXT, DIGITISED, ...; datasets/README.md)"
+                        "curve `{name}`: {what} (every row says where it came from, one \
+                         of {} as datasets/README.md defines them)",
+                        STATUS_VOCABULARY.join(", ")
                     ),
                 });
             }
@@ -1178,6 +1185,15 @@ mod tests {
         let e = load_text(&empty.join("\n")).unwrap_err().to_string();
         assert!(
             e.contains("bad-") && e.contains("row 2, column `status`") && e.contains("empty"),
+            "{e}"
+        );
+        // a word outside the vocabulary is refused the same way (it reached metrics.json
+        // as `MODELLED/BOGUS`)
+        let mut bogus = lines.clone();
+        bogus[hdr + 3] = bogus[hdr + 3].replace(",MODELLED,", ",BOGUS,");
+        let e = load_text(&bogus.join("\n")).unwrap_err().to_string();
+        assert!(
+            e.contains("row 3, column `status`") && e.contains("`BOGUS` is not a status"),
             "{e}"
         );
         assert!(

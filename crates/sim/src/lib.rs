@@ -63,6 +63,7 @@ pub mod model;
 pub mod muscle;
 pub mod path;
 pub mod provenance;
+pub mod pulley_travel;
 pub mod quadrature;
 pub mod simulate;
 pub mod spec;

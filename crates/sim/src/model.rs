@@ -177,7 +177,8 @@ pub struct PulleyInfo {
     pub point: Vector3<f64>,
     /// Unit axis.
     pub axis: Vector3<f64>,
-    /// Travel limits along the axis \[m\] (reported, not enforced).
+    /// Travel limits along the axis \[m\]: not enforced; every run reports the pulley's
+    /// extremes against them ([`crate::pulley_travel`]).
     pub travel: [f64; 2],
     /// The constrained material points: (strand index, u).
     pub points: Vec<(usize, f64)>,

@@ -26,6 +26,19 @@ pub(crate) fn record_read(path: &Path, bytes: &[u8]) {
     }
 }
 
+/// The status vocabulary of `datasets/README.md`: where a number came from. A data file's
+/// status cell must be one of these.
+pub const STATUS_VOCABULARY: [&str; 8] = [
+    "TEXT",
+    "DERIVED",
+    "MODELLED",
+    "ASSUMED",
+    "ESTIMATED",
+    "DIGITISED",
+    "MEASURED",
+    "NOT_AVAILABLE",
+];
+
 /// The distinct `items` in the order they first appear, joined by `/`: the one spelling
 /// of a set of statuses (`MODELLED/DIGITISED`) in metrics, manifests, headers and reports.
 pub fn join_distinct<'a>(items: impl IntoIterator<Item = &'a str>) -> String {

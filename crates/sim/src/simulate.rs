@@ -13,8 +13,8 @@ use crate::error::{Result, SimError};
 use crate::frame::to_fick;
 use crate::insertion::InsertionForces;
 use crate::model::Model;
+use crate::pulley_travel::PulleyTravel;
 use crate::spec::MuscleName;
-use crate::spline;
 use crate::state::State;
 use crate::step::{StepInput, step};
 use crate::table::{CsvText, Table};
@@ -117,6 +117,8 @@ pub struct Trajectory {
     pub wall_s: f64,
     /// Largest constraint violation over the run \[m\].
     pub max_violation: f64,
+    /// The pulleys' extremes over every step ([`PulleyTravel`]).
+    pub pulley_travel: PulleyTravel,
 }
 
 /// Simulates `duration_s` from the primary state, recording every `record_every` steps.
@@ -197,18 +199,11 @@ pub fn simulate(
     let every = record_every;
     let t0 = Instant::now();
     let mut max_violation = 0.0_f64;
-    // pulley positions along their axes in the primary state, the zero of the column
-    let pulley_x0: Vec<f64> = model
-        .muscles
-        .iter()
-        .filter_map(|m| m.pulley.as_ref())
-        .map(|p| {
-            let (strand, u) = p.points.last().copied().unwrap_or((0, 0.5));
-            spline::point(state.strand_q(model, strand), u).map(|x| (x - p.point).dot(&p.axis))
-        })
-        .collect::<Result<_>>()?;
+    // pulley positions along their axes from the primary state's (every step, against
+    // the travel limits; the recorded rows print them)
+    let mut travel = PulleyTravel::new(model)?;
     let mut insertion = InsertionForces::new(model);
-    let mut record = |state: &State, violation: f64| -> Result<()> {
+    let mut record = |state: &State, violation: f64, pulleys: &[f64]| -> Result<()> {
         let f = to_fick(&state.globe_q);
         let mut row = vec![
             // (to the ns and trimmed: 4 decimals repeated times at steps under 0.1 ms)
@@ -223,15 +218,8 @@ pub fn simulate(
         for force in insertion.eval(model, state)? {
             row.push(format!("{:.4}", GF.from_si(force)));
         }
-        for (p, x0) in model
-            .muscles
-            .iter()
-            .filter_map(|m| m.pulley.as_ref())
-            .zip(&pulley_x0)
-        {
-            let (strand, u) = p.points.last().copied().unwrap_or((0, 0.5));
-            let x = spline::point(state.strand_q(model, strand), u)? - p.point;
-            row.push(format!("{:.5}", MM.from_si(x.dot(&p.axis) - x0)));
+        for d in pulleys {
+            row.push(format!("{:.5}", MM.from_si(*d)));
         }
         row.push(format!("{:.3e}", MM.from_si(violation)));
         csv.row(&row);
@@ -244,8 +232,10 @@ pub fn simulate(
         };
         let r = step(model, &mut state, &mut ws, &input)?;
         max_violation = max_violation.max(r.max_violation);
+        let pulleys = travel.displacements(model, &state)?;
+        travel.take(&pulleys);
         if (k + 1) % every == 0 || k + 1 == n {
-            record(&state, r.max_violation)?;
+            record(&state, r.max_violation, &pulleys)?;
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
@@ -254,5 +244,6 @@ pub fn simulate(
         steps: n,
         wall_s,
         max_violation,
+        pulley_travel: travel,
     })
 }

@@ -381,11 +381,20 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 /// # Errors
 /// [`SimError::Io`] naming the file whose write or rename failed.
 pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
-    let remove_all = |tmps: &[PathBuf]| {
-        for t in tmps {
-            let _ = std::fs::remove_file(t);
-        }
-    };
+    let tmps = stage(files)?;
+    commit(files, &tmps)
+}
+
+/// Removes the temporary files `tmps` (best effort: after a failure).
+fn remove_all(tmps: &[PathBuf]) {
+    for t in tmps {
+        let _ = std::fs::remove_file(t);
+    }
+}
+
+/// The first half of [`write_all_atomic`]: every file's bytes to its temporary file
+/// (directories created). On failure no temporary file is left and no target touched.
+fn stage(files: &[(&Path, &[u8])]) -> Result<Vec<PathBuf>> {
     let mut tmps = Vec::with_capacity(files.len());
     for (path, bytes) in files {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -401,6 +410,12 @@ pub fn write_all_atomic(files: &[(&Path, &[u8])]) -> Result<()> {
             SimError::io(path)(e)
         })?;
     }
+    Ok(tmps)
+}
+
+/// The second half of [`write_all_atomic`]: each staged file renamed into place, in
+/// order.
+fn commit(files: &[(&Path, &[u8])], tmps: &[PathBuf]) -> Result<()> {
     for (k, (path, _)) in files.iter().enumerate() {
         std::fs::rename(&tmps[k], path).map_err(|e| {
             remove_all(&tmps[k..]);
@@ -422,22 +437,18 @@ fn temp_path(path: &Path) -> PathBuf {
 
 /// Writes a run's files into `dir` (created if needed), together ([`write_all_atomic`]),
 /// `marker` last: the file whose presence says that the directory holds a complete run
-/// ([`crate::provenance::run_dir`]). An old marker is removed first, so a run that fails
-/// part-way leaves a directory without one, never an earlier run's marker beside this
-/// run's files; a failed write leaves the earlier files as they were.
+/// ([`crate::provenance::run_dir`]). Every file is written beside its target first; only
+/// when all of them are written is an old marker removed and are the files renamed into
+/// place, the marker last. So a write that fails (a full disk) leaves an earlier run in
+/// the directory whole, marker and all (before, its marker went first and the earlier
+/// tables stayed without it), and a failed rename leaves a directory without a marker,
+/// never an earlier run's marker beside this run's files.
 ///
 /// # Errors
-/// [`SimError::Io`] naming the file that could not be removed or written; nothing is
-/// replaced then.
+/// [`SimError::Io`] naming the file that could not be written, removed or renamed.
 pub fn write_run_files(dir: &Path, files: &[(&str, &[u8])], marker: (&str, &[u8])) -> Result<()> {
-    // (write_all_atomic makes the directory)
+    // (stage makes the directory)
     let marker_path = dir.join(marker.0);
-    match std::fs::remove_file(&marker_path) {
-        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
-            return Err(SimError::io(&marker_path)(e));
-        }
-        _ => {}
-    }
     let paths: Vec<PathBuf> = files.iter().map(|(name, _)| dir.join(name)).collect();
     let mut all: Vec<(&Path, &[u8])> = paths
         .iter()
@@ -445,7 +456,15 @@ pub fn write_run_files(dir: &Path, files: &[(&str, &[u8])], marker: (&str, &[u8]
         .map(|(p, (_, bytes))| (p.as_path(), *bytes))
         .collect();
     all.push((&marker_path, marker.1));
-    write_all_atomic(&all)
+    let tmps = stage(&all)?;
+    match std::fs::remove_file(&marker_path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            remove_all(&tmps);
+            return Err(SimError::io(&marker_path)(e));
+        }
+        _ => {}
+    }
+    commit(&all, &tmps)
 }
 
 /// `text` as `# ` comment lines, one per line of it: a line break inside (a file name
@@ -665,11 +684,13 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
-    /// A run written again into its directory that fails part-way leaves no marker: the
-    /// directory does not pass for a complete run with the old marker beside new files.
+    /// A run written again into its directory whose write fails leaves the earlier run
+    /// whole, marker included (its marker was removed first, which left its tables in a
+    /// directory that no longer passed for a run), and never the old marker beside new
+    /// files.
     #[cfg(target_os = "linux")]
     #[test]
-    fn a_failed_rerun_leaves_no_marker() {
+    fn a_failed_rerun_leaves_the_earlier_run_whole() {
         let dir = std::env::temp_dir().join(format!("sim-table-run-{}", std::process::id()));
         let files: [(&str, &[u8]); 2] = [("a.csv", b"a1"), ("b.csv", b"b1")];
         write_run_files(&dir, &files, ("metrics.json", b"{}")).unwrap();
@@ -684,7 +705,12 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("b.csv"), "{e}");
-        assert!(!dir.join("metrics.json").exists(), "old marker left");
+        assert_eq!(
+            std::fs::read_to_string(dir.join("metrics.json")).unwrap(),
+            "{}",
+            "the earlier run's marker"
+        );
+        assert!(!temp_path(&dir.join("metrics.json")).exists());
         // (both tables as they were: the writes all come before any rename)
         assert_eq!(std::fs::read_to_string(dir.join("a.csv")).unwrap(), "a1");
         assert_eq!(std::fs::read_to_string(dir.join("b.csv")).unwrap(), "b1");

@@ -325,9 +325,14 @@ fn sop_palsy_runs_to_rest() {
     assert!(p.status.starts_with("not at rest"), "{p:?}");
     let mut short_def = def.clone();
     short_def.experiment = ExperimentKind::Sop(short);
-    let out = runner::run(&model, &short_def).unwrap();
-    assert_eq!(out.metrics["failed_points"], 1);
-    assert_eq!(out.metrics["grid"].as_array().map(Vec::len), Some(0));
+    // a grid none of whose gazes gave a result has no metrics (its means were −0 and
+    // its run went on to write them): an error naming the first gaze's failure
+    let e = runner::run(&model, &short_def).unwrap_err().to_string();
+    assert!(
+        e.contains("none of the 1 grid gazes gave a result")
+            && e.contains("h = 10°, v = -20°: not at rest"),
+        "{e}"
+    );
 }
 
 /// Static fixation activations hold their gaze within 0.2° for 1 s with the solver
@@ -493,6 +498,26 @@ fn innervation_maps_full_grid_are_reciprocal() {
             MuscleName::ALL[muscle]
         );
     }
+}
+
+/// A map none of whose gazes gave a result is an error, not a metrics file whose
+/// largest fixation error is 0 (the gaze below diverges at step 202: the SO trochlea
+/// slide).
+#[test]
+fn a_map_with_no_result_is_an_error() {
+    let mut def = load("innervation_maps.toml");
+    let ExperimentKind::InnervationMaps(m) = &mut def.experiment else {
+        panic!("not innervation maps")
+    };
+    m.grid.h_deg = vec![-30.0];
+    m.grid.v_deg = vec![30.0];
+    let model = runner::compile_model(&def).unwrap();
+    let e = runner::run(&model, &def).unwrap_err().to_string();
+    assert!(
+        e.contains("none of the 1 grid gazes gave a result")
+            && e.contains("h = -30°, v = 30°: failed: step"),
+        "{e}"
+    );
 }
 
 /// A gaze the fixation does not reach within 0.2° is not reported as held: a map point

@@ -298,6 +298,8 @@ fn simulate(
         "wall_time_s": traj.wall_s,
         "steps_per_second": traj.steps as f64 / traj.wall_s.max(1e-12),
         "max_violation_mm": traj.max_violation * 1e3,
+        "pulley_travel_mm": traj.pulley_travel.to_json(&m),
+        "pulleys_beyond_travel": traj.pulley_travel.beyond(&m),
         "primary_activation": m.primary_activation,
         "code_version": env!("CARGO_PKG_VERSION"),
     });
@@ -317,6 +319,9 @@ fn simulate(
         traj.steps,
         traj.steps as f64 / traj.wall_s.max(1e-12)
     );
+    if let Some(w) = traj.pulley_travel.warning(&m, &out.join("summary.json")) {
+        eprintln!("{w}");
+    }
     Ok(())
 }
 
@@ -350,5 +355,15 @@ fn run_experiment(path: &Path, out: &Path, threads: usize) -> Result<()> {
             _ => String::new(),
         }
     );
+    // and so does a pulley that left the model's travel limits (not enforced)
+    let beyond: Vec<&str> = output
+        .metrics
+        .get("pulleys_beyond_travel")
+        .and_then(|v| v.as_array())
+        .map(|a| a.iter().filter_map(|m| m.as_str()).collect())
+        .unwrap_or_default();
+    if let Some(w) = sim::pulley_travel::warning(&beyond, &out.join("metrics.json")) {
+        eprintln!("{w}");
+    }
     Ok(())
 }

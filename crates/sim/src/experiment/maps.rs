@@ -13,6 +13,7 @@ use crate::error::Result;
 use crate::experiment::{ExperimentDef, MapsDef};
 use crate::fixation::{fixate, off_gaze, per_gaze};
 use crate::model::Model;
+use crate::pulley_travel::PulleyTravel;
 use crate::spec::MuscleName;
 use crate::state::State;
 use crate::table::{CsvText, finite_cell};
@@ -30,6 +31,9 @@ pub struct MapPoint {
     pub error_deg: f64,
     /// Angular speed at the end \[deg/s\].
     pub speed_deg_s: f64,
+    /// Each pulley's displacement from primary position at the end
+    /// ([`PulleyTravel::displacements`]) \[m\]; empty where the gaze failed.
+    pub pulley_m: Vec<f64>,
     /// `ok`, `off gaze: <error> deg from it` ([`off_gaze`]), or the error that
     /// stopped this fixation (its numbers are then NaN and the row's cells are left
     /// empty).
@@ -45,6 +49,7 @@ pub struct MapPoint {
 /// As [`Workspace::new`](crate::workspace::Workspace::new).
 pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<MapPoint>> {
     let start = State::primary(model);
+    let travel = PulleyTravel::new(model)?;
     let gazes: Vec<(f64, f64)> = maps.grid.gazes().collect();
     per_gaze(model, &gazes, |ws, (h, v)| {
         // a gaze the plant cannot reach is recorded as failed, with its reason
@@ -57,13 +62,14 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
             maps.settle_s,
             &[None; 6],
         );
-        match fixed {
-            Ok(f) => MapPoint {
+        match fixed.and_then(|f| Ok((travel.displacements(model, &f.state)?, f))) {
+            Ok((pulley_m, f)) => MapPoint {
                 h_deg: h,
                 v_deg: v,
                 activation: f.activation,
                 error_deg: f.error_deg,
                 speed_deg_s: f.speed_deg_s,
+                pulley_m,
                 status: off_gaze(f.error_deg).unwrap_or_else(|| "ok".into()),
             },
             Err(e) => MapPoint {
@@ -72,6 +78,7 @@ pub fn run(model: &Model, def: &ExperimentDef, maps: &MapsDef) -> Result<Vec<Map
                 activation: [f64::NAN; 6],
                 error_deg: f64::NAN,
                 speed_deg_s: f64::NAN,
+                pulley_m: Vec::new(),
                 status: format!("failed: {e}"),
             },
         }

@@ -27,6 +27,7 @@ use crate::experiment::{ExperimentDef, PursuitDef};
 use crate::fixation::fixate;
 use crate::frame::{gaze_from_fick, listing_orientation, to_fick};
 use crate::model::{Model, Role};
+use crate::pulley_travel::PulleyTravel;
 use crate::spec::MuscleName;
 use crate::spline;
 use crate::state::State;
@@ -80,6 +81,8 @@ pub struct PursuitResult {
     pub data_status: Option<String>,
     /// Largest |simulated − target| horizontal position over the movement \[deg\].
     pub max_tracking_error_deg: f64,
+    /// The pulleys' extremes over every step of the movement.
+    pub pulley_travel: PulleyTravel,
 }
 
 /// The pursuit target: the start position until `t0`, then the half cosine.
@@ -297,6 +300,8 @@ pub fn run_with_data(
     };
     record(&state)?;
     let mut max_err: f64 = 0.0;
+    let mut travel = PulleyTravel::new(model)?;
+    travel.observe(model, &state)?;
     let mut done = 0usize;
     let mut next_frame = 1;
     track(
@@ -309,6 +314,7 @@ pub fn run_with_data(
         |s, _| {
             done += 1;
             max_err = max_err.max((to_fick(&s.globe_q).h_deg - plan.h_deg(s.t)).abs());
+            travel.observe(model, s)?;
             if next_frame < frame_step.len() && done == frame_step[next_frame] {
                 next_frame += 1;
                 record(s)?;
@@ -353,6 +359,7 @@ pub fn run_with_data(
         samples,
         data_status: data.map(|d| d.status().to_string()),
         max_tracking_error_deg: max_err,
+        pulley_travel: travel,
     })
 }
 

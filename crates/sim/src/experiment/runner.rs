@@ -16,7 +16,17 @@
 //!   `mean_abs_dev_deg` (tables: `sop.csv`);
 //! - innervation_maps: `grid_points`, `failed_points` (status not `ok`), `off_gaze_points`
 //!   (of those, fixated farther than 0.2° from the gaze), `max_fixation_error_deg`
-//!   (tables: `maps.csv`).
+//!   (tables: `maps.csv`);
+//! - every kind: `pulley_travel_mm` {muscle: {min_mm, max_mm, limits_mm}}, each rectus
+//!   pulley's extremes along its axis from primary position (every step of a pursuit or
+//!   a saccade's two runs, the end state of each grid gaze), and `pulleys_beyond_travel`,
+//!   the muscles whose pulley left the model's `pulley_travel_mm`, which the plant does
+//!   not enforce ([`crate::pulley_travel`]).
+//!
+//! A grid experiment (sop, innervation_maps) some of whose gazes fail writes their
+//! statuses in its table and counts them; one none of whose gazes gave a result is an
+//! error naming the first failure, since its metrics would be means and maxima over
+//! nothing.
 
 use std::path::Path;
 
@@ -27,6 +37,7 @@ use crate::error::{Result, SimError};
 use crate::experiment::saccade::{DesiredTrace, SaccadeMetrics};
 use crate::experiment::{ExperimentDef, ExperimentKind, maps, pursuit, saccade, sop};
 use crate::model::Model;
+use crate::pulley_travel::PulleyTravel;
 use crate::spec::ModelSpec;
 use crate::stretch::StretchTable;
 use crate::table::write_run_files;
@@ -160,6 +171,7 @@ pub fn run_with_data(
                 json!(r.max_tracking_error_deg),
             );
             let status = r.data_status.clone().unwrap_or_else(|| "none".into());
+            insert_pulley_travel(&mut metrics, model, &r.pulley_travel);
             (vec![("stretch.csv".to_string(), r.to_csv())], status)
         }
         (ExperimentKind::Saccade(s), ExperimentData::Saccade(desired)) => {
@@ -173,11 +185,18 @@ pub fn run_with_data(
             metrics.insert("metric_window_ms".into(), json!(s.metric_window_ms));
             metrics.insert("prescribed".into(), json!(s.prescribed.as_str()));
             let status = r.desired.status.clone();
+            insert_pulley_travel(&mut metrics, model, &r.pulley_travel);
             (vec![("trace.csv".to_string(), r.to_csv())], status)
         }
         (ExperimentKind::Sop(s), ExperimentData::None) => {
             let points = sop::run(model, def, s)?;
             let ok: Vec<&sop::SopPoint> = points.iter().filter(|p| p.status == "ok").collect();
+            if ok.is_empty() {
+                return Err(no_point_held(
+                    def,
+                    points.iter().map(|p| (p.h_deg, p.v_deg, p.status.as_str())),
+                ));
+            }
             let grid: Vec<Value> = ok
                 .iter()
                 .map(|p| {
@@ -185,9 +204,9 @@ pub fn run_with_data(
                            "dev_v_deg": p.dev_deg[1], "dev_t_deg": p.dev_deg[2]})
                 })
                 .collect();
-            let mean_abs = |k: usize| {
-                ok.iter().map(|p| p.dev_deg[k].abs()).sum::<f64>() / ok.len().max(1) as f64
-            };
+            // (folded from +0: an empty `sum` of f64 is −0)
+            let mean_abs =
+                |k: usize| ok.iter().fold(0.0, |acc, p| acc + p.dev_deg[k].abs()) / ok.len() as f64;
             metrics.insert("grid".into(), Value::Array(grid));
             metrics.insert("failed_points".into(), json!(points.len() - ok.len()));
             metrics.insert(
@@ -195,6 +214,9 @@ pub fn run_with_data(
                 json!({"h": mean_abs(0), "v": mean_abs(1), "t": mean_abs(2)}),
             );
             metrics.insert("palsied".into(), json!(s.palsied.as_str()));
+            let mut travel = PulleyTravel::new(model)?;
+            points.iter().for_each(|p| travel.take(&p.pulley_m));
+            insert_pulley_travel(&mut metrics, model, &travel);
             (
                 vec![(
                     "sop.csv".to_string(),
@@ -205,6 +227,13 @@ pub fn run_with_data(
         }
         (ExperimentKind::InnervationMaps(m), ExperimentData::None) => {
             let points = maps::run(model, def, m)?;
+            // a gaze fixated off its target still has an error; one that failed has none
+            if !points.iter().any(|p| p.error_deg.is_finite()) {
+                return Err(no_point_held(
+                    def,
+                    points.iter().map(|p| (p.h_deg, p.v_deg, p.status.as_str())),
+                ));
+            }
             let worst = points
                 .iter()
                 .map(|p| p.error_deg)
@@ -221,6 +250,9 @@ pub fn run_with_data(
             metrics.insert("failed_points".into(), json!(failed));
             metrics.insert("off_gaze_points".into(), json!(off_gaze));
             metrics.insert("max_fixation_error_deg".into(), json!(worst));
+            let mut travel = PulleyTravel::new(model)?;
+            points.iter().for_each(|p| travel.take(&p.pulley_m));
+            insert_pulley_travel(&mut metrics, model, &travel);
             (
                 vec![("maps.csv".to_string(), maps::to_csv(&points))],
                 "none".to_string(),
@@ -234,6 +266,34 @@ pub fn run_with_data(
         data_status,
         curves: model.curves_source().cloned(),
     })
+}
+
+/// The pulleys' extremes (`pulley_travel_mm`) and those beyond the model's limits
+/// (`pulleys_beyond_travel`, [`PulleyTravel`]) into the metrics.
+fn insert_pulley_travel(metrics: &mut Map<String, Value>, model: &Model, t: &PulleyTravel) {
+    metrics.insert("pulley_travel_mm".into(), t.to_json(model));
+    metrics.insert("pulleys_beyond_travel".into(), json!(t.beyond(model)));
+}
+
+/// The error of a grid experiment none of whose gazes gave a result: its metrics would
+/// be means and maxima over nothing. Names the first gaze's failure and how many failed.
+fn no_point_held<'a>(
+    def: &ExperimentDef,
+    points: impl Iterator<Item = (f64, f64, &'a str)>,
+) -> SimError {
+    let points: Vec<(f64, f64, &str)> = points.collect();
+    let first = points.first().map_or_else(
+        || "the grid is empty".to_string(),
+        |(h, v, status)| format!("the first, at h = {h}°, v = {v}°: {status}"),
+    );
+    SimError::model(
+        format!("experiment {}", def.path.display()),
+        format!(
+            "none of the {} grid gazes gave a result, so there are no metrics to write \
+             ({first})",
+            points.len()
+        ),
+    )
 }
 
 /// Writes the tables and `metrics.json` into `out` (created if needed), each atomically;

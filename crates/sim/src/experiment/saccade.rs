@@ -27,6 +27,7 @@ use crate::fixation::{Fixation, fixate};
 use crate::frame::{gaze_from_fick, listing_orientation, to_fick, to_listing};
 use crate::generate::SACCADE_TRACE_COLUMNS;
 use crate::model::Model;
+use crate::pulley_travel::PulleyTravel;
 use crate::spec::MuscleName;
 use crate::state::State;
 use crate::stretch::StretchStatus;
@@ -48,6 +49,10 @@ pub struct DesiredTrace {
     pub v_deg: Vec<f64>,
     /// Torsion (Listing) \[deg\].
     pub torsion_deg: Vec<f64>,
+    /// The file's abducens firing rate \[spikes/s\]. The run does not read it: it
+    /// computes the rate from the experiment's `fr_b`, `fr_k`, `fr_r` and the trace
+    /// ([`load_desired`] checks a MODELLED trace's column against that rate).
+    pub fr_spikes_s: Vec<f64>,
     /// Provenance status of the trace (one for the file).
     pub status: String,
 }
@@ -79,6 +84,7 @@ impl DesiredTrace {
             h_vel_deg_s: Vec::with_capacity(t.len()),
             v_deg: Vec::with_capacity(t.len()),
             torsion_deg: Vec::with_capacity(t.len()),
+            fr_spikes_s: Vec::with_capacity(t.len()),
             status: t.str(0, "status")?.to_string(),
         };
         // the statuses of comparison data, as for the pursuit's stretch tables
@@ -142,6 +148,7 @@ impl DesiredTrace {
             out.h_vel_deg_s.push(h_vel);
             out.v_deg.push(v);
             out.torsion_deg.push(torsion);
+            out.fr_spikes_s.push(fr);
             let st = t.str(r, "status")?;
             if st != out.status {
                 return Err(err(
@@ -217,6 +224,8 @@ pub struct SaccadeResult {
     pub driven: Vec<SaccadeSample>,
     /// The scaled firing rate, at the samples' times \[1\].
     pub fr_scaled: Vec<f64>,
+    /// The pulleys' extremes over every step of both runs.
+    pub pulley_travel: PulleyTravel,
     /// The prescribed muscle.
     pub prescribed: MuscleName,
     /// Metric window \[s\].
@@ -264,6 +273,7 @@ fn pass(
     start: &State,
     plan: &TracePlan<'_>,
     n_steps: usize,
+    travel: &mut PulleyTravel,
 ) -> Result<Vec<SaccadeSample>> {
     let mut state = start.clone();
     let sample = |s: &State| {
@@ -292,7 +302,7 @@ fn pass(
                 last.activation = s.activation;
             }
             out.push(sample(s));
-            Ok(())
+            travel.observe(model, s)
         },
     )?;
     let n = out.len();
@@ -320,8 +330,11 @@ fn pass(
 /// parameters generate (`sim generate saccade`: the Dai waveform of `amplitude_deg`,
 /// `eta_deg_s`, `c_deg` from `start_h_deg`, onset at `onset_threshold_deg_s`, on the
 /// trace's own sample interval) to the file's printing precision
-/// ([`MODELLED_TOLERANCE_DEG`] in position, ten times that in deg/s of velocity); a
-/// measured or digitised trace has no waveform parameters to agree with.
+/// ([`MODELLED_TOLERANCE_DEG`] in position, ten times that in deg/s of velocity), and
+/// its `fr_spikes_s` the rate the experiment's `fr_b`, `fr_k`, `fr_r` give at its samples
+/// ([`MODELLED_TOLERANCE_SPIKES_S`]); a measured or digitised trace has no waveform
+/// parameters to agree with, and its firing-rate column is not read (the run computes
+/// the rate from the experiment's parameters, as the paper does).
 ///
 /// # Errors
 /// [`SimError::Invalid`] without `compare.data`; as [`DesiredTrace::load`]; a
@@ -425,6 +438,21 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
             ));
         }
         for (k, g) in generated.iter().enumerate() {
+            // the generator writes max(0, b + kE + rĖ) of its own samples (a halved
+            // column, or a trace made with other b, k, r, passed unseen)
+            let fr = abn.rate(desired.h_deg[k], desired.h_vel_deg_s[k]);
+            if (desired.fr_spikes_s[k] - fr).abs() > MODELLED_TOLERANCE_SPIKES_S {
+                return Err(SimError::Table {
+                    path: path.clone(),
+                    location: format!("row {}, column `fr_spikes_s`", k + 1),
+                    message: format!(
+                        "{:?} in a MODELLED trace, where the experiment's fr_b, fr_k, fr_r \
+                         give {fr:.3} at the trace's h_deg and h_vel_deg_s: the trace is not \
+                         the one these parameters generate (`sim generate saccade`)",
+                        desired.fr_spikes_s[k]
+                    ),
+                });
+            }
             let checks = [
                 ("t_s", desired.t_s[k] * 1e3, g.t_ms, TIME_TOLERANCE_MS),
                 (
@@ -490,6 +518,12 @@ pub const TIME_TOLERANCE_MS: f64 = 0.5;
 /// How far a MODELLED trace's positions may lie from the waveform its experiment's
 /// parameters generate \[deg\]: the files print 6 decimals of position and 4 of velocity.
 pub const MODELLED_TOLERANCE_DEG: f64 = 1e-4;
+
+/// How far a MODELLED trace's `fr_spikes_s` may lie from max(0, b + kE + rĖ) of its own
+/// position and velocity columns \[spikes/s\]: the generator prints the rate to 3
+/// decimals (5e-4) from unrounded samples, whose printed rounding adds at most
+/// k·5e-7 + r·5e-5, about 3e-5 for the shipped b, k, r.
+pub const MODELLED_TOLERANCE_SPIKES_S: f64 = 1e-3;
 
 /// Runs the saccade experiment.
 ///
@@ -574,7 +608,9 @@ pub fn run_from_fixation(
         h,
         prescribed: None,
     };
-    let qp = pass(model, ws, def, &fix.state, &plan, n_steps)?;
+    // (the pulleys over both runs)
+    let mut travel = PulleyTravel::new(model)?;
+    let qp = pass(model, ws, def, &fix.state, &plan, n_steps, &mut travel)?;
 
     let abn = AbnModel::new(s.fr_b, s.fr_k, s.fr_r)?;
     let fr: Vec<f64> = qp
@@ -600,12 +636,13 @@ pub fn run_from_fixation(
         .map(|a| a.clamp(0.0, 1.0))
         .collect::<Vec<_>>();
     plan.prescribed = Some((s.prescribed, &fr_scaled));
-    let driven = pass(model, ws, def, &fix.state, &plan, n_steps)?;
+    let driven = pass(model, ws, def, &fix.state, &plan, n_steps, &mut travel)?;
     Ok(SaccadeResult {
         desired,
         qp,
         driven,
         fr_scaled,
+        pulley_travel: travel,
         prescribed: s.prescribed,
         window_s: s.metric_window_ms.map(|x| x * 1e-3),
     })

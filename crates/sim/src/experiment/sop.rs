@@ -20,6 +20,7 @@ use crate::experiment::{ExperimentDef, SopDef};
 use crate::fixation::{fixate, off_gaze, per_gaze};
 use crate::frame::to_fick;
 use crate::model::Model;
+use crate::pulley_travel::PulleyTravel;
 use crate::state::State;
 use crate::table::{CsvText, finite_cell};
 use crate::track::{Settled, hold_until_rest};
@@ -40,8 +41,20 @@ pub struct SopPoint {
     pub final_speed_deg_s: f64,
     /// Duration of the palsy run \[s\].
     pub palsy_s: f64,
+    /// Each pulley's displacement from primary position at the end of the palsy run
+    /// ([`PulleyTravel::displacements`]) \[m\]; empty where the gaze failed.
+    pub pulley_m: Vec<f64>,
     /// `ok` or the error.
     pub status: String,
+}
+
+/// What one gaze's palsy run gives ([`SopPoint`] before its status).
+struct Palsy {
+    dev_deg: [f64; 3],
+    fixation_error_deg: f64,
+    final_speed_deg_s: f64,
+    settled: Settled,
+    pulley_m: Vec<f64>,
 }
 
 fn one(
@@ -50,7 +63,7 @@ fn one(
     def: &ExperimentDef,
     sop: &SopDef,
     gaze: (f64, f64),
-) -> Result<([f64; 3], f64, f64, Settled)> {
+) -> Result<Palsy> {
     let fix = fixate(
         model,
         ws,
@@ -73,16 +86,17 @@ fn one(
         sop.rest_speed_deg_s,
     )?;
     let after = to_fick(&state.globe_q);
-    Ok((
-        [
+    Ok(Palsy {
+        dev_deg: [
             after.h_deg - before.h_deg,
             after.v_deg - before.v_deg,
             after.t_deg - before.t_deg,
         ],
-        fix.error_deg,
-        state.omega.norm().to_degrees(),
+        fixation_error_deg: fix.error_deg,
+        final_speed_deg_s: state.omega.norm().to_degrees(),
         settled,
-    ))
+        pulley_m: PulleyTravel::new(model)?.displacements(model, &state)?,
+    })
 }
 
 /// Runs the palsy experiment on every grid gaze (vertical-major order; the gazes side
@@ -94,13 +108,20 @@ pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPo
     let gazes: Vec<(f64, f64)> = sop.grid.gazes().collect();
     per_gaze(model, &gazes, |ws, (h, v)| {
         match one(model, ws, def, sop, (h, v)) {
-            Ok((dev, err, speed, settled)) => SopPoint {
+            Ok(Palsy {
+                dev_deg,
+                fixation_error_deg: err,
+                final_speed_deg_s: speed,
+                settled,
+                pulley_m,
+            }) => SopPoint {
                 h_deg: h,
                 v_deg: v,
-                dev_deg: dev,
+                dev_deg,
                 fixation_error_deg: err,
                 final_speed_deg_s: speed,
                 palsy_s: settled.duration_s,
+                pulley_m,
                 status: if let Some(off) = off_gaze(err) {
                     // the palsy started from another gaze than the point's
                     format!("{off} before the palsy")
@@ -120,6 +141,7 @@ pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPo
                 fixation_error_deg: f64::NAN,
                 final_speed_deg_s: f64::NAN,
                 palsy_s: f64::NAN,
+                pulley_m: Vec::new(),
                 status: format!("failed: {e}"),
             },
         }
