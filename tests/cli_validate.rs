@@ -377,6 +377,9 @@ fn validate_reads_the_files_the_run_reads() {
                 "frame_interval_s = 0.035",
                 "column `t_s`",
             ),
+            // frames recorded at step boundaries are reported at the protocol's times
+            // (at 9 ms steps frame 2 was recorded at 72 ms and called 70 ms)
+            ("dt_s = 0.001", "dt_s = 0.009", "not a whole number"),
         ],
     );
     let no_mr = without_lines(&text, &["MR,"]);

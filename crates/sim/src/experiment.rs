@@ -443,6 +443,21 @@ impl ExperimentDef {
                         format!("{}: need at least 2 frames", p.n_frames),
                     ));
                 }
+                // the frames are recorded at step boundaries and reported at the
+                // protocol's times: they must be the same (dt_s = 0.009 recorded frame 2
+                // at 72 ms and called it 70 ms)
+                let steps = p.frame_interval_s / self.dt_s;
+                if (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
+                    return Err(err(
+                        "dt_s",
+                        format!(
+                            "{:?} s: the frame interval experiment.frame_interval_s = {:?} s is \
+                             {steps:.3} steps of it, not a whole number, so the frames would \
+                             be recorded off their times",
+                            self.dt_s, p.frame_interval_s
+                        ),
+                    ));
+                }
                 if p.frame_interval_s * (p.n_frames - 1) as f64 > p.duration_s + 1e-12 {
                     return Err(err(
                         "experiment.n_frames",

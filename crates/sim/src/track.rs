@@ -214,7 +214,8 @@ pub const MAX_TIME_STEP_S: f64 = 0.01;
 /// Number of steps of `model` covering `duration_s` (at least one), rounded to the
 /// nearest whole step: an experiment's settling and movement times need not be whole
 /// multiples of its `dt_s` (at 0.7 ms a 0.5 s settle runs 714 steps, 0.4998 s), whereas
-/// `sim simulate` refuses such a duration so that its trajectory ends at the time asked.
+/// `sim simulate` refuses such a duration so that its trajectory ends at the time asked,
+/// and a pursuit a frame interval that is not (its frames are reported at their times).
 pub fn steps_for(model: &Model, duration_s: f64) -> usize {
     (duration_s / model.opt.h).round().max(1.0) as usize
 }

@@ -265,6 +265,25 @@ impl Plan for TracePlan<'_> {
     }
 }
 
+/// A failure of one of the saccade's two runs, saying which (the step and time alone
+/// were the same for either).
+fn in_run(e: SimError, run: &str) -> SimError {
+    match e {
+        SimError::Numerical {
+            step,
+            t_s,
+            what,
+            message,
+        } => SimError::Numerical {
+            step,
+            t_s,
+            what: format!("saccade {run}: {what}"),
+            message,
+        },
+        other => other,
+    }
+}
+
 /// Runs one tracking pass from `start`; returns one sample per step boundary.
 fn pass(
     model: &Model,
@@ -610,7 +629,8 @@ pub fn run_from_fixation(
     };
     // (the pulleys over both runs)
     let mut travel = PulleyTravel::new(model)?;
-    let qp = pass(model, ws, def, &fix.state, &plan, n_steps, &mut travel)?;
+    let qp = pass(model, ws, def, &fix.state, &plan, n_steps, &mut travel)
+        .map_err(|e| in_run(e, "run 1 (the QP for every muscle)"))?;
 
     let abn = AbnModel::new(s.fr_b, s.fr_k, s.fr_r)?;
     let fr: Vec<f64> = qp
@@ -636,7 +656,8 @@ pub fn run_from_fixation(
         .map(|a| a.clamp(0.0, 1.0))
         .collect::<Vec<_>>();
     plan.prescribed = Some((s.prescribed, &fr_scaled));
-    let driven = pass(model, ws, def, &fix.state, &plan, n_steps, &mut travel)?;
+    let driven = pass(model, ws, def, &fix.state, &plan, n_steps, &mut travel)
+        .map_err(|e| in_run(e, "run 2 (driven by the scaled firing rate)"))?;
     Ok(SaccadeResult {
         desired,
         qp,
@@ -739,5 +760,29 @@ impl SaccadeResult {
             w.row(&row);
         }
         w.into_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A numerical failure of either run names the run; other errors pass unchanged.
+    #[test]
+    fn a_failed_run_is_named() {
+        let e = SimError::Numerical {
+            step: 58,
+            t_s: 0.58,
+            what: "SO trochlea".into(),
+            message: "diverged".into(),
+        };
+        let named = in_run(e, "run 1 (the QP for every muscle)").to_string();
+        assert_eq!(
+            named,
+            "step 58 (t = 0.580000 s): saccade run 1 (the QP for every muscle): SO trochlea: \
+             diverged"
+        );
+        let other = in_run(SimError::model("x", "y"), "run 2").to_string();
+        assert_eq!(other, "x: y");
     }
 }
