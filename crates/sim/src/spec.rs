@@ -1005,12 +1005,20 @@ impl Validator<'_> {
         if let Some(hi) = &max {
             check_finite("max", hi)?;
         }
+        // (a scalar's one component is not named as one)
+        let component = |k: usize, prefix: &str, suffix: &str| {
+            if value.len() == 1 {
+                String::new()
+            } else {
+                format!("{prefix}component {k}{suffix}")
+            }
+        };
         if let (Some(lo), Some(hi)) = (&min, &max) {
             for (k, (a, b)) in lo.iter().zip(hi).enumerate() {
                 if a > b {
                     return Err(self.err(
                         &format!("{field}.min"),
-                        format!("min > max in component {k} ({a:?} > {b:?})"),
+                        format!("min > max {}({a:?} > {b:?})", component(k, "in ", " ")),
                     ));
                 }
             }
@@ -1019,13 +1027,13 @@ impl Validator<'_> {
             if let Some(lo) = min.as_ref().filter(|lo| *x < lo[k]) {
                 return Err(self.err(
                     &format!("{field}.value"),
-                    format!("component {k} = {x:?} is below min {:?}", lo[k]),
+                    format!("{}{x:?} is below min {:?}", component(k, "", " = "), lo[k]),
                 ));
             }
             if let Some(hi) = max.as_ref().filter(|hi| *x > hi[k]) {
                 return Err(self.err(
                     &format!("{field}.value"),
-                    format!("component {k} = {x:?} is above max {:?}", hi[k]),
+                    format!("{}{x:?} is above max {:?}", component(k, "", " = "), hi[k]),
                 ));
             }
         }
@@ -1595,11 +1603,19 @@ mod tests {
         ))
         .unwrap_err()
         .to_string();
+        // (a scalar is not called component 0 of itself; a vector's component is named)
         assert!(
-            e.contains("globe.mass_g.value") && e.contains("= 1e308 is above max 8.5"),
+            e.contains("globe.mass_g.value`: 1e308 is above max 8.5"),
             "{e}"
         );
         assert!(e.len() < 200, "{} characters: {e}", e.len());
+        let e = parse(&broken(
+            "origin_mm = { value = [-13.0, -34.0, -1.0]",
+            "origin_mm = { value = [-13.0, -34.0, 9.0]",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("component 2 = 9.0 is above max 1.6"), "{e}");
         // without a range, a mistyped magnitude is refused by its field (10³⁰⁰ failed
         // as a KKT residual of 10¹⁴², 10⁻³⁰⁰ as a NaN in the matrix)
         for (to, needle) in [
