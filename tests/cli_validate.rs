@@ -40,6 +40,32 @@ fn validate_broken_model_names_the_field_and_fails() {
         err.contains("broken.toml") && err.contains("materials.tendon_youngs_modulus_mpa"),
         "{err}"
     );
+    // an inconsistency found while compiling names the file too, not only the strand
+    // (the curves file is beside the shipped model: point at it)
+    let strong = text
+        .replacen(
+            "max_isometric_force_gf = { value = 150.0, min = 82.5, max = 255.0",
+            "max_isometric_force_gf = { value = 5000.0",
+            1,
+        )
+        .replacen(
+            "\"../curves/force_length.csv\"",
+            &format!(
+                "{:?}",
+                root()
+                    .join("datasets/curves/force_length.csv")
+                    .display()
+                    .to_string()
+            ),
+            1,
+        );
+    assert_ne!(strong, text, "test setup");
+    std::fs::write(&p, strong).unwrap();
+    let (ok, _, err) = sim(&["validate", p.to_str().unwrap()]);
+    assert!(
+        !ok && err.contains("broken.toml: MR orbital layer: cannot carry"),
+        "{err}"
+    );
     // malformed TOML names the line
     std::fs::write(&p, "[meta\nname = 1").unwrap();
     let (ok, _, err) = sim(&["validate", p.to_str().unwrap()]);

@@ -289,7 +289,17 @@ impl Model {
     /// [`SimError`] from validation, the curves file, or an inconsistent geometry.
     pub fn compile(spec: &ModelSpec) -> Result<Model> {
         spec.validate()?;
-        Self::compile_validated(spec, &Self::load_curves(spec)?)
+        // an inconsistency found while building names its strand or muscle; the file is
+        // said too (a LR force of 5000 gf read "MR orbital layer: cannot carry ...")
+        Self::compile_validated(spec, &Self::load_curves(spec)?).map_err(|e| match e {
+            SimError::Model { what, message } if !spec.path.as_os_str().is_empty() => {
+                SimError::Model {
+                    what: format!("{}: {what}", spec.path.display()),
+                    message,
+                }
+            }
+            other => other,
+        })
     }
 
     /// The force–length curves a spec names (`force_model.curves_file`, `active_curve`,
