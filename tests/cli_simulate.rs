@@ -238,3 +238,35 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// An activation file that exists is reported by its own error (a missing column), not
+/// as a mistyped `primary`; a path that does not exist gets that hint.
+#[test]
+fn activation_file_errors_name_the_file() {
+    let dir = scratch("acts-errors");
+    let acts = dir.join("acts.csv");
+    std::fs::write(&acts, "t_s,LR\n0,0.1\n").unwrap();
+    let run = |a: &str| {
+        sim(&[
+            "simulate",
+            "--model",
+            "datasets/orbit/human_right.toml",
+            "--activations",
+            a,
+            "--duration",
+            "0.01",
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ])
+    };
+    let (ok, err) = run(acts.to_str().unwrap());
+    assert!(
+        !ok && err.contains("acts.csv: header: missing column `MR`")
+            && !err.contains("is not `primary`"),
+        "{err}"
+    );
+    let (ok, err) = run("primry");
+    assert!(!ok && err.contains("`primry` is not `primary`"), "{err}");
+    assert!(!dir.join("out").exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}

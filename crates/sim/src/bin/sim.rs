@@ -284,9 +284,17 @@ fn simulate(
     let schedule = if activations == "primary" {
         sim::simulate::ActivationSchedule::constant(m.primary_activation)
     } else {
-        sim::simulate::ActivationSchedule::load(Path::new(activations)).with_context(|| {
-            format!("--activations: `{activations}` is not `primary`, so it must be a CSV file")
-        })?
+        // (the hint only where the file is not there: a mistyped `primary`, say; a bad
+        // cell of a file that exists is named by the file's own error)
+        let path = Path::new(activations);
+        let loaded = sim::simulate::ActivationSchedule::load(path);
+        if path.exists() {
+            loaded?
+        } else {
+            loaded.with_context(|| {
+                format!("--activations: `{activations}` is not `primary`, so it must be a CSV file")
+            })?
+        }
     };
     let traj = sim::simulate::simulate(&m, &schedule, duration, every)?;
     let summary = serde_json::json!({
