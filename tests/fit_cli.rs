@@ -517,23 +517,25 @@ fn thread_count_and_resume_do_not_change_the_result() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// Trial points where the simulation fails (here: the pulley pushed outside the model
-/// file's range, which the model refuses) are counted and do not abort the run; the
-/// result stays inside the config's bounds, and the log says what failed, naming the
-/// parameter of a failed finite-difference side.
+/// Trial points where the simulation fails (here: the LR pulley's axis turned so far,
+/// within bounds wider than the shipped ±10° the model file gives no range for, that the
+/// eye no longer reaches the pursuit's start gaze) are counted and do not abort the run;
+/// the result stays inside the config's bounds, and the log says what failed, naming the
+/// parameter of a failed finite-difference side. (This test pushed the LR pulley offset
+/// outside the model's range; such bounds are now refused when the config is read.)
 #[test]
 fn failed_trial_points_do_not_abort_the_run() {
     let dir = scratch("fail");
     let config = twin_setup(&dir, 16, "");
-    // widen the LR offset bounds beyond the model's pulley range (its posterior limit is
-    // -2.7 mm) and start next to that limit with a finite-difference step that crosses it
+    // start the azimuth where the fixation still holds (84.25° already fails) with a
+    // finite-difference step (6.75°) that crosses into where it does not
     let text = std::fs::read_to_string(&config)
         .unwrap()
         .replace(
             "name = \"pulley_ap_offset.LR\"\ndefault = 0.0",
-            "name = \"pulley_ap_offset.LR\"\ndefault = -2.6\nlower = -15.0\nupper = 3.0",
+            "name = \"pulley_azimuth.LR\"\ndefault = 80.0\nlower = -90.0\nupper = 90.0",
         )
-        .replace("fd_step = 0.01", "fd_step = 0.05");
+        .replace("fd_step = 0.01", "fd_step = 0.15");
     std::fs::write(&config, text).unwrap();
     let out = dir.join("run");
     let (ok, log) = fit_pursuit(&config, "--out", &out, &[]);
@@ -543,11 +545,12 @@ fn failed_trial_points_do_not_abort_the_run() {
         r["failed_evaluations"].as_u64().unwrap() > 0,
         "no failure provoked"
     );
+    let failure = "from the gaze";
     assert!(
         log.lines().any(
-            |l| (l.contains("finite-difference sides failed: pulley_ap_offset.LR")
+            |l| (l.contains("finite-difference sides failed: pulley_azimuth.LR")
                 || l.contains("trial point failed:"))
-                && l.contains("below min")
+                && l.contains(failure)
         ),
         "{log}"
     );
@@ -555,19 +558,21 @@ fn failed_trial_points_do_not_abort_the_run() {
     // new run directory it made is removed again (its manifest was left behind)
     let start_fails = std::fs::read_to_string(&config)
         .unwrap()
-        .replace("default = -2.6", "default = -10.0");
+        .replace("default = 80.0", "default = 89.0");
     let bad = dir.join("start-fails.toml");
     std::fs::write(&bad, start_fails).unwrap();
     let failed = dir.join("failed-run");
     let (ok, log) = fit_pursuit(&bad, "--out", &failed, &[]);
-    assert!(!ok && log.contains("below min"), "{log}");
+    assert!(!ok && log.contains(failure), "{log}");
+    // (no checkpoint was written: nothing to resume)
+    assert!(!log.contains("--resume"), "{log}");
     assert!(!failed.exists(), "the failed run left {}", failed.display());
     // into a directory that was there before, it removes what it added and nothing else
     let existing = dir.join("existing");
     std::fs::create_dir_all(&existing).unwrap();
     std::fs::write(existing.join("notes.txt"), "mine").unwrap();
     let (ok, log) = fit_pursuit(&bad, "--out", &existing, &[]);
-    assert!(!ok && log.contains("below min"), "{log}");
+    assert!(!ok && log.contains(failure), "{log}");
     let left: Vec<_> = std::fs::read_dir(&existing)
         .unwrap()
         .map(|e| e.unwrap().file_name())
@@ -581,9 +586,9 @@ fn failed_trial_points_do_not_abort_the_run() {
         .flat_map(|t| t["failed"].as_array().unwrap())
         .map(|m| m.as_str().unwrap())
         .collect();
-    assert!(said.iter().any(|m| m.contains("below min")), "{said:?}");
+    assert!(said.iter().any(|m| m.contains(failure)), "{said:?}");
     let v = thetas(&r);
-    assert!((-15.0..=3.0).contains(&v[1]));
+    assert!((-90.0..=90.0).contains(&v[1]));
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -876,6 +881,22 @@ fn bad_configs_name_the_field() {
                 "experiments/pursuit_active_pulley.toml",
             ),
             "model_overrides",
+        ),
+        // bounds beyond the model's range of the field (taken, after which every trial
+        // point outside it failed: a start outside it failed the run after the fact as
+        // "no start had a successful evaluation")
+        (
+            format!(
+                "{base}\n[[parameter]]\nname = \"fl_active_length_scale\"\nlower = 0.5\n\
+                 upper = 2\ndefault = 1.3\n"
+            ),
+            "field `parameter[2] (fl_active_length_scale)`: bounds [0.5, 2] go beyond the \
+             model's range [0.8, 1.25]",
+        ),
+        (
+            base.replace("default = 0.0", "default = 0.0\nlower = -15.0\nupper = 3.0"),
+            "field `parameter[1] (pulley_ap_offset.LR)`: bounds [-15, 3] mm go beyond the \
+             model's range [-2.7, 4.5] mm",
         ),
     ];
     for (i, (text, needle)) in cases.iter().enumerate() {

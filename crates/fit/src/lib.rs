@@ -1,6 +1,7 @@
 //! Parameter identification for the strand EOM simulator (DESIGN §7, issue #6).
 //!
-//! The simulator is a black box: θ → [`params::apply`] (the only code that edits a model)
+//! The simulator is a black box: θ → [`params::apply`] (the only code that edits a model,
+//! within bounds held to the model's ranges when the config is read)
 //! → `sim` experiments → residuals ([`objective`]). The default optimiser is a bounded
 //! Levenberg–Marquardt written as an argmin solver whose box-constrained step is a small
 //! clarabel QP ([`lm`]); Nelder–Mead and particle swarm (argmin's, drawing from a seeded

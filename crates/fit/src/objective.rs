@@ -144,11 +144,20 @@ impl Objective {
             config.model_overrides.as_ref(),
             &config.path,
         )?;
+        // (the parameters' bounds are held to the model's ranges after the overrides)
+        let model = match &config.model_overrides {
+            Some(_) => format!(
+                "{} with the model_overrides of {}",
+                base.path.display(),
+                config.path.display()
+            ),
+            None => base.path.display().to_string(),
+        };
         let params = config
             .parameters
             .iter()
             .enumerate()
-            .map(|(i, p)| Param::resolve(p, &base, &format!("parameter[{i}]")))
+            .map(|(i, p)| Param::resolve_against(p, &base, &format!("parameter[{i}]"), &model))
             .collect::<Result<Vec<_>>>()?;
         // a fit simulates the config's model with θ applied: an experiment that changes
         // its model itself would be silently ignored, so it is refused
@@ -505,6 +514,44 @@ mod tests {
             }
         }
         assert!(n >= 5);
+    }
+
+    /// A parameter's bounds are held to the model's range when the objective is built,
+    /// before any simulation, and the range is the model's after the config's
+    /// `model_overrides`: the error names the config file, the parameter and the model
+    /// with its overrides; a range the overrides widen takes bounds the file's refuses.
+    #[test]
+    fn bounds_are_held_to_the_models_range_after_its_overrides() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/fit/pursuit.toml");
+        let mut c = FitConfig::load(&path).unwrap();
+        let p = &mut c.parameters[2];
+        assert_eq!(p.name, "fl_active_length_scale");
+        (p.lower, p.upper, p.default) = (Some(0.5), Some(2.0), Some(1.3));
+        let e = Objective::new(&c).unwrap_err().to_string();
+        assert!(
+            e.starts_with(&format!(
+                "{}: field `parameter[2] (fl_active_length_scale)`",
+                path.display()
+            )) && e.contains("go beyond the model's range [0.8, 1.25]")
+                && e.contains("human_right.toml force_model.fl_active_length_scale"),
+            "{e}"
+        );
+        let overrides = |text: &str| Some(toml::from_str::<toml::Table>(text).unwrap());
+        c.model_overrides =
+            overrides("[force_model.fl_active_length_scale]\nmin = 0.4\nmax = 2.5\n");
+        let obj = Objective::new(&c).unwrap();
+        assert_eq!((obj.params[2].lower, obj.params[2].upper), (0.5, 2.0));
+        // narrowed by the overrides: the file's own range is refused
+        c.model_overrides = overrides("[force_model.fl_active_length_scale]\nmax = 1.2\n");
+        let p = &mut c.parameters[2];
+        (p.lower, p.upper, p.default) = (Some(0.8), Some(1.25), Some(1.0));
+        let e = Objective::new(&c).unwrap_err().to_string();
+        assert!(
+            e.contains("go beyond the model's range [0.8, 1.2]")
+                && e.contains(&format!("with the model_overrides of {}", path.display())),
+            "{e}"
+        );
     }
 
     /// The saccade residuals are sampled in time: the same number at the shipped 0.5 ms

@@ -19,9 +19,15 @@
 //! `<M>` is a rectus (LR, MR, SR, IR). Defaults and bounds come from the model file's
 //! `{value, min, max}` unless the fit config overrides them; the pulley offsets default
 //! to 0 with bounds from the file's `pulley_mm` range (y) and the angles to 0 ± 10°
-//! (ESTIMATED: the file gives no range for the axis). The FL scalings are shared by all
-//! muscles because the model file has one set; per-muscle scaling needs a per-muscle field
-//! first.
+//! (ESTIMATED: the file gives no range for the axis). Bounds a config gives may narrow
+//! the model's range but not go beyond it (the model after the config's
+//! `model_overrides`: widen the range there to fit beyond it): a point outside makes a
+//! model the simulator refuses, so [`Param::resolve_against`] refuses such bounds when
+//! the config is read, naming the parameter, the range and the model's field. A
+//! parameter whose field has no range in the file (the pulley angles, the per-muscle
+//! factors) takes any bounds at which the model validates (a factor > 0). The FL
+//! scalings are shared by all muscles because the model file has one set; per-muscle
+//! scaling needs a per-muscle field first.
 //!
 //! The optimiser works in internal coordinates x = T(θ) / s, T the identity or ln, s the
 //! parameter's `scale` (default: a quarter of the bound range for the identity, 1 for
@@ -73,7 +79,8 @@ type ScalarField = fn(&mut ModelSpec) -> &mut Scalar;
 /// What a catalogue name points at.
 #[derive(Debug, Clone, Copy)]
 enum Slot {
-    Scalar(ScalarField),
+    /// A scalar field, with its name in the model file (`force_model.fl_active_length_scale`).
+    Scalar(ScalarField, &'static str),
     /// One of the muscle's `factors` (FL scalings, tendon modulus).
     MuscleFactor(MuscleName, FactorField),
     PulleyOffset(MuscleName),
@@ -122,21 +129,48 @@ fn factor_slot(kind: &str) -> Option<FactorField> {
 /// no range for them): a factor of two either way (ASSUMED, the tool's choice).
 const FACTOR_BOUNDS: (f64, f64) = (0.5, 2.0);
 
-fn scalar_slot(name: &str) -> Option<(ScalarField, &'static str)> {
-    let s: (ScalarField, &'static str) = match name {
-        "coupling_stiffness" => (|m| &mut m.ir_io_coupling.stiffness_gf_per_mm, "gf/mm"),
-        "tendon_youngs_modulus" => (|m| &mut m.materials.tendon_youngs_modulus_mpa, "MPa"),
-        "fl_active_force_scale" => (|m| &mut m.force_model.fl_active_force_scale, "1"),
-        "fl_active_length_scale" => (|m| &mut m.force_model.fl_active_length_scale, "1"),
-        "fl_passive_force_scale" => (|m| &mut m.force_model.fl_passive_force_scale, "1"),
-        "passive_viscosity" => (|m| &mut m.force_model.passive_viscosity_s_per_m, "s/m"),
+/// The accessor, the unit and the model file's name of a scalar parameter's field.
+fn scalar_slot(name: &str) -> Option<(ScalarField, &'static str, &'static str)> {
+    let s: (ScalarField, &'static str, &'static str) = match name {
+        "coupling_stiffness" => (
+            |m| &mut m.ir_io_coupling.stiffness_gf_per_mm,
+            "gf/mm",
+            "ir_io_coupling.stiffness_gf_per_mm",
+        ),
+        "tendon_youngs_modulus" => (
+            |m| &mut m.materials.tendon_youngs_modulus_mpa,
+            "MPa",
+            "materials.tendon_youngs_modulus_mpa",
+        ),
+        "fl_active_force_scale" => (
+            |m| &mut m.force_model.fl_active_force_scale,
+            "1",
+            "force_model.fl_active_force_scale",
+        ),
+        "fl_active_length_scale" => (
+            |m| &mut m.force_model.fl_active_length_scale,
+            "1",
+            "force_model.fl_active_length_scale",
+        ),
+        "fl_passive_force_scale" => (
+            |m| &mut m.force_model.fl_passive_force_scale,
+            "1",
+            "force_model.fl_passive_force_scale",
+        ),
+        "passive_viscosity" => (
+            |m| &mut m.force_model.passive_viscosity_s_per_m,
+            "s/m",
+            "force_model.passive_viscosity_s_per_m",
+        ),
         "orbital_stiffness" => (
             |m| &mut m.orbital_tissue.k_linear_gf_mm_per_deg,
             "gf mm/deg",
+            "orbital_tissue.k_linear_gf_mm_per_deg",
         ),
         "orbital_damping" => (
             |m| &mut m.orbital_tissue.damping_gf_mm_s_per_deg,
             "gf mm s/deg",
+            "orbital_tissue.damping_gf_mm_s_per_deg",
         ),
         _ => return None,
     };
@@ -180,21 +214,44 @@ pub fn catalogue() -> Vec<String> {
 
 impl Param {
     /// Resolves a config entry against the base model; `field` names it in errors
-    /// (`parameter[3]`).
+    /// (`parameter[3]`). As [`Param::resolve_against`], the model named by its path.
+    ///
+    /// # Errors
+    /// As [`Param::resolve_against`].
+    pub fn resolve(cfg: &ParamConfig, base: &ModelSpec, field: &str) -> Result<Param> {
+        let model = base.path.display().to_string();
+        Self::resolve_against(cfg, base, field, &model)
+    }
+
+    /// Resolves a config entry against the base model (the model the fit simulates, its
+    /// overrides applied); `field` names the entry in errors (`parameter[3]`) and `model`
+    /// the model (its file, and the overrides applied to it).
+    ///
+    /// The bounds must lie within the range the model gives the field the parameter
+    /// writes (its `{min, max}`, for a pulley offset the file's range of the coordinate
+    /// less its value): every point outside it makes a model the simulator refuses, so a
+    /// wider box would only hold trial points that fail. And the model must validate
+    /// with the parameter at either bound (a per-muscle factor must be > 0).
     ///
     /// # Errors
     /// [`FitError::Config`] for an unknown name, a non-finite number, lower ≥ upper, a
-    /// default outside the bounds, a non-positive scale, or a log transform with a
-    /// non-positive lower bound.
-    pub fn resolve(cfg: &ParamConfig, base: &ModelSpec, field: &str) -> Result<Param> {
+    /// default outside the bounds, a non-positive scale, a log transform with a
+    /// non-positive lower bound, bounds beyond the model's range, or a bound at which the
+    /// model does not validate.
+    pub fn resolve_against(
+        cfg: &ParamConfig,
+        base: &ModelSpec,
+        field: &str,
+        model: &str,
+    ) -> Result<Param> {
         let bad = |m: String| FitError::Config {
             field: format!("{field} ({})", cfg.name),
             message: m,
         };
-        let (slot, unit, value, min, max) = if let Some((f, unit)) = scalar_slot(&cfg.name) {
+        let (slot, unit, value, min, max) = if let Some((f, unit, field)) = scalar_slot(&cfg.name) {
             let mut spec = base.clone();
             let q = f(&mut spec).clone();
-            (Slot::Scalar(f), unit, q.value, q.min, q.max)
+            (Slot::Scalar(f, field), unit, q.value, q.min, q.max)
         } else {
             let (kind, m) = cfg.name.split_once('.').ok_or_else(|| {
                 bad(format!(
@@ -293,7 +350,7 @@ impl Param {
         if !(scale.is_finite() && scale > 0.0) {
             return Err(bad(format!("scale {scale:?} must be finite and > 0")));
         }
-        Ok(Param {
+        let param = Param {
             name: cfg.name.clone(),
             unit,
             default,
@@ -302,7 +359,88 @@ impl Param {
             scale,
             transform,
             slot,
-        })
+        };
+        param
+            .check_within_model(base, (min, max), model)
+            .map_err(bad)?;
+        Ok(param)
+    }
+
+    /// Refuses bounds the model cannot take: beyond the range the model gives the field
+    /// this parameter writes (`range`, in θ's coordinate), or a bound at which the model
+    /// does not validate. Each bound is written into a copy of `base` as a fit writes it
+    /// ([`Param::apply`], with its rounding), so a bound that apply puts on the range is
+    /// taken.
+    fn check_within_model(
+        &self,
+        base: &ModelSpec,
+        range: (Option<f64>, Option<f64>),
+        model: &str,
+    ) -> std::result::Result<(), String> {
+        // (the range's ends to 12 significant digits: an offset's are differences, and
+        // -11.7 - -9.0 prints as -2.6999999999999993)
+        let short = |x: f64| format!("{x:.11e}").parse::<f64>().unwrap_or(x).to_string();
+        let end = |x: Option<f64>, inf: &str| x.map_or(inf.to_string(), short);
+        for (which, theta) in [("lower", self.lower), ("upper", self.upper)] {
+            let mut spec = base.clone();
+            self.apply(theta, &mut spec).map_err(|e| e.to_string())?;
+            if let Some((name, v, min, max)) = self.model_field(&mut spec)
+                && (min.is_some_and(|m| v < m) || max.is_some_and(|m| v > m))
+            {
+                let unit = match self.unit {
+                    "1" => String::new(),
+                    u => format!(" {u}"),
+                };
+                let field = match self.slot {
+                    Slot::PulleyOffset(_) => {
+                        let y = self
+                            .model_field(&mut base.clone())
+                            .map_or(f64::NAN, |f| f.1);
+                        format!(
+                            "{name} y: [{}, {}] mm less its value {} mm",
+                            end(min, "-inf"),
+                            end(max, "inf"),
+                            short(y)
+                        )
+                    }
+                    _ => name,
+                };
+                return Err(format!(
+                    "bounds [{}, {}]{unit} go beyond the model's range [{}, {}]{unit} ({model} \
+                     {field}); narrow them or widen the model's min/max",
+                    self.lower,
+                    self.upper,
+                    end(range.0, "-inf"),
+                    end(range.1, "inf"),
+                ));
+            }
+            spec.validate().map_err(|e| {
+                format!("at its {which} bound {theta} the model does not validate: {e}")
+            })?;
+        }
+        Ok(())
+    }
+
+    /// The model field this parameter writes where the model gives it a range: its name,
+    /// value, min and max (for a pulley offset, the pulley's y coordinate). `None` for a
+    /// parameter whose field has no range in the model file (the per-muscle factors, the
+    /// pulley angles).
+    fn model_field(&self, spec: &mut ModelSpec) -> Option<(String, f64, Option<f64>, Option<f64>)> {
+        match self.slot {
+            Slot::Scalar(f, name) => {
+                let q = f(spec);
+                Some((name.to_string(), q.value, q.min, q.max))
+            }
+            Slot::PulleyOffset(m) => spec.muscle.get(m).pulley_mm.as_ref().map(|p| {
+                (
+                    format!("muscle.{m}.pulley_mm"),
+                    p.value[1],
+                    p.min.map(|v| v[1]),
+                    p.max.map(|v| v[1]),
+                )
+            }),
+            Slot::MuscleFactor(..) | Slot::PulleyAzimuth(_) | Slot::PulleyElevation(_) => None,
+        }
     }
 
     /// θ → x.
@@ -348,7 +486,7 @@ impl Param {
     /// Writes θ into `spec`.
     fn apply(&self, theta: f64, spec: &mut ModelSpec) -> Result<()> {
         match self.slot {
-            Slot::Scalar(f) => f(spec).value = theta,
+            Slot::Scalar(f, _) => f(spec).value = theta,
             Slot::MuscleFactor(m, f) => *f(&mut spec.muscle.get_mut(m).factors) = theta,
             Slot::PulleyOffset(m) => {
                 if let Some(p) = spec.muscle.get_mut(m).pulley_mm.as_mut() {
@@ -418,7 +556,7 @@ pub fn mark_fitted(params: &[Param], spec: &mut ModelSpec, how: &str) {
             _ => false,
         };
         let source = match p.slot {
-            Slot::Scalar(f) => Some(&mut f(spec).source),
+            Slot::Scalar(f, _) => Some(&mut f(spec).source),
             Slot::MuscleFactor(..) => None,
             Slot::PulleyOffset(m) => spec
                 .muscle
@@ -611,6 +749,76 @@ mod tests {
         assert!(e.to_string().contains("outside"), "{e}");
         let e = Param::resolve(&cfg("pulley_azimuth.SO"), &b, "parameter[0]").unwrap_err();
         assert!(e.to_string().contains("no pulley"), "{e}");
+    }
+
+    /// Bounds wider than the model's range of the field a parameter writes are refused
+    /// when the parameter is resolved, naming the parameter, the model's range, the model
+    /// file and its field (they were taken, and every trial point outside the range
+    /// failed: a start at 1.3 ended the fit with "no start had a successful evaluation").
+    /// Bounds on the range are taken; so are wide bounds of a parameter whose field has
+    /// no range in the file (a pulley angle), while a factor's bound must still make a
+    /// model that validates (> 0).
+    #[test]
+    fn bounds_beyond_the_models_range_are_refused() {
+        let b = base();
+        let model = b.path.display().to_string();
+        let bounded = |name: &str, lower: f64, upper: f64| {
+            let mut c = cfg(name);
+            (c.lower, c.upper) = (Some(lower), Some(upper));
+            c.default = Some(0.5 * (lower + upper));
+            Param::resolve(&c, &b, "parameter[2]")
+        };
+        let mut c = cfg("fl_active_length_scale");
+        (c.lower, c.upper, c.default) = (Some(0.5), Some(2.0), Some(1.3));
+        let e = Param::resolve(&c, &b, "parameter[2]")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            format!(
+                "fit config: `parameter[2] (fl_active_length_scale)`: bounds [0.5, 2] go beyond \
+                 the model's range [0.8, 1.25] ({model} force_model.fl_active_length_scale); \
+                 narrow them or widen the model's min/max"
+            )
+        );
+        // one side beyond is enough, either side; the unit is named
+        let e = bounded("tendon_youngs_modulus", 100.0, 1600.0).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("bounds [100, 1600] MPa go beyond the model's range [60, 1500] MPa"),
+            "{e}"
+        );
+        assert!(bounded("orbital_damping", -1.0, 0.1).is_err());
+        // the pulley offsets: the file's range of the coordinate less its value
+        let e = bounded("pulley_ap_offset.LR", -15.0, 3.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("bounds [-15, 3] mm go beyond the model's range [-2.7, 4.5] mm")
+                && e.contains("muscle.LR.pulley_mm y: [-11.7, -4.5] mm less its value -9 mm"),
+            "{e}"
+        );
+        // on the range, as written by hand or taken from the file, is inside
+        assert!(bounded("pulley_ap_offset.LR", -2.7, 4.5).is_ok());
+        assert!(bounded("fl_active_length_scale", 0.8, 1.25).is_ok());
+        assert!(bounded("passive_viscosity", 0.01, 5.0).is_ok());
+        // no range in the file: not held to one
+        assert!(bounded("pulley_azimuth.LR", -90.0, 90.0).is_ok());
+        assert!(bounded("fl_active_force_factor.MR", 0.1, 10.0).is_ok());
+        // but a bound must make a model the simulator takes
+        let e = bounded("fl_active_force_factor.MR", 0.0, 2.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("at its lower bound 0 the model does not validate")
+                && e.contains("factors.fl_active_force"),
+            "{e}"
+        );
+        // the model's range is the model's as given: a range widened there is taken
+        let mut wide = b.clone();
+        wide.force_model.fl_active_length_scale.max = Some(2.5);
+        wide.force_model.fl_active_length_scale.min = Some(0.4);
+        assert!(Param::resolve(&c, &wide, "parameter[2]").is_ok());
     }
 
     /// Every catalogue parameter at either of its bounds, reached from the internal
