@@ -480,6 +480,8 @@ fn thread_count_and_resume_do_not_change_the_result() {
         !log.contains("panicked") && !log.contains("no start had"),
         "{log}"
     );
+    // (nor is a run with a damaged checkpoint said to be resumable)
+    assert!(!log.contains("can be resumed"), "{log}");
     let mut damaged: serde_json::Value = serde_json::from_str(&ck_text).unwrap();
     damaged["solver"]["mu"] = serde_json::json!(-1.0);
     std::fs::write(&ck, damaged.to_string()).unwrap();
@@ -589,6 +591,62 @@ fn failed_trial_points_do_not_abort_the_run() {
     assert!(said.iter().any(|m| m.contains(failure)), "{said:?}");
     let v = thetas(&r);
     assert!((-90.0..=90.0).contains(&v[1]));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// A run that fails once it has written checkpoints (here its final writes: a folder
+/// stands where residuals.csv goes, as a full disk would refuse the file) keeps its
+/// manifest and checkpoints, says it can be resumed, and leaves no other file it wrote
+/// (model.toml, trace.csv and predicted/ had been written: a run directory holds the
+/// results of a whole run or none); resumed, it ends as a run that did not fail. (The
+/// whole directory was removed, and the work with it.)
+#[test]
+fn a_run_that_fails_after_its_checkpoints_can_be_resumed() {
+    let dir = scratch("keep");
+    let config = twin_setup_light(&dir);
+    let whole = dir.join("whole");
+    // (a short budget: the fit is only the means of writing checkpoints)
+    let (ok, log) = fit_pursuit(&config, "--out", &whole, &["--quiet", "--max-evals", "5"]);
+    assert!(ok, "{log}");
+    let out = dir.join("run");
+    let blocker = out.join("residuals.csv");
+    std::fs::create_dir_all(&blocker).unwrap();
+    std::fs::write(blocker.join("mine.txt"), "mine").unwrap();
+    let (ok, log) = fit_pursuit(&config, "--out", &out, &["--quiet", "--max-evals", "5"]);
+    assert!(!ok, "{log}");
+    assert!(
+        log.contains("residuals.csv")
+            && log.contains(&format!(
+                "the run can be resumed with --resume {}",
+                out.display()
+            )),
+        "{log}"
+    );
+    let mut left: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(
+        left,
+        ["checkpoint-0.json", "manifest.json", "residuals.csv"],
+        "{log}"
+    );
+    assert!(blocker.join("mine.txt").is_file());
+    std::fs::remove_dir_all(&blocker).unwrap();
+    let (ok, log) = fit(&["--resume", out.to_str().unwrap(), "--quiet"]);
+    assert!(ok, "{log}");
+    let (resumed, uninterrupted) = (result(&out), result(&whole));
+    assert_eq!(thetas(&resumed), thetas(&uninterrupted));
+    assert_eq!(resumed["evaluations"], uninterrupted["evaluations"]);
+    for f in [
+        "model.toml",
+        "trace.csv",
+        "residuals.csv",
+        "predicted/pursuit/stretch.csv",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -43,6 +43,19 @@ pub enum FitError {
     /// The optimiser could not proceed (e.g. no successful evaluation).
     #[error("optimiser: {0}")]
     Solver(String),
+    /// A run that failed after it had written resumable state (its manifest and
+    /// checkpoints), which the run directory keeps.
+    #[error(
+        "{source}; the run's manifest and checkpoints are kept: the run can be resumed with \
+         --resume {}",
+        dir.display()
+    )]
+    Resumable {
+        /// The run directory.
+        dir: PathBuf,
+        /// Why the run failed.
+        source: Box<FitError>,
+    },
 }
 
 /// Result alias.

@@ -9,7 +9,8 @@
 //! input order so the thread count does not change it) are the derivative-free
 //! alternatives. A run
 //! ([`run`]) writes a reproducible run directory with checkpoints, so `--resume` ends at
-//! the same θ as an uninterrupted run, and reports standard errors, correlations and
+//! the same θ as an uninterrupted run (a run that fails once it has written one keeps
+//! them, to be resumed), and reports standard errors, correlations and
 //! poorly determined directions from JᵀJ at the optimum.
 //!
 //! Not done yet (see the issue note): per-muscle FL scaling (the model file has one shared

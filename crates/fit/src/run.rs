@@ -29,7 +29,18 @@
 //!   directory, read back and compared with the model the fit simulated);
 //! - `manifest.json` also records the config's `model_overrides`.
 //!
-//! Every file is written atomically; `result.json` last.
+//! Every file is written atomically (a temporary file beside it, then renamed), so none
+//! is ever half-written; `result.json` last.
+//!
+//! A run that fails is cleaned up by [`run`]: before it has written a checkpoint (a bad
+//! config, a start that cannot be simulated) it removes what it wrote, the directory
+//! itself if it made it, so that no manifest is left that looks like a run. Once a
+//! checkpoint is written (a disk that fills up at the final writes, or at a later
+//! checkpoint, a failure at the optimum), it keeps `manifest.json` and the
+//! checkpoints, removes the other files it wrote (a directory holds a whole run's
+//! results or none), and its error ends with "the run can be resumed with
+//! `--resume <dir>`" ([`FitError::Resumable`]). A resumed run that fails removes
+//! nothing.
 //!
 //! Threads: with one start the Jacobian columns run in parallel; with several starts the
 //! starts run in parallel and each Jacobian is sequential. Each start has its own
@@ -456,7 +467,13 @@ fn run_start(
                     )
                     .checkpointing(JsonCheckpoint { path: ck_path })
                     .run()
-                    .map_err(|e| FitError::Solver(format!("start {start}: {e}")))?;
+                    .map_err(|e| match e.downcast::<sim::SimError>() {
+                        // a checkpoint that cannot be written (a full disk) is the run's
+                        // failure, named by its file, not a start's outcome
+                        Ok(io @ sim::SimError::Io { .. }) => FitError::Sim(io),
+                        Ok(other) => FitError::Solver(format!("start {start}: {other}")),
+                        Err(e) => FitError::Solver(format!("start {start}: {e}")),
+                    })?;
                 (res.solver, res.state)
             };
             let (r, j) = solver
@@ -998,31 +1015,79 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
 ///
 /// # Errors
 /// [`FitError`] for a bad config, unreadable data, or no successful evaluation at any
-/// start. What such a run wrote (not one being resumed) is removed again: the run
+/// start. What a failed run wrote (not one being resumed) is removed again: the run
 /// directory if the run created it, else the files and folders it added to the existing
-/// one, so that a failed run leaves no manifest or checkpoint that looks like a run.
+/// one, so that a failed run leaves no manifest or checkpoint that looks like a run;
+/// except that a run that fails once it has written checkpoints (a full disk at the
+/// final writes, a failure at the optimum) keeps its manifest and checkpoints, removes
+/// the rest, and says so with [`FitError::Resumable`]: `--resume` goes on from them.
+/// Every result file is written atomically, so none is left half-written either way.
 pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
     // the paths the directory held before, at any depth (None: no directory); a resumed
     // run's are its own, and stay
     let before = (!opts.resume && opts.out.is_dir()).then(|| tree(&opts.out));
-    let outcome = run_in(opts);
-    if outcome.is_err() && !opts.resume {
+    let mut fitting = false;
+    let error = match run_in(opts, &mut fitting) {
+        Ok(outcome) => return Ok(outcome),
+        Err(e) => e,
+    };
+    // resumable: the manifest and a checkpoint this run wrote (a new run's checkpoints
+    // are those the directory did not hold before)
+    // (not when the failure is a checkpoint's: a damaged one, refused by --resume)
+    let checkpoint_failed =
+        matches!(&error, FitError::File { path, .. } if is_checkpoint(&opts.out, path));
+    let resumable = fitting
+        && !checkpoint_failed
+        && opts.out.join("manifest.json").is_file()
+        && tree(&opts.out)
+            .iter()
+            .any(|p| is_checkpoint(&opts.out, p) && before.as_ref().is_none_or(|b| !b.contains(p)));
+    if !opts.resume {
+        let keep = |p: &Path| {
+            resumable && (p == opts.out.join("manifest.json") || is_checkpoint(&opts.out, p))
+        };
         match &before {
-            None => {
+            None if !resumable => {
                 let _ = std::fs::remove_dir_all(&opts.out);
             }
-            Some(before) => remove_added(&opts.out, before),
+            None => remove_added(&opts.out, &Default::default(), keep),
+            Some(before) => remove_added(&opts.out, before, keep),
         }
     }
-    outcome
+    Err(if resumable {
+        FitError::Resumable {
+            dir: opts.out.clone(),
+            source: Box::new(error),
+        }
+    } else {
+        error
+    })
+}
+
+/// Whether `path` is a start's checkpoint in the run directory `dir`
+/// (`checkpoint-<start>.json`, which `--resume` reads).
+fn is_checkpoint(dir: &Path, path: &Path) -> bool {
+    path.parent() == Some(dir)
+        && path.is_file()
+        && path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_prefix("checkpoint-"))
+            .and_then(|n| n.strip_suffix(".json"))
+            .is_some_and(|k| !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()))
 }
 
 /// Removes what is under `dir` now and not in `before` (its [`tree`] then), deepest
 /// first, so that a folder made since is empty when it is reached; a folder that was
-/// there keeps what it held.
-fn remove_added(dir: &Path, before: &std::collections::BTreeSet<PathBuf>) {
+/// there keeps what it held, and so does a path `keep` accepts (a folder that holds one
+/// stays too: it is not empty).
+fn remove_added(
+    dir: &Path,
+    before: &std::collections::BTreeSet<PathBuf>,
+    keep: impl Fn(&Path) -> bool,
+) {
     for path in tree(dir).iter().rev() {
-        if !before.contains(path) {
+        if !before.contains(path) && !keep(path) {
             let _ = if path.is_dir() {
                 std::fs::remove_dir(path)
             } else {
@@ -1156,7 +1221,9 @@ fn resume_as_started(
     Ok(())
 }
 
-fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
+/// Runs the fit; `fitting` is set once the manifest is written and the starts begin
+/// (from then on the checkpoints in the run directory are this run's).
+fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
     // a new fit goes to a directory that holds no other run, nor another fit (which
     // --resume continues): its checkpoints and tables would mix with the old ones
     if !opts.resume
@@ -1259,6 +1326,7 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
         "max_wall_s": opts.max_wall_s,
     });
     write_json(&manifest_path, &manifest)?;
+    *fitting = true;
 
     let pool = Arc::new(
         rayon::ThreadPoolBuilder::new()
@@ -1299,7 +1367,9 @@ fn run_in(opts: &RunOptions) -> Result<FitOutcome> {
             // a file that cannot be read or written (a damaged checkpoint, a full disk)
             // is the run's failure, not a start's outcome: it was reported as "no start
             // had a successful evaluation", or dropped when another start succeeded
-            Err(e @ FitError::File { .. }) => return Err(e),
+            Err(e @ (FitError::File { .. } | FitError::Sim(sim::SimError::Io { .. }))) => {
+                return Err(e);
+            }
             Err(e) => errors.push(e.to_string()),
         }
     }
@@ -1451,7 +1521,7 @@ mod tests {
         ] {
             std::fs::write(dir.join(f), "run").unwrap();
         }
-        remove_added(&dir, &before);
+        remove_added(&dir, &before, |_| false);
         assert_eq!(tree(&dir), before);
         assert_eq!(before.len(), 4);
         std::fs::remove_dir_all(&dir).unwrap();
