@@ -650,6 +650,31 @@ fn a_run_that_fails_after_its_checkpoints_can_be_resumed() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// The stop at the evaluation budget says how many evaluations ran, and `--help` says
+/// how the budget is counted: `--max-evals 1` ran the start point, its Jacobian and one
+/// iteration, and said only "evaluation budget 1 reached".
+#[test]
+fn the_budget_stop_says_how_many_evaluations_ran() {
+    let dir = scratch("budget");
+    let config = twin_setup_light(&dir);
+    let out = dir.join("run");
+    let (ok, log) = fit_pursuit(&config, "--out", &out, &["--quiet", "--max-evals", "1"]);
+    assert!(ok, "{log}");
+    let r = result(&out);
+    let n = r["evaluations"].as_u64().unwrap();
+    assert!(n > 1, "{n}");
+    let why =
+        format!("evaluation budget 1 reached after {n} evaluations (checked after each iteration)");
+    assert_eq!(r["termination"], why.as_str());
+    assert!(log.contains(&why), "{log}");
+    let (ok, help) = fit(&["--help"]);
+    assert!(
+        ok && help.contains("checked after each iteration"),
+        "{help}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 /// The summary printed at the end names every parameter with its standard error, or
 /// `n/a` where JᵀJ gives none (never NaN), and its identifiability flags (the shipped
 /// coupling fit, whose one parameter ends on its bound).

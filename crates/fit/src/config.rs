@@ -204,8 +204,9 @@ pub struct FitConfig {
     pub solver: SolverKind,
     /// Evaluation budget (simulator runs, all starts together). A start stops after the
     /// iteration that reaches it, so it may end a little past it: by an LM iteration's
-    /// trial point and Jacobian (up to 2n + 1 runs for n parameters), or a Nelder–Mead
-    /// shrink (n runs).
+    /// trial point and Jacobian (up to 2n + 1 runs for n parameters; the start point and
+    /// its Jacobian come before the first iteration), or a Nelder–Mead shrink (n runs).
+    /// The stop says how many ran ("evaluation budget 1 reached after 18 evaluations").
     #[serde(default = "default_max_evals")]
     pub max_evals: usize,
     /// Maximum optimiser iterations per start.

@@ -518,7 +518,7 @@ impl Solver<FitProblem, LmState> for BoundedLm {
             failed: failed_now,
         });
         if evals >= self.max_evals {
-            self.stop = Some(format!("evaluation budget {} reached", self.max_evals));
+            self.stop = Some(budget_reached(self.max_evals, evals));
         }
         if self
             .deadline
@@ -535,6 +535,17 @@ impl Solver<FitProblem, LmState> for BoundedLm {
             None => TerminationStatus::NotTerminated,
         }
     }
+}
+
+/// Why a start stopped at its evaluation budget, with the runs it made: the budget is
+/// checked after each iteration, so the start point's Jacobian and the iteration that
+/// reaches the budget may take a start past it (`--max-evals 1` made 18 runs of the
+/// five-parameter pursuit fit and said only "evaluation budget 1 reached").
+pub fn budget_reached(max_evals: usize, evaluations: usize) -> String {
+    format!(
+        "evaluation budget {max_evals} reached after {evaluations} evaluations (checked after \
+         each iteration)"
+    )
 }
 
 /// The current point's Jacobian of a finished solver (for the identifiability analysis).

@@ -713,11 +713,11 @@ where
     }
 
     fn terminate(&mut self, state: &I) -> TerminationStatus {
-        if self.objective.counts().0 >= self.max_evals {
-            return TerminationStatus::Terminated(TerminationReason::SolverExit(format!(
-                "evaluation budget {} reached",
-                self.max_evals
-            )));
+        let evaluations = self.objective.counts().0;
+        if evaluations >= self.max_evals {
+            return TerminationStatus::Terminated(TerminationReason::SolverExit(
+                crate::lm::budget_reached(self.max_evals, evaluations),
+            ));
         }
         self.inner.terminate(state)
     }

@@ -33,7 +33,10 @@ struct Cli {
     /// [default: 1, or with --resume the run's].
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..=MAX_STARTS as i64))]
     starts: Option<u32>,
-    /// Evaluation budget, at least 1 (overrides the config).
+    /// Evaluation budget, at least 1 (overrides the config): simulator runs, all starts
+    /// together. It is checked after each iteration, so a start may end past it by its
+    /// start point's Jacobian and the iteration that reaches it (an LM iteration's trial
+    /// point and Jacobian: up to 2n + 1 runs for n parameters); the stop says how many ran.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     max_evals: Option<u32>,
     /// lm (default), nelder-mead or particle-swarm (overrides the config).
