@@ -986,7 +986,19 @@ fn bad_configs_name_the_field() {
         let c = dir.join(format!("bad{i}.toml"));
         std::fs::write(&c, text).unwrap();
         let out = dir.join(format!("out{i}"));
-        let (ok, log) = fit_pursuit(&c, "--out", &out, &[]);
+        // (with the config's own target, so that the field is what is refused)
+        let target = ["saccade", "coupling", "all"]
+            .into_iter()
+            .find(|t| text.contains(&format!("target = \"{t}\"")))
+            .unwrap_or("pursuit");
+        let (ok, log) = fit(&[
+            "--target",
+            target,
+            "--config",
+            c.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert!(!ok, "case {i} passed");
         assert!(log.contains(needle), "case {i}: `{needle}` not in: {log}");
         // the message names the config (it said only `fit config: ...`)
@@ -996,6 +1008,25 @@ fn bad_configs_name_the_field() {
         );
         assert!(!out.join("result.json").exists());
     }
+    // a config of another target is named as such, whatever else is wrong in it (a
+    // `saccade` config without saccades, given with --target pursuit, said only
+    // "`experiments.saccade`: required by the target")
+    let other = dir.join("other-target.toml");
+    std::fs::write(
+        &other,
+        base.replace("target = \"pursuit\"", "target = \"saccade\""),
+    )
+    .unwrap();
+    let out = dir.join("out-other");
+    let (ok, log) = fit_pursuit(&other, "--out", &out, &[]);
+    assert!(
+        !ok && log.contains(&format!(
+            "{} is a `saccade` config, but --target is `pursuit`",
+            other.display()
+        )) && !log.contains("required by the target"),
+        "{log}"
+    );
+    assert!(!out.exists());
     // residuals that pass as finite but whose cost overflows (a tolerance of 1e-300: the
     // fit ended with `cost inf -> inf`, exit 0 and `"cost": null`)
     let exp = root()

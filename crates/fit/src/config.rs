@@ -279,6 +279,45 @@ impl FitConfig {
     pub fn load(path: &Path) -> Result<FitConfig> {
         let text = sim::table::read_text(path)
             .map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
+        Self::from_text(path, text)
+    }
+
+    /// Reads and checks a config for `target` (`fit --target`). A config of another
+    /// target is refused as such before anything else in it is checked: a `saccade`
+    /// config that named no saccades, given with `--target pursuit`, said only
+    /// "`experiments.saccade`: required by the target".
+    ///
+    /// # Errors
+    /// [`FitError::TargetMismatch`] for a config whose `target` is another; otherwise as
+    /// [`FitConfig::load`].
+    pub fn load_for(path: &Path, target: Target) -> Result<FitConfig> {
+        let text = sim::table::read_text(path)
+            .map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
+        // the target alone first (a config that is not TOML, or whose target is not a
+        // target's name, is left to the full parse to name)
+        let named = toml::from_str::<toml::Table>(&text)
+            .ok()
+            .and_then(|t| t.get("target")?.as_str().map(Target::parse))
+            .and_then(std::result::Result::ok);
+        let mismatch = |config: Target| FitError::TargetMismatch {
+            path: path.to_path_buf(),
+            config,
+            given: target,
+        };
+        if let Some(t) = named
+            && t != target
+        {
+            return Err(mismatch(t));
+        }
+        let c = Self::from_text(path, text)?;
+        if c.target != target {
+            return Err(mismatch(c.target));
+        }
+        Ok(c)
+    }
+
+    /// Parses and checks config text read from `path`.
+    fn from_text(path: &Path, text: String) -> Result<FitConfig> {
         let mut c: FitConfig =
             toml::from_str(&text).map_err(|e| FitError::file(path, e.to_string()))?;
         c.path = path.to_path_buf();

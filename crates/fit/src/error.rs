@@ -43,6 +43,21 @@ pub enum FitError {
     /// The optimiser could not proceed (e.g. no successful evaluation).
     #[error("optimiser: {0}")]
     Solver(String),
+    /// A config of another target than the one asked for (`--target`).
+    #[error(
+        "{} is a `{}` config, but --target is `{}`",
+        path.display(),
+        config.as_str(),
+        given.as_str()
+    )]
+    TargetMismatch {
+        /// The config file.
+        path: PathBuf,
+        /// The config's `target`.
+        config: crate::config::Target,
+        /// The target asked for.
+        given: crate::config::Target,
+    },
     /// A run that failed after it had written resumable state (its manifest and
     /// checkpoints), which the run directory keeps.
     #[error(

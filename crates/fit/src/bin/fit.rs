@@ -211,21 +211,10 @@ fn main() -> ExitCode {
         command_line: std::env::args().collect::<Vec<_>>().join(" "),
         max_wall_s: cli.max_wall_s,
     };
-    match fit::FitConfig::load(&opts.config) {
-        Ok(c) if c.target != target => {
-            eprintln!(
-                "error: {} is a `{}` config, but --target is `{}`",
-                opts.config.display(),
-                c.target.as_str(),
-                target.as_str()
-            );
-            return ExitCode::FAILURE;
-        }
-        Ok(_) => {}
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::FAILURE;
-        }
+    // (a config of another target is named as such, before its fields are checked)
+    if let Err(e) = fit::FitConfig::load_for(&opts.config, target) {
+        eprintln!("error: {e}");
+        return ExitCode::FAILURE;
     }
     let t0 = std::time::Instant::now();
     match run(&opts) {
