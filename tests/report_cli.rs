@@ -644,3 +644,185 @@ fn nightly_script_compares_with_the_previous_night() {
     assert!(!dir.join("2026-01-05").exists(), "the fit ran");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// A copy of the run files of `run` (not its report) in `out`, with `file` cut after its
+/// first `lines` lines (as `head -n`) and, if `forget_experiment`, `metrics.json` naming
+/// an experiment file that is not there (a run reported elsewhere than it was made).
+fn cut_copy(run: &Path, out: &Path, file: &str, lines: usize, forget_experiment: bool) {
+    let _ = std::fs::remove_dir_all(out);
+    std::fs::create_dir_all(out).unwrap();
+    for e in std::fs::read_dir(run).unwrap() {
+        let p = e.unwrap().path();
+        if p.is_file() {
+            std::fs::copy(&p, out.join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    let text = std::fs::read_to_string(run.join(file)).unwrap();
+    let cut: String = text.lines().take(lines).map(|l| format!("{l}\n")).collect();
+    std::fs::write(out.join(file), cut).unwrap();
+    if forget_experiment {
+        let path = out.join("metrics.json");
+        let mut m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        m["experiment"] = serde_json::json!("/moved/away/experiment.toml");
+        std::fs::write(&path, m.to_string()).unwrap();
+    }
+}
+
+/// The data rows of a table: its lines that are not `#` banners, less the header.
+fn data_rows(path: &Path, lines: usize) -> usize {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .take(lines)
+        .filter(|l| !l.starts_with('#'))
+        .count()
+        - 1
+}
+
+/// A table cut at a line boundary is well-formed and was drawn from what was left (a
+/// pursuit's MR panels empty, exit 0): it is refused, naming the file, what is missing and
+/// the record it is checked against, with the experiment file the run names and, when
+/// that file is gone, against `metrics.json` alone.
+#[test]
+fn cut_tables_are_refused_naming_what_is_missing() {
+    let dir = scratch("cut");
+    let pursuit = dir.join("pursuit");
+    run_experiment("pursuit.toml", &pursuit, None);
+    let saccade = dir.join("saccade_10");
+    run_experiment("saccade_10.toml", &saccade, None);
+    let refused = |out: &Path, needles: &[&str]| {
+        let (ok, log) = report(out);
+        assert!(!ok, "{log}");
+        for n in needles {
+            assert!(log.contains(n), "{n:?} not in: {log}");
+        }
+        assert_eq!(log.matches("nothing could be drawn").count(), 1, "{log}");
+        assert!(!out.join("report").exists(), "a report folder was left");
+    };
+
+    let cut = dir.join("pursuit-cut");
+    cut_copy(&pursuit, &cut, "stretch.csv", 40, false);
+    let rows = data_rows(&pursuit.join("stretch.csv"), 40);
+    refused(
+        &cut,
+        &[
+            &format!("stretch.csv has {rows} rows where 90 are expected ("),
+            "pursuit.toml: 15 frames × 2 muscles × 3 segments): a truncated table",
+        ],
+    );
+    cut_copy(&pursuit, &cut, "stretch.csv", 40, true);
+    refused(
+        &cut,
+        &[
+            "stretch.csv has no rows of MR anterior, MR middle, MR posterior",
+            "the mpd_percent of",
+        ],
+    );
+    // cut inside the last segment: every (muscle, segment) has the same frames
+    let all = std::fs::read_to_string(pursuit.join("stretch.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    cut_copy(&pursuit, &cut, "stretch.csv", all - 1, true);
+    refused(
+        &cut,
+        &["stretch.csv: MR posterior has 14 frames where LR anterior has 15"],
+    );
+
+    let cut = dir.join("saccade-cut");
+    cut_copy(&saccade, &cut, "trace.csv", 100, false);
+    refused(
+        &cut,
+        &[
+            "trace.csv: `t_s` runs from -0.05 to",
+            "where -0.05 to 0.25 is expected (the t_start_ms and t_end_ms of",
+            "saccade_10.toml): a truncated table",
+        ],
+    );
+    cut_copy(&saccade, &cut, "trace.csv", 100, true);
+    refused(
+        &cut,
+        &[
+            "where -0.02 to 0.2 is expected (the metric_window_ms of",
+            "): a truncated table",
+        ],
+    );
+
+    // a maps table without its last row: metrics.json's grid_points
+    let maps = dir.join("maps");
+    run_experiment(
+        "innervation_maps.toml",
+        &maps,
+        Some((vec![-10.0, 10.0], vec![0.0])),
+    );
+    let lines = std::fs::read_to_string(maps.join("maps.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    let cut = dir.join("maps-cut");
+    cut_copy(&maps, &cut, "maps.csv", lines - 1, false);
+    refused(
+        &cut,
+        &[
+            "maps.csv has 1 row where 2 are expected (the grid_points of",
+            "): a truncated table",
+        ],
+    );
+
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// A fit's `residuals.csv` or `trace.csv` with fewer rows than `result.json` records
+/// (its `residual_count`, its starts' trace rows) is refused and listed as not drawn,
+/// while the rest of the report is drawn. (The tiny fit has one row of each, so the
+/// record is made to claim one more, as a table cut after its first row would read.)
+#[test]
+fn cut_fit_tables_are_refused_against_the_result() {
+    let dir = scratch("fit-cut");
+    let fit = tiny_fit(&dir);
+    let result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fit.join("result.json")).unwrap()).unwrap();
+    let residuals = result["residual_count"].as_u64().unwrap();
+    let traced: usize = result["starts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["trace"].as_array().unwrap().len())
+        .sum();
+    let (ok, log) = report(&fit);
+    assert!(ok && !log.contains("could not draw"), "{log}");
+    let cut = dir.join("fit-cut");
+    let claim_more = |r: &mut serde_json::Value, file: &str| match file {
+        "residuals.csv" => r["residual_count"] = serde_json::json!(residuals + 1),
+        _ => {
+            let trace = r["starts"][0]["trace"].as_array_mut().unwrap();
+            let last = trace.last().unwrap().clone();
+            trace.push(last);
+        }
+    };
+    for (file, rows, needle) in [
+        ("residuals.csv", residuals as usize, "the residual_count of"),
+        ("trace.csv", traced, "the trace rows of the starts in"),
+    ] {
+        let lines = std::fs::read_to_string(fit.join(file))
+            .unwrap()
+            .lines()
+            .count();
+        cut_copy(&fit, &cut, file, lines, false);
+        let mut r = result.clone();
+        claim_more(&mut r, file);
+        std::fs::write(cut.join("result.json"), r.to_string()).unwrap();
+        let (ok, log) = report(&cut);
+        assert!(ok, "{log}");
+        let said = format!(
+            "{file} has {rows} {} where {} are expected ({needle}",
+            if rows == 1 { "row" } else { "rows" },
+            rows + 1
+        );
+        assert!(log.contains(&said), "{said:?} not in {log}");
+        let html = check_report(&cut);
+        assert!(html.contains("Not drawn") && html.contains(&said), "{html}");
+        assert_eq!(log.matches(&said).count(), 1, "said once: {log}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -79,6 +79,11 @@ impl Frame {
         })
     }
 
+    /// The file it was read from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
     /// Number of rows.
     pub fn len(&self) -> usize {
         self.df.height()

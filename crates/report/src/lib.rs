@@ -20,6 +20,18 @@
 //! file is reported in the page's "Not drawn" list (and on stderr) and the rest is still
 //! rendered.
 //!
+//! Every table is checked against what the record written with it implies before it is
+//! drawn ([`expectation`]): a table cut at a line boundary is well-formed, and was drawn
+//! from what was left. A pursuit's `stretch.csv` must have `n_frames` × muscles × segments
+//! rows of the experiment file `metrics.json` names (while that file has the recorded
+//! hash) and, in any case, rows of every segment of `mpd_percent` and the same frames in
+//! every segment; a saccade's `trace.csv` must step by `dt_s` from the experiment's
+//! `t_start_ms` to its `t_end_ms` (without the file, over its `metric_window_ms`); a
+//! maps run's table must have `grid_points` rows, a SOP run's its held and failed gazes,
+//! a fit's `trace.csv` its starts' trace rows and `residuals.csv` its `residual_count`
+//! (`result.json`). A table that fails is not drawn, and the message names the file, what
+//! is missing and where the expectation comes from.
+//!
 //! [`compare`] turns two run directories into the one-line regression check of the nightly
 //! job (`scripts/nightly`): every score is lower-is-better (fit cost, RMSEs, MPDs) and a
 //! score regresses when it is worse than the previous run's by more than the tolerance.
@@ -30,6 +42,7 @@
 
 pub mod contour;
 pub mod data;
+pub mod expectation;
 pub mod figures;
 
 use std::fmt::Write as _;
@@ -40,6 +53,7 @@ use serde_json::Value;
 use sim::provenance::RunDir;
 
 use data::{Frame, read_json};
+use expectation::Expectation;
 use figures::Figure;
 
 /// What a render produced.
@@ -106,6 +120,14 @@ struct Page {
     /// The statuses of the current section's inputs, written under each of its figures
     /// and after their captions ([`stamp`]).
     stamp: String,
+}
+
+/// Reads the table at `path` and checks it against what its run's record implies
+/// ([`expectation`]).
+fn read_checked(path: &Path, expect: &Expectation) -> Result<Frame> {
+    let t = Frame::read(path)?;
+    expect.check(&t)?;
+    Ok(t)
 }
 
 /// The unit and bounds of each parameter of a fit's `result.json` that has a name
@@ -405,11 +427,14 @@ impl Page {
                 );
             }
         }
+        // what the table must hold, from this record (a table cut at a line boundary
+        // reads as a complete one)
+        let expect = expectation::of_experiment(dir, &kind, &metrics);
         match kind.as_str() {
-            "pursuit" => self.pursuit(dir, name, &metrics, &status),
-            "saccade" => self.saccade(dir, name, &metrics, &status),
-            "sop" => self.sop(dir, name, &metrics),
-            "innervation_maps" => self.maps(dir, name, &metrics),
+            "pursuit" => self.pursuit(dir, name, &metrics, &status, &expect),
+            "saccade" => self.saccade(dir, name, &metrics, &status, &expect),
+            "sop" => self.sop(dir, name, &metrics, &expect),
+            "innervation_maps" => self.maps(dir, name, &metrics, &expect),
             other => self.problem(
                 &format!("experiment `{name}`"),
                 &anyhow!("unknown kind `{other}` in metrics.json"),
@@ -418,8 +443,8 @@ impl Page {
         self.html.push_str("</section>\n");
     }
 
-    fn pursuit(&mut self, dir: &Path, name: &str, m: &Value, status: &str) {
-        let fig = Frame::read(&dir.join("stretch.csv")).and_then(|t| {
+    fn pursuit(&mut self, dir: &Path, name: &str, m: &Value, status: &str, expect: &Expectation) {
+        let fig = read_checked(&dir.join("stretch.csv"), expect).and_then(|t| {
             figures::pursuit(
                 &self.out,
                 &format!("{name}_strain"),
@@ -455,8 +480,8 @@ impl Page {
         );
     }
 
-    fn saccade(&mut self, dir: &Path, name: &str, m: &Value, status: &str) {
-        let fig = Frame::read(&dir.join("trace.csv")).and_then(|t| {
+    fn saccade(&mut self, dir: &Path, name: &str, m: &Value, status: &str, expect: &Expectation) {
+        let fig = read_checked(&dir.join("trace.csv"), expect).and_then(|t| {
             figures::saccade(
                 &self.out,
                 &format!("{name}_trace"),
@@ -494,8 +519,8 @@ impl Page {
         );
     }
 
-    fn sop(&mut self, dir: &Path, name: &str, m: &Value) {
-        let fig = Frame::read(&dir.join("sop.csv"))
+    fn sop(&mut self, dir: &Path, name: &str, m: &Value, expect: &Expectation) {
+        let fig = read_checked(&dir.join("sop.csv"), expect)
             .and_then(|t| figures::sop(&self.out, &format!("{name}_deviation"), &self.stamp, &t));
         self.figure(fig, &format!("SOP deviations of `{name}`"));
         let paper = |metric: &str| {
@@ -518,8 +543,8 @@ impl Page {
         );
     }
 
-    fn maps(&mut self, dir: &Path, name: &str, m: &Value) {
-        let (fig, failed) = match Frame::read(&dir.join("maps.csv")) {
+    fn maps(&mut self, dir: &Path, name: &str, m: &Value, expect: &Expectation) {
+        let (fig, failed) = match read_checked(&dir.join("maps.csv"), expect) {
             Ok(t) => (
                 figures::maps(&self.out, &format!("{name}_maps"), &self.stamp, &t),
                 failed_gazes(&t),
@@ -682,7 +707,10 @@ impl Page {
                 self.html.push_str("</ul>\n");
             }
         }
-        match Frame::read(&dir.join("trace.csv")) {
+        match read_checked(
+            &dir.join("trace.csv"),
+            &expectation::of_fit_trace(dir, &result),
+        ) {
             Ok(trace) => {
                 let fig = figures::fit_cost(&self.out, "fit_cost", &self.stamp, &trace);
                 self.figure(fig, "fit convergence");
@@ -697,8 +725,11 @@ impl Page {
             }
             Err(e) => self.problem("fit convergence and parameter trajectories", &e),
         }
-        let fig = Frame::read(&dir.join("residuals.csv"))
-            .and_then(|t| figures::fit_residuals(&self.out, "fit_residuals", &self.stamp, &t));
+        let fig = read_checked(
+            &dir.join("residuals.csv"),
+            &expectation::of_fit_residuals(dir, &result),
+        )
+        .and_then(|t| figures::fit_residuals(&self.out, "fit_residuals", &self.stamp, &t));
         self.figure(fig, "residuals at the optimum");
         let corr: Vec<Vec<f64>> = result["correlation"]
             .as_array()
