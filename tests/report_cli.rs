@@ -826,3 +826,91 @@ fn cut_fit_tables_are_refused_against_the_result() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// The names and bytes of every file under `dir`, sorted.
+fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut files: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let p = e.unwrap().path();
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+/// A figure that cannot be written (here a file size limit, `ulimit -f`, standing for a
+/// full disk, which left a truncated `.<stem>.png.tmp.png`, the figures before it and no
+/// page, with a Debug dump of plotters' error) fails the report with the file and the I/O
+/// error named, leaves a previous complete report exactly as it was and no staging
+/// folder or temporary file, and without a previous report leaves none.
+#[test]
+fn a_report_that_cannot_be_written_leaves_the_previous_one() {
+    let dir = scratch("no-space");
+    let fit = tiny_fit(&dir);
+    let (ok, log) = report(&fit);
+    assert!(ok, "{log}");
+    let before = snapshot(&fit.join("report"));
+    let size = before
+        .iter()
+        .filter(|(n, _)| n.ends_with(".png"))
+        .map(|(_, b)| b.len())
+        .max()
+        .unwrap();
+    // (bash's ulimit -f counts 1024-byte blocks; an ignored SIGXFSZ stays ignored across
+    // exec, so the write fails with EFBIG instead of killing the process)
+    let blocks = size / 1024 - 1;
+    let limited = || {
+        let out = Command::new("bash")
+            .arg("-c")
+            .arg(format!(
+                "trap '' XFSZ; ulimit -f {blocks}; exec \"$0\" \"$@\""
+            ))
+            .arg(env!("CARGO_BIN_EXE_report"))
+            .arg(&fit)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned()
+                + &String::from_utf8_lossy(&out.stderr),
+        )
+    };
+    let leftovers = || -> Vec<String> {
+        std::fs::read_dir(&fit)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(".report"))
+            .collect()
+    };
+    let (ok, log) = limited();
+    assert!(!ok, "{log}");
+    assert!(
+        log.contains(&format!("cannot write {}", fit.join("report").display()))
+            && log.contains(".png: File too large")
+            && log.contains("was not written (its report folder is left as it was)")
+            && !log.contains("BackendError")
+            && !log.contains("Custom {"),
+        "{log}"
+    );
+    assert!(
+        snapshot(&fit.join("report")) == before,
+        "the previous report changed"
+    );
+    assert!(leftovers().is_empty(), "left: {:?}", leftovers());
+    std::fs::remove_dir_all(fit.join("report")).unwrap();
+    let (ok, log) = limited();
+    assert!(!ok, "{log}");
+    assert!(!fit.join("report").exists(), "a partial report was left");
+    assert!(leftovers().is_empty(), "left: {:?}", leftovers());
+    // and without the limit the report replaces nothing but is written whole
+    let (ok, log) = report(&fit);
+    assert!(ok, "{log}");
+    check_report(&fit);
+    std::fs::remove_dir_all(dir).unwrap();
+}

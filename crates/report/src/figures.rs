@@ -5,10 +5,11 @@
 //! (colour-blind safe). Axes state their units and the coordinate convention (Fick angles,
 //! abduction / elevation / extorsion positive, right eye).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use anyhow::{Result, anyhow};
+use image::ImageEncoder as _;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
@@ -47,9 +48,28 @@ fn register_font() {
     });
 }
 
-fn err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow!("drawing failed: {e:?}")
+fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow!("drawing failed: {e}")
 }
+
+/// A figure's file could not be written (a full disk): unlike a figure that cannot be
+/// drawn from its data, this fails the whole report. Neither file of the figure is then
+/// left, nor a temporary file.
+#[derive(Debug)]
+pub struct WriteError {
+    /// The file that could not be written.
+    pub path: PathBuf,
+    /// Why.
+    pub error: std::io::Error,
+}
+
+impl std::fmt::Display for WriteError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "cannot write {}: {}", self.path.display(), self.error)
+    }
+}
+
+impl std::error::Error for WriteError {}
 
 /// A written figure: file stem, size in pixels.
 #[derive(Debug, Clone, PartialEq)]
@@ -149,25 +169,39 @@ fn both(
     };
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
-    // draw to temporary names, then rename: no half-written figure is left behind
-    let (png_tmp, svg_tmp) = (
-        dir.join(format!(".{stem}.png.tmp.png")),
-        dir.join(format!(".{stem}.svg.tmp")),
-    );
+    // drawn in memory and then written together, each to a temporary file renamed into
+    // place (sim::table::write_all_atomic): a failed write (a full disk) leaves neither
+    // file nor a temporary one, and says so plainly (the file backends' buffered writers
+    // dropped some write errors, and plotters' errors print as a Debug dump)
+    let mut rgb = vec![0u8; size.0 as usize * size.1 as usize * 3];
     {
-        let area = BitMapBackend::new(&png_tmp, size).into_drawing_area();
+        let area = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
         area.fill(&WHITE).map_err(err)?;
         stamped(&area, stamp, &draw_png)?;
         area.present().map_err(err)?;
     }
+    let mut png_bytes = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png_bytes)
+        .write_image(&rgb, size.0, size.1, image::ColorType::Rgb8)
+        .map_err(|e| anyhow!("cannot encode {} as PNG: {e}", png.display()))?;
+    let mut svg_text = String::new();
     {
-        let area = SVGBackend::new(&svg_tmp, size).into_drawing_area();
+        let area = SVGBackend::with_string(&mut svg_text, size).into_drawing_area();
         area.fill(&WHITE).map_err(err)?;
         stamped(&area, stamp, &draw_svg)?;
         area.present().map_err(err)?;
     }
-    std::fs::rename(&png_tmp, &png)?;
-    std::fs::rename(&svg_tmp, &svg)?;
+    sim::table::write_all_atomic(&[(&png, &png_bytes), (&svg, svg_text.as_bytes())]).map_err(
+        |e| match e {
+            sim::error::SimError::Io { path, error } => {
+                anyhow::Error::new(WriteError { path, error })
+            }
+            other => anyhow::Error::new(WriteError {
+                path: png.clone(),
+                error: std::io::Error::other(other.to_string()),
+            }),
+        },
+    )?;
     Ok(Figure {
         stem: stem.to_string(),
         size,
@@ -1409,5 +1443,40 @@ mod tests {
         distinct.sort();
         distinct.dedup();
         assert_eq!(distinct.len(), ys.len(), "repeated y labels: {ys:?}");
+    }
+
+    /// A figure whose file cannot be written is a [`WriteError`] naming the file and the
+    /// I/O error in plain words (it was a Debug dump of plotters' error), and leaves no
+    /// temporary file and neither of its two files.
+    #[test]
+    fn a_figure_that_cannot_be_written_names_its_file_and_leaves_nothing() {
+        let dir = std::env::temp_dir().join(format!("report-fig-write-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        // a folder, not empty, where the PNG is to go: the rename into place fails
+        std::fs::create_dir_all(dir.join("c.png/in-the-way")).unwrap();
+        let names = vec!["a".to_string(), "b".to_string()];
+        let corr = vec![vec![1.0, 0.5], vec![0.5, 1.0]];
+        let e = correlation(&dir, "c", "", &names, &corr).unwrap_err();
+        let w = e.downcast_ref::<WriteError>().expect("a WriteError");
+        assert_eq!(w.path, dir.join("c.png"));
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with(&format!("cannot write {}: ", dir.join("c.png").display()))
+                && !msg.contains("Custom {")
+                && !msg.contains("BackendError"),
+            "{msg}"
+        );
+        let mut left: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["c.png"], "temporary or half-written files left");
+        // drawn where it can be written, both files are there
+        let ok = dir.join("ok");
+        std::fs::create_dir_all(&ok).unwrap();
+        correlation(&ok, "c", "", &names, &corr).unwrap();
+        assert!(ok.join("c.png").is_file() && ok.join("c.svg").is_file());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

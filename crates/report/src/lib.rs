@@ -32,6 +32,12 @@
 //! (`result.json`). A table that fails is not drawn, and the message names the file, what
 //! is missing and where the expectation comes from.
 //!
+//! The report is written into a staging folder beside `report/` (`.report-new-<pid>`),
+//! which replaces `report/` when the page and every figure are written ([`render`]). A
+//! figure or page that cannot be written (a full disk) fails the whole report with the
+//! file and the I/O error named: no half-written or temporary file and no partial
+//! `report/` is left, and a previous complete `report/` stays as it was.
+//!
 //! [`compare`] turns two run directories into the one-line regression check of the nightly
 //! job (`scripts/nightly`): every score is lower-is-better (fit cost, RMSEs, MPDs) and a
 //! score regresses when it is worse than the previous run's by more than the tolerance.
@@ -115,11 +121,17 @@ struct Page {
     html: String,
     figures: Vec<Figure>,
     problems: Vec<String>,
+    /// The folder the figures are drawn into (the staging folder of [`render`]).
     out: PathBuf,
+    /// The report folder `out` becomes, for messages.
+    target: PathBuf,
     paper: Option<Paper>,
     /// The statuses of the current section's inputs, written under each of its figures
     /// and after their captions ([`stamp`]).
     stamp: String,
+    /// The first figure that could not be written (a full disk): the report is then not
+    /// written at all, where a figure that cannot be drawn is listed and the rest drawn.
+    fatal: Option<anyhow::Error>,
 }
 
 /// Reads the table at `path` and checks it against what its run's record implies
@@ -292,6 +304,17 @@ impl Page {
         self.problems.push(msg);
     }
 
+    /// That `path` (a file of the staging folder) could not be written, named as the
+    /// file of the report folder it was to become.
+    fn write_error(&self, path: &Path, error: &dyn std::fmt::Display) -> anyhow::Error {
+        let file = match (path.strip_prefix(&self.out), path.file_name()) {
+            (Ok(rel), _) => self.target.join(rel),
+            (Err(_), Some(name)) => self.target.join(name),
+            (Err(_), None) => path.to_path_buf(),
+        };
+        anyhow!("cannot write {}: {error}", file.display())
+    }
+
     fn banner(&mut self, status: &str) {
         if is_modelled(status) {
             self.html.push_str(
@@ -321,7 +344,13 @@ impl Page {
                 );
                 self.figures.push(f);
             }
-            Err(e) => self.problem(what, &e),
+            Err(e) => match e.downcast::<figures::WriteError>() {
+                Ok(w) => {
+                    let e = self.write_error(&w.path, &w.error);
+                    self.fatal.get_or_insert(e);
+                }
+                Err(e) => self.problem(what, &e),
+            },
         }
     }
 
@@ -827,42 +856,108 @@ th{background:#eef4f8}.stamp th{background:#f4f4f4;font-weight:normal;color:#555
 figure{margin:1em 0}img{max-width:100%;height:auto;border:1px solid #ddd}figcaption{font-size:.9em;color:#444}
 .flags{color:#d55e00}.problems{background:#fde2e2;border:1px solid #d55e00;padding:.5em 1em}";
 
-/// Renders `run_dir`.
+/// What `dir` holds, if it is a run directory `report` reads: a `sim run` or a `fit`
+/// directory.
 ///
 /// # Errors
-/// If `run_dir` does not exist or is neither a `sim run` nor a `fit` directory (then
-/// nothing is created: a mistyped path leaves no folder behind), the report folder
-/// cannot be written, or nothing at all could be drawn.
-pub fn render(run_dir: &Path) -> Result<Rendered> {
-    if !run_dir.is_dir() {
+/// Naming `dir`, if it does not exist, is not a directory, or is neither.
+fn held_run(dir: &Path) -> Result<RunDir> {
+    if !dir.is_dir() {
         return Err(anyhow!(
             "{}: {}",
-            run_dir.display(),
-            if run_dir.exists() {
+            dir.display(),
+            if dir.exists() {
                 "not a directory"
             } else {
                 "no such directory"
             }
         ));
     }
-    let held = sim::provenance::run_dir(run_dir);
-    let is_fit = matches!(held, Some(RunDir::Fit { .. }));
-    if !matches!(held, Some(RunDir::Fit { .. } | RunDir::Experiment { .. })) {
-        return Err(anyhow!(
+    match sim::provenance::run_dir(dir) {
+        Some(held @ (RunDir::Fit { .. } | RunDir::Experiment { .. })) => Ok(held),
+        _ => Err(anyhow!(
             "{}: neither a `sim run` directory (metrics.json) nor a `fit` directory (result.json, manifest.json)",
-            run_dir.display()
+            dir.display()
+        )),
+    }
+}
+
+/// Renders `run_dir` into `run_dir/report`.
+///
+/// Everything is written into a staging folder beside it (`.report-new-<pid>`), which
+/// replaces `report/` only when the page and every figure are written: a report that
+/// fails (nothing could be drawn, a figure or the page could not be written) leaves the
+/// previous `report/` as it was, or none, and no staging folder or temporary file.
+///
+/// # Errors
+/// If `run_dir` does not exist or is neither a `sim run` nor a `fit` directory (then
+/// nothing is created: a mistyped path leaves no folder behind), nothing at all could be
+/// drawn, or a file of the report could not be written (naming it and the I/O error).
+pub fn render(run_dir: &Path) -> Result<Rendered> {
+    let is_fit = matches!(held_run(run_dir)?, RunDir::Fit { .. });
+    let out = run_dir.join("report");
+    let staging = run_dir.join(format!(".report-new-{}", std::process::id()));
+    // (a folder of this name was left by a killed report of the same process id)
+    let _ = std::fs::remove_dir_all(&staging);
+    std::fs::create_dir_all(&staging)
+        .map_err(|e| anyhow!("cannot create {}: {e}", staging.display()))?;
+    let result = render_into(run_dir, is_fit, &staging).and_then(|page| {
+        replace_dir(&staging, &out)?;
+        Ok(page)
+    });
+    let _ = std::fs::remove_dir_all(&staging);
+    let page = result?;
+    Ok(Rendered {
+        index: out.join("index.html"),
+        figures: page.figures,
+        problems: page.problems,
+    })
+}
+
+/// Moves the complete folder `new` to `target`, replacing what was there (a previous
+/// report is moved aside first and removed after; if the move fails it is put back).
+fn replace_dir(new: &Path, target: &Path) -> Result<()> {
+    let old = target.with_file_name(format!(".report-old-{}", std::process::id()));
+    let had_old = target.exists();
+    if had_old {
+        let _ = std::fs::remove_dir_all(&old);
+        std::fs::rename(target, &old).map_err(|e| {
+            anyhow!(
+                "cannot move the previous {} aside to replace it: {e}",
+                target.display()
+            )
+        })?;
+    }
+    if let Err(e) = std::fs::rename(new, target) {
+        if had_old {
+            let _ = std::fs::rename(&old, target);
+        }
+        return Err(anyhow!(
+            "cannot move the new report into {}: {e}",
+            target.display()
         ));
     }
-    let out = run_dir.join("report");
-    let created = !out.exists();
-    std::fs::create_dir_all(&out).map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
+    if had_old {
+        // (a previous report file that is not a folder is removed as a file)
+        if std::fs::remove_dir_all(&old).is_err() {
+            let _ = std::fs::remove_file(&old);
+        }
+    }
+    Ok(())
+}
+
+/// Draws every figure of `run_dir` and writes the page and `figures.json` into
+/// `staging`; returns the page.
+fn render_into(run_dir: &Path, is_fit: bool, staging: &Path) -> Result<Page> {
     let mut page = Page {
         html: String::new(),
         figures: Vec::new(),
         problems: Vec::new(),
-        out: out.clone(),
+        out: staging.to_path_buf(),
+        target: run_dir.join("report"),
         paper: None,
         stamp: String::new(),
+        fatal: None,
     };
     match Paper::load() {
         Ok(p) => page.paper = Some(p),
@@ -878,11 +973,13 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
         page.experiment(run_dir, &name);
         "Experiment report"
     };
+    if let Some(e) = page.fatal.take() {
+        return Err(e.context(format!(
+            "the report of {} was not written (its report folder is left as it was)",
+            run_dir.display()
+        )));
+    }
     if page.figures.is_empty() {
-        // leave no empty report folder behind (one that was there stays)
-        if created {
-            let _ = std::fs::remove_dir_all(&out);
-        }
         return Err(anyhow!(
             "nothing could be drawn from {}: {}",
             run_dir.display(),
@@ -904,22 +1001,27 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
     }
     html.push_str(&page.html);
     html.push_str("</body></html>\n");
-    let index = out.join("index.html");
-    sim::table::write_atomic(&index, html.as_bytes())?;
     let list: Vec<Value> = page
         .figures
         .iter()
         .map(|f| serde_json::json!({"png": format!("{}.png", f.stem), "svg": format!("{}.svg", f.stem), "width": f.size.0, "height": f.size.1}))
         .collect();
-    sim::table::write_atomic(
-        &out.join("figures.json"),
-        serde_json::to_string_pretty(&list)?.as_bytes(),
-    )?;
-    Ok(Rendered {
-        index,
-        figures: page.figures,
-        problems: page.problems,
-    })
+    let list = serde_json::to_string_pretty(&list)?;
+    sim::table::write_all_atomic(&[
+        (&staging.join("index.html"), html.as_bytes()),
+        (&staging.join("figures.json"), list.as_bytes()),
+    ])
+    .map_err(|e| {
+        let e = match e {
+            sim::error::SimError::Io { path, error } => page.write_error(&path, &error),
+            other => anyhow!(other),
+        };
+        e.context(format!(
+            "the report of {} was not written (its report folder is left as it was)",
+            run_dir.display()
+        ))
+    })?;
+    Ok(page)
 }
 
 /// What a run directory holds, for comparisons: a fit of its target, or a run of its
