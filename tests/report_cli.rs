@@ -682,7 +682,9 @@ fn data_rows(path: &Path, lines: usize) -> usize {
 /// A table cut at a line boundary is well-formed and was drawn from what was left (a
 /// pursuit's MR panels empty, exit 0): it is refused, naming the file, what is missing and
 /// the record it is checked against, with the experiment file the run names and, when
-/// that file is gone, against `metrics.json` alone.
+/// that file is gone, against `metrics.json` alone. A mistyped
+/// or empty `--compare-with` is an error naming it (it was compared as "an unknown run",
+/// exit 0), refused before a report is written.
 #[test]
 fn cut_tables_are_refused_naming_what_is_missing() {
     let dir = scratch("cut");
@@ -769,6 +771,32 @@ fn cut_tables_are_refused_naming_what_is_missing() {
         ],
     );
 
+    // --compare-with a path that is no run: an error naming it, and nothing written
+    for (prev, needle) in [
+        (dir.join("no-such-run"), "no-such-run: no such directory"),
+        (dir.join("empty"), "empty: neither a `sim run` directory"),
+    ] {
+        if prev.ends_with("empty") {
+            std::fs::create_dir_all(&prev).unwrap();
+        }
+        let out = Command::new(env!("CARGO_BIN_EXE_report"))
+            .arg(&maps)
+            .arg("--compare-with")
+            .arg(&prev)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        let log = String::from_utf8_lossy(&out.stdout).into_owned()
+            + &String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && log.contains("--compare-with") && log.contains(needle),
+            "{log}"
+        );
+        assert!(!log.contains("nothing compared"), "{log}");
+        assert!(!maps.join("report").exists(), "a report was written");
+        let err = report::compare(&maps, Some(&prev), 0.05).unwrap_err();
+        assert!(format!("{err:#}").contains(needle), "{err:#}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -41,6 +41,10 @@
 //! [`compare`] turns two run directories into the one-line regression check of the nightly
 //! job (`scripts/nightly`): every score is lower-is-better (fit cost, RMSEs, MPDs) and a
 //! score regresses when it is worse than the previous run's by more than the tolerance.
+//! The previous run must be a run directory: a missing or empty `--compare-with` is an
+//! error naming the path, refused before anything is written (it was compared as "an
+//! unknown run" and the check passed); the nightly job passes `--compare-with` only when
+//! there is a previous night, and `--summary` on the first.
 //!
 //! Tables are read with polars ([`data`]); figures are drawn with plotters using a font
 //! compiled into the binary ([`figures`]); iso-lines come from [`contour`].
@@ -882,6 +886,16 @@ fn held_run(dir: &Path) -> Result<RunDir> {
     }
 }
 
+/// Checks that `dir` is a run directory [`render`] and [`compare`] read (a `sim run` or a
+/// `fit` directory), so that a mistyped `--compare-with` is refused before anything is
+/// written.
+///
+/// # Errors
+/// Naming `dir`, if it does not exist, is not a directory, or is neither.
+pub fn check_run_dir(dir: &Path) -> Result<()> {
+    held_run(dir).map(|_| ())
+}
+
 /// Renders `run_dir` into `run_dir/report`.
 ///
 /// Everything is written into a staging folder beside it (`.report-new-<pid>`), which
@@ -1111,12 +1125,17 @@ pub struct Comparison {
 /// that nothing was compared.
 ///
 /// # Errors
-/// If either directory has no readable scores, or `tolerance` is not finite and >= 0.
+/// If `previous` is not a run directory (missing, empty, mistyped: a regression check
+/// against it would pass silently), either directory has no readable scores, or
+/// `tolerance` is not finite and >= 0.
 pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Result<Comparison> {
     if !(tolerance.is_finite() && tolerance >= 0.0) {
         return Err(anyhow!(
             "tolerance {tolerance:?}: expected a finite relative worsening >= 0"
         ));
+    }
+    if let Some(prev) = previous {
+        held_run(prev).map_err(|e| e.context("the run to compare with"))?;
     }
     let now = scores(run_dir)?;
     let first = now

@@ -37,6 +37,14 @@ fn relative_tolerance(s: &str) -> Result<f64, String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // (a mistyped earlier run is refused before anything is written: it was compared as
+    // "an unknown run" and the nightly check passed)
+    if let Some(prev) = &cli.compare_with
+        && let Err(e) = report::check_run_dir(prev)
+    {
+        eprintln!("error: --compare-with: {e:#}");
+        return ExitCode::FAILURE;
+    }
     match report::render(&cli.run_dir) {
         Ok(r) => {
             println!(
