@@ -682,9 +682,9 @@ fn data_rows(path: &Path, lines: usize) -> usize {
 /// A table cut at a line boundary is well-formed and was drawn from what was left (a
 /// pursuit's MR panels empty, exit 0): it is refused, naming the file, what is missing and
 /// the record it is checked against, with the experiment file the run names and, when
-/// that file is gone, against `metrics.json` alone. A mistyped
-/// or empty `--compare-with` is an error naming it (it was compared as "an unknown run",
-/// exit 0), refused before a report is written.
+/// that file is gone, against `metrics.json` alone. The failure is said once. A
+/// mistyped or empty `--compare-with` is an error naming it (it was compared as "an
+/// unknown run", exit 0), refused before a report is written.
 #[test]
 fn cut_tables_are_refused_naming_what_is_missing() {
     let dir = scratch("cut");
@@ -698,7 +698,9 @@ fn cut_tables_are_refused_naming_what_is_missing() {
         for n in needles {
             assert!(log.contains(n), "{n:?} not in: {log}");
         }
+        // (said once: it was printed as "report: could not draw …" and again in the error)
         assert_eq!(log.matches("nothing could be drawn").count(), 1, "{log}");
+        assert!(!log.contains("report: could not draw"), "{log}");
         assert!(!out.join("report").exists(), "a report folder was left");
     };
 

@@ -17,8 +17,9 @@
 //! Every section whose data are MODELLED carries a visible banner saying so, and the
 //! figure captions repeat the data status; so does a strip under every figure, wrapped to
 //! its width, so that the image says it wherever it is shown. A missing or unreadable
-//! file is reported in the page's "Not drawn" list (and on stderr) and the rest is still
-//! rendered.
+//! file is reported in the page's "Not drawn" list (and on stderr, once) and the rest is
+//! still rendered; when nothing at all can be drawn, `report` fails with one error that
+//! lists why.
 //!
 //! Every table is checked against what the record written with it implies before it is
 //! drawn ([`expectation`]): a table cut at a line boundary is well-formed, and was drawn
@@ -303,9 +304,9 @@ fn is_modelled(status: &str) -> bool {
 
 impl Page {
     fn problem(&mut self, what: &str, e: &anyhow::Error) {
-        let msg = format!("{what}: {e:#}");
-        eprintln!("report: could not draw {msg}");
-        self.problems.push(msg);
+        // (said once: the binary prints the problems of a report it wrote, and an error
+        // that nothing could be drawn lists them)
+        self.problems.push(format!("{what}: {e:#}"));
     }
 
     /// That `path` (a file of the staging folder) could not be written, named as the

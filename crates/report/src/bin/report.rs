@@ -47,6 +47,9 @@ fn main() -> ExitCode {
     }
     match report::render(&cli.run_dir) {
         Ok(r) => {
+            for p in &r.problems {
+                eprintln!("report: could not draw {p}");
+            }
             println!(
                 "wrote {} ({} figures{})",
                 r.index.display(),
