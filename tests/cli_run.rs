@@ -81,6 +81,8 @@ fn maps_runner_writes_its_table_and_metrics() {
             .is_some_and(|h| h.starts_with("fnv1a64:")),
         "{m}"
     );
+    // each table's data rows, by which a reader tells a complete table from a cut one
+    assert_eq!(m["table_rows"]["maps.csv"], 2, "{m}");
     // the pulleys' extremes at the end states, within the model's travel limits (the
     // LR pulley slides back in abduction)
     assert_eq!(m["pulleys_beyond_travel"], serde_json::json!([]), "{m}");

@@ -648,7 +648,18 @@ fn nightly_script_compares_with_the_previous_night() {
 /// A copy of the run files of `run` (not its report) in `out`, with `file` cut after its
 /// first `lines` lines (as `head -n`) and, if `forget_experiment`, `metrics.json` naming
 /// an experiment file that is not there (a run reported elsewhere than it was made).
-fn cut_copy(run: &Path, out: &Path, file: &str, lines: usize, forget_experiment: bool) {
+/// `run` copied to `out` with `file` cut to its first `lines` lines; with
+/// `forget_experiment` its metrics.json names an experiment file that is gone. The copy's
+/// metrics.json has no `table_rows` (as a run before 2026-12-24 wrote it: the checks
+/// inferred from the rest of the record) unless `keep_rows`.
+fn cut_copy(
+    run: &Path,
+    out: &Path,
+    file: &str,
+    lines: usize,
+    forget_experiment: bool,
+    keep_rows: bool,
+) {
     let _ = std::fs::remove_dir_all(out);
     std::fs::create_dir_all(out).unwrap();
     for e in std::fs::read_dir(run).unwrap() {
@@ -660,11 +671,15 @@ fn cut_copy(run: &Path, out: &Path, file: &str, lines: usize, forget_experiment:
     let text = std::fs::read_to_string(run.join(file)).unwrap();
     let cut: String = text.lines().take(lines).map(|l| format!("{l}\n")).collect();
     std::fs::write(out.join(file), cut).unwrap();
-    if forget_experiment {
-        let path = out.join("metrics.json");
-        let mut m: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-        m["experiment"] = serde_json::json!("/moved/away/experiment.toml");
+    let path = out.join("metrics.json");
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        let mut m: serde_json::Value = serde_json::from_str(&text).unwrap();
+        if forget_experiment {
+            m["experiment"] = serde_json::json!("/moved/away/experiment.toml");
+        }
+        if !keep_rows {
+            m.as_object_mut().unwrap().remove("table_rows");
+        }
         std::fs::write(&path, m.to_string()).unwrap();
     }
 }
@@ -705,7 +720,7 @@ fn cut_tables_are_refused_naming_what_is_missing() {
     };
 
     let cut = dir.join("pursuit-cut");
-    cut_copy(&pursuit, &cut, "stretch.csv", 40, false);
+    cut_copy(&pursuit, &cut, "stretch.csv", 40, false, false);
     let rows = data_rows(&pursuit.join("stretch.csv"), 40);
     refused(
         &cut,
@@ -714,7 +729,7 @@ fn cut_tables_are_refused_naming_what_is_missing() {
             "pursuit.toml: 15 frames × 2 muscles × 3 segments): a truncated table",
         ],
     );
-    cut_copy(&pursuit, &cut, "stretch.csv", 40, true);
+    cut_copy(&pursuit, &cut, "stretch.csv", 40, true, false);
     refused(
         &cut,
         &[
@@ -727,14 +742,14 @@ fn cut_tables_are_refused_naming_what_is_missing() {
         .unwrap()
         .lines()
         .count();
-    cut_copy(&pursuit, &cut, "stretch.csv", all - 1, true);
+    cut_copy(&pursuit, &cut, "stretch.csv", all - 1, true, false);
     refused(
         &cut,
         &["stretch.csv: MR posterior has 14 frames where LR anterior has 15"],
     );
 
     let cut = dir.join("saccade-cut");
-    cut_copy(&saccade, &cut, "trace.csv", 100, false);
+    cut_copy(&saccade, &cut, "trace.csv", 100, false, false);
     refused(
         &cut,
         &[
@@ -743,13 +758,43 @@ fn cut_tables_are_refused_naming_what_is_missing() {
             "saccade_10.toml): a truncated table",
         ],
     );
-    cut_copy(&saccade, &cut, "trace.csv", 100, true);
+    cut_copy(&saccade, &cut, "trace.csv", 100, true, false);
     refused(
         &cut,
         &[
             "where -0.02 to 0.2 is expected (the metric_window_ms of",
             "): a truncated table",
         ],
+    );
+
+    // a run that recorded its tables' rows is held to them: a trace cut after its
+    // metric window, with the experiment file gone, which the inferred span lets pass
+    let lines = std::fs::read_to_string(saccade.join("trace.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    cut_copy(&saccade, &cut, "trace.csv", lines - 40, true, true);
+    refused(
+        &cut,
+        &[
+            "trace.csv has",
+            "are expected (the table_rows of",
+            "): a truncated table",
+        ],
+    );
+    cut_copy(
+        &pursuit,
+        &dir.join("pursuit-cut"),
+        "stretch.csv",
+        40,
+        false,
+        true,
+    );
+    refused(
+        &dir.join("pursuit-cut"),
+        &[&format!(
+            "stretch.csv has {rows} rows where 90 are expected (the table_rows of"
+        )],
     );
 
     // a maps table without its last row: metrics.json's grid_points
@@ -764,7 +809,7 @@ fn cut_tables_are_refused_naming_what_is_missing() {
         .lines()
         .count();
     let cut = dir.join("maps-cut");
-    cut_copy(&maps, &cut, "maps.csv", lines - 1, false);
+    cut_copy(&maps, &cut, "maps.csv", lines - 1, false, false);
     refused(
         &cut,
         &[
@@ -838,7 +883,7 @@ fn cut_fit_tables_are_refused_against_the_result() {
             .unwrap()
             .lines()
             .count();
-        cut_copy(&fit, &cut, file, lines, false);
+        cut_copy(&fit, &cut, file, lines, false, false);
         let mut r = result.clone();
         claim_more(&mut r, file);
         std::fs::write(cut.join("result.json"), r.to_string()).unwrap();

@@ -20,6 +20,10 @@
 //!   (with the experiment file: from its `t_start_ms` to its `t_end_ms`), within the
 //!   desired trace's tolerance ([`sim::experiment::saccade::TIME_TOLERANCE_MS`]).
 //!
+//! A run that recorded each table's data rows (`table_rows` in `metrics.json`) is held
+//! to that count instead of the inferred one: it closes what the inference leaves open
+//! (a saccade trace cut after its metric window, when the experiment file has gone).
+//!
 //! What the record does not say is not checked; the message of a failed check names the
 //! file, what is missing and where the expectation comes from.
 
@@ -292,6 +296,28 @@ fn mpd_groups(metrics: &Value) -> Vec<Vec<String>> {
 /// and what it must hold, from its `metrics.json` (in `dir`) and, if it is still as
 /// recorded, the experiment file that names ([`recorded_experiment`]).
 pub fn of_experiment(dir: &Path, kind: &str, metrics: &Value) -> Expectation {
+    let e = inferred(dir, kind, metrics);
+    // a run that recorded its tables' rows (`table_rows`, sim since 2026-12-24) says
+    // exactly how many its table has, whatever the experiment file says now
+    let table = match kind {
+        "pursuit" => "stretch.csv",
+        "saccade" => "trace.csv",
+        "sop" => "sop.csv",
+        "innervation_maps" => "maps.csv",
+        _ => return e,
+    };
+    match metrics["table_rows"][table].as_u64() {
+        Some(n) => e.rows(
+            usize::try_from(n).unwrap_or(usize::MAX),
+            format!("the table_rows of {}", dir.join("metrics.json").display()),
+        ),
+        None => e,
+    }
+}
+
+/// [`of_experiment`] from the rest of the record (a run without `table_rows`, and the
+/// groups and span of any run).
+fn inferred(dir: &Path, kind: &str, metrics: &Value) -> Expectation {
     let def = recorded_experiment(metrics);
     let exp_name = || {
         def.as_ref()
@@ -518,6 +544,36 @@ mod tests {
         );
         // a record without the numbers checks nothing
         assert!(of_fit_trace(Path::new("fit"), &json!({})).check(&t).is_ok());
+    }
+
+    /// A run that recorded its table's rows is held to that count: a saccade trace cut
+    /// after its metric window passes the span check without its experiment file, and
+    /// is refused by the recorded count.
+    #[test]
+    fn recorded_table_rows_are_the_count() {
+        let m = json!({"kind": "saccade", "experiment": "/no/such/saccade.toml",
+                       "dt_s": 0.0005, "metric_window_ms": [-20.0, 200.0],
+                       "table_rows": {"trace.csv": 601}});
+        let mut csv = String::from("t_s,h_sim_deg\n");
+        for k in 0..=520 {
+            csv.push_str(&format!("{:.4},0\n", -0.05 + f64::from(k) * 0.0005));
+        }
+        let cut = table("t-late-cut.csv", &csv);
+        let mut without = m.clone();
+        without.as_object_mut().unwrap().remove("table_rows");
+        assert!(
+            of_experiment(Path::new("run"), "saccade", &without)
+                .check(&cut)
+                .is_ok()
+        );
+        let err = of_experiment(Path::new("run"), "saccade", &m)
+            .check(&cut)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("t-late-cut.csv has 521 rows where 601 are expected (the table_rows of run/metrics.json)"),
+            "{err}"
+        );
     }
 
     /// A saccade trace must step by the run's dt_s over its metric window: a cut one, or

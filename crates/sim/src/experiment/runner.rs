@@ -5,7 +5,8 @@
 //! (MODELLED / DIGITISED / ... from the data file, or `none`), `curves` and
 //! `curves_status` (the model's force–length curves file and the status of the rows its
 //! two curves take, MODELLED as shipped), `dt_s`, `wall_time_s`, `code_version`, `date`
-//! and `file_hashes` (experiment, model, curves, data) (`sim run` adds the
+//! and `file_hashes` (experiment, model, curves, data), `tables` and `table_rows` (each
+//! table's data rows, by which a reader tells a cut table) (`sim run` adds the
 //! `threads` it ran the grid gazes on), then the kind's own keys (issue #5):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
 //!   `max_tracking_error_deg` (tables: `stretch.csv`);
@@ -268,6 +269,17 @@ pub fn run_with_data(
     })
 }
 
+/// The data rows of a CSV table as the run writes it: records after the `#` banner and
+/// the header (a quoted cell may hold a line break, so lines are not counted).
+fn data_rows(csv_text: &str) -> usize {
+    csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .flexible(true)
+        .from_reader(csv_text.as_bytes())
+        .records()
+        .count()
+}
+
 /// The pulleys' extremes (`pulley_travel_mm`) and those beyond the model's limits
 /// (`pulleys_beyond_travel`, [`PulleyTravel`]) into the metrics.
 fn insert_pulley_travel(metrics: &mut Map<String, Value>, model: &Model, t: &PulleyTravel) {
@@ -378,6 +390,14 @@ pub fn write_annotated(
         "tables".into(),
         json!(output.tables.iter().map(|t| &t.0).collect::<Vec<_>>()),
     );
+    // each table's data rows, so that a reader can tell a complete table from one cut
+    // at a line boundary (`report` checks them)
+    let rows: Map<String, Value> = output
+        .tables
+        .iter()
+        .map(|(name, text)| (name.clone(), json!(data_rows(text))))
+        .collect();
+    m.insert("table_rows".into(), Value::Object(rows));
     m.extend(output.metrics.clone());
     m.extend(annotations.clone());
     let text = serde_json::to_string_pretty(&Value::Object(m)).map_err(|e| {
