@@ -202,6 +202,28 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
             }
         }
         assert!(!html.contains("Not drawn"), "{name}: {html}");
+        // every section says how far the pulleys went against the model's limits (not
+        // enforced), with a banner only where one left them
+        assert!(
+            html.contains("Pulley travel along each axis from primary position")
+                && html.contains(" mm [-6.0, 6.0]"),
+            "{name}: {html}"
+        );
+        assert!(!html.contains("banner\">Pulley travel"), "{name}: {html}");
+        if name == "maps" {
+            let path = out.join("metrics.json");
+            let mut m: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+            m["pulleys_beyond_travel"] = serde_json::json!(["LR"]);
+            std::fs::write(&path, m.to_string()).unwrap();
+            let (ok, log) = report(&out);
+            assert!(ok, "{log}");
+            let html = std::fs::read_to_string(out.join("report/index.html")).unwrap();
+            assert!(
+                html.contains("banner\">Pulley travel: the LR pulley went beyond"),
+                "{html}"
+            );
+        }
     }
     std::fs::remove_dir_all(dir).unwrap();
 }

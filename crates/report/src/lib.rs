@@ -21,6 +21,10 @@
 //! still rendered; when nothing at all can be drawn, `report` fails with one error that
 //! lists why.
 //!
+//! Every experiment section ends with how far each rectus pulley slid along its axis
+//! against the model's `pulley_travel_mm` (which the plant does not enforce:
+//! `sim::pulley_travel`), with a banner when a pulley left its range.
+//!
 //! Every table is checked against what the record written with it implies before it is
 //! drawn ([`expectation`]): a table cut at a line boundary is well-formed, and was drawn
 //! from what was left. A pursuit's `stretch.csv` must have `n_frames` × muscles × segments
@@ -474,7 +478,48 @@ impl Page {
                 &anyhow!("unknown kind `{other}` in metrics.json"),
             ),
         }
+        self.pulley_travel(&metrics);
         self.html.push_str("</section>\n");
+    }
+
+    /// The pulleys' extremes against the model's travel limits, which the plant does not
+    /// enforce (`pulley_travel_mm`, `pulleys_beyond_travel` of `metrics.json`; a run
+    /// before 2026-12-24 recorded none, and nothing is said then). A pulley beyond its
+    /// limits gets a banner.
+    fn pulley_travel(&mut self, m: &Value) {
+        let Some(travel) = m["pulley_travel_mm"].as_object() else {
+            return;
+        };
+        let beyond: Vec<&str> = m["pulleys_beyond_travel"]
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_str).collect())
+            .unwrap_or_default();
+        if !beyond.is_empty() {
+            let _ = writeln!(
+                self.html,
+                "<div class=\"banner\">Pulley travel: the {} pulley{} went beyond the model's <code>pulley_travel_mm</code>, which the plant does not enforce; this section's results rest on pulley positions the model's own data call implausible.</div>",
+                esc(&beyond.join(", ")),
+                if beyond.len() == 1 { "" } else { "s" }
+            );
+        }
+        self.html.push_str(
+            "<p>Pulley travel along each axis from primary position (not enforced; the model's limits in brackets): ",
+        );
+        let parts: Vec<String> = travel
+            .iter()
+            .map(|(muscle, t)| {
+                let limits = &t["limits_mm"];
+                format!(
+                    "{} {} to {} mm [{}, {}]",
+                    esc(muscle),
+                    num(&t["min_mm"], 2),
+                    num(&t["max_mm"], 2),
+                    num(&limits[0], 1),
+                    num(&limits[1], 1)
+                )
+            })
+            .collect();
+        let _ = writeln!(self.html, "{}.</p>", parts.join("; "));
     }
 
     fn pursuit(&mut self, dir: &Path, name: &str, m: &Value, status: &str, expect: &Expectation) {
