@@ -522,6 +522,22 @@ fn validate_reads_the_files_the_run_reads() {
             && err.contains("999.0 in a MODELLED trace"),
         "{err}"
     );
+    // a row missing from a MODELLED trace is named where its grid's step changes (it was
+    // "300 samples, where ... the trace's 2.000 ms grid has 151")
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("-0.040,"))
+        .unwrap()
+        .to_string();
+    let gap = text.replacen(&format!("{row}\n"), "", 1);
+    assert_ne!(gap, text, "test setup");
+    std::fs::write(&trace, gap).unwrap();
+    let (ok, _, err) = validate(&saccade);
+    assert!(
+        !ok && err.contains("column `t_s`")
+            && err.contains("steps by 2.000 ms here where the first rows step by 1.000 ms"),
+        "{err}"
+    );
     // whatever its status, a trace stays within the oculomotor range and a plausible
     // speed (a DIGITISED trace skipped every check: a 5000 deg sample drove LR to full
     // activation), and its status is one of the comparison-data vocabulary

@@ -429,6 +429,21 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
     }
     if desired.status == "MODELLED" {
         let dt_ms = (desired.t_s[1] - desired.t_s[0]) * 1e3;
+        // the generator's grid is uniform: a row missing (or added) is named where the
+        // step changes, not as a sample count against a grid guessed from the first step
+        if let Some(k) = (1..n - 1).find(|&k| {
+            ((desired.t_s[k + 1] - desired.t_s[k]) * 1e3 - dt_ms).abs() > TIME_TOLERANCE_MS
+        }) {
+            return Err(SimError::Table {
+                path: path.clone(),
+                location: format!("row {}, column `t_s`", k + 2),
+                message: format!(
+                    "a MODELLED trace is on a uniform grid, but t_s steps by {:.3} ms here \
+                     where the first rows step by {dt_ms:.3} ms: a row missing or added?",
+                    (desired.t_s[k + 1] - desired.t_s[k]) * 1e3
+                ),
+            });
+        }
         // (the waveform's own refusals, e.g. a threshold above the peak velocity, name
         // the experiment's field)
         let in_experiment = |e: SimError| match e {
