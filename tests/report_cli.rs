@@ -706,6 +706,11 @@ fn cut_copy(
     }
 }
 
+/// The lines of a file.
+fn line_count(path: &Path) -> usize {
+    std::fs::read_to_string(path).unwrap().lines().count()
+}
+
 /// The data rows of a table: its lines that are not `#` banners, less the header.
 fn data_rows(path: &Path, lines: usize) -> usize {
     let text = std::fs::read_to_string(path).unwrap();
@@ -760,10 +765,7 @@ fn cut_tables_are_refused_naming_what_is_missing() {
         ],
     );
     // cut inside the last segment: every (muscle, segment) has the same frames
-    let all = std::fs::read_to_string(pursuit.join("stretch.csv"))
-        .unwrap()
-        .lines()
-        .count();
+    let all = line_count(&pursuit.join("stretch.csv"));
     cut_copy(&pursuit, &cut, "stretch.csv", all - 1, true, false);
     refused(
         &cut,
@@ -791,10 +793,7 @@ fn cut_tables_are_refused_naming_what_is_missing() {
 
     // a run that recorded its tables' rows is held to them: a trace cut after its
     // metric window, with the experiment file gone, which the inferred span lets pass
-    let lines = std::fs::read_to_string(saccade.join("trace.csv"))
-        .unwrap()
-        .lines()
-        .count();
+    let lines = line_count(&saccade.join("trace.csv"));
     cut_copy(&saccade, &cut, "trace.csv", lines - 40, true, true);
     refused(
         &cut,
@@ -826,10 +825,7 @@ fn cut_tables_are_refused_naming_what_is_missing() {
         &maps,
         Some((vec![-10.0, 10.0], vec![0.0])),
     );
-    let lines = std::fs::read_to_string(maps.join("maps.csv"))
-        .unwrap()
-        .lines()
-        .count();
+    let lines = line_count(&maps.join("maps.csv"));
     let cut = dir.join("maps-cut");
     cut_copy(&maps, &cut, "maps.csv", lines - 1, false, false);
     refused(
@@ -901,10 +897,7 @@ fn cut_fit_tables_are_refused_against_the_result() {
         ("residuals.csv", residuals as usize, "the residual_count of"),
         ("trace.csv", traced, "the trace rows of the starts in"),
     ] {
-        let lines = std::fs::read_to_string(fit.join(file))
-            .unwrap()
-            .lines()
-            .count();
+        let lines = line_count(&fit.join(file));
         cut_copy(&fit, &cut, file, lines, false, false);
         let mut r = result.clone();
         claim_more(&mut r, file);
