@@ -29,6 +29,8 @@ pub struct PulleyTravel {
     muscles: Vec<MuscleName>,
     /// Each pulley point's coordinate along its axis in primary position \[m\].
     x0: Vec<f64>,
+    /// Each pulley's travel limits, the model's \[m\].
+    limits: Vec<[f64; 2]>,
     /// Lowest and highest displacement seen \[m\] (+∞ and −∞ before any state).
     min: Vec<f64>,
     max: Vec<f64>,
@@ -42,18 +44,19 @@ impl PulleyTravel {
     /// As [`spline::point`] for a pulley point outside its strand.
     pub fn new(model: &Model) -> Result<Self> {
         let primary = State::primary(model);
-        let mut muscles = Vec::new();
-        let mut x0 = Vec::new();
+        let (mut muscles, mut x0, mut limits) = (Vec::new(), Vec::new(), Vec::new());
         for m in &model.muscles {
             if let Some(p) = &m.pulley {
                 muscles.push(m.name);
                 x0.push(coordinate(model, &primary, p)?);
+                limits.push(p.travel);
             }
         }
         let n = muscles.len();
         Ok(PulleyTravel {
             muscles,
             x0,
+            limits,
             min: vec![f64::INFINITY; n],
             max: vec![f64::NEG_INFINITY; n],
         })
@@ -100,27 +103,27 @@ impl PulleyTravel {
         self.min.iter().all(|m| m.is_infinite())
     }
 
-    /// The muscles whose pulley went beyond `model`'s travel limits.
-    pub fn beyond(&self, model: &Model) -> Vec<MuscleName> {
-        let limits = model.muscles.iter().filter_map(|m| m.pulley.as_ref());
+    /// The muscles whose pulley went beyond the model's travel limits (a pulley never
+    /// observed is not; ±∞ compare as inside).
+    pub fn beyond(&self) -> Vec<MuscleName> {
         self.muscles
             .iter()
-            .zip(limits)
+            .zip(&self.limits)
             .zip(self.min.iter().zip(&self.max))
-            .filter(|(_, (lo, hi))| lo.is_finite() && hi.is_finite())
-            .filter(|((_, p), (lo, hi))| **lo < p.travel[0] || **hi > p.travel[1])
+            .filter(|((_, [lo_lim, hi_lim]), (lo, hi))| {
+                lo.is_finite() && (**lo < *lo_lim || **hi > *hi_lim)
+            })
             .map(|((m, _), _)| *m)
             .collect()
     }
 
     /// `{muscle: {min_mm, max_mm, limits_mm}}` (min and max null before any state).
-    pub fn to_json(&self, model: &Model) -> Value {
-        let limits = model.muscles.iter().filter_map(|m| m.pulley.as_ref());
+    pub fn to_json(&self) -> Value {
         let mut out = Map::new();
-        for ((m, p), (lo, hi)) in self
+        for ((m, limits), (lo, hi)) in self
             .muscles
             .iter()
-            .zip(limits)
+            .zip(&self.limits)
             .zip(self.min.iter().zip(&self.max))
         {
             let mm = |x: f64| x.is_finite().then(|| MM.from_si(x));
@@ -129,7 +132,7 @@ impl PulleyTravel {
                 json!({
                     "min_mm": mm(*lo),
                     "max_mm": mm(*hi),
-                    "limits_mm": [MM.from_si(p.travel[0]), MM.from_si(p.travel[1])],
+                    "limits_mm": [MM.from_si(limits[0]), MM.from_si(limits[1])],
                 }),
             );
         }
@@ -137,8 +140,8 @@ impl PulleyTravel {
     }
 
     /// The warning for the pulleys beyond their limits, if any ([`warning`]).
-    pub fn warning(&self, model: &Model, recorded_in: &Path) -> Option<String> {
-        let beyond = self.beyond(model);
+    pub fn warning(&self, recorded_in: &Path) -> Option<String> {
+        let beyond = self.beyond();
         let names: Vec<&str> = beyond.iter().map(|m| m.as_str()).collect();
         warning(&names, recorded_in)
     }
@@ -189,34 +192,36 @@ mod tests {
     fn extremes_and_limits() {
         let model = model_with_travel(1.0);
         let mut t = PulleyTravel::new(&model).unwrap();
-        assert!(t.is_empty() && t.beyond(&model).is_empty());
+        assert!(t.is_empty() && t.beyond().is_empty());
         let primary = State::primary(&model);
         let d = t.displacements(&model, &primary).unwrap();
         assert_eq!(d.len(), 4, "the four recti have pulleys");
         assert!(d.iter().all(|x| *x == 0.0), "{d:?}");
         t.observe(&model, &primary).unwrap();
-        assert!(t.beyond(&model).is_empty());
+        assert!(t.beyond().is_empty());
         // the LR pulley 2 mm back, the MR one 0.5 mm forward
         let mut moved = vec![0.0; 4];
         moved[0] = -2e-3;
         moved[1] = 0.5e-3;
         t.take(&moved);
-        assert_eq!(t.beyond(&model), vec![MuscleName::LR]);
-        let j = t.to_json(&model);
+        assert_eq!(t.beyond(), vec![MuscleName::LR]);
+        let j = t.to_json();
         assert_eq!(j["LR"]["min_mm"], json!(-2.0));
         assert_eq!(j["LR"]["max_mm"], json!(0.0));
         assert_eq!(j["MR"]["max_mm"], json!(0.5));
         assert_eq!(j["LR"]["limits_mm"], json!([-1.0, 1.0]));
-        let w = t.warning(&model, Path::new("m.json")).unwrap();
+        let w = t.warning(Path::new("m.json")).unwrap();
         assert!(
             w.contains("the LR pulley went beyond") && w.contains("in m.json"),
             "{w}"
         );
         assert!(warning(&[], Path::new("m.json")).is_none());
         // the default limits (±6 mm) hold it
-        assert!(t.beyond(&model_with_travel(6.0)).is_empty());
+        let mut wide = PulleyTravel::new(&model_with_travel(6.0)).unwrap();
+        wide.take(&moved);
+        assert!(wide.beyond().is_empty());
         // a NaN (a failed gaze) leaves the extremes as they were
         t.take(&[f64::NAN; 4]);
-        assert_eq!(t.to_json(&model)["LR"]["min_mm"], json!(-2.0));
+        assert_eq!(t.to_json()["LR"]["min_mm"], json!(-2.0));
     }
 }

@@ -306,8 +306,8 @@ fn simulate(
         "wall_time_s": traj.wall_s,
         "steps_per_second": traj.steps as f64 / traj.wall_s.max(1e-12),
         "max_violation_mm": traj.max_violation * 1e3,
-        "pulley_travel_mm": traj.pulley_travel.to_json(&m),
-        "pulleys_beyond_travel": traj.pulley_travel.beyond(&m),
+        "pulley_travel_mm": traj.pulley_travel.to_json(),
+        "pulleys_beyond_travel": traj.pulley_travel.beyond(),
         "primary_activation": m.primary_activation,
         "code_version": env!("CARGO_PKG_VERSION"),
     });
@@ -327,7 +327,7 @@ fn simulate(
         traj.steps,
         traj.steps as f64 / traj.wall_s.max(1e-12)
     );
-    if let Some(w) = traj.pulley_travel.warning(&m, &out.join("summary.json")) {
+    if let Some(w) = traj.pulley_travel.warning(&out.join("summary.json")) {
         eprintln!("{w}");
     }
     Ok(())

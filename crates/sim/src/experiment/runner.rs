@@ -172,7 +172,7 @@ pub fn run_with_data(
                 json!(r.max_tracking_error_deg),
             );
             let status = r.data_status.clone().unwrap_or_else(|| "none".into());
-            insert_pulley_travel(&mut metrics, model, &r.pulley_travel);
+            insert_pulley_travel(&mut metrics, &r.pulley_travel);
             (vec![("stretch.csv".to_string(), r.to_csv())], status)
         }
         (ExperimentKind::Saccade(s), ExperimentData::Saccade(desired)) => {
@@ -186,7 +186,7 @@ pub fn run_with_data(
             metrics.insert("metric_window_ms".into(), json!(s.metric_window_ms));
             metrics.insert("prescribed".into(), json!(s.prescribed.as_str()));
             let status = r.desired.status.clone();
-            insert_pulley_travel(&mut metrics, model, &r.pulley_travel);
+            insert_pulley_travel(&mut metrics, &r.pulley_travel);
             (vec![("trace.csv".to_string(), r.to_csv())], status)
         }
         (ExperimentKind::Sop(s), ExperimentData::None) => {
@@ -217,7 +217,7 @@ pub fn run_with_data(
             metrics.insert("palsied".into(), json!(s.palsied.as_str()));
             let mut travel = PulleyTravel::new(model)?;
             points.iter().for_each(|p| travel.take(&p.pulley_m));
-            insert_pulley_travel(&mut metrics, model, &travel);
+            insert_pulley_travel(&mut metrics, &travel);
             (
                 vec![(
                     "sop.csv".to_string(),
@@ -253,7 +253,7 @@ pub fn run_with_data(
             metrics.insert("max_fixation_error_deg".into(), json!(worst));
             let mut travel = PulleyTravel::new(model)?;
             points.iter().for_each(|p| travel.take(&p.pulley_m));
-            insert_pulley_travel(&mut metrics, model, &travel);
+            insert_pulley_travel(&mut metrics, &travel);
             (
                 vec![("maps.csv".to_string(), maps::to_csv(&points))],
                 "none".to_string(),
@@ -282,9 +282,9 @@ fn data_rows(csv_text: &str) -> usize {
 
 /// The pulleys' extremes (`pulley_travel_mm`) and those beyond the model's limits
 /// (`pulleys_beyond_travel`, [`PulleyTravel`]) into the metrics.
-fn insert_pulley_travel(metrics: &mut Map<String, Value>, model: &Model, t: &PulleyTravel) {
-    metrics.insert("pulley_travel_mm".into(), t.to_json(model));
-    metrics.insert("pulleys_beyond_travel".into(), json!(t.beyond(model)));
+fn insert_pulley_travel(metrics: &mut Map<String, Value>, t: &PulleyTravel) {
+    metrics.insert("pulley_travel_mm".into(), t.to_json());
+    metrics.insert("pulleys_beyond_travel".into(), json!(t.beyond()));
 }
 
 /// The error of a grid experiment none of whose gazes gave a result: its metrics would
@@ -308,9 +308,9 @@ fn no_point_held<'a>(
     )
 }
 
-/// Writes the tables and `metrics.json` into `out` (created if needed), each atomically;
-/// `metrics.json` is removed first and written last, so its presence means the run
-/// directory is complete ([`write_run_files`]).
+/// Writes the tables and `metrics.json` into `out` (created if needed), all of them
+/// beside their targets first and `metrics.json` renamed into place last, so its
+/// presence means the run directory is complete ([`write_run_files`]).
 ///
 /// # Errors
 /// [`SimError::Io`] naming the file.

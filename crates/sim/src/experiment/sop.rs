@@ -62,6 +62,7 @@ fn one(
     ws: &mut Workspace,
     def: &ExperimentDef,
     sop: &SopDef,
+    travel: &PulleyTravel,
     gaze: (f64, f64),
 ) -> Result<Palsy> {
     let fix = fixate(
@@ -95,7 +96,7 @@ fn one(
         fixation_error_deg: fix.error_deg,
         final_speed_deg_s: state.omega.norm().to_degrees(),
         settled,
-        pulley_m: PulleyTravel::new(model)?.displacements(model, &state)?,
+        pulley_m: travel.displacements(model, &state)?,
     })
 }
 
@@ -105,9 +106,10 @@ fn one(
 /// # Errors
 /// As [`Workspace::new`]; failures at a gaze are recorded in its status.
 pub fn run(model: &Model, def: &ExperimentDef, sop: &SopDef) -> Result<Vec<SopPoint>> {
+    let travel = PulleyTravel::new(model)?;
     let gazes: Vec<(f64, f64)> = sop.grid.gazes().collect();
     per_gaze(model, &gazes, |ws, (h, v)| {
-        match one(model, ws, def, sop, (h, v)) {
+        match one(model, ws, def, sop, &travel, (h, v)) {
             Ok(Palsy {
                 dev_deg,
                 fixation_error_deg: err,
