@@ -279,7 +279,7 @@ impl FitConfig {
     pub fn load(path: &Path) -> Result<FitConfig> {
         let text = sim::table::read_text(path)
             .map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
-        Self::from_text(path, text)
+        Self::from_text(path, text, None)
     }
 
     /// Reads and checks a config for `target` (`fit --target`). A config of another
@@ -293,33 +293,23 @@ impl FitConfig {
     pub fn load_for(path: &Path, target: Target) -> Result<FitConfig> {
         let text = sim::table::read_text(path)
             .map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
-        // the target alone first (a config that is not TOML, or whose target is not a
-        // target's name, is left to the full parse to name)
-        let named = toml::from_str::<toml::Table>(&text)
-            .ok()
-            .and_then(|t| t.get("target")?.as_str().map(Target::parse))
-            .and_then(std::result::Result::ok);
-        let mismatch = |config: Target| FitError::TargetMismatch {
-            path: path.to_path_buf(),
-            config,
-            given: target,
-        };
-        if let Some(t) = named
-            && t != target
-        {
-            return Err(mismatch(t));
-        }
-        let c = Self::from_text(path, text)?;
-        if c.target != target {
-            return Err(mismatch(c.target));
-        }
-        Ok(c)
+        Self::from_text(path, text, Some(target))
     }
 
-    /// Parses and checks config text read from `path`.
-    fn from_text(path: &Path, text: String) -> Result<FitConfig> {
+    /// Parses and checks config text read from `path`; with `target`, a config of another
+    /// target is refused as such between the parse and the checks of its fields.
+    fn from_text(path: &Path, text: String, target: Option<Target>) -> Result<FitConfig> {
         let mut c: FitConfig =
             toml::from_str(&text).map_err(|e| FitError::file(path, e.to_string()))?;
+        if let Some(given) = target
+            && c.target != given
+        {
+            return Err(FitError::TargetMismatch {
+                path: path.to_path_buf(),
+                config: c.target,
+                given,
+            });
+        }
         c.path = path.to_path_buf();
         c.text = text;
         c.check().map_err(|e| e.in_config(path))?;
