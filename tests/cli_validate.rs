@@ -492,35 +492,33 @@ fn validate_reads_the_files_the_run_reads() {
     // a trace in milliseconds instead of seconds
     let trace = dir.join("sylvestre_cullen1999/saccade_desired_10.csv");
     let text = std::fs::read_to_string(&trace).unwrap();
+    // a MODELLED trace changed as `mutated` says is refused with every one of `needles`
+    let refused_trace = |mutated: String, needles: &[&str]| {
+        assert_ne!(mutated, text, "test setup");
+        std::fs::write(&trace, mutated).unwrap();
+        let (ok, _, err) = validate(&saccade);
+        assert!(!ok && needles.iter().all(|n| err.contains(n)), "{err}");
+    };
+    let row6 = "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,MODELLED";
     // a MODELLED trace's torsion is Listing's, 0 (a 30 deg sample passed, and made the
     // torsional error metric 31 deg)
-    let twisted = text.replacen(
-        "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,MODELLED",
-        "-0.045,0.000012,0.0025,20.0,0.0,30.0,156.001,MODELLED",
-        1,
-    );
-    assert_ne!(twisted, text, "test setup");
-    std::fs::write(&trace, twisted).unwrap();
-    let (ok, _, err) = validate(&saccade);
-    assert!(
-        !ok && err.contains("row 6, column `torsion_deg`")
-            && err.contains("30.0 in a MODELLED trace"),
-        "{err}"
+    refused_trace(
+        text.replacen(
+            row6,
+            "-0.045,0.000012,0.0025,20.0,0.0,30.0,156.001,MODELLED",
+            1,
+        ),
+        &["row 6, column `torsion_deg`", "30.0 in a MODELLED trace"],
     );
     // nor a firing rate other than its samples' (a cell of 999 passed, and so did a
     // halved column: the run computes the rate, so its metrics did not change)
-    let fired = text.replacen(
-        "-0.045,0.000012,0.0025,20.0,0.0,0.0,156.001,MODELLED",
-        "-0.045,0.000012,0.0025,20.0,0.0,0.0,999.0,MODELLED",
-        1,
-    );
-    assert_ne!(fired, text, "test setup");
-    std::fs::write(&trace, fired).unwrap();
-    let (ok, _, err) = validate(&saccade);
-    assert!(
-        !ok && err.contains("row 6, column `fr_spikes_s`")
-            && err.contains("999.0 in a MODELLED trace"),
-        "{err}"
+    refused_trace(
+        text.replacen(
+            row6,
+            "-0.045,0.000012,0.0025,20.0,0.0,0.0,999.0,MODELLED",
+            1,
+        ),
+        &["row 6, column `fr_spikes_s`", "999.0 in a MODELLED trace"],
     );
     // a row missing from a MODELLED trace is named where its grid's step changes (it was
     // "300 samples, where ... the trace's 2.000 ms grid has 151")
@@ -529,14 +527,12 @@ fn validate_reads_the_files_the_run_reads() {
         .find(|l| l.starts_with("-0.040,"))
         .unwrap()
         .to_string();
-    let gap = text.replacen(&format!("{row}\n"), "", 1);
-    assert_ne!(gap, text, "test setup");
-    std::fs::write(&trace, gap).unwrap();
-    let (ok, _, err) = validate(&saccade);
-    assert!(
-        !ok && err.contains("column `t_s`")
-            && err.contains("steps by 2.000 ms here where the first rows step by 1.000 ms"),
-        "{err}"
+    refused_trace(
+        text.replacen(&format!("{row}\n"), "", 1),
+        &[
+            "column `t_s`",
+            "steps by 2.000 ms here where the first rows step by 1.000 ms",
+        ],
     );
     // whatever its status, a trace stays within the oculomotor range and a plausible
     // speed (a DIGITISED trace skipped every check: a 5000 deg sample drove LR to full
