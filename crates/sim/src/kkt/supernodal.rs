@@ -87,6 +87,19 @@
 //!   supernode, the dense guess alone until the adjoint unit vectors join at the globe's
 //!   rows (supernode 41 of 49; what it skips is products with zeros): the same 654.8k
 //!   instructions, since the four lanes are one AVX2 vector and cost what one lane does.
+//!
+//! Measured and not kept (2026-12-24, evening): fused multiply–adds (`f64::mul_add`) in
+//! the factorisation's and both sweeps' kernels, the residual product (`symv.rs`) and the
+//! strands' tangent sums. In the x86-64-v3 build they took the innervation step from
+//! 654.8k to 615.2k instructions (callgrind), but only 1–2 % of the time: four
+//! alternating runs of the step bench gave `step_with_innervation` 56.7 → 55.5 µs at its
+//! fastest and `full_step` 49.0 → 48.3 µs as a median; the factorisation alone went 13.6
+//! → 12.8 µs. The results change in the last bits (the test suite passed). But where
+//! the target has no FMA, `mul_add` is a call to libm's correctly rounded `fma`: a build
+//! for plain x86-64 took `full_step` from 61 to 196 µs and the innervation step 3.5×
+//! as long. Switching on `cfg(target_feature = "fma")` would keep that build fast, but
+//! its numbers would then differ from the v3 build's, which `.cargo/config.toml`
+//! promises they do not. Not kept for 2 %.
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll
