@@ -3,7 +3,11 @@
 use std::path::PathBuf;
 
 /// A fitter error.
+///
+/// Non-exhaustive, as `sim::SimError` is: a later release may name a new kind of
+/// failure, so a caller outside this crate matches with a `_` arm.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum FitError {
     /// A bad fit config entry.
     #[error("fit config: `{field}`: {message}")]
