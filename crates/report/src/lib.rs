@@ -41,7 +41,8 @@
 //! which replaces `report/` when the page and every figure are written ([`render`]). A
 //! figure or page that cannot be written (a full disk) fails the whole report with the
 //! file and the I/O error named: no half-written or temporary file and no partial
-//! `report/` is left, and a previous complete `report/` stays as it was.
+//! `report/` is left, and a previous complete `report/` stays as it was. What a report
+//! killed part-way left behind is cleared by the next one (`clear_killed_reports`).
 //!
 //! [`compare`] turns two run directories into the one-line regression check of the nightly
 //! job (`scripts/nightly`): every score is lower-is-better (fit cost, RMSEs, MPDs) and a
@@ -959,6 +960,7 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
     let staging = run_dir.join(format!(".report-new-{}", std::process::id()));
     // (a folder of this name was left by a killed report of the same process id)
     let _ = std::fs::remove_dir_all(&staging);
+    clear_killed_reports(run_dir, &out);
     std::fs::create_dir_all(&staging)
         .map_err(|e| anyhow!("cannot create {}: {e}", staging.display()))?;
     let result = render_into(run_dir, is_fit, &staging).and_then(|page| {
@@ -972,6 +974,49 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
         figures: page.figures,
         problems: page.problems,
     })
+}
+
+/// What a report killed part-way left in `run_dir` (its process gone): a staging folder
+/// `.report-new-<pid>` is removed, and a previous report moved aside as
+/// `.report-old-<pid>` is put back as `report` (`out`) when that is missing (the kill came
+/// between the two renames of [`replace_dir`]), removed otherwise. A leftover whose
+/// process still runs (a report of the same run in another process) is left alone, and
+/// so is every leftover where it cannot be told whether its process runs (no `/proc`).
+fn clear_killed_reports(run_dir: &Path, out: &Path) {
+    let Ok(entries) = std::fs::read_dir(run_dir) else {
+        return;
+    };
+    let own = std::process::id();
+    let mut leftovers: Vec<(bool, PathBuf)> = entries
+        .filter_map(|e| {
+            let path = e.ok()?.path();
+            let name = path.file_name()?.to_str()?;
+            let (old, pid) = match name.strip_prefix(".report-new-") {
+                Some(pid) => (false, pid),
+                None => (true, name.strip_prefix(".report-old-")?),
+            };
+            let pid: u32 = pid.parse().ok()?;
+            (pid != own && process_gone(pid)).then_some((old, path))
+        })
+        .collect();
+    // (sorted, so that which of several moved-aside reports is put back does not depend
+    // on the directory's order)
+    leftovers.sort();
+    for (old, path) in leftovers {
+        if old && !out.exists() && std::fs::rename(&path, out).is_ok() {
+            continue;
+        }
+        if std::fs::remove_dir_all(&path).is_err() {
+            let _ = std::fs::remove_file(&path);
+        }
+    }
+}
+
+/// Whether process `pid` is known to have ended: `/proc/<pid>` is missing where `/proc`
+/// lists processes (Linux); `false` where that cannot be told.
+fn process_gone(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    proc.join("self").exists() && !proc.join(pid.to_string()).exists()
 }
 
 /// Moves the complete folder `new` to `target`, replacing what was there (a previous
@@ -1283,6 +1328,44 @@ mod tests {
     use serde_json::json;
 
     use super::*;
+
+    /// A killed report's staging folder is removed and the report it had moved aside is
+    /// put back; a live process's leftovers, our own name and other files are kept.
+    #[test]
+    fn a_killed_reports_leftovers_are_cleared() {
+        if !Path::new("/proc/self").exists() {
+            return; // (no /proc: leftovers are kept, which the function's doc says)
+        }
+        let dir = std::env::temp_dir().join(format!("report-leftovers-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        // (pid_max is at most 2^22 on Linux, so 999999999 never runs; 1 always does)
+        let gone = dir.join(".report-new-999999999");
+        let aside = dir.join(".report-old-999999998");
+        let live = dir.join(".report-new-1");
+        let other = dir.join(".report-notes");
+        for d in [&gone, &aside, &live, &other] {
+            std::fs::create_dir_all(d).unwrap();
+        }
+        std::fs::write(aside.join("index.html"), "previous").unwrap();
+        let out = dir.join("report");
+        clear_killed_reports(&dir, &out);
+        assert!(!gone.exists() && !aside.exists());
+        assert_eq!(
+            std::fs::read_to_string(out.join("index.html")).unwrap(),
+            "previous"
+        );
+        assert!(live.exists() && other.exists());
+        // with a report in place, a moved-aside one is removed, not put back
+        std::fs::create_dir_all(&aside).unwrap();
+        std::fs::write(out.join("index.html"), "current").unwrap();
+        clear_killed_reports(&dir, &out);
+        assert!(!aside.exists());
+        assert_eq!(
+            std::fs::read_to_string(out.join("index.html")).unwrap(),
+            "current"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     /// Numbers too large or too small for their decimals go to scientific notation;
     /// ordinary ones, zero and non-numbers print as before.
