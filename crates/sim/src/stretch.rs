@@ -249,6 +249,18 @@ impl StretchTable {
                 );
                 return Err(row_error(path, i, Some("sd"), m));
             }
+            // the ratios are relative to frame 1, so its band holds 1 (as the import of
+            // digitised curves requires); its mean is then compared with nothing: the
+            // simulated ratio there is 1 by construction
+            // (with a rounding slack: 1.03 ± 0.03 reaches 1)
+            if r.frame == 1 && (r.mean - 1.0).abs() > r.sd + 1e-12 {
+                let m = format!(
+                    "frame 1 is the reference of the stretch ratios, so its band \
+                     mean ± sd must hold 1; got {:?} ± {:?}",
+                    r.mean, r.sd
+                );
+                return Err(row_error(path, i, Some("mean"), m));
+            }
             // across rows: one status, no duplicate key
             if r.status != status {
                 let m = format!(
@@ -282,7 +294,8 @@ impl StretchTable {
     /// # Errors
     /// [`SimError::Table`] naming the file and the header (a missing or unexpected
     /// column), or the row and column of a bad cell: unknown muscle, segment or status, a
-    /// non-number or NaN, negative `t_s`, `mean` or `sd` out of range, frame 0, a duplicate
+    /// non-number or NaN, negative `t_s`, `mean` or `sd` out of range, frame 0, a frame 1
+    /// whose band mean ± sd does not hold 1 (the ratios are relative to it), a duplicate
     /// (muscle, segment, frame), a status different from row 1's, or no rows at all.
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
         let t = Table::parse(path, text, &Self::COLUMNS, &[])?;
@@ -1142,7 +1155,19 @@ mod tests {
                 &["row 2, column `status`", "one status"],
             ),
             ("", &["header", "no data rows"]),
+            // the reference frame's band must hold 1 (a band just reaching it passes)
+            (
+                "LR,middle,1,0,1.05,0.03,MODELLED\n",
+                &[
+                    "row 1, column `mean`",
+                    "frame 1 is the reference",
+                    "1.05 ± 0.03",
+                ],
+            ),
         ];
+        assert!(
+            parse("LR,middle,1,0,1.03,0.03,MODELLED\nMR,middle,1,0,0.97,0.03,MODELLED\n").is_ok()
+        );
         for (body, needles) in cases {
             let e = parse(body).unwrap_err().to_string();
             assert!(e.starts_with("s.csv: "), "{body}: {e}");
