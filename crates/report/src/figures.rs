@@ -558,8 +558,12 @@ pub fn pursuit(dir: &Path, stem: &str, stamp: &str, table: &Frame, status: &str)
 /// One line of a panel: label, values, colour, stroke width.
 type Line<'a> = (&'a str, &'a Vec<f64>, RGBColor, u32);
 
-/// Saccade (paper Figs. 8–10): position and velocity, desired vs simulated; LR and MR
-/// activations with the scaled firing rate; torsion.
+/// Saccade (paper Figs. 8–10): position and velocity, desired vs simulated; the
+/// activations of the `prescribed` muscle (run 2, which is the scaled firing rate, and
+/// run 1's, computed by the QP) and of the horizontal recti it is not; torsion.
+///
+/// The scaled firing rate is not drawn as a line of its own: run 2 prescribes it, so its
+/// line would lie exactly under the prescribed muscle's (the legend says so).
 pub fn saccade(
     dir: &Path,
     stem: &str,
@@ -567,13 +571,28 @@ pub fn saccade(
     table: &Frame,
     title: &str,
     status: &str,
+    prescribed: &str,
 ) -> Result<Figure> {
     let t: Vec<f64> = table.f64s("t_s")?.iter().map(|t| t * 1e3).collect();
     let series = |c: &str| table.f64s(c);
     let (h_des, h_sim) = (series("h_desired_deg")?, series("h_sim_deg")?);
     let (v_des, v_sim) = (series("h_vel_desired_deg_s")?, series("h_vel_sim_deg_s")?);
-    let (lr, mr, fr) = (series("LR")?, series("MR")?, series("fr_scaled")?);
+    let driven = series(prescribed)?;
     let qp = series("qp_activation_prescribed")?;
+    let others: Vec<(String, Vec<f64>)> = ["LR", "MR"]
+        .into_iter()
+        .filter(|m| *m != prescribed)
+        .map(|m| Ok((format!("{m}, run 2"), series(m)?)))
+        .collect::<Result<_>>()?;
+    let driven_label = format!("{prescribed}, run 2 (= scaled FR)");
+    let qp_label = format!("{prescribed} computed by the QP (run 1)");
+    let mut innervation: Vec<Line<'_>> = vec![
+        (driven_label.as_str(), &driven, VERMILLION, 3),
+        (qp_label.as_str(), &qp, ORANGE, 1),
+    ];
+    for ((label, ys), colour) in others.iter().zip([GREEN, PURPLE]) {
+        innervation.push((label.as_str(), ys, colour, 3));
+    }
     let (t_des, t_sim) = (series("torsion_desired_deg")?, series("torsion_sim_deg")?);
     let desired_label = format!("desired ({status})");
     let panels: Vec<(&str, &str, Vec<Line<'_>>)> = vec![
@@ -593,16 +612,7 @@ pub fn saccade(
                 ("simulated (run 2)", &v_sim, BLUE, 3),
             ],
         ),
-        (
-            "innervation",
-            "activation [1]",
-            vec![
-                ("LR, run 2 (= scaled FR)", &lr, VERMILLION, 3),
-                ("LR computed by the QP (run 1)", &qp, ORANGE, 1),
-                ("scaled firing rate", &fr, PURPLE, 1),
-                ("MR, run 2", &mr, GREEN, 3),
-            ],
-        ),
+        ("innervation", "activation [1]", innervation),
         (
             "torsion (Listing)",
             "extorsion + [deg]",
@@ -617,7 +627,7 @@ pub fn saccade(
         stem,
         (1200, 820),
         format!(
-            "{title} (cf. Wei 2010 Figs. 8-10): desired trace status {status}; run 2 drives LR with the scaled firing rate."
+            "{title} (cf. Wei 2010 Figs. 8-10): desired trace status {status}; run 2 drives {prescribed} with the scaled firing rate."
         ),
         stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
@@ -650,18 +660,74 @@ pub fn saccade(
                             PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(w))
                         });
                 }
+                let labels: Vec<&str> = lines.iter().map(|l| l.0).collect();
+                let points = lines
+                    .iter()
+                    .flat_map(|l| t.iter().copied().zip(l.1.iter().copied()));
+                let corner = legend_corner(&chart, &labels, points)?;
                 chart
                     .configure_series_labels()
                     .background_style(WHITE.mix(0.85))
                     .border_style(INK)
-                    .label_font((FONT, 12))
-                    .position(SeriesLabelPosition::LowerRight)
+                    .label_font((FONT, LEGEND_FONT_PX))
+                    .position(corner)
                     .draw()
                     .map_err(err)?;
             }
             Ok(())
         }
     )
+}
+
+/// Font size of the legends \[px\].
+const LEGEND_FONT_PX: u32 = 12;
+
+/// The corner of `chart`'s plotting area where a legend of `labels` covers the fewest
+/// of `points` (data coordinates; non-finite ones are skipped), so that it hides as
+/// little of the data as it can; lower right, then upper right, upper left and lower
+/// left on a tie.
+///
+/// The legend's box is computed as plotters lays it out (`SeriesLabelStyle::draw`, 0.3:
+/// the labels' text, a 30 px swatch column and a 10 px margin all round, 5 px from the
+/// plotting area's edges), in [`LEGEND_FONT_PX`] of [`FONT`].
+fn legend_corner<DB: DrawingBackend>(
+    chart: &ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    labels: &[&str],
+    points: impl Iterator<Item = (f64, f64)>,
+) -> Result<SeriesLabelPosition> {
+    let style: TextStyle = (FONT, LEGEND_FONT_PX).into_font().into();
+    let mut text = MultiLineText::<_, &str>::new((0, 0), &style);
+    for label in labels {
+        text.push_line(*label);
+    }
+    let (tw, th) = text
+        .estimate_dimension()
+        .map_err(|e| anyhow!("cannot lay out the legend: {e:?}"))?;
+    let (w, h) = (tw + 30 + 20, th + 20);
+    let (xs, ys) = chart.plotting_area().get_pixel_range();
+    let (left, right) = (xs.start + 5, xs.end - w - 5);
+    let (top, bottom) = (ys.start + 5, ys.end - h - 5);
+    let corners = [
+        (SeriesLabelPosition::LowerRight, right, bottom),
+        (SeriesLabelPosition::UpperRight, right, top),
+        (SeriesLabelPosition::UpperLeft, left, top),
+        (SeriesLabelPosition::LowerLeft, left, bottom),
+    ];
+    let mut covered = [0usize; 4];
+    for (x, y) in points.filter(|(x, y)| x.is_finite() && y.is_finite()) {
+        let (px, py) = chart.backend_coord(&(x, y));
+        for (n, (_, x0, y0)) in covered.iter_mut().zip(&corners) {
+            if (*x0..=x0 + w).contains(&px) && (*y0..=y0 + h).contains(&py) {
+                *n += 1;
+            }
+        }
+    }
+    // (the first of the least covered: min_by_key keeps the first minimum)
+    let best = (0..4).min_by_key(|&i| covered[i]).unwrap_or(0);
+    Ok(corners
+        .into_iter()
+        .nth(best)
+        .map_or(SeriesLabelPosition::LowerRight, |c| c.0))
 }
 
 /// Iso-innervation contours of LR and MR over the gaze grid (paper Fig. 5).
@@ -1200,6 +1266,93 @@ mod tests {
                 "{line:?} is not one text: {svg}"
             );
         }
+    }
+
+    /// The saccade figure's innervation panel follows the run's prescribed muscle (its
+    /// legend said "LR" whatever was prescribed) and draws the scaled firing rate only
+    /// as that muscle's run-2 line, which it is (its own line lay exactly under it).
+    #[test]
+    fn the_saccade_figure_names_the_prescribed_muscle() {
+        register_font();
+        let dir = std::env::temp_dir().join(format!("report-saccade-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let header = "t_s,h_desired_deg,h_sim_deg,h_vel_desired_deg_s,h_vel_sim_deg_s,\
+                      torsion_desired_deg,torsion_sim_deg,LR,MR,qp_activation_prescribed,fr_scaled";
+        let mut csv = format!("{header}\n");
+        for k in 0..20 {
+            let t = f64::from(k) * 1e-3;
+            let a = 0.05 + 0.02 * f64::from(k);
+            csv += &format!("{t},{k},{k},0,0,0,0,0.1,{a},{a},{a}\n");
+        }
+        let path = dir.join("trace.csv");
+        std::fs::write(&path, csv).unwrap();
+        let table = Frame::read(&path).unwrap();
+        for (prescribed, other) in [("MR", "LR"), ("LR", "MR")] {
+            let stem = format!("trace_{prescribed}");
+            let fig = saccade(&dir, &stem, "", &table, "t", "MODELLED", prescribed).unwrap();
+            let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
+            let texts: Vec<&str> = svg.lines().map(str::trim).collect();
+            for label in [
+                format!("{prescribed}, run 2 (= scaled FR)"),
+                format!("{prescribed} computed by the QP (run 1)"),
+                format!("{other}, run 2"),
+            ] {
+                assert!(
+                    texts.contains(&label.as_str()),
+                    "{label:?} not in the legend"
+                );
+            }
+            assert!(!texts.contains(&"scaled firing rate"));
+            assert!(!texts.contains(&format!("{other}, run 2 (= scaled FR)").as_str()));
+            assert!(
+                fig.caption
+                    .contains(&format!("run 2 drives {prescribed} with"))
+            );
+        }
+        // a muscle the table has no column for is named, not drawn as another
+        let e = saccade(&dir, "bad", "", &table, "t", "MODELLED", "SR").unwrap_err();
+        assert!(e.to_string().contains("SR"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The legend goes to the corner whose box covers the fewest data points: lower
+    /// right when it is free (and on a tie), otherwise the emptiest corner.
+    #[test]
+    fn the_legend_takes_the_emptiest_corner() {
+        register_font();
+        let mut svg = String::new();
+        let area = SVGBackend::with_string(&mut svg, (600, 400)).into_drawing_area();
+        let chart = ChartBuilder::on(&area)
+            .build_cartesian_2d(0.0..1.0, 0.0..1.0)
+            .unwrap();
+        let labels = ["desired", "simulated (run 2)"];
+        let grid = |keep: &dyn Fn(f64, f64) -> bool| -> Vec<(f64, f64)> {
+            (0..=50)
+                .flat_map(|i| (0..=50).map(move |j| (f64::from(i) / 50.0, f64::from(j) / 50.0)))
+                .filter(|&(x, y)| keep(x, y))
+                .collect()
+        };
+        let corner =
+            |pts: Vec<(f64, f64)>| legend_corner(&chart, &labels, pts.into_iter()).unwrap();
+        assert!(matches!(
+            corner(Vec::new()),
+            SeriesLabelPosition::LowerRight
+        ));
+        // (a NaN point is skipped, not counted anywhere)
+        assert!(matches!(
+            corner(vec![(f64::NAN, 0.0)]),
+            SeriesLabelPosition::LowerRight
+        ));
+        // data everywhere but near the upper-left corner
+        let pts = grid(&|x, y| !(x < 0.5 && y > 0.7));
+        assert!(matches!(corner(pts), SeriesLabelPosition::UpperLeft));
+        // data along the bottom only: an upper corner, the right one first
+        let pts = grid(&|_, y| y < 0.3);
+        assert!(matches!(corner(pts), SeriesLabelPosition::UpperRight));
+        // everywhere but the lower left
+        let pts = grid(&|x, y| !(x < 0.5 && y < 0.3));
+        assert!(matches!(corner(pts), SeriesLabelPosition::LowerLeft));
     }
 
     /// A stamp that fits stays one line in a strip of the one-line height, and no

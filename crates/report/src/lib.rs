@@ -561,7 +561,11 @@ impl Page {
     }
 
     fn saccade(&mut self, dir: &Path, name: &str, m: &Value, status: &str, expect: &Expectation) {
-        let fig = read_checked(&dir.join("trace.csv"), expect).and_then(|t| {
+        let prescribed = m["prescribed"]
+            .as_str()
+            .ok_or_else(|| anyhow!("metrics.json has no `prescribed` muscle"));
+        let fig = prescribed.and_then(|p| {
+            let t = read_checked(&dir.join("trace.csv"), expect)?;
             figures::saccade(
                 &self.out,
                 &format!("{name}_trace"),
@@ -569,6 +573,7 @@ impl Page {
                 &t,
                 name,
                 status,
+                p,
             )
         });
         self.figure(fig, &format!("saccade trace of `{name}`"));
