@@ -730,6 +730,10 @@ fn legend_corner<DB: DrawingBackend>(
         .map_or(SeriesLabelPosition::LowerRight, |c| c.0))
 }
 
+/// A level label of the innervation maps: its text, its centre (data coordinates) and
+/// its size \[px\].
+type LevelLabel = (String, (f64, f64), (u32, u32));
+
 /// Iso-innervation contours of LR and MR over the gaze grid (paper Fig. 5).
 pub fn maps(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure> {
     let h = table.f64s("h_deg")?;
@@ -778,9 +782,26 @@ pub fn maps(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure
                 let (x0, x1) = finite_range(xs.iter().copied(), 0.02);
                 let (y0, y1) = finite_range(ys.iter().copied(), 0.02);
                 let mut chart = panel(area, format!("{name} static activation"), (18, 10, 46), (x0..x1, y0..y1), XAxis::Real, ("horizontal gaze, abduction + [deg Fick]", "vertical gaze, elevation + [deg]"))?;
-                let label_style = (FONT, 12).into_font().color(&INK);
-                // pixel boxes of the labels drawn so far in this panel
+                let label_style = (FONT, 12)
+                    .into_font()
+                    .color(&INK)
+                    .pos(Pos::new(HPos::Center, VPos::Center));
+                // the grid points, as the labels must leave them clear; failed ones circled
+                let dot_radius = |ok: bool| if ok { 2 } else { 5 };
+                let dots: Vec<PixelBox> = ys
+                    .iter()
+                    .enumerate()
+                    .flat_map(|(j, &y)| xs.iter().enumerate().map(move |(i, &x)| (x, y, z[j][i].is_finite())))
+                    .map(|(x, y, ok)| {
+                        let (px, py) = chart.backend_coord(&(x, y));
+                        let r = dot_radius(ok);
+                        PixelBox::at(px - r, py - r, 2 * r.unsigned_abs(), 2 * r.unsigned_abs())
+                    })
+                    .collect();
+                let half = |d: u32| i32::try_from(d / 2).unwrap_or(0);
+                // pixel boxes of the labels placed so far in this panel, and the labels
                 let mut placed: Vec<PixelBox> = Vec::new();
+                let mut labels: Vec<LevelLabel> = Vec::new();
                 for level in contour::levels(z, 8) {
                     let segs = contour::contour(&xs, &ys, z, level);
                     chart
@@ -789,38 +810,50 @@ pub fn maps(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure
                                 .map(|s| PathElement::new(vec![s[0], s[1]], colour.stroke_width(2))),
                         )
                         .map_err(err)?;
-                    // label each level once: at the segment start nearest the middle of
-                    // the vertical range whose label overlaps no label drawn before (close
-                    // levels, e.g. where a muscle's activation climbs steeply, would
-                    // otherwise print over each other); a level with no free place goes
-                    // unlabelled
+                    // label each level once, centred on its line: at the segment middle
+                    // nearest the middle of the vertical range whose label overlaps no
+                    // label placed before (close levels, e.g. where a muscle's activation
+                    // climbs steeply, would otherwise print over each other) and no grid
+                    // point (labels on the dots were hard to read); a level with no free
+                    // place goes unlabelled
                     let text = format!("{level:.2}");
                     let (tw, th) = area.estimate_text_size(&text, &label_style).map_err(err)?;
                     let mid = 0.5 * (y0 + y1);
-                    let mut starts: Vec<(f64, f64)> = segs.iter().map(|s| s[0]).collect();
-                    starts.sort_by(|a, b| (a.1 - mid).abs().total_cmp(&(b.1 - mid).abs()));
-                    let free = starts.into_iter().find_map(|p| {
+                    let mut middles: Vec<(f64, f64)> = segs
+                        .iter()
+                        .map(|s| (0.5 * (s[0].0 + s[1].0), 0.5 * (s[0].1 + s[1].1)))
+                        .collect();
+                    middles.sort_by(|a, b| (a.1 - mid).abs().total_cmp(&(b.1 - mid).abs()));
+                    let free = middles.into_iter().find_map(|p| {
                         let (px, py) = chart.backend_coord(&p);
-                        let b = PixelBox::at(px, py, tw, th);
-                        placed.iter().all(|q| !q.overlaps(&b)).then_some((p, b))
+                        let b = PixelBox::at(px - half(tw), py - half(th), tw, th);
+                        placed.iter().chain(&dots).all(|q| !q.overlaps(&b)).then_some((p, b))
                     });
                     if let Some((p, b)) = free {
                         placed.push(b);
-                        chart
-                            .draw_series(std::iter::once(Text::new(text, p, label_style.clone())))
-                            .map_err(err)?;
+                        labels.push((text, p, (tw, th)));
                     }
                 }
-                // grid points; failed ones as crosses
                 chart
                     .draw_series(ys.iter().enumerate().flat_map(|(j, &y)| {
                         xs.iter().enumerate().map(move |(i, &x)| {
                             let ok = z[j][i].is_finite();
                             EmptyElement::at((x, y))
-                                + Circle::new((0, 0), if ok { 2 } else { 5 }, if ok { INK.filled() } else { VERMILLION.stroke_width(2) })
+                                + Circle::new((0, 0), dot_radius(ok), if ok { INK.filled() } else { VERMILLION.stroke_width(2) })
                         })
                     }))
                     .map_err(err)?;
+                // the labels last, each on a white patch that breaks the lines under it
+                for (text, p, (tw, th)) in labels {
+                    let (hw, hh) = (half(tw) + 2, half(th) + 1);
+                    chart
+                        .draw_series(std::iter::once(
+                            EmptyElement::at(p)
+                                + Rectangle::new([(-hw, -hh), (hw, hh)], WHITE.filled())
+                                + Text::new(text, (0, 0), label_style.clone()),
+                        ))
+                        .map_err(err)?;
+                }
             }
             Ok(())
         }
@@ -1451,7 +1484,8 @@ mod tests {
     }
 
     /// Where the iso-lines crowd (an activation that climbs steeply towards one side),
-    /// the level labels of the innervation maps still do not print over each other.
+    /// the level labels of the innervation maps still do not print over each other, nor
+    /// over a grid point (they were placed with a corner on the line, often on a dot).
     #[test]
     fn crowded_contour_labels_do_not_overlap() {
         let dir = std::env::temp_dir().join(format!("report-maps-{}", std::process::id()));
@@ -1483,8 +1517,24 @@ mod tests {
                 is_level.then_some((x, y, t))
             })
             .collect();
+        let dots: Vec<(f64, f64, f64)> = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("circle"))
+            .filter_map(|n| {
+                let at = |a: &str| n.attribute(a)?.parse::<f64>().ok();
+                Some((at("cx")?, at("cy")?, at("r")?))
+            })
+            .collect();
         std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(dots.len(), 2 * 13 * 9, "every grid point is drawn");
         assert!(labels.len() >= 8, "both panels label levels: {labels:?}");
+        // (a label's x, y is its centre: about 13 px either side, 6 px above and below)
+        for a in &labels {
+            for d in &dots {
+                let clear = (a.0 - d.0).abs() >= 13.0 + d.2 || (a.1 - d.1).abs() >= 6.0 + d.2;
+                assert!(clear, "label {a:?} covers the grid point {d:?}");
+            }
+        }
         // (12 px DejaVu digits are about 7 px wide: a 4-character label about 26 px)
         for (i, a) in labels.iter().enumerate() {
             for b in &labels[i + 1..] {
