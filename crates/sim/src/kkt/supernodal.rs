@@ -99,7 +99,11 @@
 //! for plain x86-64 took `full_step` from 61 to 196 µs and the innervation step 3.5×
 //! as long. Switching on `cfg(target_feature = "fma")` would keep that build fast, but
 //! its numbers would then differ from the v3 build's, which `.cargo/config.toml`
-//! promises they do not. Not kept for 2 %.
+//! promises they do not. Not kept for 2 %. In the same runs, unchecked indexing
+//! (`get_unchecked`, with the workspace's `unsafe_code` lint lowered for the trial) in
+//! the scatter of A and the rows-below loop of [`Block::row`] took the factorisation
+//! from 12.7–13.1 µs to 12.7–13.0 µs: the bounds checks the plan's indices keep are
+//! predicted branches, not what bounds the factorisation.
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll
