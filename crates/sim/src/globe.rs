@@ -164,7 +164,7 @@ pub fn left_jacobian_inverse(theta: &Vector3<f64>) -> Matrix3<f64> {
 /// cancel as 1/a² and 1/a⁴) \[rad\].
 const JL_SERIES_BELOW: f64 = 0.1;
 
-/// c(a) of J_l⁻¹ = I − ½[θ]× + c(a)·[θ]×², a = |θ|: (1 − (a/2)·cot(a/2))/a², and below
+/// c(a) of J_l⁻¹ = I − ½\[θ\]× + c(a)·\[θ\]×², a = |θ|: (1 − (a/2)·cot(a/2))/a², and below
 /// [`JL_SERIES_BELOW`] its series 1/12 + a²/720 + a⁴/30240 + a⁶/1209600 (from the series
 /// of s·cot s), whose first omitted term is about 2e-15 relative there, as the closed
 /// form's cancellation is about 1e-14 (8e-10 at a = 1e-3).
