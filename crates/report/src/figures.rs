@@ -1350,13 +1350,21 @@ mod tests {
     }
 
     /// The legend goes to the corner whose box covers the fewest data points: lower
-    /// right when it is free (and on a tie), otherwise the emptiest corner.
+    /// right when it is free (and on a tie), otherwise the emptiest corner (in the lower
+    /// right panel of a 2 × 2 figure, so that box and points are both in the figure's
+    /// pixels).
     #[test]
     fn the_legend_takes_the_emptiest_corner() {
         register_font();
         let mut svg = String::new();
-        let area = SVGBackend::with_string(&mut svg, (600, 400)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut svg, (1200, 800)).into_drawing_area();
+        // (a panel away from the figure's origin, with margins and label areas, as the
+        // saccade figure's are: the plotting area starts far from pixel (0, 0))
+        let area = root.split_evenly((2, 2)).swap_remove(3);
         let chart = ChartBuilder::on(&area)
+            .margin(17)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
             .build_cartesian_2d(0.0..1.0, 0.0..1.0)
             .unwrap();
         let labels = ["desired", "simulated (run 2)"];

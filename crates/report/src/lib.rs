@@ -962,10 +962,12 @@ pub fn check_run_dir(dir: &Path) -> Result<()> {
 pub fn render(run_dir: &Path) -> Result<Rendered> {
     let is_fit = matches!(held_run(run_dir)?, RunDir::Fit { .. });
     let out = run_dir.join("report");
-    let staging = run_dir.join(format!(".report-new-{}", std::process::id()));
-    // (a folder of this name was left by a killed report of the same process id)
-    let _ = std::fs::remove_dir_all(&staging);
+    // what a report killed part-way left, this process id's too (it is not running yet)
     clear_killed_reports(run_dir, &out);
+    // held until the report is in place, so that a report started meanwhile leaves this
+    // one's folders alone
+    let running = RunningReport::start(run_dir)?;
+    let staging = run_dir.join(format!("{STAGING_PREFIX}{}", std::process::id()));
     std::fs::create_dir_all(&staging)
         .map_err(|e| anyhow!("cannot create {}: {e}", staging.display()))?;
     let result = render_into(run_dir, is_fit, &staging).and_then(|page| {
@@ -973,6 +975,7 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
         Ok(page)
     });
     let _ = std::fs::remove_dir_all(&staging);
+    drop(running);
     let page = result?;
     Ok(Rendered {
         index: out.join("index.html"),
@@ -981,39 +984,134 @@ pub fn render(run_dir: &Path) -> Result<Rendered> {
     })
 }
 
-/// What a report killed part-way left in `run_dir` (its process gone): a staging folder
-/// `.report-new-<pid>` is removed, and a previous report moved aside as
-/// `.report-old-<pid>` is put back as `report` (`out`) when that is missing (the kill came
-/// between the two renames of [`replace_dir`]), removed otherwise. A leftover whose
-/// process still runs (a report of the same run in another process) is left alone, and
-/// so is every leftover where it cannot be told whether its process runs (no `/proc`).
+/// A report's staging folder: this, then its process id.
+const STAGING_PREFIX: &str = ".report-new-";
+/// A previous report moved aside by [`replace_dir`]: this, then the process id.
+const MOVED_ASIDE_PREFIX: &str = ".report-old-";
+/// The file a running report holds locked ([`RunningReport`]): this, then the process id.
+const LOCK_PREFIX: &str = ".report-lock-";
+
+/// The lock file `.report-lock-<pid>` of a running report, held with an exclusive lock
+/// (`File::lock`, flock on Unix) from before the report's staging folder exists until
+/// the report is in place. The lock ends with the process however it ends, so a killed
+/// report's folders are told from a running one's by whether its lock file can be
+/// locked ([`clear_killed_reports`]), on this host or another sharing the run directory,
+/// in whatever process namespace. Dropping it removes the file.
+struct RunningReport {
+    path: PathBuf,
+    _file: std::fs::File,
+}
+
+impl RunningReport {
+    fn start(run_dir: &Path) -> Result<RunningReport> {
+        let path = run_dir.join(format!("{LOCK_PREFIX}{}", std::process::id()));
+        let file = std::fs::File::create(&path)
+            .and_then(|f| f.lock().map(|()| f))
+            .map_err(|e| anyhow!("cannot create and lock {}: {e}", path.display()))?;
+        Ok(RunningReport { path, _file: file })
+    }
+}
+
+impl Drop for RunningReport {
+    fn drop(&mut self) {
+        // (removed while still locked; the lock ends when the file closes after this)
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// Which of a report's leftovers a name is, and its process id: `.report-new-<pid>`,
+/// `.report-old-<pid>` or `.report-lock-<pid>` with the id written as `render` writes it
+/// (digits only, no sign or leading zero); `None` for any other name.
+fn leftover(name: &str) -> Option<(Leftover, u32)> {
+    let (kind, id) = [
+        (Leftover::Staging, STAGING_PREFIX),
+        (Leftover::MovedAside, MOVED_ASIDE_PREFIX),
+        (Leftover::Lock, LOCK_PREFIX),
+    ]
+    .into_iter()
+    .find_map(|(kind, prefix)| Some((kind, name.strip_prefix(prefix)?)))?;
+    let pid: u32 = id.parse().ok()?;
+    (pid.to_string() == id).then_some((kind, pid))
+}
+
+/// The three kinds of file a report leaves while it runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum Leftover {
+    Staging,
+    MovedAside,
+    Lock,
+}
+
+/// What reports killed part-way left in `run_dir`: a staging folder `.report-new-<pid>`
+/// and a lock file `.report-lock-<pid>` are removed; a previous report moved aside as
+/// `.report-old-<pid>` is put back as `report` (`out`) when that is missing (the kill
+/// came between the two renames of [`replace_dir`]; of several, the newest by
+/// modification time) and removed otherwise.
+///
+/// A process id's leftovers count as a killed report's when its lock file can be locked
+/// ([`RunningReport`]); without a lock file (a report of before 2026-12-24, which made
+/// none), when `/proc` says the process is gone, and never where there is no `/proc`.
+/// This process's own id counts as killed: `render` calls this before it makes anything.
+/// Only the names a report makes are touched, and a staging name only when it is a
+/// folder, a lock name only when it is a file.
 fn clear_killed_reports(run_dir: &Path, out: &Path) {
     let Ok(entries) = std::fs::read_dir(run_dir) else {
         return;
     };
     let own = std::process::id();
-    let mut leftovers: Vec<(bool, PathBuf)> = entries
+    let mut found: Vec<(u32, Leftover, PathBuf)> = entries
         .filter_map(|e| {
             let path = e.ok()?.path();
-            let name = path.file_name()?.to_str()?;
-            let (old, pid) = match name.strip_prefix(".report-new-") {
-                Some(pid) => (false, pid),
-                None => (true, name.strip_prefix(".report-old-")?),
-            };
-            let pid: u32 = pid.parse().ok()?;
-            (pid != own && process_gone(pid)).then_some((old, path))
+            let (kind, pid) = leftover(path.file_name()?.to_str()?)?;
+            Some((pid, kind, path))
         })
         .collect();
-    // (sorted, so that which of several moved-aside reports is put back does not depend
-    // on the directory's order)
-    leftovers.sort();
-    for (old, path) in leftovers {
-        if old && !out.exists() && std::fs::rename(&path, out).is_ok() {
+    found.sort();
+    let mut killed: Vec<u32> = found.iter().map(|f| f.0).collect();
+    killed.dedup();
+    killed.retain(|&pid| pid == own || report_killed(run_dir, pid));
+    let meta = |p: &Path| std::fs::symlink_metadata(p).ok();
+    let mut moved_aside = Vec::new();
+    for (pid, kind, path) in found {
+        if !killed.contains(&pid) {
             continue;
         }
-        if std::fs::remove_dir_all(&path).is_err() {
+        match kind {
+            Leftover::Staging if meta(&path).is_some_and(|m| m.is_dir()) => {
+                let _ = std::fs::remove_dir_all(&path);
+            }
+            Leftover::Lock if meta(&path).is_some_and(|m| m.is_file()) => {
+                let _ = std::fs::remove_file(&path);
+            }
+            Leftover::MovedAside => moved_aside.push(path),
+            _ => {}
+        }
+    }
+    // the newest first (one whose time cannot be read last)
+    moved_aside.sort_by_key(|p| std::cmp::Reverse(meta(p).and_then(|m| m.modified().ok())));
+    let mut restore = meta(out).is_none();
+    for path in moved_aside {
+        if restore && std::fs::rename(&path, out).is_ok() {
+            restore = false;
+            continue;
+        }
+        // (a previous report that was a file, or a link, is removed as a file)
+        if meta(&path).is_some_and(|m| m.is_dir()) {
+            let _ = std::fs::remove_dir_all(&path);
+        } else {
             let _ = std::fs::remove_file(&path);
         }
+    }
+}
+
+/// Whether the report of process `pid` in `run_dir` was killed: its lock file can be
+/// locked, or, where it has none, `/proc` says the process is gone ([`process_gone`]).
+fn report_killed(run_dir: &Path, pid: u32) -> bool {
+    match std::fs::File::open(run_dir.join(format!("{LOCK_PREFIX}{pid}"))) {
+        // (the lock taken here ends when the file closes at the end of this arm)
+        Ok(file) => file.try_lock().is_ok(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => process_gone(pid),
+        Err(_) => false,
     }
 }
 
@@ -1027,7 +1125,7 @@ fn process_gone(pid: u32) -> bool {
 /// Moves the complete folder `new` to `target`, replacing what was there (a previous
 /// report is moved aside first and removed after; if the move fails it is put back).
 fn replace_dir(new: &Path, target: &Path) -> Result<()> {
-    let old = target.with_file_name(format!(".report-old-{}", std::process::id()));
+    let old = target.with_file_name(format!("{MOVED_ASIDE_PREFIX}{}", std::process::id()));
     let had_old = target.exists();
     if had_old {
         let _ = std::fs::remove_dir_all(&old);
@@ -1334,41 +1432,106 @@ mod tests {
 
     use super::*;
 
-    /// A killed report's staging folder is removed and the report it had moved aside is
-    /// put back; a live process's leftovers, our own name and other files are kept.
+    /// A killed report's staging folder and lock file are removed and the newest report
+    /// it had moved aside is put back; a running report's leftovers (its lock file held,
+    /// or without one a live process), names a report does not make, a staging name that
+    /// is a file, and other files are kept.
     #[test]
     fn a_killed_reports_leftovers_are_cleared() {
         if !Path::new("/proc/self").exists() {
-            return; // (no /proc: leftovers are kept, which the function's doc says)
+            return; // (no /proc: lock-less leftovers are kept, which the doc says)
         }
         let dir = std::env::temp_dir().join(format!("report-leftovers-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        // (pid_max is at most 2^22 on Linux, so 999999999 never runs; 1 always does)
-        let gone = dir.join(".report-new-999999999");
-        let aside = dir.join(".report-old-999999998");
-        let live = dir.join(".report-new-1");
-        let other = dir.join(".report-notes");
-        for d in [&gone, &aside, &live, &other] {
-            std::fs::create_dir_all(d).unwrap();
-        }
-        std::fs::write(aside.join("index.html"), "previous").unwrap();
+        std::fs::create_dir_all(&dir).unwrap();
+        let mk = |name: &str| {
+            let p = dir.join(name);
+            std::fs::create_dir_all(&p).unwrap();
+            p
+        };
+        let file = |name: &str| {
+            let p = dir.join(name);
+            std::fs::write(&p, "x").unwrap();
+            p
+        };
+        // (pid_max is at most 2^22 on Linux, so these ids never run; 1 always does)
+        // lock-less, by /proc: gone and live
+        let gone = mk(".report-new-999999999");
+        let live = mk(".report-new-1");
+        // with a lock file: held (running, whatever /proc says) and free (killed)
+        let held = mk(".report-new-999999997");
+        let held_lock = file(".report-lock-999999997");
+        let lock = std::fs::File::open(&held_lock).unwrap();
+        lock.lock().unwrap();
+        let freed = mk(".report-new-999999996");
+        let freed_lock = file(".report-lock-999999996");
+        // names a report does not make, and a staging name that is a file
+        let padded = file(".report-new-0999999999");
+        let signed = mk(".report-old-+999999995");
+        let not_a_folder = file(".report-new-999999994");
+        let other = mk(".report-notes");
+        // two reports moved aside by killed reports: the newer one is put back
+        let older = mk(".report-old-999999990");
+        std::fs::write(older.join("index.html"), "older").unwrap();
+        let newer = mk(".report-old-999999991");
+        std::fs::write(newer.join("index.html"), "newer").unwrap();
+        let past = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+        std::fs::File::open(&older)
+            .unwrap()
+            .set_modified(past)
+            .unwrap();
         let out = dir.join("report");
         clear_killed_reports(&dir, &out);
-        assert!(!gone.exists() && !aside.exists());
+        for p in [&gone, &freed, &freed_lock, &older, &newer] {
+            assert!(!p.exists(), "{} was left", p.display());
+        }
+        for p in [
+            &live,
+            &held,
+            &held_lock,
+            &padded,
+            &signed,
+            &not_a_folder,
+            &other,
+        ] {
+            assert!(p.exists(), "{} was removed", p.display());
+        }
         assert_eq!(
             std::fs::read_to_string(out.join("index.html")).unwrap(),
-            "previous"
+            "newer"
         );
-        assert!(live.exists() && other.exists());
-        // with a report in place, a moved-aside one is removed, not put back
-        std::fs::create_dir_all(&aside).unwrap();
+        drop(lock);
+        // with a report in place, a moved-aside one is removed, not put back; this
+        // process's own id counts as killed (a report calls this before it makes anything)
+        let own = mk(&format!(".report-old-{}", std::process::id()));
         std::fs::write(out.join("index.html"), "current").unwrap();
         clear_killed_reports(&dir, &out);
-        assert!(!aside.exists());
+        assert!(!own.exists() && !held.exists() && !held_lock.exists());
         assert_eq!(
             std::fs::read_to_string(out.join("index.html")).unwrap(),
             "current"
         );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A running report holds its lock file, so that another report leaves its folders
+    /// alone, and removes it when it ends.
+    #[test]
+    fn a_running_report_holds_its_lock_file() {
+        let dir = std::env::temp_dir().join(format!("report-lock-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let running = RunningReport::start(&dir).unwrap();
+        let path = dir.join(format!(".report-lock-{}", std::process::id()));
+        assert!(path.is_file());
+        let other = std::fs::File::open(&path).unwrap();
+        assert!(matches!(
+            other.try_lock(),
+            Err(std::fs::TryLockError::WouldBlock)
+        ));
+        assert!(!report_killed(&dir, std::process::id()));
+        drop(running);
+        assert!(!path.exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -249,14 +249,16 @@ impl StretchTable {
                 );
                 return Err(row_error(path, i, Some("sd"), m));
             }
-            // the ratios are relative to frame 1, so its band holds 1 (as the import of
-            // digitised curves requires); its mean is then compared with nothing: the
-            // simulated ratio there is 1 by construction
-            // (with a rounding slack: 1.03 ± 0.03 reaches 1)
-            if r.frame == 1 && (r.mean - 1.0).abs() > r.sd + 1e-12 {
+            // the ratios are relative to frame 1, so they are 1 there by definition: a
+            // mean more than 2 sd from 1 is another reference or a mistyped row. (2 sd,
+            // not 1: the import of digitised curves requires 1 inside the band
+            // [lower, upper] with its mean, and stores sd = (upper − lower)/2, so what it
+            // accepts is within 2 sd; a hand-digitised mean need not be centred in its
+            // band. With a rounding slack: 1.06 ± 0.03 reaches 1.)
+            if r.frame == 1 && (r.mean - 1.0).abs() > 2.0 * r.sd + 1e-12 {
                 let m = format!(
-                    "frame 1 is the reference of the stretch ratios, so its band \
-                     mean ± sd must hold 1; got {:?} ± {:?}",
+                    "frame 1 is the reference of the stretch ratios (1 there by definition), \
+                     so its mean must lie within 2 sd of 1; got {:?} ± {:?}",
                     r.mean, r.sd
                 );
                 return Err(row_error(path, i, Some("mean"), m));
@@ -295,7 +297,7 @@ impl StretchTable {
     /// [`SimError::Table`] naming the file and the header (a missing or unexpected
     /// column), or the row and column of a bad cell: unknown muscle, segment or status, a
     /// non-number or NaN, negative `t_s`, `mean` or `sd` out of range, frame 0, a frame 1
-    /// whose band mean ± sd does not hold 1 (the ratios are relative to it), a duplicate
+    /// whose mean is more than 2 sd from 1 (the ratios are relative to it), a duplicate
     /// (muscle, segment, frame), a status different from row 1's, or no rows at all.
     pub fn parse(path: &Path, text: &str) -> Result<Self> {
         let t = Table::parse(path, text, &Self::COLUMNS, &[])?;
@@ -1155,18 +1157,18 @@ mod tests {
                 &["row 2, column `status`", "one status"],
             ),
             ("", &["header", "no data rows"]),
-            // the reference frame's band must hold 1 (a band just reaching it passes)
+            // the reference frame's mean must lie within 2 sd of 1 (just within passes)
             (
-                "LR,middle,1,0,1.05,0.03,MODELLED\n",
+                "LR,middle,1,0,1.07,0.03,MODELLED\n",
                 &[
                     "row 1, column `mean`",
                     "frame 1 is the reference",
-                    "1.05 ± 0.03",
+                    "1.07 ± 0.03",
                 ],
             ),
         ];
         assert!(
-            parse("LR,middle,1,0,1.03,0.03,MODELLED\nMR,middle,1,0,0.97,0.03,MODELLED\n").is_ok()
+            parse("LR,middle,1,0,1.06,0.03,MODELLED\nMR,middle,1,0,0.94,0.03,MODELLED\n").is_ok()
         );
         for (body, needles) in cases {
             let e = parse(body).unwrap_err().to_string();
@@ -1316,6 +1318,32 @@ mod tests {
             e.contains("_mean.csv") && e.contains("frame 3") && e.contains("outside"),
             "{e}"
         );
+    }
+
+    /// A digitised mean off the middle of its band at frame 1, with 1 inside the band,
+    /// is imported, and the table it becomes passes the table's own frame-1 rule (it was
+    /// refused when that rule asked for 1 within mean ± sd).
+    #[test]
+    fn import_keeps_an_off_centre_reference_frame() {
+        let dir = TempDir::new("off-centre");
+        write_wpd_set(&dir, 1.0, false);
+        let curve = |off: f64| -> String {
+            (0..=20)
+                .map(|i| {
+                    let x = (-0.01 + 0.05 * f64::from(i)).min(0.99);
+                    format!("{x},{}\n", 1.0 + 0.2 * x + off)
+                })
+                .collect()
+        };
+        dir.write("LR_middle_mean.csv", &curve(0.025));
+        dir.write("LR_middle_upper.csv", &curve(0.03));
+        dir.write("LR_middle_lower.csv", &curve(-0.005));
+        let mp = dir.write("manifest.toml", &manifest("s", None, None));
+        let t = import_digitised(&mp).unwrap();
+        let r = t.get(HorizontalRectus::Lr, Segment::Middle, 1).unwrap();
+        assert_abs_diff_eq!(r.mean, 1.025, epsilon = 1e-12);
+        assert_abs_diff_eq!(r.sd, 0.0175, epsilon = 1e-12);
+        assert!(r.mean - r.sd > 1.0, "the case the 1-sd rule refused");
     }
 
     #[test]
