@@ -148,6 +148,11 @@ pub fn step_driven(
     }
 
     // assemble_forces: strand passive and active forces, passive stiffness, tissue torque
+    // (measured and not kept, 2026-12-24: the strands' forces on the rayon pool, two
+    // threads, 9 + 8 strands; the same numbers, but the innervation step took 58.8–60.9
+    // µs against 58.8–60.2 µs in alternating runs of the probe loop: waking the pool's
+    // sleeping worker for about 7 µs of work each step costs what it saves. A second
+    // core would need a worker that spins between steps)
     let t0 = Instant::now();
     for (s, info) in model.strands.iter().enumerate() {
         let range = info.ctrl_offset..info.ctrl_offset + info.strand.n_ctrl();
