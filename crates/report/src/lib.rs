@@ -962,12 +962,15 @@ pub fn check_run_dir(dir: &Path) -> Result<()> {
 pub fn render(run_dir: &Path) -> Result<Rendered> {
     let is_fit = matches!(held_run(run_dir)?, RunDir::Fit { .. });
     let out = run_dir.join("report");
-    // what a report killed part-way left, this process id's too (it is not running yet)
+    // what reports killed part-way left
     clear_killed_reports(run_dir, &out);
     // held until the report is in place, so that a report started meanwhile leaves this
     // one's folders alone
     let running = RunningReport::start(run_dir)?;
     let staging = run_dir.join(format!("{STAGING_PREFIX}{}", std::process::id()));
+    // (with the lock held, a folder of this name can only be a killed report's of the
+    // same process id, e.g. one of before the lock files)
+    let _ = std::fs::remove_dir_all(&staging);
     std::fs::create_dir_all(&staging)
         .map_err(|e| anyhow!("cannot create {}: {e}", staging.display()))?;
     let result = render_into(run_dir, is_fit, &staging).and_then(|page| {
@@ -1049,16 +1052,12 @@ enum Leftover {
 /// modification time) and removed otherwise.
 ///
 /// A process id's leftovers count as a killed report's when its lock file can be locked
-/// ([`RunningReport`]); without a lock file (a report of before 2026-12-24, which made
-/// none), when `/proc` says the process is gone, and never where there is no `/proc`.
-/// This process's own id counts as killed: `render` calls this before it makes anything.
-/// Only the names a report makes are touched, and a staging name only when it is a
-/// folder, a lock name only when it is a file.
+/// ([`RunningReport`], [`report_killed`]). Only the names a report makes are touched,
+/// and a staging name only when it is a folder, a lock name only when it is a file.
 fn clear_killed_reports(run_dir: &Path, out: &Path) {
     let Ok(entries) = std::fs::read_dir(run_dir) else {
         return;
     };
-    let own = std::process::id();
     let mut found: Vec<(u32, Leftover, PathBuf)> = entries
         .filter_map(|e| {
             let path = e.ok()?.path();
@@ -1069,7 +1068,7 @@ fn clear_killed_reports(run_dir: &Path, out: &Path) {
     found.sort();
     let mut killed: Vec<u32> = found.iter().map(|f| f.0).collect();
     killed.dedup();
-    killed.retain(|&pid| pid == own || report_killed(run_dir, pid));
+    killed.retain(|&pid| report_killed(run_dir, pid));
     let meta = |p: &Path| std::fs::symlink_metadata(p).ok();
     let mut moved_aside = Vec::new();
     for (pid, kind, path) in found {
@@ -1105,12 +1104,21 @@ fn clear_killed_reports(run_dir: &Path, out: &Path) {
 }
 
 /// Whether the report of process `pid` in `run_dir` was killed: its lock file can be
-/// locked, or, where it has none, `/proc` says the process is gone ([`process_gone`]).
+/// locked. Without a lock file (left by a report of before 2026-12-24, which made none,
+/// or by one killed before it made its lock): when `pid` is this process's own (which
+/// runs no report yet when `render` calls this) or `/proc` says the process is gone
+/// ([`process_gone`]); never where there is no `/proc`.
+///
+/// (Two reports of the same process id at once, possible only across hosts or process
+/// namespaces, take turns on the lock file; a third report that looks in while the
+/// second waits on the first's removed file sees no lock for that id.)
 fn report_killed(run_dir: &Path, pid: u32) -> bool {
     match std::fs::File::open(run_dir.join(format!("{LOCK_PREFIX}{pid}"))) {
         // (the lock taken here ends when the file closes at the end of this arm)
         Ok(file) => file.try_lock().is_ok(),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => process_gone(pid),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            pid == std::process::id() || process_gone(pid)
+        }
         Err(_) => false,
     }
 }
@@ -1530,8 +1538,17 @@ mod tests {
             Err(std::fs::TryLockError::WouldBlock)
         ));
         assert!(!report_killed(&dir, std::process::id()));
+        // a staging folder of a held lock's id is left alone, even this process's id (a
+        // report of the same id elsewhere: another host or process namespace)
+        let staging = dir.join(format!(".report-new-{}", std::process::id()));
+        std::fs::create_dir_all(&staging).unwrap();
+        clear_killed_reports(&dir, &dir.join("report"));
+        assert!(staging.is_dir());
         drop(running);
         assert!(!path.exists());
+        // without the lock file, this process's own id runs no report yet
+        clear_killed_reports(&dir, &dir.join("report"));
+        assert!(!staging.exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
