@@ -267,18 +267,31 @@ fn finite_range_at_least(
     }
 }
 
+/// Labelled ticks plotters puts on a linear axis unless told otherwise (0.3.7's
+/// `MeshStyle` defaults `n_x_labels` and `n_y_labels`).
+const AXIS_LABELS: usize = 11;
+
 /// The label of a tick on a linear axis over `lo..hi`, as [`tick_label`] writes it, with
-/// the decimals of the smallest step plotters may choose: 1, 2 or 5 × 10^k, at least a
-/// tenth of the span (it puts at most 11 labelled ticks on an axis), so that the labels
-/// of one axis share their decimals and no two print alike.
+/// the decimals of the step between the ticks plotters draws there (its key points for
+/// [`AXIS_LABELS`]: 1, 2 or 5 × 10^k), so that the labels of one axis share their
+/// decimals and no two print alike.
+///
+/// (The step was guessed as the smallest at least a tenth of the span, span/11. But
+/// plotters takes the smallest whose ticks *aligned inside* the range number at most 11,
+/// which can be finer: over −2.75…2.79 it took 0.5 where the guess gave 1, and the fit's
+/// residual axis read 2, 2, 2, 1, 0, 0, −0, −1, −2, −2, −2.)
 fn axis_label(v: f64, (lo, hi): (f64, f64)) -> String {
     let span = hi - lo;
     if !(span.is_finite() && span > 0.0) {
         return format!("{v}");
     }
-    // (a little below a tenth: the ticks are aligned inside the range, which can fit
-    // 11 of a step just under it)
-    tick_label(v, nice_step(span / 11.0).1)
+    let ticks = RangedCoordf64::from(lo..hi).key_points(AXIS_LABELS);
+    let step = match ticks.as_slice() {
+        [a, b, ..] if b > a => b - a,
+        _ => span,
+    };
+    // (just below the step, so that rounding in the ticks cannot take it to the next)
+    tick_label(v, nice_step(step * (1.0 - 1e-9)).1)
 }
 
 /// The smallest step of 1, 2 or 5 × 10^k that is at least `least` (> 0, finite), with
@@ -409,7 +422,18 @@ fn tick_label(v: f64, k: i32) -> String {
         let decimals = e.saturating_sub(k).clamp(1, 15) as usize;
         format!("{v:.decimals$e}")
     } else {
-        format!("{v:.*}", k.saturating_neg().clamp(0, 17) as usize)
+        let decimals = k.saturating_neg().clamp(0, 17) as usize;
+        let text = format!("{v:.decimals$}");
+        // (a tick that rounds to zero is 0, not −0)
+        if text
+            .trim_start_matches('-')
+            .chars()
+            .all(|c| c == '0' || c == '.')
+        {
+            format!("{:.decimals$}", 0.0)
+        } else {
+            text
+        }
     }
 }
 
@@ -1628,6 +1652,42 @@ mod tests {
         assert_eq!(axis_label(0.15, (0.0, 0.3)), "0.15");
         assert_eq!(axis_label(1.05, (0.97, 1.36)), "1.05");
         assert_eq!(axis_label(20.0, (-25.0, 25.0)), "20");
+        // the fit's residual axis: plotters ticks it every 0.5 (it read 2, 2, 2, 1, 0, …)
+        assert_eq!(axis_label(2.5, (-2.752, 2.794)), "2.5");
+        assert_eq!(axis_label(-0.5, (-2.752, 2.794)), "-0.5");
+        assert_eq!(tick_label(-0.04, 0), "0");
+    }
+
+    /// On any linear axis, the labels of the ticks plotters draws are all different and
+    /// none is a negative zero, whatever the range's span and offset.
+    #[test]
+    fn linear_axis_labels_are_distinct() {
+        let mut checked = 0;
+        for e in -4..=6 {
+            for m in [1.0, 1.3, 1.9, 2.2, 2.9, 3.7, 4.4, 5.1, 5.6, 6.3, 7.9, 9.4] {
+                let span = m * 10f64.powi(e);
+                for f in [-0.77, -0.5, -0.31, 0.0, 0.13, 0.5, 0.91, 3.3] {
+                    let lo = f * span;
+                    let hi = lo + span;
+                    let ticks = RangedCoordf64::from(lo..hi).key_points(AXIS_LABELS);
+                    let labels: Vec<String> =
+                        ticks.iter().map(|&t| axis_label(t, (lo, hi))).collect();
+                    let mut distinct = labels.clone();
+                    distinct.sort();
+                    distinct.dedup();
+                    assert_eq!(distinct.len(), labels.len(), "{lo}..{hi}: {labels:?}");
+                    for l in &labels {
+                        let zero = l
+                            .trim_start_matches('-')
+                            .chars()
+                            .all(|c| c == '0' || c == '.');
+                        assert!(!(zero && l.starts_with('-')), "{lo}..{hi}: {labels:?}");
+                    }
+                    checked += 1;
+                }
+            }
+        }
+        assert_eq!(checked, 11 * 12 * 8);
     }
 
     /// A parameter the fit leaves at zero gets a range a thousandth of its bounds wide
