@@ -564,12 +564,27 @@ pub fn pursuit(dir: &Path, stem: &str, stamp: &str, table: &Frame, status: &str)
                         PathElement::new(vec![(x, y), (x + 16, y)], BLUE.stroke_width(3))
                     });
                 if k == 0 {
+                    // (the legend where it hides least of the simulated line and the band)
+                    let series = |y: &dyn Fn(usize) -> f64| -> Vec<(f64, f64)> {
+                        densified(&rows.iter().map(|&i| (t[i], y(i))).collect::<Vec<_>>())
+                    };
+                    let points = [
+                        series(&|i| sim[i]),
+                        series(&|i| mean[i]),
+                        series(&|i| mean[i] + sd[i]),
+                        series(&|i| mean[i] - sd[i]),
+                    ];
+                    let corner = legend_corner(
+                        &chart,
+                        &[band_label.as_str(), "simulated"],
+                        points.iter().flatten().copied(),
+                    )?;
                     chart
                         .configure_series_labels()
                         .background_style(WHITE.mix(0.85))
                         .border_style(INK)
-                        .label_font((FONT, 12))
-                        .position(SeriesLabelPosition::UpperLeft)
+                        .label_font((FONT, LEGEND_FONT_PX))
+                        .position(corner)
                         .draw()
                         .map_err(err)?;
                 }
@@ -703,6 +718,22 @@ pub fn saccade(
     )
 }
 
+/// The points of the polyline through `points` with each segment cut in eight, for
+/// [`legend_corner`] to see a line between samples that lie far apart (a pursuit's 15
+/// frames, a fit's iterations).
+fn densified(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(8 * points.len());
+    for w in points.windows(2) {
+        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
+        out.extend((0..8).map(|i| {
+            let f = f64::from(i) / 8.0;
+            (x0 + f * (x1 - x0), y0 + f * (y1 - y0))
+        }));
+    }
+    out.extend(points.last().copied());
+    out
+}
+
 /// Font size of the legends \[px\].
 const LEGEND_FONT_PX: u32 = 12;
 
@@ -714,8 +745,8 @@ const LEGEND_FONT_PX: u32 = 12;
 /// The legend's box is computed as plotters lays it out (`SeriesLabelStyle::draw`, 0.3:
 /// the labels' text, a 30 px swatch column and a 10 px margin all round, 5 px from the
 /// plotting area's edges), in [`LEGEND_FONT_PX`] of [`FONT`].
-fn legend_corner<DB: DrawingBackend>(
-    chart: &ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+fn legend_corner<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>>(
+    chart: &ChartContext<'_, DB, CT>,
     labels: &[&str],
     points: impl Iterator<Item = (f64, f64)>,
 ) -> Result<SeriesLabelPosition> {
@@ -739,7 +770,7 @@ fn legend_corner<DB: DrawingBackend>(
     ];
     let mut covered = [0usize; 4];
     for (x, y) in points.filter(|(x, y)| x.is_finite() && y.is_finite()) {
-        let (px, py) = chart.backend_coord(&(x, y));
+        let (px, py) = chart.plotting_area().map_coordinate(&(x, y));
         for (n, (_, x0, y0)) in covered.iter_mut().zip(&corners) {
             if (*x0..=x0 + w).contains(&px) && (*y0..=y0 + h).contains(&py) {
                 *n += 1;
@@ -990,12 +1021,18 @@ pub fn fit_cost(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Fi
                 .axis_desc_style((FONT, 13))
                 .draw()
                 .map_err(err)?;
+            let mut labels: Vec<String> = Vec::new();
+            let mut points: Vec<(f64, f64)> = Vec::new();
             for (k, s) in starts.iter().enumerate() {
                 let colour = palette[k % palette.len()];
                 // (an empty cost, no finite best yet, is not drawn)
                 let rows: Vec<usize> = (0..it.len())
                     .filter(|&i| start[i] == *s && cost[i].is_finite() && cost[i] > 0.0)
                     .collect();
+                labels.push(format!("start {s}"));
+                points.extend(densified(
+                    &rows.iter().map(|&i| (it[i], cost[i])).collect::<Vec<_>>(),
+                ));
                 chart
                     .draw_series(LineSeries::new(
                         rows.iter().map(|&i| (it[i], cost[i])),
@@ -1021,11 +1058,14 @@ pub fn fit_cost(dir: &Path, stem: &str, stamp: &str, trace: &Frame) -> Result<Fi
                     }))
                     .map_err(err)?;
             }
+            let labels: Vec<&str> = labels.iter().map(String::as_str).collect();
+            let corner = legend_corner(&chart, &labels, points.into_iter())?;
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.85))
                 .border_style(INK)
-                .label_font((FONT, 12))
+                .label_font((FONT, LEGEND_FONT_PX))
+                .position(corner)
                 .draw()
                 .map_err(err)?;
             Ok(())
@@ -1181,11 +1221,15 @@ pub fn fit_residuals(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Resu
                     .label(p.clone())
                     .legend(move |(x, y)| Circle::new((x + 8, y), 4, c.filled()));
             }
+            let labels: Vec<&str> = parts.iter().map(String::as_str).collect();
+            let points = idx.iter().copied().zip(r.iter().copied());
+            let corner = legend_corner(&chart, &labels, points)?;
             chart
                 .configure_series_labels()
                 .background_style(WHITE.mix(0.85))
                 .border_style(INK)
-                .label_font((FONT, 12))
+                .label_font((FONT, LEGEND_FONT_PX))
+                .position(corner)
                 .draw()
                 .map_err(err)?;
             Ok(())
@@ -1418,6 +1462,17 @@ mod tests {
         // everywhere but the lower left
         let pts = grid(&|x, y| !(x < 0.5 && y < 0.3));
         assert!(matches!(corner(pts), SeriesLabelPosition::LowerLeft));
+        // a line across the lower right whose two samples lie outside the box: seen
+        // once it is densified
+        let line = [(0.5, 0.05), (1.0, 0.05)];
+        assert!(matches!(
+            corner(line.to_vec()),
+            SeriesLabelPosition::LowerRight
+        ));
+        assert!(matches!(
+            corner(densified(&line)),
+            SeriesLabelPosition::UpperRight
+        ));
     }
 
     /// A stamp that fits stays one line in a strip of the one-line height, and no
