@@ -282,7 +282,12 @@ const AXIS_LABELS: usize = 11;
 /// residual axis read 2, 2, 2, 1, 0, 0, −0, −1, −2, −2, −2.)
 fn axis_label(v: f64, (lo, hi): (f64, f64)) -> String {
     let span = hi - lo;
-    if !(span.is_finite() && span > 0.0) {
+    if span.is_infinite() {
+        // (a span beyond f64, e.g. −1.7e308…1.7e308: Rust's shortest form, in exponent
+        // form, not all 309 digits)
+        return format!("{v:e}");
+    }
+    if span.is_nan() || span <= 0.0 {
         return format!("{v}");
     }
     let ticks = RangedCoordf64::from(lo..hi).key_points(AXIS_LABELS);
@@ -1711,6 +1716,7 @@ mod tests {
         assert_eq!(axis_label(2.5, (-2.752, 2.794)), "2.5");
         assert_eq!(axis_label(-0.5, (-2.752, 2.794)), "-0.5");
         assert_eq!(tick_label(-0.04, 0), "0");
+        assert_eq!(axis_label(-1.7e308, (-1.7e308, 1.7e308)), "-1.7e308");
     }
 
     /// On any linear axis, the labels of the ticks plotters draws are all different and
