@@ -33,11 +33,12 @@ fn run_experiment(name: &str, out: &Path, grid: Option<(Vec<f64>, Vec<f64>)>) {
 }
 
 fn report(dir: &Path) -> (bool, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_report"))
-        .arg(dir)
-        .current_dir(root())
-        .output()
-        .unwrap();
+    outcome(Command::new(env!("CARGO_BIN_EXE_report")).arg(dir))
+}
+
+/// Runs `cmd` from the workspace root: whether it succeeded, and its stdout then stderr.
+fn outcome(cmd: &mut Command) -> (bool, String) {
+    let out = cmd.current_dir(root()).output().unwrap();
     (
         out.status.success(),
         String::from_utf8_lossy(&out.stdout).into_owned() + &String::from_utf8_lossy(&out.stderr),
@@ -321,22 +322,12 @@ fn damaged_tables_and_empty_comparisons_are_said() {
     let sop = dir.join("sop");
     run_experiment("sop.toml", &sop, Some((vec![-10.0, 10.0], vec![-10.0])));
     let compare = |tolerance: &str| {
-        let out = Command::new(env!("CARGO_BIN_EXE_report"))
-            .arg(&sop)
-            .args([
-                "--compare-with",
-                maps.to_str().unwrap(),
-                "--tolerance",
-                tolerance,
-            ])
-            .current_dir(root())
-            .output()
-            .unwrap();
-        (
-            out.status.success(),
-            String::from_utf8_lossy(&out.stdout).into_owned()
-                + &String::from_utf8_lossy(&out.stderr),
-        )
+        outcome(Command::new(env!("CARGO_BIN_EXE_report")).arg(&sop).args([
+            "--compare-with",
+            maps.to_str().unwrap(),
+            "--tolerance",
+            tolerance,
+        ]))
     };
     // (another kind of run: not compared, though both might share a score's name)
     let (ok, log) = compare("0.05");
@@ -844,17 +835,14 @@ fn cut_tables_are_refused_naming_what_is_missing() {
         if prev.ends_with("empty") {
             std::fs::create_dir_all(&prev).unwrap();
         }
-        let out = Command::new(env!("CARGO_BIN_EXE_report"))
-            .arg(&maps)
-            .arg("--compare-with")
-            .arg(&prev)
-            .current_dir(root())
-            .output()
-            .unwrap();
-        let log = String::from_utf8_lossy(&out.stdout).into_owned()
-            + &String::from_utf8_lossy(&out.stderr);
+        let (ok, log) = outcome(
+            Command::new(env!("CARGO_BIN_EXE_report"))
+                .arg(&maps)
+                .arg("--compare-with")
+                .arg(&prev),
+        );
         assert!(
-            !out.status.success() && log.contains("--compare-with") && log.contains(needle),
+            !ok && log.contains("--compare-with") && log.contains(needle),
             "{log}"
         );
         assert!(!log.contains("nothing compared"), "{log}");
@@ -955,20 +943,14 @@ fn a_report_that_cannot_be_written_leaves_the_previous_one() {
     // exec, so the write fails with EFBIG instead of killing the process)
     let blocks = size / 1024 - 1;
     let limited = || {
-        let out = Command::new("bash")
-            .arg("-c")
-            .arg(format!(
-                "trap '' XFSZ; ulimit -f {blocks}; exec \"$0\" \"$@\""
-            ))
-            .arg(env!("CARGO_BIN_EXE_report"))
-            .arg(&fit)
-            .current_dir(root())
-            .output()
-            .unwrap();
-        (
-            out.status.success(),
-            String::from_utf8_lossy(&out.stdout).into_owned()
-                + &String::from_utf8_lossy(&out.stderr),
+        outcome(
+            Command::new("bash")
+                .arg("-c")
+                .arg(format!(
+                    "trap '' XFSZ; ulimit -f {blocks}; exec \"$0\" \"$@\""
+                ))
+                .arg(env!("CARGO_BIN_EXE_report"))
+                .arg(&fit),
         )
     };
     let leftovers = || -> Vec<String> {
