@@ -783,11 +783,11 @@ fn legend_corner<DB: DrawingBackend, CT: CoordTranslate<From = (f64, f64)>>(
         }
     }
     // (the first of the least covered: min_by_key keeps the first minimum)
-    let best = (0..4).min_by_key(|&i| covered[i]).unwrap_or(0);
     Ok(corners
         .into_iter()
-        .nth(best)
-        .map_or(SeriesLabelPosition::LowerRight, |c| c.0))
+        .zip(covered)
+        .min_by_key(|(_, n)| *n)
+        .map_or(SeriesLabelPosition::LowerRight, |(c, _)| c.0))
 }
 
 /// A level label of the innervation maps: its text, its centre (data coordinates) and
