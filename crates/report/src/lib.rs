@@ -1094,12 +1094,17 @@ fn clear_killed_reports(run_dir: &Path, out: &Path) {
             restore = false;
             continue;
         }
-        // (a previous report that was a file, or a link, is removed as a file)
-        if meta(&path).is_some_and(|m| m.is_dir()) {
-            let _ = std::fs::remove_dir_all(&path);
-        } else {
-            let _ = std::fs::remove_file(&path);
-        }
+        remove_moved_aside(&path);
+    }
+}
+
+/// Removes a previous report moved aside: a folder with what it holds, a file or a link
+/// (not followed) as a file.
+fn remove_moved_aside(path: &Path) {
+    if std::fs::symlink_metadata(path).is_ok_and(|m| m.is_dir()) {
+        let _ = std::fs::remove_dir_all(path);
+    } else {
+        let _ = std::fs::remove_file(path);
     }
 }
 
@@ -1154,10 +1159,7 @@ fn replace_dir(new: &Path, target: &Path) -> Result<()> {
         ));
     }
     if had_old {
-        // (a previous report file that is not a folder is removed as a file)
-        if std::fs::remove_dir_all(&old).is_err() {
-            let _ = std::fs::remove_file(&old);
-        }
+        remove_moved_aside(&old);
     }
     Ok(())
 }
