@@ -460,6 +460,13 @@ fn add_along_tangent<const N: usize>(
 /// D = α·t tᵀ + β·I per point (`along` α, `iso` β, by lane): the shape every
 /// linearisation term (−∫ N'_i N'_j D du) shares. D is symmetric, and so is each block.
 /// Out of line for the reason given at [`add_along_tangent`].
+///
+/// (Measured and not kept, 2026-12-24: the sums of one row a of blocks taken over the
+/// four columns b side by side, one vector per entry, from the basis derivatives laid
+/// out by point, instead of one horizontal lane sum per entry; the same products in
+/// the same order, so bit for bit the same, but the compiler spilled the broadcast
+/// coefficients to the stack: 685 instead of 555 instructions per call, callgrind on
+/// the bench's hold.)
 // (lanes and control points indexed by position on purpose: the loops unroll)
 #[allow(clippy::needless_range_loop)]
 #[inline(never)]
