@@ -115,6 +115,13 @@ fn saccade_traces_are_regenerated_exactly() {
             ["--amplitude-deg", "0.01", "--eta-deg-s", "10"],
             "--eta-deg-s, --c-deg: threshold 20 deg/s is not below the peak velocity",
         ),
+        // a saccade too slow for the window: the trace started mid-movement and ended
+        // at 11.3 of its 30 deg under a banner saying 30 (a saccade run refused it)
+        (
+            ["--amplitude-deg", "30", "--eta-deg-s", "50"],
+            "--amplitude-deg, --eta-deg-s, --c-deg: the waveform does not fit the -50 to 250 ms \
+             window: the trace starts 0.522 deg from its start",
+        ),
     ] {
         let mut a = vec!["generate", "saccade", "--out", out.to_str().unwrap()];
         a.extend(args);
@@ -173,6 +180,31 @@ fn import_digitised_writes_a_digitised_table() {
     assert!(
         (r.mean - (1.0 + 0.001 * 1.4)).abs() < 1e-9 && (r.sd - 0.02).abs() < 1e-9,
         "{r:?}"
+    );
+    assert!(!std::fs::read_to_string(&out).unwrap().contains("end value"));
+    // a curve digitised only to 960 ms: the last frame (980 ms) takes its end value,
+    // which the terminal and the table's banner now say (it was silent)
+    let short: String = (0..=10)
+        .map(|i| format!("{},{}\n", (i * 100).min(960), 1.0 + 0.001 * i as f64))
+        .collect();
+    std::fs::write(dir.join("LR_anterior_mean.csv"), short).unwrap();
+    let (ok, stdout, err) = run_sim(&[
+        "import-digitised",
+        dir.join("manifest.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let note = "LR_anterior_mean.csv: frame 15 at 0.980 s lies 0.020 s outside";
+    assert!(
+        err.contains(note) && stdout.contains("1 value from a curve's end"),
+        "{stdout}{err}"
+    );
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("# end value: ") && l.contains(note)),
+        "{text}"
     );
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -2,7 +2,7 @@
 //! physics of a prescribed LR step, and a clear error for a bad activation file.
 
 mod common;
-use common::{scratch, sim};
+use common::{run_sim, scratch, sim};
 
 use std::path::Path;
 
@@ -169,7 +169,7 @@ fn simulate_primary(out: &Path, args: &[&str]) -> (bool, String) {
     sim(&a)
 }
 
-/// A duration that is not a whole number of steps, a step above 10 ms, more than 10⁸
+/// A duration that is not a whole number of steps, a step above 1 ms, more than 10⁸
 /// steps, or recording every 0 steps is refused before anything is written (they ran:
 /// 0 steps and a header-only table, a run past the duration its summary reported, a
 /// 0.5 s step with forces above F_max, or a run that would not end).
@@ -183,12 +183,23 @@ fn run_lengths_are_whole_bounded_numbers_of_steps() {
             "not a whole number of time steps",
         ),
         (
-            ["--duration", "0.01", "--dt", "0.003"],
+            ["--duration", "0.001", "--dt", "0.0003"],
             "not a whole number of time steps",
         ),
-        (["--duration", "1", "--dt", "0.5"], "larger than 0.01 s"),
+        (["--duration", "1", "--dt", "0.5"], "larger than 0.001 s"),
+        // above the validated step the forces were wrong without an error (an SO of
+        // F_max 61.5 gf pulled 7239 gf at 5 ms: sim::track::MAX_TIME_STEP_S)
+        (
+            ["--duration", "0.5", "--dt", "0.005"],
+            "larger than 0.001 s",
+        ),
+        (
+            ["--duration", "0.5", "--dt", "0.002"],
+            "larger than 0.001 s",
+        ),
         (["--duration", "1", "--dt", "0"], "--dt 0: "),
         (["--duration", "1e300", "--dt", "0.001"], "more than 1e8"),
+        (["--duration", "1e308", "--dt", "0.001"], "more than 1e8"),
         (["--duration", "0.01", "--every", "0"], "--every 0: "),
     ] {
         let (ok, err) = simulate_primary(&out, &args);
@@ -268,5 +279,51 @@ fn activation_file_errors_name_the_file() {
     let (ok, err) = run("primry");
     assert!(!ok && err.contains("`primry` is not `primary`"), "{err}");
     assert!(!dir.join("out").exists());
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// A model file given to `sim run`, or an experiment file given as `--model`, is named
+/// as what it is (it was reported as a file of the other kind with an unknown field),
+/// and nothing is written.
+#[test]
+fn a_file_of_the_other_kind_is_named_as_such() {
+    let dir = scratch("kinds");
+    let out = dir.join("out");
+    let o = out.to_str().unwrap();
+    for (args, needle) in [
+        (
+            vec!["run", "datasets/orbit/human_right.toml", "--out", o],
+            "is a model file; sim run takes an experiment file",
+        ),
+        (
+            vec![
+                "simulate",
+                "--model",
+                "datasets/experiments/pursuit.toml",
+                "--activations",
+                "primary",
+                "--duration",
+                "0.01",
+                "--out",
+                o,
+            ],
+            "is an experiment file; --model takes a model file",
+        ),
+        (
+            vec![
+                "generate",
+                "pursuit",
+                "--model",
+                "datasets/experiments/pursuit.toml",
+                "--out-dir",
+                o,
+            ],
+            "is an experiment file; --model takes a model file",
+        ),
+    ] {
+        let (ok, _, err) = run_sim(&args);
+        assert!(!ok && err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists(), "{args:?}: {} was created", out.display());
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }

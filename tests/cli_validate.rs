@@ -405,13 +405,40 @@ fn validate_reads_the_files_the_run_reads() {
             ),
             // frames recorded at step boundaries are reported at the protocol's times
             // (at 9 ms steps frame 2 was recorded at 72 ms and called 70 ms)
-            ("dt_s = 0.001", "dt_s = 0.009", "not a whole number"),
+            ("dt_s = 0.001", "dt_s = 0.0009", "not a whole number"),
+            // above the validated step (a 10 ms pursuit moved an mpd_percent from
+            // 0.335 to 0.529 without an error)
+            ("dt_s = 0.001", "dt_s = 0.01", "larger than 0.001 s"),
         ],
     );
     let no_mr = without_lines(&text, &["MR,"]);
     std::fs::write(&stretch, no_mr).unwrap();
     let (ok, _, err) = validate(&pursuit);
     assert!(!ok && err.contains("no rows for MR anterior"), "{err}");
+    // frame 1 alone is the reference, which is not compared: the segment would drop
+    // out of the metrics
+    let lr_anterior_ref_only: String = text
+        .lines()
+        .filter(|l| !l.starts_with("LR,anterior,") || l.starts_with("LR,anterior,1,"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert!(lr_anterior_ref_only.len() < text.len());
+    std::fs::write(&stretch, lr_anterior_ref_only).unwrap();
+    let (ok, _, err) = validate(&pursuit);
+    assert!(
+        !ok && err.contains("only the reference frame 1") && err.contains("LR anterior"),
+        "{err}"
+    );
+    // a row 34 ms from its frame's protocol time (frame 4 at 0.21 s): it was accepted
+    // (half an interval was allowed) and compared at 0.21 s
+    let shifted = text.replace("LR,anterior,4,0.21,", "LR,anterior,4,0.244,");
+    assert_ne!(shifted, text);
+    std::fs::write(&stretch, shifted).unwrap();
+    let (ok, _, err) = validate(&pursuit);
+    assert!(
+        !ok && err.contains("column `t_s`") && err.contains("0.244"),
+        "{err}"
+    );
     std::fs::write(&stretch, &text).unwrap();
     let (ok, out, err) = validate(&pursuit);
     assert!(ok, "{out}{err}");

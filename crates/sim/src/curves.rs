@@ -565,6 +565,19 @@ impl ForceLengthCurves {
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
             let x = t.f64(row, "norm_length")?;
             let y = t.f64_non_negative(row, "norm_force")?;
+            // the LR force in gf is for readers (norm_force × the LR's F_max) and is not
+            // used, but a required column is checked: it took any text before
+            t.f64_non_negative(row, "force_g_LR")?;
+            if t.str(row, "source_id")?.trim().is_empty() {
+                return Err(SimError::Table {
+                    path: t.path().to_path_buf(),
+                    location: format!("row {}, column `source_id`", row + 1),
+                    message: format!(
+                        "curve `{name}`: empty; every row names its source \
+                         (datasets/sources.csv)"
+                    ),
+                });
+            }
             let status = t.str(row, "status")?.trim();
             if !STATUS_VOCABULARY.contains(&status) {
                 let what = if status.is_empty() {
@@ -1138,6 +1151,26 @@ mod tests {
             e.contains("bad-") && e.contains("row 7") && e.contains("does not increase"),
             "{e}"
         );
+        // the unread gf column and the source, which took any text and nothing
+        for (row, column) in [
+            (
+                "active_fl_upat,0.600,0.1,abc,MODELLED,UPAT2018",
+                "row 5, column `force_g_LR`",
+            ),
+            (
+                "active_fl_upat,0.600,0.1,,MODELLED,UPAT2018",
+                "row 5, column `force_g_LR`",
+            ),
+            (
+                "active_fl_upat,0.600,0.1,15.0,MODELLED, ",
+                "row 5, column `source_id`",
+            ),
+        ] {
+            let mut bad = lines.clone();
+            bad[hdr + 5] = row.into();
+            let e = load_text(&bad.join("\n")).unwrap_err().to_string();
+            assert!(e.contains("bad-") && e.contains(column), "{row}: {e}");
+        }
         // negative force
         lines[hdr + 2] = "active_fl_upat,0.525,-0.1,0,MODELLED,UPAT2018".into();
         let e = load_text(&lines.join("\n")).unwrap_err().to_string();

@@ -357,7 +357,7 @@ impl ExperimentDef {
             return Err(err(
                 "dt_s",
                 format!(
-                    "{:?} s: larger than {:?} s; the plant is validated at 1 ms",
+                    "{:?} s: larger than {:?} s, the step the plant is validated at (larger steps give wrong forces: sim::track::MAX_TIME_STEP_S)",
                     self.dt_s, MAX_TIME_STEP_S
                 ),
             ));

@@ -157,6 +157,38 @@ pub fn saccade_trace_csv(spec: &SaccadeTraceSpec) -> Result<String> {
         spec.t_end_ms,
         spec.dt_ms,
     )?;
+    // the trace must be one a saccade experiment accepts (`load_desired`): a slow
+    // waveform (small eta) does not fit the window, and the trace then started
+    // mid-movement and ended short of its amplitude, under a banner giving that amplitude
+    use crate::experiment::saccade::{AMPLITUDE_TOLERANCE_REL, START_TOLERANCE_DEG};
+    if let (Some(first), Some(last)) = (samples.first(), samples.last()) {
+        let moved = last.position_deg - first.position_deg;
+        let start_off = first.position_deg - w.start_deg;
+        if (moved - w.amplitude_deg).abs() > AMPLITUDE_TOLERANCE_REL * w.amplitude_deg.abs()
+            || start_off.abs() > START_TOLERANCE_DEG
+        {
+            let r = crate::table::readable;
+            return Err(SimError::invalid(
+                "<generate saccade>",
+                "amplitude_deg, eta_deg_s, c_deg",
+                format!(
+                    "the waveform does not fit the {} to {} ms window: the trace starts {} deg \
+                     from its start at {} deg/s and moves {} deg of the {} deg amplitude, \
+                     still at {} deg/s at its end (a saccade experiment accepts a trace within \
+                     {START_TOLERANCE_DEG} deg of its start and {} % of its amplitude); a \
+                     larger eta_deg_s makes it faster",
+                    spec.t_start_ms,
+                    spec.t_end_ms,
+                    r(start_off),
+                    r(first.velocity_deg_s),
+                    r(moved),
+                    w.amplitude_deg,
+                    r(last.velocity_deg_s),
+                    AMPLITUDE_TOLERANCE_REL * 100.0
+                ),
+            ));
+        }
+    }
     let banner = [
         format!(
             "MODELLED desired trace: a {} deg abduction saccade at {} deg elevation, a stand-in for the private monkey traces of Sylvestre & Cullen (1999) used by Wei et al. (2010)",

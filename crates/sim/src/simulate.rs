@@ -142,24 +142,26 @@ pub fn simulate(
         return Err(SimError::model(
             "simulate",
             format!(
-                "time step {h:?} s is larger than {MAX_TIME_STEP_S:?} s; the plant is validated at 1 ms"
+                "time step {h:?} s is larger than {MAX_TIME_STEP_S:?} s, the step the plant is validated at (larger steps give wrong forces: sim::track::MAX_TIME_STEP_S)"
             ),
         ));
     }
     // a whole number of steps, at least one, so that the run ends at the duration asked
+    // (too many steps first: a duration of 1e308 s, infinitely many steps of 1 ms, was
+    // called not a whole number of them)
     let steps = (duration_s / h).round();
-    if steps < 1.0 || (steps * h - duration_s).abs() > 1e-9 * duration_s.max(h) {
-        return Err(SimError::model(
-            "simulate",
-            format!("duration {duration_s:?} s is not a whole number of time steps of {h:?} s"),
-        ));
-    }
     if steps > MAX_STEPS {
         return Err(SimError::model(
             "simulate",
             format!(
                 "duration {duration_s:?} s is {steps:.3e} steps of {h:?} s, more than {MAX_STEPS:e}"
             ),
+        ));
+    }
+    if steps < 1.0 || (steps * h - duration_s).abs() > 1e-9 * duration_s.max(h) {
+        return Err(SimError::model(
+            "simulate",
+            format!("duration {duration_s:?} s is not a whole number of time steps of {h:?} s"),
         ));
     }
     if record_every == 0 {

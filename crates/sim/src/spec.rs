@@ -240,6 +240,13 @@ pub const MAX_ORBIT_POINT_MM: f64 = 150.0;
 /// tendon modulus of 10³⁰⁰ as a KKT residual of 10¹⁴², 10⁻³⁰⁰ as a NaN in the matrix).
 pub const MAX_MAGNITUDE: f64 = 1e6;
 
+/// Physical limits of `materials.muscle_density_kg_m3` \[kg/m³\]: muscle is about 1060.
+pub const MUSCLE_DENSITY_LIMITS_KG_M3: (f64, f64) = (100.0, 10_000.0);
+
+/// Physical limits of `materials.tendon_youngs_modulus_mpa` \[MPa\]: tendon is of the order
+/// of 10² to 10³ MPa, cortical bone about 2·10⁴.
+pub const TENDON_MODULUS_LIMITS_MPA: (f64, f64) = (0.1, 30_000.0);
+
 /// Smallest value of a field that must be positive, in its unit (see [`MAX_MAGNITUDE`]).
 pub const MIN_POSITIVE: f64 = 1e-6;
 
@@ -364,11 +371,16 @@ pub struct CouplingSpec {
     pub io_over_ir_ap_shift: Scalar,
 }
 
+/// How far the SO path's turn at the trochlea may lie from
+/// `so_trochlea.reflection_angle_deg` when the file gives the angle no range \[deg\].
+pub const REFLECTION_ANGLE_TOLERANCE_DEG: f64 = 5.0;
+
 /// The superior oblique's trochlea.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrochleaSpec {
-    /// Reflection angle of the SO path at the trochlea \[deg\] (a check on the geometry).
+    /// Reflection angle of the SO path at the trochlea \[deg\]: a check on the geometry,
+    /// which must turn by an angle in its range (the path itself follows the points).
     pub reflection_angle_deg: Scalar,
 }
 
@@ -840,6 +852,33 @@ impl ModelSpec {
             &self.materials.tendon_youngs_modulus_mpa,
             Sign::Positive,
         )?;
+        // physical limits of the two materials, far outside any tissue's: a value within
+        // MAX_MAGNITUDE but beyond them failed at the first step as a KKT residual or a
+        // strand that cannot carry its tension, naming no field
+        for (field, q, (lo, hi), what) in [
+            (
+                "materials.muscle_density_kg_m3",
+                &self.materials.muscle_density_kg_m3,
+                MUSCLE_DENSITY_LIMITS_KG_M3,
+                "from a foam to a metal",
+            ),
+            (
+                "materials.tendon_youngs_modulus_mpa",
+                &self.materials.tendon_youngs_modulus_mpa,
+                TENDON_MODULUS_LIMITS_MPA,
+                "from a gel to cortical bone",
+            ),
+        ] {
+            if !(lo..=hi).contains(&q.value) {
+                return Err(v.err(
+                    &format!("{field}.value"),
+                    format!(
+                        "{}: outside [{lo}, {hi}] ({what}; muscle and tendon lie well inside)",
+                        crate::table::readable(q.value)
+                    ),
+                ));
+            }
+        }
         v.scalar(
             "layers.orbital_layer_fraction",
             &self.layers.orbital_layer_fraction,
@@ -956,7 +995,7 @@ impl ModelSpec {
         for m in MuscleName::ALL {
             v.muscle(m, self.muscle.get(m), radius)?;
         }
-        Ok(())
+        v.reflection_angle()
     }
 }
 
@@ -1060,6 +1099,45 @@ impl Validator<'_> {
         // (after the range, whose message says more where the file gives one)
         self.quantity(field, q)?;
         plausible(q.value, sign).map_err(|m| self.err(&format!("{field}.value"), m))
+    }
+
+    /// The SO path's turn at the trochlea against `so_trochlea.reflection_angle_deg`: the
+    /// angle between the straight segments trochlea → origin and trochlea → insertion
+    /// must lie in the quantity's range (within [`REFLECTION_ANGLE_TOLERANCE_DEG`] of
+    /// its value where the file gives no range). The model does not use the value
+    /// otherwise (the path follows the geometry); it was accepted unread before
+    /// 2026-12-24, 120° included, against a geometry giving 52.2°.
+    fn reflection_angle(&self) -> Result<()> {
+        let q = &self.spec.so_trochlea.reflection_angle_deg;
+        let so = self.spec.muscle.get(MuscleName::SO);
+        let Some(trochlea) = &so.trochlea_mm else {
+            // (the SO's own check names a missing trochlea)
+            return Ok(());
+        };
+        let t = nalgebra::Vector3::from(trochlea.value);
+        let to_origin = nalgebra::Vector3::from(so.origin_mm.value) - t;
+        let to_insertion = nalgebra::Vector3::from(so.insertion_mm.value) - t;
+        let angle = to_origin.angle(&to_insertion).to_degrees();
+        let (lo, hi) = match (q.min, q.max) {
+            (Some(lo), Some(hi)) => (lo, hi),
+            _ => (
+                q.value - REFLECTION_ANGLE_TOLERANCE_DEG,
+                q.value + REFLECTION_ANGLE_TOLERANCE_DEG,
+            ),
+        };
+        if !(lo..=hi).contains(&angle) {
+            return Err(self.err(
+                "so_trochlea.reflection_angle_deg",
+                format!(
+                    "the SO path (muscle.SO origin_mm, trochlea_mm, insertion_mm) turns by \
+                     {angle:.1} deg at the trochlea, outside [{lo}, {hi}] deg (the value {} and \
+                     its range, or +/-{REFLECTION_ANGLE_TOLERANCE_DEG} deg of the value where \
+                     no range is given): check the geometry or the angle",
+                    q.value
+                ),
+            ));
+        }
+        Ok(())
     }
 
     fn muscle(&self, m: MuscleName, s: &MuscleSpec, radius_mm: f64) -> Result<()> {
@@ -1230,15 +1308,17 @@ impl Validator<'_> {
             };
             return Err(self.err(&p(&format!("{field}.value")), problem));
         }
-        // tendon cross-section where there is a tendon
-        if s.tendon_length_mm.value > 0.0 {
-            let a = s.tendon_csa_mm2.as_ref().ok_or_else(|| {
-                self.err(
+        // tendon cross-section: required where there is a tendon, and checked wherever
+        // it is given (an IO without tendon took NaN or a negative area unread)
+        match &s.tendon_csa_mm2 {
+            Some(a) => self.scalar(&p("tendon_csa_mm2"), a, Sign::Positive)?,
+            None if s.tendon_length_mm.value > 0.0 => {
+                return Err(self.err(
                     &p("tendon_csa_mm2"),
                     "missing: required when tendon_length_mm > 0",
-                )
-            })?;
-            self.scalar(&p("tendon_csa_mm2"), a, Sign::Positive)?;
+                ));
+            }
+            None => {}
         }
         // cross-section profile
         self.source(&p("csa_profile"), &s.csa_profile.source)?;
@@ -1247,10 +1327,13 @@ impl Validator<'_> {
             return Err(self.err(&p("csa_profile.points"), "needs at least 2 points"));
         }
         for (k, [sv, a]) in pts.iter().enumerate() {
-            if !(sv.is_finite() && a.is_finite() && *a > 0.0) {
+            if !(sv.is_finite() && a.is_finite() && *a > 0.0 && *a <= 1.0) {
                 return Err(self.err(
                     &p("csa_profile.points"),
-                    format!("point {k} = [{sv:?}, {a:?}]: expected finite s and A/A_max > 0"),
+                    format!(
+                        "point {k} = [{sv:?}, {a:?}]: expected finite s and 0 < A/A_max <= 1 \
+                         (the profile scales csa_max_mm2, the largest cross-section)"
+                    ),
                 ));
             }
             if k > 0 && *sv <= pts[k - 1][0] {
@@ -1264,6 +1347,16 @@ impl Validator<'_> {
             return Err(self.err(
                 &p("csa_profile.points"),
                 "s must run from 0 (origin) to 1 (muscle-tendon junction)",
+            ));
+        }
+        let largest = pts.iter().map(|p| p[1]).fold(0.0, f64::max);
+        if largest != 1.0 {
+            return Err(self.err(
+                &p("csa_profile.points"),
+                format!(
+                    "the largest A/A_max is {largest:?}: the profile is relative to \
+                     csa_max_mm2, the largest cross-section, so it must reach 1"
+                ),
             ));
         }
         Ok(())
@@ -1573,6 +1666,67 @@ mod tests {
                 e.contains("human_right.toml") && e.contains(field),
                 "{field}: {e}"
             );
+        }
+        // accepted unread before 2026-12-24: an SO reflection angle the geometry does not
+        // make (it turns by 52.2 deg), a cross-section profile above its maximum or
+        // short of it, and a bad tendon area of a muscle without tendon
+        for (from, to, field, needle) in [
+            (
+                "reflection_angle_deg = { value = 54.0, min = 50.0, max = 62.0,",
+                "reflection_angle_deg = { value = 120.0,",
+                "so_trochlea.reflection_angle_deg",
+                "turns by 52.2 deg at the trochlea, outside [115, 125] deg",
+            ),
+            (
+                "reflection_angle_deg = { value = 54.0, min = 50.0, max = 62.0,",
+                "reflection_angle_deg = { value = 58.0, min = 55.0, max = 62.0,",
+                "so_trochlea.reflection_angle_deg",
+                "outside [55, 62] deg",
+            ),
+            (
+                "[0.6, 1.0], [0.8, 0.8]",
+                "[0.6, 5.0], [0.8, 0.8]",
+                "muscle.LR.csa_profile.points",
+                "0 < A/A_max <= 1",
+            ),
+            (
+                "[0.6, 1.0], [0.8, 0.8]",
+                "[0.6, 0.97], [0.8, 0.8]",
+                "muscle.LR.csa_profile.points",
+                "the largest A/A_max is 0.97",
+            ),
+        ] {
+            let e = parse(&broken(from, to)).unwrap_err().to_string();
+            assert!(e.contains(field) && e.contains(needle), "{field}: {e}");
+        }
+        for (from, to, field) in [
+            (
+                "muscle_density_kg_m3 = { value = 1060.0, min = 1040.0, max = 1110.0,",
+                "muscle_density_kg_m3 = { value = 1e-6,",
+                "materials.muscle_density_kg_m3.value",
+            ),
+            (
+                "tendon_youngs_modulus_mpa = { value = 500.0, min = 60.0, max = 1500.0,",
+                "tendon_youngs_modulus_mpa = { value = 1e6,",
+                "materials.tendon_youngs_modulus_mpa.value",
+            ),
+        ] {
+            let e = parse(&broken(from, to)).unwrap_err().to_string();
+            assert!(
+                e.contains(field) && e.contains("outside [") && e.contains("well inside"),
+                "{field}: {e}"
+            );
+        }
+        let io = "[muscle.IO]\n";
+        for bad in ["nan", "-5.0"] {
+            let text = MODEL.replacen(
+                io,
+                &format!("{io}tendon_csa_mm2 = {{ value = {bad}, source = \"S3\" }}\n"),
+                1,
+            );
+            assert_ne!(text, MODEL);
+            let e = parse(&text).unwrap_err().to_string();
+            assert!(e.contains("muscle.IO.tendon_csa_mm2.value"), "{bad}: {e}");
         }
         // negative stiffness
         let e = parse(&broken(

@@ -718,6 +718,29 @@ fn read_wpd(path: &Path, x_scale_s: f64) -> Result<Curve> {
 }
 
 impl Curve {
+    /// The line [`DigitisedImport::clamped`] holds when frame `frame` at `t_s` lies
+    /// outside the digitised range (and so takes the end value), `None` inside it.
+    fn clamp_note(&self, t_s: f64, frame: usize) -> Option<String> {
+        let (x0, x1) = (self.x_s[0], self.x_s[self.x_s.len() - 1]);
+        let (end, off) = if t_s < x0 {
+            ("first", x0 - t_s)
+        } else if t_s > x1 {
+            ("last", t_s - x1)
+        } else {
+            return None;
+        };
+        let r = crate::table::readable;
+        Some(format!(
+            "{}: frame {frame} at {} s lies {} s outside the digitised range [{}, {}] s and \
+             takes the {end} point's value",
+            self.path.display(),
+            r(t_s),
+            r(off),
+            r(x0),
+            r(x1)
+        ))
+    }
+
     // linear interpolation at t_s; within `tol_s` outside the digitised range the end
     // value is used (clamped), further out it is an error
     fn at(&self, t_s: f64, tol_s: f64, frame: usize) -> Result<f64> {
@@ -763,8 +786,10 @@ impl Curve {
 /// non-numeric first line is tolerated and skipped), in any x order. Each curve is
 /// interpolated linearly at the frame times; a frame time outside a curve's x-range by
 /// up to half a frame interval (half the smallest spacing of `frames_s`; 35 ms for the
-/// default frames) takes the end value, further out it is an error. mean comes from the
-/// mean curve, sd = (upper − lower)/2; status DIGITISED.
+/// default frames) takes the end value, and each such frame is listed in
+/// [`DigitisedImport::clamped`] (`sim import-digitised` prints them and writes them into
+/// the table's banner); further out it is an error. mean comes from the mean curve, sd =
+/// (upper − lower)/2; status DIGITISED.
 ///
 /// # Errors
 /// [`SimError::Io`] for an unreadable file; [`SimError::Parse`] for a manifest that does
@@ -773,7 +798,7 @@ impl Curve {
 /// (empty, not finite, negative, not strictly increasing); [`SimError::Table`] naming the
 /// export file and the line for a bad line or repeated x, and naming the file and frame
 /// for a frame out of range, a mean ≤ 0 or sd ≤ 0 (upper ≤ lower).
-pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
+pub fn import_digitised(manifest_path: &Path) -> Result<DigitisedImport> {
     let text = crate::table::read_text(manifest_path).map_err(SimError::io(manifest_path))?;
     let manifest: Manifest = toml::from_str(&text).map_err(|e| SimError::Parse {
         path: manifest_path.to_path_buf(),
@@ -876,12 +901,16 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
 
     // sample every curve at the frame times
     let mut rows = Vec::with_capacity(6 * frames_s.len());
+    let mut clamped = Vec::new();
     for (muscle, segment, c) in entries {
         let mean_c = read_wpd(&dir.join(&c.mean), x_scale_s)?;
         let upper_c = read_wpd(&dir.join(&c.upper), x_scale_s)?;
         let lower_c = read_wpd(&dir.join(&c.lower), x_scale_s)?;
         for (i, &t_s) in frames_s.iter().enumerate() {
             let frame = i + 1;
+            for curve in [&mean_c, &upper_c, &lower_c] {
+                clamped.extend(curve.clamp_note(t_s, frame));
+            }
             let mean = mean_c.at(t_s, tol_s, frame)?;
             let upper = upper_c.at(t_s, tol_s, frame)?;
             let lower = lower_c.at(t_s, tol_s, frame)?;
@@ -944,7 +973,21 @@ pub fn import_digitised(manifest_path: &Path) -> Result<StretchTable> {
             });
         }
     }
-    StretchTable::from_rows_at(manifest_path, rows)
+    Ok(DigitisedImport {
+        table: StretchTable::from_rows_at(manifest_path, rows)?,
+        clamped,
+    })
+}
+
+/// What [`import_digitised`] read: the table, and the frames it took from a curve's end.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DigitisedImport {
+    /// The DIGITISED stretch table.
+    pub table: StretchTable,
+    /// One line per (export, frame) whose time lies outside that export's digitised
+    /// x-range (within the allowance) and took the curve's end value, naming the file,
+    /// the frame, its time and the range.
+    pub clamped: Vec<String>,
 }
 
 #[cfg(test)]
@@ -1277,7 +1320,7 @@ mod tests {
             let dir = TempDir::new(&format!("import-{unit}"));
             write_wpd_set(&dir, scale, header);
             let mp = dir.write("manifest.toml", &manifest(unit, None, None));
-            let t = import_digitised(&mp).unwrap();
+            let t = import_digitised(&mp).unwrap().table;
             assert_eq!(t.status(), StretchStatus::Digitised);
             assert_eq!(t.len(), 6 * 15);
             for r in t.rows() {
@@ -1309,9 +1352,21 @@ mod tests {
         write_wpd_set(&dir, 1.0, false);
         // curves end at 0.99 s: 1.02 s is within 35 ms (clamped), 1.05 s is not
         let mp = dir.write("ok.toml", &manifest("s", Some("[0.0, 0.07, 1.02]"), None));
-        let t = import_digitised(&mp).unwrap();
+        let DigitisedImport { table: t, clamped } = import_digitised(&mp).unwrap();
         let last = t.get(HorizontalRectus::Lr, Segment::Middle, 3).unwrap();
         assert_abs_diff_eq!(last.mean, 1.0 + 0.2 * 0.99, epsilon = 1e-12);
+        // every export's frame 3, and only that, is listed (it was clamped silently)
+        assert_eq!(clamped.len(), 6 * 3, "{clamped:#?}");
+        assert!(
+            clamped.iter().all(|n| n.contains("frame 3 at 1.020 s")
+                && n.contains("0.030 s outside")
+                && n.contains("last point")),
+            "{clamped:#?}"
+        );
+        assert!(clamped.iter().any(|n| n.contains("LR_middle_upper.csv")));
+        // inside the range nothing is listed
+        let mp = dir.write("in.toml", &manifest("s", Some("[0.0, 0.07, 0.98]"), None));
+        assert!(import_digitised(&mp).unwrap().clamped.is_empty());
         let mp = dir.write("far.toml", &manifest("s", Some("[0.0, 0.07, 1.05]"), None));
         let e = import_digitised(&mp).unwrap_err().to_string();
         assert!(
@@ -1339,7 +1394,7 @@ mod tests {
         dir.write("LR_middle_upper.csv", &curve(0.03));
         dir.write("LR_middle_lower.csv", &curve(-0.005));
         let mp = dir.write("manifest.toml", &manifest("s", None, None));
-        let t = import_digitised(&mp).unwrap();
+        let t = import_digitised(&mp).unwrap().table;
         let r = t.get(HorizontalRectus::Lr, Segment::Middle, 1).unwrap();
         assert_abs_diff_eq!(r.mean, 1.025, epsilon = 1e-12);
         assert_abs_diff_eq!(r.sd, 0.0175, epsilon = 1e-12);

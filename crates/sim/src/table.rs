@@ -400,6 +400,17 @@ fn stage(files: &[(&Path, &[u8])]) -> Result<Vec<PathBuf>> {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| {
                 remove_all(&tmps);
+                // a file where a folder of the path must be (it said only "File exists")
+                let e = match dir.ancestors().find(|a| a.exists()).filter(|a| !a.is_dir()) {
+                    Some(file) => std::io::Error::new(
+                        std::io::ErrorKind::NotADirectory,
+                        format!(
+                            "cannot make its folder: {} is a file, not a folder",
+                            file.display()
+                        ),
+                    ),
+                    None => e,
+                };
                 SimError::io(path)(e)
             })?;
         }
@@ -551,6 +562,25 @@ mod tests {
     }
 
     use super::*;
+
+    /// A file where a folder of the target's path must be is named (the error said only
+    /// "File exists"), and nothing is written.
+    #[test]
+    fn a_file_in_the_way_of_the_folder_is_named() {
+        let dir = std::env::temp_dir().join(format!("sim-write-in-file-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("a-file");
+        std::fs::write(&file, "x").unwrap();
+        let target = file.join("sub/out.csv");
+        let e = write_atomic(&target, b"a\n1\n").unwrap_err().to_string();
+        assert!(
+            e.contains("out.csv")
+                && e.contains(&format!("{} is a file, not a folder", file.display())),
+            "{e}"
+        );
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
 
     fn parse(text: &str) -> Result<Table> {
         Table::parse(Path::new("t.csv"), text, &["a", "b"], &["c"])

@@ -206,10 +206,20 @@ pub fn hold_until_rest(
 /// than run for days.
 pub const MAX_STEPS: f64 = 1e8;
 
-/// The largest time step a model file's run may take (`dt_s`, `sim simulate --dt`)
-/// \[s\]: the plant is validated at 1 ms and the saccades run at 0.5 ms; the library's
+/// The largest time step an experiment or `sim simulate` may take (`dt_s`, `--dt`)
+/// \[s\]: the 1 ms the plant is validated at (the saccades run at 0.5 ms). The library's
 /// [`Model::with_time_step`] takes any, for tests of larger steps.
-pub const MAX_TIME_STEP_S: f64 = 0.01;
+///
+/// Larger steps were accepted up to 10 ms until 2026-12-24, and their forces were
+/// wrong without any error: the eye position stayed within about 0.1° of a 1 ms run,
+/// and no constraint was violated, but with an activation ramp (0.05 → 0.4 over 0.1 s)
+/// the insertion forces alternated from step to step, up to 7239 gf for an SO whose
+/// F_max is 61.5 gf at 5 ms and 17 983 gf at 10 ms (peak 31.4 gf at 1 ms, 31.7 gf at 2
+/// ms); a step change of the activations took even 2 ms to 1691 gf, and a 10 ms pursuit
+/// moved the LR middle segment's `mpd_percent` from 0.335 to 0.529. The linearly
+/// implicit step linearises the active force once per step, and the muscles' force
+/// and stiffness change by more than that linearisation holds over a few milliseconds.
+pub const MAX_TIME_STEP_S: f64 = 0.001;
 
 /// Number of steps of `model` covering `duration_s` (at least one), rounded to the
 /// nearest whole step: an experiment's settling and movement times need not be whole

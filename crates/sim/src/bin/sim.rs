@@ -63,7 +63,8 @@ enum Command {
         /// Simulated time [s].
         #[arg(long)]
         duration: f64,
-        /// Time step [s].
+        /// Time step [s], at most the 1 ms the plant is validated at (larger steps gave
+        /// wrong forces).
         #[arg(long, default_value_t = 1e-3)]
         dt: f64,
         /// Record every N steps.
@@ -162,17 +163,73 @@ fn main() -> ExitCode {
     }
 }
 
+/// The kinds of TOML file the commands read, told apart by their top-level keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FileKind {
+    Model,
+    Experiment,
+}
+
+impl FileKind {
+    /// The kind of the TOML `table`, if it is one of them.
+    fn of(table: &toml::Table) -> Option<FileKind> {
+        if table.contains_key("experiment") {
+            Some(FileKind::Experiment)
+        } else if table.contains_key("meta") || table.contains_key("muscle") {
+            // (either: a model file cut short is named by its missing tables)
+            Some(FileKind::Model)
+        } else {
+            None
+        }
+    }
+
+    /// The kind of the file at `path`, if it reads as TOML of one of them.
+    fn of_file(path: &Path) -> Option<FileKind> {
+        let text = sim::table::read_text(path).ok()?;
+        FileKind::of(&toml::from_str(&text).ok()?)
+    }
+}
+
+/// `load(path)`, whose error, where `path` is a file of the `other` kind, also says that
+/// `what` takes the `expected` kind (a model file given to `sim run` was reported as an
+/// experiment file with unknown fields).
+fn load_kind<T>(
+    path: &Path,
+    expected: FileKind,
+    what: &str,
+    load: impl FnOnce(&Path) -> sim::Result<T>,
+) -> Result<T> {
+    load(path).map_err(|e| {
+        let e = anyhow::Error::from(e);
+        match FileKind::of_file(path) {
+            Some(kind) if kind != expected => {
+                let (is, takes) = match kind {
+                    FileKind::Model => {
+                        ("a model file", "an experiment file (datasets/experiments/)")
+                    }
+                    FileKind::Experiment => {
+                        ("an experiment file", "a model file (datasets/orbit/)")
+                    }
+                };
+                e.context(format!("{}: is {is}; {what} takes {takes}", path.display()))
+            }
+            _ => e,
+        }
+    })
+}
+
 /// What kind of file this is, from its top-level keys.
 fn validate(path: &Path) -> Result<()> {
     let text =
         sim::table::read_text(path).with_context(|| format!("cannot read {}", path.display()))?;
     let table: toml::Table =
         toml::from_str(&text).with_context(|| format!("{} is not valid TOML", path.display()))?;
-    if table.contains_key("experiment") {
+    let kind = FileKind::of(&table);
+    if kind == Some(FileKind::Experiment) {
         let def = ExperimentDef::parse(path, &text)?;
         let model = def.model_spec()?;
         print!("{}", sim::validate::experiment_summary(&def, &model)?);
-    } else if table.contains_key("meta") && table.contains_key("muscle") {
+    } else if kind == Some(FileKind::Model) {
         let spec = ModelSpec::parse(path, &text)?;
         print!("{}", sim::validate::model_summary(&spec)?);
     } else {
@@ -188,7 +245,7 @@ fn validate(path: &Path) -> Result<()> {
 fn generate(what: Generate) -> Result<()> {
     match what {
         Generate::Pursuit { model, out_dir } => {
-            let spec = ModelSpec::load(&model)?;
+            let spec = load_kind(&model, FileKind::Model, "--model", ModelSpec::load)?;
             let protocol = sim::waveform::PursuitProtocol::default();
             let protocol_path = out_dir.join("protocol.csv");
             let stretch_path = out_dir.join("stretch.csv");
@@ -247,7 +304,8 @@ fn generate(what: Generate) -> Result<()> {
 }
 
 fn import_digitised(manifest: &Path, out: &Path) -> Result<()> {
-    let table = sim::stretch::import_digitised(manifest)?;
+    let sim::stretch::DigitisedImport { table, clamped } =
+        sim::stretch::import_digitised(manifest)?;
     // (`--out` naming one of the exports replaced it with the table)
     if sim::provenance::was_read(out) {
         bail!(
@@ -255,13 +313,30 @@ fn import_digitised(manifest: &Path, out: &Path) -> Result<()> {
             out.display()
         );
     }
-    let banner = [
+    let mut banner = vec![
         "DIGITISED pursuit stretch ratios (mean = mean curve, sd = half the band width) read with WebPlotDigitizer".to_string(),
         format!("manifest: {}", manifest.display()),
         "generator: sim import-digitised (sim::stretch::import_digitised)".to_string(),
     ];
+    // a frame beyond a curve's digitised range takes its end value: said where the
+    // table is read and on the terminal, not only in the docs
+    for note in &clamped {
+        eprintln!("note: {note}");
+        banner.push(format!("end value: {note}"));
+    }
     table.write(out, &banner)?;
-    println!("wrote {} ({} rows, DIGITISED)", out.display(), table.len());
+    println!(
+        "wrote {} ({} rows, DIGITISED{})",
+        out.display(),
+        table.len(),
+        if clamped.is_empty() {
+            String::new()
+        } else {
+            let n = clamped.len();
+            let values = if n == 1 { "value" } else { "values" };
+            format!("; {n} {values} from a curve's end, listed above")
+        }
+    );
     Ok(())
 }
 
@@ -274,7 +349,7 @@ fn simulate(
     out: &Path,
 ) -> Result<()> {
     sim::provenance::check_out_dir(out, |held| *held == RunDir::Simulate)?;
-    let spec = ModelSpec::load(model)?;
+    let spec = load_kind(model, FileKind::Model, "--model", ModelSpec::load)?;
     let m = sim::model::Model::compile(&spec)?
         .with_time_step(dt)
         .with_context(|| format!("--dt {dt}"))?;
@@ -335,7 +410,7 @@ fn simulate(
 
 fn run_experiment(path: &Path, out: &Path, threads: usize) -> Result<()> {
     use sim::experiment::runner;
-    let def = ExperimentDef::load(path)?;
+    let def = load_kind(path, FileKind::Experiment, "sim run", ExperimentDef::load)?;
     sim::provenance::check_out_dir(
         out,
         |held| matches!(held, RunDir::Experiment { name, .. } if *name == def.name),

@@ -164,11 +164,19 @@ fn segment_lengths(q: &[nalgebra::Vector3<f64>], u: &[f64]) -> Result<Vec<f64>> 
         .collect()
 }
 
+/// How far a data row's `t_s` may lie from its frame's time in the protocol \[s\]: times
+/// written to the millisecond pass. The simulation is sampled at the protocol's frame
+/// times, not at the data's, so a row further off (a table digitised with other frame
+/// times, `sim import-digitised`'s `frames_s`) is refused rather than compared at a time
+/// it does not describe.
+pub const DATA_TIME_TOLERANCE_S: f64 = 1e-3;
+
 /// The pursuit's comparison data (`compare.data`), if it has any, read and checked as
 /// [`StretchTable::load`] does, and against the experiment: every muscle it tracks has
-/// data for every segment (a muscle without data would drop out of the metrics
-/// unnoticed), and every data row's time is its frame's time in the protocol
-/// (frame k at (k − 1)·`frame_interval_s`, within half an interval) and within its
+/// data for every segment, with at least one frame after the reference frame 1 (a
+/// muscle or segment without such data would drop out of the metrics unnoticed), and
+/// every data row's time is its frame's time in the protocol (frame k at
+/// (k − 1)·`frame_interval_s`, within [`DATA_TIME_TOLERANCE_S`]) and within its
 /// `n_frames`. `sim run` and `sim validate` both read it through here.
 ///
 /// # Errors
@@ -187,14 +195,23 @@ pub fn load_data(def: &ExperimentDef, p: &PursuitDef) -> Result<Option<StretchTa
             message: format!("the experiment tracks {m}, and a stretch table holds LR and MR only"),
         })?;
         // (the experiment's segments are these thirds: its validation requires them)
+        // frame 1 is the ratios' reference and is not compared (`mpd_percent`), so a
+        // series of frame 1 alone would drop out of the metrics unnoticed
         for segment in Segment::ALL {
-            if table.series(muscle, segment).is_empty() {
+            let series = table.series(muscle, segment);
+            if !series.iter().any(|r| r.frame > 1) {
+                let what = if series.is_empty() {
+                    "no rows"
+                } else {
+                    "only the reference frame 1, which is not compared,"
+                };
                 return Err(SimError::Table {
                     path: path.clone(),
                     location: "column `segment`".into(),
                     message: format!(
-                        "no rows for {muscle} {segment}, which the experiment tracks \
-                         (experiment.muscles, experiment.segments)"
+                        "{what} for {muscle} {segment}, which the experiment tracks \
+                         (experiment.muscles, experiment.segments): it needs a row of \
+                         a later frame"
                     ),
                 });
             }
@@ -213,7 +230,9 @@ pub fn load_data(def: &ExperimentDef, p: &PursuitDef) -> Result<Option<StretchTa
                 ),
             });
         }
-        if (r.t_s - t_frame).abs() > 0.5 * p.frame_interval_s {
+        // the simulation is sampled at the protocol's frame times, so a row's time must
+        // be that frame's (up to times written to the millisecond)
+        if (r.t_s - t_frame).abs() > DATA_TIME_TOLERANCE_S {
             return Err(SimError::Table {
                 path: path.clone(),
                 location: location("t_s"),

@@ -342,7 +342,7 @@ fn pass(
 /// Any trace ([`DesiredTrace::load`]): a status of comparison data (MODELLED,
 /// DIGITISED, MEASURED, as [`crate::stretch::StretchStatus`]), every angle within the ±45° oculomotor range, every
 /// speed within [`MAX_EYE_SPEED_DEG_S`], no negative firing rate; its amplitude within
-/// 2 % of `amplitude_deg`, its first sample within
+/// [`AMPLITUDE_TOLERANCE_REL`] (2 %) of `amplitude_deg`, its first sample within
 /// [`START_TOLERANCE_DEG`] of (`start_h_deg`, `elevation_deg`), and its first and last
 /// times within [`TIME_TOLERANCE_MS`] of `t_start_ms` and `t_end_ms` (a trace in
 /// milliseconds is refused here). A MODELLED trace must moreover be the one its
@@ -375,7 +375,7 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
     };
     let n = desired.h_deg.len();
     let amplitude = desired.h_deg[n - 1] - desired.h_deg[0];
-    if (amplitude - s.amplitude_deg).abs() > 0.02 * s.amplitude_deg {
+    if (amplitude - s.amplitude_deg).abs() > AMPLITUDE_TOLERANCE_REL * s.amplitude_deg {
         return Err(disagrees(
             "h_deg",
             format!(
@@ -533,6 +533,11 @@ pub fn load_desired(def: &ExperimentDef, s: &SaccadeDef) -> Result<DesiredTrace>
     }
     Ok(desired)
 }
+
+/// How far a trace's movement (last minus first sample) may differ from the
+/// experiment's `amplitude_deg`, relative to it \[1\]: `sim generate saccade` refuses to
+/// write a trace that misses it too.
+pub const AMPLITUDE_TOLERANCE_REL: f64 = 0.02;
 
 /// How far a trace's first sample may lie from the experiment's start position
 /// (`start_h_deg`, `elevation_deg`) \[deg\]: a fixation, not a generator's precision.
