@@ -327,3 +327,38 @@ fn a_file_of_the_other_kind_is_named_as_such() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// An `--out` directory holding files but no run is refused, and nothing is written
+/// into it (`sim run … --out .` in a data folder wrote a run's tables among the data).
+#[test]
+fn an_out_directory_of_other_files_is_refused() {
+    let dir = scratch("occupied");
+    std::fs::write(dir.join("notes.txt"), "mine").unwrap();
+    let d = dir.to_str().unwrap();
+    for args in [
+        vec!["run", "datasets/experiments/sop.toml", "--out", d],
+        vec![
+            "simulate",
+            "--model",
+            "datasets/orbit/human_right.toml",
+            "--activations",
+            "primary",
+            "--duration",
+            "0.01",
+            "--out",
+            d,
+        ],
+    ] {
+        let (ok, _, err) = run_sim(&args);
+        assert!(
+            !ok && err.contains("holds files but no run (such as notes.txt)"),
+            "{args:?}: {err}"
+        );
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["notes.txt"], "{args:?}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

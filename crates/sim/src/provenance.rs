@@ -218,7 +218,9 @@ pub fn prepare_out_dir(dir: &Path) -> Result<bool> {
 
 /// Refuses an output directory that holds a run `may_overwrite` does not accept:
 /// writing there would leave the other run's files beside this one's, a folder that
-/// belongs to neither (the same run may be written again).
+/// belongs to neither (the same run may be written again). A directory that holds files
+/// but no run is refused too: `--out .` in a data folder wrote a run's tables among the
+/// data, which other commands then refused as a run's folder.
 ///
 /// # Errors
 /// [`SimError::Invalid`] naming the directory (`--out`) and what it holds.
@@ -232,7 +234,22 @@ pub fn check_out_dir(dir: &Path, may_overwrite: impl Fn(&RunDir) -> bool) -> Res
                  another directory or remove it"
             ),
         )),
-        _ => Ok(()),
+        Some(_) => Ok(()),
+        None => match std::fs::read_dir(dir).ok().and_then(|mut d| d.next()) {
+            Some(entry) => Err(SimError::invalid(
+                dir,
+                "--out",
+                format!(
+                    "the directory holds files but no run (such as {}): writing there would put \
+                     the run among them; choose a new or empty directory",
+                    entry.map_or_else(
+                        |_| "?".into(),
+                        |e| e.file_name().to_string_lossy().into_owned()
+                    )
+                ),
+            )),
+            None => Ok(()),
+        },
     }
 }
 
