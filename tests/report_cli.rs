@@ -332,7 +332,7 @@ fn damaged_tables_and_empty_comparisons_are_said() {
     // (another kind of run: not compared, though both might share a score's name)
     let (ok, log) = compare("0.05");
     assert!(
-        ok && log.contains("nothing compared: a sop run against a innervation_maps run")
+        ok && log.contains("nothing compared: a sop run against an innervation_maps run")
             && !log.contains("no regression"),
         "{log}"
     );
@@ -984,5 +984,94 @@ fn a_report_that_cannot_be_written_leaves_the_previous_one() {
     let (ok, log) = report(&fit);
     assert!(ok, "{log}");
     check_report(&fit);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// `--compare-with` a run whose `metrics.json` is empty, truncated, `{}` or without its
+/// `kind` is an error naming the file, before a report is written (it printed "nothing
+/// compared: … against a unknown run" and exited 0); the same damage in the run itself
+/// fails the comparison, naming its file. Without `./datasets` in the working directory
+/// the paper's values come from the source tree report was built from, which it says
+/// once on stderr and the page names; from the source tree it says nothing.
+#[test]
+fn damaged_records_are_refused_and_the_datasets_used_are_said() {
+    let dir = scratch("damaged-record");
+    let maps = dir.join("maps");
+    run_experiment(
+        "innervation_maps.toml",
+        &maps,
+        Some((vec![-10.0, 10.0], vec![0.0])),
+    );
+    let text = std::fs::read_to_string(maps.join("metrics.json")).unwrap();
+    let mut no_kind: serde_json::Value = serde_json::from_str(&text).unwrap();
+    no_kind.as_object_mut().unwrap().remove("kind");
+    let previous = dir.join("previous");
+    std::fs::create_dir_all(&previous).unwrap();
+    std::fs::copy(maps.join("maps.csv"), previous.join("maps.csv")).unwrap();
+    let file = previous.join("metrics.json");
+    for (damaged, needle) in [
+        (String::new(), "is not valid JSON"),
+        (text[..text.len() / 2].to_string(), "is not valid JSON"),
+        ("{}".to_string(), "no `kind` (text)"),
+        (no_kind.to_string(), "no `kind` (text)"),
+    ] {
+        std::fs::write(&file, &damaged).unwrap();
+        let (ok, log) = outcome(
+            Command::new(env!("CARGO_BIN_EXE_report"))
+                .arg(&maps)
+                .arg("--compare-with")
+                .arg(&previous),
+        );
+        assert!(
+            !ok && log.contains("--compare-with")
+                && log.contains(&file.display().to_string())
+                && log.contains(needle),
+            "{damaged:?}: {log}"
+        );
+        assert!(!log.contains("nothing compared"), "{log}");
+        assert!(!maps.join("report").exists(), "a report was written");
+        // the run itself damaged: the summary fails (its report cannot be drawn, or the
+        // comparison names the file)
+        let (ok, log) = outcome(
+            Command::new(env!("CARGO_BIN_EXE_report"))
+                .arg(&previous)
+                .arg("--summary"),
+        );
+        assert!(!ok && !log.contains("0 scores"), "{damaged:?}: {log}");
+        let e = format!("{:#}", report::compare(&previous, None, 0.05).unwrap_err());
+        assert!(
+            e.contains(&file.display().to_string()) && e.contains(needle),
+            "{damaged:?}: {e}"
+        );
+    }
+    // from a folder without ./datasets: said once, and the page names the file read
+    let benchmarks = root()
+        .join("datasets/wei2010/benchmarks.csv")
+        .canonicalize()
+        .unwrap();
+    let elsewhere = Command::new(env!("CARGO_BIN_EXE_report"))
+        .arg(&maps)
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&elsewhere.stderr);
+    assert!(elsewhere.status.success(), "{log}");
+    assert_eq!(
+        log.matches(&format!(
+            "no ./datasets here: the paper's values are read from {}",
+            benchmarks.display()
+        ))
+        .count(),
+        1,
+        "{log}"
+    );
+    let page = std::fs::read_to_string(maps.join("report/index.html")).unwrap();
+    assert!(
+        page.contains(&format!("read from <code>{}</code>", benchmarks.display())),
+        "the page does not name {}",
+        benchmarks.display()
+    );
+    let (ok, log) = report(&maps);
+    assert!(ok && !log.contains("datasets here"), "{log}");
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -8,7 +8,11 @@
 //!
 //! - A `sim run` directory (`metrics.json`): the experiment's figure and metric table,
 //!   side by side with the paper's published values where the paper has them
-//!   (`datasets/wei2010/benchmarks.csv`, labelled as the paper's).
+//!   (`datasets/wei2010/benchmarks.csv`, labelled as the paper's). `datasets/` is
+//!   `./datasets` when the working directory has one; otherwise it is the source tree's
+//!   that `report` was built from (so that `cargo test`, run in the crate's folder, and a
+//!   report run from elsewhere find it), which `report` says once on stderr and the page
+//!   names (the absolute path of the file the paper's values were read from).
 //! - A `fit` directory (`result.json`, `manifest.json`): fitted parameters with units,
 //!   intervals and flags, the convergence plot, the parameter trajectories (each with its
 //!   unit and, dashed, the bounds in view, so a parameter that ends on a bound shows it),
@@ -47,10 +51,17 @@
 //! [`compare`] turns two run directories into the one-line regression check of the nightly
 //! job (`scripts/nightly`): every score is lower-is-better (fit cost, RMSEs, MPDs) and a
 //! score regresses when it is worse than the previous run's by more than the tolerance.
-//! The previous run must be a run directory: a missing or empty `--compare-with` is an
-//! error naming the path, refused before anything is written (it was compared as "an
-//! unknown run" and the check passed); the nightly job passes `--compare-with` only when
-//! there is a previous night, and `--summary` on the first.
+//! The previous run must be a run directory whose record reads: a missing or empty
+//! `--compare-with` is an error naming the path, and one whose `metrics.json` (or a fit's
+//! `result.json`) is truncated, empty, `{}`, without its `kind` (`target`) or with a score
+//! that is not a number is an error naming the file, refused before anything is written
+//! (they were compared as "an unknown run" and the check passed); a damaged record of the
+//! run itself fails the comparison the same way. Only runs whose records read are compared
+//! by kind: runs of different kinds or fit targets give "nothing compared: a sop run
+//! against an innervation_maps run" (exit 0), as do runs without a score in common,
+//! saying why; a run without scores (a SOP run records none the comparison reads) says
+//! "no scores". The nightly job passes `--compare-with` only when there is a previous
+//! night, and `--summary` on the first; it prints the line as it is.
 //!
 //! Tables are read with polars ([`data`]); figures are drawn with plotters using a font
 //! compiled into the binary ([`figures`]); iso-lines come from [`contour`].
@@ -91,12 +102,33 @@ pub fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// The `datasets/` folder the paper's values are read from: `./datasets` when the
+/// working directory has one, otherwise the source tree's that this binary was built
+/// from (an absolute path compiled in, so that `cargo test`, whose working directory is
+/// the crate's, and a report run from another folder still find them). The second is
+/// said once on stderr by `report` ([`datasets_note`]) and on the page, where the
+/// paper's values are named with the file they come from.
 fn datasets_dir() -> PathBuf {
     let here = Path::new("datasets");
     if here.is_dir() {
         return here.to_path_buf();
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets")
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
+    built.canonicalize().unwrap_or(built)
+}
+
+/// What `report` says on stderr when there is no `./datasets` in the working directory:
+/// which `datasets/` folder it reads instead (the source tree's it was built from); `None`
+/// when `./datasets` is used.
+pub fn datasets_note() -> Option<String> {
+    if Path::new("datasets").is_dir() {
+        return None;
+    }
+    Some(format!(
+        "no ./datasets here: the paper's values are read from {} (the source tree report \
+         was built from)",
+        datasets_dir().join("wei2010/benchmarks.csv").display()
+    ))
 }
 
 /// The paper's published values: (table, condition, metric) → (value, unit).
@@ -938,14 +970,18 @@ fn held_run(dir: &Path) -> Result<RunDir> {
     }
 }
 
-/// Checks that `dir` is a run directory [`render`] and [`compare`] read (a `sim run` or a
-/// `fit` directory), so that a mistyped `--compare-with` is refused before anything is
-/// written.
+/// Checks that `dir` is a run directory [`compare`] can compare with (a `sim run` or a
+/// `fit` directory whose record and scores read: [`scores`]), so that a mistyped or
+/// damaged `--compare-with` is refused before anything is written.
 ///
 /// # Errors
-/// Naming `dir`, if it does not exist, is not a directory, or is neither.
+/// Naming `dir`, if it does not exist, is not a directory, or is neither; naming the
+/// file, if its record (`metrics.json` of a `sim run`, `result.json` of a fit) is
+/// missing, not JSON, without its `kind` or `target`, or has a damaged score.
 pub fn check_run_dir(dir: &Path) -> Result<()> {
-    held_run(dir).map(|_| ())
+    run_kind(dir)?;
+    scores(dir)?;
+    Ok(())
 }
 
 /// Renders `run_dir` into `run_dir/report`.
@@ -1181,6 +1217,10 @@ fn render_into(run_dir: &Path, is_fit: bool, staging: &Path) -> Result<Page> {
         Ok(p) => page.paper = Some(p),
         Err(e) => page.problem("the paper's values (columns marked n/a)", &e),
     }
+    // (the file the paper's values come from, absolute: without ./datasets they are the
+    // source tree's, which the page says rather than a path relative to nowhere)
+    let benchmarks = datasets_dir().join("wei2010/benchmarks.csv");
+    let benchmarks = benchmarks.canonicalize().unwrap_or(benchmarks);
     let title = if is_fit {
         page.fit(run_dir);
         "Fit report"
@@ -1205,8 +1245,9 @@ fn render_into(run_dir: &Path, is_fit: bool, staging: &Path) -> Result<Page> {
         ));
     }
     let mut html = format!(
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}: {dir}</title><style>{STYLE}</style></head><body>\n<h1>{title}: <code>{dir}</code></h1>\n<p>Generated {date} by <code>report</code> {version}. Coordinates: right eye, Fick angles, abduction, elevation and extorsion positive. Values attributed to Wei 2010 are quoted from the paper's text and were obtained against data this project does not have.</p>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}: {dir}</title><style>{STYLE}</style></head><body>\n<h1>{title}: <code>{dir}</code></h1>\n<p>Generated {date} by <code>report</code> {version}. Coordinates: right eye, Fick angles, abduction, elevation and extorsion positive. Values attributed to Wei 2010 are quoted from the paper's text (read from <code>{benchmarks}</code>) and were obtained against data this project does not have.</p>\n",
         dir = esc(&run_dir.display().to_string()),
+        benchmarks = esc(&benchmarks.display().to_string()),
         date = sim::provenance::utc_now(),
         version = env!("CARGO_PKG_VERSION"),
     );
@@ -1243,13 +1284,67 @@ fn render_into(run_dir: &Path, is_fit: bool, staging: &Path) -> Result<Page> {
 }
 
 /// What a run directory holds, for comparisons: a fit of its target, or a run of its
-/// experiment kind ([`sim::provenance::run_dir`]); runs of one kind compare, whatever
-/// their experiments' names.
-fn run_kind(run_dir: &Path) -> String {
-    match sim::provenance::run_dir(run_dir) {
-        Some(RunDir::Experiment { kind, .. }) => format!("a {kind} run"),
-        Some(held) => held.to_string(),
-        None => "an unknown run".into(),
+/// experiment kind; runs of one kind compare, whatever their experiments' names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct RunKind {
+    /// The noun, singular (`pursuit run`, `fit of target all`).
+    one: String,
+    /// The noun, plural (`pursuit runs`, `fits of target all`).
+    many: String,
+}
+
+impl RunKind {
+    /// The singular noun with its article: `a pursuit run`, `an innervation_maps run`.
+    fn with_article(&self) -> String {
+        let vowel = self.one.starts_with(|c: char| "aeiouAEIOU".contains(c));
+        format!("{} {}", if vowel { "an" } else { "a" }, self.one)
+    }
+}
+
+/// The kind of `run_dir`, read from its record: a `sim run`'s `kind` in `metrics.json`, a
+/// fit's `target` in `result.json`. A damaged record is an error naming the file (it was
+/// compared as "a unknown run": nothing compared, exit 0).
+///
+/// # Errors
+/// As [`held_run`]; naming the file if the record is missing, not JSON, or has no `kind`
+/// or `target` text.
+fn run_kind(run_dir: &Path) -> Result<RunKind> {
+    let text_field = |file: &str, key: &str| -> Result<String> {
+        let path = run_dir.join(file);
+        let v = read_json(&path)?;
+        v[key]
+            .as_str()
+            .filter(|s| !s.is_empty())
+            .map(str::to_string)
+            .ok_or_else(|| {
+                anyhow!(
+                    "{}: no `{key}` (text): a damaged or truncated {file}",
+                    path.display()
+                )
+            })
+    };
+    match held_run(run_dir)? {
+        RunDir::Fit { .. } => {
+            if !run_dir.join("result.json").is_file() {
+                return Err(anyhow!(
+                    "{}: a fit without result.json (not finished: resume it with `fit \
+                     --resume`), no scores to compare",
+                    run_dir.display()
+                ));
+            }
+            let t = text_field("result.json", "target")?;
+            Ok(RunKind {
+                one: format!("fit of target {t}"),
+                many: format!("fits of target {t}"),
+            })
+        }
+        _ => {
+            let k = text_field("metrics.json", "kind")?;
+            Ok(RunKind {
+                one: format!("{k} run"),
+                many: format!("{k} runs"),
+            })
+        }
     }
 }
 
@@ -1265,40 +1360,88 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
         "max_fixation_error_deg",
     ];
     let mut out = Vec::new();
-    let mut from_metrics = |prefix: &str, m: &Value| {
+    // (a score that is there but not a number is damage, not a score left out: it was
+    // dropped, and the comparison went on without it; null is a metric not measured)
+    let mut from_metrics = |prefix: &str, m: &Value, path: &Path| -> Result<()> {
+        let damaged = |key: &str, v: &Value| {
+            anyhow!(
+                "{}: `{key}` is {v}, not a number (a damaged metrics.json)",
+                path.display()
+            )
+        };
+        // (every run of these kinds records these, null when not measured: a record
+        // without them is cut or damaged, and its scores would be compared as none)
+        let required: &[&str] = match m["kind"].as_str() {
+            Some("pursuit") => &["rms_sd_residual", "mpd_percent"],
+            Some("saccade") => &ERRORS[..4],
+            Some("innervation_maps") => &["max_fixation_error_deg"],
+            _ => &[],
+        };
+        if let Some(k) = required.iter().find(|k| m.get(**k).is_none()) {
+            return Err(anyhow!(
+                "{}: no `{k}`, which every {} run records (a damaged or truncated \
+                 metrics.json)",
+                path.display(),
+                m["kind"].as_str().unwrap_or_default()
+            ));
+        }
         for k in ERRORS {
-            if let Some(v) = m[k].as_f64() {
-                out.push((format!("{prefix}{k}"), v));
+            match &m[k] {
+                Value::Null => {}
+                v => out.push((
+                    format!("{prefix}{k}"),
+                    v.as_f64().ok_or_else(|| damaged(k, v))?,
+                )),
             }
         }
-        if let Some(mpd) = m["mpd_percent"].as_object() {
-            for (muscle, segs) in mpd {
-                for (seg, v) in segs.as_object().into_iter().flatten() {
-                    if let Some(v) = v.as_f64() {
-                        out.push((format!("{prefix}mpd_percent.{muscle}.{seg}"), v));
+        match &m["mpd_percent"] {
+            Value::Null => {}
+            Value::Object(mpd) => {
+                for (muscle, segs) in mpd {
+                    let segs = segs
+                        .as_object()
+                        .ok_or_else(|| damaged(&format!("mpd_percent.{muscle}"), segs))?;
+                    for (seg, v) in segs {
+                        let key = format!("mpd_percent.{muscle}.{seg}");
+                        if !v.is_null() {
+                            let x = v.as_f64().ok_or_else(|| damaged(&key, v))?;
+                            out.push((format!("{prefix}{key}"), x));
+                        }
                     }
                 }
             }
+            v => return Err(damaged("mpd_percent", v)),
         }
+        Ok(())
     };
     if run_dir.join("result.json").is_file() {
         let r = read_json(&run_dir.join("result.json"))?;
         let cost = r["cost"]
             .as_f64()
             .ok_or_else(|| anyhow!("{}: result.json has no cost", run_dir.display()))?;
+        // every experiment the fit predicted (a damaged one is an error: its scores were
+        // left out of the comparison without a word)
         let mut dirs: Vec<PathBuf> = std::fs::read_dir(run_dir.join("predicted"))
-            .map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).collect())
+            .map(|rd| {
+                rd.filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.is_dir())
+                    .collect()
+            })
             .unwrap_or_default();
         dirs.sort();
         for d in dirs {
-            if let Ok(m) = read_json(&d.join("metrics.json")) {
-                let name = d.file_name().map(|n| n.to_string_lossy().into_owned());
-                from_metrics(&format!("{}.", name.unwrap_or_default()), &m);
-            }
+            let path = d.join("metrics.json");
+            let name = d.file_name().map(|n| n.to_string_lossy().into_owned());
+            from_metrics(
+                &format!("{}.", name.unwrap_or_default()),
+                &read_json(&path)?,
+                &path,
+            )?;
         }
         out.insert(0, ("cost".to_string(), cost));
     } else {
-        from_metrics("", &read_json(&run_dir.join("metrics.json"))?);
+        let path = run_dir.join("metrics.json");
+        from_metrics("", &read_json(&path)?, &path)?;
     }
     // every score is an error or a cost: finite and >= 0 (a previous cost of -1 was taken
     // as a score to beat)
@@ -1325,52 +1468,69 @@ pub struct Comparison {
 /// exceeds the previous value by more than `tolerance` (relative) — all scores are
 /// lower-is-better.
 ///
-/// When the two have no score in common (runs of another kind or target), the line says
-/// that nothing was compared.
+/// Both runs' records are read before anything is compared: a `sim run`'s
+/// `metrics.json` must be JSON with its `kind`, a fit's `result.json` JSON with its
+/// `target` and `cost`, and every score a number. Only then are the kinds compared: runs
+/// of another kind or target are not compared (the line says "nothing compared: a sop
+/// run against an innervation_maps run"), nor are runs without a score in common (the
+/// line says why). A run whose record has no score the comparison reads (a SOP run
+/// records deviations, not errors) says "no scores".
 ///
 /// # Errors
 /// If `previous` is not a run directory (missing, empty, mistyped: a regression check
-/// against it would pass silently), either directory has no readable scores, or
-/// `tolerance` is not finite and >= 0.
+/// against it would pass silently), the record of either run is missing, truncated,
+/// empty, `{}` or without its `kind` or `target` (naming the file: it was compared as
+/// "a unknown run", exit 0), a score is damaged, or `tolerance` is not finite and >= 0.
 pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Result<Comparison> {
     if !(tolerance.is_finite() && tolerance >= 0.0) {
         return Err(anyhow!(
             "tolerance {tolerance:?}: expected a finite relative worsening >= 0"
         ));
     }
+    // both records are read, and must read, before their kinds are compared (a damaged
+    // one's error names its file)
     if let Some(prev) = previous {
         held_run(prev).map_err(|e| e.context("the run to compare with"))?;
     }
+    let before = previous
+        .map(|prev| -> Result<_> { Ok((prev, run_kind(prev)?, scores(prev)?)) })
+        .transpose()?;
+    let kind_now = run_kind(run_dir)?;
     let now = scores(run_dir)?;
-    let first = now
-        .first()
-        .map_or_else(String::new, |(k, v)| format!("{k} {v:.6}"));
-    let Some(prev_dir) = previous else {
+    let head = match now.first() {
+        Some((k, v)) => format!("{k} {v:.6}"),
+        None => format!(
+            "no scores ({} records no cost, RMSE, MPD or fixation error)",
+            kind_now.with_article()
+        ),
+    };
+    let Some((prev_dir, kind_before, before)) = before else {
+        let count = if now.is_empty() {
+            String::new()
+        } else {
+            format!("; {}", scores_count(now.len()))
+        };
         return Ok(Comparison {
             line: format!(
-                "{}: {first}; {} scores; no previous run to compare with",
-                run_dir.display(),
-                now.len()
+                "{}: {head}{count}; no previous run to compare with",
+                run_dir.display()
             ),
             regressions: Vec::new(),
         });
     };
+    let pair = format!("{} vs {}", run_dir.display(), prev_dir.display());
     // runs of different kinds or fit targets share score names (a fit's `cost`) without
     // measuring the same thing: they are not compared
-    let (kind_now, kind_before) = (run_kind(run_dir), run_kind(prev_dir));
     if kind_now != kind_before {
         return Ok(Comparison {
             line: format!(
-                "{} vs {}: nothing compared: {} against {}",
-                run_dir.display(),
-                prev_dir.display(),
-                kind_now,
-                kind_before
+                "{pair}: nothing compared: {} against {}",
+                kind_now.with_article(),
+                kind_before.with_article()
             ),
             regressions: Vec::new(),
         });
     }
-    let before = scores(prev_dir)?;
     let mut regressions = Vec::new();
     let mut compared = 0;
     for (k, v) in &now {
@@ -1380,6 +1540,24 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
                 regressions.push((k.clone(), *p, *v));
             }
         }
+    }
+    if compared == 0 {
+        // (saying "no regression" would claim a check that was not made)
+        let why = match (now.is_empty(), before.is_empty()) {
+            (true, true) => format!("neither of the two {} has a score", kind_now.many),
+            (true, false) => format!("{} has no scores", run_dir.display()),
+            (false, true) => format!("{} has no scores", prev_dir.display()),
+            (false, false) => format!("the two {} have no score in common", kind_now.many),
+        };
+        let head = if now.is_empty() {
+            String::new()
+        } else {
+            format!("{head}; ")
+        };
+        return Ok(Comparison {
+            line: format!("{pair}: {head}nothing compared: {why}"),
+            regressions,
+        });
     }
     let head = match (
         now.first(),
@@ -1398,12 +1576,9 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
                 (v - p) / p.abs() * 100.0
             )
         }
-        _ => first,
+        _ => head,
     };
-    let tail = if compared == 0 {
-        // (saying "no regression" would claim a check that was not made)
-        format!("nothing compared: {kind_now} runs have no score in common")
-    } else if regressions.is_empty() {
+    let tail = if regressions.is_empty() {
         format!("no regression beyond {:.0} %", tolerance * 100.0)
     } else {
         format!(
@@ -1418,12 +1593,16 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
     };
     Ok(Comparison {
         line: format!(
-            "{} vs {}: {head}; {compared} scores compared; {tail}",
-            run_dir.display(),
-            prev_dir.display()
+            "{pair}: {head}; {} compared; {tail}",
+            scores_count(compared)
         ),
         regressions,
     })
+}
+
+/// `1 score`, `7 scores`.
+fn scores_count(n: usize) -> String {
+    format!("{n} score{}", if n == 1 { "" } else { "s" })
 }
 
 /// The provenance row of a run's model hypothesis: the `model_overrides` its metrics or
@@ -1551,6 +1730,148 @@ mod tests {
         // without the lock file, this process's own id runs no report yet
         clear_killed_reports(&dir, &dir.join("report"));
         assert!(!staging.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// A scratch folder with a `metrics.json` of `text` (a `sim run` directory as
+    /// [`compare`] reads it).
+    fn sim_run(parent: &Path, name: &str, text: &str) -> PathBuf {
+        let d = parent.join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("metrics.json"), text).unwrap();
+        d
+    }
+
+    /// A previous (or current) run whose metrics.json is empty, truncated, `{}`, without
+    /// its `kind`, without the scores its kind records, or with a score that is not a
+    /// number is an error naming the file, before any kind is compared (it printed
+    /// "nothing compared: a pursuit run against a unknown run", exit 0); runs of
+    /// different kinds still compare as nothing, with an article that reads.
+    #[test]
+    fn a_damaged_record_is_an_error_before_kinds_are_compared() {
+        let dir = std::env::temp_dir().join(format!("report-damaged-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let good = sim_run(
+            &dir,
+            "good",
+            r#"{"kind": "innervation_maps", "name": "m", "max_fixation_error_deg": 0.1}"#,
+        );
+        let damaged = [
+            ("", "is not valid JSON"),
+            (
+                r#"{"kind": "innervation_maps", "max_fix"#,
+                "is not valid JSON",
+            ),
+            ("{}", "no `kind` (text)"),
+            (
+                r#"{"name": "m", "max_fixation_error_deg": 0.1}"#,
+                "no `kind` (text)",
+            ),
+            (
+                r#"{"kind": "", "max_fixation_error_deg": 0.1}"#,
+                "no `kind` (text)",
+            ),
+            (
+                r#"{"kind": "innervation_maps"}"#,
+                "no `max_fixation_error_deg`, which every innervation_maps run records",
+            ),
+            (
+                r#"{"kind": "innervation_maps", "max_fixation_error_deg": "abc"}"#,
+                "`max_fixation_error_deg` is \"abc\", not a number",
+            ),
+            (
+                r#"{"kind": "pursuit", "rms_sd_residual": 1.0, "mpd_percent": {"LR": 3}}"#,
+                "`mpd_percent.LR` is 3, not a number",
+            ),
+        ];
+        for (i, (text, needle)) in damaged.iter().enumerate() {
+            let bad = sim_run(&dir, &format!("bad{i}"), text);
+            let file = bad.join("metrics.json").display().to_string();
+            for (now, before) in [(&good, &bad), (&bad, &good)] {
+                let e = format!("{:#}", compare(now, Some(before), 0.05).unwrap_err());
+                assert!(e.contains(&file) && e.contains(needle), "case {i}: {e}");
+            }
+            let e = format!("{:#}", check_run_dir(&bad).unwrap_err());
+            assert!(e.contains(&file) && e.contains(needle), "case {i}: {e}");
+            assert!(compare(&bad, None, 0.05).is_err(), "case {i}");
+        }
+        assert!(check_run_dir(&good).is_ok());
+        // another kind: nothing compared, exit 0 ("an", not "a unknown")
+        let sop = sim_run(
+            &dir,
+            "sop",
+            r#"{"kind": "sop", "name": "s", "mean_abs_dev_deg": {"h": 1.0}}"#,
+        );
+        let line = compare(&sop, Some(&good), 0.05).unwrap().line;
+        assert!(
+            line.ends_with(": nothing compared: a sop run against an innervation_maps run"),
+            "{line}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The score lines read: a run without scores says so (`--summary` printed
+    /// "X: ; 0 scores"), and runs of one kind without a score in common say why ("a
+    /// pursuit run runs have no score in common").
+    #[test]
+    fn score_lines_without_scores_read() {
+        let dir = std::env::temp_dir().join(format!("report-lines-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let sop = |name: &str| {
+            sim_run(
+                &dir,
+                name,
+                r#"{"kind": "sop", "name": "s", "mean_abs_dev_deg": {"h": 1.0}}"#,
+            )
+        };
+        let (a, b) = (sop("a"), sop("b"));
+        let line = compare(&a, None, 0.05).unwrap().line;
+        assert_eq!(
+            line,
+            format!(
+                "{}: no scores (a sop run records no cost, RMSE, MPD or fixation error); no \
+                 previous run to compare with",
+                a.display()
+            )
+        );
+        let line = compare(&a, Some(&b), 0.05).unwrap().line;
+        assert!(
+            line.ends_with(": nothing compared: neither of the two sop runs has a score"),
+            "{line}"
+        );
+        let pursuit = |name: &str, mpd: &str| {
+            sim_run(
+                &dir,
+                name,
+                &format!(r#"{{"kind": "pursuit", "rms_sd_residual": null, "mpd_percent": {mpd}}}"#),
+            )
+        };
+        let lr = pursuit("lr", r#"{"LR": {"anterior": 1.0}}"#);
+        let mr = pursuit("mr", r#"{"MR": {"middle": 2.0}}"#);
+        let line = compare(&lr, Some(&mr), 0.05).unwrap().line;
+        assert!(
+            line.ends_with(
+                "mpd_percent.LR.anterior 1.000000; nothing compared: the two pursuit runs have \
+                 no score in common"
+            ),
+            "{line}"
+        );
+        let line = compare(&lr, None, 0.05).unwrap().line;
+        assert!(
+            line.ends_with(
+                ": mpd_percent.LR.anterior 1.000000; 1 score; no previous run to compare with"
+            ),
+            "{line}"
+        );
+        let empty = pursuit("empty", "{}");
+        let line = compare(&lr, Some(&empty), 0.05).unwrap().line;
+        assert!(
+            line.ends_with(&format!(
+                "nothing compared: {} has no scores",
+                empty.display()
+            )),
+            "{line}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

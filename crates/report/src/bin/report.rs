@@ -9,13 +9,18 @@ use clap::Parser;
 #[command(
     name = "report",
     version,
-    about = "Figures and an HTML report for a run directory"
+    about = "Figures and an HTML report for a run directory",
+    after_help = "The paper's published values are read from ./datasets/wei2010/benchmarks.csv; \
+        without ./datasets in the working directory, from the source tree's datasets/ that \
+        report was built from (said on stderr, and named on the page)."
 )]
 struct Cli {
     /// A `sim run --out` or `fit --out` directory.
     run_dir: PathBuf,
     /// Also print a one-line comparison of the scores (fit cost, error metrics) with this
-    /// earlier run directory (the nightly job's regression check).
+    /// earlier run directory (the nightly job's regression check). Its record must read
+    /// (metrics.json with its kind, or a fit's result.json): a damaged one is an error,
+    /// before anything is written.
     #[arg(long)]
     compare_with: Option<PathBuf>,
     /// Print the one-line score summary even without an earlier run.
@@ -37,13 +42,16 @@ fn relative_tolerance(s: &str) -> Result<f64, String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    // (a mistyped earlier run is refused before anything is written: it was compared as
-    // "an unknown run" and the nightly check passed)
+    // (a mistyped or damaged earlier run is refused before anything is written: it was
+    // compared as "an unknown run" and the nightly check passed)
     if let Some(prev) = &cli.compare_with
         && let Err(e) = report::check_run_dir(prev)
     {
         eprintln!("error: --compare-with: {e:#}");
         return ExitCode::FAILURE;
+    }
+    if let Some(note) = report::datasets_note() {
+        eprintln!("report: {note}");
     }
     match report::render(&cli.run_dir) {
         Ok(r) => {
