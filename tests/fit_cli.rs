@@ -919,6 +919,40 @@ fn bad_configs_name_the_field() {
                 ),
             "a.toml is listed twice",
         ),
+        // settings the solver or the target does not use (`particles` with lm gave the
+        // same fit as without; a pursuit config's saccades, `[saccade]` and `[coupling]`
+        // were read and ignored, a saccade file that does not exist included)
+        (
+            base.replace(
+                "max_iters = 8",
+                "max_iters = 8\nsolver = \"lm\"\nparticles = 5",
+            ),
+            "field `particles`: given, but the lm solver does not use it (only \
+             particle_swarm does)",
+        ),
+        (
+            base.replace(
+                "[experiments]\n",
+                "[experiments]\nsaccade = [\"../experiments/does_not_exist.toml\"]\n",
+            ),
+            "field `experiments.saccade`: given, but the `pursuit` target does not fit the \
+             saccade part (the `saccade` and `all` targets do)",
+        ),
+        (
+            format!(
+                "{base}\n[saccade]\nposition_scale_deg = 1.0\nvelocity_scale_deg_s = 20.0\n\
+                 sample_interval_s = 0.005\n"
+            ),
+            "field `[saccade]`: given, but the `pursuit` target",
+        ),
+        (
+            format!("{base}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{COUPLING_REST}"),
+            "field `[coupling]`: given, but the `pursuit` target",
+        ),
+        (
+            format!("{base}\n[weights]\npursuit = 1.0\nsaccade = 1.0\ncoupling = 1.0\n"),
+            "field `weights.saccade`: given, but the `pursuit` target",
+        ),
         // a finite-difference step wider than half the box (every Jacobian column came
         // out empty and the fit stopped at its start as converged)
         (
@@ -1033,9 +1067,12 @@ fn bad_configs_name_the_field() {
         .join("datasets/experiments/innervation_maps.toml")
         .canonicalize()
         .unwrap();
+    // (a coupling config names no pursuit experiment: the coupling target would not
+    // fit it, which is refused)
     let overflow = format!(
         "{}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",
-        base.replace("target = \"pursuit\"", "target = \"coupling\"")
+        without_pursuit_experiment(&base)
+            .replace("target = \"pursuit\"", "target = \"coupling\"")
             .replace(
                 "[experiments]\n",
                 &format!(
@@ -1099,6 +1136,15 @@ fn bad_configs_name_the_field() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// `config` without its `[experiments]` line naming the pursuit experiment.
+fn without_pursuit_experiment(config: &str) -> String {
+    config
+        .lines()
+        .filter(|l| !l.starts_with("pursuit = "))
+        .map(|l| format!("{l}\n"))
+        .collect()
+}
+
 /// The config of [`twin_setup`] without generating data (the bad-config cases never
 /// simulate): the shipped stand-in is the data.
 fn twin_setup_light(dir: &Path) -> PathBuf {
@@ -1112,4 +1158,78 @@ fn twin_setup_light(dir: &Path) -> PathBuf {
         .canonicalize()
         .unwrap();
     write_config(dir, &model, &exp, 10, "")
+}
+
+/// Without `./datasets` in the working directory, `fit` takes its default config from
+/// the source tree it was built from and says so once on stderr, and the manifest records
+/// the config's absolute path (a fit run elsewhere fitted the source tree's data without a
+/// word); from the source tree it says nothing. `--solver` replacing the config's solver
+/// says which of the config's settings it does not use (lm's `ftol` and `xtol`) and the
+/// manifest lists them (they were ignored without a word).
+#[test]
+fn the_datasets_used_and_settings_not_used_are_said() {
+    let dir = scratch("datasets-used");
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |cwd: &Path, out: &Path, extra: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_fit"))
+            .args([
+                "--target",
+                "coupling",
+                "--max-evals",
+                "1",
+                "--quiet",
+                "--out",
+            ])
+            .arg(out)
+            .args(extra)
+            .current_dir(cwd)
+            .output()
+            .unwrap();
+        let log = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(
+            o.status.success(),
+            "{log}{}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+        let manifest: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap())
+                .unwrap();
+        (log, manifest)
+    };
+    let datasets = root().join("datasets").canonicalize().unwrap();
+    let config = datasets.join("fit/coupling.toml");
+    let (log, manifest) = run(&dir, &dir.join("elsewhere"), &["--solver", "nelder-mead"]);
+    assert_eq!(log.matches("no ./datasets here").count(), 1, "{log}");
+    assert!(
+        log.contains(&format!("no ./datasets here: using {}", datasets.display())),
+        "{log}"
+    );
+    assert_eq!(
+        manifest["config_absolute"],
+        config.display().to_string().as_str()
+    );
+    assert!(
+        log.contains(&format!(
+            "ftol, xtol of {} not used: settings of the config's solver, lm, where this \
+             run's is nelder_mead",
+            config.display()
+        )),
+        "{log}"
+    );
+    assert_eq!(
+        manifest["settings_not_used"],
+        serde_json::json!(["ftol", "xtol"])
+    );
+    // from the source tree: its ./datasets, nothing to say
+    let (log, manifest) = run(&root(), &dir.join("here"), &[]);
+    assert!(
+        !log.contains("datasets") && !log.contains("not used"),
+        "{log}"
+    );
+    assert_eq!(
+        manifest["config_absolute"],
+        config.display().to_string().as_str()
+    );
+    assert_eq!(manifest["settings_not_used"], serde_json::json!([]));
+    std::fs::remove_dir_all(dir).unwrap();
 }

@@ -3,6 +3,23 @@
 //! Paths in a config are relative to the config file. The base model is the config's
 //! `model`; the experiments supply the protocol, the data and the time step (their own
 //! `model` field is not used by the fit, so one config fits one model).
+//!
+//! A config gives only settings its fit uses; one it would accept and ignore is refused,
+//! naming the field and what would use it:
+//! - by target ([`FitConfig::load`]): `experiments.pursuit` and `weights.pursuit` belong
+//!   to the `pursuit` and `all` targets; `experiments.saccade`, `weights.saccade` and
+//!   `[saccade]` to `saccade` and `all`; `experiments.coupling`, `weights.coupling` and
+//!   `[coupling]` to `coupling` and `all` (a `pursuit` config's
+//!   `saccade = ["does_not_exist.toml"]` was taken without a look at the path);
+//! - by solver ([`FitConfig::check_solver_settings`], when the fit starts and its solver
+//!   is known): `ftol` and `xtol` belong to `lm`, `particles` to `particle_swarm`
+//!   (`particles = 5` with `solver = "lm"` gave the same fit as without it). `max_iters`,
+//!   `max_evals` and `fd_step` (the Jacobian at the optimum) are used by every solver.
+//!   `--solver` may replace the config's solver: the config's settings of its own solver
+//!   that the one given does not use (a shipped config's `ftol` under
+//!   `--solver nelder-mead`) are then said on stderr and listed in the manifest
+//!   (`settings_not_used`), as the command line chose another solver; any other
+//!   setting the run's solver does not use is refused.
 
 use std::path::{Path, PathBuf};
 
@@ -72,6 +89,15 @@ pub enum SolverKind {
 }
 
 impl SolverKind {
+    /// The name, as a config writes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SolverKind::Lm => "lm",
+            SolverKind::NelderMead => "nelder_mead",
+            SolverKind::ParticleSwarm => "particle_swarm",
+        }
+    }
+
     /// Parses a solver name.
     ///
     /// # Errors
@@ -103,16 +129,25 @@ pub struct Experiments {
     pub coupling: Option<String>,
 }
 
-/// Weights of the parts in `all`.
+/// Weights of the parts in `all`: each part's residuals are multiplied by √weight. Each
+/// defaults to 1; a config may give only the weights of the parts its target fits (a
+/// weight of a part it does not fit is refused, [`FitConfig::load`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Weights {
-    /// Pursuit weight.
+    /// Pursuit weight, default 1.
+    #[serde(default = "unit_weight")]
     pub pursuit: f64,
-    /// Saccade weight.
+    /// Saccade weight, default 1.
+    #[serde(default = "unit_weight")]
     pub saccade: f64,
-    /// Coupling weight.
+    /// Coupling weight, default 1.
+    #[serde(default = "unit_weight")]
     pub coupling: f64,
+}
+
+fn unit_weight() -> f64 {
+    1.0
 }
 
 impl Default for Weights {
@@ -215,14 +250,16 @@ pub struct FitConfig {
     /// Finite-difference step in internal coordinates.
     #[serde(default = "default_fd_step")]
     pub fd_step: f64,
-    /// Stop when the relative cost decrease of an accepted step is below this.
+    /// Stop when the relative cost decrease of an accepted step is below this (`lm`
+    /// only: refused with another solver), default 1e-4.
     #[serde(default = "default_ftol")]
     pub ftol: f64,
-    /// Stop when the step norm (internal coordinates) is below this.
+    /// Stop when the step norm (internal coordinates) is below this (`lm` only: refused
+    /// with another solver), default 1e-4.
     #[serde(default = "default_xtol")]
     pub xtol: f64,
     /// Particle swarm: number of particles (each iteration costs this many evaluations,
-    /// run in parallel on `--threads`).
+    /// run in parallel on `--threads`), default 12; refused with another solver.
     #[serde(default = "default_particles")]
     pub particles: usize,
     /// Experiment files.
@@ -231,10 +268,10 @@ pub struct FitConfig {
     /// Weights.
     #[serde(default)]
     pub weights: Weights,
-    /// Saccade residual normalisation.
+    /// Saccade residual normalisation (the `saccade` and `all` targets only).
     #[serde(default)]
     pub saccade: SaccadeNorm,
-    /// Coupling target.
+    /// Coupling target (the `coupling` and `all` targets only).
     #[serde(default)]
     pub coupling: CouplingTarget,
     /// Parameters.
@@ -275,7 +312,8 @@ impl FitConfig {
     ///
     /// # Errors
     /// [`FitError::File`] for unreadable or malformed TOML (unknown keys included);
-    /// [`FitError::Config`] naming the field for a bad value or a missing file.
+    /// [`FitError::Config`] naming the field for a bad value, a missing file, or a
+    /// setting of a part the target does not fit (module docs).
     pub fn load(path: &Path) -> Result<FitConfig> {
         let text = sim::table::read_text(path)
             .map_err(|e| FitError::file(path, format!("cannot read: {e}")))?;
@@ -485,6 +523,291 @@ impl FitConfig {
                 }
             }
         }
+        self.check_used_by_target()
+    }
+
+    /// The config's top-level table as written (what it gives, not what defaults fill
+    /// in); empty for a config not read from text.
+    fn written(&self) -> toml::Table {
+        toml::from_str(&self.text).unwrap_or_default()
+    }
+
+    /// Refuses a setting of a part the target does not fit (an experiment, a weight, the
+    /// `[saccade]` or `[coupling]` section): it would be read and ignored.
+    fn check_used_by_target(&self) -> Result<()> {
+        let written = self.written();
+        let given = |section: &str, key: Option<&str>| match (written.get(section), key) {
+            (Some(v), None) => Some(v),
+            (Some(toml::Value::Table(t)), Some(k)) => t.get(k),
+            _ => None,
+        };
+        for part in [Target::Pursuit, Target::Saccade, Target::Coupling] {
+            if self.target.includes(part) {
+                continue;
+            }
+            let name = part.as_str();
+            let fields = [
+                ("experiments", Some(name)),
+                ("weights", Some(name)),
+                // (the pursuit part has no section of its own)
+                (name, None),
+            ];
+            for (section, key) in fields {
+                if part == Target::Pursuit && key.is_none() {
+                    continue;
+                }
+                if given(section, key).is_some() {
+                    let field = match key {
+                        Some(k) => format!("{section}.{k}"),
+                        None => format!("[{section}]"),
+                    };
+                    return Err(FitError::Config {
+                        field,
+                        message: format!(
+                            "given, but the `{}` target does not fit the {name} part (the \
+                             `{name}` and `all` targets do): remove it, or set `target` to \
+                             one of those",
+                            self.target.as_str()
+                        ),
+                    });
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// Checks the config's solver settings against the solver the fit runs,
+    /// `self.solver` (the config's, `--solver`'s or, resumed, the run's), where
+    /// `configured` is the config's own (`solver`, default `lm`): `ftol` and `xtol` are
+    /// `lm`'s, `particles` is `particle_swarm`'s. Returns the settings that `self.solver`
+    /// does not use but `configured` does (the command line replaced the config's solver),
+    /// for the run to say and record.
+    ///
+    /// # Errors
+    /// [`FitError::Config`] naming a setting the config gives that neither uses, and the
+    /// solver that would use it.
+    pub fn check_solver_settings(&self, configured: SolverKind) -> Result<Vec<&'static str>> {
+        const SETTINGS: [(&str, SolverKind); 3] = [
+            ("ftol", SolverKind::Lm),
+            ("xtol", SolverKind::Lm),
+            ("particles", SolverKind::ParticleSwarm),
+        ];
+        let written = self.written();
+        let mut not_used = Vec::new();
+        for (field, user) in SETTINGS {
+            if !written.contains_key(field) || user == self.solver {
+                continue;
+            }
+            if user == configured {
+                not_used.push(field);
+                continue;
+            }
+            return Err(FitError::Config {
+                field: field.into(),
+                message: format!(
+                    "given, but the {} solver does not use it (only {} does): remove it, or \
+                     set solver = \"{}\"",
+                    self.solver.as_str(),
+                    user.as_str(),
+                    user.as_str()
+                ),
+            });
+        }
+        Ok(not_used)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shipped data folder, absolute, so that a config written elsewhere names it.
+    fn datasets() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets")
+            .canonicalize()
+            .unwrap()
+    }
+
+    /// A config of `target` naming the shipped model and `experiments` (lines of its
+    /// `[experiments]` table), with `top` lines at the top and `rest` after the
+    /// experiments, written to a scratch file and loaded.
+    fn load(
+        name: &str,
+        target: &str,
+        top: &str,
+        experiments: &str,
+        rest: &str,
+    ) -> Result<FitConfig> {
+        let d = datasets();
+        let text = format!(
+            "target = \"{target}\"\nmodel = {:?}\n{top}\n[experiments]\n{experiments}\n{rest}\n\
+             [[parameter]]\nname = \"coupling_stiffness\"\ntransform = \"log\"\n",
+            d.join("orbit/human_right.toml").display().to_string()
+        );
+        let dir = std::env::temp_dir().join(format!("fit-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("{name}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let c = FitConfig::load(&path);
+        std::fs::remove_file(&path).unwrap();
+        c
+    }
+
+    fn experiment(kind: &str, file: &str) -> String {
+        format!(
+            "{kind} = {:?}",
+            datasets()
+                .join("experiments")
+                .join(file)
+                .display()
+                .to_string()
+        )
+    }
+
+    fn message(r: Result<FitConfig>) -> String {
+        match r {
+            Ok(_) => "loaded".into(),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    /// A setting of a part the target does not fit is refused, naming the field and the
+    /// targets that fit the part (a pursuit config's saccades, a file that does not exist
+    /// among them, `[saccade]`, `[coupling]` and the other parts' weights were read and
+    /// ignored); the weight of the part the target fits may be given alone.
+    #[test]
+    fn settings_of_a_part_the_target_does_not_fit_are_refused() {
+        let pursuit = experiment("pursuit", "pursuit.toml");
+        let cases = [
+            (
+                format!("{pursuit}\nsaccade = [\"../experiments/does_not_exist.toml\"]"),
+                String::new(),
+                "field `experiments.saccade`: given, but the `pursuit` target does not fit the \
+                 saccade part (the `saccade` and `all` targets do)",
+            ),
+            (
+                format!(
+                    "{pursuit}\n{}",
+                    experiment("coupling", "innervation_maps.toml")
+                ),
+                String::new(),
+                "field `experiments.coupling`: given, but the `pursuit` target does not fit \
+                 the coupling part (the `coupling` and `all` targets do)",
+            ),
+            (
+                pursuit.clone(),
+                "[saccade]\nposition_scale_deg = 1.0\nvelocity_scale_deg_s = 20.0\n\
+                 sample_interval_s = 0.005\n"
+                    .into(),
+                "field `[saccade]`: given, but the `pursuit` target",
+            ),
+            (
+                pursuit.clone(),
+                "[coupling]\nelevations_deg = [-20.0, 20.0]\ntolerance = 0.05\nsettle_s = 0.5\n"
+                    .into(),
+                "field `[coupling]`: given, but the `pursuit` target",
+            ),
+            (
+                pursuit.clone(),
+                "[weights]\npursuit = 1.0\ncoupling = 2.0\n".into(),
+                "field `weights.coupling`: given, but the `pursuit` target",
+            ),
+        ];
+        for (i, (experiments, rest, needle)) in cases.iter().enumerate() {
+            let m = message(load(&format!("part{i}"), "pursuit", "", experiments, rest));
+            assert!(m.contains(needle), "case {i}: `{needle}` not in: {m}");
+            assert!(m.contains(&format!("part{i}.toml")), "case {i}: {m}");
+        }
+        // a coupling config's pursuit experiment, too
+        let m = message(load(
+            "coupling-pursuit",
+            "coupling",
+            "",
+            &format!(
+                "{}\n{pursuit}",
+                experiment("coupling", "innervation_maps.toml")
+            ),
+            "",
+        ));
+        assert!(
+            m.contains("field `experiments.pursuit`: given, but the `coupling` target"),
+            "{m}"
+        );
+        // the fitted part's weight alone (the others default to 1, unused)
+        let c = load(
+            "weight",
+            "pursuit",
+            "",
+            &pursuit,
+            "[weights]\npursuit = 2.0\n",
+        )
+        .unwrap();
+        assert_eq!(c.weights.pursuit, 2.0);
+    }
+
+    /// A solver setting the run's solver does not use is refused, naming it and the
+    /// solver that would use it (`particles = 5` with lm gave the same fit as without);
+    /// the config's settings of its own solver, when `--solver` replaced it, are returned
+    /// to be said, and a setting of the solver given is taken.
+    #[test]
+    fn solver_settings_the_solver_does_not_use_are_refused() {
+        let coupling = experiment("coupling", "innervation_maps.toml");
+        let with = |name: &str, top: &str| load(name, "coupling", top, &coupling, "").unwrap();
+        let lm = SolverKind::Lm;
+        let c = with("lm-particles", "solver = \"lm\"\nparticles = 5");
+        let m = c.check_solver_settings(lm).unwrap_err().to_string();
+        assert!(
+            m.contains(
+                "`particles`: given, but the lm solver does not use it (only \
+                        particle_swarm does)"
+            ),
+            "{m}"
+        );
+        let mut c = with("nm-ftol", "solver = \"nelder_mead\"\nftol = 1e-3");
+        let m = c.check_solver_settings(c.solver).unwrap_err().to_string();
+        assert!(
+            m.contains("`ftol`: given, but the nelder_mead solver"),
+            "{m}"
+        );
+        // --solver lm on it: ftol is the run's solver's
+        c.solver = lm;
+        assert_eq!(
+            c.check_solver_settings(SolverKind::NelderMead).unwrap(),
+            Vec::<&str>::new()
+        );
+        // --solver nelder-mead on an lm config: its ftol and xtol are said
+        let mut c = with("lm-tols", "solver = \"lm\"\nftol = 1e-3\nxtol = 1e-3");
+        c.solver = SolverKind::NelderMead;
+        assert_eq!(c.check_solver_settings(lm).unwrap(), vec!["ftol", "xtol"]);
+        // --solver particle-swarm on a config (of the default lm) that sets particles
+        let mut c = with("pso", "particles = 4");
+        c.solver = SolverKind::ParticleSwarm;
+        assert_eq!(c.check_solver_settings(lm).unwrap(), Vec::<&str>::new());
+        // ... but particles and lm's tolerances under nelder-mead: particles is no one's here
+        let mut c = with("pso-nm", "particles = 4\nftol = 1e-3");
+        c.solver = SolverKind::NelderMead;
+        let m = c.check_solver_settings(lm).unwrap_err().to_string();
+        assert!(m.contains("`particles`"), "{m}");
+    }
+
+    /// Every shipped config loads and gives only settings its target and solver use.
+    #[test]
+    fn shipped_configs_give_only_settings_they_use() {
+        let mut n = 0;
+        for e in std::fs::read_dir(datasets().join("fit")).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "toml") {
+                let c = FitConfig::load(&p).unwrap_or_else(|e| panic!("{e}"));
+                assert_eq!(
+                    c.check_solver_settings(c.solver).unwrap(),
+                    Vec::<&str>::new(),
+                    "{}",
+                    p.display()
+                );
+                n += 1;
+            }
+        }
+        assert!(n >= 5);
     }
 }

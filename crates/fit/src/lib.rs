@@ -13,6 +13,11 @@
 //! them, to be resumed), and reports standard errors, correlations and
 //! poorly determined directions from JᵀJ at the optimum.
 //!
+//! The default config is `datasets/fit/<target>.toml`, where `datasets/` is `./datasets`
+//! or, without one, the source tree's `fit` was built from, which it then says on stderr
+//! ([`datasets_dir`]). A config gives only the settings its target and solver use
+//! ([`config`]).
+//!
 //! Not done yet (see the issue note): per-muscle FL scaling (the model file has one shared
 //! set).
 #![warn(missing_docs)]
@@ -29,11 +34,31 @@ pub use error::{FitError, Result};
 
 use std::path::{Path, PathBuf};
 
-/// Locates `datasets/` from the working directory or the crate's own location.
+/// The `datasets/` folder `fit` takes its default config from
+/// (`datasets/fit/<target>.toml`): `./datasets` when the working directory has one,
+/// otherwise the source tree's that this binary was built from, by its absolute path
+/// (compiled in), so that `cargo test`, whose working directory is the crate's, and
+/// `fit` run from another folder still find the shipped configs. That second case is
+/// said once on stderr ([`datasets_note`]: it fitted the source tree's data without a
+/// word) and, as the config's absolute path, in the run's `manifest.json`
+/// (`config_absolute`). `--config` gives any other config; its paths are relative to it.
 pub fn datasets_dir() -> PathBuf {
     let here = Path::new("datasets");
     if here.is_dir() {
         return here.to_path_buf();
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets")
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
+    built.canonicalize().unwrap_or(built)
+}
+
+/// What `fit` says on stderr when it takes its default config from the source tree's
+/// `datasets/` ([`datasets_dir`]): which folder that is; `None` with `./datasets`.
+pub fn datasets_note() -> Option<String> {
+    if Path::new("datasets").is_dir() {
+        return None;
+    }
+    Some(format!(
+        "no ./datasets here: using {} (the source tree fit was built from)",
+        datasets_dir().display()
+    ))
 }

@@ -3,9 +3,13 @@
 //!
 //! Run directory (`--out`, default `runs/<target>-<UTC timestamp>/`, with `runs/latest`
 //! pointing at it):
-//! - `manifest.json`: command line, config path and text, content hashes
+//! - `manifest.json`: command line, config path (as given, and absolute:
+//!   `config_absolute`, which says which `datasets/` a default config came from) and
+//!   text, content hashes
 //!   (FNV-1a 64, enough to notice a changed file) of the config, model, curves,
-//!   experiment and data files, data status, code version, threads, starts, seed. The
+//!   experiment and data files, data status, code version, threads, starts, seed, and
+//!   `settings_not_used`: the config's settings of its own solver that a `--solver`
+//!   given instead does not use ([`crate::config`]). The
 //!   text and the hashes are of what the fit read (`sim::provenance::file_hash`), not of
 //!   the files read again when the manifest is written;
 //! - `checkpoint-<start>.json`: the solver (x, μ, residuals and Jacobian at x, counters,
@@ -1240,6 +1244,8 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
         ));
     }
     let mut config = FitConfig::load(&opts.config)?;
+    // (the config's own solver, before --solver or the resumed run's replaces it)
+    let configured_solver = config.solver;
     if let Some(m) = opts.max_evals {
         config.max_evals = m;
     }
@@ -1264,6 +1270,21 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
     } else {
         None
     };
+    // a setting the solver that runs does not use is refused; the config's settings of
+    // its own solver, which --solver replaced, are said and recorded
+    let settings_not_used = config
+        .check_solver_settings(configured_solver)
+        .map_err(|e| e.in_config(&opts.config))?;
+    if !settings_not_used.is_empty() {
+        eprintln!(
+            "fit: note: {} of {} not used: settings of the config's solver, {}, where this \
+             run's is {} (--solver)",
+            settings_not_used.join(", "),
+            opts.config.display(),
+            configured_solver.as_str(),
+            config.solver.as_str()
+        );
+    }
     check_budget(&config, opts)?;
     sim::provenance::prepare_out_dir(&opts.out)?;
     let probe = Objective::new(&config)?;
@@ -1310,11 +1331,20 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
     let manifest = json!({
         "command_line": opts.command_line,
         "config": opts.config.display().to_string(),
+        // (absolute: where the config and so the default datasets/ were, wherever the
+        // run was started; `config` is as given, which --resume reads)
+        "config_absolute": opts
+            .config
+            .canonicalize()
+            .unwrap_or_else(|_| opts.config.clone())
+            .display()
+            .to_string(),
         "config_hash": config_hash,
         "config_text": config.text,
         "model_overrides": config.model_overrides,
         "target": config.target.as_str(),
         "solver": config.solver,
+        "settings_not_used": settings_not_used,
         "file_hashes": hashes,
         "data_status": status,
         "curves_status": probe.curves_source().map_or("none", |c| c.status.as_str()),

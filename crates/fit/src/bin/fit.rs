@@ -20,7 +20,9 @@ struct Cli {
     /// target the run's manifest records].
     #[arg(long)]
     target: Option<String>,
-    /// Fit config (default: datasets/fit/<target>.toml).
+    /// Fit config (default: datasets/fit/<target>.toml, where datasets/ is ./datasets or,
+    /// without one, the source tree's fit was built from: said on stderr, and the config's
+    /// absolute path is in the run's manifest.json).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Run directory (default: runs/<target>-<UTC timestamp>, and runs/latest points to it).
@@ -39,7 +41,9 @@ struct Cli {
     /// point and Jacobian: up to 2n + 1 runs for n parameters); the stop says how many ran.
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     max_evals: Option<u32>,
-    /// lm (default), nelder-mead or particle-swarm (overrides the config).
+    /// lm (default), nelder-mead or particle-swarm (overrides the config; the config's
+    /// settings of its own solver that this one does not use, ftol and xtol of lm, are
+    /// said on stderr).
     #[arg(long)]
     solver: Option<String>,
     /// Seed of the Latin-hypercube starts [default: 1, or with --resume the run's].
@@ -157,9 +161,14 @@ fn main() -> ExitCode {
                 return ExitCode::FAILURE;
             }
         },
-        (None, None) => datasets_dir()
-            .join("fit")
-            .join(format!("{}.toml", target.as_str())),
+        (None, None) => {
+            if let Some(note) = fit::datasets_note() {
+                eprintln!("fit: {note}");
+            }
+            datasets_dir()
+                .join("fit")
+                .join(format!("{}.toml", target.as_str()))
+        }
     };
     let (out, default_out) = match (&cli.resume, &cli.out) {
         (Some(dir), _) => (dir.clone(), false),
