@@ -219,6 +219,11 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
     assert!(ok, "{err}");
     let m = read_json(&out.join("metrics.json"));
     assert_eq!(m["data_status"], "MODELLED");
+    // the experiment's compare.metrics, which the regression check compares by
+    assert_eq!(
+        m["compare_metrics"],
+        serde_json::json!(["mpd_percent", "rms_sd_residual"])
+    );
     for muscle in ["LR", "MR"] {
         for seg in ["anterior", "middle", "posterior"] {
             let v = m["mpd_percent"][muscle][seg].as_f64();

@@ -1363,6 +1363,7 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
     // (a score that is there but not a number is damage, not a score left out: it was
     // dropped, and the comparison went on without it; null is a metric not measured)
     let mut from_metrics = |prefix: &str, m: &Value, path: &Path| -> Result<()> {
+        let first = out.len();
         let damaged = |key: &str, v: &Value| {
             anyhow!(
                 "{}: `{key}` is {v}, not a number (a damaged metrics.json)",
@@ -1411,6 +1412,25 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
                 }
             }
             v => return Err(damaged("mpd_percent", v)),
+        }
+        // the experiment's `compare.metrics`, where it recorded them: only those are
+        // compared (the list was checked and then ignored)
+        if let Some(listed) = m.get("compare_metrics") {
+            let listed: Vec<&str> = listed
+                .as_array()
+                .and_then(|a| a.iter().map(Value::as_str).collect())
+                .ok_or_else(|| {
+                    anyhow!(
+                        "{}: `compare_metrics` is {listed}, not a list of metric names (a \
+                         damaged metrics.json)",
+                        path.display()
+                    )
+                })?;
+            let scores = out.split_off(first);
+            out.extend(scores.into_iter().filter(|(k, _)| {
+                let metric = k[prefix.len()..].split('.').next().unwrap_or_default();
+                listed.contains(&metric)
+            }));
         }
         Ok(())
     };
@@ -1620,6 +1640,53 @@ mod tests {
     use serde_json::json;
 
     use super::*;
+
+    /// A sim run is compared by the metrics its experiment lists (`compare_metrics`,
+    /// from `compare.metrics`, which was checked and then ignored); a run without the
+    /// list by all of them, and a damaged list is an error.
+    #[test]
+    fn scores_follow_the_experiments_compare_metrics() {
+        let dir =
+            std::env::temp_dir().join(format!("report-compare-metrics-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let scores_with = |extra: Option<Value>| {
+            let mut m = json!({
+                "kind": "pursuit",
+                "rms_sd_residual": 1.5,
+                "mpd_percent": {"LR": {"anterior": 2.0, "middle": 3.0}},
+            });
+            if let Some(x) = extra {
+                m["compare_metrics"] = x;
+            }
+            std::fs::write(dir.join("metrics.json"), m.to_string()).unwrap();
+            scores(&dir)
+        };
+        let names = |s: Vec<(String, f64)>| s.into_iter().map(|(k, _)| k).collect::<Vec<_>>();
+        assert_eq!(
+            names(scores_with(None).unwrap()),
+            [
+                "rms_sd_residual",
+                "mpd_percent.LR.anterior",
+                "mpd_percent.LR.middle"
+            ]
+        );
+        assert_eq!(
+            names(scores_with(Some(json!(["rms_sd_residual"]))).unwrap()),
+            ["rms_sd_residual"]
+        );
+        assert_eq!(
+            names(scores_with(Some(json!(["mpd_percent"]))).unwrap()),
+            ["mpd_percent.LR.anterior", "mpd_percent.LR.middle"]
+        );
+        let e = scores_with(Some(json!("rms_sd_residual")))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`compare_metrics`") && e.contains("not a list"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     /// A killed report's staging folder and lock file are removed and the newest report
     /// it had moved aside is put back; a running report's leftovers (its lock file held,

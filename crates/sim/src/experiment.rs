@@ -64,7 +64,10 @@ pub struct InnervationSettings {
 pub struct Compare {
     /// Data file, relative to the experiment file.
     pub data: String,
-    /// Metric names computed by the runner.
+    /// The metrics the run is compared by, among [`ExperimentKind::compared_metrics`]:
+    /// the runner writes every metric of its kind into `metrics.json`, with this list as
+    /// `compare_metrics`, and `report --compare-with` (the nightly regression check)
+    /// compares the listed ones only.
     pub metrics: Vec<String>,
 }
 

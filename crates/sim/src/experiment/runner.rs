@@ -336,6 +336,12 @@ pub fn write_annotated(
     m.insert("experiment".into(), json!(def.path.display().to_string()));
     m.insert("kind".into(), json!(def.kind_name()));
     m.insert("name".into(), json!(def.name));
+    // the metrics the experiment is compared by (`compare.metrics`): every metric of its
+    // kind is written, and `report --compare-with` (the nightly regression check) compares
+    // these only
+    if let Some(c) = &def.compare {
+        m.insert("compare_metrics".into(), json!(c.metrics));
+    }
     m.insert(
         "model".into(),
         json!(def.model_path().display().to_string()),
