@@ -18,6 +18,37 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 /// Runs a shipped experiment (optionally on a smaller grid) into `out`.
+/// Something of the report's name that is not a report (a file, a folder of other
+/// files) is left as it is and refused by name: it was replaced, and a user's folder
+/// deleted. A report's own folder is replaced whole.
+#[test]
+fn a_report_folder_that_is_not_a_report_is_left_alone() {
+    let dir = scratch("not-a-report");
+    let out = dir.join("sop");
+    run_experiment("sop.toml", &out, Some((vec![10.0], vec![0.0])));
+    let target = out.join("report");
+    std::fs::write(&target, "my notes").unwrap();
+    let (ok, log) = report(&out);
+    assert!(!ok && log.contains("is not a report's folder"), "{log}");
+    assert_eq!(std::fs::read_to_string(&target).unwrap(), "my notes");
+    std::fs::remove_file(&target).unwrap();
+    std::fs::create_dir(&target).unwrap();
+    std::fs::write(target.join("keep.txt"), "mine").unwrap();
+    let (ok, log) = report(&out);
+    assert!(!ok && log.contains("is not a report's folder"), "{log}");
+    assert_eq!(
+        std::fs::read_to_string(target.join("keep.txt")).unwrap(),
+        "mine"
+    );
+    std::fs::remove_dir_all(&target).unwrap();
+    // a report's own folder is replaced, again and again
+    for _ in 0..2 {
+        let (ok, log) = report(&out);
+        assert!(ok && target.join("index.html").is_file(), "{log}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 fn run_experiment(name: &str, out: &Path, grid: Option<(Vec<f64>, Vec<f64>)>) {
     let mut def = ExperimentDef::load(&root().join("datasets/experiments").join(name)).unwrap();
     if let Some((h, v)) = grid {

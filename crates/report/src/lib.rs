@@ -47,6 +47,9 @@
 //! file and the I/O error named: no half-written or temporary file and no partial
 //! `report/` is left, and a previous complete `report/` stays as it was. What a report
 //! killed part-way left behind is cleared by the next one (`clear_killed_reports`).
+//! `report/` is the report's own and is replaced whole, files added to it included; a
+//! `report` that is not a report's folder (a file, a folder without the `index.html` and
+//! `figures.json` a report writes) is refused and left as it is.
 //!
 //! [`compare`] turns two run directories into the one-line regression check of the nightly
 //! job (`scripts/nightly`): every score is lower-is-better (fit cost, RMSEs, MPDs) and a
@@ -998,6 +1001,19 @@ pub fn check_run_dir(dir: &Path) -> Result<()> {
 pub fn render(run_dir: &Path) -> Result<Rendered> {
     let is_fit = matches!(held_run(run_dir)?, RunDir::Fit { .. });
     let out = run_dir.join("report");
+    // `report/` is the report's own and is replaced whole; something else of that name
+    // is not removed (a file named `report` was replaced, a user's folder deleted)
+    if let Ok(meta) = std::fs::symlink_metadata(&out)
+        && !(meta.is_dir()
+            && out.join("index.html").is_file()
+            && out.join("figures.json").is_file())
+    {
+        return Err(anyhow!(
+            "{} is not a report's folder (a report writes index.html and figures.json \
+             there, and replaces the folder whole): move it away, then run the report again",
+            out.display()
+        ));
+    }
     // what reports killed part-way left
     clear_killed_reports(run_dir, &out);
     // held until the report is in place, so that a report started meanwhile leaves this
