@@ -371,6 +371,10 @@ pub struct CouplingSpec {
     pub io_over_ir_ap_shift: Scalar,
 }
 
+/// Smallest distance between two muscles' insertions \[mm\] (the default orbit's closest
+/// pair lie several mm apart).
+pub const MIN_INSERTION_SEPARATION_MM: f64 = 2.0;
+
 /// How far the SO path's turn at the trochlea may lie from
 /// `so_trochlea.reflection_angle_deg` when the file gives the angle no range \[deg\].
 pub const REFLECTION_ANGLE_TOLERANCE_DEG: f64 = 5.0;
@@ -995,6 +999,7 @@ impl ModelSpec {
         for m in MuscleName::ALL {
             v.muscle(m, self.muscle.get(m), radius)?;
         }
+        v.distinct_insertions()?;
         v.reflection_angle()
     }
 }
@@ -1099,6 +1104,31 @@ impl Validator<'_> {
         // (after the range, whose message says more where the file gives one)
         self.quantity(field, q)?;
         plausible(q.value, sign).map_err(|m| self.err(&format!("{field}.value"), m))
+    }
+
+    /// No two muscles insert within [`MIN_INSERTION_SEPARATION_MM`] of each other (an MR
+    /// given the LR's insertion failed at compile time as the LR's strand being unable to
+    /// carry its tension, naming its force and area fields).
+    fn distinct_insertions(&self) -> Result<()> {
+        let at =
+            |m: MuscleName| nalgebra::Vector3::from(self.spec.muscle.get(m).insertion_mm.value);
+        for (i, &a) in MuscleName::ALL.iter().enumerate() {
+            for &b in &MuscleName::ALL[i + 1..] {
+                let d = (at(a) - at(b)).norm();
+                if d < MIN_INSERTION_SEPARATION_MM {
+                    return Err(self.err(
+                        &format!("muscle.{b}.insertion_mm"),
+                        format!(
+                            "{d:.2} mm from muscle.{a}.insertion_mm: two muscles cannot insert \
+                             within {MIN_INSERTION_SEPARATION_MM} mm of each other (the \
+                             rectus insertions lie about 5 to 8 mm behind the limbus, a \
+                             quarter turn apart)"
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The SO path's turn at the trochlea against `so_trochlea.reflection_angle_deg`: the
@@ -1717,6 +1747,18 @@ mod tests {
                 "{field}: {e}"
             );
         }
+        // the MR inserting where the LR does (the error blamed the LR's force fields)
+        let e = parse(&broken(
+            "insertion_mm = { value = [-8.849, 8.106, 0.0], min = [-10.65, 7.427, -1.0], max = [-8.151, 9.84, 1.0],",
+            "insertion_mm = { value = [10.085, 6.503, 0.0],",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("muscle.MR.insertion_mm")
+                && e.contains("0.00 mm from muscle.LR.insertion_mm"),
+            "{e}"
+        );
         let io = "[muscle.IO]\n";
         for bad in ["nan", "-5.0"] {
             let text = MODEL.replacen(
