@@ -32,7 +32,7 @@ pub mod run;
 pub use config::{FitConfig, SolverKind, Target};
 pub use error::{FitError, Result};
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// The `datasets/` folder `fit` takes its default config from
 /// (`datasets/fit/<target>.toml`): `./datasets` when the working directory has one,
@@ -43,22 +43,16 @@ use std::path::{Path, PathBuf};
 /// word) and, as the config's absolute path, in the run's `manifest.json`
 /// (`config_absolute`). `--config` gives any other config; its paths are relative to it.
 pub fn datasets_dir() -> PathBuf {
-    let here = Path::new("datasets");
-    if here.is_dir() {
-        return here.to_path_buf();
-    }
-    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
-    built.canonicalize().unwrap_or(built)
+    sim::provenance::datasets_dir()
 }
 
 /// What `fit` says on stderr when it takes its default config from the source tree's
 /// `datasets/` ([`datasets_dir`]): which folder that is; `None` with `./datasets`.
 pub fn datasets_note() -> Option<String> {
-    if Path::new("datasets").is_dir() {
-        return None;
-    }
-    Some(format!(
-        "no ./datasets here: using {} (the source tree fit was built from)",
-        datasets_dir().display()
-    ))
+    sim::provenance::datasets_fallback().map(|d| {
+        format!(
+            "no ./datasets here: using {} (the source tree fit was built from)",
+            d.display()
+        )
+    })
 }

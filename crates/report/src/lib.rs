@@ -112,26 +112,20 @@ pub fn esc(s: &str) -> String {
 /// said once on stderr by `report` ([`datasets_note`]) and on the page, where the
 /// paper's values are named with the file they come from.
 fn datasets_dir() -> PathBuf {
-    let here = Path::new("datasets");
-    if here.is_dir() {
-        return here.to_path_buf();
-    }
-    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
-    built.canonicalize().unwrap_or(built)
+    sim::provenance::datasets_dir()
 }
 
 /// What `report` says on stderr when there is no `./datasets` in the working directory:
 /// which `datasets/` folder it reads instead (the source tree's it was built from); `None`
 /// when `./datasets` is used.
 pub fn datasets_note() -> Option<String> {
-    if Path::new("datasets").is_dir() {
-        return None;
-    }
-    Some(format!(
-        "no ./datasets here: the paper's values are read from {} (the source tree report \
-         was built from)",
-        datasets_dir().join("wei2010/benchmarks.csv").display()
-    ))
+    sim::provenance::datasets_fallback().map(|d| {
+        format!(
+            "no ./datasets here: the paper's values are read from {} (the source tree \
+             report was built from)",
+            d.join("wei2010/benchmarks.csv").display()
+        )
+    })
 }
 
 /// The paper's published values: (table, condition, metric) → (value, unit).

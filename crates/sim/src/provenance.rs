@@ -193,6 +193,26 @@ pub fn run_dir(dir: &Path) -> Option<RunDir> {
     None
 }
 
+/// The `datasets/` folder the programs read their defaults from (`fit`'s configs, the
+/// report's paper values): `./datasets` when the working directory has one, otherwise
+/// the source tree's that the binary was built from, by its absolute path (compiled in),
+/// so that `cargo test`, whose working directory is a crate's, and a program run from
+/// another folder still find the shipped files. The caller says the second case
+/// ([`datasets_fallback`]): it read the source tree's data without a word before.
+pub fn datasets_dir() -> std::path::PathBuf {
+    datasets_fallback().unwrap_or_else(|| Path::new("datasets").to_path_buf())
+}
+
+/// The source tree's `datasets/` (absolute) when the working directory has no
+/// `./datasets`, which [`datasets_dir`] then is; `None` when `./datasets` is used.
+pub fn datasets_fallback() -> Option<std::path::PathBuf> {
+    if Path::new("datasets").is_dir() {
+        return None;
+    }
+    let built = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets");
+    Some(built.canonicalize().unwrap_or(built))
+}
+
 /// Makes the output directory `dir` (`--out`) before a run starts, so that a path that
 /// cannot hold one (an existing file, an unwritable place) is refused before the run
 /// rather than after it. Returns whether it was created here (so that the caller can
