@@ -334,31 +334,23 @@ fn a_file_of_the_other_kind_is_named_as_such() {
 fn an_out_directory_of_other_files_is_refused() {
     let dir = scratch("occupied");
     std::fs::write(dir.join("notes.txt"), "mine").unwrap();
-    let d = dir.to_str().unwrap();
-    for args in [
-        vec!["run", "datasets/experiments/sop.toml", "--out", d],
-        vec![
-            "simulate",
-            "--model",
-            "datasets/orbit/human_right.toml",
-            "--activations",
-            "primary",
-            "--duration",
-            "0.01",
-            "--out",
-            d,
-        ],
-    ] {
-        let (ok, _, err) = run_sim(&args);
+    let (ran, run_err) = sim(&[
+        "run",
+        "datasets/experiments/sop.toml",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let (simulated, simulate_err) = simulate_primary(&dir, &["--duration", "0.01"]);
+    for (ok, err) in [(ran, run_err), (simulated, simulate_err)] {
         assert!(
             !ok && err.contains("holds files but no run (such as notes.txt)"),
-            "{args:?}: {err}"
+            "{err}"
         );
-        let names: Vec<_> = std::fs::read_dir(&dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(names, ["notes.txt"], "{args:?}");
     }
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, ["notes.txt"]);
     std::fs::remove_dir_all(dir).unwrap();
 }
