@@ -17,7 +17,6 @@ fn scratch(name: &str) -> PathBuf {
     d
 }
 
-/// Runs a shipped experiment (optionally on a smaller grid) into `out`.
 /// Something of the report's name that is not a report (a file, a folder of other
 /// files) is left as it is and refused by name: it was replaced, and a user's folder
 /// deleted. A report's own folder is replaced whole.
@@ -49,6 +48,7 @@ fn a_report_folder_that_is_not_a_report_is_left_alone() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// Runs a shipped experiment (optionally on a smaller grid) into `out`.
 fn run_experiment(name: &str, out: &Path, grid: Option<(Vec<f64>, Vec<f64>)>) {
     let mut def = ExperimentDef::load(&root().join("datasets/experiments").join(name)).unwrap();
     if let Some((h, v)) = grid {

@@ -1361,13 +1361,17 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
 /// Lower-is-better numbers of a run directory, by name: a fit's `cost`, and every error
 /// metric of its experiments (or of a `sim run` directory's `metrics.json`).
 pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
-    const ERRORS: [&str; 6] = [
+    // (every metric an experiment's `compare.metrics` may name is one of these, so that
+    // the list selects among the scores and cannot name one this comparison drops)
+    const ERRORS: [&str; 8] = [
         "position_rmse_deg",
         "velocity_rmse_deg_s",
         "peak_velocity_diff_deg_s",
         "max_torsion_error_deg",
         "rms_sd_residual",
         "max_fixation_error_deg",
+        "vertical_rmse_deg",
+        "max_tracking_error_deg",
     ];
     let mut out = Vec::new();
     // (a score that is there but not a number is damage, not a score left out: it was
@@ -1436,6 +1440,17 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
                         path.display()
                     )
                 })?;
+            if let Some(unknown) = listed
+                .iter()
+                .find(|l| !(ERRORS.contains(l) || **l == "mpd_percent"))
+            {
+                return Err(anyhow!(
+                    "{}: `compare_metrics` names `{unknown}`, which is not a score this \
+                     comparison reads ({}, mpd_percent)",
+                    path.display(),
+                    ERRORS.join(", ")
+                ));
+            }
             let scores = out.split_off(first);
             out.extend(scores.into_iter().filter(|(k, _)| {
                 let metric = k[prefix.len()..].split('.').next().unwrap_or_default();
@@ -1695,6 +1710,31 @@ mod tests {
             e.contains("`compare_metrics`") && e.contains("not a list"),
             "{e}"
         );
+        let e = scores_with(Some(json!(["bogus"]))).unwrap_err().to_string();
+        assert!(e.contains("names `bogus`"), "{e}");
+        // every metric an experiment may list is a score: a pursuit listing only its
+        // tracking error compared nothing, a saccade lost its vertical RMSE
+        for (kind, metrics) in [
+            ("pursuit", &sim::experiment::PURSUIT_COMPARED_METRICS[..]),
+            ("saccade", &sim::experiment::SACCADE_COMPARED_METRICS[..]),
+        ] {
+            for metric in metrics {
+                let mut m = json!({
+                    "kind": kind, "rms_sd_residual": null, "mpd_percent": null,
+                    "position_rmse_deg": null, "velocity_rmse_deg_s": null,
+                    "peak_velocity_diff_deg_s": null, "max_torsion_error_deg": null,
+                    "compare_metrics": [metric],
+                });
+                let value = if *metric == "mpd_percent" {
+                    json!({"LR": {"middle": 0.5}})
+                } else {
+                    json!(0.5)
+                };
+                m[*metric] = value;
+                std::fs::write(dir.join("metrics.json"), m.to_string()).unwrap();
+                assert_eq!(scores(&dir).unwrap().len(), 1, "{kind} {metric}");
+            }
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
