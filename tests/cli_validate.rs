@@ -22,6 +22,43 @@ fn validate_default_model_prints_summary() {
     );
 }
 
+/// The SO's reflection angle, which the model does not use, is shown beside the angle
+/// its points make, and a geometry outside the file's range is flagged but not refused
+/// (the value was accepted unread; the points' own ranges reach 35 to 69 deg).
+#[test]
+fn validate_compares_the_so_reflection_angle_with_the_geometry() {
+    let text = std::fs::read_to_string(root().join("datasets/orbit/human_right.toml")).unwrap();
+    let curves = root().join("datasets/curves/force_length.csv");
+    let text = text.replacen(
+        "curves_file = \"../curves/force_length.csv\"",
+        &format!("curves_file = {:?}", curves.to_str().unwrap()),
+        1,
+    );
+    let narrowed = text.replacen(
+        "reflection_angle_deg = { value = 54.0, min = 50.0, max = 62.0,",
+        "reflection_angle_deg = { value = 58.0, min = 55.0, max = 62.0,",
+        1,
+    );
+    assert_ne!(text, narrowed, "test setup");
+    let dir = scratch("reflection");
+    for (body, needle) in [
+        (
+            &text,
+            "meet at 52.2 deg; so_trochlea.reflection_angle_deg = 54 deg, within the file's range [50, 62] deg",
+        ),
+        (
+            &narrowed,
+            "meet at 52.2 deg; so_trochlea.reflection_angle_deg = 58 deg; OUTSIDE the file's range [55, 62] deg",
+        ),
+    ] {
+        let p = dir.join("m.toml");
+        std::fs::write(&p, body).unwrap();
+        let (ok, out, err) = sim(&["validate", p.to_str().unwrap()]);
+        assert!(ok && out.contains(needle), "{out}{err}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 #[test]
 fn validate_broken_model_names_the_field_and_fails() {
     let text = std::fs::read_to_string(root().join("datasets/orbit/human_right.toml")).unwrap();

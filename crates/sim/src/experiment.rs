@@ -200,6 +200,21 @@ pub struct MapsDef {
 /// angle \[deg\] (grids, pursuit excursions, saccade start and end, elevations).
 pub const OCULOMOTOR_RANGE_DEG: f64 = 45.0;
 
+/// The metrics a pursuit's `compare.metrics` may name
+/// ([`ExperimentKind::compared_metrics`]).
+pub const PURSUIT_COMPARED_METRICS: [&str; 3] =
+    ["mpd_percent", "rms_sd_residual", "max_tracking_error_deg"];
+
+/// The metrics a saccade's `compare.metrics` may name
+/// ([`ExperimentKind::compared_metrics`]).
+pub const SACCADE_COMPARED_METRICS: [&str; 5] = [
+    "position_rmse_deg",
+    "vertical_rmse_deg",
+    "velocity_rmse_deg_s",
+    "peak_velocity_diff_deg_s",
+    "max_torsion_error_deg",
+];
+
 /// The experiment-specific part, tagged by `kind`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -219,16 +234,8 @@ impl ExperimentKind {
     /// `compare.metrics` may name); none for the kinds that compare with no data.
     pub fn compared_metrics(&self) -> &'static [&'static str] {
         match self {
-            ExperimentKind::Pursuit(_) => {
-                &["mpd_percent", "rms_sd_residual", "max_tracking_error_deg"]
-            }
-            ExperimentKind::Saccade(_) => &[
-                "position_rmse_deg",
-                "vertical_rmse_deg",
-                "velocity_rmse_deg_s",
-                "peak_velocity_diff_deg_s",
-                "max_torsion_error_deg",
-            ],
+            ExperimentKind::Pursuit(_) => &PURSUIT_COMPARED_METRICS,
+            ExperimentKind::Saccade(_) => &SACCADE_COMPARED_METRICS,
             ExperimentKind::Sop(_) | ExperimentKind::InnervationMaps(_) => &[],
         }
     }

@@ -255,22 +255,27 @@ pub fn check_out_dir(dir: &Path, may_overwrite: impl Fn(&RunDir) -> bool) -> Res
             ),
         )),
         Some(_) => Ok(()),
-        None => match std::fs::read_dir(dir).ok().and_then(|mut d| d.next()) {
-            Some(entry) => Err(SimError::invalid(
-                dir,
-                "--out",
-                format!(
-                    "the directory holds files but no run (such as {}): writing there would put \
-                     the run among them; choose a new or empty directory",
-                    entry.map_or_else(
-                        |_| "?".into(),
-                        |e| e.file_name().to_string_lossy().into_owned()
-                    )
-                ),
-            )),
+        None => match other_files(dir) {
+            Some(problem) => Err(SimError::invalid(dir, "--out", problem)),
             None => Ok(()),
         },
     }
+}
+
+/// Why `dir`, which holds no run, cannot take one: it holds other files (named by one
+/// of them); `None` when it is missing or empty. For `--out`: writing there would put
+/// the run among them (`sim run --out .` in a data folder wrote a run's tables among the
+/// data).
+pub fn other_files(dir: &Path) -> Option<String> {
+    let entry = std::fs::read_dir(dir).ok()?.next()?;
+    let name = entry.map_or_else(
+        |_| "?".into(),
+        |e| e.file_name().to_string_lossy().into_owned(),
+    );
+    Some(format!(
+        "the directory holds files but no run (such as {name}): writing there would put the \
+         run among them; choose a new or empty directory"
+    ))
 }
 
 #[cfg(test)]

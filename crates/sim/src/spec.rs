@@ -243,9 +243,10 @@ pub const MAX_MAGNITUDE: f64 = 1e6;
 /// Physical limits of `materials.muscle_density_kg_m3` \[kg/m³\]: muscle is about 1060.
 pub const MUSCLE_DENSITY_LIMITS_KG_M3: (f64, f64) = (100.0, 10_000.0);
 
-/// Physical limits of `materials.tendon_youngs_modulus_mpa` \[MPa\]: tendon is of the order
-/// of 10² to 10³ MPa, cortical bone about 2·10⁴.
-pub const TENDON_MODULUS_LIMITS_MPA: (f64, f64) = (0.1, 30_000.0);
+/// Physical limits of `materials.tendon_youngs_modulus_mpa`, and of each muscle's tendon
+/// modulus (times its `factors.tendon_youngs_modulus`) \[MPa\]: tendon is of the order of
+/// 10² to 10³ MPa, cortical bone about 2·10⁴; below 1 MPa is a modulus written in GPa.
+pub const TENDON_MODULUS_LIMITS_MPA: (f64, f64) = (1.0, 30_000.0);
 
 /// Smallest value of a field that must be positive, in its unit (see [`MAX_MAGNITUDE`]).
 pub const MIN_POSITIVE: f64 = 1e-6;
@@ -375,16 +376,15 @@ pub struct CouplingSpec {
 /// pair lie several mm apart).
 pub const MIN_INSERTION_SEPARATION_MM: f64 = 2.0;
 
-/// How far the SO path's turn at the trochlea may lie from
-/// `so_trochlea.reflection_angle_deg` when the file gives the angle no range \[deg\].
-pub const REFLECTION_ANGLE_TOLERANCE_DEG: f64 = 5.0;
-
 /// The superior oblique's trochlea.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrochleaSpec {
-    /// Reflection angle of the SO path at the trochlea \[deg\]: a check on the geometry,
-    /// which must turn by an angle in its range (the path itself follows the points).
+    /// Reflection angle of the SO path at the trochlea \[deg\], the literature's: a check
+    /// on the geometry, which the path follows. `sim validate` shows it beside the angle
+    /// the points make ([`ModelSpec::so_reflection_angle_deg`]) and flags a geometry
+    /// outside its range; it is not an error (a study of a displaced trochlea needs such
+    /// geometry, and the points' own ranges give 35 to 69°).
     pub reflection_angle_deg: Scalar,
 }
 
@@ -870,7 +870,7 @@ impl ModelSpec {
                 "materials.tendon_youngs_modulus_mpa",
                 &self.materials.tendon_youngs_modulus_mpa,
                 TENDON_MODULUS_LIMITS_MPA,
-                "from a gel to cortical bone",
+                "from a soft gel to cortical bone",
             ),
         ] {
             if !(lo..=hi).contains(&q.value) {
@@ -999,8 +999,19 @@ impl ModelSpec {
         for m in MuscleName::ALL {
             v.muscle(m, self.muscle.get(m), radius)?;
         }
-        v.distinct_insertions()?;
-        v.reflection_angle()
+        v.distinct_insertions()
+    }
+
+    /// The angle at the trochlea between the SO path's straight segments trochlea →
+    /// origin and trochlea → insertion \[deg\], the geometry's counterpart of
+    /// `so_trochlea.reflection_angle_deg` (`None` without a trochlea). `sim validate`
+    /// shows the two side by side ([`crate::validate::model_summary`]).
+    pub fn so_reflection_angle_deg(&self) -> Option<f64> {
+        let so = self.muscle.get(MuscleName::SO);
+        let t = nalgebra::Vector3::from(so.trochlea_mm.as_ref()?.value);
+        let to_origin = nalgebra::Vector3::from(so.origin_mm.value) - t;
+        let to_insertion = nalgebra::Vector3::from(so.insertion_mm.value) - t;
+        Some(to_origin.angle(&to_insertion).to_degrees())
     }
 }
 
@@ -1131,45 +1142,6 @@ impl Validator<'_> {
         Ok(())
     }
 
-    /// The SO path's turn at the trochlea against `so_trochlea.reflection_angle_deg`: the
-    /// angle between the straight segments trochlea → origin and trochlea → insertion
-    /// must lie in the quantity's range (within [`REFLECTION_ANGLE_TOLERANCE_DEG`] of
-    /// its value where the file gives no range). The model does not use the value
-    /// otherwise (the path follows the geometry); it was accepted unread before
-    /// 2026-12-24, 120° included, against a geometry giving 52.2°.
-    fn reflection_angle(&self) -> Result<()> {
-        let q = &self.spec.so_trochlea.reflection_angle_deg;
-        let so = self.spec.muscle.get(MuscleName::SO);
-        let Some(trochlea) = &so.trochlea_mm else {
-            // (the SO's own check names a missing trochlea)
-            return Ok(());
-        };
-        let t = nalgebra::Vector3::from(trochlea.value);
-        let to_origin = nalgebra::Vector3::from(so.origin_mm.value) - t;
-        let to_insertion = nalgebra::Vector3::from(so.insertion_mm.value) - t;
-        let angle = to_origin.angle(&to_insertion).to_degrees();
-        let (lo, hi) = match (q.min, q.max) {
-            (Some(lo), Some(hi)) => (lo, hi),
-            _ => (
-                q.value - REFLECTION_ANGLE_TOLERANCE_DEG,
-                q.value + REFLECTION_ANGLE_TOLERANCE_DEG,
-            ),
-        };
-        if !(lo..=hi).contains(&angle) {
-            return Err(self.err(
-                "so_trochlea.reflection_angle_deg",
-                format!(
-                    "the SO path (muscle.SO origin_mm, trochlea_mm, insertion_mm) turns by \
-                     {angle:.1} deg at the trochlea, outside [{lo}, {hi}] deg (the value {} and \
-                     its range, or +/-{REFLECTION_ANGLE_TOLERANCE_DEG} deg of the value where \
-                     no range is given): check the geometry or the angle",
-                    q.value
-                ),
-            ));
-        }
-        Ok(())
-    }
-
     fn muscle(&self, m: MuscleName, s: &MuscleSpec, radius_mm: f64) -> Result<()> {
         let p = |f: &str| format!("muscle.{m}.{f}");
         self.quantity(&p("origin_mm"), &s.origin_mm)?;
@@ -1199,6 +1171,21 @@ impl Validator<'_> {
                 ));
             }
             plausible(v, Sign::Positive).map_err(|m| self.err(&p(&format!("factors.{f}")), m))?;
+        }
+        // the modulus this muscle's tendon gets, within the material's limits too (a
+        // factor of 1e6 gave 5e8 MPa, past the shared value's check)
+        let modulus =
+            self.spec.materials.tendon_youngs_modulus_mpa.value * s.factors.tendon_youngs_modulus;
+        let (lo, hi) = TENDON_MODULUS_LIMITS_MPA;
+        if !(lo..=hi).contains(&modulus) {
+            return Err(self.err(
+                &p("factors.tendon_youngs_modulus"),
+                format!(
+                    "gives this tendon a modulus of {} MPa (materials.tendon_youngs_modulus_mpa \
+                     times the factor), outside [{lo}, {hi}] MPa",
+                    crate::table::readable(modulus)
+                ),
+            ));
         }
         // the origin lies outside the globe, the insertion on it
         let o = s.origin_mm.vector().norm();
@@ -1379,13 +1366,14 @@ impl Validator<'_> {
                 "s must run from 0 (origin) to 1 (muscle-tendon junction)",
             ));
         }
+        // (to 1 %: a measured profile rounded to three decimals may peak at 0.999)
         let largest = pts.iter().map(|p| p[1]).fold(0.0, f64::max);
-        if largest != 1.0 {
+        if largest < 0.99 {
             return Err(self.err(
                 &p("csa_profile.points"),
                 format!(
                     "the largest A/A_max is {largest:?}: the profile is relative to \
-                     csa_max_mm2, the largest cross-section, so it must reach 1"
+                     csa_max_mm2, the largest cross-section, so it must reach 1 (to 1 %)"
                 ),
             ));
         }
@@ -1697,22 +1685,9 @@ mod tests {
                 "{field}: {e}"
             );
         }
-        // accepted unread before 2026-12-24: an SO reflection angle the geometry does not
-        // make (it turns by 52.2 deg), a cross-section profile above its maximum or
-        // short of it, and a bad tendon area of a muscle without tendon
+        // accepted unread before 2026-12-24: a cross-section profile above its maximum
+        // or short of it, and a bad tendon area of a muscle without tendon
         for (from, to, field, needle) in [
-            (
-                "reflection_angle_deg = { value = 54.0, min = 50.0, max = 62.0,",
-                "reflection_angle_deg = { value = 120.0,",
-                "so_trochlea.reflection_angle_deg",
-                "turns by 52.2 deg at the trochlea, outside [115, 125] deg",
-            ),
-            (
-                "reflection_angle_deg = { value = 54.0, min = 50.0, max = 62.0,",
-                "reflection_angle_deg = { value = 58.0, min = 55.0, max = 62.0,",
-                "so_trochlea.reflection_angle_deg",
-                "outside [55, 62] deg",
-            ),
             (
                 "[0.6, 1.0], [0.8, 0.8]",
                 "[0.6, 5.0], [0.8, 0.8]",
@@ -1757,6 +1732,37 @@ mod tests {
         assert!(
             e.contains("muscle.MR.insertion_mm")
                 && e.contains("0.00 mm from muscle.LR.insertion_mm"),
+            "{e}"
+        );
+        // a profile peaking at 0.995 (rounded) is taken
+        assert!(
+            parse(&broken(
+                "[0.6, 1.0], [0.8, 0.8]",
+                "[0.6, 0.995], [0.8, 0.8]"
+            ))
+            .is_ok()
+        );
+        // a per-muscle factor past the limits (1e6: 5e8 MPa ran), and a modulus in GPa
+        let lr = "[muscle.LR]\n";
+        let text = MODEL.replacen(
+            lr,
+            &format!("{lr}factors = {{ tendon_youngs_modulus = 1e6 }}\n"),
+            1,
+        );
+        assert_ne!(text, MODEL);
+        let e = parse(&text).unwrap_err().to_string();
+        assert!(
+            e.contains("muscle.LR.factors.tendon_youngs_modulus") && e.contains("5.0000e8 MPa"),
+            "{e}"
+        );
+        let e = parse(&broken(
+            "tendon_youngs_modulus_mpa = { value = 500.0, min = 60.0, max = 1500.0,",
+            "tendon_youngs_modulus_mpa = { value = 0.5,",
+        ))
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("materials.tendon_youngs_modulus_mpa.value") && e.contains("outside [1,"),
             "{e}"
         );
         let io = "[muscle.IO]\n";

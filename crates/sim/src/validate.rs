@@ -35,6 +35,27 @@ pub fn model_summary(spec: &ModelSpec) -> Result<String> {
         spec.force_model.passive_curve,
         status.join("/")
     );
+    if let Some(angle) = spec.so_reflection_angle_deg() {
+        let q = &spec.so_trochlea.reflection_angle_deg;
+        let range = match (q.min, q.max) {
+            (Some(lo), Some(hi)) => Some((lo, hi)),
+            _ => None,
+        };
+        let flag = match range {
+            Some((lo, hi)) if !(lo..=hi).contains(&angle) => format!(
+                "; OUTSIDE the file's range [{lo}, {hi}] deg: check the SO origin, trochlea \
+                 and insertion, or the angle"
+            ),
+            Some((lo, hi)) => format!(", within the file's range [{lo}, {hi}] deg"),
+            None => String::new(),
+        };
+        let _ = writeln!(
+            s,
+            "SO at the trochlea: the segments to the origin and the insertion meet at \
+             {angle:.1} deg; so_trochlea.reflection_angle_deg = {} deg{flag}",
+            q.value
+        );
+    }
     Ok(s)
 }
 

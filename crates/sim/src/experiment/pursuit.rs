@@ -237,9 +237,14 @@ pub fn load_data(def: &ExperimentDef, p: &PursuitDef) -> Result<Option<StretchTa
                 path: path.clone(),
                 location: location("t_s"),
                 message: format!(
-                    "{:?} s, where frame {} of the experiment's protocol is at {t_frame:?} s \
-                     (frame_interval_s = {:?})",
-                    r.t_s, r.frame, p.frame_interval_s
+                    "{:.4} s, where frame {} of the experiment's protocol is at {t_frame:.4} s \
+                     (frame_interval_s = {:?}): the simulation is sampled at the protocol's \
+                     times, so a row's time must be its frame's within {} ms (data digitised \
+                     at other times need frames_s of the protocol's, or another protocol)",
+                    r.t_s,
+                    r.frame,
+                    p.frame_interval_s,
+                    DATA_TIME_TOLERANCE_S * 1e3
                 ),
             });
         }
