@@ -569,17 +569,30 @@ fn failed_trial_points_do_not_abort_the_run() {
     // (no checkpoint was written: nothing to resume)
     assert!(!log.contains("--resume"), "{log}");
     assert!(!failed.exists(), "the failed run left {}", failed.display());
-    // into a directory that was there before, it removes what it added and nothing else
+    // into an empty directory that was there before, it removes what it added and
+    // leaves the directory
     let existing = dir.join("existing");
     std::fs::create_dir_all(&existing).unwrap();
-    std::fs::write(existing.join("notes.txt"), "mine").unwrap();
     let (ok, log) = fit_pursuit(&bad, "--out", &existing, &[]);
     assert!(!ok && log.contains(failure), "{log}");
+    assert_eq!(
+        std::fs::read_dir(&existing).unwrap().count(),
+        0,
+        "the failed run left its files"
+    );
+    // a directory of other files is refused before anything is written (a fit wrote its
+    // manifest, checkpoints and tables beside them)
+    std::fs::write(existing.join("notes.txt"), "mine").unwrap();
+    let (ok, log) = fit_pursuit(&bad, "--out", &existing, &[]);
+    assert!(
+        !ok && log.contains("holds files but no run (such as notes.txt)"),
+        "{log}"
+    );
     let left: Vec<_> = std::fs::read_dir(&existing)
         .unwrap()
         .map(|e| e.unwrap().file_name())
         .collect();
-    assert_eq!(left, ["notes.txt"], "the failed run left its files");
+    assert_eq!(left, ["notes.txt"], "the refused run wrote into it");
     // and result.json keeps them, by iteration, whether the log was quiet or not
     let said: Vec<&str> = r["starts"][0]["trace"]
         .as_array()
@@ -594,8 +607,9 @@ fn failed_trial_points_do_not_abort_the_run() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// A run that fails once it has written checkpoints (here its final writes: a folder
-/// stands where residuals.csv goes, as a full disk would refuse the file) keeps its
+/// A run that fails once it has written checkpoints (here a resumed one, at its final
+/// writes: a folder stands where residuals.csv goes, as a full disk would refuse the
+/// file) keeps its
 /// manifest and checkpoints, says it can be resumed, and leaves no other file it wrote
 /// (model.toml, trace.csv and predicted/ had been written: a run directory holds the
 /// results of a whole run or none); resumed, it ends as a run that did not fail. (The
@@ -608,11 +622,26 @@ fn a_run_that_fails_after_its_checkpoints_can_be_resumed() {
     // (a short budget: the fit is only the means of writing checkpoints)
     let (ok, log) = fit_pursuit(&config, "--out", &whole, &["--quiet", "--max-evals", "5"]);
     assert!(ok, "{log}");
+    // a run killed after its checkpoints: the same run, its results removed (a new fit
+    // refuses an --out that holds other files, so the blocker comes after the start)
     let out = dir.join("run");
+    let (ok, log) = fit_pursuit(&config, "--out", &out, &["--quiet", "--max-evals", "5"]);
+    assert!(ok, "{log}");
+    for entry in std::fs::read_dir(&out).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        if !(name == "manifest.json" || name.starts_with("checkpoint-")) {
+            if path.is_dir() {
+                std::fs::remove_dir_all(&path).unwrap();
+            } else {
+                std::fs::remove_file(&path).unwrap();
+            }
+        }
+    }
     let blocker = out.join("residuals.csv");
     std::fs::create_dir_all(&blocker).unwrap();
     std::fs::write(blocker.join("mine.txt"), "mine").unwrap();
-    let (ok, log) = fit_pursuit(&config, "--out", &out, &["--quiet", "--max-evals", "5"]);
+    let (ok, log) = fit(&["--resume", out.to_str().unwrap(), "--quiet"]);
     assert!(!ok, "{log}");
     assert!(
         log.contains("residuals.csv")
@@ -879,6 +908,21 @@ fn bad_configs_name_the_field() {
     let dir = scratch("bad");
     let config = twin_setup_light(&dir);
     let base = std::fs::read_to_string(&config).unwrap();
+    // the same as a coupling config, for the values of its [coupling] section (a
+    // pursuit config's is refused whole, before its values are read)
+    let coupling_exp = root()
+        .join("datasets/experiments/innervation_maps.toml")
+        .canonicalize()
+        .unwrap();
+    let coupling_base = without_pursuit_experiment(&base)
+        .replace("target = \"pursuit\"", "target = \"coupling\"")
+        .replace(
+            "[experiments]\n",
+            &format!(
+                "[experiments]\ncoupling = {:?}\n",
+                coupling_exp.display().to_string()
+            ),
+        );
     let cases = [
         (
             base.replace("fl_passive_force_scale", "fl_pasive_force_scale"),
@@ -912,7 +956,8 @@ fn bad_configs_name_the_field() {
         ),
         // a saccade listed twice (its residuals counted twice, silently)
         (
-            base.replace("target = \"pursuit\"", "target = \"saccade\"")
+            without_pursuit_experiment(&base)
+                .replace("target = \"pursuit\"", "target = \"saccade\"")
                 .replace(
                     "[experiments]\n",
                     "[experiments]\nsaccade = [\"a.toml\", \"b.toml\", \"./a.toml\"]\n",
@@ -966,28 +1011,30 @@ fn bad_configs_name_the_field() {
             "field `max_iters`",
         ),
         (
-            format!("{base}\n[weights]\npursuit = 0.0\nsaccade = 1.0\ncoupling = 1.0\n"),
+            format!("{base}\n[weights]\npursuit = 0.0\n"),
             "nothing to fit",
         ),
         (
-            format!("{base}\n[coupling]\nelevations_deg = [-80.0, 80.0]\n{COUPLING_REST}"),
+            format!("{coupling_base}\n[coupling]\nelevations_deg = [-80.0, 80.0]\n{COUPLING_REST}"),
             "coupling.elevations_deg",
         ),
         // three elevations (the first two were fitted, the third dropped in silence)
         (
-            format!("{base}\n[coupling]\nelevations_deg = [-20.0, 0.0, 20.0]\n{COUPLING_REST}"),
+            format!(
+                "{coupling_base}\n[coupling]\nelevations_deg = [-20.0, 0.0, 20.0]\n{COUPLING_REST}"
+            ),
             "invalid length 3, expected an array of 2 numbers",
         ),
         (
             format!(
-                "{base}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",
+                "{coupling_base}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",
                 COUPLING_REST.replace("target_ratio = 0.5", "target_ratio = nan")
             ),
             "coupling.target_ratio",
         ),
         (
             format!(
-                "{base}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",
+                "{coupling_base}\n[coupling]\nelevations_deg = [-20.0, 20.0]\n{}",
                 COUPLING_REST.replace("settle_s = 0.5", "settle_s = 1e4")
             ),
             "coupling.settle_s",
@@ -1219,6 +1266,18 @@ fn the_datasets_used_and_settings_not_used_are_said() {
     assert_eq!(
         manifest["settings_not_used"],
         serde_json::json!(["ftol", "xtol"])
+    );
+    // resumed, the solver is the run's, not a --solver's (the note said "--solver")
+    let o = Command::new(env!("CARGO_BIN_EXE_fit"))
+        .args(["--quiet", "--resume"])
+        .arg(dir.join("elsewhere"))
+        .current_dir(&dir)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && log.contains("where this run's is nelder_mead (the resumed run's)"),
+        "{log}"
     );
     // from the source tree: its ./datasets, nothing to say
     let (log, manifest) = run(&root(), &dir.join("here"), &[]);

@@ -364,6 +364,10 @@ impl FitConfig {
     }
 
     fn check(&self) -> Result<()> {
+        // first: a section the target does not fit is refused whole, before its values
+        // are checked (a pursuit config was told to mend its [coupling] elevations, and
+        // then that the section must go)
+        self.check_used_by_target()?;
         let bad = |field: &str, message: String| FitError::Config {
             field: field.into(),
             message,
@@ -523,7 +527,7 @@ impl FitConfig {
                 }
             }
         }
-        self.check_used_by_target()
+        Ok(())
     }
 
     /// The config's top-level table as written (what it gives, not what defaults fill
@@ -799,12 +803,34 @@ mod tests {
             let p = e.unwrap().path();
             if p.extension().is_some_and(|x| x == "toml") {
                 let c = FitConfig::load(&p).unwrap_or_else(|e| panic!("{e}"));
-                assert_eq!(
-                    c.check_solver_settings(c.solver).unwrap(),
-                    Vec::<&str>::new(),
-                    "{}",
-                    p.display()
-                );
+                // nothing its own solver does not use (an error otherwise)
+                c.check_solver_settings(c.solver)
+                    .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+                // under another solver (--solver, as the README runs them), only its own
+                // solver's settings go unused, and they are said, not refused
+                for other in [
+                    SolverKind::Lm,
+                    SolverKind::NelderMead,
+                    SolverKind::ParticleSwarm,
+                ] {
+                    if other == c.solver {
+                        continue;
+                    }
+                    let mut o = c.clone();
+                    o.solver = other;
+                    let not_used = o
+                        .check_solver_settings(c.solver)
+                        .unwrap_or_else(|e| panic!("{} under {other:?}: {e}", p.display()));
+                    assert!(
+                        not_used.iter().all(|f| matches!(
+                            (c.solver, *f),
+                            (SolverKind::Lm, "ftol" | "xtol")
+                                | (SolverKind::ParticleSwarm, "particles")
+                        )),
+                        "{} under {other:?}: {not_used:?}",
+                        p.display()
+                    );
+                }
                 n += 1;
             }
         }

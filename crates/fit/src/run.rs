@@ -43,8 +43,11 @@
 //! checkpoint, a failure at the optimum), it keeps `manifest.json` and the
 //! checkpoints, removes the other files it wrote (a directory holds a whole run's
 //! results or none), and its error ends with "the run can be resumed with
-//! `--resume <dir>`" ([`FitError::Resumable`]). A resumed run that fails removes
-//! nothing.
+//! `--resume <dir>`" ([`FitError::Resumable`]). A resumed run that fails removes what it
+//! added to the directory, and keeps what was there (its manifest and checkpoints, which
+//! it updates). A new run's `--out` holds no other files: a folder holding files but no
+//! run is refused (`sim::provenance::other_files`), since the run would be written
+//! among them (a user's `model.toml` replaced).
 //!
 //! Threads: with one start the Jacobian columns run in parallel; with several starts the
 //! starts run in parallel and each Jacobian is sequential. Each start has its own
@@ -1019,9 +1022,10 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
 ///
 /// # Errors
 /// [`FitError`] for a bad config, unreadable data, or no successful evaluation at any
-/// start. What a failed run wrote (not one being resumed) is removed again: the run
-/// directory if the run created it, else the files and folders it added to the existing
-/// one, so that a failed run leaves no manifest or checkpoint that looks like a run;
+/// start. What a failed run wrote is removed again: the run directory if the run created
+/// it, else the files and folders it added to the existing one (for a resumed run, to
+/// the directory as the resume found it), so that a failed run leaves no manifest or
+/// checkpoint that looks like a run;
 /// except that a run that fails once it has written checkpoints (a full disk at the
 /// final writes, a failure at the optimum) keeps its manifest and checkpoints, removes
 /// the rest, and says so with [`FitError::Resumable`]: `--resume` goes on from them.
@@ -1030,6 +1034,9 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
     // the paths the directory held before, at any depth (None: no directory); a resumed
     // run's are its own, and stay
     let before = (!opts.resume && opts.out.is_dir()).then(|| tree(&opts.out));
+    // a resumed run's directory as it was (its manifest and checkpoints, and whatever
+    // else it held): what the resumed run adds is removed if it fails
+    let before_resume = (opts.resume && opts.out.is_dir()).then(|| tree(&opts.out));
     let mut fitting = false;
     let error = match run_in(opts, &mut fitting) {
         Ok(outcome) => return Ok(outcome),
@@ -1046,10 +1053,15 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
         && tree(&opts.out)
             .iter()
             .any(|p| is_checkpoint(&opts.out, p) && before.as_ref().is_none_or(|b| !b.contains(p)));
-    if !opts.resume {
-        let keep = |p: &Path| {
-            resumable && (p == opts.out.join("manifest.json") || is_checkpoint(&opts.out, p))
-        };
+    let keep = |p: &Path| {
+        resumable && (p == opts.out.join("manifest.json") || is_checkpoint(&opts.out, p))
+    };
+    if let Some(before) = &before_resume {
+        // (a resumed run that failed at its final writes left the model, trace and
+        // predicted curves it had written: a directory holds a whole run's results or
+        // none)
+        remove_added(&opts.out, before, keep);
+    } else if !opts.resume {
         match &before {
             None if !resumable => {
                 let _ = std::fs::remove_dir_all(&opts.out);
@@ -1243,6 +1255,11 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
             format!("--out holds {held}: choose another directory or remove it{hint}"),
         ));
     }
+    if !opts.resume
+        && let Some(problem) = sim::provenance::other_files(&opts.out)
+    {
+        return Err(FitError::file(&opts.out, format!("--out: {problem}")));
+    }
     let mut config = FitConfig::load(&opts.config)?;
     // (the config's own solver, before --solver or the resumed run's replaces it)
     let configured_solver = config.solver;
@@ -1278,11 +1295,16 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
     if !settings_not_used.is_empty() {
         eprintln!(
             "fit: note: {} of {} not used: settings of the config's solver, {}, where this \
-             run's is {} (--solver)",
+             run's is {} ({})",
             settings_not_used.join(", "),
             opts.config.display(),
             configured_solver.as_str(),
-            config.solver.as_str()
+            config.solver.as_str(),
+            if opts.resume {
+                "the resumed run's"
+            } else {
+                "--solver"
+            }
         );
     }
     check_budget(&config, opts)?;
