@@ -532,6 +532,12 @@ fn validate_reads_the_files_the_run_reads() {
             // the trace's firing rates are those of the experiment's b, k, r (a trace
             // made with k = 4.2 ran under k = 40 unnoticed)
             ("fr_k = 4.2", "fr_k = 40.0", "column `fr_spikes_s`"),
+            // the abducens rate drives the LR only (an MR driven by it ran)
+            (
+                "prescribed = \"LR\"",
+                "prescribed = \"MR\"",
+                "experiment.prescribed`: MR: the abducens firing rate drives the LR",
+            ),
         ],
     );
     // and a saccade beyond the oculomotor range is refused before its trace is read

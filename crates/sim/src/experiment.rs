@@ -119,7 +119,8 @@ pub struct SaccadeDef {
     pub fr_k: f64,
     /// r \[(spikes/s)/(deg/s)\].
     pub fr_r: f64,
-    /// The muscle driven by the scaled firing rate in the second run.
+    /// The muscle driven by the scaled firing rate in the second run: the LR, which the
+    /// abducens motoneurons innervate (any other is refused; the field records it).
     pub prescribed: MuscleName,
     /// Metric window relative to onset, `\[start, end\]` \[ms\].
     #[serde(deserialize_with = "crate::spec::exact::value")]
@@ -509,6 +510,20 @@ impl ExperimentDef {
                 }
             }
             ExperimentKind::Saccade(s) => {
+                // the abducens motoneurons innervate the LR, the agonist of an abducting
+                // saccade: their firing rate prescribed to another muscle (accepted
+                // before 2026-12-24) drives it with a signal it does not receive
+                if s.prescribed != MuscleName::LR {
+                    return Err(err(
+                        "experiment.prescribed",
+                        format!(
+                            "{}: the abducens firing rate drives the LR (an abducting \
+                             saccade's agonist, Wei 2010 §3.2); another muscle does not \
+                             receive it",
+                            s.prescribed
+                        ),
+                    ));
+                }
                 positive("experiment.amplitude_deg", s.amplitude_deg)?;
                 finite("experiment.start_h_deg", s.start_h_deg)?;
                 finite("experiment.elevation_deg", s.elevation_deg)?;
