@@ -22,6 +22,15 @@ use crate::provenance::STATUS_VOCABULARY;
 use crate::spline::UniformKnots;
 use crate::table::Table;
 
+/// `force_length.csv`'s `force_g_LR` column: `norm_force` times this \[gf\], the LR's
+/// F_max (1.471 N; `datasets/curves/README.md`). The column is for readers; the loader
+/// checks it against `norm_force` to [`FORCE_G_LR_TOLERANCE`].
+pub const FORCE_G_LR_PER_UNIT: f64 = 150.0;
+
+/// How far `force_g_LR` may lie from `norm_force` × [`FORCE_G_LR_PER_UNIT`] \[gf\]: the
+/// two columns' printing precision (3 and 5 decimals) with room to spare.
+pub const FORCE_G_LR_TOLERANCE: f64 = 0.002;
+
 /// Curve names accepted in `force_length.csv`; a model file names its active and passive
 /// curve among them (`force_model.active_curve`, `force_model.passive_curve`; the first
 /// two are the defaults of [`ForceLengthCurves::load`]).
@@ -565,9 +574,10 @@ impl ForceLengthCurves {
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
             let x = t.f64(row, "norm_length")?;
             let y = t.f64_non_negative(row, "norm_force")?;
-            // the LR force in gf is for readers (norm_force × the LR's F_max) and is not
-            // used, but a required column is checked: it took any text before
-            t.f64_non_negative(row, "force_g_LR")?;
+            // the LR force in gf is for readers (norm_force × 150 gf, the LR's F_max) and
+            // is not used, but a required column is checked: it took any text, and any
+            // number, before
+            let force_g = t.f64_non_negative(row, "force_g_LR")?;
             if t.str(row, "source_id")?.trim().is_empty() {
                 return Err(SimError::Table {
                     path: t.path().to_path_buf(),
@@ -619,6 +629,17 @@ impl ForceLengthCurves {
                         ),
                     });
                 }
+            }
+            if (force_g - FORCE_G_LR_PER_UNIT * y).abs() > FORCE_G_LR_TOLERANCE {
+                return Err(SimError::Table {
+                    path: t.path().to_path_buf(),
+                    location: format!("row {}, column `force_g_LR`", row + 1),
+                    message: format!(
+                        "curve `{name}`: {force_g:?} gf, where norm_force {y:?} × \
+                         {FORCE_G_LR_PER_UNIT} gf (the LR's F_max) gives {} gf",
+                        crate::table::readable(FORCE_G_LR_PER_UNIT * y)
+                    ),
+                });
             }
             if let Some(&prev) = pts[c].0.last()
                 && x <= prev
@@ -1164,6 +1185,10 @@ mod tests {
             (
                 "active_fl_upat,0.600,0.1,15.0,MODELLED, ",
                 "row 5, column `source_id`",
+            ),
+            (
+                "active_fl_upat,0.600,0.1,16.0,MODELLED,UPAT2018",
+                "row 5, column `force_g_LR`: curve `active_fl_upat`: 16.0 gf, where norm_force",
             ),
         ] {
             let mut bad = lines.clone();
