@@ -234,6 +234,10 @@ pub enum Sign {
 /// three times the depth of a human orbit, so only a mistyped value is refused.
 pub const MAX_ORBIT_POINT_MM: f64 = 150.0;
 
+/// Smallest distance between two muscles' insertions \[mm\] (the default orbit's closest
+/// pair lie 11 mm apart).
+pub const MIN_INSERTION_SEPARATION_MM: f64 = 2.0;
+
 /// Largest magnitude of a model value in its field's unit (mm, g, gf, MPa, s, deg, ...):
 /// the default orbit's lie between 10⁻³ and 10⁴. A value beyond is a mistyped one, which
 /// passed when the field had no `{min, max}` and failed later, naming no field (a
@@ -371,10 +375,6 @@ pub struct CouplingSpec {
     /// it when given); the simulator itself does not read it.
     pub io_over_ir_ap_shift: Scalar,
 }
-
-/// Smallest distance between two muscles' insertions \[mm\] (the default orbit's closest
-/// pair lie several mm apart).
-pub const MIN_INSERTION_SEPARATION_MM: f64 = 2.0;
 
 /// The superior oblique's trochlea.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -859,30 +859,18 @@ impl ModelSpec {
         // physical limits of the two materials, far outside any tissue's: a value within
         // MAX_MAGNITUDE but beyond them failed at the first step as a KKT residual or a
         // strand that cannot carry its tension, naming no field
-        for (field, q, (lo, hi), what) in [
-            (
-                "materials.muscle_density_kg_m3",
-                &self.materials.muscle_density_kg_m3,
-                MUSCLE_DENSITY_LIMITS_KG_M3,
-                "from a foam to a metal",
-            ),
-            (
-                "materials.tendon_youngs_modulus_mpa",
-                &self.materials.tendon_youngs_modulus_mpa,
-                TENDON_MODULUS_LIMITS_MPA,
-                "from a soft gel to cortical bone",
-            ),
-        ] {
-            if !(lo..=hi).contains(&q.value) {
-                return Err(v.err(
-                    &format!("{field}.value"),
-                    format!(
-                        "{}: outside [{lo}, {hi}] ({what}; muscle and tendon lie well inside)",
-                        crate::table::readable(q.value)
-                    ),
-                ));
-            }
-        }
+        v.within_limits(
+            "materials.muscle_density_kg_m3.value",
+            self.materials.muscle_density_kg_m3.value,
+            (MUSCLE_DENSITY_LIMITS_KG_M3, "kg/m³"),
+            "from a foam to a metal; muscle lies well inside",
+        )?;
+        v.within_limits(
+            "materials.tendon_youngs_modulus_mpa.value",
+            self.materials.tendon_youngs_modulus_mpa.value,
+            (TENDON_MODULUS_LIMITS_MPA, "MPa"),
+            "from a soft gel to cortical bone; tendon lies well inside",
+        )?;
         v.scalar(
             "layers.orbital_layer_fraction",
             &self.layers.orbital_layer_fraction,
@@ -1117,6 +1105,27 @@ impl Validator<'_> {
         plausible(q.value, sign).map_err(|m| self.err(&format!("{field}.value"), m))
     }
 
+    /// `value` (of `field`, or what `field` makes it) within the physical limits, in
+    /// their unit, with `note` saying what they are.
+    fn within_limits(
+        &self,
+        field: &str,
+        value: f64,
+        ((lo, hi), unit): ((f64, f64), &str),
+        note: &str,
+    ) -> Result<()> {
+        if (lo..=hi).contains(&value) {
+            return Ok(());
+        }
+        Err(self.err(
+            field,
+            format!(
+                "{} {unit}: outside [{lo}, {hi}] {unit} ({note})",
+                crate::table::readable(value)
+            ),
+        ))
+    }
+
     /// No two muscles insert within [`MIN_INSERTION_SEPARATION_MM`] of each other (an MR
     /// given the LR's insertion failed at compile time as the LR's strand being unable to
     /// carry its tension, naming its force and area fields).
@@ -1174,19 +1183,12 @@ impl Validator<'_> {
         }
         // the modulus this muscle's tendon gets, within the material's limits too (a
         // factor of 1e6 gave 5e8 MPa, past the shared value's check)
-        let modulus =
-            self.spec.materials.tendon_youngs_modulus_mpa.value * s.factors.tendon_youngs_modulus;
-        let (lo, hi) = TENDON_MODULUS_LIMITS_MPA;
-        if !(lo..=hi).contains(&modulus) {
-            return Err(self.err(
-                &p("factors.tendon_youngs_modulus"),
-                format!(
-                    "gives this tendon a modulus of {} MPa (materials.tendon_youngs_modulus_mpa \
-                     times the factor), outside [{lo}, {hi}] MPa",
-                    crate::table::readable(modulus)
-                ),
-            ));
-        }
+        self.within_limits(
+            &p("factors.tendon_youngs_modulus"),
+            self.spec.materials.tendon_youngs_modulus_mpa.value * s.factors.tendon_youngs_modulus,
+            (TENDON_MODULUS_LIMITS_MPA, "MPa"),
+            "this tendon's modulus: materials.tendon_youngs_modulus_mpa times the factor",
+        )?;
         // the origin lies outside the globe, the insertion on it
         let o = s.origin_mm.vector().norm();
         if o <= radius_mm {
