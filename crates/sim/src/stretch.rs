@@ -718,32 +718,10 @@ fn read_wpd(path: &Path, x_scale_s: f64) -> Result<Curve> {
 }
 
 impl Curve {
-    /// The line [`DigitisedImport::clamped`] holds when frame `frame` at `t_s` lies
-    /// outside the digitised range (and so takes the end value), `None` inside it.
-    fn clamp_note(&self, t_s: f64, frame: usize) -> Option<String> {
-        let (x0, x1) = (self.x_s[0], self.x_s[self.x_s.len() - 1]);
-        let (end, off) = if t_s < x0 {
-            ("first", x0 - t_s)
-        } else if t_s > x1 {
-            ("last", t_s - x1)
-        } else {
-            return None;
-        };
-        let r = crate::table::readable;
-        Some(format!(
-            "{}: frame {frame} at {} s lies {} s outside the digitised range [{}, {}] s and \
-             takes the {end} point's value",
-            self.path.display(),
-            r(t_s),
-            r(off),
-            r(x0),
-            r(x1)
-        ))
-    }
-
     // linear interpolation at t_s; within `tol_s` outside the digitised range the end
-    // value is used (clamped), further out it is an error
-    fn at(&self, t_s: f64, tol_s: f64, frame: usize) -> Result<f64> {
+    // value is used (clamped, and said in `clamped`: the line DigitisedImport::clamped
+    // holds), further out it is an error
+    fn at(&self, t_s: f64, tol_s: f64, frame: usize, clamped: &mut Vec<String>) -> Result<f64> {
         let (x0, x1) = (self.x_s[0], self.x_s[self.x_s.len() - 1]);
         if t_s < x0 - tol_s || t_s > x1 + tol_s {
             return Err(SimError::Table {
@@ -756,6 +734,23 @@ impl Curve {
             });
         }
         let t = t_s.clamp(x0, x1);
+        if t != t_s {
+            let (end, off) = if t_s < x0 {
+                ("first", x0 - t_s)
+            } else {
+                ("last", t_s - x1)
+            };
+            let r = crate::table::readable;
+            clamped.push(format!(
+                "{}: frame {frame} at {} s lies {} s outside the digitised range [{}, {}] s \
+                 and takes the {end} point's value",
+                self.path.display(),
+                r(t_s),
+                r(off),
+                r(x0),
+                r(x1)
+            ));
+        }
         // first point with x >= t (t within range, so 1 <= j < len unless t == x0)
         let j = self.x_s.partition_point(|&x| x < t).max(1);
         let (xa, xb) = (self.x_s[j - 1], self.x_s[j]);
@@ -908,12 +903,9 @@ pub fn import_digitised(manifest_path: &Path) -> Result<DigitisedImport> {
         let lower_c = read_wpd(&dir.join(&c.lower), x_scale_s)?;
         for (i, &t_s) in frames_s.iter().enumerate() {
             let frame = i + 1;
-            for curve in [&mean_c, &upper_c, &lower_c] {
-                clamped.extend(curve.clamp_note(t_s, frame));
-            }
-            let mean = mean_c.at(t_s, tol_s, frame)?;
-            let upper = upper_c.at(t_s, tol_s, frame)?;
-            let lower = lower_c.at(t_s, tol_s, frame)?;
+            let mean = mean_c.at(t_s, tol_s, frame, &mut clamped)?;
+            let upper = upper_c.at(t_s, tol_s, frame, &mut clamped)?;
+            let lower = lower_c.at(t_s, tol_s, frame, &mut clamped)?;
             if !(mean.is_finite() && mean > 0.0) {
                 return Err(SimError::Table {
                     path: mean_c.path.clone(),
@@ -1526,10 +1518,26 @@ mod tests {
         let p = dir.write("h.csv", "X,Y\r\n0.0, 1.0\r\n\r\n1.0,2.0\r\n");
         let c = read_wpd(&p, 1.0).unwrap();
         assert_eq!(c.x_s, vec![0.0, 1.0]);
-        assert_abs_diff_eq!(c.at(0.25, 0.01, 1).unwrap(), 1.25, epsilon = 1e-15);
-        assert_abs_diff_eq!(c.at(0.0, 0.01, 1).unwrap(), 1.0, epsilon = 1e-15);
-        assert_abs_diff_eq!(c.at(1.0, 0.01, 1).unwrap(), 2.0, epsilon = 1e-15);
-        assert_abs_diff_eq!(c.at(-0.005, 0.01, 1).unwrap(), 1.0, epsilon = 1e-15);
+        assert_abs_diff_eq!(
+            c.at(0.25, 0.01, 1, &mut Vec::new()).unwrap(),
+            1.25,
+            epsilon = 1e-15
+        );
+        assert_abs_diff_eq!(
+            c.at(0.0, 0.01, 1, &mut Vec::new()).unwrap(),
+            1.0,
+            epsilon = 1e-15
+        );
+        assert_abs_diff_eq!(
+            c.at(1.0, 0.01, 1, &mut Vec::new()).unwrap(),
+            2.0,
+            epsilon = 1e-15
+        );
+        assert_abs_diff_eq!(
+            c.at(-0.005, 0.01, 1, &mut Vec::new()).unwrap(),
+            1.0,
+            epsilon = 1e-15
+        );
         // a numeric-looking bad first line is not a header
         let p = dir.write("b.csv", "0.0,1.0,3\n1.0,2.0\n");
         let e = read_wpd(&p, 1.0).unwrap_err().to_string();
