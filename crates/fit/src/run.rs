@@ -1031,44 +1031,39 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
 /// the rest, and says so with [`FitError::Resumable`]: `--resume` goes on from them.
 /// Every result file is written atomically, so none is left half-written either way.
 pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
-    // the paths the directory held before, at any depth (None: no directory); a resumed
-    // run's are its own, and stay
-    let before = (!opts.resume && opts.out.is_dir()).then(|| tree(&opts.out));
-    // a resumed run's directory as it was (its manifest and checkpoints, and whatever
-    // else it held): what the resumed run adds is removed if it fails
-    let before_resume = (opts.resume && opts.out.is_dir()).then(|| tree(&opts.out));
+    // the paths the directory held before, at any depth (None: no directory): a failed
+    // run removes only what it added (a resumed run's manifest and checkpoints were
+    // there, and stay)
+    let before = opts.out.is_dir().then(|| tree(&opts.out));
     let mut fitting = false;
     let error = match run_in(opts, &mut fitting) {
         Ok(outcome) => return Ok(outcome),
         Err(e) => e,
     };
     // resumable: the manifest and a checkpoint this run wrote (a new run's checkpoints
-    // are those the directory did not hold before)
+    // are those the directory did not hold before; a resumed run updates its own)
     // (not when the failure is a checkpoint's: a damaged one, refused by --resume)
     let checkpoint_failed =
         matches!(&error, FitError::File { path, .. } if is_checkpoint(&opts.out, path));
     let resumable = fitting
         && !checkpoint_failed
         && opts.out.join("manifest.json").is_file()
-        && tree(&opts.out)
-            .iter()
-            .any(|p| is_checkpoint(&opts.out, p) && before.as_ref().is_none_or(|b| !b.contains(p)));
+        && tree(&opts.out).iter().any(|p| {
+            is_checkpoint(&opts.out, p)
+                && (opts.resume || before.as_ref().is_none_or(|b| !b.contains(p)))
+        });
     let keep = |p: &Path| {
         resumable && (p == opts.out.join("manifest.json") || is_checkpoint(&opts.out, p))
     };
-    if let Some(before) = &before_resume {
-        // (a resumed run that failed at its final writes left the model, trace and
-        // predicted curves it had written: a directory holds a whole run's results or
-        // none)
-        remove_added(&opts.out, before, keep);
-    } else if !opts.resume {
-        match &before {
-            None if !resumable => {
-                let _ = std::fs::remove_dir_all(&opts.out);
-            }
-            None => remove_added(&opts.out, &Default::default(), keep),
-            Some(before) => remove_added(&opts.out, before, keep),
+    // (a resumed run that failed at its final writes left the model, trace and predicted
+    // curves it had written: a directory holds a whole run's results or none)
+    match &before {
+        // a directory this run made, with nothing to resume: removed whole
+        None if !resumable && !opts.resume => {
+            let _ = std::fs::remove_dir_all(&opts.out);
         }
+        None => remove_added(&opts.out, &Default::default(), keep),
+        Some(before) => remove_added(&opts.out, before, keep),
     }
     Err(if resumable {
         FitError::Resumable {
