@@ -574,10 +574,6 @@ impl ForceLengthCurves {
             let c = CURVE_NAMES.iter().position(|n| *n == name).unwrap_or(0);
             let x = t.f64(row, "norm_length")?;
             let y = t.f64_non_negative(row, "norm_force")?;
-            // the LR force in gf is for readers (norm_force × 150 gf, the LR's F_max) and
-            // is not used, but a required column is checked: it took any text, and any
-            // number, before
-            let force_g = t.f64_non_negative(row, "force_g_LR")?;
             if t.str(row, "source_id")?.trim().is_empty() {
                 return Err(SimError::Table {
                     path: t.path().to_path_buf(),
@@ -630,6 +626,10 @@ impl ForceLengthCurves {
                     });
                 }
             }
+            // the LR force in gf is for readers (norm_force × 150 gf, the LR's F_max) and
+            // is not used, but a required column is checked: it took any text, and any
+            // number, before
+            let force_g = t.f64_non_negative(row, "force_g_LR")?;
             if (force_g - FORCE_G_LR_PER_UNIT * y).abs() > FORCE_G_LR_TOLERANCE {
                 return Err(SimError::Table {
                     path: t.path().to_path_buf(),

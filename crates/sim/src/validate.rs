@@ -37,17 +37,13 @@ pub fn model_summary(spec: &ModelSpec) -> Result<String> {
     );
     if let Some(angle) = spec.so_reflection_angle_deg() {
         let q = &spec.so_trochlea.reflection_angle_deg;
-        let range = match (q.min, q.max) {
-            (Some(lo), Some(hi)) => Some((lo, hi)),
-            _ => None,
-        };
-        let flag = match range {
-            Some((lo, hi)) if !(lo..=hi).contains(&angle) => format!(
+        let flag = match (q.min, q.max) {
+            (Some(lo), Some(hi)) if !(lo..=hi).contains(&angle) => format!(
                 "; OUTSIDE the file's range [{lo}, {hi}] deg: check the SO origin, trochlea \
                  and insertion, or the angle"
             ),
-            Some((lo, hi)) => format!(", within the file's range [{lo}, {hi}] deg"),
-            None => String::new(),
+            (Some(lo), Some(hi)) => format!(", within the file's range [{lo}, {hi}] deg"),
+            _ => String::new(),
         };
         let _ = writeln!(
             s,
