@@ -1075,6 +1075,16 @@ fn damaged_records_are_refused_and_the_datasets_used_are_said() {
             "{damaged:?}: {e}"
         );
     }
+    // a kind no report knows: its report fails naming the file and the kind
+    let mut bogus = no_kind.clone();
+    bogus["kind"] = "bogus".into();
+    std::fs::write(&file, bogus.to_string()).unwrap();
+    let (ok, log) = outcome(Command::new(env!("CARGO_BIN_EXE_report")).arg(&previous));
+    assert!(
+        !ok && log.contains(&format!("{}: unknown kind `bogus`", file.display())),
+        "{log}"
+    );
+    assert!(!previous.join("report").exists(), "a report was written");
     // from a folder without ./datasets: said once, and the page names the file read
     let benchmarks = root()
         .join("datasets/wei2010/benchmarks.csv")

@@ -505,7 +505,10 @@ impl Page {
             "innervation_maps" => self.maps(dir, name, &metrics, &expect),
             other => self.problem(
                 &format!("experiment `{name}`"),
-                &anyhow!("unknown kind `{other}` in metrics.json"),
+                &anyhow!(
+                    "{}: unknown kind `{other}`",
+                    dir.join("metrics.json").display()
+                ),
             ),
         }
         self.pulley_travel(&metrics);
