@@ -97,9 +97,26 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
         .map(|r| t.f64(r, "pulley_LR_mm").unwrap())
         .collect();
     let col_min = column.iter().copied().fold(f64::INFINITY, f64::min);
+    let col_max = column.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (min, max) = (
+        lr["min_mm"].as_f64().unwrap(),
+        lr["max_mm"].as_f64().unwrap(),
+    );
+    // between two recorded rows the pulley moves about as far as from one to the next,
+    // so an extreme over every step lies that close outside the column's (and never
+    // inside it, beyond the column's 1e-5 mm rounding)
+    let reach = column
+        .windows(2)
+        .map(|w| (w[1] - w[0]).abs())
+        .fold(0.0, f64::max)
+        + 1e-5;
     assert!(
-        lr["min_mm"].as_f64().unwrap() <= col_min + 1e-5,
-        "{lr} {col_min}"
+        (col_min - reach..=col_min + 1e-5).contains(&min),
+        "{lr} {col_min} {reach}"
+    );
+    assert!(
+        (col_max - 1e-5..=col_max + reach).contains(&max),
+        "{lr} {col_max} {reach}"
     );
     assert!(
         col_min < -0.1,

@@ -738,6 +738,7 @@ fn summary_prints_errors_and_flags_never_nan() {
         "{again_log}"
     );
     assert_eq!(result(&out), r, "the refused fit changed the run");
+    let mut bounded = 0;
     for p in r["parameters"].as_array().unwrap() {
         let name = p["name"].as_str().unwrap();
         let line = log
@@ -748,10 +749,29 @@ fn summary_prints_errors_and_flags_never_nan() {
             Some(se) => assert!(line.contains(&format!("± {se:.4}")), "{line}"),
             None => assert!(line.contains("± n/a"), "{line}"),
         }
-        for f in p["flags"].as_array().unwrap() {
-            assert!(line.contains(f.as_str().unwrap()), "{line}");
+        let flags: Vec<&str> = p["flags"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_str().unwrap())
+            .collect();
+        for f in &flags {
+            assert!(line.contains(f), "{line}");
         }
+        // a parameter that ends on a bound is flagged so, in the record and the summary
+        // (the loop above passes for no flags at all)
+        let (value, lower, upper) = (
+            p["value"].as_f64().unwrap(),
+            p["lower"].as_f64().unwrap(),
+            p["upper"].as_f64().unwrap(),
+        );
+        // (to rounding: a log-transformed parameter comes back as 0.1 + 1e-14)
+        let on_bound = (value - lower).min(upper - value) <= 1e-9 * (upper - lower);
+        assert_eq!(flags.contains(&"at a bound"), on_bound, "{name}: {p}");
+        bounded += usize::from(on_bound);
     }
+    // (the shipped coupling fit's one parameter does end on its bound)
+    assert_eq!(bounded, 1, "{r}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -1775,6 +1775,19 @@ mod tests {
         distinct.sort();
         distinct.dedup();
         assert_eq!(distinct.len(), ys.len(), "repeated y labels: {ys:?}");
+        // and they span about a thousandth of the bounds (7.2e-3), not the 1e-9 floor
+        // of a value at zero nor the bounds themselves
+        let span = 1e-3 * (4.5 - -2.7);
+        let vals: Vec<f64> = ys.iter().map(|t| t.parse().unwrap()).collect();
+        let (lo, hi) = vals
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
+        assert!(
+            hi - lo >= 0.5 * span && lo >= -span && hi <= span,
+            "y ticks {vals:?} for a span of {span}"
+        );
     }
 
     /// A figure whose file cannot be written is a [`WriteError`] naming the file and the

@@ -362,7 +362,9 @@ mod tests {
     }
 
     /// The boxqp answer is feasible, satisfies the KKT conditions, and matches clarabel
-    /// (built once, updated in place) with an objective no worse.
+    /// (built once, updated in place) with an objective no worse, all against the
+    /// problem assembled in the test from H, v_f and v_x (checking against the solver's
+    /// own P and q would let a wrong assembly through: a 10× activation penalty did).
     #[test]
     fn matches_clarabel_on_random_instances() {
         let s = settings();
@@ -423,9 +425,19 @@ mod tests {
                     warm[i]
                 );
             }
+            // the problem, assembled here from H, v_f and v_x (not read back from the
+            // solver, whose assembly is what is under test): the objective
+            // w_x‖H a + r‖² + w_a‖a‖², r = v_f − v_x, is ½aᵀPa + qᵀa + const with
+            // P = 2(w_x HᵀH + w_a I) and q = 2 w_x Hᵀr
+            let r = v_f - v_x;
+            let p_own = DMatrix::from_fn(6, 6, |i, j| {
+                let ridge = if i == j { s.w_activation } else { 0.0 };
+                2.0 * (s.w_velocity * h.column(i).dot(&h.column(j)) + ridge)
+            });
+            let q_own = DVector::from_fn(6, |i, _| 2.0 * s.w_velocity * h.column(i).dot(&r));
             // (b) kkt, relative to the size of the gradient's terms
-            let g = &qp.p * DVector::from_column_slice(&warm) + &qp.q;
-            let scale = 1.0 + qp.p.amax() + qp.q.amax();
+            let g = &p_own * DVector::from_column_slice(&warm) + &q_own;
+            let scale = 1.0 + p_own.amax() + q_own.amax();
             for i in 0..6 {
                 let gi = g[i] / scale;
                 if warm[i] == lower[i] {
@@ -438,10 +450,10 @@ mod tests {
             }
 
             // (c) clarabel, updated in place
-            let q_vec: Vec<f64> = qp.q.as_slice().to_vec();
+            let q_vec: Vec<f64> = q_own.as_slice().to_vec();
             let p_nz: Vec<f64> = (0..6)
                 .flat_map(|j| (0..=j).map(move |i| (i, j)))
-                .map(|(i, j)| qp.p[(i, j)])
+                .map(|(i, j)| p_own[(i, j)])
                 .collect();
             for i in 0..6 {
                 b[i] = -lower[i];
@@ -469,7 +481,6 @@ mod tests {
                 oracle.solution.status
             );
             let xc: [f64; 6] = std::array::from_fn(|i| oracle.solution.x[i]);
-            let r = v_f - v_x;
             let fb = objective(&h, &r, &warm, s.w_velocity, s.w_activation);
             let fc = objective(&h, &r, &xc, s.w_velocity, s.w_activation);
             assert!((fb - rep.objective).abs() <= 1e-12 * (1.0 + fb));

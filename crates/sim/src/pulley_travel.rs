@@ -224,4 +224,34 @@ mod tests {
         t.take(&[f64::NAN; 4]);
         assert_eq!(t.to_json()["LR"]["min_mm"], json!(-2.0));
     }
+
+    /// Away from primary position: every control point moved by a vector d moves every
+    /// material point by d (the B-spline basis sums to one), so each pulley's
+    /// displacement is d along its own axis, with its sign and in metres.
+    #[test]
+    fn a_translation_is_read_along_each_axis() {
+        let model = model_with_travel(6.0);
+        let t = PulleyTravel::new(&model).unwrap();
+        let mut state = State::primary(&model);
+        let d = nalgebra::Vector3::new(0.7e-3, -1.3e-3, 0.4e-3);
+        for q in &mut state.q {
+            *q += d;
+        }
+        let got = t.displacements(&model, &state).unwrap();
+        let axes: Vec<_> = model
+            .muscles
+            .iter()
+            .filter_map(|m| m.pulley.as_ref().map(|p| p.axis))
+            .collect();
+        assert_eq!(got.len(), axes.len());
+        for (g, axis) in got.iter().zip(&axes) {
+            let want = d.dot(axis);
+            assert!((g - want).abs() <= 1e-12, "{g} against {want}");
+        }
+        // (the axes differ, so the four readings do too: no one reading serves all)
+        assert!(
+            got.windows(2).any(|w| (w[0] - w[1]).abs() > 1e-4),
+            "{got:?}"
+        );
+    }
 }

@@ -974,7 +974,8 @@ mod tests {
                     (0.0, f64::INFINITY),
                     |acc, v| if v.1 < acc.1 { v } else { acc },
                 );
-            // start from the nearest control point's Greville abscissa
+            // Newton from a start near the answer (the continuation's use: the trochlea
+            // starts from the previous step's u); a bad start's fallback is the next test
             let cp = closest_point(&c, &x, brute.0 + 0.05).unwrap();
             assert!(
                 cp.distance <= brute.1 + 1e-9,

@@ -73,14 +73,26 @@ fn reciprocity_over_the_grid() {
             p.error_deg
         );
     }
-    let lr = |h: f64, v: f64| {
+    // activation of muscle `i` (MuscleName::ALL order: LR, MR, ...) at a grid gaze
+    let a = |i: usize, h: f64, v: f64| {
         points
             .iter()
             .find(|p| p.h_deg == h && p.v_deg == v)
             .unwrap()
-            .activation[0]
+            .activation[i]
     };
     for v in [-20.0, 0.0, 20.0] {
-        assert!(lr(-20.0, v) < lr(0.0, v) && lr(0.0, v) < lr(20.0, v));
+        let (lr, mr) = (
+            [-20.0, 0.0, 20.0].map(|h| a(0, h, v)),
+            [-20.0, 0.0, 20.0].map(|h| a(1, h, v)),
+        );
+        assert!(
+            lr[0] < lr[1] && lr[1] < lr[2],
+            "LR at elevation {v}: {lr:?}"
+        );
+        assert!(
+            mr[0] > mr[1] && mr[1] > mr[2],
+            "MR at elevation {v}: {mr:?}"
+        );
     }
 }

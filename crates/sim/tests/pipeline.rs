@@ -318,7 +318,13 @@ fn halving_the_time_step_converges() {
     let e1 = (final_angle(1e-3) - final_angle(0.5e-3)).norm();
     let e2 = (final_angle(0.5e-3) - final_angle(0.25e-3)).norm();
     assert!(e1 < 0.05, "h vs h/2 differ by {e1:.4} deg");
-    assert!(e2 < e1, "no convergence: {e1:.2e} then {e2:.2e}");
+    // first order: the error halves with h (measured: ratio 1.98); a second-order
+    // scheme would give about 4, an inconsistent one about 1
+    let ratio = e1 / e2;
+    assert!(
+        (1.5..3.0).contains(&ratio),
+        "not first-order convergence: {e1:.2e} then {e2:.2e} (ratio {ratio:.2})"
+    );
 }
 
 /// The constrained material point of every rectus pulley stays on its axis (the
