@@ -160,13 +160,14 @@ impl Default for Weights {
     }
 }
 
-/// Normalisation of the saccade residuals (the desired traces have no SD).
+/// Normalisation of the saccade residuals (the desired traces have no SD). A key the
+/// `[saccade]` table leaves out takes its default, as the whole table does.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SaccadeNorm {
-    /// Position residuals are divided by this \[deg\].
+    /// Position residuals are divided by this \[deg\]. Default 1.
     pub position_scale_deg: f64,
-    /// Velocity residuals are divided by this \[deg/s\].
+    /// Velocity residuals are divided by this \[deg/s\]. Default 20.
     pub velocity_scale_deg_s: f64,
     /// Spacing of the residual samples in the metric window \[s\]: a whole multiple of
     /// the experiment's time step (one sample per step, its first kept, then every
@@ -674,6 +675,39 @@ mod tests {
             Ok(_) => "loaded".into(),
             Err(e) => e.to_string(),
         }
+    }
+
+    /// A `[saccade]` table that gives one key takes the others' defaults (they were
+    /// documented as defaults but required once the table was there).
+    #[test]
+    fn a_partial_saccade_table_takes_the_other_defaults() {
+        let saccade = format!(
+            "saccade = [{:?}]",
+            datasets()
+                .join("experiments/saccade_10.toml")
+                .display()
+                .to_string()
+        );
+        let c = load(
+            "partial-saccade",
+            "saccade",
+            "",
+            &saccade,
+            "[saccade]\nposition_scale_deg = 2.0\n",
+        )
+        .unwrap();
+        let default = SaccadeNorm::default();
+        assert_eq!(
+            c.saccade,
+            SaccadeNorm {
+                position_scale_deg: 2.0,
+                ..default
+            }
+        );
+        assert_eq!(
+            (default.velocity_scale_deg_s, default.sample_interval_s),
+            (20.0, 0.005)
+        );
     }
 
     /// A setting of a part the target does not fit is refused, naming the field and the
