@@ -18,8 +18,9 @@
 //! ([`datasets_dir`]). A config gives only the settings its target and solver use
 //! ([`config`]).
 //!
-//! Not done yet (see the issue note): per-muscle FL scaling (the model file has one shared
-//! set).
+//! The force–length curves can be scaled for all muscles at once (`fl_*_scale`) and per
+//! muscle (`fl_*_factor.<M>`, on top of the shared scale), and the tendon modulus
+//! likewise ([`params`]).
 #![warn(missing_docs)]
 
 pub mod config;

@@ -15,8 +15,13 @@
 //! | `pulley_ap_offset.<M>` | mm | `muscle.<M>.pulley_mm` y (anterior +), relative to the file |
 //! | `pulley_azimuth.<M>` | deg | `muscle.<M>.pulley_axis` turned about the orbit's z axis |
 //! | `pulley_elevation.<M>` | deg | `muscle.<M>.pulley_axis` tilted towards +z |
+//! | `fl_active_force_factor.<N>` | 1 | `muscle.<N>.factors.fl_active_force`, on top of the shared scale |
+//! | `fl_active_length_factor.<N>` | 1 | `muscle.<N>.factors.fl_active_length` |
+//! | `fl_passive_force_factor.<N>` | 1 | `muscle.<N>.factors.fl_passive_force` |
+//! | `tendon_stiffness_factor.<N>` | 1 | `muscle.<N>.factors.tendon_youngs_modulus`, on top of the shared modulus |
 //!
-//! `<M>` is a rectus (LR, MR, SR, IR). Defaults and bounds come from the model file's
+//! `<M>` is a rectus (LR, MR, SR, IR); `<N>` any of the six muscles (a muscle with a
+//! tendon, every one but the IO, for the tendon factor). The factors default to 1. Defaults and bounds come from the model file's
 //! `{value, min, max}` unless the fit config overrides them; the pulley offsets default
 //! to 0 with bounds from the file's `pulley_mm` range (y) and the angles to 0 ± 10°
 //! (ESTIMATED: the file gives no range for the axis). Bounds a config gives may narrow
@@ -26,8 +31,7 @@
 //! the config is read, naming the parameter, the range and the model's field. A
 //! parameter whose field has no range in the file (the pulley angles, the per-muscle
 //! factors) takes any bounds at which the model validates (a factor > 0). The FL
-//! scalings are shared by all muscles because the model file has one set; per-muscle
-//! scaling needs a per-muscle field first.
+//! scales are shared by all muscles; a muscle's own factor multiplies its share.
 //!
 //! The optimiser works in internal coordinates x = T(θ) / s, T the identity or ln, s the
 //! parameter's `scale` (default: a quarter of the bound range for the identity, 1 for

@@ -24,6 +24,8 @@
 //!   flags), per-start results (with each LM iteration's trace row, including what its
 //!   failed simulations said, `failed`), and `predicted_experiments`, the folders of
 //!   `predicted/` (empty for the coupling target, which simulates no experiment);
+//! - `residuals.csv`: every residual at the optimum (`index`, `part`, `residual`, the
+//!   weighted, normalised values the cost sums), which `report` draws;
 //! - `predicted/<experiment>/`: the experiment tables and metrics at the optimum, the
 //!   metrics naming the model that made them (`fitted_parameters`, `model_overrides`);
 //! - `model.toml`: the fitted model, a model file `sim` reads like any other (point an

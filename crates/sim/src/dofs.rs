@@ -22,7 +22,8 @@
 //! This is the same physics as the rows (a constraint row with Baumgarte stabilisation
 //! keeps such a point where it is to rounding), without 3 unknowns and 3 multipliers per
 //! fixed or inserted point and 3 multipliers plus 3 unknowns per joined one: on the
-//! default model the KKT matrix shrinks from 499 to 337 rows. What it needs is that the
+//! default model the KKT matrix shrinks from 507 to 345 rows (`numerics.exact_attachments =
+//! false` keeps the rows). What it needs is that the
 //! points start exactly where the constraints want them; [`ExactGroups::snap`] puts them
 //! there, and the step then keeps them there bit for bit (a shared velocity moves the
 //! joined copies identically, a fixed point is never moved, an inserted one is placed

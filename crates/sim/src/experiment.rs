@@ -28,15 +28,18 @@ use crate::track::{MAX_STEPS, MAX_TIME_STEP_S};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct InnervationSettings {
-    /// Weight of the velocity-tracking term w_x \[1\], default 1.
+    /// Weight of the velocity-tracking term w_x \[1\] (the shipped experiments: 1).
     pub w_velocity: f64,
-    /// Weight of the activation term w_a \[1\], default 1e-3.
+    /// Weight of the activation term w_a \[1\] (the shipped experiments: 1e-3).
     pub w_activation: f64,
-    /// Minimal activation a0_i of every muscle in its ON range \[1\], default 0.05.
+    /// Minimal activation a0_i of every muscle in its ON range \[1\] (the shipped
+    /// experiments: 0.05).
     pub a0: f64,
-    /// OFF-direction velocity at which the lower bound vanishes, v_max \[deg/s\], default 20.
+    /// OFF-direction velocity at which the lower bound vanishes, v_max \[deg/s\] (the
+    /// shipped experiments: 20).
     pub v_max_deg_s: f64,
-    /// OFF-direction position at which the lower bound vanishes, p_max \[deg\], default 30.
+    /// OFF-direction position at which the lower bound vanishes, p_max \[deg\] (the
+    /// shipped experiments: 30).
     pub p_max_deg: f64,
     /// Gain of the orientation-error feedback added to the target velocity \[1/s\].
     pub feedback_gain_per_s: f64,

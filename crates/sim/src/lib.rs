@@ -27,7 +27,8 @@
 //!   (the numbering of the unknowns: fixed, joined and inserted control points need no
 //!   rows).
 //! - One step, top to bottom in [`step`]: forces → M̃ = M − h∂f/∂v − h²∂f/∂q → rhs →
-//!   constraints → [`kkt`] (faer sparse LDLᵀ, refinement) → active set → integrate →
+//!   constraints → [`kkt`] (the planned supernodal LDLᵀ
+//!   in faer's AMD order, refinement; faer's own LDLᵀ and LU as references) → active set → integrate →
 //!   trochlea tracking. [`simulate`] runs a prescribed-activation simulation (`sim
 //!   simulate`); [`boxqp`] is the small exact box-constrained QP used for activations;
 //!   [`insertion`] gives the force each muscle exerts on the globe at its insertion.

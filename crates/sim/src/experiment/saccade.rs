@@ -14,7 +14,7 @@
 //!    the QP solves the others.
 //!
 //! Metrics, over `metric_window_ms` (relative to onset), from run 2 (run 1's are kept
-//! beside them with a `qp_` prefix): RMSE of the horizontal position, RMSE of the
+//! beside them, in a `qp` object of `metrics.json`): RMSE of the horizontal position, RMSE of the
 //! horizontal velocity (central differences of the simulated Fick angle against the
 //! trace's analytic velocity), |peak simulated speed − peak desired speed|, and the
 //! largest |Listing torsion − desired torsion|. The trace status (MODELLED for the

@@ -14,7 +14,7 @@
 //! This is what the generic simplicial factorisation does minus the per-step elimination
 //! reach (and the generic dispatch): on the plant's 499 × 499 matrix (every attachment a
 //! constraint row) with about 4400 entries in L it was roughly 4× faster (`cargo bench -p
-//! sim --bench step`); the default model's matrix is now 337 × 337 (`dofs.rs`). The
+//! sim --bench step`); the default model's matrix is now 345 × 345 (`dofs.rs`). The
 //! pivots get the same sign-based dynamic regularisation as faer's LDLᵀ (a pivot whose
 //! sign is wrong or whose magnitude is at most ε becomes ±δ), so both factor the same
 //! matrix as long as no pivot is replaced (their orders differ, so a replaced pivot can

@@ -10,9 +10,10 @@
 //! coordinate. Then a supernode joins its parent when that one starts right after it,
 //! while the join is at most [`JOIN_MAX_WIDTH`] wide and does not add to the modelled
 //! work (`relaxed_supernodes`, as CHOLMOD's relaxed supernodes): the zeros of L this
-//! stores cost less than the supernode updates it saves. On the plant's matrix (in
-//! the order with named dual-row predecessors, `kkt.rs`) that takes 70 supernodes (1
-//! to 13 wide) to 48 and the supernode updates of the factorisation from 855 to 655, for
+//! stores cost less than the supernode updates it saves. On the plant's matrix as it
+//! was when this was measured (337 rows, in the order with named dual-row
+//! predecessors, `kkt.rs`; the matrix now has 345 rows and 49 joined supernodes) that
+//! took 70 supernodes (1 to 13 wide) to 48 and the supernode updates of the factorisation from 855 to 655, for
 //! 8 % more stored values and 13 % more multiply–adds (22.2k). In the order before
 //! (71 → 43 supernodes, 849 → 606 updates) it took the factorisation and solves to
 //! about 0.9× the instructions.

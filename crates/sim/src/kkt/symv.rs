@@ -10,9 +10,10 @@
 //! to [`MAX_GROUP`] such columns once per pattern; the product then visits each shared
 //! row once for the whole group, with one running sum per column. The chains of a group
 //! run side by side, and each shared row index, x_i and y_i is read once per group
-//! instead of once per column. On the plant's matrix (337 rows, 3256 stored entries)
-//! the 337 columns form 124 groups (17 of one column, 37 of two, 34 of three, 36 of
-//! four) and 2589 entries lie in shared rows. Measured in one binary with the method
+//! instead of once per column. On the plant's matrix as it was when this was measured
+//! (337 rows, 3256 stored entries) the 337 columns formed 124 groups (17 of one column,
+//! 37 of two, 34 of three, 36 of four) and 2589 entries lay in shared rows; its 345
+//! columns and 3360 entries now form 128 groups (17, 41, 34 and 36). Measured in one binary with the method
 //! switched, 15 alternating runs of the residual of a settled hold's matrix: 3.03 µs
 //! (min; median 3.13) plain, 2.69 µs (median 2.78) grouped, 0.89×; a steady hold step
 //! with the innervation QP executes 746k instead of 752k instructions (cachegrind).
