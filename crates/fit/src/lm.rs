@@ -615,6 +615,17 @@ mod tests {
         let p = box_step(&a, &g, 0.0, &[-10.0, -0.1], &[10.0, 10.0]).unwrap();
         assert!((p[1] + 0.1).abs() < 1e-9);
         assert!((p[0] + 0.9 / 4.0).abs() < 1e-8, "{p:?}");
+        // damped, μ = 2: (A + 2I)p = −g, (A + 2I)⁻¹ = [5 −1; −1 6]/29 (the cases above,
+        // at μ = 0, passed with the damping left out)
+        let p = box_step(&a, &g, 2.0, &[-10.0, -10.0], &[10.0, 10.0]).unwrap();
+        let want = [-3.0 / 29.0, -11.0 / 29.0];
+        for i in 0..2 {
+            assert!((p[i] - want[i]).abs() < 1e-8, "{p:?} vs {want:?}");
+        }
+        // and with p1 ≥ −0.1 active: p0 = −(1 + 1·(−0.1))/(4 + 2)
+        let p = box_step(&a, &g, 2.0, &[-10.0, -0.1], &[10.0, 10.0]).unwrap();
+        assert!((p[1] + 0.1).abs() < 1e-9);
+        assert!((p[0] + 0.9 / 6.0).abs() < 1e-8, "{p:?}");
     }
 
     #[test]

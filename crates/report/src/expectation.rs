@@ -524,6 +524,15 @@ mod tests {
             e.check(&table("m3.csv", "h_deg,v_deg\n0,0\n10,0\n20,0\n"))
                 .is_ok()
         );
+        // and one row too many (only too few were tried: a check of `<` passed them)
+        let err = e
+            .check(&table("m4.csv", "h_deg,v_deg\n0,0\n10,0\n20,0\n30,0\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("m4.csv has 4 rows where 3 are expected (the grid_points of run/metrics.json): a damaged table or another run's"),
+            "{err}"
+        );
         // a SOP run: its held gazes (`grid`) and its failed ones
         let sop = json!({"kind": "sop", "grid": [{}, {}], "failed_points": 1});
         let e = of_experiment(Path::new("run"), "sop", &sop);

@@ -920,6 +920,20 @@ pub fn maps(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure
     )
 }
 
+/// The two arms of a cross at `centre`, `arm` long each way, turned by the torsion
+/// `torsion_deg` (extorsion +) of a right eye on axes with abduction to the right:
+/// extorsion turns the vertical meridian's top temporally, towards +x, so clockwise.
+/// The horizontal arm first, then the vertical one from its bottom to its top.
+fn torsion_cross(centre: (f64, f64), arm: f64, torsion_deg: f64) -> [[(f64, f64); 2]; 2] {
+    let (cx, cy) = centre;
+    let a = -torsion_deg.to_radians();
+    let (c, s) = (a.cos(), a.sin());
+    [
+        [(cx - arm * c, cy - arm * s), (cx + arm * c, cy + arm * s)],
+        [(cx + arm * s, cy - arm * c), (cx - arm * s, cy + arm * c)],
+    ]
+}
+
 /// SOP deviations (paper Fig. 11): at each grid gaze a cross displaced by the deviation
 /// (to scale) and tilted by the torsional deviation.
 pub fn sop(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure> {
@@ -933,7 +947,7 @@ pub fn sop(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure>
         dir,
         stem,
         (900, 820),
-        "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (counter-clockwise = extorsion, right eye). A red cross marked \"not at rest\" is where the eye had not come to rest by the run's max_settle_s (left out of the metrics).".to_string(),
+        "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (clockwise = extorsion: the top of the eye turns temporally, to the right on these axes). A red cross marked \"not at rest\" is where the eye had not come to rest by the run's max_settle_s (left out of the metrics).".to_string(),
         stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (x0, x1) = finite_range(h.iter().copied().chain(h.iter().zip(&dh).map(|(a, b)| a + b)), 0.12);
@@ -948,12 +962,7 @@ pub fn sop(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure>
                     continue;
                 }
                 let (cx, cy) = (h[i] + dh[i], v[i] + dv[i]);
-                let a = dt[i].to_radians();
-                let (c, s) = (a.cos(), a.sin());
-                let arms = [
-                    vec![(cx - arm * c, cy - arm * s), (cx + arm * c, cy + arm * s)],
-                    vec![(cx + arm * s, cy - arm * c), (cx - arm * s, cy + arm * c)],
-                ];
+                let arms = torsion_cross((cx, cy), arm, dt[i]).map(Vec::from);
                 chart
                     .draw_series(std::iter::once(PathElement::new(vec![(h[i], v[i]), (cx, cy)], SKY.stroke_width(1))))
                     .map_err(err)?;
@@ -1749,6 +1758,30 @@ mod tests {
             }
         }
         assert_eq!(checked, 11 * 12 * 8);
+    }
+
+    /// The SOP cross turns clockwise for extorsion: the top of its vertical arm moves
+    /// towards abduction (+x), as the top of a right eye does (it was drawn the other way
+    /// while the caption said counter-clockwise = extorsion).
+    #[test]
+    fn extorsion_turns_the_sop_cross_clockwise() {
+        let [horizontal, vertical] = torsion_cross((2.0, 3.0), 1.0, 10.0);
+        let top = vertical[1];
+        assert!(top.0 > 2.0 && top.1 > 3.0, "{top:?}");
+        assert!((top.0 - 2.0 - 10f64.to_radians().sin()).abs() < 1e-12);
+        // the horizontal arm's temporal (+x) end goes down, and intorsion mirrors it all
+        assert!(
+            horizontal[1].0 > 2.0 && horizontal[1].1 < 3.0,
+            "{horizontal:?}"
+        );
+        let [_, mirrored] = torsion_cross((2.0, 3.0), 1.0, -10.0);
+        assert!(
+            (mirrored[1].0 - (4.0 - top.0)).abs() < 1e-12 && (mirrored[1].1 - top.1).abs() < 1e-12
+        );
+        assert_eq!(
+            torsion_cross((0.0, 0.0), 1.0, 0.0),
+            [[(-1.0, 0.0), (1.0, 0.0)], [(0.0, -1.0), (0.0, 1.0)]]
+        );
     }
 
     /// A parameter the fit leaves at zero gets a range a thousandth of its bounds wide

@@ -9,7 +9,10 @@
 //!    activation is "the computed LR innervation";
 //! 3. the firing rate FR = max(0, b + k·E + r·Ė) of the desired trace (the experiment's
 //!    b, k, r) is scaled affinely so that its first and last values equal run 1's LR
-//!    activation there ([`scale_to_activation`]);
+//!    activation there ([`scale_to_activation`]), then clipped to \[0, 1\], the range
+//!    of an activation (not in the paper, whose scaled rate stays inside it: where run
+//!    1 ends at full activation, as the shipped 30° saccade does, most of the pulse is
+//!    at the clip, and run 2's drive is no pulse–step);
 //! 4. **run 2**: from the same fixation, the `prescribed` muscle follows the scaled FR and
 //!    the QP solves the others.
 //!
