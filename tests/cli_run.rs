@@ -69,6 +69,18 @@ fn maps_runner_writes_its_table_and_metrics() {
     ] {
         assert!(m.get(key).is_some(), "metrics.json lacks {key}");
     }
+    // the counts and the worst error are the table's (present was all that was checked:
+    // a minimum reported as the maximum passed)
+    assert_eq!(m["grid_points"], 2, "{m}");
+    let worst = (0..t.len())
+        .map(|r| t.f64(r, "fixation_error_deg").unwrap())
+        .fold(f64::NEG_INFINITY, f64::max);
+    let recorded = m["max_fixation_error_deg"].as_f64().unwrap();
+    // (the table prints the errors to 4 decimals)
+    assert!(
+        (recorded - worst).abs() <= 5e-5,
+        "{recorded} against {worst}"
+    );
     // no comparison data, but the MODELLED force–length curves are an input: named,
     // with their rows' status, and hashed with the other inputs
     assert_eq!(m["data_status"], "none", "{m}");
@@ -219,6 +231,8 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
     assert!(ok, "{err}");
     let m = read_json(&out.join("metrics.json"));
     assert_eq!(m["data_status"], "MODELLED");
+    // the path the segments split: the shipped file's, the paper's
+    assert_eq!(m["segment_path"], "belly_and_tendon", "{m}");
     // the experiment's compare.metrics, which the regression check compares by
     assert_eq!(
         m["compare_metrics"],
@@ -285,5 +299,46 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
     }
     // one row per step of the file's 0.5 ms over 0.3 s, and the start
     assert_eq!(t.len(), 601);
+    // the metrics are the trace's, over the metric window (finite was all that was
+    // checked: a velocity RMSE taken against the desired position passed)
+    let window = m["metric_window_ms"].as_array().unwrap();
+    let (w0, w1) = (
+        window[0].as_f64().unwrap() * 1e-3,
+        window[1].as_f64().unwrap() * 1e-3,
+    );
+    let col = |c: &str| -> Vec<f64> {
+        (0..t.len())
+            .filter(|&r| (w0 - 1e-9..=w1 + 1e-9).contains(&t.f64(r, "t_s").unwrap()))
+            .map(|r| t.f64(r, c).unwrap())
+            .collect()
+    };
+    let rms = |a: &[f64], b: &[f64]| {
+        (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+    };
+    let peak = |a: &[f64]| a.iter().fold(0.0f64, |p, v| p.max(v.abs()));
+    let (h_des, h_sim) = (col("h_desired_deg"), col("h_sim_deg"));
+    let (v_des, v_sim) = (col("h_vel_desired_deg_s"), col("h_vel_sim_deg_s"));
+    let (t_des, t_sim) = (col("torsion_desired_deg"), col("torsion_sim_deg"));
+    let max_torsion = t_des
+        .iter()
+        .zip(&t_sim)
+        .fold(0.0f64, |p, (d, s)| p.max((s - d).abs()));
+    // (the trace prints positions to 1e-5 deg and velocities to 1e-3 deg/s)
+    for (key, by_hand, tol) in [
+        ("position_rmse_deg", rms(&h_sim, &h_des), 1e-4),
+        ("velocity_rmse_deg_s", rms(&v_sim, &v_des), 1e-2),
+        (
+            "peak_velocity_diff_deg_s",
+            (peak(&v_sim) - peak(&v_des)).abs(),
+            1e-2,
+        ),
+        ("max_torsion_error_deg", max_torsion, 1e-4),
+    ] {
+        let recorded = m[key].as_f64().unwrap();
+        assert!(
+            (recorded - by_hand).abs() <= tol,
+            "{key}: {recorded} recorded, {by_hand} from trace.csv"
+        );
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -232,12 +232,16 @@ fn twin_experiment_recovers_theta_within_its_interval() {
             "{}: {want} not in [{lo}, {hi}] (value {v})",
             p["name"]
         );
+        // the interval narrows the bounds at least threefold (measured 2026-12-24, on the
+        // paper's segment path: 19 % of the range for the FL scale, 23 % for the pulley
+        // offset, ±0.8 mm; on the belly alone the offset was better determined)
+        let (lower, upper) = (p["lower"].as_f64().unwrap(), p["upper"].as_f64().unwrap());
         assert!(
-            hi - lo < 1.0,
-            "{}: interval too wide to mean anything",
+            hi - lo < (upper - lower) / 3.0,
+            "{}: interval [{lo}, {hi}] too wide to mean anything within [{lower}, {upper}]",
             p["name"]
         );
-        assert!(v >= p["lower"].as_f64().unwrap() && v <= p["upper"].as_f64().unwrap());
+        assert!(v >= lower && v <= upper);
     }
     assert!(r["cost"].as_f64().unwrap() < 0.9 * r["cost_start"].as_f64().unwrap());
     // χ² at the optimum is about the number of residuals when the noise model is right
@@ -874,14 +878,22 @@ fn nelder_mead_keeps_its_budget_and_traces_its_iterations() {
 }
 
 /// The particle swarm (argmin's, with the seeded generator): identical on 1 and 2
-/// threads, never worse than its start (one particle starts there), and inside the
-/// bounds.
+/// threads, one particle at the start (its cost is the cost at the config's defaults),
+/// never worse than that, and inside the bounds.
 #[test]
 fn particle_swarm_is_seeded_and_thread_independent() {
     let dir = scratch("pso");
     let config = twin_setup(&dir, 20, "particles = 4");
     let one = same_on_one_and_two_threads(&config, &dir, &["--solver", "particle-swarm"]);
     let cost = one["cost"].as_f64().unwrap();
+    // the cost at the defaults, from an LM run of the same problem (its first evaluation
+    // is there): the swarm's start cost is its first particle's, which must be that one
+    // (with every particle from the Latin hypercube, `cost ≤ cost_start` still held)
+    let lm_config = twin_setup(&dir.join("lm"), 20, "");
+    let lm_out = dir.join("lm/run");
+    let (ok, log) = fit_pursuit(&lm_config, "--out", &lm_out, &["--quiet"]);
+    assert!(ok, "{log}");
+    assert_eq!(one["cost_start"], result(&lm_out)["cost_start"]);
     assert!(cost <= one["cost_start"].as_f64().unwrap());
     // the budget of 20 has room for the first swarm and 4 more (then one re-evaluation
     // at the best point), and the stop says it was the budget (it named max_iters)

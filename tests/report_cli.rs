@@ -187,6 +187,11 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
                 );
                 assert!(html.contains("pursuit_strain.png"));
                 assert!(html.contains("model overrides</th><td>none"));
+                // which path the segments split is said
+                assert!(
+                    html.contains("Segments: equal thirds in primary position of the belly and tendon, origin to insertion"),
+                    "segment path"
+                );
             }
             "pursuit_ap" => {
                 // the model hypothesis is part of the provenance

@@ -583,9 +583,19 @@ impl Page {
                 );
             }
         }
+        // the path the segments split (a run before 2026-12-24 recorded none: it split
+        // the belly alone)
+        let path = match m["segment_path"].as_str() {
+            Some("belly_and_tendon") => {
+                "belly and tendon, origin to insertion (the paper's EOM path)".to_string()
+            }
+            Some("belly") => "belly alone, origin to belly–tendon junction".to_string(),
+            Some(other) => format!("path <code>{}</code>", esc(other)),
+            None => "belly alone (not recorded: a run before 2026-12-24)".to_string(),
+        };
         let _ = writeln!(
             self.html,
-            "</table>\n<p>RMS of the SD-normalised residuals: {}; largest horizontal tracking error: {} deg. This run is compared with <b>{}</b> data; the paper's column is compared with the MRI data of Piccirelli et al. (2007).</p>",
+            "</table>\n<p>Segments: equal thirds in primary position of the {path}. RMS of the SD-normalised residuals: {}; largest horizontal tracking error: {} deg. This run is compared with <b>{}</b> data; the paper's column is compared with the MRI data of Piccirelli et al. (2007).</p>",
             num(&m["rms_sd_residual"], 3),
             num(&m["max_tracking_error_deg"], 3),
             esc(status)

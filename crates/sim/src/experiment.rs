@@ -92,9 +92,27 @@ pub struct PursuitDef {
     pub muscles: Vec<MuscleName>,
     /// Segment names, anterior to posterior; equal lengths split in primary position.
     pub segments: Vec<String>,
-    /// Reference state of the stretch ratio: `"frame1"` (Wei/Piccirelli).
+    /// Reference state of the stretch ratio: `"frame1"`, the start of the movement, the
+    /// only one supported. The paper's text does not say which state the ratios are
+    /// relative to; frame 1 is ASSUMED (`datasets/piccirelli2007/README.md`).
     pub stretch_reference: String,
+    /// The path that is split into the segments: `"belly_and_tendon"` (default), the
+    /// global-layer belly and its tendon from the origin to the insertion, the paper's
+    /// "EOM path" (§3.1: "the anterior part contains more tendinous tissue"), or
+    /// `"belly"`, the belly alone, origin to belly–tendon junction (closer to an MRI path
+    /// whose insertional end lies posterior to the insertion, as the paper says of
+    /// Piccirelli's). See [`crate::experiment::pursuit`].
+    #[serde(default = "default_segment_path")]
+    pub segment_path: String,
 }
+
+/// The pursuit's default [`PursuitDef::segment_path`].
+fn default_segment_path() -> String {
+    "belly_and_tendon".into()
+}
+
+/// The values [`PursuitDef::segment_path`] takes.
+pub const SEGMENT_PATHS: [&str; 2] = ["belly", "belly_and_tendon"];
 
 /// An abducting saccade driven by abducens firing (paper §3.2, Sylvestre & Cullen 1999).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -502,6 +520,16 @@ impl ExperimentDef {
                             "{:?}: expected {thirds:?}, the three equal thirds of the path in \
                              primary position that the stretch tables and the paper's metric use",
                             p.segments
+                        ),
+                    ));
+                }
+                if !SEGMENT_PATHS.contains(&p.segment_path.as_str()) {
+                    return Err(err(
+                        "experiment.segment_path",
+                        format!(
+                            "`{}`: expected one of {}",
+                            p.segment_path,
+                            SEGMENT_PATHS.map(|s| format!("\"{s}\"")).join(", ")
                         ),
                     ));
                 }

@@ -43,11 +43,25 @@ fn last_ratio(r: &PursuitResult, m: MuscleName, seg: &str) -> f64 {
         .simulated
 }
 
+/// The paper's qualitative result (§3.1) at the last frame, for both muscles: the middle
+/// segment deforms most, the anterior (more tendinous) least.
+fn assert_the_papers_order(r: &PursuitResult, label: &str) {
+    for m in [MuscleName::LR, MuscleName::MR] {
+        let dev = |seg| (last_ratio(r, m, seg) - 1.0).abs();
+        assert!(
+            dev("middle") > dev("posterior") && dev("posterior") > dev("anterior"),
+            "{label}, {m}: expected middle > posterior > anterior, got {} {} {}",
+            dev("middle"),
+            dev("posterior"),
+            dev("anterior")
+        );
+    }
+}
+
 /// LR segments lengthen and MR segments shorten as the eye moves from abduction to
-/// adduction; the middle segment deforms most (paper §3.1). The anterior-vs-posterior
-/// order is not asserted here: with Wei's configuration (both layers in series with the
-/// tendon) this model strains the posterior segment least; the paper's order (anterior
-/// least) appears under the active-pulley hypothesis, tested below.
+/// adduction, in the paper's order: the middle deforms most, the anterior least (paper
+/// §3.1; with Wei's configuration, both layers in series with the tendon, and the
+/// paper's path, belly and tendon to the insertion).
 #[test]
 fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
     let r = run_pursuit("pursuit.toml");
@@ -62,13 +76,7 @@ fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
         assert!(last(MuscleName::LR, seg) > 1.02, "LR {seg} must lengthen");
         assert!(last(MuscleName::MR, seg) < 0.98, "MR {seg} must shorten");
     }
-    for m in [MuscleName::LR, MuscleName::MR] {
-        let dev = |seg| (last(m, seg) - 1.0).abs();
-        assert!(
-            dev("middle") > dev("anterior") && dev("middle") > dev("posterior"),
-            "{m}: middle must deform most"
-        );
-    }
+    assert_the_papers_order(&r, "Wei's configuration");
     // frame 1 is the reference; every segment's frame-1 ratio is exactly 1
     assert!(
         r.samples
@@ -94,24 +102,69 @@ fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
 
 /// Under the active-pulley hypothesis (`pursuit_active_pulley.toml`: the orbital layer
 /// inserts on its pulley, via the experiment's `model_overrides`) the segment order is the
-/// paper's qualitative result for both muscles: the middle deforms most, the anterior
-/// least; and the fit to the (MODELLED) data is better than with Wei's configuration.
+/// paper's too, and the anterior segments deform less than in Wei's configuration (the
+/// orbital layer no longer pulls on the tendon). (Until 2026-12-24 the segments covered
+/// the belly alone; then only this configuration gave the paper's order, and it fitted
+/// the MODELLED data better, which it no longer does.)
 #[test]
 fn active_pulley_pursuit_strains_the_anterior_segment_least() {
     let r = run_pursuit("pursuit_active_pulley.toml");
-    let last = |m: MuscleName, seg: &str| last_ratio(&r, m, seg);
+    assert_the_papers_order(&r, "active pulley");
+    let wei = run_pursuit("pursuit.toml");
     for m in [MuscleName::LR, MuscleName::MR] {
-        let dev = |seg| (last(m, seg) - 1.0).abs();
+        let dev = |r: &PursuitResult| (last_ratio(r, m, "anterior") - 1.0).abs();
         assert!(
-            dev("middle") > dev("posterior") && dev("posterior") > dev("anterior"),
-            "{m}: expected middle > posterior > anterior, got {} {} {}",
-            dev("middle"),
-            dev("posterior"),
-            dev("anterior")
+            dev(&r) < dev(&wei),
+            "{m}: {} against {}",
+            dev(&r),
+            dev(&wei)
         );
     }
-    let wei = run_pursuit("pursuit.toml");
-    assert!(r.rms_sd_residual() < wei.rms_sd_residual());
+}
+
+/// `segment_path = "belly"` splits the belly alone, origin to belly–tendon junction:
+/// the segments are other material (a third of the belly each), the anterior one
+/// deforms more than on the paper's path, and more than the posterior one (the order
+/// the model gave before the path became the paper's). A path that is neither is
+/// refused by name.
+#[test]
+fn the_segment_path_is_the_experiments() {
+    let path = experiments_dir().join("pursuit.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.contains("segment_path = \"belly_and_tendon\""));
+    let run = |text: &str| {
+        let def = ExperimentDef::parse(&path, text).unwrap();
+        let ExperimentKind::Pursuit(p) = &def.experiment else {
+            panic!("not a pursuit")
+        };
+        let model = runner::compile_model(&def).unwrap();
+        pursuit::run(&model, &def, p)
+    };
+    let paper = run(&text).unwrap();
+    let belly = run(&text.replace(
+        "segment_path = \"belly_and_tendon\"",
+        "segment_path = \"belly\"",
+    ))
+    .unwrap();
+    // (the same eye movement: only the segments differ)
+    assert_eq!(paper.max_tracking_error_deg, belly.max_tracking_error_deg);
+    for m in [MuscleName::LR, MuscleName::MR] {
+        let dev = |r: &PursuitResult, seg| (last_ratio(r, m, seg) - 1.0).abs();
+        assert!(dev(&belly, "anterior") > dev(&paper, "anterior"), "{m}");
+        assert!(dev(&belly, "anterior") > dev(&belly, "posterior"), "{m}");
+    }
+    // without the key, the paper's path
+    let default = run(&text.replace("segment_path = \"belly_and_tendon\"", "")).unwrap();
+    assert_eq!(default.samples, paper.samples);
+    let e = ExperimentDef::parse(&path, &text.replace("\"belly_and_tendon\"", "\"tendon\""))
+        .and_then(|d| runner::compile_model(&d).map(|_| d))
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        e.contains("experiment.segment_path") && e.contains("`tendon`"),
+        "{e}"
+    );
 }
 
 /// `model_overrides` are merged into the model before validation: an unknown key or a bad
@@ -128,6 +181,23 @@ fn model_overrides_are_validated_and_applied() {
             .layers
             .orbital_layer_inserts_on_pulley
     );
+    // and the compiled model is the active-pulley plant: each rectus's orbital layer
+    // joins its pulley point (the spec alone passed with the override left out of the
+    // compiled model)
+    let joined = |def: &ExperimentDef| {
+        let model = sim::experiment::runner::compile_model(def).unwrap();
+        ["LR", "MR", "SR", "IR"]
+            .iter()
+            .filter(|m| {
+                let name = format!("{m} orbital layer on pulley");
+                model.constraints.iter().any(|c| c.name == name)
+            })
+            .count()
+    };
+    assert_eq!(joined(&def), 4);
+    let wei = experiments_dir().join("pursuit.toml");
+    let wei = ExperimentDef::parse(&wei, &std::fs::read_to_string(&wei).unwrap()).unwrap();
+    assert_eq!(joined(&wei), 0);
     let bad = base.replace(
         "orbital_layer_inserts_on_pulley = true",
         "orbital_layer_inserts_on_pully = true",

@@ -4,12 +4,31 @@
 //!    `settle_s` ([`crate::fixation::fixate`]).
 //! 2. It tracks E(t) = A·cos(π t / T), zero elevation, Listing's law, for T seconds with
 //!    the innervation QP ([`crate::track`]).
-//! 3. Each tracked muscle's global-layer belly (origin to the belly–tendon junction) is
-//!    split, in primary position, into as many equal-arc-length segments as the experiment
-//!    names (anterior first). The split parameters are material points: the segment
-//!    length at a frame is the arc length between the same spline parameters, and the
-//!    stretch ratio is that length over its length at frame 1 (t = 0, the start of the
-//!    movement; `stretch_reference = "frame1"`).
+//! 3. Each tracked muscle's path is split, in primary position, into as many
+//!    equal-arc-length segments as the experiment names (anterior first). The path
+//!    (`segment_path`) is the paper's "EOM path", the global-layer belly and its tendon
+//!    from the origin to the insertion (`"belly_and_tendon"`, the default and the shipped
+//!    files' setting), or the belly alone, origin to belly–tendon junction (`"belly"`).
+//!    The split points are material points (a strand and a spline parameter on it): the
+//!    segment length at a frame is the arc length between the same points, across the
+//!    belly–tendon junction where a segment spans it, and the stretch ratio is that
+//!    length over its length at frame 1 (t = 0, the start of the movement;
+//!    `stretch_reference = "frame1"`).
+//!
+//! The path is the paper's because its result depends on it: "the anterior part contains
+//! more tendinous tissue and deforms the least" (§3.1). With the LR's 37.5 mm belly and
+//! 7.7 mm tendon, about half the anterior third is tendon. Measured on the shipped
+//! pursuit (Wei's configuration, 2026-12-24), the stretch ratios at frame 15:
+//!
+//! | path | LR anterior / middle / posterior | MR anterior / middle / posterior |
+//! |---|---|---|
+//! | `belly_and_tendon` | 1.133 / 1.306 / 1.213 | 0.859 / 0.749 / 0.798 |
+//! | `belly` | 1.265 / 1.313 / 1.201 | 0.776 / 0.748 / 0.804 |
+//!
+//! so the paper's order (middle > posterior > anterior) holds for both muscles with the
+//! paper's path, and with the belly alone the anterior segment deformed more than the
+//! posterior one (before 2026-12-24 the belly alone was the only path, and that order
+//! was attributed to Wei's configuration).
 //!
 //! Comparison (`compare.data`, a [`StretchTable`]): the paper's Table 2 metric, the mean
 //! percentage difference |S_s − S_e| / S_e · 100 per segment with S the stretch ratio
@@ -104,16 +123,50 @@ impl Plan for PursuitPlan {
     }
 }
 
-/// Material split points of a muscle's global belly: (strand, parameters u_0 … u_N),
-/// anterior end first.
-fn split_points(
+/// One strand's part of a segmented path, from `from` to `to` (spline parameters; the
+/// anterior end first).
+#[derive(Debug, Clone, Copy)]
+struct Piece {
+    strand: usize,
+    from: f64,
+    to: f64,
+}
+
+/// A material point of a segmented path: the piece it lies on and its parameter there.
+#[derive(Debug, Clone, Copy)]
+struct PathPoint {
+    piece: usize,
+    u: f64,
+}
+
+/// A muscle's segmented path (anterior end first) and its split points u_0 … u_N.
+#[derive(Debug, Clone)]
+struct SplitPath {
+    pieces: Vec<Piece>,
+    points: Vec<PathPoint>,
+}
+
+/// Arc length of one piece from its `from` end to parameter `u` \[m\].
+fn arc_from_start(q: &[nalgebra::Vector3<f64>], piece: &Piece, u: f64) -> Result<f64> {
+    let (a, b) = if piece.from <= u {
+        (piece.from, u)
+    } else {
+        (u, piece.from)
+    };
+    spline::arc_length(q, a, b).map(f64::abs)
+}
+
+/// The strands of a muscle's path, anterior first: its global-layer belly, and with
+/// `segment_path = "belly_and_tendon"` the tendon before it; each from its end nearer
+/// the globe centre (the frame's origin).
+fn path_pieces(
     model: &Model,
     primary: &State,
     muscle: MuscleName,
-    n: usize,
-) -> Result<(usize, Vec<f64>)> {
+    segment_path: &str,
+) -> Result<Vec<Piece>> {
     let info = &model.muscles[muscle.index()];
-    let strand = info
+    let belly = info
         .bellies
         .iter()
         .copied()
@@ -124,43 +177,97 @@ fn split_points(
                 format!("{muscle} has no global-layer belly strand to split into segments"),
             )
         })?;
-    let q = primary.strand_q(model, strand);
-    let total = spline::arc_length(q, 0.0, 1.0)?;
-    // the anterior end is the one nearer the globe centre (the origin of the frame)
-    let anterior_at_one = spline::point(q, 1.0)?.norm() < spline::point(q, 0.0)?.norm();
-    let mut u = Vec::with_capacity(n + 1);
+    let mut strands = vec![belly];
+    if segment_path == "belly_and_tendon" {
+        let tendon = info.tendon.ok_or_else(|| {
+            SimError::model(
+                "pursuit",
+                format!("{muscle} has no tendon for segment_path = \"belly_and_tendon\""),
+            )
+        })?;
+        strands.insert(0, tendon);
+    }
+    strands
+        .into_iter()
+        .map(|strand| {
+            let q = primary.strand_q(model, strand);
+            let anterior_at_one = spline::point(q, 1.0)?.norm() < spline::point(q, 0.0)?.norm();
+            let (from, to) = if anterior_at_one {
+                (1.0, 0.0)
+            } else {
+                (0.0, 1.0)
+            };
+            Ok(Piece { strand, from, to })
+        })
+        .collect()
+}
+
+/// Material split points of a muscle's path ([`path_pieces`]) into `n` segments of equal
+/// arc length in primary position, anterior end first.
+fn split_points(
+    model: &Model,
+    primary: &State,
+    muscle: MuscleName,
+    n: usize,
+    segment_path: &str,
+) -> Result<SplitPath> {
+    let pieces = path_pieces(model, primary, muscle, segment_path)?;
+    let lengths = pieces
+        .iter()
+        .map(|p| arc_from_start(primary.strand_q(model, p.strand), p, p.to))
+        .collect::<Result<Vec<f64>>>()?;
+    let total: f64 = lengths.iter().sum();
+    let mut points = Vec::with_capacity(n + 1);
     for k in 0..=n {
-        let target = total * k as f64 / n as f64;
-        // arc length from the anterior end is monotone in u: bisection to 1e-12
+        let mut target = total * k as f64 / n as f64;
+        // the piece the point lies on (the last one takes the far end and rounding)
+        let mut piece = 0;
+        while piece + 1 < pieces.len() && target > lengths[piece] {
+            target -= lengths[piece];
+            piece += 1;
+        }
+        let p = &pieces[piece];
+        let q = primary.strand_q(model, p.strand);
+        // arc length from the piece's start is monotone along it: bisection to 1e-12
         let (mut lo, mut hi) = (0.0f64, 1.0f64);
         for _ in 0..60 {
             let mid = 0.5 * (lo + hi);
-            let s = if anterior_at_one {
-                spline::arc_length(q, mid, 1.0)?
-            } else {
-                spline::arc_length(q, 0.0, mid)?
-            };
-            // s decreases with mid when measured from u = 1
-            let before = if anterior_at_one {
-                s > target
-            } else {
-                s < target
-            };
-            if before {
+            let u = p.from + (p.to - p.from) * mid;
+            if arc_from_start(q, p, u)? < target {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        u.push(0.5 * (lo + hi));
+        let mid = 0.5 * (lo + hi);
+        points.push(PathPoint {
+            piece,
+            u: p.from + (p.to - p.from) * mid,
+        });
     }
-    Ok((strand, u))
+    Ok(SplitPath { pieces, points })
 }
 
-/// Segment lengths between consecutive split parameters \[m\].
-fn segment_lengths(q: &[nalgebra::Vector3<f64>], u: &[f64]) -> Result<Vec<f64>> {
-    u.windows(2)
-        .map(|w| spline::arc_length(q, w[0], w[1]).map(f64::abs))
+/// Segment lengths between consecutive split points at `state` \[m\].
+fn segment_lengths(model: &Model, state: &State, path: &SplitPath) -> Result<Vec<f64>> {
+    let arc = |piece: usize, a: f64, b: f64| -> Result<f64> {
+        let q = state.strand_q(model, path.pieces[piece].strand);
+        spline::arc_length(q, a.min(b), a.max(b)).map(f64::abs)
+    };
+    path.points
+        .windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            if a.piece == b.piece {
+                return arc(a.piece, a.u, b.u);
+            }
+            // to the end of a's piece, the whole pieces between, from the start of b's
+            let mut len = arc(a.piece, a.u, path.pieces[a.piece].to)?;
+            for k in a.piece + 1..b.piece {
+                len += arc(k, path.pieces[k].from, path.pieces[k].to)?;
+            }
+            Ok(len + arc(b.piece, path.pieces[b.piece].from, b.u)?)
+        })
         .collect()
 }
 
@@ -285,7 +392,7 @@ pub fn run_with_data(
     let splits = p
         .muscles
         .iter()
-        .map(|&m| split_points(model, &primary, m, n_seg))
+        .map(|&m| split_points(model, &primary, m, n_seg, &p.segment_path))
         .collect::<Result<Vec<_>>>()?;
 
     let start = fixate(
@@ -316,8 +423,8 @@ pub fn run_with_data(
     let mut lengths: Vec<Vec<Vec<f64>>> = vec![Vec::new(); splits.len()];
     let mut eye = Vec::new();
     let mut record = |state: &State| -> Result<()> {
-        for (k, (strand, u)) in splits.iter().enumerate() {
-            lengths[k].push(segment_lengths(state.strand_q(model, *strand), u)?);
+        for (k, path) in splits.iter().enumerate() {
+            lengths[k].push(segment_lengths(model, state, path)?);
         }
         eye.push(to_fick(&state.globe_q).h_deg);
         Ok(())

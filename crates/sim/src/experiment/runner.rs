@@ -9,7 +9,8 @@
 //! table's data rows, by which a reader tells a cut table) (`sim run` adds the
 //! `threads` it ran the grid gazes on), then the kind's own keys (issue #5):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
-//!   `max_tracking_error_deg` (tables: `stretch.csv`);
+//!   `max_tracking_error_deg`, `segment_path` (which path the segments split, from the
+//!   experiment) (tables: `stretch.csv`);
 //! - saccade: `amplitude_deg`, `position_rmse_deg`, `velocity_rmse_deg_s`,
 //!   `peak_velocity_diff_deg_s`, `max_torsion_error_deg`, `vertical_rmse_deg`, the same
 //!   for run 1 under `qp`, and `metric_window_ms` (tables: `trace.csv`);
@@ -171,6 +172,7 @@ pub fn run_with_data(
                 "max_tracking_error_deg".into(),
                 json!(r.max_tracking_error_deg),
             );
+            metrics.insert("segment_path".into(), json!(p.segment_path));
             let status = r.data_status.clone().unwrap_or_else(|| "none".into());
             insert_pulley_travel(&mut metrics, &r.pulley_travel);
             (vec![("stretch.csv".to_string(), r.to_csv())], status)
