@@ -61,7 +61,8 @@
 //! (they were compared as "an unknown run" and the check passed); a damaged record of the
 //! run itself fails the comparison the same way. Only runs whose records read are compared
 //! by kind: runs of different kinds or fit targets give "nothing compared: a sop run
-//! against an innervation_maps run" (exit 0), as do runs without a score in common,
+//! against an innervation_maps run" (exit 0), as do pursuits whose segments split other
+//! paths (`segment_path`) and runs without a score in common,
 //! saying why; a run without scores (a SOP run records none the comparison reads) says
 //! "no scores". The nightly job passes `--compare-with` only when there is a previous
 //! night, and `--summary` on the first; it prints the line as it is.
@@ -1314,6 +1315,9 @@ struct RunKind {
     one: String,
     /// The noun, plural (`pursuit runs`, `fits of target all`).
     many: String,
+    /// A pursuit's `segment_path` (a run before 2026-12-24 recorded none: it split the
+    /// belly alone): runs whose segments are other material do not compare.
+    segment_path: Option<String>,
 }
 
 impl RunKind {
@@ -1359,13 +1363,21 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
             Ok(RunKind {
                 one: format!("fit of target {t}"),
                 many: format!("fits of target {t}"),
+                segment_path: None,
             })
         }
         _ => {
             let k = text_field("metrics.json", "kind")?;
+            let segment_path = (k == "pursuit").then(|| {
+                read_json(&run_dir.join("metrics.json"))
+                    .ok()
+                    .and_then(|v| v["segment_path"].as_str().map(str::to_string))
+                    .unwrap_or_else(|| "belly".into())
+            });
             Ok(RunKind {
                 one: format!("{k} run"),
                 many: format!("{k} runs"),
+                segment_path,
             })
         }
     }
@@ -1530,8 +1542,9 @@ pub struct Comparison {
 /// `metrics.json` must be JSON with its `kind`, a fit's `result.json` JSON with its
 /// `target` and `cost`, and every score a number. Only then are the kinds compared: runs
 /// of another kind or target are not compared (the line says "nothing compared: a sop
-/// run against an innervation_maps run"), nor are runs without a score in common (the
-/// line says why). A run whose record has no score the comparison reads (a SOP run
+/// run against an innervation_maps run"), nor are pursuits whose segments split other
+/// paths (`segment_path`; a record without one split the belly alone), nor runs without
+/// a score in common (the line says why). A run whose record has no score the comparison reads (a SOP run
 /// records deviations, not errors) says "no scores".
 ///
 /// # Errors
@@ -1577,6 +1590,21 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
         });
     };
     let pair = format!("{} vs {}", run_dir.display(), prev_dir.display());
+    // pursuits whose segments split different paths share the MPD names without
+    // measuring the same material
+    if kind_now.one == kind_before.one && kind_now.segment_path != kind_before.segment_path {
+        let path = |k: &RunKind| k.segment_path.clone().unwrap_or_default();
+        return Ok(Comparison {
+            line: format!(
+                "{pair}: nothing compared: the two {}' segments split other paths ({} against \
+                 {}; a run before 2026-12-24 split the belly alone)",
+                kind_now.many,
+                path(&kind_now),
+                path(&kind_before)
+            ),
+            regressions: Vec::new(),
+        });
+    }
     // runs of different kinds or fit targets share score names (a fit's `cost`) without
     // measuring the same thing: they are not compared
     if kind_now != kind_before {
@@ -1993,6 +2021,28 @@ mod tests {
             ),
             "{line}"
         );
+        // pursuits on other segment paths do not compare (a record without one split the
+        // belly alone); on the same one they do
+        let paper = sim_run(
+            &dir,
+            "paper-path",
+            r#"{"kind": "pursuit", "segment_path": "belly_and_tendon", "rms_sd_residual": null, "mpd_percent": {"LR": {"anterior": 1.0}}}"#,
+        );
+        let line = compare(&paper, Some(&lr), 0.05).unwrap().line;
+        assert!(
+            line.ends_with(
+                ": nothing compared: the two pursuit runs' segments split other paths \
+                 (belly_and_tendon against belly; a run before 2026-12-24 split the belly alone)"
+            ),
+            "{line}"
+        );
+        let belly = sim_run(
+            &dir,
+            "belly-path",
+            r#"{"kind": "pursuit", "segment_path": "belly", "rms_sd_residual": null, "mpd_percent": {"LR": {"anterior": 1.0}}}"#,
+        );
+        let line = compare(&belly, Some(&lr), 0.05).unwrap().line;
+        assert!(line.contains("no regression"), "{line}");
         let empty = pursuit("empty", "{}");
         let line = compare(&lr, Some(&empty), 0.05).unwrap().line;
         assert!(
