@@ -720,9 +720,9 @@ fn validate_reads_the_files_the_run_reads() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// The active and passive curves a model names are the ones its muscles use: naming
-/// another curve of the file changes the simulation (the loader took the UPAT curves
-/// whatever the model said).
+/// The active curve a model names is the one its muscles use: naming another curve of
+/// the file changes the simulation (the loader took the UPAT curves whatever the model
+/// said). (The shipped file has one passive curve, so the passive name is not varied.)
 #[test]
 fn the_named_curves_are_the_ones_simulated() {
     let dir = scratch("named-curves");

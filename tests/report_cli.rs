@@ -105,8 +105,19 @@ fn check_report(dir: &Path) -> String {
         let doc = roxmltree::Document::parse(&text)
             .unwrap_or_else(|e| panic!("{} is not XML: {e}", svg.display()));
         assert_eq!(doc.root_element().tag_name().name(), "svg");
-        // text is drawn as text, with the embedded font family
-        assert!(text.contains("<text"), "{} has no text", svg.display());
+        // text is drawn as text, every element in the figures' font family
+        let texts: Vec<_> = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("text"))
+            .collect();
+        assert!(!texts.is_empty(), "{} has no text", svg.display());
+        assert!(
+            texts
+                .iter()
+                .all(|t| t.attribute("font-family") == Some("sans-serif")),
+            "{}: a text element without the figures' font family",
+            svg.display()
+        );
     }
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
     for attr in ["src=\"", "href=\""] {
