@@ -2023,11 +2023,16 @@ mod tests {
         );
         // pursuits on other segment paths do not compare (a record without one split the
         // belly alone); on the same one they do
-        let paper = sim_run(
-            &dir,
-            "paper-path",
-            r#"{"kind": "pursuit", "segment_path": "belly_and_tendon", "rms_sd_residual": null, "mpd_percent": {"LR": {"anterior": 1.0}}}"#,
-        );
+        let on_path = |name: &str, path: &str| {
+            sim_run(
+                &dir,
+                name,
+                &format!(
+                    r#"{{"kind": "pursuit", "segment_path": "{path}", "rms_sd_residual": null, "mpd_percent": {{"LR": {{"anterior": 1.0}}}}}}"#
+                ),
+            )
+        };
+        let paper = on_path("paper-path", "belly_and_tendon");
         let line = compare(&paper, Some(&lr), 0.05).unwrap().line;
         assert!(
             line.ends_with(
@@ -2036,11 +2041,7 @@ mod tests {
             ),
             "{line}"
         );
-        let belly = sim_run(
-            &dir,
-            "belly-path",
-            r#"{"kind": "pursuit", "segment_path": "belly", "rms_sd_residual": null, "mpd_percent": {"LR": {"anterior": 1.0}}}"#,
-        );
+        let belly = on_path("belly-path", "belly");
         let line = compare(&belly, Some(&lr), 0.05).unwrap().line;
         assert!(line.contains("no regression"), "{line}");
         let empty = pursuit("empty", "{}");
