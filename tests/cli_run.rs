@@ -24,7 +24,7 @@ fn maps_runner_writes_its_table_and_metrics() {
         .lines()
         .map(|l| {
             if l.starts_with("h_deg") {
-                "h_deg = [0.0, 10.0]".to_string()
+                "h_deg = [0.0, 25.0]".to_string()
             } else if l.starts_with("v_deg") {
                 "v_deg = [0.0]".to_string()
             } else {
@@ -76,10 +76,17 @@ fn maps_runner_writes_its_table_and_metrics() {
         .map(|r| t.f64(r, "fixation_error_deg").unwrap())
         .fold(f64::NEG_INFINITY, f64::max);
     let recorded = m["max_fixation_error_deg"].as_f64().unwrap();
-    // (the table prints the errors to 4 decimals)
+    // (the table prints the errors to 6 decimals; the two gazes' differ by about 3e-4)
     assert!(
-        (recorded - worst).abs() <= 5e-5,
+        (recorded - worst).abs() <= 5e-7,
         "{recorded} against {worst}"
+    );
+    let best = (0..t.len())
+        .map(|r| t.f64(r, "fixation_error_deg").unwrap())
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        worst - best > 2e-6,
+        "the test needs gazes whose errors differ: {best}, {worst}"
     );
     // no comparison data, but the MODELLED force–length curves are an input: named,
     // with their rows' status, and hashed with the other inputs

@@ -1315,9 +1315,29 @@ struct RunKind {
     one: String,
     /// The noun, plural (`pursuit runs`, `fits of target all`).
     many: String,
-    /// A pursuit's `segment_path` (a run before 2026-12-24 recorded none: it split the
-    /// belly alone): runs whose segments are other material do not compare.
+    /// A pursuit's `segment_path`, or those of the pursuits a fit predicted (a run
+    /// before 2026-12-24 recorded none: it split the belly alone): runs whose segments
+    /// are other material do not compare.
     segment_path: Option<String>,
+}
+
+/// The `segment_path` a pursuit's `metrics.json` (at `path`) records: `belly` where it
+/// records none (a run before 2026-12-24); `None` for other kinds.
+///
+/// # Errors
+/// Naming the file, for a `segment_path` that is not text.
+fn segment_path_of(m: &Value, path: &Path) -> Result<Option<String>> {
+    if m["kind"].as_str() != Some("pursuit") {
+        return Ok(None);
+    }
+    match m.get("segment_path") {
+        None => Ok(Some("belly".into())),
+        Some(Value::String(s)) => Ok(Some(s.clone())),
+        Some(v) => Err(anyhow!(
+            "{}: `segment_path` is {v}, not text (a damaged metrics.json)",
+            path.display()
+        )),
+    }
 }
 
 impl RunKind {
@@ -1360,20 +1380,32 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
                 ));
             }
             let t = text_field("result.json", "target")?;
+            // the segment paths of the pursuits it predicted, by experiment
+            let mut dirs: Vec<PathBuf> = std::fs::read_dir(run_dir.join("predicted"))
+                .map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).collect())
+                .unwrap_or_default();
+            dirs.sort();
+            let mut paths = Vec::new();
+            for d in dirs {
+                let file = d.join("metrics.json");
+                if !file.is_file() {
+                    continue;
+                }
+                if let Some(p) = segment_path_of(&read_json(&file)?, &file)? {
+                    let name = d.file_name().unwrap_or_default().to_string_lossy();
+                    paths.push(format!("{name}: {p}"));
+                }
+            }
             Ok(RunKind {
                 one: format!("fit of target {t}"),
                 many: format!("fits of target {t}"),
-                segment_path: None,
+                segment_path: (!paths.is_empty()).then(|| paths.join(", ")),
             })
         }
         _ => {
             let k = text_field("metrics.json", "kind")?;
-            let segment_path = (k == "pursuit").then(|| {
-                read_json(&run_dir.join("metrics.json"))
-                    .ok()
-                    .and_then(|v| v["segment_path"].as_str().map(str::to_string))
-                    .unwrap_or_else(|| "belly".into())
-            });
+            let file = run_dir.join("metrics.json");
+            let segment_path = segment_path_of(&read_json(&file)?, &file)?;
             Ok(RunKind {
                 one: format!("{k} run"),
                 many: format!("{k} runs"),
@@ -1596,8 +1628,8 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
         let path = |k: &RunKind| k.segment_path.clone().unwrap_or_default();
         return Ok(Comparison {
             line: format!(
-                "{pair}: nothing compared: the two {}' segments split other paths ({} against \
-                 {}; a run before 2026-12-24 split the belly alone)",
+                "{pair}: nothing compared: the two {} split their pursuit segments on other \
+                 paths ({} against {}; a run before 2026-12-24 split the belly alone)",
                 kind_now.many,
                 path(&kind_now),
                 path(&kind_before)
@@ -2036,14 +2068,57 @@ mod tests {
         let line = compare(&paper, Some(&lr), 0.05).unwrap().line;
         assert!(
             line.ends_with(
-                ": nothing compared: the two pursuit runs' segments split other paths \
-                 (belly_and_tendon against belly; a run before 2026-12-24 split the belly alone)"
+                ": nothing compared: the two pursuit runs split their pursuit segments on other \
+                 paths (belly_and_tendon against belly; a run before 2026-12-24 split the belly \
+                 alone)"
             ),
             "{line}"
         );
         let belly = on_path("belly-path", "belly");
         let line = compare(&belly, Some(&lr), 0.05).unwrap().line;
         assert!(line.contains("no regression"), "{line}");
+        // and fits, by the pursuits they predicted (their MPDs are scores too)
+        let fit = |name: &str, path: Option<&str>| {
+            let d = dir.join(name);
+            std::fs::create_dir_all(d.join("predicted/pursuit")).unwrap();
+            std::fs::write(d.join("manifest.json"), "{}").unwrap();
+            std::fs::write(
+                d.join("result.json"),
+                r#"{"target": "pursuit", "cost": 1.0}"#,
+            )
+            .unwrap();
+            let mut m = json!({"kind": "pursuit", "rms_sd_residual": null,
+                               "mpd_percent": {"LR": {"anterior": 1.0}}});
+            if let Some(p) = path {
+                m["segment_path"] = p.into();
+            }
+            std::fs::write(d.join("predicted/pursuit/metrics.json"), m.to_string()).unwrap();
+            d
+        };
+        let (new_fit, old_fit) = (
+            fit("fit-new", Some("belly_and_tendon")),
+            fit("fit-old", None),
+        );
+        let line = compare(&new_fit, Some(&old_fit), 0.05).unwrap().line;
+        assert!(
+            line.ends_with(
+                ": nothing compared: the two fits of target pursuit split their pursuit \
+                 segments on other paths (pursuit: belly_and_tendon against pursuit: belly; a \
+                 run before 2026-12-24 split the belly alone)"
+            ),
+            "{line}"
+        );
+        let line = compare(&new_fit, Some(&new_fit), 0.05).unwrap().line;
+        assert!(line.contains("no regression"), "{line}");
+        // a segment_path that is not text is damage, named
+        let bad = on_path("bad-path", "x");
+        std::fs::write(
+            bad.join("metrics.json"),
+            r#"{"kind": "pursuit", "segment_path": 3, "rms_sd_residual": null, "mpd_percent": {}}"#,
+        )
+        .unwrap();
+        let e = compare(&bad, None, 0.05).unwrap_err().to_string();
+        assert!(e.contains("`segment_path` is 3, not text"), "{e}");
         let empty = pursuit("empty", "{}");
         let line = compare(&lr, Some(&empty), 0.05).unwrap().line;
         assert!(

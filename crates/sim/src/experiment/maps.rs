@@ -99,7 +99,9 @@ pub fn to_csv(points: &[MapPoint]) -> String {
     for p in points {
         let mut row = vec![format!("{}", p.h_deg), format!("{}", p.v_deg)];
         row.extend(p.activation.iter().map(|a| finite_cell(*a, 6)));
-        row.push(finite_cell(p.error_deg, 4));
+        // (to 1e-6 deg: the held gazes' errors are about 1e-4 deg, which 4 decimals
+        // rounded alike)
+        row.push(finite_cell(p.error_deg, 6));
         row.push(finite_cell(p.speed_deg_s, 4));
         row.push(p.status.clone());
         w.row(&row);

@@ -157,14 +157,13 @@ fn arc_from_start(q: &[nalgebra::Vector3<f64>], piece: &Piece, u: f64) -> Result
 }
 
 /// The strands of a muscle's path, anterior first: its global-layer belly, and with
-/// `segment_path = "belly_and_tendon"` the tendon before it; each from its end nearer
-/// the globe centre (the frame's origin).
-fn path_pieces(
-    model: &Model,
-    primary: &State,
-    muscle: MuscleName,
-    segment_path: &str,
-) -> Result<Vec<Piece>> {
+/// `segment_path = "belly_and_tendon"` the tendon before it; each from u = 1 to u = 0.
+/// Every strand of a muscle runs from its origin end at u = 0 to its insertion end at
+/// u = 1 as the model builds it (the belly's last control point joins the tendon's
+/// first, the tendon's last is the insertion). (Which end lies nearer the globe centre
+/// does not tell: both ends of the LR tendon lie on the globe, their distances from its
+/// centre 1e-17 m apart.)
+fn path_pieces(model: &Model, muscle: MuscleName, segment_path: &str) -> Result<Vec<Piece>> {
     let info = &model.muscles[muscle.index()];
     let belly = info
         .bellies
@@ -187,19 +186,14 @@ fn path_pieces(
         })?;
         strands.insert(0, tendon);
     }
-    strands
+    Ok(strands
         .into_iter()
-        .map(|strand| {
-            let q = primary.strand_q(model, strand);
-            let anterior_at_one = spline::point(q, 1.0)?.norm() < spline::point(q, 0.0)?.norm();
-            let (from, to) = if anterior_at_one {
-                (1.0, 0.0)
-            } else {
-                (0.0, 1.0)
-            };
-            Ok(Piece { strand, from, to })
+        .map(|strand| Piece {
+            strand,
+            from: 1.0,
+            to: 0.0,
         })
-        .collect()
+        .collect())
 }
 
 /// Material split points of a muscle's path ([`path_pieces`]) into `n` segments of equal
@@ -211,7 +205,7 @@ fn split_points(
     n: usize,
     segment_path: &str,
 ) -> Result<SplitPath> {
-    let pieces = path_pieces(model, primary, muscle, segment_path)?;
+    let pieces = path_pieces(model, muscle, segment_path)?;
     let lengths = pieces
         .iter()
         .map(|p| arc_from_start(primary.strand_q(model, p.strand), p, p.to))
@@ -559,5 +553,53 @@ impl PursuitResult {
             ]);
         }
         w.into_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spec::ModelSpec;
+
+    /// Seven segments of the LR's paper path (the tendon, 7.7 of 50 mm, then holds a
+    /// split point): equal arc lengths, anterior first, from the insertion to the origin.
+    #[test]
+    fn split_points_run_from_the_insertion_in_equal_arcs() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/orbit/human_right.toml");
+        let model = Model::compile(&ModelSpec::load(&path).unwrap()).unwrap();
+        let primary = State::primary(&model);
+        for muscle in [MuscleName::LR, MuscleName::MR] {
+            let split = split_points(&model, &primary, muscle, 7, "belly_and_tendon").unwrap();
+            let info = &model.muscles[muscle.index()];
+            let tendon = info.tendon.unwrap();
+            // the first point is the insertion (the tendon's last control point), the
+            // last the origin (the belly's first)
+            let first = split.points[0];
+            assert_eq!(split.pieces[first.piece].strand, tendon);
+            let tq = primary.strand_q(&model, tendon);
+            let at = spline::point(tq, first.u).unwrap();
+            assert!((at - tq[tq.len() - 1]).norm() < 1e-12, "{muscle}: {at:?}");
+            let last = split.points[7];
+            assert_ne!(split.pieces[last.piece].strand, tendon);
+            let lengths = segment_lengths(&model, &primary, &split).unwrap();
+            let total: f64 = lengths.iter().sum();
+            // the second point lies inside the tendon where a seventh is shorter than it
+            // (the LR's 7.7 mm against 7.2 mm; the MR's 4.9 mm against 5.4 mm: on the belly)
+            let tendon_length = spline::arc_length(tq, 0.0, 1.0).unwrap();
+            let second = split.points[1];
+            if tendon_length > total / 7.0 {
+                assert!(
+                    second.piece == 0 && second.u < 1.0 - 1e-3,
+                    "{muscle}: {second:?}"
+                );
+            } else {
+                assert_eq!(second.piece, 1, "{muscle}: {second:?}");
+            }
+            assert_eq!(muscle == MuscleName::LR, second.piece == 0);
+            for l in &lengths {
+                assert!((l - total / 7.0).abs() < 1e-12, "{muscle}: {lengths:?}");
+            }
+        }
     }
 }
