@@ -910,13 +910,7 @@ impl Page {
                 })
                 .map(|n| predicted.join(n))
                 .collect(),
-            None => std::fs::read_dir(&predicted)
-                .map(|rd| {
-                    rd.filter_map(|e| e.ok().map(|e| e.path()))
-                        .filter(|p| p.is_dir())
-                        .collect()
-                })
-                .unwrap_or_default(),
+            None => predicted_dirs(dir),
         };
         subdirs.sort();
         if listed.as_ref().is_some_and(Vec::is_empty) {
@@ -1321,6 +1315,19 @@ struct RunKind {
     segment_path: Option<String>,
 }
 
+/// The experiment folders under a fit's `predicted/`, in name order (none without one).
+fn predicted_dirs(run_dir: &Path) -> Vec<PathBuf> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(run_dir.join("predicted"))
+        .map(|rd| {
+            rd.filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_dir())
+                .collect()
+        })
+        .unwrap_or_default();
+    dirs.sort();
+    dirs
+}
+
 /// The `segment_path` a pursuit's `metrics.json` (at `path`) records: `belly` where it
 /// records none (a run before 2026-12-24); `None` for other kinds.
 ///
@@ -1381,16 +1388,9 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
             }
             let t = text_field("result.json", "target")?;
             // the segment paths of the pursuits it predicted, by experiment
-            let mut dirs: Vec<PathBuf> = std::fs::read_dir(run_dir.join("predicted"))
-                .map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).collect())
-                .unwrap_or_default();
-            dirs.sort();
             let mut paths = Vec::new();
-            for d in dirs {
+            for d in predicted_dirs(run_dir) {
                 let file = d.join("metrics.json");
-                if !file.is_file() {
-                    continue;
-                }
                 if let Some(p) = segment_path_of(&read_json(&file)?, &file)? {
                     let name = d.file_name().unwrap_or_default().to_string_lossy();
                     paths.push(format!("{name}: {p}"));
@@ -1523,15 +1523,7 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
             .ok_or_else(|| anyhow!("{}: result.json has no cost", run_dir.display()))?;
         // every experiment the fit predicted (a damaged one is an error: its scores were
         // left out of the comparison without a word)
-        let mut dirs: Vec<PathBuf> = std::fs::read_dir(run_dir.join("predicted"))
-            .map(|rd| {
-                rd.filter_map(|e| e.ok().map(|e| e.path()))
-                    .filter(|p| p.is_dir())
-                    .collect()
-            })
-            .unwrap_or_default();
-        dirs.sort();
-        for d in dirs {
+        for d in predicted_dirs(run_dir) {
             let path = d.join("metrics.json");
             let name = d.file_name().map(|n| n.to_string_lossy().into_owned());
             from_metrics(

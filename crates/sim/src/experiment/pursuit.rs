@@ -123,47 +123,34 @@ impl Plan for PursuitPlan {
     }
 }
 
-/// One strand's part of a segmented path, from `from` to `to` (spline parameters; the
-/// anterior end first).
-#[derive(Debug, Clone, Copy)]
-struct Piece {
-    strand: usize,
-    from: f64,
-    to: f64,
-}
-
-/// A material point of a segmented path: the piece it lies on and its parameter there.
+/// A material point of a segmented path: the piece (strand) of the path it lies on and
+/// its spline parameter there.
 #[derive(Debug, Clone, Copy)]
 struct PathPoint {
     piece: usize,
     u: f64,
 }
 
-/// A muscle's segmented path (anterior end first) and its split points u_0 … u_N.
+/// A muscle's segmented path, its strands anterior first, and its split points u_0 … u_N.
 #[derive(Debug, Clone)]
 struct SplitPath {
-    pieces: Vec<Piece>,
+    strands: Vec<usize>,
     points: Vec<PathPoint>,
 }
 
-/// Arc length of one piece from its `from` end to parameter `u` \[m\].
-fn arc_from_start(q: &[nalgebra::Vector3<f64>], piece: &Piece, u: f64) -> Result<f64> {
-    let (a, b) = if piece.from <= u {
-        (piece.from, u)
-    } else {
-        (u, piece.from)
-    };
-    spline::arc_length(q, a, b).map(f64::abs)
+/// Arc length of a strand from its anterior end, u = 1, to `u` \[m\].
+fn arc_from_anterior(q: &[nalgebra::Vector3<f64>], u: f64) -> Result<f64> {
+    spline::arc_length(q, u, 1.0).map(f64::abs)
 }
 
 /// The strands of a muscle's path, anterior first: its global-layer belly, and with
-/// `segment_path = "belly_and_tendon"` the tendon before it; each from u = 1 to u = 0.
-/// Every strand of a muscle runs from its origin end at u = 0 to its insertion end at
-/// u = 1 as the model builds it (the belly's last control point joins the tendon's
-/// first, the tendon's last is the insertion). (Which end lies nearer the globe centre
-/// does not tell: both ends of the LR tendon lie on the globe, their distances from its
-/// centre 1e-17 m apart.)
-fn path_pieces(model: &Model, muscle: MuscleName, segment_path: &str) -> Result<Vec<Piece>> {
+/// `segment_path = "belly_and_tendon"` the tendon before it. Each runs from its anterior
+/// end at u = 1 to u = 0: every strand of a muscle runs from its origin end at u = 0 to
+/// its insertion end at u = 1 as the model builds it (the belly's last control point
+/// joins the tendon's first, the tendon's last is the insertion). (Which end lies nearer
+/// the globe centre does not tell: both ends of the LR tendon lie on the globe, their
+/// distances from its centre 1e-17 m apart.)
+fn path_strands(model: &Model, muscle: MuscleName, segment_path: &str) -> Result<Vec<usize>> {
     let info = &model.muscles[muscle.index()];
     let belly = info
         .bellies
@@ -176,28 +163,20 @@ fn path_pieces(model: &Model, muscle: MuscleName, segment_path: &str) -> Result<
                 format!("{muscle} has no global-layer belly strand to split into segments"),
             )
         })?;
-    let mut strands = vec![belly];
-    if segment_path == "belly_and_tendon" {
-        let tendon = info.tendon.ok_or_else(|| {
-            SimError::model(
-                "pursuit",
-                format!("{muscle} has no tendon for segment_path = \"belly_and_tendon\""),
-            )
-        })?;
-        strands.insert(0, tendon);
+    if segment_path != "belly_and_tendon" {
+        return Ok(vec![belly]);
     }
-    Ok(strands
-        .into_iter()
-        .map(|strand| Piece {
-            strand,
-            from: 1.0,
-            to: 0.0,
-        })
-        .collect())
+    let tendon = info.tendon.ok_or_else(|| {
+        SimError::model(
+            "pursuit",
+            format!("{muscle} has no tendon for segment_path = \"belly_and_tendon\""),
+        )
+    })?;
+    Ok(vec![tendon, belly])
 }
 
-/// Material split points of a muscle's path ([`path_pieces`]) into `n` segments of equal
-/// arc length in primary position, anterior end first.
+/// Material split points of a muscle's path ([`path_strands`]) into `n` segments of
+/// equal arc length in primary position, anterior end first.
 fn split_points(
     model: &Model,
     primary: &State,
@@ -205,47 +184,44 @@ fn split_points(
     n: usize,
     segment_path: &str,
 ) -> Result<SplitPath> {
-    let pieces = path_pieces(model, muscle, segment_path)?;
-    let lengths = pieces
+    let strands = path_strands(model, muscle, segment_path)?;
+    let lengths = strands
         .iter()
-        .map(|p| arc_from_start(primary.strand_q(model, p.strand), p, p.to))
+        .map(|&s| arc_from_anterior(primary.strand_q(model, s), 0.0))
         .collect::<Result<Vec<f64>>>()?;
     let total: f64 = lengths.iter().sum();
     let mut points = Vec::with_capacity(n + 1);
     for k in 0..=n {
         let mut target = total * k as f64 / n as f64;
-        // the piece the point lies on (the last one takes the far end and rounding)
+        // the strand the point lies on (the last one takes the far end and rounding)
         let mut piece = 0;
-        while piece + 1 < pieces.len() && target > lengths[piece] {
+        while piece + 1 < strands.len() && target > lengths[piece] {
             target -= lengths[piece];
             piece += 1;
         }
-        let p = &pieces[piece];
-        let q = primary.strand_q(model, p.strand);
-        // arc length from the piece's start is monotone along it: bisection to 1e-12
+        let q = primary.strand_q(model, strands[piece]);
+        // arc length from the anterior end grows as u falls: bisection to 1e-12
         let (mut lo, mut hi) = (0.0f64, 1.0f64);
         for _ in 0..60 {
             let mid = 0.5 * (lo + hi);
-            let u = p.from + (p.to - p.from) * mid;
-            if arc_from_start(q, p, u)? < target {
+            if arc_from_anterior(q, 1.0 - mid)? < target {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        let mid = 0.5 * (lo + hi);
         points.push(PathPoint {
             piece,
-            u: p.from + (p.to - p.from) * mid,
+            u: 1.0 - 0.5 * (lo + hi),
         });
     }
-    Ok(SplitPath { pieces, points })
+    Ok(SplitPath { strands, points })
 }
 
 /// Segment lengths between consecutive split points at `state` \[m\].
 fn segment_lengths(model: &Model, state: &State, path: &SplitPath) -> Result<Vec<f64>> {
     let arc = |piece: usize, a: f64, b: f64| -> Result<f64> {
-        let q = state.strand_q(model, path.pieces[piece].strand);
+        let q = state.strand_q(model, path.strands[piece]);
         spline::arc_length(q, a.min(b), a.max(b)).map(f64::abs)
     };
     path.points
@@ -255,12 +231,13 @@ fn segment_lengths(model: &Model, state: &State, path: &SplitPath) -> Result<Vec
             if a.piece == b.piece {
                 return arc(a.piece, a.u, b.u);
             }
-            // to the end of a's piece, the whole pieces between, from the start of b's
-            let mut len = arc(a.piece, a.u, path.pieces[a.piece].to)?;
+            // to the posterior end (u = 0) of a's strand, the whole strands between, from
+            // the anterior end (u = 1) of b's
+            let mut len = arc(a.piece, 0.0, a.u)?;
             for k in a.piece + 1..b.piece {
-                len += arc(k, path.pieces[k].from, path.pieces[k].to)?;
+                len += arc(k, 0.0, 1.0)?;
             }
-            Ok(len + arc(b.piece, path.pieces[b.piece].from, b.u)?)
+            Ok(len + arc(b.piece, b.u, 1.0)?)
         })
         .collect()
 }
@@ -576,12 +553,12 @@ mod tests {
             // the first point is the insertion (the tendon's last control point), the
             // last the origin (the belly's first)
             let first = split.points[0];
-            assert_eq!(split.pieces[first.piece].strand, tendon);
+            assert_eq!(split.strands[first.piece], tendon);
             let tq = primary.strand_q(&model, tendon);
             let at = spline::point(tq, first.u).unwrap();
             assert!((at - tq[tq.len() - 1]).norm() < 1e-12, "{muscle}: {at:?}");
             let last = split.points[7];
-            assert_ne!(split.pieces[last.piece].strand, tendon);
+            assert_ne!(split.strands[last.piece], tendon);
             let lengths = segment_lengths(&model, &primary, &split).unwrap();
             let total: f64 = lengths.iter().sum();
             // the second point lies inside the tendon where a seventh is shorter than it
