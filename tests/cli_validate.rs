@@ -720,26 +720,50 @@ fn validate_reads_the_files_the_run_reads() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// The active curve a model names is the one its muscles use: naming another curve of
-/// the file changes the simulation (the loader took the UPAT curves whatever the model
-/// said). (The shipped file has one passive curve, so the passive name is not varied.)
+/// The curves a model names are the ones its muscles use: naming the other active
+/// curve of the file changes the simulation (the loader took the UPAT curves whatever
+/// the model said), and so does a file whose passive curve differs. The file names one
+/// passive curve ([`sim::curves::CURVE_NAMES`]), so the test's copy of it has that
+/// curve's forces doubled (a test fixture, not data).
 #[test]
 fn the_named_curves_are_the_ones_simulated() {
     let dir = scratch("named-curves");
     std::fs::create_dir_all(dir.join("orbit")).unwrap();
-    let spec = std::fs::read_to_string(root().join("datasets/orbit/human_right.toml"))
-        .unwrap()
-        .replacen(
+    let shipped_curves = root().join("datasets/curves/force_length.csv");
+    let csv = std::fs::read_to_string(&shipped_curves).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+    let (force, force_g) = (col("norm_force"), col("force_g_LR"));
+    let mut doubled_rows = 0;
+    let stiffer_csv: String = csv
+        .lines()
+        .map(|l| {
+            if !l.starts_with("passive_fl_upat,") {
+                return format!("{l}\n");
+            }
+            doubled_rows += 1;
+            let mut cells: Vec<String> = l.split(',').map(str::to_string).collect();
+            let f = 2.0 * cells[force].parse::<f64>().unwrap();
+            cells[force] = format!("{f}");
+            cells[force_g] = format!("{:.3}", f * sim::curves::FORCE_G_LR_PER_UNIT);
+            cells.join(",") + "\n"
+        })
+        .collect();
+    assert!(doubled_rows > 10, "test setup: {doubled_rows} passive rows");
+    let stiffer_curves = dir.join("force_length.csv");
+    std::fs::write(&stiffer_curves, stiffer_csv).unwrap();
+    let model_text =
+        std::fs::read_to_string(root().join("datasets/orbit/human_right.toml")).unwrap();
+    let with_curves = |file: &std::path::Path| {
+        let text = model_text.replacen(
             "curves_file = \"../curves/force_length.csv\"",
-            &format!(
-                "curves_file = {:?}",
-                root()
-                    .join("datasets/curves/force_length.csv")
-                    .display()
-                    .to_string()
-            ),
+            &format!("curves_file = {:?}", file.display().to_string()),
             1,
         );
+        assert_ne!(text, model_text, "test setup");
+        text
+    };
+    let spec = with_curves(&shipped_curves);
     let run = |name: &str, text: &str| {
         let model = dir.join(format!("orbit/{name}.toml"));
         std::fs::write(&model, text).unwrap();
@@ -766,6 +790,7 @@ fn the_named_curves_are_the_ones_simulated() {
     );
     assert_ne!(other, spec, "test setup");
     assert_ne!(run("opensim", &other), upat);
+    assert_ne!(run("stiffer", &with_curves(&stiffer_curves)), upat);
     std::fs::remove_dir_all(dir).unwrap();
 }
 

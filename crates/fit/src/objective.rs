@@ -100,6 +100,8 @@ pub struct Objective {
     parts: Vec<(Part, ExperimentData, f64)>,
     evals: AtomicUsize,
     failures: AtomicUsize,
+    /// Saccade start fixations computed, over every evaluation (a shared one once).
+    start_fixations: AtomicUsize,
     /// (part name, residual count) of the last successful evaluation (the same for
     /// every evaluation of one config).
     part_lengths: std::sync::Mutex<Vec<(String, usize)>>,
@@ -117,6 +119,7 @@ impl Objective {
             parts: self.parts.clone(),
             evals: AtomicUsize::new(0),
             failures: AtomicUsize::new(0),
+            start_fixations: AtomicUsize::new(0),
             part_lengths: std::sync::Mutex::new(Vec::new()),
         }
     }
@@ -234,6 +237,7 @@ impl Objective {
             parts,
             evals: AtomicUsize::new(0),
             failures: AtomicUsize::new(0),
+            start_fixations: AtomicUsize::new(0),
             part_lengths: std::sync::Mutex::new(Vec::new()),
         })
     }
@@ -284,6 +288,13 @@ impl Objective {
             self.evals.load(Ordering::Relaxed),
             self.failures.load(Ordering::Relaxed),
         )
+    }
+
+    /// Saccade start fixations computed so far (one per distinct start in each
+    /// evaluation).
+    #[cfg(test)]
+    fn start_fixations(&self) -> usize {
+        self.start_fixations.load(Ordering::Relaxed)
     }
 
     /// Sets the counters (resuming a run).
@@ -380,6 +391,7 @@ impl Objective {
                             Some(i) => i,
                             None => {
                                 let f = saccade::start_fixation(&model, &mut ws, def, s, desired)?;
+                                self.start_fixations.fetch_add(1, Ordering::Relaxed);
                                 starts.push((key, f));
                                 starts.len() - 1
                             }
@@ -588,9 +600,10 @@ mod tests {
     }
 
     /// The saccade parts share a start fixation only where it is the same: the shipped
-    /// three (one start gaze, settings, settling time and step) give the residuals of
-    /// each saccade evaluated alone, bit for bit; with one part's settling time changed
-    /// it fixates on its own, and all three still match their lone evaluations.
+    /// three (one start gaze, settings, settling time and step) fixate once per
+    /// evaluation and give the residuals of each saccade evaluated alone, bit for bit;
+    /// with one part's settling time changed it fixates on its own (two fixations), and
+    /// all three still match their lone evaluations.
     #[test]
     fn saccades_share_only_the_same_start_fixation() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../datasets/fit");
@@ -611,7 +624,10 @@ mod tests {
             if let Some(t) = changed {
                 settle(&mut obj, 1, t);
             }
+            let before = obj.start_fixations();
             let together = obj.residuals(&x).unwrap();
+            let fixations = obj.start_fixations() - before;
+            assert_eq!(fixations, 1 + usize::from(changed.is_some()), "{changed:?}");
             let mut alone = Vec::new();
             for k in 0..3 {
                 let mut ck = c.clone();

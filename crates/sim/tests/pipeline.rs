@@ -136,8 +136,8 @@ fn primary_hold_stays_in_place_and_constraints_do_not_drift() {
 }
 
 /// A step increase of one muscle's activation rotates the eye in its textbook
-/// direction and the antagonist lengthens (paper §2.1; reference axes in the model
-/// README). Checked after 0.5 s; the SO has its own test (`so_step_depresses_and_intorts`).
+/// direction and the antagonist's belly lengthens by more than 0.1 mm (paper §2.1;
+/// reference axes in the model README). Checked after 0.5 s; the SO has its own test (`so_step_depresses_and_intorts`).
 #[test]
 fn step_increases_rotate_the_eye_in_the_textbook_directions() {
     let m = model();
@@ -169,12 +169,12 @@ fn step_increases_rotate_the_eye_in_the_textbook_directions() {
         let ant = m.muscles[antagonist.index()].bellies[0];
         let l0 = strand_length(&m, &s0, ant);
         let l1 = strand_length(&m, &s, ant);
-        if antagonist != MuscleName::SO {
-            assert!(
-                l1 > l0,
-                "{agonist} step: {antagonist} did not lengthen ({l0} -> {l1})"
-            );
-        }
+        // (the SO's belly too: its tendon slides through the trochlea, the junction
+        // moving towards it by about as much as the belly lengthens, 1.2 mm here)
+        assert!(
+            l1 > l0 + 1e-4,
+            "{agonist} step: {antagonist} did not lengthen ({l0} -> {l1})"
+        );
     }
 }
 
