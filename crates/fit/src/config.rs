@@ -187,21 +187,22 @@ impl Default for SaccadeNorm {
     }
 }
 
-/// The coupling target (paper §2.2.2 after Demer et al. 2003).
+/// The coupling target (paper §2.2.2 after Demer et al. 2003). A key the `[coupling]`
+/// table leaves out takes its default, as the whole table does.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct CouplingTarget {
     /// Vertical fixations (Fick, elevation +) between which the shifts are taken \[deg\].
+    /// Default \[−20, 20\].
     #[serde(deserialize_with = "sim::spec::exact::value")]
     pub elevations_deg: [f64; 2],
     /// Target ratio IO anteroposterior shift / IR insertion anteroposterior travel; by
     /// default (left out) the model's `ir_io_coupling.io_over_ir_ap_shift`, which
     /// states it with its source (given here, it replaces the model's for this fit).
-    #[serde(default)]
     pub target_ratio: Option<f64>,
-    /// Tolerance: the residual is (ratio − target) / tolerance.
+    /// Tolerance: the residual is (ratio − target) / tolerance. Default 0.05.
     pub tolerance: f64,
-    /// Fixation settle time \[s\], at most [`MAX_COUPLING_SETTLE_S`].
+    /// Fixation settle time \[s\], at most [`MAX_COUPLING_SETTLE_S`]. Default 0.5.
     pub settle_s: f64,
 }
 
@@ -707,6 +708,42 @@ mod tests {
         assert_eq!(
             (default.velocity_scale_deg_s, default.sample_interval_s),
             (20.0, 0.005)
+        );
+    }
+
+    /// So does a `[coupling]` table (every key was required once the table was there).
+    #[test]
+    fn a_partial_coupling_table_takes_the_other_defaults() {
+        let coupling = format!(
+            "coupling = {:?}",
+            datasets()
+                .join("experiments/innervation_maps.toml")
+                .display()
+                .to_string()
+        );
+        let c = load(
+            "partial-coupling",
+            "coupling",
+            "",
+            &coupling,
+            "[coupling]\ntolerance = 0.1\n",
+        )
+        .unwrap();
+        let default = CouplingTarget::default();
+        assert_eq!(
+            c.coupling,
+            CouplingTarget {
+                tolerance: 0.1,
+                ..default.clone()
+            }
+        );
+        assert_eq!(
+            (
+                default.elevations_deg,
+                default.target_ratio,
+                default.settle_s
+            ),
+            ([-20.0, 20.0], None, 0.5)
         );
     }
 
