@@ -399,6 +399,21 @@ fn thread_count_and_resume_do_not_change_the_result() {
     let resumed = result(&killed);
     assert_eq!(thetas(&resumed), thetas(&one));
     assert_eq!(resumed["evaluations"], one["evaluations"]);
+    // the manifest keeps the command line that started the run, and the resume's
+    // follows it (the resume's had replaced it)
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(killed.join("manifest.json")).unwrap())
+            .unwrap();
+    let started = manifest["command_line"].as_str().unwrap();
+    assert!(
+        started.contains("--out") && !started.contains("--resume"),
+        "{manifest}"
+    );
+    let resumes = manifest["resumes"].as_array().unwrap();
+    assert!(
+        resumes.len() == 1 && resumes[0].as_str().unwrap().contains("--resume"),
+        "{manifest}"
+    );
 
     // resuming the finished run, with neither --target nor --config: the same result,
     // and the residuals keep their part labels (they became `?`)
@@ -484,8 +499,13 @@ fn thread_count_and_resume_do_not_change_the_result() {
         !log.contains("panicked") && !log.contains("no start had"),
         "{log}"
     );
-    // (nor is a run with a damaged checkpoint said to be resumable)
+    // (nor is a run with a damaged checkpoint said to be resumable), and its manifest
+    // is as the refused resume found it (it recorded the refused resume)
     assert!(!log.contains("can be resumed"), "{log}");
+    assert_eq!(
+        std::fs::read_to_string(killed.join("manifest.json")).unwrap(),
+        manifest_after
+    );
     let mut damaged: serde_json::Value = serde_json::from_str(&ck_text).unwrap();
     damaged["solver"]["mu"] = serde_json::json!(-1.0);
     std::fs::write(&ck, damaged.to_string()).unwrap();

@@ -486,6 +486,7 @@ fn fit_report_renders_and_survives_a_missing_file() {
     }
     assert!(html.contains("fnv1a64:"), "provenance hashes");
     assert!(html.contains("model overrides</th><td>none"));
+    assert!(!html.contains("resumed with"), "{html}");
     // the coupling target has no data file; its MODELLED curves are said, on the page
     // and in every figure
     assert!(
@@ -507,6 +508,25 @@ fn fit_report_renders_and_survives_a_missing_file() {
     // was listed under "Not drawn" as "predicted has no experiment folders")
     assert!(html.contains("simulates no experiment"), "{html}");
     assert!(!html.contains("Not drawn"), "{html}");
+
+    // a resumed run's command is the one that started it, then each resume's
+    let manifest_path = out.join("manifest.json");
+    let manifest_text = std::fs::read_to_string(&manifest_path).unwrap();
+    let mut manifest: serde_json::Value = serde_json::from_str(&manifest_text).unwrap();
+    let started = manifest["command_line"].as_str().unwrap().to_string();
+    manifest["resumes"] = serde_json::json!(["fit --resume A", "fit --resume B"]);
+    std::fs::write(&manifest_path, manifest.to_string()).unwrap();
+    std::fs::remove_dir_all(out.join("report")).unwrap();
+    let (ok, log) = report(&out);
+    assert!(ok, "{log}");
+    let html = check_report(&out);
+    assert!(
+        html.contains(&format!(
+            "command</th><td>{started}; resumed with: fit --resume A; fit --resume B</td>"
+        )),
+        "{html}"
+    );
+    std::fs::write(&manifest_path, manifest_text).unwrap();
 
     std::fs::remove_file(out.join("trace.csv")).unwrap();
     std::fs::remove_dir_all(out.join("report")).unwrap();

@@ -3,7 +3,8 @@
 //!
 //! Run directory (`--out`, default `runs/<target>-<UTC timestamp>/`, with `runs/latest`
 //! pointing at it):
-//! - `manifest.json`: command line, config path (as given, and absolute:
+//! - `manifest.json`: command line (of the run's start; each `--resume`'s follows in
+//!   `resumes`), config path (as given, and absolute:
 //!   `config_absolute`, which says which `datasets/` a default config came from) and
 //!   text, content hashes
 //!   (FNV-1a 64, enough to notice a changed file) of the config, model, curves,
@@ -47,7 +48,8 @@
 //! results or none), and its error ends with "the run can be resumed with
 //! `--resume <dir>`" ([`FitError::Resumable`]). A resumed run that fails removes what it
 //! added to the directory, and keeps what was there (its manifest and checkpoints, which
-//! it updates). A new run's `--out` holds no other files: a folder holding files but no
+//! it updates; a resume refused with nothing to go on from, a damaged checkpoint say,
+//! puts back the manifest as it found it). A new run's `--out` holds no other files: a folder holding files but no
 //! run is refused (`sim::provenance::other_files`), since the run would be written
 //! among them (a user's `model.toml` replaced).
 //!
@@ -1037,6 +1039,14 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
     // run removes only what it added (a resumed run's manifest and checkpoints were
     // there, and stay)
     let before = opts.out.is_dir().then(|| tree(&opts.out));
+    // the manifest a resume found: a resume that fails with nothing to resume from puts
+    // it back (its own, written when the starts began, said it had resumed)
+    let manifest_path = opts.out.join("manifest.json");
+    let found_manifest = if opts.resume {
+        std::fs::read(&manifest_path).ok()
+    } else {
+        None
+    };
     let mut fitting = false;
     let error = match run_in(opts, &mut fitting) {
         Ok(outcome) => return Ok(outcome),
@@ -1066,6 +1076,9 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
         }
         None => remove_added(&opts.out, &Default::default(), keep),
         Some(before) => remove_added(&opts.out, before, keep),
+    }
+    if let Some(bytes) = found_manifest.filter(|_| !resumable) {
+        let _ = write_atomic(&manifest_path, &bytes);
     }
     Err(if resumable {
         FitError::Resumable {
@@ -1347,8 +1360,19 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
             }
         }
     }
+    // a resumed run keeps the command line that started it and adds its own to the
+    // resumes' (it replaced the first, so the record of how the run started was lost)
+    let (command_line, resumes) = match &old_manifest {
+        Some(old) => {
+            let mut resumes = old["resumes"].as_array().cloned().unwrap_or_default();
+            resumes.push(json!(opts.command_line));
+            (old["command_line"].clone(), resumes)
+        }
+        None => (json!(opts.command_line), Vec::new()),
+    };
     let manifest = json!({
-        "command_line": opts.command_line,
+        "command_line": command_line,
+        "resumes": resumes,
         "config": opts.config.display().to_string(),
         // (absolute: where the config and so the default datasets/ were, wherever the
         // run was started; `config` is as given, which --resume reads)

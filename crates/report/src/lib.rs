@@ -758,12 +758,23 @@ impl Page {
         );
         self.banner(&status);
         self.curves_banner(&curves_status);
+        // (a resumed run's manifest keeps the command that started it; each resume's
+        // follows in `resumes`)
+        let resumes: Vec<&str> = manifest["resumes"]
+            .as_array()
+            .map(|a| a.iter().filter_map(Value::as_str).collect())
+            .unwrap_or_default();
+        let command = match resumes.as_slice() {
+            [] => manifest["command_line"].as_str().unwrap_or("?").to_string(),
+            r => format!(
+                "{}; resumed with: {}",
+                manifest["command_line"].as_str().unwrap_or("?"),
+                r.join("; ")
+            ),
+        };
         self.provenance(
             &[
-                (
-                    "command",
-                    manifest["command_line"].as_str().unwrap_or("?").into(),
-                ),
+                ("command", command),
                 ("config", manifest["config"].as_str().unwrap_or("?").into()),
                 overrides_row(&manifest),
                 ("data status", status.clone()),
