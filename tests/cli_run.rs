@@ -201,6 +201,32 @@ fn maps_runner_writes_its_table_and_metrics() {
         out2.to_str().unwrap(),
     ]);
     assert!(ok, "{said}{err}");
+    // a run of it that fails there leaves the earlier run's files, and says they are
+    // not its result (the error alone left a folder that looked like one)
+    let metrics_before = std::fs::read(out2.join("metrics.json")).unwrap();
+    let bad = dir.join("bad_settle.toml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&exp)
+            .unwrap()
+            .replacen("settle_s = 0.002", "settle_s = -1.0", 1),
+    )
+    .unwrap();
+    let (ok, _, err) = run_sim(&[
+        "run",
+        bad.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("settle_s")
+            && err.contains("still holds a sim run of innervation_maps from before, unchanged"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(out2.join("metrics.json")).unwrap(),
+        metrics_before
+    );
     let (ok, _, err) = run_sim(&[
         "simulate",
         "--model",
@@ -213,7 +239,7 @@ fn maps_runner_writes_its_table_and_metrics() {
         out2.to_str().unwrap(),
     ]);
     assert!(
-        !ok && err.contains("holds a sim run of innervation_maps"),
+        !ok && err.contains("holds a sim run of innervation_maps") && !err.contains("note:"),
         "{err}"
     );
     assert!(!out2.join("trajectory.csv").exists());

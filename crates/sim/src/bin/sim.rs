@@ -120,14 +120,31 @@ enum Generate {
 /// is not a directory, or cannot be made, is refused before anything runs (the writes at
 /// the end failed, after the whole simulation). A directory made here for a run that
 /// failed is removed again with what the run wrote into it (a full disk left a
-/// trajectory without its summary).
+/// trajectory without its summary). A run that fails in a directory that holds an
+/// earlier run (the same run, the only one the command writes over) leaves that run's
+/// files as they were, and its error says so: they are not this command's result (the
+/// error alone left a folder that looked like it).
 fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
     let created = sim::provenance::prepare_out_dir(out)?;
+    let held = (!created).then(|| sim::provenance::run_dir(out)).flatten();
     let result = run();
     if result.is_err() && created {
         let _ = std::fs::remove_dir_all(out);
     }
-    result
+    // (not when the error is `--out` refusing the directory: it says what it holds)
+    let refused = |e: &anyhow::Error| matches!(e.downcast_ref::<sim::error::SimError>(), Some(sim::error::SimError::Invalid { field, .. }) if field == "--out");
+    match (result, held) {
+        (Err(e), Some(held))
+            if !refused(&e) && sim::provenance::run_dir(out).as_ref() == Some(&held) =>
+        {
+            Err(anyhow::anyhow!(
+                "{e:#}\nnote: {} still holds {held} from before, unchanged: not a result of \
+                 this command",
+                out.display()
+            ))
+        }
+        (result, _) => result,
+    }
 }
 
 fn main() -> ExitCode {
