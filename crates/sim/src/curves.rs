@@ -53,6 +53,15 @@ pub const MAX_NORM_LENGTH: f64 = 5.0;
 /// non-finite QP naming no file).
 pub const MAX_NORM_FORCE: f64 = 100.0;
 
+/// How far the largest tabulated force of an active curve may lie from 1: the curve is
+/// normalised by F_max, the force at the optimal length (a curve of peak 3 scaled every
+/// muscle's force threefold, beyond the fit's `fl_active_force_scale` bounds, and ran).
+pub const ACTIVE_PEAK_TOLERANCE: f64 = 0.01;
+
+/// How far from 1 the length of an active curve's peak may lie: its length axis is
+/// normalised by l_opt, the length of the peak.
+pub const ACTIVE_PEAK_LENGTH_TOLERANCE: f64 = 0.1;
+
 /// How a curve continues beyond its tabulated (trimmed) range.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Beyond {
@@ -284,6 +293,26 @@ fn build_curve(name: &str, xs: &[f64], ys: &[f64], kind: CurveKind) -> Result<Cu
             name,
             format!("needs at least 4 points, got {n}"),
         ));
+    }
+    if kind == CurveKind::Active {
+        // (the first of equal maxima)
+        let peak = (0..n).fold(0, |m, i| if ys[i] > ys[m] { i } else { m });
+        if (ys[peak] - 1.0).abs() > ACTIVE_PEAK_TOLERANCE
+            || (xs[peak] - 1.0).abs() > ACTIVE_PEAK_LENGTH_TOLERANCE
+        {
+            return Err(SimError::model(
+                name,
+                format!(
+                    "the largest force is {} at norm_length {}, where an active curve \
+                     peaks at 1 (F_max) at norm_length 1 (l_opt), to within \
+                     {ACTIVE_PEAK_TOLERANCE} and {ACTIVE_PEAK_LENGTH_TOLERANCE}: is it \
+                     normalised? (the model's \
+                     fl_active_force_scale and fl_active_length_scale scale it)",
+                    crate::table::readable(ys[peak]),
+                    crate::table::readable(xs[peak])
+                ),
+            ));
+        }
     }
     // trim zero runs
     let first_nonzero = ys.iter().position(|&y| y > ZERO_FORCE_TOL);
@@ -1200,6 +1229,53 @@ mod tests {
         lines[hdr + 2] = "active_fl_upat,0.525,-0.1,0,MODELLED,UPAT2018".into();
         let e = load_text(&lines.join("\n")).unwrap_err().to_string();
         assert!(e.contains("row 2") && e.contains(">= 0"), "{e}");
+    }
+
+    /// An active curve must be normalised, peak 1 at length 1: the shipped one scaled
+    /// threefold, 1.5 % too strong, or with one spike, is refused naming the file and
+    /// the curve (the threefold one and the spike ran, every muscle's force scaled).
+    #[test]
+    fn an_active_curve_that_is_not_normalised_is_refused() {
+        let scaled = |factor: f64, only: Option<&str>| -> String {
+            good_text()
+                .lines()
+                .map(|l| {
+                    let cells: Vec<&str> = l.split(',').collect();
+                    let hit = cells[0] == "active_fl_upat" && only.is_none_or(|x| cells[1] == x);
+                    if !hit {
+                        return format!("{l}\n");
+                    }
+                    let f = factor * cells[2].parse::<f64>().unwrap();
+                    let g = f * FORCE_G_LR_PER_UNIT;
+                    format!(
+                        "{},{},{f:.5},{g:.3},{}\n",
+                        cells[0],
+                        cells[1],
+                        cells[4..].join(",")
+                    )
+                })
+                .collect()
+        };
+        assert!(load_text(&scaled(1.0, None)).is_ok());
+        for (text, peak) in [
+            (
+                scaled(3.0, None),
+                "the largest force is 3.000 at norm_length 1.000",
+            ),
+            (
+                scaled(1.015, None),
+                "the largest force is 1.015 at norm_length 1",
+            ),
+            (scaled(7.0, Some("0.700")), "is 2.377 at norm_length 0.700"),
+        ] {
+            let e = load_text(&text).unwrap_err().to_string();
+            assert!(
+                e.contains("bad-") && e.contains("curve `active_fl_upat`") && e.contains(peak),
+                "{e}"
+            );
+        }
+        // within the tolerance
+        assert!(load_text(&scaled(1.005, None)).is_ok());
     }
 
     /// The curves keep their file and the status of their own rows (the shipped ones:
