@@ -264,6 +264,23 @@ fn validate_broken_experiment_names_the_field() {
                 "w_activation = 0.0",
                 "innervation.w_activation",
             ),
+            // values typed in other units ran (a gain of 1e9, a time constant of 5 ms
+            // typed as 5.0, whose fixation then failed naming the gain)
+            (
+                "feedback_gain_per_s = 50.0",
+                "feedback_gain_per_s = 1e9",
+                "innervation.feedback_gain_per_s`: 1000000000.0 /s: more than 1/dt_s = 1000",
+            ),
+            (
+                "activation_time_constant_s = 0.005",
+                "activation_time_constant_s = 5.0",
+                "innervation.activation_time_constant_s`: 5.0 s: longer than 1 s",
+            ),
+            (
+                "activation_time_constant_s = 0.005",
+                "activation_time_constant_s = 0.005\ndeactivation_time_constant_s = 2.0",
+                "innervation.deactivation_time_constant_s`: 2.0 s: longer than 1 s",
+            ),
             // a bad override is named as one: the model file alone is fine
             (
                 "[experiment]",

@@ -24,6 +24,12 @@ use crate::spec::MuscleName;
 use crate::stretch::Segment;
 use crate::track::{MAX_STEPS, MAX_TIME_STEP_S};
 
+/// Longest activation or deactivation time constant an experiment may give \[s\]:
+/// muscle activation takes milliseconds (the UPAT eye model's 5 ms; limb muscles' are
+/// 10–50 ms), so a second is a value typed in ms (5.0 ran, and the fixation failed with
+/// a message about the feedback gain).
+pub const MAX_ACTIVATION_TIME_CONSTANT_S: f64 = 1.0;
+
 /// Settings of the innervation QP (paper Eq. 4–6, DESIGN §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -423,11 +429,42 @@ impl ExperimentDef {
         positive("innervation.v_max_deg_s", i.v_max_deg_s)?;
         positive("innervation.p_max_deg", i.p_max_deg)?;
         non_negative("innervation.feedback_gain_per_s", i.feedback_gain_per_s)?;
-        if let Some(tau) = i.activation_time_constant_s {
-            positive("innervation.activation_time_constant_s", tau)?;
+        // (the feedback adds gain × error to the target velocity: beyond 1/dt it asks
+        // each step for more than the whole error, and the loop overshoots; 1e9 ran)
+        if i.feedback_gain_per_s * self.dt_s > 1.0 {
+            return Err(err(
+                "innervation.feedback_gain_per_s",
+                format!(
+                    "{:?} /s: more than 1/dt_s = {} /s, so each step would be asked to \
+                     correct more than the whole orientation error",
+                    i.feedback_gain_per_s,
+                    crate::table::readable(1.0 / self.dt_s)
+                ),
+            ));
         }
-        if let Some(tau) = i.deactivation_time_constant_s {
-            positive("innervation.deactivation_time_constant_s", tau)?;
+        for (field, tau) in [
+            (
+                "innervation.activation_time_constant_s",
+                i.activation_time_constant_s,
+            ),
+            (
+                "innervation.deactivation_time_constant_s",
+                i.deactivation_time_constant_s,
+            ),
+        ] {
+            if let Some(tau) = tau {
+                positive(field, tau)?;
+                if tau > MAX_ACTIVATION_TIME_CONSTANT_S {
+                    return Err(err(
+                        field,
+                        format!(
+                            "{tau:?} s: longer than {MAX_ACTIVATION_TIME_CONSTANT_S} s (muscle \
+                             activation takes milliseconds, the UPAT model's 5 ms: a value in \
+                             ms?)"
+                        ),
+                    ));
+                }
+            }
         }
         let grid = |field: &str, g: &GazeGrid| -> Result<()> {
             for (name, xs) in [("h_deg", &g.h_deg), ("v_deg", &g.v_deg)] {

@@ -68,7 +68,8 @@ impl Fixation {
             format!(
                 "the eye is {:.2} deg from the gaze ({:?}, {:?}) deg after settle_s = {settle_s:?} s \
                  of fixation (tolerance {AT_GAZE_TOLERANCE_DEG} deg): lengthen settle_s, or \
-                 check the innervation settings (feedback_gain_per_s, weights)",
+                 check the innervation settings (feedback_gain_per_s, the weights, the activation \
+                 time constants)",
                 self.error_deg, gaze_deg.0, gaze_deg.1
             ),
         ))
