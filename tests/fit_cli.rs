@@ -543,23 +543,25 @@ fn thread_count_and_resume_do_not_change_the_result() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// Trial points where the simulation fails (here: the LR pulley's axis turned so far,
-/// within bounds wider than the shipped ±10° the model file gives no range for, that the
-/// eye no longer reaches the pursuit's start gaze) are counted and do not abort the run;
-/// the result stays inside the config's bounds, and the log says what failed, naming the
-/// parameter of a failed finite-difference side. (This test pushed the LR pulley offset
-/// outside the model's range; such bounds are now refused when the config is read.)
+/// Trial points where the simulation fails (here: the LR's active force scaled down so
+/// far, within bounds wider than the model's, that the eye no longer reaches the
+/// pursuit's 20° abduction start gaze) are counted and do not abort the run; the result
+/// stays inside the config's bounds, and the log says what failed, naming the parameter
+/// of a failed finite-difference side. (This test pushed the LR pulley offset outside the
+/// model's range, then turned the LR pulley axis to 80° from the muscle's path; such
+/// bounds are now refused when the config is read.)
 #[test]
 fn failed_trial_points_do_not_abort_the_run() {
     let dir = scratch("fail");
     let config = twin_setup(&dir, 16, "");
-    // start the azimuth where the fixation still holds (84.25° already fails) with a
-    // finite-difference step (6.75°) that crosses into where it does not
+    // start the factor where the fixation still holds (on the default model 0.14 does,
+    // 0.13 no longer) with a finite-difference step (0.15 of the internal scale, 0.073)
+    // that crosses into where it does not
     let text = std::fs::read_to_string(&config)
         .unwrap()
         .replace(
             "name = \"pulley_ap_offset.LR\"\ndefault = 0.0",
-            "name = \"pulley_azimuth.LR\"\ndefault = 80.0\nlower = -90.0\nupper = 90.0",
+            "name = \"fl_active_force_factor.LR\"\ndefault = 0.16\nlower = 0.05\nupper = 2.0",
         )
         .replace("fd_step = 0.01", "fd_step = 0.15");
     std::fs::write(&config, text).unwrap();
@@ -573,18 +575,17 @@ fn failed_trial_points_do_not_abort_the_run() {
     );
     let failure = "from the gaze";
     assert!(
-        log.lines().any(
-            |l| (l.contains("finite-difference sides failed: pulley_azimuth.LR")
-                || l.contains("trial point failed:"))
-                && l.contains(failure)
-        ),
+        log.lines().any(|l| (l
+            .contains("finite-difference sides failed: fl_active_force_factor.LR")
+            || l.contains("trial point failed:"))
+            && l.contains(failure)),
         "{log}"
     );
     // a start that cannot be simulated at all fails the run, naming the cause, and the
     // new run directory it made is removed again (its manifest was left behind)
     let start_fails = std::fs::read_to_string(&config)
         .unwrap()
-        .replace("default = 80.0", "default = 89.0");
+        .replace("default = 0.16", "default = 0.1");
     let bad = dir.join("start-fails.toml");
     std::fs::write(&bad, start_fails).unwrap();
     let failed = dir.join("failed-run");
@@ -627,7 +628,7 @@ fn failed_trial_points_do_not_abort_the_run() {
         .collect();
     assert!(said.iter().any(|m| m.contains(failure)), "{said:?}");
     let v = thetas(&r);
-    assert!((-90.0..=90.0).contains(&v[1]));
+    assert!((0.05..=2.0).contains(&v[1]), "{v:?}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -806,8 +806,19 @@ mod tests {
         assert!(bounded("pulley_ap_offset.LR", -2.7, 4.5).is_ok());
         assert!(bounded("fl_active_length_scale", 0.8, 1.25).is_ok());
         assert!(bounded("passive_viscosity", 0.01, 5.0).is_ok());
-        // no range in the file: not held to one
-        assert!(bounded("pulley_azimuth.LR", -90.0, 90.0).is_ok());
+        // no range in the file: not held to one, only to an axis the model takes (within
+        // sim::spec::MAX_PULLEY_AXIS_ANGLE_DEG of the muscle's path, which the default
+        // LR axis lies along)
+        assert!(bounded("pulley_azimuth.LR", -40.0, 40.0).is_ok());
+        let e = bounded("pulley_azimuth.LR", -40.0, 90.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("at its upper bound 90 the model does not validate")
+                && e.contains("muscle.LR.pulley_axis.value")
+                && e.contains("deg from the muscle's path"),
+            "{e}"
+        );
         assert!(bounded("fl_active_force_factor.MR", 0.1, 10.0).is_ok());
         // but a bound must make a model the simulator takes
         let e = bounded("fl_active_force_factor.MR", 0.0, 2.0)

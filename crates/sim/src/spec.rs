@@ -252,6 +252,13 @@ pub const MUSCLE_DENSITY_LIMITS_KG_M3: (f64, f64) = (100.0, 10_000.0);
 /// 10² to 10³ MPa, cortical bone about 2·10⁴; below 1 MPa is a modulus written in GPa.
 pub const TENDON_MODULUS_LIMITS_MPA: (f64, f64) = (1.0, 30_000.0);
 
+/// Largest angle between a rectus pulley's axis and the muscle's posterior path, from
+/// its origin to its pulley \[deg\] (ASSUMED plausibility bound): the pulley, a sleeve
+/// in the connective tissue, slides along the muscle (the default axes lie along the
+/// path, their sources give none); beyond 45° it would move more across the path than
+/// along it.
+pub const MAX_PULLEY_AXIS_ANGLE_DEG: f64 = 45.0;
+
 /// Smallest value of a field that must be positive, in its unit (see [`MAX_MAGNITUDE`]).
 pub const MIN_POSITIVE: f64 = 1e-6;
 
@@ -1271,6 +1278,27 @@ impl Validator<'_> {
                     format!("norm {n:.4}: expected a unit vector (within 1e-2)"),
                 ));
             }
+            // the pulley slides along the muscle's posterior path (origin -> pulley): an
+            // axis across it moves the pulley sideways (one perpendicular to the LR's path
+            // validated, and the LR step reached 12.8 deg instead of 27.7 deg)
+            // (a pulley at the origin is refused below, by its distance)
+            if let Some(q) = &s.pulley_mm
+                && let path = q.vector() - s.origin_mm.vector()
+                && path.norm() > 0.0
+            {
+                let cos = axis.vector().dot(&path) / (n * path.norm());
+                let angle = cos.clamp(-1.0, 1.0).acos().to_degrees();
+                if angle > MAX_PULLEY_AXIS_ANGLE_DEG {
+                    return Err(self.err(
+                        &p("pulley_axis.value"),
+                        format!(
+                            "{angle:.1} deg from the muscle's path from origin_mm to pulley_mm, \
+                             more than {MAX_PULLEY_AXIS_ANGLE_DEG} deg: the pulley slides along \
+                             the path (the default axis is along it)"
+                        ),
+                    ));
+                }
+            }
             let travel = s.pulley_travel_mm.as_ref().ok_or_else(|| {
                 self.err(
                     &p("pulley_travel_mm"),
@@ -1881,6 +1909,33 @@ mod tests {
             e.contains("muscle.LR.pulley_axis.value") && e.contains("unit vector"),
             "{e}"
         );
+        // an axis across the muscle's path (perpendicular to it validated, and the LR
+        // then turned the eye half as far); 40° from it is taken, 50° is not
+        let turned = |deg: f64| {
+            let (c, s) = (deg.to_radians().cos(), deg.to_radians().sin());
+            let (x, y) = (0.679 * c - 0.734 * s, 0.679 * s + 0.734 * c);
+            format!("pulley_axis = {{ value = [{x}, {y}, 0.021]")
+        };
+        assert!(parse(&broken(lr_axis, &turned(40.0))).is_ok());
+        for (axis, angle) in [
+            (
+                "pulley_axis = { value = [0.0, 0.0, 1.0]".to_string(),
+                "88.8 deg",
+            ),
+            (turned(50.0), "50.0 deg"),
+            // (pointing the other way along it)
+            (
+                "pulley_axis = { value = [-0.679, -0.734, -0.021]".to_string(),
+                "180.0 deg",
+            ),
+        ] {
+            let e = parse(&broken(lr_axis, &axis)).unwrap_err().to_string();
+            assert!(
+                e.contains("muscle.LR.pulley_axis.value")
+                    && e.contains(&format!("{angle} from the muscle's path")),
+                "{e}"
+            );
+        }
         // an insertion off the globe surface
         let lr_ins =
             "value = [10.085, 6.503, 0.0], min = [9.08, 5.5, -1.0], max = [11.445, 7.756, 1.0]";
