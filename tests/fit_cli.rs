@@ -1005,7 +1005,9 @@ fn bad_configs_name_the_field() {
                 "max_iters = 8",
                 "max_iters = 8\nsolver = \"particle_swarm\"\nparticles = 11",
             ),
-            "field `particles`",
+            "field `particles`: 11 particles (the config's `particles`, default 12) × 1 \
+             start(s) evaluations in the first iteration exceed the budget of 10 (the \
+             config's max_evals)",
         ),
         // a saccade listed twice (its residuals counted twice, silently)
         (

@@ -1160,9 +1160,15 @@ fn check_budget(config: &FitConfig, opts: &RunOptions) -> Result<()> {
         return Err(FitError::Config {
             field: "particles".into(),
             message: format!(
-                "{} particles × {} start(s) evaluations in the first iteration exceed the \
-                 budget (max_evals) of {max_evals}",
-                config.particles, opts.starts
+                "{} particles (the config's `particles`, default 12) × {} start(s) \
+                 evaluations in the first iteration exceed the budget of {max_evals} ({})",
+                config.particles,
+                opts.starts,
+                if opts.max_evals.is_some() {
+                    "--max-evals"
+                } else {
+                    "the config's max_evals"
+                }
             ),
         }
         .in_config(&opts.config));

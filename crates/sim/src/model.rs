@@ -1112,7 +1112,9 @@ fn uniform_tension_rest(strand: Strand, law: &MuscleLaw, a: f64, t: f64) -> Resu
                 format!(
                     "cannot carry the primary tension {} gf at its thinnest section (it \
                      carries at most {} gf at 1.8 times its rest length); check the muscle's \
-                     force, area and l_opt fields",
+                     force, area and l_opt fields, and its antagonists' (the primary tensions \
+                     balance the eye at primary position, so a much stronger antagonist asks \
+                     more of this muscle)",
                     crate::table::readable(GF.from_si(t)),
                     crate::table::readable(GF.from_si(tension(*area, hi)))
                 ),

@@ -662,7 +662,7 @@ fn read_wpd(path: &Path, x_scale_s: f64) -> Result<Curve> {
         message,
     };
     let mut points: Vec<(f64, f64, usize)> = Vec::new();
-    let mut first = true;
+    let (mut first, mut header_skipped) = (true, false);
     for (i, raw) in text.lines().enumerate() {
         let line = raw.trim();
         if line.is_empty() {
@@ -676,13 +676,33 @@ fn read_wpd(path: &Path, x_scale_s: f64) -> Result<Curve> {
         let was_first = std::mem::replace(&mut first, false);
         let Some((x, y)) = parsed else {
             // a non-numeric first line is a header
-            let numeric = cells.iter().any(|c| c.parse::<f64>().is_ok());
+            // (whatever separates its cells: a tab-separated first line of numbers is
+            // data, and an error)
+            let numeric = line
+                .split(|c: char| c == ',' || c == ';' || c.is_whitespace())
+                .any(|c| c.parse::<f64>().is_ok());
             if was_first && !numeric {
+                header_skipped = true;
                 continue;
             }
+            // (another separator: the first line had been taken for a header)
+            let hint = match [';', '\t'].into_iter().find(|&c| line.contains(c)) {
+                Some(c) if !line.contains(',') => format!(
+                    " (separated by {c:?}? the export must be comma-separated{})",
+                    if header_skipped && points.is_empty() {
+                        ", and its first line was taken for a header"
+                    } else {
+                        ""
+                    }
+                ),
+                _ => String::new(),
+            };
             return Err(err(
                 i + 1,
-                format!("expected two numbers `x,y` (WebPlotDigitizer CSV), got `{line}`"),
+                format!(
+                    "expected two numbers `x,y` (WebPlotDigitizer CSV), got `{}`{hint}",
+                    line.escape_debug()
+                ),
             ));
         };
         if !(x.is_finite() && y.is_finite()) {
@@ -717,7 +737,37 @@ fn read_wpd(path: &Path, x_scale_s: f64) -> Result<Curve> {
     })
 }
 
+/// How many times the frames' time span a digitised curve's x span may be: a longer
+/// one is an export in another unit than the manifest's `x_unit` (one file in ms among
+/// files in s was sampled near its start and refused as a mean outside its band).
+const MAX_SPAN_OVER_FRAMES: f64 = 100.0;
+
 impl Curve {
+    // the curve's x span against the frames' (see MAX_SPAN_OVER_FRAMES); a much shorter
+    // one leaves frames outside its range, which `at` names
+    fn check_span(&self, frames_s: &[f64], unit: XUnit) -> Result<()> {
+        let span = self.x_s[self.x_s.len() - 1] - self.x_s[0];
+        let frames = frames_s[frames_s.len() - 1] - frames_s[0];
+        if span <= MAX_SPAN_OVER_FRAMES * frames {
+            return Ok(());
+        }
+        let r = crate::table::readable;
+        Err(SimError::Table {
+            path: self.path.clone(),
+            location: "column x".into(),
+            message: format!(
+                "x spans {} s, more than {MAX_SPAN_OVER_FRAMES} times the frames' {} s: is \
+                 this export's x in another unit than the manifest's x_unit = \"{}\"?",
+                r(span),
+                r(frames),
+                match unit {
+                    XUnit::S => "s",
+                    XUnit::Ms => "ms",
+                }
+            ),
+        })
+    }
+
     // linear interpolation at t_s; within `tol_s` outside the digitised range the end
     // value is used (clamped, and said in `clamped`: the line DigitisedImport::clamped
     // holds), further out it is an error
@@ -898,9 +948,14 @@ pub fn import_digitised(manifest_path: &Path) -> Result<DigitisedImport> {
     let mut rows = Vec::with_capacity(6 * frames_s.len());
     let mut clamped = Vec::new();
     for (muscle, segment, c) in entries {
-        let mean_c = read_wpd(&dir.join(&c.mean), x_scale_s)?;
-        let upper_c = read_wpd(&dir.join(&c.upper), x_scale_s)?;
-        let lower_c = read_wpd(&dir.join(&c.lower), x_scale_s)?;
+        let mut curves = Vec::with_capacity(3);
+        for file in [&c.mean, &c.upper, &c.lower] {
+            let curve = read_wpd(&dir.join(file), x_scale_s)?;
+            curve.check_span(&frames_s, manifest.x_unit)?;
+            curves.push(curve);
+        }
+        let [mean_c, upper_c, lower_c] = <[Curve; 3]>::try_from(curves)
+            .unwrap_or_else(|_| unreachable!("three curves were read"));
         for (i, &t_s) in frames_s.iter().enumerate() {
             let frame = i + 1;
             let mean = mean_c.at(t_s, tol_s, frame, &mut clamped)?;
@@ -1489,6 +1544,15 @@ mod tests {
             e.contains("MR_anterior_mean.csv") && e.contains("repeats"),
             "{e}"
         );
+        // one export in ms under x_unit = "s": its x spans 1000 "s" (it was sampled near
+        // its start and refused as a mean outside its band)
+        dir.write("MR_anterior_mean.csv", "0,1\n500,0.9\n1000,0.8\n");
+        let e = import_digitised(&mp).unwrap_err().to_string();
+        assert!(
+            e.contains("MR_anterior_mean.csv: column x: x spans 1000.000 s")
+                && e.contains("another unit than the manifest's x_unit = \"s\""),
+            "{e}"
+        );
         // a missing export file
         std::fs::remove_file(dir.0.join("MR_anterior_mean.csv")).unwrap();
         let e = import_digitised(&mp).unwrap_err().to_string();
@@ -1538,6 +1602,20 @@ mod tests {
             1.0,
             epsilon = 1e-15
         );
+        // another separator is said, and so is its first line taken for a header
+        for (text, line, header) in [
+            ("x;y\n0.0;1.0\n1.0;2.0\n", "line 2", true),
+            ("0.0\t1.0\n1.0\t2.0\n", "line 1", false),
+        ] {
+            let p = dir.write("semi.csv", text);
+            let e = read_wpd(&p, 1.0).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("semi.csv: {line}"))
+                    && e.contains("the export must be comma-separated")
+                    && e.contains("taken for a header") == header,
+                "{e}"
+            );
+        }
         // a numeric-looking bad first line is not a header
         let p = dir.write("b.csv", "0.0,1.0,3\n1.0,2.0\n");
         let e = read_wpd(&p, 1.0).unwrap_err().to_string();
