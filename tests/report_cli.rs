@@ -660,7 +660,10 @@ fn nightly_script_compares_with_the_previous_night() {
         eprintln!("skipped: no fit binary beside report in {}", bin.display());
         return;
     }
-    let dir = scratch("nightly");
+    // (a folder with a space: the previous night was looked for in the words of `ls`,
+    // and never found)
+    let top = scratch("nightly");
+    let dir = top.join("with space");
     let night = |day: &str, target: &str| {
         let out = Command::new("bash")
             .arg(root().join("scripts/nightly"))
@@ -709,20 +712,34 @@ fn nightly_script_compares_with_the_previous_night() {
     assert_eq!(code, Some(2), "{line}");
     assert!(line.contains("FAILED at fit"), "{line}");
     // a tolerance the report would refuse is refused before the fit runs (it failed
-    // after the fit, whose result then became the next night's previous one)
-    let out = Command::new("bash")
-        .arg(root().join("scripts/nightly"))
-        .env("NIGHTLY_DIR", &dir)
-        .env("NIGHTLY_TOLERANCE", "abc")
-        .env("NIGHTLY_DATE", "2026-01-05")
-        .env("NIGHTLY_BIN_DIR", &bin)
-        .output()
-        .unwrap();
-    let line = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(out.status.code(), Some(3), "{line}");
-    assert!(line.contains("NIGHTLY_TOLERANCE=abc"), "{line}");
+    // after the fit, whose result then became the next night's previous one), and so is
+    // a date that is not a plain folder name (the run directory is removed before the
+    // fit: NIGHTLY_DATE=/ removed every night)
+    for (tolerance, day, said) in [
+        ("abc", "2026-01-05", "NIGHTLY_TOLERANCE=abc"),
+        ("1e400", "2026-01-05", "NIGHTLY_TOLERANCE=1e400"),
+        ("0.05", "/", "NIGHTLY_DATE=/ is not a plain folder name"),
+        ("0.05", "../elsewhere", "NIGHTLY_DATE=../elsewhere is not"),
+        ("0.05", "..", "NIGHTLY_DATE=.. is not"),
+    ] {
+        let out = Command::new("bash")
+            .arg(root().join("scripts/nightly"))
+            .env("NIGHTLY_DIR", &dir)
+            .env("NIGHTLY_TOLERANCE", tolerance)
+            .env("NIGHTLY_DATE", day)
+            .env("NIGHTLY_BIN_DIR", &bin)
+            .output()
+            .unwrap();
+        let line = String::from_utf8_lossy(&out.stdout);
+        assert_eq!(out.status.code(), Some(3), "{line}");
+        assert!(line.contains(said), "{line}");
+    }
     assert!(!dir.join("2026-01-05").exists(), "the fit ran");
-    std::fs::remove_dir_all(dir).unwrap();
+    assert!(
+        dir.join("2026-01-01/result.json").is_file(),
+        "a night was removed"
+    );
+    std::fs::remove_dir_all(top).unwrap();
 }
 
 /// A copy of the run files of `run` (not its report) in `out`, with `file` cut after its
