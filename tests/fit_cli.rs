@@ -425,6 +425,20 @@ fn thread_count_and_resume_do_not_change_the_result() {
         std::fs::read_to_string(killed.join("residuals.csv")).unwrap(),
         residuals
     );
+    // --out with --resume is refused (it was ignored without a word)
+    let elsewhere = dir.join("elsewhere");
+    let (ok, log) = fit(&[
+        "--resume",
+        killed.to_str().unwrap(),
+        "--out",
+        elsewhere.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(
+        !ok && log.contains("'--resume <RESUME>' cannot be used with '--out <OUT>'"),
+        "{log}"
+    );
+    assert!(!elsewhere.exists());
     // it goes on as it started: another solver, budget, start count or seed is refused
     // by its option (--max-evals 40 on a run of 24 said the budget was reached and
     // recorded 40; another solver re-fitted from scratch into the run's directory)

@@ -374,9 +374,9 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 /// Writes several files together: every one to a temporary file beside it first, then
-/// each renamed into place, in order. A write that fails (a full disk) leaves every
-/// target as it was and no temporary file; only a failed rename, after all the writes
-/// succeeded, can leave the files before it replaced.
+/// each renamed into place, in order. A target that is a folder, or a write that fails
+/// (a full disk), leaves every target as it was and no temporary file; only a failed
+/// rename, after all the writes succeeded, can leave the files before it replaced.
 ///
 /// # Errors
 /// [`SimError::Io`] naming the file whose write or rename failed.
@@ -395,6 +395,14 @@ fn remove_all(tmps: &[PathBuf]) {
 /// The first half of [`write_all_atomic`]: every file's bytes to its temporary file
 /// (directories created). On failure no temporary file is left and no target touched.
 fn stage(files: &[(&Path, &[u8])]) -> Result<Vec<PathBuf>> {
+    // a folder where a file goes cannot be renamed onto: refused before anything is
+    // written (its rename failed after the files before it had replaced theirs)
+    if let Some((path, _)) = files.iter().find(|(p, _)| p.is_dir()) {
+        return Err(SimError::io(path)(std::io::Error::new(
+            std::io::ErrorKind::IsADirectory,
+            "a folder stands where the file goes",
+        )));
+    }
     let mut tmps = Vec::with_capacity(files.len());
     for (path, bytes) in files {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -711,6 +719,22 @@ mod tests {
             2,
             "temporary file left"
         );
+        // a folder where the second goes: refused by name before the first is replaced
+        // (its rename failed after the first had replaced its file)
+        for f in ["protocol.csv", "stretch.csv"] {
+            let _ = std::fs::remove_file(temp_path(&dir.join(f)));
+        }
+        std::fs::remove_file(&b).unwrap();
+        std::fs::create_dir(&b).unwrap();
+        let e = write_all_atomic(&[(&a, b"a3"), (&b, b"b3")])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("stretch.csv") && e.contains("a folder stands where the file goes"),
+            "{e}"
+        );
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "a1");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -25,8 +25,10 @@ struct Cli {
     /// absolute path is in the run's manifest.json).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Run directory (default: runs/<target>-<UTC timestamp>, and runs/latest points to it).
-    #[arg(long)]
+    /// Run directory (default: runs/<target>-<UTC timestamp>, and runs/latest points to it;
+    /// not with --resume, which continues in the run's own directory: a --out given with it
+    /// was ignored).
+    #[arg(long, conflicts_with = "resume")]
     out: Option<PathBuf>,
     /// Worker threads, 1 to 256 (results do not depend on it).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
@@ -171,6 +173,7 @@ fn main() -> ExitCode {
         }
     };
     let (out, default_out) = match (&cli.resume, &cli.out) {
+        // (clap refuses --out with --resume)
         (Some(dir), _) => (dir.clone(), false),
         (None, Some(dir)) => (dir.clone(), false),
         (None, None) => (
