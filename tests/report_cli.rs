@@ -444,6 +444,23 @@ fn sop_figure_marks_a_gaze_not_at_rest() {
     std::fs::write(&csv, marked).unwrap();
     let n = vermillion(&out);
     assert!(n > 100, "{n} vermillion pixels");
+    let svg = || std::fs::read_to_string(out.join("report/sop_deviation.svg")).unwrap();
+    let label = |svg: &str, text: &str| svg.contains(&format!(">\n{text}\n</text>"));
+    assert!(label(&svg(), "not at rest"), "{}", svg());
+    // a gaze the fixation did not reach is labelled so, not "not at rest" (every status
+    // but `ok` was)
+    let off = text.replacen(
+        ",ok\n",
+        ",off gaze: 3.000 deg from it before the palsy\n",
+        1,
+    );
+    std::fs::write(&csv, off).unwrap();
+    assert!(vermillion(&out) > 100);
+    assert!(
+        label(&svg(), "off gaze") && !label(&svg(), "not at rest"),
+        "{}",
+        svg()
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

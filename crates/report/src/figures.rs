@@ -947,7 +947,7 @@ pub fn sop(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure>
         dir,
         stem,
         (900, 820),
-        "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (clockwise = extorsion: the top of the eye turns temporally, to the right on these axes). A red cross marked \"not at rest\" is where the eye had not come to rest by the run's max_settle_s (left out of the metrics).".to_string(),
+        "SOP (cf. Wei 2010 Fig. 11): dots are the fixated gazes, crosses the eye after the SO is set to zero (deviation to scale, 1:1); a cross's tilt is the torsional deviation (clockwise = extorsion: the top of the eye turns temporally, to the right on these axes). A red cross is a gaze left out of the metrics, marked with its status: \"not at rest\" where the eye had not come to rest by the run's max_settle_s, \"off gaze\" where the fixation before the palsy did not reach the gaze (its deviation is from where the eye was, not from the dot).".to_string(),
         stamp,
         |root: &DrawingArea<_, Shift>| -> Result<()> {
             let (x0, x1) = finite_range(h.iter().copied().chain(h.iter().zip(&dh).map(|(a, b)| a + b)), 0.12);
@@ -972,8 +972,11 @@ pub fn sop(dir: &Path, stem: &str, stamp: &str, table: &Frame) -> Result<Figure>
                     .draw_series(arms.into_iter().map(|p| PathElement::new(p, colour.stroke_width(3))))
                     .map_err(err)?;
                 if !at_rest {
+                    // the status's kind, before its numbers (`not at rest: ...`, `off gaze:
+                    // ... before the palsy`): every status but `ok` was drawn "not at rest"
+                    let kind = status[i].split(':').next().unwrap_or_default().trim();
                     chart
-                        .draw_series(std::iter::once(Text::new("not at rest", (cx + arm, cy + arm), (FONT, 12).into_font().color(&VERMILLION))))
+                        .draw_series(std::iter::once(Text::new(kind.to_string(), (cx + arm, cy + arm), (FONT, 12).into_font().color(&VERMILLION))))
                         .map_err(err)?;
                 }
                 chart
