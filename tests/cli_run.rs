@@ -192,8 +192,14 @@ fn maps_runner_writes_its_table_and_metrics() {
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out2.join("metrics.json")).unwrap()).unwrap();
     assert!(m["off_gaze_points"].as_u64().unwrap() >= 1, "{m}");
-    // the same run may go to its own directory again; another kind of run may not (it
-    // left its files beside the old run's)
+    // the same run may go to its own directory again, and the earlier run's report is
+    // removed (it described the other run); another kind of run may not (it left its
+    // files beside the old run's)
+    let report = out2.join("report");
+    std::fs::create_dir_all(&report).unwrap();
+    for f in ["index.html", "figures.json"] {
+        std::fs::write(report.join(f), "of the earlier run").unwrap();
+    }
     let (ok, said, err) = run_sim(&[
         "run",
         exp.to_str().unwrap(),
@@ -201,6 +207,10 @@ fn maps_runner_writes_its_table_and_metrics() {
         out2.to_str().unwrap(),
     ]);
     assert!(ok, "{said}{err}");
+    assert!(
+        !report.exists() && err.contains("the report of the run written over"),
+        "{err}"
+    );
     // a run of it that fails there leaves the earlier run's files, and says they are
     // not its result (the error alone left a folder that looked like one)
     let metrics_before = std::fs::read(out2.join("metrics.json")).unwrap();

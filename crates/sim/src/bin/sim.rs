@@ -123,7 +123,9 @@ enum Generate {
 /// trajectory without its summary). A run that fails in a directory that holds an
 /// earlier run (the same run, the only one the command writes over) leaves that run's
 /// files as they were, and its error says so: they are not this command's result (the
-/// error alone left a folder that looked like it).
+/// error alone left a folder that looked like it). A run that succeeds there removes the
+/// earlier run's report (`report/`, when it holds a report's index.html and
+/// figures.json), which no longer describes the directory, and says so.
 fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
     let created = sim::provenance::prepare_out_dir(out)?;
     let held = (!created).then(|| sim::provenance::run_dir(out)).flatten();
@@ -134,6 +136,22 @@ fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
     // (not when the error is `--out` refusing the directory: it says what it holds)
     let refused = |e: &anyhow::Error| matches!(e.downcast_ref::<sim::error::SimError>(), Some(sim::error::SimError::Invalid { field, .. }) if field == "--out");
     match (result, held) {
+        // a run written over an earlier one: the earlier one's report no longer
+        // describes the directory (it named the other model, beside this run's metrics)
+        (Ok(()), Some(_)) => {
+            let report = out.join("report");
+            if report.join("index.html").is_file() && report.join("figures.json").is_file() {
+                std::fs::remove_dir_all(&report)
+                    .with_context(|| format!("removing the earlier run's {}", report.display()))?;
+                eprintln!(
+                    "note: removed {}, the report of the run written over; run `report {}` \
+                     again",
+                    report.display(),
+                    out.display()
+                );
+            }
+            Ok(())
+        }
         (Err(e), Some(held))
             if !refused(&e) && sim::provenance::run_dir(out).as_ref() == Some(&held) =>
         {
