@@ -287,6 +287,14 @@ fn validate_broken_experiment_names_the_field() {
                 "[model_overrides.globe.radius_mm]\nvalue = -1.0\n\n[experiment]",
                 "globe.radius_mm.value`: -1.0: must be > 0 (with the model_overrides of",
             ),
+            // an overridden curves file is taken from the model file's folder, said with
+            // the overrides (the compile's message did not name them)
+            (
+                "[experiment]",
+                "[model_overrides.force_model]\ncurves_file = \"fl_copy.csv\"\n\n[experiment]",
+                "fl_copy.csv does not exist (a relative path is taken from the model file's \
+                 folder) (with the model_overrides of",
+            ),
             // a comparison the SOP does not make (it was ignored)
             (
                 "[experiment]",

@@ -731,6 +731,19 @@ impl ModelSpec {
             },
             other => other,
         })?;
+        // the curves file is read when the model is compiled, whose message cannot say
+        // that an override named it: an overridden path is taken from the model file's
+        // folder, not from the folder of the file with the overrides
+        let curves = spec.curves_path();
+        if let Some(problem) = crate::table::not_a_file(&curves) {
+            return Err(SimError::Invalid {
+                path: path.to_path_buf(),
+                field: "force_model.curves_file".into(),
+                message: format!(
+                    "{problem} (a relative path is taken from the model file's folder) {applied}"
+                ),
+            });
+        }
         Ok(spec)
     }
 
