@@ -317,6 +317,8 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
         out.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
+    // it reaches its target: no warning
+    assert!(!err.contains("did not reach its target"), "{err}");
     let m = read_json(&out.join("metrics.json"));
     assert_eq!(m["data_status"], "MODELLED");
     assert_eq!(m["amplitude_deg"], 10.0);
@@ -376,6 +378,11 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
             1e-2,
         ),
         ("max_torsion_error_deg", max_torsion, 1e-4),
+        (
+            "end_error_deg",
+            (h_sim[h_sim.len() - 1] - h_des[h_des.len() - 1]).abs(),
+            1e-4,
+        ),
     ] {
         let recorded = m[key].as_f64().unwrap();
         assert!(
@@ -383,5 +390,32 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
             "{key}: {recorded} recorded, {by_hand} from trace.csv"
         );
     }
+    // a window that ends while the eye is still on its way: the saccade is said not to
+    // have reached its target (a 45 deg one that stopped at 31 deg said nothing)
+    let short = dir.join("saccade_short.toml");
+    std::fs::write(
+        &short,
+        std::fs::read_to_string(root().join("datasets/experiments/saccade_10.toml"))
+            .unwrap()
+            .replace("\"../", &format!("\"{}/datasets/", root().display()))
+            .replacen(
+                "metric_window_ms = [-20.0, 200.0]",
+                "metric_window_ms = [-20.0, 25.0]",
+                1,
+            ),
+    )
+    .unwrap();
+    let (ok, err) = sim(&[
+        "run",
+        short.to_str().unwrap(),
+        "--out",
+        dir.join("short").to_str().unwrap(),
+    ]);
+    let m = read_json(&dir.join("short/metrics.json"));
+    assert!(
+        ok && err.contains("did not reach its target")
+            && m["end_error_deg"].as_f64().unwrap() > 1.0,
+        "{err}{m}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }

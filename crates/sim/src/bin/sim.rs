@@ -473,6 +473,16 @@ fn run_experiment(path: &Path, out: &Path, threads: usize) -> Result<()> {
             _ => String::new(),
         }
     );
+    // and a saccade that did not reach its target (the RMSEs alone said it)
+    if let Some(e) = output.metrics.get("end_error_deg").and_then(|v| v.as_f64())
+        && e > sim::experiment::saccade::END_ERROR_WARNING_DEG
+    {
+        eprintln!(
+            "warning: the eye ended {e:.2} deg from the desired position at the end of the \
+             metric window (end_error_deg in {}): the saccade did not reach its target",
+            out.join("metrics.json").display()
+        );
+    }
     // and so does a pulley that left the model's travel limits (not enforced)
     let beyond: Vec<&str> = output
         .metrics

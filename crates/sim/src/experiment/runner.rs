@@ -12,8 +12,10 @@
 //!   `max_tracking_error_deg`, `segment_path` (which path the segments split, from the
 //!   experiment) (tables: `stretch.csv`);
 //! - saccade: `amplitude_deg`, `position_rmse_deg`, `velocity_rmse_deg_s`,
-//!   `peak_velocity_diff_deg_s`, `max_torsion_error_deg`, `vertical_rmse_deg`, the same
-//!   for run 1 under `qp`, and `metric_window_ms` (tables: `trace.csv`);
+//!   `peak_velocity_diff_deg_s`, `max_torsion_error_deg`, `vertical_rmse_deg`,
+//!   `end_error_deg` (the horizontal position error at the window's last sample: `sim
+//!   run` warns beyond [`saccade::END_ERROR_WARNING_DEG`]), the same for run 1 under
+//!   `qp`, and `metric_window_ms` (tables: `trace.csv`);
 //! - sop: `grid` [{h_deg, v_deg, dev_h_deg, dev_v_deg, dev_t_deg}], `failed_points`,
 //!   `mean_abs_dev_deg` (tables: `sop.csv`);
 //! - innervation_maps: `grid_points`, `failed_points` (status not `ok`), `off_gaze_points`
@@ -127,6 +129,7 @@ fn saccade_json(m: &SaccadeMetrics) -> Map<String, Value> {
         "velocity_rmse_deg_s": m.velocity_rmse_deg_s,
         "peak_velocity_diff_deg_s": m.peak_velocity_diff_deg_s,
         "max_torsion_error_deg": m.max_torsion_error_deg,
+        "end_error_deg": m.end_error_deg,
     });
     match v {
         Value::Object(o) => o,

@@ -201,7 +201,12 @@ pub struct SaccadeSample {
     pub activation: [f64; 6],
 }
 
-/// Table 3 metrics of one run.
+/// An `end_error_deg` beyond this \[deg\] is warned of by `sim run`: the saccade did not
+/// reach its target by the end of the metric window (ASSUMED threshold: five times the
+/// fixations' 0.2° tolerance, [`crate::fixation::AT_GAZE_TOLERANCE_DEG`]).
+pub const END_ERROR_WARNING_DEG: f64 = 1.0;
+
+/// Table 3 metrics of one run (and whether it reached its target, `end_error_deg`).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SaccadeMetrics {
     /// Horizontal position RMSE \[deg\].
@@ -214,6 +219,10 @@ pub struct SaccadeMetrics {
     pub peak_velocity_diff_deg_s: f64,
     /// Largest |torsion error| \[deg\].
     pub max_torsion_error_deg: f64,
+    /// |simulated − desired horizontal position| at the window's last sample \[deg\]:
+    /// whether the saccade reached its target (a 45° one ended at 31° with the LR
+    /// saturated, said by its RMSE alone).
+    pub end_error_deg: f64,
 }
 
 /// The outcome of a saccade run.
@@ -722,6 +731,9 @@ impl SaccadeResult {
                 - peak(&|x| d.at(&d.h_vel_deg_s, x.t_s)))
             .abs(),
             max_torsion_error_deg: peak(&|x| x.torsion_deg - d.at(&d.torsion_deg, x.t_s)),
+            end_error_deg: inside
+                .last()
+                .map_or(f64::NAN, |x| (x.h_deg - d.at(&d.h_deg, x.t_s)).abs()),
         }
     }
 
