@@ -30,8 +30,13 @@
 //! model the simulator refuses, so [`Param::resolve_against`] refuses such bounds when
 //! the config is read, naming the parameter, the range and the model's field. A
 //! parameter whose field has no range in the file (the pulley angles, the per-muscle
-//! factors) takes any bounds at which the model validates (a factor > 0). The FL
-//! scales are shared by all muscles; a muscle's own factor multiplies its share.
+//! factors) takes any bounds at which the model validates (a factor > 0, a pulley axis
+//! within `sim::spec::MAX_PULLEY_AXIS_ANGLE_DEG` of its muscle's path). Each bound is
+//! checked with the other parameters at their defaults, not at the box's corners: a
+//! muscle's azimuth and elevation of ±40° each pass, and the trial points at (40°, 40°),
+//! 54° from the path, fail as simulations, named in the log. At the default ±10° (and
+//! the pulley offsets' ranges) every corner is within 21° of the path. The FL scales are
+//! shared by all muscles; a muscle's own factor multiplies its share.
 //!
 //! The optimiser works in internal coordinates x = T(θ) / s, T the identity or ln, s the
 //! parameter's `scale` (default: a quarter of the bound range for the identity, 1 for
@@ -816,7 +821,7 @@ mod tests {
         assert!(
             e.contains("at its upper bound 90 the model does not validate")
                 && e.contains("muscle.LR.pulley_axis.value")
-                && e.contains("deg from the muscle's path"),
+                && e.contains("deg from the line of the muscle's path"),
             "{e}"
         );
         assert!(bounded("fl_active_force_factor.MR", 0.1, 10.0).is_ok());

@@ -526,7 +526,8 @@ impl ForceLengthCurves {
     /// Builds the curves from (norm_length, norm_force) points.
     ///
     /// # Errors
-    /// [`SimError::Model`] for fewer than 4 points, non-increasing lengths, negative or
+    /// [`SimError::Model`] for fewer than 4 points, an active curve that is not
+    /// normalised ([`ACTIVE_PEAK_TOLERANCE`]), non-increasing lengths, negative or
     /// non-finite values.
     pub fn from_points(active: &[(f64, f64)], passive: &[(f64, f64)]) -> Result<Self> {
         let split = |name: &str, pts: &[(f64, f64)]| -> Result<(Vec<f64>, Vec<f64>)> {
@@ -566,14 +567,16 @@ impl ForceLengthCurves {
 
     /// Loads `force_length.csv` with the curves named `active` and `passive` (a model's
     /// `force_model.active_curve` and `force_model.passive_curve`). Every row of the file
-    /// is checked, whichever curve it belongs to.
+    /// is checked, whichever curve it belongs to; the curves are built, and checked as
+    /// curves, only for the two named.
     ///
     /// # Errors
     /// [`SimError::Io`]/[`SimError::Table`] naming the file (and the row) for a missing
     /// column, an unknown curve name, a non-finite or negative number, or a norm_length
     /// that does not increase within its curve; [`SimError::Model`] naming the file and
     /// the curve if a named curve is not among [`CURVE_NAMES`] or not in the file, or a
-    /// named curve cannot be built (fewer than 4 points, all zero).
+    /// named curve cannot be built (fewer than 4 points, all zero, or an active curve
+    /// that is not normalised: [`ACTIVE_PEAK_TOLERANCE`]).
     pub fn load_named(path: &Path, active: &str, passive: &str) -> Result<Self> {
         let t = Table::read(
             path,

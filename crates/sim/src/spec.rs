@@ -252,11 +252,11 @@ pub const MUSCLE_DENSITY_LIMITS_KG_M3: (f64, f64) = (100.0, 10_000.0);
 /// 10² to 10³ MPa, cortical bone about 2·10⁴; below 1 MPa is a modulus written in GPa.
 pub const TENDON_MODULUS_LIMITS_MPA: (f64, f64) = (1.0, 30_000.0);
 
-/// Largest angle between a rectus pulley's axis and the muscle's posterior path, from
-/// its origin to its pulley \[deg\] (ASSUMED plausibility bound): the pulley, a sleeve
-/// in the connective tissue, slides along the muscle (the default axes lie along the
-/// path, their sources give none); beyond 45° it would move more across the path than
-/// along it.
+/// Largest angle between a rectus pulley's axis and the line of the muscle's posterior
+/// path, from its origin to its pulley \[deg\] (ASSUMED plausibility bound; an axis
+/// either way along the line is the same joint): the pulley, a sleeve in the connective
+/// tissue, slides along the muscle (the default axes lie along the path, their sources
+/// give none); beyond 45° it would move more across the path than along it.
 pub const MAX_PULLEY_AXIS_ANGLE_DEG: f64 = 45.0;
 
 /// Smallest value of a field that must be positive, in its unit (see [`MAX_MAGNITUDE`]).
@@ -1299,15 +1299,17 @@ impl Validator<'_> {
                 && let path = q.vector() - s.origin_mm.vector()
                 && path.norm() > 0.0
             {
-                let cos = axis.vector().dot(&path) / (n * path.norm());
+                // (to the path's line: an axis pointing the other way along it is the same
+                // prismatic joint, its travel read the other way)
+                let cos = axis.vector().dot(&path).abs() / (n * path.norm());
                 let angle = cos.clamp(-1.0, 1.0).acos().to_degrees();
                 if angle > MAX_PULLEY_AXIS_ANGLE_DEG {
                     return Err(self.err(
                         &p("pulley_axis.value"),
                         format!(
-                            "{angle:.1} deg from the muscle's path from origin_mm to pulley_mm, \
-                             more than {MAX_PULLEY_AXIS_ANGLE_DEG} deg: the pulley slides along \
-                             the path (the default axis is along it)"
+                            "{angle:.1} deg from the line of the muscle's path from origin_mm \
+                             to pulley_mm, more than {MAX_PULLEY_AXIS_ANGLE_DEG} deg: the pulley \
+                             slides along the path (the default axis is along it)"
                         ),
                     ));
                 }
@@ -1924,28 +1926,41 @@ mod tests {
         );
         // an axis across the muscle's path (perpendicular to it validated, and the LR
         // then turned the eye half as far); 40° from it is taken, 50° is not
-        let turned = |deg: f64| {
+        // the axis turned about z, pointing along (+1) or against (−1) it
+        let turned_along = |deg: f64, sign: f64| {
             let (c, s) = (deg.to_radians().cos(), deg.to_radians().sin());
             let (x, y) = (0.679 * c - 0.734 * s, 0.679 * s + 0.734 * c);
-            format!("pulley_axis = {{ value = [{x}, {y}, 0.021]")
+            format!(
+                "pulley_axis = {{ value = [{}, {}, {}]",
+                sign * x,
+                sign * y,
+                sign * 0.021
+            )
         };
+        let turned = |deg: f64| turned_along(deg, 1.0);
         assert!(parse(&broken(lr_axis, &turned(40.0))).is_ok());
+        // the same joint pointing the other way along the path (its travel read the
+        // other way: the shipped one is symmetric) is taken
+        assert!(
+            parse(&broken(
+                lr_axis,
+                "pulley_axis = { value = [-0.679, -0.734, -0.021]"
+            ))
+            .is_ok()
+        );
         for (axis, angle) in [
             (
                 "pulley_axis = { value = [0.0, 0.0, 1.0]".to_string(),
                 "88.8 deg",
             ),
             (turned(50.0), "50.0 deg"),
-            // (pointing the other way along it)
-            (
-                "pulley_axis = { value = [-0.679, -0.734, -0.021]".to_string(),
-                "180.0 deg",
-            ),
+            // (the other way along the line of one 50° from it)
+            (turned_along(50.0, -1.0), "50.0 deg"),
         ] {
             let e = parse(&broken(lr_axis, &axis)).unwrap_err().to_string();
             assert!(
                 e.contains("muscle.LR.pulley_axis.value")
-                    && e.contains(&format!("{angle} from the muscle's path")),
+                    && e.contains(&format!("{angle} from the line of the muscle's path")),
                 "{e}"
             );
         }

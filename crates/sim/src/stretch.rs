@@ -676,11 +676,15 @@ fn read_wpd(path: &Path, x_scale_s: f64) -> Result<Curve> {
         let was_first = std::mem::replace(&mut first, false);
         let Some((x, y)) = parsed else {
             // a non-numeric first line is a header
-            // (whatever separates its cells: a tab-separated first line of numbers is
-            // data, and an error)
-            let numeric = line
-                .split(|c: char| c == ',' || c == ';' || c.is_whitespace())
-                .any(|c| c.parse::<f64>().is_ok());
+            // (a line without a comma is split at its `;` or tab, so that a first line
+            // of numbers in another separator is data, and an error; a header is told by
+            // its comma-separated cells, one of which may hold a number: "Dataset 1")
+            let numeric = match [';', '\t'].into_iter().find(|&c| line.contains(c)) {
+                Some(sep) if !line.contains(',') => {
+                    line.split(sep).all(|c| c.trim().parse::<f64>().is_ok())
+                }
+                _ => cells.iter().any(|c| c.parse::<f64>().is_ok()),
+            };
             if was_first && !numeric {
                 header_skipped = true;
                 continue;
@@ -841,7 +845,8 @@ impl Curve {
 /// not parse or has unknown keys; [`SimError::Invalid`] naming the manifest for an unknown
 /// muscle or segment, a duplicate or missing (muscle, segment) pair, or bad `frames_s`
 /// (empty, not finite, negative, not strictly increasing); [`SimError::Table`] naming the
-/// export file and the line for a bad line or repeated x, and naming the file and frame
+/// export file and the line for a bad line or repeated x, naming it for an x span over
+/// 100 times the frames' (an export in another unit than `x_unit`), and naming the file and frame
 /// for a frame out of range, a mean ≤ 0 or sd ≤ 0 (upper ≤ lower).
 pub fn import_digitised(manifest_path: &Path) -> Result<DigitisedImport> {
     let text = crate::table::read_text(manifest_path).map_err(SimError::io(manifest_path))?;
@@ -1615,6 +1620,11 @@ mod tests {
                     && e.contains("taken for a header") == header,
                 "{e}"
             );
+        }
+        // a header may hold a number in a cell's words
+        for header in ["Dataset 1\n", "Time (s),Stretch 1\n", "x;y\n"] {
+            let p = dir.write("hd.csv", &format!("{header}0.0,1.0\n1.0,2.0\n"));
+            assert_eq!(read_wpd(&p, 1.0).unwrap().x_s, vec![0.0, 1.0], "{header}");
         }
         // a numeric-looking bad first line is not a header
         let p = dir.write("b.csv", "0.0,1.0,3\n1.0,2.0\n");
