@@ -439,6 +439,20 @@ fn thread_count_and_resume_do_not_change_the_result() {
         "{log}"
     );
     assert!(!elsewhere.exists());
+    // another config is said to be another, not a changed one
+    let shipped = root().join("datasets/fit/pursuit.toml");
+    let (ok, log) = fit(&[
+        "--resume",
+        killed.to_str().unwrap(),
+        "--config",
+        shipped.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(
+        !ok && log.contains("not the config the run started with")
+            && log.contains("resume without --config"),
+        "{log}"
+    );
     // it goes on as it started: another solver, budget, start count or seed is refused
     // by its option (--max-evals 40 on a run of 24 said the budget was reached and
     // recorded 40; another solver re-fitted from scratch into the run's directory)

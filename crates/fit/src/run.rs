@@ -1293,9 +1293,22 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
         let old: Value = serde_json::from_str(&text)
             .map_err(|e| FitError::file(&manifest_path, e.to_string()))?;
         if old["config_hash"] != config_hash.as_str() {
+            // (another config given with --config is not a changed one: it said so)
+            let started = old["config"].as_str().unwrap_or("?");
+            let same_file = match (opts.config.canonicalize(), old["config_absolute"].as_str()) {
+                (Ok(now), Some(then)) => now == Path::new(then),
+                _ => Path::new(started) == opts.config.as_path(),
+            };
             return Err(FitError::file(
                 &opts.config,
-                "the config changed since the run started; start a new run",
+                if same_file {
+                    "the config changed since the run started; start a new run".to_string()
+                } else {
+                    format!(
+                        "not the config the run started with ({started}, by its manifest): \
+                         resume without --config, or start a new run"
+                    )
+                },
             ));
         }
         resume_as_started(&mut config, opts, &old, &manifest_path)?;

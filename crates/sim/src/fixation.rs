@@ -69,7 +69,7 @@ impl Fixation {
                 "the eye is {:.2} deg from the gaze ({:?}, {:?}) deg after settle_s = {settle_s:?} s \
                  of fixation (tolerance {AT_GAZE_TOLERANCE_DEG} deg): lengthen settle_s, or \
                  check the innervation settings (feedback_gain_per_s, the weights, the activation \
-                 time constants)",
+                 time constants) or whether the muscles are strong enough to hold the gaze",
                 self.error_deg, gaze_deg.0, gaze_deg.1
             ),
         ))
