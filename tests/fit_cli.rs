@@ -295,7 +295,8 @@ fn twin_experiment_recovers_theta_within_its_interval() {
         text.contains("# Fitted against: ")
             && text.contains("stretch.csv (MODELLED)")
             && text.contains("force_length.csv (MODELLED)")
-            && text.contains("not facts about eyes"),
+            && text.contains("not facts about eyes")
+            && text.contains("a copy of\n# this file elsewhere must name it again"),
         "{text}"
     );
     let mut got = ModelSpec::load(&out.join("model.toml")).unwrap();

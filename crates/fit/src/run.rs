@@ -33,7 +33,8 @@
 //!   experiment's `model` at it): the base model with θ and the config's model overrides
 //!   applied, its header naming each fitted field with its value and its start value,
 //!   written by [`sim::spec::ModelSpec::to_file_text`] (relative paths re-based on the run
-//!   directory, read back and compared with the model the fit simulated);
+//!   directory, read back and compared with the model the fit simulated; so a copy of it
+//!   in another folder must name the curves file again, as its header says);
 //! - `manifest.json` also records the config's `model_overrides`.
 //!
 //! Every file is written atomically (a temporary file beside it, then renamed), so none
@@ -1007,10 +1008,13 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
          with the config's model overrides and these fitted values (start value in brackets);\n\
          every other number is the base model's. A fitted field's `source` is FITTED (the\n\
          base model's source after `base:`).\n\
-         Fitted against: {}",
+         Fitted against: {}\n\
+         force_model.curves_file names the curves file {} from this file's folder: a copy of\n\
+         this file elsewhere must name it again from there.",
         env!("CARGO_PKG_VERSION"),
         probe.base.path.display(),
-        fitted_against(probe)
+        fitted_against(probe),
+        probe.base.curves_path().display()
     );
     for (p, v) in probe.params.iter().zip(probe.theta(x)) {
         text.push_str(&format!(
