@@ -426,34 +426,38 @@ fn thread_count_and_resume_do_not_change_the_result() {
         std::fs::read_to_string(killed.join("residuals.csv")).unwrap(),
         residuals
     );
-    // --out with --resume is refused (it was ignored without a word)
+    // --out with --resume is refused (it was ignored without a word), and another config
+    // is said to be another, not a changed one
     let elsewhere = dir.join("elsewhere");
-    let (ok, log) = fit(&[
-        "--resume",
-        killed.to_str().unwrap(),
-        "--out",
-        elsewhere.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(
-        !ok && log.contains("'--resume <RESUME>' cannot be used with '--out <OUT>'"),
-        "{log}"
-    );
-    assert!(!elsewhere.exists());
-    // another config is said to be another, not a changed one
     let shipped = root().join("datasets/fit/pursuit.toml");
-    let (ok, log) = fit(&[
-        "--resume",
-        killed.to_str().unwrap(),
-        "--config",
-        shipped.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(
-        !ok && log.contains("not the config the run started with")
-            && log.contains("resume without --config"),
-        "{log}"
-    );
+    for (option, value, said) in [
+        (
+            "--out",
+            elsewhere.to_str().unwrap(),
+            vec!["'--resume <RESUME>' cannot be used with '--out <OUT>'"],
+        ),
+        (
+            "--config",
+            shipped.to_str().unwrap(),
+            vec![
+                "not the config the run started with",
+                "resume without --config",
+            ],
+        ),
+    ] {
+        let (ok, log) = fit(&[
+            "--resume",
+            killed.to_str().unwrap(),
+            option,
+            value,
+            "--quiet",
+        ]);
+        assert!(
+            !ok && said.iter().all(|s| log.contains(s)),
+            "{option}: {log}"
+        );
+    }
+    assert!(!elsewhere.exists());
     // it goes on as it started: another solver, budget, start count or seed is refused
     // by its option (--max-evals 40 on a run of 24 said the budget was reached and
     // recorded 40; another solver re-fitted from scratch into the run's directory)
