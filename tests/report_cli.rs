@@ -363,6 +363,15 @@ fn damaged_tables_and_empty_comparisons_are_said() {
         ok && log.contains("`/max_fixation_error_deg` is \"abc\", not a number"),
         "{log}"
     );
+    // and one below 0, which none of the shown numbers can be (it was shown as a score)
+    m["max_fixation_error_deg"] = serde_json::json!(-5.0);
+    std::fs::write(&metrics_path, m.to_string()).unwrap();
+    std::fs::remove_dir_all(maps.join("report")).unwrap();
+    let (ok, log) = report(&maps);
+    assert!(
+        ok && log.contains("`/max_fixation_error_deg` is -5.0, below 0"),
+        "{log}"
+    );
     std::fs::write(&metrics_path, metrics_text).unwrap();
     std::fs::remove_dir_all(maps.join("report")).unwrap();
 

@@ -482,19 +482,26 @@ impl Page {
             metrics.get("file_hashes"),
         );
         // the numbers each kind's section shows: one that is there but not a number is
-        // said (it was shown as n/a without a word; an absent one is n/a as before)
+        // said (it was shown as n/a without a word; an absent one is n/a as before), and
+        // so is one below 0, which none of them can be (errors, differences of sizes,
+        // counts, an amplitude: an MPD of -5 was shown as a score)
         for pointer in shown_numbers(&kind) {
-            if let Some(v) = metrics.pointer(&pointer)
-                && !(v.is_number() || v.is_null())
-            {
-                self.problem(
-                    &format!("experiment `{name}`"),
-                    &anyhow!(
-                        "{}: `{pointer}` is {v}, not a number (shown as n/a)",
-                        dir.join("metrics.json").display()
-                    ),
-                );
-            }
+            let Some(v) = metrics.pointer(&pointer) else {
+                continue;
+            };
+            let why = match v.as_f64() {
+                _ if v.is_null() => continue,
+                None => "not a number (shown as n/a)",
+                Some(x) if x < 0.0 => "below 0, which it cannot be (a damaged metrics.json)",
+                Some(_) => continue,
+            };
+            self.problem(
+                &format!("experiment `{name}`"),
+                &anyhow!(
+                    "{}: `{pointer}` is {v}, {why}",
+                    dir.join("metrics.json").display()
+                ),
+            );
         }
         // what the table must hold, from this record (a table cut at a line boundary
         // reads as a complete one)
