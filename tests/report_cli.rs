@@ -229,16 +229,26 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
                 assert!(!banner);
                 assert!(html.contains("maps_maps.png"));
                 assert!(
-                    html.contains("<tr><td>9</td><td>9</td><td>0</td><td>0</td>"),
+                    html.contains("<tr><td>9</td><td>9</td><td>0</td><td>0</td><td>0</td>"),
                     "{html}"
                 );
                 assert!(!html.contains("whose fixation failed"));
             }
             _ => {
                 assert!(html.contains("maps_edge_maps.png"));
-                // 4 points: 1 held, 2 off gaze, 1 failed, and the failure named
+                // the experiment's own name heads its section, and the folder is said
+                // (the folder's name was shown as the experiment's)
                 assert!(
-                    html.contains("<tr><td>4</td><td>1</td><td>2</td><td>1</td>"),
+                    html.contains(
+                        "<h2>Experiment <code>innervation_maps</code> (innervation_maps, in \
+                         folder <code>maps_edge</code>)</h2>"
+                    ),
+                    "{html}"
+                );
+                // 4 points: 1 held, 3 not (failed_points): 2 off gaze, 1 failed, and the
+                // failure named
+                assert!(
+                    html.contains("<tr><td>4</td><td>1</td><td>3</td><td>2</td><td>1</td>"),
                     "{html}"
                 );
                 assert!(
@@ -423,6 +433,24 @@ fn damaged_tables_and_empty_comparisons_are_said() {
         };
         assert!(line.contains(needle), "{score}: {line}");
     }
+    // another experiment of the kind is not compared (a 30 deg saccade was a regression
+    // of a 10 deg one), and a small tolerance is printed as given (0.1 % as "0 %")
+    let mut m = metrics.clone();
+    m["name"] = serde_json::json!("other_maps");
+    std::fs::write(previous.join("metrics.json"), m.to_string()).unwrap();
+    let c = report::compare(&maps, Some(&previous), 0.05).unwrap();
+    assert!(
+        c.regressions.is_empty()
+            && c.line.contains(
+                "nothing compared: the two innervation_maps runs are of other experiments \
+                 (innervation_maps against other_maps)"
+            ),
+        "{}",
+        c.line
+    );
+    std::fs::write(previous.join("metrics.json"), metrics.to_string()).unwrap();
+    let c = report::compare(&maps, Some(&previous), 0.001).unwrap();
+    assert!(c.line.contains("no regression beyond 0.1 %"), "{}", c.line);
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -638,6 +638,8 @@ pub fn saccade(
         innervation.push((label.as_str(), ys, colour, 3));
     }
     let (t_des, t_sim) = (series("torsion_desired_deg")?, series("torsion_sim_deg")?);
+    // (every panel's desired curve with its status: the velocity and torsion panels said
+    // only "desired")
     let desired_label = format!("desired ({status})");
     let panels: Vec<(&str, &str, Vec<Line<'_>>)> = vec![
         (
@@ -652,7 +654,7 @@ pub fn saccade(
             "horizontal velocity",
             "[deg/s]",
             vec![
-                ("desired", &v_des, INK, 1),
+                (desired_label.as_str(), &v_des, INK, 1),
                 ("simulated (run 2)", &v_sim, BLUE, 3),
             ],
         ),
@@ -661,7 +663,7 @@ pub fn saccade(
             "torsion (Listing)",
             "extorsion + [deg]",
             vec![
-                ("desired", &t_des, INK, 1),
+                (desired_label.as_str(), &t_des, INK, 1),
                 ("simulated (run 2)", &t_sim, BLUE, 3),
             ],
         ),

@@ -236,8 +236,9 @@ fn failed_gazes(t: &Frame) -> Vec<String> {
 }
 
 /// The rows of a saccade section's Table 3 comparison: metric key, label, the paper's
-/// name of the metric.
-const SACCADE_ROWS: [(&str, &str, &str); 4] = [
+/// name of the metric (empty: not in Table 3; the page left out the vertical RMSE and
+/// the end error, whose warning `sim run` gives).
+const SACCADE_ROWS: [(&str, &str, &str); 6] = [
     ("position_rmse_deg", "position RMSE [deg]", "position RMSE"),
     (
         "velocity_rmse_deg_s",
@@ -253,6 +254,12 @@ const SACCADE_ROWS: [(&str, &str, &str); 4] = [
         "max_torsion_error_deg",
         "max torsional error [deg]",
         "max torsional error",
+    ),
+    ("vertical_rmse_deg", "vertical position RMSE [deg]", ""),
+    (
+        "end_error_deg",
+        "position error at the window's end [deg]",
+        "",
     ),
 ];
 
@@ -426,11 +433,19 @@ impl Page {
             .as_str()
             .unwrap_or("none")
             .to_string();
+        // the experiment's own name (the folder's, sop_t4, was shown for an experiment
+        // named sop), and the folder where it is another
+        let recorded = metrics["name"].as_str().unwrap_or(name);
+        let folder = if recorded == name {
+            String::new()
+        } else {
+            format!(", in folder <code>{}</code>", esc(name))
+        };
         let _ = writeln!(
             self.html,
-            "<section id=\"{id}\"><h2>Experiment <code>{n}</code> ({k})</h2>",
+            "<section id=\"{id}\"><h2>Experiment <code>{n}</code> ({k}{folder})</h2>",
             id = esc(name),
-            n = esc(name),
+            n = esc(recorded),
             k = esc(&kind)
         );
         let curves_status = metrics["curves_status"]
@@ -635,11 +650,14 @@ impl Page {
             esc(&m["metric_window_ms"].to_string())
         );
         for (key, label, paper_metric) in SACCADE_ROWS {
-            let paper = self
-                .paper
-                .as_ref()
-                .and_then(|p| p.get("Table3", &condition, paper_metric))
-                .map_or("n/a".into(), |v| format!("{:.2}", v.0));
+            let paper = if paper_metric.is_empty() {
+                "not in Table 3".to_string()
+            } else {
+                self.paper
+                    .as_ref()
+                    .and_then(|p| p.get("Table3", &condition, paper_metric))
+                    .map_or("n/a".into(), |v| format!("{:.2}", v.0))
+            };
             let _ = writeln!(
                 self.html,
                 "<tr><td>{label}</td><td>{}</td><td>{}</td><td>{paper}</td></tr>",
@@ -698,9 +716,10 @@ impl Page {
         let cell = |x: Option<u64>| x.map_or_else(|| "n/a".into(), |x| x.to_string());
         let _ = writeln!(
             self.html,
-            "<table><tr><th>grid points</th><th>held (within 0.2°)</th><th>off gaze (fixated farther off)</th><th>fixation failed</th><th>largest fixation error [deg]</th></tr><tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr></table>",
+            "<table><tr><th>grid points</th><th>held (within 0.2°)</th><th>not held (<code>failed_points</code>)</th><th>of them off gaze (fixated farther off)</th><th>of them fixation failed</th><th>largest fixation error [deg]</th></tr><tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr></table>",
             cell(all),
             cell(all.zip(not_ok).map(|(a, n)| a.saturating_sub(n))),
+            cell(not_ok),
             cell(off),
             cell(not_ok.zip(off).map(|(n, o)| n.saturating_sub(o))),
             num(&m["max_fixation_error_deg"], 4)
@@ -745,7 +764,12 @@ impl Page {
                     .collect()
             })
             .unwrap_or_default();
-        let status = statuses.join("; ");
+        // (a fit of no data file, the coupling target's, says so: the cell was empty)
+        let status = if statuses.is_empty() {
+            "none (no data file)".to_string()
+        } else {
+            statuses.join("; ")
+        };
         // (the figures name each distinct status once)
         let distinct = sim::provenance::join_distinct(
             manifest["data_status"]
@@ -1331,6 +1355,9 @@ struct RunKind {
     /// before 2026-12-24 recorded none: it split the belly alone): runs whose segments
     /// are other material do not compare.
     segment_path: Option<String>,
+    /// A `sim run`'s experiment `name` (none for a fit): runs of other experiments of one
+    /// kind (saccade_30 against saccade_10) do not compare.
+    experiment: Option<String>,
 }
 
 /// The experiment folders under a fit's `predicted/`, in name order (none without one).
@@ -1418,16 +1445,19 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
                 one: format!("fit of target {t}"),
                 many: format!("fits of target {t}"),
                 segment_path: (!paths.is_empty()).then(|| paths.join(", ")),
+                experiment: None,
             })
         }
         _ => {
             let k = text_field("metrics.json", "kind")?;
             let file = run_dir.join("metrics.json");
-            let segment_path = segment_path_of(&read_json(&file)?, &file)?;
+            let record = read_json(&file)?;
+            let segment_path = segment_path_of(&record, &file)?;
             Ok(RunKind {
                 one: format!("{k} run"),
                 many: format!("{k} runs"),
                 segment_path,
+                experiment: record["name"].as_str().map(str::to_string),
             })
         }
     }
@@ -1567,6 +1597,23 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
     Ok(out)
 }
 
+/// A relative tolerance as a percentage, without trailing zeros and never rounded to
+/// 0 (0.001 printed as "beyond 0 %"): 5, 0.1, 0.0001, 1e-9.
+fn percent(tolerance: f64) -> String {
+    let p = tolerance * 100.0;
+    if p == 0.0 || (5e-5..1e6).contains(&p) {
+        let t = format!("{p:.4}");
+        let t = t.trim_end_matches('0').trim_end_matches('.');
+        t.to_string()
+    } else {
+        // (to four significant digits: 1e-9 · 100 is 1.0000000000000001e-7)
+        let e = format!("{p:.3e}");
+        let (mantissa, exponent) = e.split_once('e').unwrap_or((&e, "0"));
+        let mantissa = mantissa.trim_end_matches('0').trim_end_matches('.');
+        format!("{mantissa}e{exponent}")
+    }
+}
+
 /// A one-line comparison of a run with a previous one.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Comparison {
@@ -1647,6 +1694,20 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
             regressions: Vec::new(),
         });
     }
+    // runs of other experiments of one kind share score names without measuring the
+    // same movement (a 30 deg saccade was a regression of a 10 deg one)
+    if kind_now.one == kind_before.one && kind_now.experiment != kind_before.experiment {
+        let name = |k: &RunKind| k.experiment.clone().unwrap_or_else(|| "?".into());
+        return Ok(Comparison {
+            line: format!(
+                "{pair}: nothing compared: the two {} are of other experiments ({} against {})",
+                kind_now.many,
+                name(&kind_now),
+                name(&kind_before)
+            ),
+            regressions: Vec::new(),
+        });
+    }
     // runs of different kinds or fit targets share score names (a fit's `cost`) without
     // measuring the same thing: they are not compared
     if kind_now != kind_before {
@@ -1707,11 +1768,11 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
         _ => head,
     };
     let tail = if regressions.is_empty() {
-        format!("no regression beyond {:.0} %", tolerance * 100.0)
+        format!("no regression beyond {} %", percent(tolerance))
     } else {
         format!(
-            "REGRESSION beyond {:.0} %: {}",
-            tolerance * 100.0,
+            "REGRESSION beyond {} %: {}",
+            percent(tolerance),
             regressions
                 .iter()
                 .map(|(k, p, v)| format!("{k} {p:.4} -> {v:.4}"))
@@ -2143,6 +2204,21 @@ mod tests {
 
     /// Numbers too large or too small for their decimals go to scientific notation;
     /// ordinary ones, zero and non-numbers print as before.
+    /// A tolerance prints as given, not rounded to 0 (0.001 was "beyond 0 %").
+    #[test]
+    fn tolerances_print_as_given() {
+        for (t, p) in [
+            (0.05, "5"),
+            (0.001, "0.1"),
+            (0.0, "0"),
+            (1e-6, "0.0001"),
+            (1e-9, "1e-7"),
+            (2.5, "250"),
+        ] {
+            assert_eq!(percent(t), p, "{t}");
+        }
+    }
+
     #[test]
     fn numbers_print_readably_at_any_magnitude() {
         assert_eq!(num(&json!(5.888054194068112e152), 4), "5.88805e152");

@@ -135,7 +135,7 @@ pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<Stri
         ExperimentKind::Sop(sop) => {
             let _ = writeln!(
                 s,
-                "sop: {} palsied, grid {} x {} (h {:?}, v {:?}) deg; fixation {} s, palsy run \
+                "sop: {} palsied, grid of {} x {} gazes (h {:?}, v {:?} deg); fixation {} s, palsy run \
                  to rest (|omega| < {} deg/s for {} s), {} to {} s",
                 sop.palsied,
                 sop.grid.h_deg.len(),
@@ -152,9 +152,13 @@ pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<Stri
         ExperimentKind::InnervationMaps(m) => {
             let _ = writeln!(
                 s,
-                "innervation maps: grid {} x {} deg",
+                "innervation maps: grid of {} x {} gazes (h {} to {}, v {} to {} deg)",
                 m.grid.h_deg.len(),
-                m.grid.v_deg.len()
+                m.grid.v_deg.len(),
+                m.grid.h_deg.first().copied().unwrap_or(f64::NAN),
+                m.grid.h_deg.last().copied().unwrap_or(f64::NAN),
+                m.grid.v_deg.first().copied().unwrap_or(f64::NAN),
+                m.grid.v_deg.last().copied().unwrap_or(f64::NAN)
             );
         }
     }
