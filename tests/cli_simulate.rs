@@ -8,7 +8,7 @@ use std::path::Path;
 
 use sim::table::Table;
 
-const COLS: [&str; 18] = [
+const COLS: [&str; 24] = [
     "t_s",
     "h_fick_deg",
     "v_fick_deg",
@@ -27,6 +27,12 @@ const COLS: [&str; 18] = [
     "pulley_SR_mm",
     "pulley_IR_mm",
     "max_violation_mm",
+    "a_LR",
+    "a_MR",
+    "a_SR",
+    "a_IR",
+    "a_SO",
+    "a_IO",
 ];
 
 #[test]
@@ -90,6 +96,27 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["steps"], 300);
     assert!(summary["steps_per_second"].as_f64().unwrap() > 0.0);
+    // the curves' status is said, as the experiments' metrics say it
+    assert_eq!(summary["curves_status"], "MODELLED");
+    // the activations applied over each recorded row's step: the schedule's at the
+    // step's start (rows every 10 steps: t = 10 ms, 20 ms, ...; 0.3 from 51 ms on)
+    for r in 0..t.len() {
+        let start = t.f64(r, "t_s").unwrap() - 1e-3;
+        let want = if start >= 0.051 - 1e-12 { 0.3 } else { a0[0] };
+        assert!((t.f64(r, "a_LR").unwrap() - want).abs() < 1e-6, "row {r}");
+        assert!((t.f64(r, "a_MR").unwrap() - a0[1]).abs() < 1e-6, "row {r}");
+    }
+    // the largest force over every step bounds the recorded ones, and none is
+    // implausible
+    let recorded = (0..t.len())
+        .map(|r| t.f64(r, "force_LR_gf").unwrap())
+        .fold(0.0, f64::max);
+    let max_lr = summary["max_force_gf"]["LR"].as_f64().unwrap();
+    assert!(
+        max_lr >= recorded - 1e-3 && max_lr < 150.0,
+        "{max_lr} {recorded}"
+    );
+    assert_eq!(summary["implausible_forces"], serde_json::json!([]));
     // the pulleys' extremes over every step agree with the recorded column (recorded
     // every 10 steps: within its range), inside the model's limits
     let lr = &summary["pulley_travel_mm"]["LR"];
@@ -369,5 +396,60 @@ fn an_out_directory_of_other_files_is_refused() {
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(names, ["notes.txt"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Activations switched between 0 and 1 at every step drive forces the step does not
+/// resolve (the LR's reached 87 times its F_max with a smooth-looking eye trace, without
+/// a word), and so do switches every second step; the run says so and records the
+/// muscle. Switches every fifth step are resolved (the LR's force stays below 90 gf).
+#[test]
+fn forces_beyond_plausible_are_said() {
+    let dir = scratch("flip");
+    let run = |name: &str, period_steps: usize| {
+        let mut csv = String::from("t_s,LR,MR,SR,IR,SO,IO\n");
+        for k in 0..300 {
+            let lr = if (k / period_steps).is_multiple_of(2) {
+                1.0
+            } else {
+                0.0
+            };
+            csv.push_str(&format!("{},{lr},0.1,0.1,0.1,0.1,0.1\n", k as f64 * 1e-3));
+        }
+        let acts = dir.join(format!("{name}.csv"));
+        std::fs::write(&acts, csv).unwrap();
+        let out = dir.join(name);
+        let (ok, said, err) = run_sim(&[
+            "simulate",
+            "--model",
+            "datasets/orbit/human_right.toml",
+            "--activations",
+            acts.to_str().unwrap(),
+            "--duration",
+            "0.3",
+            "--every",
+            "50",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{said}{err}");
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        (err, summary)
+    };
+    let (err, summary) = run("every_step", 1);
+    assert!(
+        err.contains("warning: the LR's force reached") && err.contains("times its F_max"),
+        "{err}"
+    );
+    assert_eq!(summary["implausible_forces"], serde_json::json!(["LR"]));
+    assert!(summary["max_force_gf"]["LR"].as_f64().unwrap() > 5.0 * 150.0);
+    let (_, summary) = run("every_second_step", 2);
+    assert_eq!(summary["implausible_forces"], serde_json::json!(["LR"]));
+    let (err, summary) = run("every_fifth_step", 5);
+    assert!(!err.contains("times its F_max"), "{err}");
+    assert_eq!(summary["implausible_forces"], serde_json::json!([]));
+    assert!(summary["max_force_gf"]["LR"].as_f64().unwrap() < 150.0);
     std::fs::remove_dir_all(dir).unwrap();
 }

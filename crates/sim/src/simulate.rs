@@ -119,6 +119,34 @@ pub struct Trajectory {
     pub max_violation: f64,
     /// The pulleys' extremes over every step ([`PulleyTravel`]).
     pub pulley_travel: PulleyTravel,
+    /// Each muscle's largest insertion force over every step \[N\], [`MuscleName::ALL`]
+    /// order.
+    pub max_force: [f64; 6],
+}
+
+/// A muscle force beyond this many times the muscle's F_max is warned of by `sim
+/// simulate` (ASSUMED plausibility bound: the active curve peaks at F_max, the passive
+/// one reaches 1.7 F_max at 1.6 l_opt, and the eccentric force–velocity branch adds less
+/// than a factor of 2). Activations switched between 0 and 1 at every step drove the
+/// LR's to 87 F_max with a smooth-looking eye trace, every second step to 160 F_max:
+/// the linearly implicit step does not resolve such jumps (every fifth step it does, 0.6
+/// F_max). The innervation experiments bound the activations' rise
+/// (`activation_time_constant_s`); a prescribed schedule is the user's.
+pub const FORCE_WARNING_OVER_F_MAX: f64 = 5.0;
+
+impl Trajectory {
+    /// The muscles whose largest force exceeded [`FORCE_WARNING_OVER_F_MAX`] × F_max:
+    /// (muscle, largest force, F_max) \[N\].
+    pub fn implausible_forces(&self, model: &Model) -> Vec<(MuscleName, f64, f64)> {
+        MuscleName::ALL
+            .iter()
+            .zip(&self.max_force)
+            .filter_map(|(&m, &f)| {
+                let f_max = model.muscles[m.index()].f_max;
+                (f > FORCE_WARNING_OVER_F_MAX * f_max).then_some((m, f, f_max))
+            })
+            .collect()
+    }
 }
 
 /// Simulates `duration_s` from the primary state, recording every `record_every` steps.
@@ -190,9 +218,12 @@ pub fn simulate(
         }
     }
     header.push("max_violation_mm".into());
+    for m in MuscleName::ALL {
+        header.push(format!("a_{m}"));
+    }
     let header_refs: Vec<&str> = header.iter().map(String::as_str).collect();
     let banner = [format!(
-        "sim simulate: model `{}`, h = {} s; eye position in Fick coordinates (abduction, elevation, extorsion +); omega in the orbit frame; force = what each muscle pulls on the globe with at its insertion (sim::insertion); pulley = displacement along its axis from primary",
+        "sim simulate: model `{}`, h = {} s; eye position in Fick coordinates (abduction, elevation, extorsion +); omega in the orbit frame; force = what each muscle pulls on the globe with at its insertion (sim::insertion); pulley = displacement along its axis from primary; a_<muscle> = the activation applied over the step that ends at the row: the schedule's value at the step's start, held over the step (finer detail of the schedule is not seen)",
         model.name, model.opt.h
     )];
     let banner_refs: Vec<&str> = banner.iter().map(String::as_str).collect();
@@ -205,7 +236,13 @@ pub fn simulate(
     // the travel limits; the recorded rows print them)
     let mut travel = PulleyTravel::new(model)?;
     let mut insertion = InsertionForces::new(model);
-    let mut record = |state: &State, violation: f64, pulleys: &[f64]| -> Result<()> {
+    let mut max_force = [0.0_f64; 6];
+    let mut record = |state: &State,
+                      violation: f64,
+                      pulleys: &[f64],
+                      forces: &[f64; 6],
+                      applied: &[f64; 6]|
+     -> Result<()> {
         let f = to_fick(&state.globe_q);
         let mut row = vec![
             // (to the ns and trimmed: 4 decimals repeated times at steps under 0.1 ms)
@@ -217,13 +254,16 @@ pub fn simulate(
         for k in 0..3 {
             row.push(format!("{:.4}", DEG.from_si(state.omega[k])));
         }
-        for force in insertion.eval(model, state)? {
-            row.push(format!("{:.4}", GF.from_si(force)));
+        for force in forces {
+            row.push(format!("{:.4}", GF.from_si(*force)));
         }
         for d in pulleys {
             row.push(format!("{:.5}", MM.from_si(*d)));
         }
         row.push(format!("{:.3e}", MM.from_si(violation)));
+        for a in applied {
+            row.push(format!("{a:.6}"));
+        }
         csv.row(&row);
         Ok(())
     };
@@ -236,8 +276,19 @@ pub fn simulate(
         max_violation = max_violation.max(r.max_violation);
         let pulleys = travel.displacements(model, &state)?;
         travel.take(&pulleys);
+        // (every step: a force spike between recorded rows is still seen)
+        let forces = insertion.eval(model, &state)?;
+        for (m, f) in max_force.iter_mut().zip(&forces) {
+            *m = m.max(*f);
+        }
         if (k + 1) % every == 0 || k + 1 == n {
-            record(&state, r.max_violation, &pulleys)?;
+            record(
+                &state,
+                r.max_violation,
+                &pulleys,
+                &forces,
+                &input.activation,
+            )?;
         }
     }
     let wall_s = t0.elapsed().as_secs_f64();
@@ -247,5 +298,6 @@ pub fn simulate(
         wall_s,
         max_violation,
         pulley_travel: travel,
+        max_force,
     })
 }

@@ -419,6 +419,20 @@ fn simulate(
         "pulley_travel_mm": traj.pulley_travel.to_json(),
         "pulleys_beyond_travel": traj.pulley_travel.beyond(),
         "primary_activation": m.primary_activation,
+        // (the curves are an input of every run, MODELLED as shipped: said as the
+        // experiments' metrics say it)
+        "curves": m.curves_source().map(|c| c.path.display().to_string()),
+        "curves_status": m.curves_source().map_or("none", |c| c.status.as_str()),
+        "max_force_gf": sim::spec::MuscleName::ALL
+            .iter()
+            .zip(&traj.max_force)
+            .map(|(n, f)| (n.to_string(), serde_json::json!(sim::units::GF.from_si(*f))))
+            .collect::<serde_json::Map<_, _>>(),
+        "implausible_forces": traj
+            .implausible_forces(&m)
+            .iter()
+            .map(|(n, ..)| n.to_string())
+            .collect::<Vec<_>>(),
         "code_version": env!("CARGO_PKG_VERSION"),
     });
     // summary.json last: its presence marks a complete run directory
@@ -439,6 +453,17 @@ fn simulate(
     );
     if let Some(w) = traj.pulley_travel.warning(&out.join("summary.json")) {
         eprintln!("{w}");
+    }
+    for (muscle, f, f_max) in traj.implausible_forces(&m) {
+        eprintln!(
+            "warning: the {muscle}'s force reached {:.0} gf, {:.0} times its F_max ({:.0} gf; \
+             implausible_forces in {}): activations that jump between 0 and 1 every step or two \
+             are not resolved by the step (smooth the schedule, or take a smaller --dt)",
+            sim::units::GF.from_si(f),
+            f / f_max,
+            sim::units::GF.from_si(f_max),
+            out.join("summary.json").display()
+        );
     }
     Ok(())
 }
