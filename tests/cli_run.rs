@@ -211,6 +211,21 @@ fn maps_runner_writes_its_table_and_metrics() {
         !report.exists() && err.contains("the report of the run written over"),
         "{err}"
     );
+    // a report/ that is not a report's (no figures.json) is the user's: left
+    std::fs::create_dir_all(&report).unwrap();
+    std::fs::write(report.join("index.html"), "mine").unwrap();
+    let (ok, said, err) = run_sim(&[
+        "run",
+        exp.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(ok && !err.contains("written over"), "{said}{err}");
+    assert_eq!(
+        std::fs::read_to_string(report.join("index.html")).unwrap(),
+        "mine"
+    );
+    std::fs::remove_dir_all(&report).unwrap();
     // a run of it that fails there leaves the earlier run's files, and says they are
     // not its result (the error alone left a folder that looked like one)
     let metrics_before = std::fs::read(out2.join("metrics.json")).unwrap();

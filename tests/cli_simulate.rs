@@ -61,6 +61,13 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
     csv.push_str(&row(0.051, 0.3));
     let acts = dir.join("acts.csv");
     std::fs::write(&acts, csv).unwrap();
+    // (a report/ in a simulate folder is the user's, `report` writes none there: it stays
+    // when the run is written over)
+    let report = dir.join("report");
+    std::fs::create_dir_all(&report).unwrap();
+    for f in ["index.html", "figures.json"] {
+        std::fs::write(report.join(f), "mine").unwrap();
+    }
     let (ok, err) = sim(&[
         "simulate",
         "--model",
@@ -75,6 +82,8 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
         dir.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
+    assert!(report.join("figures.json").is_file(), "{err}");
+    std::fs::remove_dir_all(&report).unwrap();
     let t = Table::read(&dir.join("trajectory.csv"), &COLS, &[]).unwrap();
     assert_eq!(t.len(), 30);
     let last = t.len() - 1;

@@ -793,6 +793,21 @@ fn nightly_script_compares_with_the_previous_night() {
         dir.join("2026-01-01/result.json").is_file(),
         "a night was removed"
     );
+    // a night run again compares with the night before it, not the newest folder (it
+    // compared with the next night), and a folder of another name is not a night
+    let other = dir.join("manual-test");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::copy(
+        dir.join("2026-01-03/result.json"),
+        other.join("result.json"),
+    )
+    .unwrap();
+    let (code, line) = night("2026-01-02", "coupling");
+    assert_eq!(code, Some(0), "{line}");
+    assert!(
+        line.contains("2026-01-01") && !line.contains("2026-01-03") && !line.contains("manual"),
+        "{line}"
+    );
     std::fs::remove_dir_all(top).unwrap();
 }
 

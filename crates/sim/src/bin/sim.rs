@@ -123,9 +123,10 @@ enum Generate {
 /// trajectory without its summary). A run that fails in a directory that holds an
 /// earlier run (the same run, the only one the command writes over) leaves that run's
 /// files as they were, and its error says so: they are not this command's result (the
-/// error alone left a folder that looked like it). A run that succeeds there removes the
-/// earlier run's report (`report/`, when it holds a report's index.html and
-/// figures.json), which no longer describes the directory, and says so.
+/// error alone left a folder that looked like it). A `sim run` that succeeds there
+/// removes the earlier run's report (`report/`, a folder, not a link, holding a report's
+/// index.html and figures.json), which no longer describes the directory, and says so;
+/// if it cannot, it says that instead, and the run still succeeds.
 fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
     let created = sim::provenance::prepare_out_dir(out)?;
     let held = (!created).then(|| sim::provenance::run_dir(out)).flatten();
@@ -138,17 +139,33 @@ fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
     match (result, held) {
         // a run written over an earlier one: the earlier one's report no longer
         // describes the directory (it named the other model, beside this run's metrics)
-        (Ok(()), Some(_)) => {
+        // (only a `sim run` folder: `report` writes none for `sim simulate`, so a report/
+        // there is the user's; a link is not followed; the run's result stands whatever
+        // the removal does: the folder is moved aside first, then removed)
+        (Ok(()), Some(RunDir::Experiment { .. })) => {
             let report = out.join("report");
-            if report.join("index.html").is_file() && report.join("figures.json").is_file() {
-                std::fs::remove_dir_all(&report)
-                    .with_context(|| format!("removing the earlier run's {}", report.display()))?;
-                eprintln!(
-                    "note: removed {}, the report of the run written over; run `report {}` \
-                     again",
-                    report.display(),
-                    out.display()
-                );
+            let is_report = std::fs::symlink_metadata(&report).is_ok_and(|m| m.is_dir())
+                && report.join("index.html").is_file()
+                && report.join("figures.json").is_file();
+            if is_report {
+                let aside = out.join(format!(".report-old-{}", std::process::id()));
+                match std::fs::rename(&report, &aside) {
+                    Ok(()) => {
+                        let _ = std::fs::remove_dir_all(&aside);
+                        eprintln!(
+                            "note: removed {}, the report of the run written over; run \
+                             `report {}` again",
+                            report.display(),
+                            out.display()
+                        );
+                    }
+                    Err(e) => eprintln!(
+                        "warning: {} is the report of the run written over, and could not \
+                         be moved away ({e}): remove it, then run `report {}` again",
+                        report.display(),
+                        out.display()
+                    ),
+                }
             }
             Ok(())
         }
