@@ -554,6 +554,12 @@ fn validate_reads_the_files_the_run_reads() {
                 "metric_window_ms = [-20.0, 5000.0]",
                 "reaches outside the trace",
             ),
+            // a window without two samples (its RMSEs, of nothing, read -0)
+            (
+                "metric_window_ms = [-20.0, 200.0]",
+                "metric_window_ms = [10.1, 10.4]",
+                "shorter than two time steps of dt_s",
+            ),
             // the trace's firing rates are those of the experiment's b, k, r (a trace
             // made with k = 4.2 ran under k = 40 unnoticed)
             ("fr_k = 4.2", "fr_k = 40.0", "column `fr_spikes_s`"),

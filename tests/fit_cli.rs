@@ -296,7 +296,15 @@ fn twin_experiment_recovers_theta_within_its_interval() {
             && text.contains("stretch.csv (MODELLED)")
             && text.contains("force_length.csv (MODELLED)")
             && text.contains("not facts about eyes")
-            && text.contains("a copy of\n# this file elsewhere must name it again"),
+            && text.contains("a copy of\n# this file elsewhere must name it again")
+            && text.contains(
+                &root()
+                    .join("datasets/curves/force_length.csv")
+                    .canonicalize()
+                    .unwrap()
+                    .display()
+                    .to_string()
+            ),
         "{text}"
     );
     let mut got = ModelSpec::load(&out.join("model.toml")).unwrap();
@@ -458,6 +466,15 @@ fn thread_count_and_resume_do_not_change_the_result() {
         );
     }
     assert!(!elsewhere.exists());
+    // the run's own config, edited since, is said to have changed
+    let config_text = std::fs::read_to_string(&config).unwrap();
+    std::fs::write(&config, format!("{config_text}# edited\n")).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(
+        !ok && log.contains("the config changed since the run started"),
+        "{log}"
+    );
+    std::fs::write(&config, config_text).unwrap();
     // it goes on as it started: another solver, budget, start count or seed is refused
     // by its option (--max-evals 40 on a run of 24 said the budget was reached and
     // recorded 40; another solver re-fitted from scratch into the run's directory)

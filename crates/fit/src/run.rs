@@ -1014,7 +1014,11 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
         env!("CARGO_PKG_VERSION"),
         probe.base.path.display(),
         fitted_against(probe),
-        probe.base.curves_path().display()
+        {
+            // (absolute: relative to where the fit was started, it named the wrong file)
+            let c = probe.base.curves_path();
+            c.canonicalize().unwrap_or(c).display().to_string()
+        }
     );
     for (p, v) in probe.params.iter().zip(probe.theta(x)) {
         text.push_str(&format!(

@@ -638,6 +638,18 @@ impl ExperimentDef {
                         format!("[{a:?}, {b:?}]: expected finite start < end"),
                     ));
                 }
+                // (a window without two samples gives no metric: [10.1, 10.4] ms at 0.5 ms
+                // steps held none, and the RMSEs of nothing, -0, read as a perfect run)
+                if (b - a) * 1e-3 < 2.0 * self.dt_s {
+                    return Err(err(
+                        "experiment.metric_window_ms",
+                        format!(
+                            "[{a:?}, {b:?}] ms is shorter than two time steps of dt_s = {:?} s: \
+                             too few samples for its metrics",
+                            self.dt_s
+                        ),
+                    ));
+                }
                 if a < s.t_start_ms || b > s.t_end_ms {
                     return Err(err(
                         "experiment.metric_window_ms",

@@ -735,7 +735,11 @@ impl ModelSpec {
         // that an override named it: an overridden path is taken from the model file's
         // folder, not from the folder of the file with the overrides
         let curves = spec.curves_path();
-        if let Some(problem) = crate::table::not_a_file(&curves) {
+        let overridden = overrides
+            .get("force_model")
+            .and_then(|f| f.as_table())
+            .is_some_and(|f| f.contains_key("curves_file"));
+        if overridden && let Some(problem) = crate::table::not_a_file(&curves) {
             return Err(SimError::Invalid {
                 path: path.to_path_buf(),
                 field: "force_model.curves_file".into(),
