@@ -68,19 +68,7 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
     for f in ["index.html", "figures.json"] {
         std::fs::write(report.join(f), "mine").unwrap();
     }
-    let (ok, err) = sim(&[
-        "simulate",
-        "--model",
-        "datasets/orbit/human_right.toml",
-        "--activations",
-        acts.to_str().unwrap(),
-        "--duration",
-        "0.3",
-        "--every",
-        "10",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let (ok, _, err) = simulate_schedule(&acts, "0.3", "10", &dir);
     assert!(ok, "{err}");
     assert!(report.join("figures.json").is_file(), "{err}");
     std::fs::remove_dir_all(&report).unwrap();
@@ -164,17 +152,8 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
 
 /// 10 ms of `sim simulate` with an activation file.
 fn simulate_short(acts: &Path, out: &Path) -> (bool, String) {
-    sim(&[
-        "simulate",
-        "--model",
-        "datasets/orbit/human_right.toml",
-        "--activations",
-        acts.to_str().unwrap(),
-        "--duration",
-        "0.01",
-        "--out",
-        out.to_str().unwrap(),
-    ])
+    let (ok, _, err) = simulate_schedule(acts, "0.01", "1", out);
+    (ok, err)
 }
 
 #[test]
@@ -220,6 +199,29 @@ fn simulate_primary(out: &Path, args: &[&str]) -> (bool, String) {
     ];
     a.extend(args);
     sim(&a)
+}
+
+/// `sim simulate` of the shipped model under the schedule `acts` for `duration` s,
+/// recording every `every` steps, into `out`: (success, stdout, stderr).
+fn simulate_schedule(
+    acts: &Path,
+    duration: &str,
+    every: &str,
+    out: &Path,
+) -> (bool, String, String) {
+    run_sim(&[
+        "simulate",
+        "--model",
+        "datasets/orbit/human_right.toml",
+        "--activations",
+        acts.to_str().unwrap(),
+        "--duration",
+        duration,
+        "--every",
+        every,
+        "--out",
+        out.to_str().unwrap(),
+    ])
 }
 
 /// A duration that is not a whole number of steps, a step above 1 ms, more than 10⁸
@@ -428,19 +430,7 @@ fn forces_beyond_plausible_are_said() {
         let acts = dir.join(format!("{name}.csv"));
         std::fs::write(&acts, csv).unwrap();
         let out = dir.join(name);
-        let (ok, said, err) = run_sim(&[
-            "simulate",
-            "--model",
-            "datasets/orbit/human_right.toml",
-            "--activations",
-            acts.to_str().unwrap(),
-            "--duration",
-            "0.3",
-            "--every",
-            "50",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let (ok, said, err) = simulate_schedule(&acts, "0.3", "50", &out);
         assert!(ok, "{said}{err}");
         let summary: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
