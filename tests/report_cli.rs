@@ -501,6 +501,67 @@ fn sop_figure_marks_a_gaze_not_at_rest() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// A run on a model a fit wrote says so (it said only that its curves were MODELLED):
+/// `model_fitted` in its metrics lists the fitted field with its FITTED source, the page
+/// has a FITTED banner, every figure's footer names the fitted model, and `sim validate`
+/// of the model says it is fitted. A run on the shipped model lists none.
+#[test]
+fn a_run_on_a_fitted_model_says_so() {
+    let dir = scratch("fitted-run");
+    let fitted_model = tiny_fit(&dir).join("model.toml");
+    let run_on = |model: Option<&Path>, out: &Path| {
+        let mut def =
+            ExperimentDef::load(&root().join("datasets/experiments/innervation_maps.toml"))
+                .unwrap();
+        let ExperimentKind::InnervationMaps(m) = &mut def.experiment else {
+            panic!("the maps experiment")
+        };
+        (m.grid.h_deg, m.grid.v_deg) = (vec![0.0], vec![0.0]);
+        if let Some(model) = model {
+            def.model = model.canonicalize().unwrap().display().to_string();
+        }
+        let model = runner::compile_model(&def).unwrap();
+        let output = runner::run(&model, &def).unwrap();
+        runner::write(out, &def, &output, 0.0).unwrap();
+        serde_json::from_str::<serde_json::Value>(
+            &std::fs::read_to_string(out.join("metrics.json")).unwrap(),
+        )
+        .unwrap()
+    };
+    let shipped = run_on(None, &dir.join("shipped"));
+    assert_eq!(shipped["model_fitted"], serde_json::json!([]));
+    let out = dir.join("fitted");
+    let m = run_on(Some(&fitted_model), &out);
+    let fitted = m["model_fitted"].as_array().unwrap();
+    assert!(
+        fitted.len() == 1
+            && fitted[0]["field"] == "ir_io_coupling.stiffness_gf_per_mm"
+            && fitted[0]["source"]
+                .as_str()
+                .unwrap()
+                .starts_with("FITTED; coupling_stiffness by"),
+        "{m}"
+    );
+    let (ok, log) = report(&out);
+    assert!(ok, "{log}");
+    let html = check_report(&out);
+    assert!(
+        html.contains(
+            "FITTED model: 1 of its values were set by a fit (ir_io_coupling.stiffness_gf_per_mm)"
+        ),
+        "{html}"
+    );
+    let svg = std::fs::read_to_string(out.join("report/fitted_maps.svg")).unwrap();
+    assert!(svg.contains("model FITTED"), "{svg}");
+    let said =
+        sim::validate::model_summary(&sim::spec::ModelSpec::load(&fitted_model).unwrap()).unwrap();
+    assert!(
+        said.contains("FITTED model: 1 field(s) set by a fit (ir_io_coupling.stiffness_gf_per_mm)"),
+        "{said}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 fn tiny_fit(dir: &Path) -> PathBuf {
     let out = dir.join("fit");
     let opts = fit::run::RunOptions {

@@ -536,7 +536,7 @@ impl Param {
 
 /// The `[sources]` key of a value a fit set ([`mark_fitted`]), and what it means.
 pub const FITTED_SOURCE: (&str, &str) = (
-    "FITTED",
+    sim::spec::FITTED_KEY,
     "a value set by `fit` (this file's header names the fit, its data and their status); \
      after ';' the parameter, the fit, its start value and the base model's source",
 );

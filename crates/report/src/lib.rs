@@ -216,6 +216,21 @@ fn stamp(data: &str, curves: &str) -> String {
     line
 }
 
+/// The figures' footer part of a model a fit wrote: "model FITTED (against MODELLED
+/// data)", or `None` for a model no fit wrote.
+fn fitted_stamp(fitted: &Value) -> Option<String> {
+    let fields = fitted.as_array().filter(|a| !a.is_empty())?;
+    let modelled = fields
+        .iter()
+        .filter_map(|f| f["source"].as_str())
+        .any(is_modelled);
+    Some(if modelled {
+        "model FITTED against MODELLED data".to_string()
+    } else {
+        "model FITTED".to_string()
+    })
+}
+
 /// How many failed gazes a maps section lists by name.
 const MAX_LISTED_FAILURES: usize = 20;
 
@@ -370,6 +385,31 @@ impl Page {
         }
     }
 
+    /// The banner of a model a fit wrote (`model_fitted` in the run's metrics): its
+    /// fitted fields, and whether the fit's data were MODELLED (a run on a model fitted
+    /// to the stand-in said only that its curves were).
+    fn fitted_banner(&mut self, fitted: &Value) {
+        let Some(fields) = fitted.as_array().filter(|a| !a.is_empty()) else {
+            return;
+        };
+        let names: Vec<&str> = fields.iter().filter_map(|f| f["field"].as_str()).collect();
+        let modelled = fields
+            .iter()
+            .filter_map(|f| f["source"].as_str())
+            .any(is_modelled);
+        let _ = writeln!(
+            self.html,
+            "<div class=\"banner\">FITTED model: {} of its values were set by a fit ({}){}.</div>",
+            fields.len(),
+            esc(&names.join(", ")),
+            if modelled {
+                "; the fit's data were MODELLED, so these values show the machinery working, not facts about eyes"
+            } else {
+                "; each value's source in the model file names the fit and its data"
+            }
+        );
+    }
+
     /// The banner of a model input that is MODELLED: the force–length curves.
     fn curves_banner(&mut self, curves_status: &str) {
         if is_modelled(curves_status) {
@@ -453,8 +493,17 @@ impl Page {
             .unwrap_or("not recorded")
             .to_string();
         self.stamp = stamp(&status, &curves_status);
+        // (and every figure's footer names a model fitted to MODELLED data)
+        if let Some(fitted) = fitted_stamp(&metrics["model_fitted"]) {
+            self.stamp = if self.stamp.is_empty() {
+                format!("Inputs: {fitted}")
+            } else {
+                format!("{}; {fitted}", self.stamp)
+            };
+        }
         self.banner(&status);
         self.curves_banner(&curves_status);
+        self.fitted_banner(&metrics["model_fitted"]);
         self.provenance(
             &[
                 (

@@ -252,6 +252,10 @@ pub const MUSCLE_DENSITY_LIMITS_KG_M3: (f64, f64) = (100.0, 10_000.0);
 /// 10² to 10³ MPa, cortical bone about 2·10⁴; below 1 MPa is a modulus written in GPa.
 pub const TENDON_MODULUS_LIMITS_MPA: (f64, f64) = (1.0, 30_000.0);
 
+/// The `[sources]` key of a value a fit set, which starts its `source` (`fit` writes it,
+/// [`ModelSpec::fitted_fields`] reads it).
+pub const FITTED_KEY: &str = "FITTED";
+
 /// Largest angle between a rectus pulley's axis and the line of the muscle's posterior
 /// path, from its origin to its pulley \[deg\] (ASSUMED plausibility bound; an axis
 /// either way along the line is the same joint): the pulley, a sleeve in the connective
@@ -814,6 +818,43 @@ impl ModelSpec {
             .parent()
             .map(Path::to_path_buf)
             .unwrap_or_default()
+    }
+
+    /// The fields a fit set, by their `source` (`FITTED; <parameter> by <fit> against
+    /// <status> data ...`, written by `fit::params::mark_fitted`): (dotted field path,
+    /// source), in the file's order of tables. Empty for a model no fit wrote; a model
+    /// whose `[sources]` has [`FITTED_KEY`] but no such field (only the per-muscle
+    /// factors, which carry no source, were fitted) gives one entry, `factors`.
+    pub fn fitted_fields(&self) -> Vec<(String, String)> {
+        fn walk(v: &toml::Value, path: &str, out: &mut Vec<(String, String)>) {
+            let toml::Value::Table(t) = v else {
+                return;
+            };
+            if let Some(toml::Value::String(src)) = t.get("source")
+                && src.starts_with(&format!("{FITTED_KEY};"))
+            {
+                out.push((path.to_string(), src.clone()));
+            }
+            for (k, child) in t {
+                let p = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
+                walk(child, &p, out);
+            }
+        }
+        let mut out = Vec::new();
+        if let Ok(v) = toml::Value::try_from(self) {
+            walk(&v, "", &mut out);
+        }
+        if out.is_empty() && self.sources.contains_key(FITTED_KEY) {
+            out.push((
+                "factors".into(),
+                format!("{FITTED_KEY}: per-muscle factors (see the file's header)"),
+            ));
+        }
+        out
     }
 
     /// Absolute (or working-directory-relative) path of the force–length curves file.

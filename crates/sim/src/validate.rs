@@ -35,6 +35,26 @@ pub fn model_summary(spec: &ModelSpec) -> Result<String> {
         spec.force_model.passive_curve,
         status.join("/")
     );
+    // a fitted model says so, with the fields and what they were fitted against (the
+    // summary was the base model's)
+    let fitted = spec.fitted_fields();
+    if !fitted.is_empty() {
+        let _ = writeln!(
+            s,
+            "FITTED model: {} field(s) set by a fit ({}); {}",
+            fitted.len(),
+            fitted
+                .iter()
+                .map(|(f, _)| f.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            if fitted.iter().any(|(_, src)| src.contains("MODELLED")) {
+                "fitted against MODELLED data: its values show the machinery, not eyes"
+            } else {
+                "see each field's source for the fit and its data"
+            }
+        );
+    }
     if let Some(angle) = spec.so_reflection_angle_deg() {
         let q = &spec.so_trochlea.reflection_angle_deg;
         let flag = match (q.min, q.max) {

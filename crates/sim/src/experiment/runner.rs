@@ -7,7 +7,9 @@
 //! two curves take, MODELLED as shipped), `dt_s`, `wall_time_s`, `code_version`, `date`
 //! and `file_hashes` (experiment, model, curves, data), `tables` and `table_rows` (each
 //! table's data rows, by which a reader tells a cut table) (`sim run` adds the
-//! `threads` it ran the grid gazes on), then the kind's own keys (issue #5):
+//! `threads` it ran the grid gazes on), `model_fitted` (the model's fields a fit set,
+//! [`ModelSpec::fitted_fields`], each `{field, source}`: empty for a model no fit wrote),
+//! then the kind's own keys (issue #5):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
 //!   `max_tracking_error_deg`, `segment_path` (which path the segments split, from the
 //!   experiment) (tables: `stretch.csv`);
@@ -350,6 +352,22 @@ pub fn write_annotated(
     m.insert(
         "model".into(),
         json!(def.model_path().display().to_string()),
+    );
+    // a model a fit wrote says so downstream: its fitted fields with their sources
+    // (which name the fit and the status of its data; a run on a model fitted to the
+    // MODELLED stand-in said only that its curves were MODELLED)
+    let fitted =
+        ModelSpec::load_with_overrides(&def.model_path(), def.model_overrides.as_ref(), &def.path)
+            .map(|spec| spec.fitted_fields())
+            .unwrap_or_default();
+    m.insert(
+        "model_fitted".into(),
+        Value::Array(
+            fitted
+                .iter()
+                .map(|(field, source)| json!({"field": field, "source": source}))
+                .collect(),
+        ),
     );
     if let Some(o) = &def.model_overrides {
         m.insert(
