@@ -966,9 +966,10 @@ fn particle_swarm_is_seeded_and_thread_independent() {
     assert!(ok, "{log}");
     assert_eq!(one["cost_start"], result(&lm_out)["cost_start"]);
     assert!(cost <= one["cost_start"].as_f64().unwrap());
-    // the budget of 20 has room for the first swarm and 4 more (then one re-evaluation
-    // at the best point), and the stop says it was the budget (it named max_iters)
-    assert_eq!(one["evaluations"].as_u64().unwrap(), 21);
+    // the budget of 20 has room for the first swarm and 4 more (the re-evaluation at the
+    // best point is not counted: counted, the result said 21 beside "budget 20 reached
+    // after 20"), and the stop says it was the budget (it named max_iters)
+    assert_eq!(one["evaluations"].as_u64().unwrap(), 20);
     assert!(
         one["termination"]
             .as_str()
@@ -977,7 +978,7 @@ fn particle_swarm_is_seeded_and_thread_independent() {
         "{}",
         one["termination"]
     );
-    // max_iters below what the budget allows is kept (it was ignored): 4 + 2·4 + 1
+    // max_iters below what the budget allows is kept (it was ignored): 4 + 2·4
     let text = std::fs::read_to_string(&config).unwrap();
     let capped = dir.join("capped.toml");
     std::fs::write(&capped, text.replace("max_iters = 8", "max_iters = 2")).unwrap();
@@ -990,7 +991,7 @@ fn particle_swarm_is_seeded_and_thread_independent() {
     );
     assert!(ok, "{log}");
     let r = result(&out);
-    assert_eq!(r["evaluations"].as_u64().unwrap(), 13, "{r}");
+    assert_eq!(r["evaluations"].as_u64().unwrap(), 12, "{r}");
     assert!(
         r["termination"].as_str().unwrap().contains("max_iters"),
         "{r}"

@@ -562,6 +562,46 @@ fn a_run_on_a_fitted_model_says_so() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
+/// A fit whose start ran no iteration (Nelder–Mead, whose simplex spends a budget of 3)
+/// is reported without a failure: its trace has no rows, which the page says (it was
+/// shown in the red box as "a header and no rows"), and its evaluations are the solver's
+/// (it said 4 beside "budget 3 reached after 3").
+#[test]
+fn a_fit_of_no_iteration_is_reported_as_such() {
+    let dir = scratch("no-iteration");
+    let out = dir.join("fit");
+    let opts = fit::run::RunOptions {
+        config: root().join("datasets/fit/coupling.toml"),
+        out: out.clone(),
+        threads: 1,
+        starts: 1,
+        seed: 1,
+        max_evals: Some(3),
+        solver: Some(fit::config::SolverKind::NelderMead),
+        quiet: true,
+        resume: false,
+        command_line: "report test: fit --target coupling --max-evals 3 --solver nelder-mead"
+            .into(),
+        max_wall_s: None,
+    };
+    fit::run::run(&opts).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).unwrap()).unwrap();
+    assert_eq!(
+        (r["iterations"].as_u64(), r["evaluations"].as_u64()),
+        (Some(0), Some(3)),
+        "{r}"
+    );
+    let (ok, log) = report(&out);
+    assert!(ok, "{log}");
+    let html = check_report(&out);
+    assert!(
+        html.contains("No start ran an iteration") && !html.contains("Not drawn"),
+        "{html}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
 fn tiny_fit(dir: &Path) -> PathBuf {
     let out = dir.join("fit");
     let opts = fit::run::RunOptions {

@@ -736,7 +736,8 @@ where
 }
 
 /// The start's result for a derivative-free solver: the residuals re-evaluated at its
-/// best point (clamped into the box), no Jacobian, and the solver's trace.
+/// best point (clamped into the box; not counted in its evaluations), no Jacobian, and
+/// the solver's trace.
 #[allow(clippy::too_many_arguments)]
 fn derivative_free_result(
     objective: &Objective,
@@ -749,8 +750,11 @@ fn derivative_free_result(
     trace: Vec<TraceRow>,
 ) -> Result<StartResult> {
     let x = clamp(objective, best);
-    let r = objective.residuals(&x)?;
+    // (the solver's runs: the re-evaluation at its best point is not counted, as an LM's
+    // Jacobian at the optimum is not; counted, a budget of 3 reported "4 evaluations"
+    // beside "budget 3 reached after 3")
     let (evaluations, failures) = objective.counts();
+    let r = objective.residuals(&x)?;
     Ok(StartResult {
         start,
         theta_start,

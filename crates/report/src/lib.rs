@@ -926,10 +926,24 @@ impl Page {
                 self.html.push_str("</ul>\n");
             }
         }
+        // a fit whose starts ran no iteration (a budget spent by the solver's set-up, a
+        // Nelder–Mead simplex) has a trace of no rows: said, not drawn as a failure
+        let iterations: u64 = result["starts"]
+            .as_array()
+            .map(|a| a.iter().filter_map(|s| s["iterations"].as_u64()).sum())
+            .unwrap_or(1);
+        if iterations == 0 {
+            let _ = writeln!(
+                self.html,
+                "<p>No start ran an iteration (the evaluation budget was spent by the solver's \
+                 set-up): there is no convergence to draw.</p>"
+            );
+        }
         match read_checked(
             &dir.join("trace.csv"),
             &expectation::of_fit_trace(dir, &result),
         ) {
+            _ if iterations == 0 => {}
             Ok(trace) => {
                 let fig = figures::fit_cost(&self.out, "fit_cost", &self.stamp, &trace);
                 self.figure(fig, "fit convergence");
