@@ -569,22 +569,7 @@ fn a_run_on_a_fitted_model_says_so() {
 #[test]
 fn a_fit_of_no_iteration_is_reported_as_such() {
     let dir = scratch("no-iteration");
-    let out = dir.join("fit");
-    let opts = fit::run::RunOptions {
-        config: root().join("datasets/fit/coupling.toml"),
-        out: out.clone(),
-        threads: 1,
-        starts: 1,
-        seed: 1,
-        max_evals: Some(3),
-        solver: Some(fit::config::SolverKind::NelderMead),
-        quiet: true,
-        resume: false,
-        command_line: "report test: fit --target coupling --max-evals 3 --solver nelder-mead"
-            .into(),
-        max_wall_s: None,
-    };
-    fit::run::run(&opts).unwrap();
+    let out = tiny_fit_with(&dir, Some(fit::config::SolverKind::NelderMead));
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("result.json")).unwrap()).unwrap();
     assert_eq!(
@@ -603,6 +588,11 @@ fn a_fit_of_no_iteration_is_reported_as_such() {
 }
 
 fn tiny_fit(dir: &Path) -> PathBuf {
+    tiny_fit_with(dir, None)
+}
+
+/// A coupling fit of 3 evaluations into `dir/fit`, with `solver` instead of the config's.
+fn tiny_fit_with(dir: &Path, solver: Option<fit::config::SolverKind>) -> PathBuf {
     let out = dir.join("fit");
     let opts = fit::run::RunOptions {
         config: root().join("datasets/fit/coupling.toml"),
@@ -611,10 +601,10 @@ fn tiny_fit(dir: &Path) -> PathBuf {
         starts: 1,
         seed: 1,
         max_evals: Some(3),
-        solver: None,
+        solver,
         quiet: true,
         resume: false,
-        command_line: "report test: fit --target coupling --max-evals 3".into(),
+        command_line: format!("report test: fit --target coupling --max-evals 3 ({solver:?})"),
         max_wall_s: None,
     };
     fit::run::run(&opts).unwrap();
