@@ -219,16 +219,24 @@ fn stamp(data: &str, curves: &str) -> String {
 /// The figures' footer part of a model a fit wrote: "model FITTED (against MODELLED
 /// data)", or `None` for a model no fit wrote.
 fn fitted_stamp(fitted: &Value) -> Option<String> {
-    let fields = fitted.as_array().filter(|a| !a.is_empty())?;
-    let modelled = fields
-        .iter()
-        .filter_map(|f| f["source"].as_str())
-        .any(is_modelled);
+    let (_, modelled) = fitted_model(fitted)?;
     Some(if modelled {
         "model FITTED against MODELLED data".to_string()
     } else {
         "model FITTED".to_string()
     })
+}
+
+/// A run record's `model_fitted`: the fitted fields' names, and whether any was fitted
+/// against MODELLED data; `None` for a model no fit wrote.
+fn fitted_model(fitted: &Value) -> Option<(Vec<&str>, bool)> {
+    let fields = fitted.as_array().filter(|a| !a.is_empty())?;
+    let names = fields.iter().filter_map(|f| f["field"].as_str()).collect();
+    let modelled = fields
+        .iter()
+        .filter_map(|f| f["source"].as_str())
+        .any(is_modelled);
+    Some((names, modelled))
 }
 
 /// How many failed gazes a maps section lists by name.
@@ -389,18 +397,13 @@ impl Page {
     /// fitted fields, and whether the fit's data were MODELLED (a run on a model fitted
     /// to the stand-in said only that its curves were).
     fn fitted_banner(&mut self, fitted: &Value) {
-        let Some(fields) = fitted.as_array().filter(|a| !a.is_empty()) else {
+        let Some((names, modelled)) = fitted_model(fitted) else {
             return;
         };
-        let names: Vec<&str> = fields.iter().filter_map(|f| f["field"].as_str()).collect();
-        let modelled = fields
-            .iter()
-            .filter_map(|f| f["source"].as_str())
-            .any(is_modelled);
         let _ = writeln!(
             self.html,
             "<div class=\"banner\">FITTED model: {} of its values were set by a fit ({}){}.</div>",
-            fields.len(),
+            names.len(),
             esc(&names.join(", ")),
             if modelled {
                 "; the fit's data were MODELLED, so these values show the machinery working, not facts about eyes"

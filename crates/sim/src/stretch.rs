@@ -679,28 +679,29 @@ fn read_wpd(path: &Path, x_scale_s: f64) -> Result<Curve> {
             // (a line without a comma is split at its `;` or tab, so that a first line
             // of numbers in another separator is data, and an error; a header is told by
             // its comma-separated cells, one of which may hold a number: "Dataset 1")
-            let numeric = match [';', '\t'].into_iter().find(|&c| line.contains(c)) {
-                Some(sep) if !line.contains(',') => {
-                    line.split(sep).all(|c| c.trim().parse::<f64>().is_ok())
-                }
-                _ => cells.iter().any(|c| c.parse::<f64>().is_ok()),
+            let other_sep = [';', '\t']
+                .into_iter()
+                .find(|&c| line.contains(c))
+                .filter(|_| !line.contains(','));
+            let numeric = match other_sep {
+                Some(sep) => line.split(sep).all(|c| c.trim().parse::<f64>().is_ok()),
+                None => cells.iter().any(|c| c.parse::<f64>().is_ok()),
             };
             if was_first && !numeric {
                 header_skipped = true;
                 continue;
             }
             // (another separator: the first line had been taken for a header)
-            let hint = match [';', '\t'].into_iter().find(|&c| line.contains(c)) {
-                Some(c) if !line.contains(',') => format!(
+            let hint = other_sep.map_or_else(String::new, |c| {
+                format!(
                     " (separated by {c:?}? the export must be comma-separated{})",
                     if header_skipped && points.is_empty() {
                         ", and its first line was taken for a header"
                     } else {
                         ""
                     }
-                ),
-                _ => String::new(),
-            };
+                )
+            });
             return Err(err(
                 i + 1,
                 format!(
