@@ -100,6 +100,17 @@ fn maps_runner_writes_its_table_and_metrics() {
             .is_some_and(|h| h.starts_with("fnv1a64:")),
         "{m}"
     );
+    // and the table says so too, read on its own: a comment line after its banner
+    // names the curves and their status (maps.csv said nothing of them)
+    let text = std::fs::read_to_string(out.join("maps.csv")).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines[0].starts_with("# innervation maps"), "{text}");
+    assert_eq!(
+        lines[1],
+        format!("# inputs: force-length curves {curves} (MODELLED)"),
+        "{text}"
+    );
+    assert!(lines[2].starts_with("h_deg,"), "{text}");
     // each table's data rows, by which a reader tells a complete table from a cut one
     assert_eq!(m["table_rows"]["maps.csv"], 2, "{m}");
     // the pulleys' extremes at the end states, within the model's travel limits (the

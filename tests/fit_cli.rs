@@ -296,7 +296,8 @@ fn twin_experiment_recovers_theta_within_its_interval() {
             && text.contains("stretch.csv (MODELLED)")
             && text.contains("force_length.csv (MODELLED)")
             && text.contains("not facts about eyes")
-            && text.contains("a copy of\n# this file elsewhere must name it again")
+            && text.contains("curves_file names force_length.csv beside this file")
+            && text.contains("a copy of this file alone elsewhere must name the curves")
             && text.contains(
                 &root()
                     .join("datasets/curves/force_length.csv")
@@ -333,11 +334,22 @@ fn twin_experiment_recovers_theta_within_its_interval() {
     );
     assert!(got.sources.contains_key("FITTED"));
     mark_fitted(&params, &mut want, how);
+    // its curves are the run folder's copy of the ones the fit read, byte for byte
+    assert_eq!(
+        got.curves_path().canonicalize().unwrap(),
+        out.join("force_length.csv").canonicalize().unwrap()
+    );
     assert_eq!(
         std::fs::read(got.curves_path()).unwrap(),
         std::fs::read(base.curves_path()).unwrap()
     );
-    Model::compile(&got).unwrap();
+    let fitted = Model::compile(&got).unwrap();
+    // so the run folder holds the whole fitted model: moved elsewhere, it still loads
+    // and compiles to the same model (its primary activations depend on the curves)
+    let moved = dir.join("moved");
+    std::fs::rename(&out, &moved).unwrap();
+    let again = Model::compile(&ModelSpec::load(&moved.join("model.toml")).unwrap()).unwrap();
+    assert_eq!(again.primary_activation, fitted.primary_activation);
     (got.path, want.path) = (PathBuf::new(), PathBuf::new());
     got.force_model.curves_file = want.force_model.curves_file.clone();
     assert_eq!(got, want);

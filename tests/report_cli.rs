@@ -542,6 +542,21 @@ fn a_run_on_a_fitted_model_says_so() {
                 .starts_with("FITTED; coupling_stiffness by"),
         "{m}"
     );
+    // and so does its table, read on its own
+    let inputs_line = |dir: &Path| {
+        std::fs::read_to_string(dir.join("maps.csv"))
+            .unwrap()
+            .lines()
+            .find(|l| l.starts_with("# inputs: "))
+            .unwrap()
+            .to_string()
+    };
+    assert!(
+        inputs_line(&out).contains("(MODELLED); model FITTED (1 field(s) set by a fit"),
+        "{}",
+        inputs_line(&out)
+    );
+    assert!(!inputs_line(&dir.join("shipped")).contains("FITTED"));
     let (ok, log) = report(&out);
     assert!(ok, "{log}");
     let html = check_report(&out);

@@ -95,6 +95,8 @@ pub struct Objective {
     /// The base model's force–length curves, read once (no parameter changes which
     /// curves a spec names).
     curves: ForceLengthCurves,
+    /// The curves file's text as it was read for `curves` (the run folder's copy).
+    curves_text: std::sync::Arc<str>,
     config: FitConfig,
     /// Each part with its data, read once in [`Objective::new`], and its weight.
     parts: Vec<(Part, ExperimentData, f64)>,
@@ -115,6 +117,7 @@ impl Objective {
             params: self.params.clone(),
             base: self.base.clone(),
             curves: self.curves.clone(),
+            curves_text: self.curves_text.clone(),
             config: self.config.clone(),
             parts: self.parts.clone(),
             evals: AtomicUsize::new(0),
@@ -199,7 +202,7 @@ impl Objective {
         // when it loaded): the model compiles, and each part's data read through the
         // runner's loader (a NaN in the data is refused here, not at the first
         // evaluation); every evaluation runs against these curves and data
-        let curves = Model::load_curves(&base)?;
+        let (curves, curves_text) = Model::load_curves_with_text(&base)?;
         Model::compile_with_curves(&base, &curves)?;
         let mut parts = Vec::new();
         for (part, weight) in listed {
@@ -233,6 +236,7 @@ impl Objective {
             params,
             base,
             curves,
+            curves_text: curves_text.into(),
             config: config.clone(),
             parts,
             evals: AtomicUsize::new(0),
@@ -255,6 +259,11 @@ impl Objective {
     /// status of their rows (MODELLED as shipped).
     pub fn curves_source(&self) -> Option<&sim::curves::CurvesSource> {
         self.curves.source.as_ref()
+    }
+
+    /// The text of the curves file as it was read for every evaluation's curves.
+    pub fn curves_text(&self) -> &str {
+        &self.curves_text
     }
 
     /// Start point in internal coordinates.

@@ -32,9 +32,13 @@
 //! - `model.toml`: the fitted model, a model file `sim` reads like any other (point an
 //!   experiment's `model` at it): the base model with θ and the config's model overrides
 //!   applied, its header naming each fitted field with its value and its start value,
-//!   written by [`sim::spec::ModelSpec::to_file_text`] (relative paths re-based on the run
-//!   directory, read back and compared with the model the fit simulated; so a copy of it
-//!   in another folder must name the curves file again, as its header says);
+//!   written by [`sim::spec::ModelSpec::to_file_text`] (read back and compared with the
+//!   model the fit simulated). Its `force_model.curves_file` names
+//!   `force_length.csv` ([`CURVES_COPY`]) beside it: the text of the curves file the fit
+//!   read when it started, which every evaluation used, copied (a byte-order mark
+//!   dropped), so that the run folder holds the whole fitted model and can be moved or
+//!   archived as it is; a copy of `model.toml` alone in another folder must name the
+//!   curves file again, as its header says;
 //! - `manifest.json` also records the config's `model_overrides`.
 //!
 //! Every file is written atomically (a temporary file beside it, then renamed), so none
@@ -963,6 +967,10 @@ pub struct FitOutcome {
     pub result: Value,
 }
 
+/// The file name of the run folder's copy of the force–length curves the fit read,
+/// which the fitted `model.toml` names.
+pub const CURVES_COPY: &str = "force_length.csv";
+
 /// The distinct statuses of a fit's data files, joined by `/` (`no` without data).
 fn fitted_data_status(probe: &Objective) -> String {
     let files = data_files(probe);
@@ -1013,8 +1021,10 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
          every other number is the base model's. A fitted field's `source` is FITTED (the\n\
          base model's source after `base:`).\n\
          Fitted against: {}\n\
-         force_model.curves_file names the curves file {} from this file's folder: a copy of\n\
-         this file elsewhere must name it again from there.",
+         force_model.curves_file names {CURVES_COPY} beside this file: the text of the\n\
+         curves file the fit read, {}, copied, so that this folder holds\n\
+         the whole fitted model; a copy of this file alone elsewhere must name the curves\n\
+         again from there.",
         env!("CARGO_PKG_VERSION"),
         probe.base.path.display(),
         fitted_against(probe),
@@ -1519,6 +1529,15 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
             fitted_data_status(&probe)
         ),
     );
+    // the curves the fit read, beside the model that names them (the run folder holds
+    // the whole fitted model, whatever becomes of the original file)
+    let curves_copy = opts.out.join(CURVES_COPY);
+    write_atomic(&curves_copy, probe.curves_text().as_bytes())?;
+    spec.force_model.curves_file = curves_copy
+        .canonicalize()
+        .map_err(sim::SimError::io(&curves_copy))?
+        .to_string_lossy()
+        .into_owned();
     let model_path = opts.out.join("model.toml");
     let header = fitted_model_header(&probe, &best.x, config.target.as_str());
     write_atomic(

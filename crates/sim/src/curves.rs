@@ -578,8 +578,24 @@ impl ForceLengthCurves {
     /// named curve cannot be built (fewer than 4 points, all zero, or an active curve
     /// that is not normalised: [`ACTIVE_PEAK_TOLERANCE`]).
     pub fn load_named(path: &Path, active: &str, passive: &str) -> Result<Self> {
-        let t = Table::read(
+        Ok(Self::load_named_with_text(path, active, passive)?.0)
+    }
+
+    /// As [`ForceLengthCurves::load_named`], also returning the text that was read (a
+    /// fit copies it into its run folder, so that the fitted model names the curves it
+    /// was fitted with, byte for byte, even if the file changes afterwards).
+    ///
+    /// # Errors
+    /// As [`ForceLengthCurves::load_named`].
+    pub fn load_named_with_text(
+        path: &Path,
+        active: &str,
+        passive: &str,
+    ) -> Result<(Self, String)> {
+        let text = crate::table::read_text(path).map_err(SimError::io(path))?;
+        let t = Table::parse(
             path,
+            &text,
             &[
                 "curve",
                 "norm_length",
@@ -590,7 +606,7 @@ impl ForceLengthCurves {
             ],
             &[],
         )?;
-        Self::from_table(&t, active, passive)
+        Ok((Self::from_table(&t, active, passive)?, text))
     }
 
     /// As [`ForceLengthCurves::load_named`], from a table already read.

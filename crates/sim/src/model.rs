@@ -309,17 +309,30 @@ impl Model {
     /// [`SimError::Invalid`] naming `force_model.curves_file` for a file that cannot be
     /// read; as [`ForceLengthCurves::load_named`].
     pub fn load_curves(spec: &ModelSpec) -> Result<ForceLengthCurves> {
+        Ok(Self::load_curves_with_text(spec)?.0)
+    }
+
+    /// As [`Model::load_curves`], also returning the curves file's text as it was read
+    /// ([`ForceLengthCurves::load_named_with_text`]).
+    ///
+    /// # Errors
+    /// As [`Model::load_curves`].
+    pub fn load_curves_with_text(spec: &ModelSpec) -> Result<(ForceLengthCurves, String)> {
         let fm = &spec.force_model;
         // (a curves file that cannot be read is named with the model field naming it)
-        ForceLengthCurves::load_named(&spec.curves_path(), &fm.active_curve, &fm.passive_curve)
-            .map_err(|e| match e {
-                SimError::Io { path, error } => SimError::invalid(
-                    &spec.path,
-                    "force_model.curves_file",
-                    format!("{}: {error}", path.display()),
-                ),
-                other => other,
-            })
+        ForceLengthCurves::load_named_with_text(
+            &spec.curves_path(),
+            &fm.active_curve,
+            &fm.passive_curve,
+        )
+        .map_err(|e| match e {
+            SimError::Io { path, error } => SimError::invalid(
+                &spec.path,
+                "force_model.curves_file",
+                format!("{}: {error}", path.display()),
+            ),
+            other => other,
+        })
     }
 
     /// Where the force–length curves of the model came from (every muscle's law shares

@@ -26,8 +26,7 @@ struct Cli {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Run directory (default: runs/<target>-<UTC timestamp>, and runs/latest points to it;
-    /// not with --resume, which continues in the run's own directory: a --out given with it
-    /// was ignored).
+    /// refused with --resume, which continues in the run's own directory).
     #[arg(long, conflicts_with = "resume")]
     out: Option<PathBuf>,
     /// Worker threads, 1 to 256 (results do not depend on it).

@@ -506,10 +506,11 @@ fn run_experiment(path: &Path, out: &Path, threads: usize) -> Result<()> {
     // a grid with points that are not `ok` says so here too, not only in its files
     let not_ok = output.metrics.get("failed_points").and_then(|v| v.as_u64());
     println!(
-        "wrote {} ({} tables, data status {}{}) in {wall:.1} s",
+        "wrote {} ({} tables, data status {}, curves {}{}) in {wall:.1} s",
         out.display(),
         output.tables.len(),
         output.data_status,
+        output.curves.as_ref().map_or("none", |c| c.status.as_str()),
         match not_ok {
             Some(n) if n > 0 => format!("; {n} grid points not ok: see their status"),
             _ => String::new(),

@@ -432,10 +432,47 @@ pub fn write_annotated(
     let text = serde_json::to_string_pretty(&Value::Object(m)).map_err(|e| {
         SimError::model("metrics.json", format!("cannot serialise the metrics: {e}"))
     })?;
-    let tables: Vec<(&str, &[u8])> = output
+    // every table says what its numbers rest on, as metrics.json does: a table read on
+    // its own (sop.csv, maps.csv have no data file) said nothing of the MODELLED curves
+    let inputs = inputs_line(output, &fitted);
+    let tables: Vec<(&str, String)> = output
         .tables
         .iter()
-        .map(|(name, text)| (name.as_str(), text.as_bytes()))
+        .map(|(name, text)| (name.as_str(), with_comment_line(text, &inputs)))
+        .collect();
+    let tables: Vec<(&str, &[u8])> = tables
+        .iter()
+        .map(|(name, text)| (*name, text.as_bytes()))
         .collect();
     write_run_files(out, &tables, ("metrics.json", text.as_bytes()))
+}
+
+/// The comment line every written table carries: the force–length curves with their
+/// status, and whether the model was fitted (its fields' sources say against what).
+fn inputs_line(output: &RunOutput, fitted: &[(String, String)]) -> String {
+    let curves = output.curves.as_ref().map_or_else(
+        || "force-length curves built in code".to_string(),
+        |c| format!("force-length curves {} ({})", c.path.display(), c.status),
+    );
+    let model = if fitted.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; model FITTED ({} field(s) set by a fit; their sources in the model file say against what data)",
+            fitted.len()
+        )
+    };
+    format!("inputs: {curves}{model}")
+}
+
+/// `csv_text` with the comment `line` after its leading comment lines (before the
+/// column header), so that a banner stays the first line.
+fn with_comment_line(csv_text: &str, line: &str) -> String {
+    let at = csv_text
+        .split_inclusive('\n')
+        .take_while(|l| l.starts_with('#'))
+        .map(str::len)
+        .sum::<usize>();
+    let (head, rest) = csv_text.split_at(at);
+    format!("{head}{}\n{rest}", crate::table::comment(line))
 }

@@ -755,7 +755,7 @@ impl SaccadeResult {
     pub fn to_csv(&self) -> String {
         let d = &self.desired;
         let banner = format!(
-            "abducting saccade (Wei 2010 s3.2): desired trace status {}; simulated = run 2, {} driven by the scaled firing rate; Fick h/v, Listing torsion",
+            "abducting saccade (Wei 2010 s3.2): desired trace status {}; simulated = run 2, {} driven by the scaled firing rate; Fick h/v (abduction, elevation +), Listing torsion (rotation-vector r_y, extorsion +; 0 under Listing's law)",
             d.status, self.prescribed
         );
         let mut header = vec![
