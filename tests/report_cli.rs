@@ -203,6 +203,27 @@ fn experiment_reports_have_valid_figures_tables_and_banners() {
                     html.contains("Segments: equal thirds in primary position of the belly and tendon, origin to insertion"),
                     "segment path"
                 );
+                // the departures from the horizontal plane and from Listing's law are
+                // shown, as numbers from the run
+                let m: serde_json::Value = serde_json::from_str(
+                    &std::fs::read_to_string(out.join("metrics.json")).unwrap(),
+                )
+                .unwrap();
+                for (label, key) in [
+                    ("largest vertical error: ", "max_vertical_error_deg"),
+                    ("Listing torsion: ", "max_listing_torsion_deg"),
+                ] {
+                    let v = m[key].as_f64().unwrap();
+                    let shown = if v < 5e-4 {
+                        format!("{v:.5e}")
+                    } else {
+                        format!("{v:.3}")
+                    };
+                    assert!(
+                        html.contains(&format!("{label}{shown} deg")),
+                        "{key} {shown}: {html}"
+                    );
+                }
             }
             "pursuit_ap" => {
                 // the model hypothesis is part of the provenance

@@ -296,7 +296,15 @@ fn shown_numbers(kind: &str) -> Vec<String> {
                     .iter()
                     .map(move |s| format!("/mpd_percent/{m}/{s}"))
             })
-            .chain(["/rms_sd_residual".into(), "/max_tracking_error_deg".into()])
+            .chain(
+                [
+                    "/rms_sd_residual",
+                    "/max_tracking_error_deg",
+                    "/max_vertical_error_deg",
+                    "/max_listing_torsion_deg",
+                ]
+                .map(String::from),
+            )
             .collect(),
         "saccade" => SACCADE_ROWS
             .iter()
@@ -670,9 +678,11 @@ impl Page {
         };
         let _ = writeln!(
             self.html,
-            "</table>\n<p>Segments: equal thirds in primary position of the {path}. RMS of the SD-normalised residuals: {}; largest horizontal tracking error: {} deg. This run is compared with <b>{}</b> data; the paper's column is compared with the MRI data of Piccirelli et al. (2007).</p>",
+            "</table>\n<p>Segments: equal thirds in primary position of the {path}. RMS of the SD-normalised residuals: {}; largest horizontal tracking error: {} deg; largest vertical error: {} deg and Listing torsion: {} deg (the target keeps 0 elevation, and the innervation solver tracks Listing's law; n/a: a run made before they were recorded). This run is compared with <b>{}</b> data; the paper's column is compared with the MRI data of Piccirelli et al. (2007).</p>",
             num(&m["rms_sd_residual"], 3),
             num(&m["max_tracking_error_deg"], 3),
+            num(&m["max_vertical_error_deg"], 3),
+            num(&m["max_listing_torsion_deg"], 3),
             esc(status)
         );
     }

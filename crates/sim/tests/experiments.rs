@@ -71,6 +71,14 @@ fn pursuit_lengthens_lr_and_shortens_mr_most_in_the_middle() {
         "{}",
         r.max_tracking_error_deg
     );
+    // the eye stays in the horizontal plane and on Listing's law while it tracks
+    // (measured 2026-12-24: 7e-5 deg and 1e-4 deg; measured, so not exactly 0)
+    for (what, v) in [
+        ("vertical error", r.max_vertical_error_deg),
+        ("Listing torsion", r.max_listing_torsion_deg),
+    ] {
+        assert!(v > 0.0 && v < 0.01, "{what} {v} deg");
+    }
     let last = |m: MuscleName, seg: &str| last_ratio(&r, m, seg);
     for seg in ["anterior", "middle", "posterior"] {
         assert!(last(MuscleName::LR, seg) > 1.02, "LR {seg} must lengthen");

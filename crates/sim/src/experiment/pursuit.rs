@@ -44,7 +44,7 @@ use std::collections::BTreeMap;
 use crate::error::{Result, SimError};
 use crate::experiment::{ExperimentDef, PursuitDef};
 use crate::fixation::fixate;
-use crate::frame::{gaze_from_fick, listing_orientation, to_fick};
+use crate::frame::{gaze_from_fick, listing_orientation, to_fick, to_listing};
 use crate::model::{Model, Role};
 use crate::pulley_travel::PulleyTravel;
 use crate::spec::MuscleName;
@@ -100,6 +100,12 @@ pub struct PursuitResult {
     pub data_status: Option<String>,
     /// Largest |simulated − target| horizontal position over the movement \[deg\].
     pub max_tracking_error_deg: f64,
+    /// Largest |simulated vertical position| over the movement (the target stays at 0)
+    /// \[deg\], Fick.
+    pub max_vertical_error_deg: f64,
+    /// Largest |Listing torsion| over the movement (the innervation solver tracks
+    /// Listing's law, torsion 0) \[deg\].
+    pub max_listing_torsion_deg: f64,
     /// The pulleys' extremes over every step of the movement.
     pub pulley_travel: PulleyTravel,
 }
@@ -401,7 +407,8 @@ pub fn run_with_data(
         Ok(())
     };
     record(&state)?;
-    let mut max_err: f64 = 0.0;
+    // largest horizontal, vertical and torsional departures from the target
+    let (mut max_err, mut max_v, mut max_t): (f64, f64, f64) = (0.0, 0.0, 0.0);
     let mut travel = PulleyTravel::new(model)?;
     travel.observe(model, &state)?;
     let mut done = 0usize;
@@ -415,7 +422,10 @@ pub fn run_with_data(
         n_steps,
         |s, _| {
             done += 1;
-            max_err = max_err.max((to_fick(&s.globe_q).h_deg - plan.h_deg(s.t)).abs());
+            let fick = to_fick(&s.globe_q);
+            max_err = max_err.max((fick.h_deg - plan.h_deg(s.t)).abs());
+            max_v = max_v.max(fick.v_deg.abs());
+            max_t = max_t.max(to_listing(&s.globe_q).t_deg.abs());
             travel.observe(model, s)?;
             if next_frame < frame_step.len() && done == frame_step[next_frame] {
                 next_frame += 1;
@@ -461,6 +471,8 @@ pub fn run_with_data(
         samples,
         data_status: data.map(|d| d.status().to_string()),
         max_tracking_error_deg: max_err,
+        max_vertical_error_deg: max_v,
+        max_listing_torsion_deg: max_t,
         pulley_travel: travel,
     })
 }

@@ -11,7 +11,9 @@
 //! [`ModelSpec::fitted_fields`], each `{field, source}`: empty for a model no fit wrote),
 //! then the kind's own keys (issue #5):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
-//!   `max_tracking_error_deg`, `segment_path` (which path the segments split, from the
+//!   `max_tracking_error_deg` (horizontal), `max_vertical_error_deg` and
+//!   `max_listing_torsion_deg` (the largest departures from the target's 0 elevation and
+//!   from Listing's law over the movement), `segment_path` (which path the segments split, from the
 //!   experiment) (tables: `stretch.csv`);
 //! - saccade: `amplitude_deg`, `position_rmse_deg`, `velocity_rmse_deg_s`,
 //!   `peak_velocity_diff_deg_s`, `max_torsion_error_deg`, `vertical_rmse_deg`,
@@ -176,6 +178,14 @@ pub fn run_with_data(
             metrics.insert(
                 "max_tracking_error_deg".into(),
                 json!(r.max_tracking_error_deg),
+            );
+            metrics.insert(
+                "max_vertical_error_deg".into(),
+                json!(r.max_vertical_error_deg),
+            );
+            metrics.insert(
+                "max_listing_torsion_deg".into(),
+                json!(r.max_listing_torsion_deg),
             );
             metrics.insert("segment_path".into(), json!(p.segment_path));
             let status = r.data_status.clone().unwrap_or_else(|| "none".into());
