@@ -452,3 +452,21 @@ fn forces_beyond_plausible_are_said() {
     assert!(summary["max_force_gf"]["LR"].as_f64().unwrap() < 150.0);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Every recorded row has its own time, also at a step far under 1 ns (the times were
+/// printed to the ns, so a 0.1 ns step printed each one ten times).
+#[test]
+fn recorded_times_increase_at_any_step() {
+    let dir = scratch("tiny-step");
+    let out = dir.join("out");
+    let (ok, err) = simulate_primary(&out, &["--duration", "2e-9", "--dt", "1e-10"]);
+    assert!(ok, "{err}");
+    let t = Table::read_any(&out.join("trajectory.csv")).unwrap();
+    let times: Vec<f64> = (0..t.len()).map(|r| t.f64(r, "t_s").unwrap()).collect();
+    assert_eq!(times.len(), 20, "{times:?}");
+    for (k, w) in times.windows(2).enumerate() {
+        let step = w[1] - w[0];
+        assert!((step - 1e-10).abs() < 1e-13, "row {k}: {times:?}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

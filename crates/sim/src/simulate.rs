@@ -149,6 +149,15 @@ impl Trajectory {
     }
 }
 
+/// Decimals of the recorded times at time step `h` \[s\]: to the ns, or three digits
+/// below the step's leading one for a step under 10 ns, so that consecutive rows never
+/// print the same time.
+fn time_decimals(h: f64) -> usize {
+    // (a step is finite and > 0, `Model::with_time_step`, so the logarithm is finite)
+    let step_digit = (-h.log10()).ceil().clamp(0.0, 330.0) as usize;
+    (step_digit + 3).max(9)
+}
+
 /// Simulates `duration_s` from the primary state, recording every `record_every` steps.
 ///
 /// # Errors
@@ -237,6 +246,7 @@ pub fn simulate(
     let mut travel = PulleyTravel::new(model)?;
     let mut insertion = InsertionForces::new(model);
     let mut max_force = [0.0_f64; 6];
+    let time_decimals = time_decimals(model.opt.h);
     let mut record = |state: &State,
                       violation: f64,
                       pulleys: &[f64],
@@ -245,8 +255,9 @@ pub fn simulate(
      -> Result<()> {
         let f = to_fick(&state.globe_q);
         let mut row = vec![
-            // (to the ns and trimmed: 4 decimals repeated times at steps under 0.1 ms)
-            crate::table::trimmed(state.t, 9),
+            // (trimmed, to the ns or finer: 4 decimals repeated times at steps under
+            // 0.1 ms, and the ns at steps under 1 ns)
+            crate::table::trimmed(state.t, time_decimals),
             format!("{:.5}", f.h_deg),
             format!("{:.5}", f.v_deg),
             format!("{:.5}", f.t_deg),
