@@ -105,9 +105,14 @@ fn maps_runner_writes_its_table_and_metrics() {
     let text = std::fs::read_to_string(out.join("maps.csv")).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert!(lines[0].starts_with("# innervation maps"), "{text}");
+    // (by absolute path: the table may be read from anywhere)
+    let absolute = std::path::Path::new(curves).canonicalize().unwrap();
     assert_eq!(
         lines[1],
-        format!("# inputs: force-length curves {curves} (MODELLED)"),
+        format!(
+            "# inputs: force-length curves {} (MODELLED)",
+            absolute.display()
+        ),
         "{text}"
     );
     assert!(lines[2].starts_with("h_deg,"), "{text}");
@@ -291,13 +296,18 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };
     let out = dir.join("pursuit");
-    let (ok, err) = sim(&[
+    let (ok, said, err) = run_sim(&[
         "run",
         "datasets/experiments/pursuit.toml",
         "--out",
         out.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
+    // the run line names the data's and the curves' status
+    assert!(
+        said.contains("data status MODELLED, curves MODELLED"),
+        "{said}"
+    );
     let m = read_json(&out.join("metrics.json"));
     assert_eq!(m["data_status"], "MODELLED");
     // the path the segments split: the shipped file's, the paper's
@@ -334,6 +344,7 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
     .unwrap();
     assert_eq!(t.len(), 2 * 3 * 15);
     assert!((0..t.len()).all(|r| t.str(r, "data_status").unwrap() == "MODELLED"));
+    assert_inputs_line(&out.join("stretch.csv"));
 
     let out = dir.join("saccade");
     let (ok, err) = sim(&[
@@ -356,6 +367,7 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
     ] {
         assert!(m[key].as_f64().is_some_and(f64::is_finite), "{key}");
     }
+    assert_inputs_line(&out.join("trace.csv"));
     let t = Table::read_any(&out.join("trace.csv")).unwrap();
     for c in [
         "t_s",
@@ -444,4 +456,24 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
         "{err}{m}"
     );
     std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// The table at `path` says, in its second line (after its banner), that it rests on
+/// the shipped MODELLED force–length curves, named by absolute path, on a model no fit
+/// wrote.
+fn assert_inputs_line(path: &std::path::Path) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let curves = root()
+        .join("datasets/curves/force_length.csv")
+        .canonicalize()
+        .unwrap();
+    assert_eq!(
+        text.lines().nth(1).unwrap(),
+        format!(
+            "# inputs: force-length curves {} (MODELLED)",
+            curves.display()
+        ),
+        "{}",
+        path.display()
+    );
 }

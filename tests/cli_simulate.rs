@@ -74,6 +74,16 @@ fn an_lr_step_abducts_and_the_outputs_are_complete() {
     std::fs::remove_dir_all(&report).unwrap();
     let t = Table::read(&dir.join("trajectory.csv"), &COLS, &[]).unwrap();
     assert_eq!(t.len(), 30);
+    // the table says what it rests on after its banner, as sim run's tables do
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    assert!(
+        text.lines()
+            .nth(1)
+            .is_some_and(|l| l.starts_with("# inputs: force-length curves /")
+                && l.ends_with("force_length.csv (MODELLED)")),
+        "{}",
+        &text[..400]
+    );
     let last = t.len() - 1;
     assert!(
         t.f64(last, "h_fick_deg").unwrap() > 2.0,

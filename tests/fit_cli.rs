@@ -277,6 +277,21 @@ fn twin_experiment_recovers_theta_within_its_interval() {
         assert_eq!(predicted["fitted_parameters"][name], p["value"], "{name}");
     }
     assert!(predicted["model_overrides"].is_null());
+    // and that the model was fitted, in its metrics and in its table's inputs line (the
+    // experiment's own model file has no FITTED field, so both said nothing)
+    assert_eq!(
+        predicted["model_fitted"].as_array().unwrap().len(),
+        r["parameters"].as_array().unwrap().len(),
+        "{predicted}"
+    );
+    let table = std::fs::read_to_string(out.join("predicted/pursuit/stretch.csv")).unwrap();
+    assert!(
+        table.lines().nth(1).unwrap().contains(&format!(
+            "(MODELLED); model FITTED ({} field(s) set by a fit",
+            THETA_STAR.len()
+        )),
+        "{table}"
+    );
     // result.json lists the predicted folders, which the report draws
     assert_eq!(r["predicted_experiments"], serde_json::json!(["pursuit"]));
     // model.toml is the fitted model: the base with result.json's θ applied, its curves
@@ -346,7 +361,9 @@ fn twin_experiment_recovers_theta_within_its_interval() {
     let fitted = Model::compile(&got).unwrap();
     // so the run folder holds the whole fitted model: moved elsewhere, it still loads
     // and compiles to the same model (its primary activations depend on the curves)
-    let moved = dir.join("moved");
+    // (to another depth: a path relative to the original curves would then break)
+    let moved = dir.join("archive/2026/moved");
+    std::fs::create_dir_all(moved.parent().unwrap()).unwrap();
     std::fs::rename(&out, &moved).unwrap();
     let again = Model::compile(&ModelSpec::load(&moved.join("model.toml")).unwrap()).unwrap();
     assert_eq!(again.primary_activation, fitted.primary_activation);

@@ -985,9 +985,11 @@ fn fitted_data_status(probe: &Objective) -> String {
 /// What a fit was fitted against: each data file with its status, and the force–length
 /// curves with theirs (for the headers of `model.toml` and `residuals.csv`).
 fn fitted_against(probe: &Objective) -> String {
+    // (absolute paths: the headers are read from the run folder, wherever it was started)
+    let absolute = |p: &Path| p.canonicalize().unwrap_or_else(|_| p.to_path_buf());
     let mut parts: Vec<String> = data_files(probe)
         .into_iter()
-        .filter_map(|(p, s)| s.map(|s| format!("{} ({s})", p.display())))
+        .filter_map(|(p, s)| s.map(|s| format!("{} ({s})", absolute(&p).display())))
         .collect();
     if parts.is_empty() {
         parts.push(
@@ -997,7 +999,7 @@ fn fitted_against(probe: &Objective) -> String {
     if let Some(c) = probe.curves_source() {
         parts.push(format!(
             "force-length curves {} ({})",
-            c.path.display(),
+            absolute(&c.path).display(),
             c.status
         ));
     }
@@ -1558,6 +1560,12 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
         ),
     );
     annotations.insert("model_overrides".into(), json!(config.model_overrides));
+    // the predicted runs are of the fitted model, not of the experiment's own: their
+    // metrics and tables say so (the experiment's model file has no FITTED field)
+    annotations.insert(
+        "model_fitted".into(),
+        sim::experiment::runner::model_fitted_json(&spec.fitted_fields()),
+    );
     for (def, data) in probe.experiments() {
         let model = fitted.clone().with_time_step(def.dt_s)?;
         let t0 = std::time::Instant::now();

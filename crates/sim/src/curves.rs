@@ -583,7 +583,8 @@ impl ForceLengthCurves {
 
     /// As [`ForceLengthCurves::load_named`], also returning the text that was read (a
     /// fit copies it into its run folder, so that the fitted model names the curves it
-    /// was fitted with, byte for byte, even if the file changes afterwards).
+    /// was fitted with, as they were read (a byte-order mark dropped), even if the file
+    /// changes afterwards).
     ///
     /// # Errors
     /// As [`ForceLengthCurves::load_named`].

@@ -39,6 +39,29 @@ pub const STATUS_VOCABULARY: [&str; 8] = [
     "NOT_AVAILABLE",
 ];
 
+/// The comment line every table `sim run` and `sim simulate` write carries: the
+/// force–length curves (by absolute path, so that a table read elsewhere still names
+/// the file) with the status of their rows, and whether a fit set `fitted` of the
+/// model's fields.
+pub fn inputs_line(curves: Option<&crate::curves::CurvesSource>, fitted: usize) -> String {
+    let curves = curves.map_or_else(
+        || "force-length curves built in code".to_string(),
+        |c| {
+            let path = std::fs::canonicalize(&c.path).unwrap_or_else(|_| c.path.clone());
+            format!("force-length curves {} ({})", path.display(), c.status)
+        },
+    );
+    let model = if fitted == 0 {
+        String::new()
+    } else {
+        format!(
+            "; model FITTED ({fitted} field(s) set by a fit; their sources in the model file \
+             say against what data)"
+        )
+    };
+    format!("inputs: {curves}{model}")
+}
+
 /// The distinct `items` in the order they first appear, joined by `/`: the one spelling
 /// of a set of statuses (`MODELLED/DIGITISED`) in metrics, manifests, headers and reports.
 pub fn join_distinct<'a>(items: impl IntoIterator<Item = &'a str>) -> String {

@@ -149,9 +149,9 @@ impl Trajectory {
     }
 }
 
-/// Decimals of the recorded times at time step `h` \[s\]: to the ns, or three digits
-/// below the step's leading one for a step under 10 ns, so that consecutive rows never
-/// print the same time.
+/// Decimals of the recorded times at time step `h` \[s\]: three digits below the
+/// step's leading one, at least to the ns (more for a step under 1 µs), so that
+/// consecutive rows never print the same time.
 fn time_decimals(h: f64) -> usize {
     // (a step is finite and > 0, `Model::with_time_step`, so the logarithm is finite)
     let step_digit = (-h.log10()).ceil().clamp(0.0, 330.0) as usize;

@@ -496,6 +496,18 @@ pub fn comment(text: &str) -> String {
         .join("\n")
 }
 
+/// `csv_text` with the comment `line` after its leading comment lines (before the
+/// column header), so that a banner stays the first line.
+pub fn with_comment_line(csv_text: &str, line: &str) -> String {
+    let at = csv_text
+        .split_inclusive('\n')
+        .take_while(|l| l.starts_with('#'))
+        .map(str::len)
+        .sum::<usize>();
+    let (head, rest) = csv_text.split_at(at);
+    format!("{head}{}\n{rest}", comment(line))
+}
+
 /// Builds CSV text row by row: a comment banner, a header, then rows of cells.
 #[derive(Debug, Default, Clone)]
 pub struct CsvText {

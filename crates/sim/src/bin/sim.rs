@@ -424,6 +424,12 @@ fn simulate(
         }
     };
     let traj = sim::simulate::simulate(&m, &schedule, duration, every)?;
+    // the table says what it rests on, as sim run's tables do
+    let fitted = spec.fitted_fields();
+    let csv = sim::table::with_comment_line(
+        &traj.csv,
+        &sim::provenance::inputs_line(m.curves_source(), fitted.len()),
+    );
     let summary = serde_json::json!({
         "model": model.display().to_string(),
         "activations": activations,
@@ -440,6 +446,7 @@ fn simulate(
         // experiments' metrics say it)
         "curves": m.curves_source().map(|c| c.path.display().to_string()),
         "curves_status": m.curves_source().map_or("none", |c| c.status.as_str()),
+        "model_fitted": sim::experiment::runner::model_fitted_json(&fitted),
         "max_force_gf": sim::spec::MuscleName::ALL
             .iter()
             .zip(&traj.max_force)
@@ -455,7 +462,7 @@ fn simulate(
     // summary.json last: its presence marks a complete run directory
     sim::table::write_run_files(
         out,
-        &[("trajectory.csv", traj.csv.as_bytes())],
+        &[("trajectory.csv", csv.as_bytes())],
         (
             "summary.json",
             serde_json::to_string_pretty(&summary)?.as_bytes(),

@@ -8,8 +8,11 @@
 //! and `file_hashes` (experiment, model, curves, data), `tables` and `table_rows` (each
 //! table's data rows, by which a reader tells a cut table) (`sim run` adds the
 //! `threads` it ran the grid gazes on), `model_fitted` (the model's fields a fit set,
-//! [`ModelSpec::fitted_fields`], each `{field, source}`: empty for a model no fit wrote),
-//! then the kind's own keys (issue #5):
+//! [`ModelSpec::fitted_fields`], each `{field, source}`: empty for a model no fit wrote;
+//! a fit's `predicted/` runs carry the fitted model's), then the kind's own keys (issue
+//! #5; every table written also carries a comment line after its banner, `# inputs:
+//! force-length curves <absolute path> (<status>)`, with `; model FITTED (<n> field(s)
+//! ...)` when `model_fitted` is not empty, [`crate::provenance::inputs_line`]):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
 //!   `max_tracking_error_deg` (horizontal), `max_vertical_error_deg` and
 //!   `max_listing_torsion_deg` (the largest departures from the target's 0 elevation and
@@ -370,15 +373,7 @@ pub fn write_annotated(
         ModelSpec::load_with_overrides(&def.model_path(), def.model_overrides.as_ref(), &def.path)
             .map(|spec| spec.fitted_fields())
             .unwrap_or_default();
-    m.insert(
-        "model_fitted".into(),
-        Value::Array(
-            fitted
-                .iter()
-                .map(|(field, source)| json!({"field": field, "source": source}))
-                .collect(),
-        ),
-    );
+    m.insert("model_fitted".into(), model_fitted_json(&fitted));
     if let Some(o) = &def.model_overrides {
         m.insert(
             "model_overrides".into(),
@@ -439,16 +434,27 @@ pub fn write_annotated(
     m.insert("table_rows".into(), Value::Object(rows));
     m.extend(output.metrics.clone());
     m.extend(annotations.clone());
+    // every table says what its numbers rest on, as metrics.json does: a table read on
+    // its own (sop.csv, maps.csv have no data file) said nothing of the MODELLED curves.
+    // Whether the model was fitted is the merged metrics' word: a caller that ran the
+    // experiment on another model (the fitter's predicted curves) annotates it
+    let n_fitted = m
+        .get("model_fitted")
+        .and_then(Value::as_array)
+        .map_or(0, Vec::len);
     let text = serde_json::to_string_pretty(&Value::Object(m)).map_err(|e| {
         SimError::model("metrics.json", format!("cannot serialise the metrics: {e}"))
     })?;
-    // every table says what its numbers rest on, as metrics.json does: a table read on
-    // its own (sop.csv, maps.csv have no data file) said nothing of the MODELLED curves
-    let inputs = inputs_line(output, &fitted);
+    let inputs = crate::provenance::inputs_line(output.curves.as_ref(), n_fitted);
     let tables: Vec<(&str, String)> = output
         .tables
         .iter()
-        .map(|(name, text)| (name.as_str(), with_comment_line(text, &inputs)))
+        .map(|(name, text)| {
+            (
+                name.as_str(),
+                crate::table::with_comment_line(text, &inputs),
+            )
+        })
         .collect();
     let tables: Vec<(&str, &[u8])> = tables
         .iter()
@@ -457,32 +463,14 @@ pub fn write_annotated(
     write_run_files(out, &tables, ("metrics.json", text.as_bytes()))
 }
 
-/// The comment line every written table carries: the force–length curves with their
-/// status, and whether the model was fitted (its fields' sources say against what).
-fn inputs_line(output: &RunOutput, fitted: &[(String, String)]) -> String {
-    let curves = output.curves.as_ref().map_or_else(
-        || "force-length curves built in code".to_string(),
-        |c| format!("force-length curves {} ({})", c.path.display(), c.status),
-    );
-    let model = if fitted.is_empty() {
-        String::new()
-    } else {
-        format!(
-            "; model FITTED ({} field(s) set by a fit; their sources in the model file say against what data)",
-            fitted.len()
-        )
-    };
-    format!("inputs: {curves}{model}")
-}
-
-/// `csv_text` with the comment `line` after its leading comment lines (before the
-/// column header), so that a banner stays the first line.
-fn with_comment_line(csv_text: &str, line: &str) -> String {
-    let at = csv_text
-        .split_inclusive('\n')
-        .take_while(|l| l.starts_with('#'))
-        .map(str::len)
-        .sum::<usize>();
-    let (head, rest) = csv_text.split_at(at);
-    format!("{head}{}\n{rest}", crate::table::comment(line))
+/// `model_fitted` of a `metrics.json`: the fields a fit set, each `{field, source}`
+/// ([`ModelSpec::fitted_fields`]); the fitter annotates its predicted runs with the
+/// fitted model's.
+pub fn model_fitted_json(fitted: &[(String, String)]) -> Value {
+    Value::Array(
+        fitted
+            .iter()
+            .map(|(field, source)| json!({"field": field, "source": source}))
+            .collect(),
+    )
 }
