@@ -77,8 +77,9 @@ pub fn pursuit_protocol_csv(protocol: &PursuitProtocol) -> String {
     w.into_string()
 }
 
-/// The MODELLED pursuit stretch stand-in for a model: globe radius and LR/MR belly
-/// lengths from the model file, default protocol and segment weights.
+/// The MODELLED pursuit stretch stand-in for a model: globe radius and LR/MR path
+/// lengths (belly plus tendon, the EOM path the pursuit experiment splits) from the model
+/// file, default protocol and segment weights.
 ///
 /// # Errors
 /// As [`modelled_standin`].
@@ -86,8 +87,8 @@ pub fn pursuit_standin(spec: &ModelSpec, protocol: &PursuitProtocol) -> Result<M
     let mut s = modelled_standin(
         protocol,
         MM.to_si(spec.globe.radius_mm.value),
-        MM.to_si(spec.muscle.get(MuscleName::LR).belly_length_mm.value),
-        MM.to_si(spec.muscle.get(MuscleName::MR).belly_length_mm.value),
+        MM.to_si(path_length_mm(spec, MuscleName::LR)),
+        MM.to_si(path_length_mm(spec, MuscleName::MR)),
         &SegmentWeights::default(),
     )?;
     s.banner.push(format!(
@@ -96,6 +97,12 @@ pub fn pursuit_standin(spec: &ModelSpec, protocol: &PursuitProtocol) -> Result<M
         spec.path.display()
     ));
     Ok(s)
+}
+
+/// A muscle's path length in the model file, belly and tendon \[mm\].
+fn path_length_mm(spec: &ModelSpec, m: MuscleName) -> f64 {
+    let muscle = spec.muscle.get(m);
+    muscle.belly_length_mm.value + muscle.tendon_length_mm.value
 }
 
 /// Columns of a desired saccade trace file (`datasets/sylvestre_cullen1999/`).

@@ -494,7 +494,9 @@ impl ModelledStretch {
 /// \[m\] and E the horizontal eye position \[rad\] (+ = abduction), E(0) its value at frame 1;
 /// moving from abduction to adduction the LR lengthens and the MR shortens by ΔL.
 /// Segment s takes the share w_s of ΔL ([`SegmentWeights`], ASSUMED) and has rest length
-/// L_s = belly length / 3 (three equal-length segments, TEXT WEI2010 §3.1), so
+/// L_s = path length / 3 (three equal-length segments of the EOM path, belly and tendon,
+/// TEXT WEI2010 §3.1: the thirds the pursuit experiment splits by default,
+/// `segment_path = "belly_and_tendon"`), so
 ///
 /// - mean_s(t) = 1 + w_s·ΔL(t)/L_s for the LR, 1 − w_s·ΔL(t)/L_s for the MR;
 /// - sd_s(t) = 0.03 + 0.1·|mean_s(t) − 1| (ASSUMED);
@@ -506,7 +508,7 @@ impl ModelledStretch {
 /// frame.
 ///
 /// # Units
-/// `globe_radius_m`, `belly_length_lr_m`, `belly_length_mr_m` \[m\].
+/// `globe_radius_m`, `path_length_lr_m`, `path_length_mr_m` \[m\].
 ///
 /// # Errors
 /// [`SimError::Invalid`] if the protocol or weights are invalid or a length is not finite
@@ -514,16 +516,16 @@ impl ModelledStretch {
 pub fn modelled_standin(
     protocol: &PursuitProtocol,
     globe_radius_m: f64,
-    belly_length_lr_m: f64,
-    belly_length_mr_m: f64,
+    path_length_lr_m: f64,
+    path_length_mr_m: f64,
     weights: &SegmentWeights,
 ) -> Result<ModelledStretch> {
     protocol.validate()?;
     weights.validate()?;
     for (field, x) in [
         ("globe_radius_m", globe_radius_m),
-        ("belly_length_lr_m", belly_length_lr_m),
-        ("belly_length_mr_m", belly_length_mr_m),
+        ("path_length_lr_m", path_length_lr_m),
+        ("path_length_mr_m", path_length_mr_m),
     ] {
         if !(x.is_finite() && x > 0.0) {
             return Err(SimError::invalid(
@@ -538,11 +540,11 @@ pub fn modelled_standin(
     let mut rows = Vec::with_capacity(6 * frames_s.len());
     for muscle in HorizontalRectus::ALL {
         // + for the lengthening LR, - for the shortening MR
-        let (belly_m, sign) = match muscle {
-            HorizontalRectus::Lr => (belly_length_lr_m, 1.0),
-            HorizontalRectus::Mr => (belly_length_mr_m, -1.0),
+        let (path_m, sign) = match muscle {
+            HorizontalRectus::Lr => (path_length_lr_m, 1.0),
+            HorizontalRectus::Mr => (path_length_mr_m, -1.0),
         };
-        let rest_m = belly_m / 3.0;
+        let rest_m = path_m / 3.0;
         for segment in Segment::ALL {
             let w = weights.get(segment);
             for (i, &t_s) in frames_s.iter().enumerate() {
@@ -581,8 +583,8 @@ pub fn modelled_standin(
          and their ordering), THIS (the formula and its ASSUMED values)"
             .to_string(),
         "formula: dL(t) = R * (E(0) - E(t)) with E in rad (+ = abduction); \
-         L_s = belly_length / 3 (equal thirds TEXT, WEI2010 s3.1; the model's belly length as \
-         the muscle path ASSUMED); mean_s = 1 + w_s * dL / L_s (LR) or 1 - w_s * dL / L_s (MR); \
+         L_s = path_length / 3 (equal thirds of the EOM path TEXT, WEI2010 s3.1; the model \
+         file's belly_length_mm + tendon_length_mm as the path length ASSUMED); mean_s = 1 + w_s * dL / L_s (LR) or 1 - w_s * dL / L_s (MR); \
          sd = 0.03 + 0.1 * |mean - 1| (ASSUMED)"
             .to_string(),
         "stretch ratio relative to frame 1 (dL = 0, mean = 1 there; reference state ASSUMED)"
@@ -595,10 +597,10 @@ pub fn modelled_standin(
             fmt_num(weights.posterior)
         ),
         format!(
-            "parameters: globe_radius_m = {}, belly_length_lr_m = {}, belly_length_mr_m = {}",
+            "parameters: globe_radius_m = {}, path_length_lr_m = {}, path_length_mr_m = {}",
             fmt_num(globe_radius_m),
-            fmt_num(belly_length_lr_m),
-            fmt_num(belly_length_mr_m)
+            fmt_num(path_length_lr_m),
+            fmt_num(path_length_mr_m)
         ),
         format!(
             "protocol: E(t) = {} cos(pi t / {} s) deg; frames t_n = {} (n - 1) s, n = 1..{}",
@@ -1055,7 +1057,7 @@ mod tests {
     }
 
     fn standin() -> ModelledStretch {
-        // ASSUMED test geometry: 12 mm globe, 40 mm bellies
+        // ASSUMED test geometry: 12 mm globe, 40 mm paths
         modelled_standin(
             &PursuitProtocol::default(),
             0.012,
@@ -1145,7 +1147,7 @@ mod tests {
             "0.35",
             "0.2",
             "globe_radius_m = 0.012",
-            "belly_length_lr_m = 0.04",
+            "path_length_lr_m = 0.04",
             "sd = 0.03",
         ] {
             assert!(all.contains(needle), "banner lacks {needle}: {all}");
