@@ -480,3 +480,65 @@ fn recorded_times_increase_at_any_step() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// A simulation of a fitted model says so, in `summary.json` (`model_fitted`) and in
+/// its table's inputs line, as `sim run` does (a test fixture: the shipped model with
+/// one field's source marked FITTED, its curves named absolutely).
+#[test]
+fn a_fitted_model_is_said_to_be_fitted() {
+    let dir = scratch("fitted");
+    std::fs::create_dir_all(&dir).unwrap();
+    let shipped = common::root().join("datasets/orbit/human_right.toml");
+    let curves = common::root()
+        .join("datasets/curves/force_length.csv")
+        .canonicalize()
+        .unwrap();
+    let text = std::fs::read_to_string(&shipped).unwrap();
+    let marked = text
+        .replace(
+            "curves_file = \"../curves/force_length.csv\"",
+            &format!("curves_file = {:?}", curves.display().to_string()),
+        )
+        .replacen(
+            "mass_g = { value = 7.5, min = 6.5, max = 8.5, source = \"",
+            "mass_g = { value = 7.5, min = 6.5, max = 8.5, source = \"FITTED; a test fixture; base: ",
+            1,
+        )
+        .replacen("[sources]
+", "[sources]
+FITTED = \"a test fixture\"
+", 1);
+    assert_ne!(marked, text);
+    let model = dir.join("fitted.toml");
+    std::fs::write(&model, marked).unwrap();
+    let out = dir.join("out");
+    let (ok, _, err) = run_sim(&[
+        "simulate",
+        "--model",
+        model.to_str().unwrap(),
+        "--activations",
+        "primary",
+        "--duration",
+        "0.002",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let fitted = summary["model_fitted"].as_array().unwrap();
+    assert!(
+        fitted.len() == 1 && fitted[0]["field"] == "globe.mass_g",
+        "{summary}"
+    );
+    let table = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert!(
+        table
+            .lines()
+            .nth(1)
+            .is_some_and(|l| l.ends_with("(MODELLED); model FITTED (1 field(s) set by a fit; their sources in the model file say against what data)")),
+        "{}",
+        &table[..600]
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -914,6 +914,29 @@ fn the_main_job_converges_on_its_defaults() {
         "{iters} iterations, {evals} evaluations"
     );
     assert!(r["cost"].as_f64().unwrap() < r["cost_start"].as_f64().unwrap());
+    // the run's headers name its inputs absolutely, though the fit was started with the
+    // shipped config's relative paths (they named them from the working directory)
+    let canon = |p: &str| root().join(p).canonicalize().unwrap().display().to_string();
+    let model = std::fs::read_to_string(out.join("model.toml")).unwrap();
+    let residuals = std::fs::read_to_string(out.join("residuals.csv")).unwrap();
+    let data = format!(
+        "Fitted against: {} (MODELLED)",
+        canon("datasets/piccirelli2007/stretch.csv")
+    );
+    assert!(
+        model.contains(&format!(
+            "the base model {}",
+            canon("datasets/orbit/human_right.toml")
+        )) && model.contains(&data),
+        "{model}"
+    );
+    assert!(
+        residuals.contains(&format!(
+            "fitted against: {}",
+            &data["Fitted against: ".len()..]
+        )),
+        "{residuals}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -240,6 +240,43 @@ pub fn saccade_trace_csv(spec: &SaccadeTraceSpec) -> Result<String> {
 mod tests {
     use super::*;
 
+    /// The stand-in's segments are thirds of belly and tendon, as the simulation's
+    /// (`segment_path = "belly_and_tendon"`): an LR middle segment, its share of the path
+    /// change, over a third of 37.5 + 7.71 mm (it was a third of the belly alone).
+    #[test]
+    fn standin_segments_are_thirds_of_belly_and_tendon() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../datasets/orbit/human_right.toml");
+        let spec = ModelSpec::load(&path).unwrap();
+        let lr = spec.muscle.get(MuscleName::LR);
+        let (belly, tendon) = (lr.belly_length_mm.value, lr.tendon_length_mm.value);
+        assert!(tendon > 1.0, "the test needs a tendon: {tendon} mm");
+        let p = PursuitProtocol::default();
+        let s = pursuit_standin(&spec, &p).unwrap();
+        let frames = p.frame_times_s();
+        let last = *frames.last().unwrap();
+        let row = s
+            .table
+            .rows()
+            .iter()
+            .find(|r| {
+                r.muscle == crate::stretch::HorizontalRectus::Lr
+                    && r.segment == crate::stretch::Segment::Middle
+                    && r.frame == frames.len()
+            })
+            .copied()
+            .unwrap();
+        let dl_mm = spec.globe.radius_mm.value
+            * (p.position_deg(frames[0]) - p.position_deg(last)).to_radians();
+        let w = crate::stretch::SegmentWeights::default().middle;
+        let want = 1.0 + w * dl_mm / ((belly + tendon) / 3.0);
+        assert!(
+            (row.mean - want).abs() < 1e-12,
+            "{} against {want}",
+            row.mean
+        );
+    }
+
     #[test]
     fn fixed_has_no_negative_zero() {
         assert_eq!(fixed(-0.0000001, 3), "0.000");

@@ -89,7 +89,8 @@ enum Command {
 enum Generate {
     /// Pursuit protocol.csv and the MODELLED stretch.csv stand-in.
     Pursuit {
-        /// Model file giving the globe radius and the LR/MR belly lengths.
+        /// Model file giving the globe radius and the LR/MR belly and tendon lengths (the
+        /// stand-in's segments are thirds of their sum).
         #[arg(long)]
         model: PathBuf,
         /// Output folder (protocol.csv and stretch.csv are written there, atomically).
