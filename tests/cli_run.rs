@@ -94,6 +94,7 @@ fn maps_runner_writes_its_table_and_metrics() {
     assert_eq!(m["curves_status"], "MODELLED", "{m}");
     let curves = m["curves"].as_str().unwrap();
     assert!(curves.ends_with("force_length.csv"), "{curves}");
+
     assert!(
         m["file_hashes"][curves]
             .as_str()
@@ -310,6 +311,21 @@ fn pursuit_and_saccade_runners_write_their_tables_and_metrics() {
     );
     let m = read_json(&out.join("metrics.json"));
     assert_eq!(m["data_status"], "MODELLED");
+    // every input by its canonical path, though the run was started with relative ones
+    // (a report started in another folder read them from its own), and hashed under it
+    for (key, file) in [
+        ("experiment", "datasets/experiments/pursuit.toml"),
+        ("model", "datasets/orbit/human_right.toml"),
+        ("data", "datasets/piccirelli2007/stretch.csv"),
+        ("curves", "datasets/curves/force_length.csv"),
+    ] {
+        let want = root().join(file).canonicalize().unwrap();
+        assert_eq!(m[key], want.display().to_string(), "{key}");
+        assert!(
+            m["file_hashes"][want.to_str().unwrap()].is_string(),
+            "{key}: {m}"
+        );
+    }
     // the path the segments split: the shipped file's, the paper's
     assert_eq!(m["segment_path"], "belly_and_tendon", "{m}");
     // the experiment's compare.metrics, which the regression check compares by

@@ -982,19 +982,14 @@ fn fitted_data_status(probe: &Objective) -> String {
     }
 }
 
-/// `p` canonical, or as given when it cannot be resolved: the headers of a run's files
-/// name their inputs absolutely, since they are read from the run folder, wherever the
-/// fit was started.
-fn absolute(p: &Path) -> PathBuf {
-    p.canonicalize().unwrap_or_else(|_| p.to_path_buf())
-}
-
 /// What a fit was fitted against: each data file with its status, and the force–length
 /// curves with theirs (for the headers of `model.toml` and `residuals.csv`).
 fn fitted_against(probe: &Objective) -> String {
     let mut parts: Vec<String> = data_files(probe)
         .into_iter()
-        .filter_map(|(p, s)| s.map(|s| format!("{} ({s})", absolute(&p).display())))
+        .filter_map(|(p, s)| {
+            s.map(|s| format!("{} ({s})", sim::provenance::absolute(&p).display()))
+        })
         .collect();
     if parts.is_empty() {
         parts.push(
@@ -1004,7 +999,7 @@ fn fitted_against(probe: &Objective) -> String {
     if let Some(c) = probe.curves_source() {
         parts.push(format!(
             "force-length curves {} ({})",
-            absolute(&c.path).display(),
+            sim::provenance::absolute(&c.path).display(),
             c.status
         ));
     }
@@ -1033,11 +1028,13 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
          the whole fitted model; a copy of this file alone elsewhere must name the curves\n\
          again from there.",
         env!("CARGO_PKG_VERSION"),
-        absolute(&probe.base.path).display(),
+        sim::provenance::absolute(&probe.base.path).display(),
         fitted_against(probe),
         {
             // (absolute: relative to where the fit was started, it named the wrong file)
-            absolute(&probe.base.curves_path()).display().to_string()
+            sim::provenance::absolute(&probe.base.curves_path())
+                .display()
+                .to_string()
         }
     );
     for (p, v) in probe.params.iter().zip(probe.theta(x)) {

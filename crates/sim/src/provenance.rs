@@ -39,6 +39,13 @@ pub const STATUS_VOCABULARY: [&str; 8] = [
     "NOT_AVAILABLE",
 ];
 
+/// `p` canonical (absolute, links resolved), or as given when it cannot be resolved:
+/// how run files name their inputs, so that a run folder read from anywhere (another
+/// working directory, a report started elsewhere) still names the files it used.
+pub fn absolute(p: &Path) -> PathBuf {
+    std::fs::canonicalize(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
 /// The comment line every table `sim run` and `sim simulate` write carries: the
 /// force–length curves (by absolute path, so that a table read elsewhere still names
 /// the file) with the status of their rows, and whether a fit set `fitted` of the
@@ -47,8 +54,11 @@ pub fn inputs_line(curves: Option<&crate::curves::CurvesSource>, fitted: usize) 
     let curves = curves.map_or_else(
         || "force-length curves built in code".to_string(),
         |c| {
-            let path = std::fs::canonicalize(&c.path).unwrap_or_else(|_| c.path.clone());
-            format!("force-length curves {} ({})", path.display(), c.status)
+            format!(
+                "force-length curves {} ({})",
+                absolute(&c.path).display(),
+                c.status
+            )
         },
     );
     let model = if fitted == 0 {

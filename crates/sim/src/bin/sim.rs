@@ -432,7 +432,7 @@ fn simulate(
         &sim::provenance::inputs_line(m.curves_source(), fitted.len()),
     );
     let summary = serde_json::json!({
-        "model": model.display().to_string(),
+        "model": sim::provenance::absolute(model).display().to_string(),
         "activations": activations,
         "dt_s": dt,
         "duration_s": duration,
@@ -445,7 +445,9 @@ fn simulate(
         "primary_activation": m.primary_activation,
         // (the curves are an input of every run, MODELLED as shipped: said as the
         // experiments' metrics say it)
-        "curves": m.curves_source().map(|c| c.path.display().to_string()),
+        "curves": m
+            .curves_source()
+            .map(|c| sim::provenance::absolute(&c.path).display().to_string()),
         "curves_status": m.curves_source().map_or("none", |c| c.status.as_str()),
         "model_fitted": sim::experiment::runner::model_fitted_json(&fitted),
         "max_force_gf": sim::spec::MuscleName::ALL

@@ -5,7 +5,9 @@
 //! (MODELLED / DIGITISED / ... from the data file, or `none`), `curves` and
 //! `curves_status` (the model's force–length curves file and the status of the rows its
 //! two curves take, MODELLED as shipped), `dt_s`, `wall_time_s`, `code_version`, `date`
-//! and `file_hashes` (experiment, model, curves, data), `tables` and `table_rows` (each
+//! and `file_hashes` (experiment, model, curves, data; every file by its absolute path,
+//! [`crate::provenance::absolute`], so that a report started in another folder finds
+//! them), `tables` and `table_rows` (each
 //! table's data rows, by which a reader tells a cut table) (`sim run` adds the
 //! `threads` it ran the grid gazes on), `model_fitted` (the model's fields a fit set,
 //! [`ModelSpec::fitted_fields`], each `{field, source}`: empty for a model no fit wrote;
@@ -352,8 +354,11 @@ pub fn write_annotated(
     wall_time_s: f64,
     annotations: &Map<String, Value>,
 ) -> Result<()> {
+    // (the inputs by absolute path, here and in `file_hashes`: a report started in
+    // another folder read a relative one from its own)
+    let name = |p: &Path| crate::provenance::absolute(p).display().to_string();
     let mut m = Map::new();
-    m.insert("experiment".into(), json!(def.path.display().to_string()));
+    m.insert("experiment".into(), json!(name(&def.path)));
     m.insert("kind".into(), json!(def.kind_name()));
     m.insert("name".into(), json!(def.name));
     // the metrics the experiment is compared by (`compare.metrics`): every metric of its
@@ -362,10 +367,7 @@ pub fn write_annotated(
     if let Some(c) = &def.compare {
         m.insert("compare_metrics".into(), json!(c.metrics));
     }
-    m.insert(
-        "model".into(),
-        json!(def.model_path().display().to_string()),
-    );
+    m.insert("model".into(), json!(name(&def.model_path())));
     // a model a fit wrote says so downstream: its fitted fields with their sources
     // (which name the fit and the status of its data; a run on a model fitted to the
     // MODELLED stand-in said only that its curves were MODELLED)
@@ -385,16 +387,13 @@ pub fn write_annotated(
             })?,
         );
     }
-    m.insert(
-        "data".into(),
-        json!(def.data_path().map(|p| p.display().to_string())),
-    );
+    m.insert("data".into(), json!(def.data_path().map(|p| name(&p))));
     m.insert("data_status".into(), json!(output.data_status));
     // the curves are an input of every run, MODELLED as shipped: said here as the data's
     // status is (`datasets/README.md`: every output that uses a MODELLED input says so)
     m.insert(
         "curves".into(),
-        json!(output.curves.as_ref().map(|c| c.path.display().to_string())),
+        json!(output.curves.as_ref().map(|c| name(&c.path))),
     );
     m.insert(
         "curves_status".into(),
@@ -413,10 +412,7 @@ pub fn write_annotated(
     .into_iter()
     .flatten()
     {
-        hashes.insert(
-            p.display().to_string(),
-            json!(crate::provenance::file_hash(&p)?),
-        );
+        hashes.insert(name(&p), json!(crate::provenance::file_hash(&p)?));
     }
     m.insert("file_hashes".into(), Value::Object(hashes));
     m.insert("date".into(), json!(crate::provenance::utc_now()));
