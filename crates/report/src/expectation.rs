@@ -264,8 +264,9 @@ fn check_span(table: &Frame, s: &Span) -> Result<()> {
 
 /// The experiment file a run's `metrics.json` names, if it is still there with the hash
 /// the run recorded (`file_hashes`), read once: its text is the text hashed. `None` if
-/// it moved or changed since (a relative path is read from the current directory, as
-/// the run wrote it): the report then checks what `metrics.json` alone implies.
+/// it moved or changed since (runs since 2026-12-24 record absolute paths; an older
+/// run's relative one is read from the current directory, as the run wrote it): the
+/// report then checks what `metrics.json` alone implies.
 pub fn recorded_experiment(metrics: &Value) -> Option<ExperimentDef> {
     let path = PathBuf::from(metrics["experiment"].as_str()?);
     let recorded = metrics["file_hashes"][path.to_str()?].as_str()?;
