@@ -277,8 +277,15 @@ fn twin_experiment_recovers_theta_within_its_interval() {
         assert_eq!(predicted["fitted_parameters"][name], p["value"], "{name}");
     }
     assert!(predicted["model_overrides"].is_null());
-    // and that the model was fitted, in its metrics and in its table's inputs line (the
-    // experiment's own model file has no FITTED field, so both said nothing)
+    // and that the model was the run's fitted one, by name and hash (they named the
+    // experiment's own, the base model), with its FITTED fields, in its metrics and in
+    // its table's inputs line (the base model has none, so both said nothing)
+    let fitted_file = out.join("model.toml").canonicalize().unwrap();
+    assert_eq!(predicted["model"], fitted_file.display().to_string());
+    assert!(
+        predicted["file_hashes"][fitted_file.to_str().unwrap()].is_string(),
+        "{predicted}"
+    );
     assert_eq!(
         predicted["model_fitted"].as_array().unwrap().len(),
         r["parameters"].as_array().unwrap().len(),
@@ -914,6 +921,29 @@ fn the_main_job_converges_on_its_defaults() {
         "{iters} iterations, {evals} evaluations"
     );
     assert!(r["cost"].as_f64().unwrap() < r["cost_start"].as_f64().unwrap());
+    // every interval lies in its parameter's box, and one clipped to it says so (the
+    // tendon modulus, which the data hardly determine, had [1e-133, 1e138] MPa)
+    let mut clipped = 0;
+    for p in r["parameters"].as_array().unwrap() {
+        let f = |v: &serde_json::Value| v.as_f64().unwrap();
+        let (lo, hi) = (f(&p["ci95"][0]), f(&p["ci95"][1]));
+        assert!(
+            f(&p["lower"]) <= lo && lo <= f(&p["value"]) && f(&p["value"]) <= hi,
+            "{p}"
+        );
+        assert!(hi <= f(&p["upper"]), "{p}");
+        if lo == f(&p["lower"]) || hi == f(&p["upper"]) {
+            clipped += 1;
+            assert!(
+                p["flags"]
+                    .as_array()
+                    .unwrap()
+                    .contains(&serde_json::json!("interval reaches a bound")),
+                "{p}"
+            );
+        }
+    }
+    assert!(clipped > 0, "the test needs a clipped interval: {r}");
     // the run's headers name its inputs absolutely, though the fit was started with the
     // shipped config's relative paths (they named them from the working directory)
     let canon = |p: &str| root().join(p).canonicalize().unwrap().display().to_string();

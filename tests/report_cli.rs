@@ -595,6 +595,19 @@ fn a_run_on_a_fitted_model_says_so() {
         said.contains("FITTED model: 1 field(s) set by a fit (ir_io_coupling.stiffness_gf_per_mm)"),
         "{said}"
     );
+    // and so does `sim validate` of an experiment on it (it said only the model's path)
+    let mut def =
+        ExperimentDef::load(&root().join("datasets/experiments/innervation_maps.toml")).unwrap();
+    def.model = fitted_model.canonicalize().unwrap().display().to_string();
+    let said = sim::validate::experiment_summary(
+        &def,
+        &sim::spec::ModelSpec::load(&fitted_model).unwrap(),
+    )
+    .unwrap();
+    assert!(
+        said.contains("FITTED model: 1 field(s) set by a fit (ir_io_coupling.stiffness_gf_per_mm)"),
+        "{said}"
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -20,7 +20,7 @@
 //!   failures, wall time, per start (Nelder–Mead and the swarm: the best cost and point
 //!   after each iteration, step norm and μ NaN);
 //! - `result.json`: per parameter name, unit, value, bounds, standard error and 95 %
-//!   interval, the correlation matrix, cost at start and end, evaluations, iterations,
+//!   interval (clipped to the bounds, flagged "interval reaches a bound" when it was), the correlation matrix, cost at start and end, evaluations, iterations,
 //!   termination reason, identifiability (JᵀJ eigenvalues, poorly determined directions,
 //!   flags), per-start results (with each LM iteration's trace row, including what its
 //!   failed simulations said, `failed`), and `predicted_experiments`, the folders of
@@ -848,7 +848,13 @@ pub fn identifiability(obj: &Objective, x: &[f64], j: &[Vec<f64>], r: &[f64]) ->
         let (se, ci) = if unidentified {
             (Value::Null, json!([p.lower, p.upper]))
         } else {
-            (json!(se), json!([lo.min(hi), lo.max(hi)]))
+            // (clipped to the box, which bounds the parameter whatever the data say: the
+            // Gaussian interval of a log-transformed parameter that the data hardly
+            // determine ran to 1e-133 and 1e138 MPa; the flag says it was clipped)
+            (
+                json!(se),
+                json!([lo.min(hi).max(p.lower), lo.max(hi).min(p.upper)]),
+            )
         };
         params.push(json!({
             "name": p.name, "unit": p.unit, "value": theta, "lower": p.lower, "upper": p.upper,
@@ -1561,12 +1567,6 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
         ),
     );
     annotations.insert("model_overrides".into(), json!(config.model_overrides));
-    // the predicted runs are of the fitted model, not of the experiment's own: their
-    // metrics and tables say so (the experiment's model file has no FITTED field)
-    annotations.insert(
-        "model_fitted".into(),
-        sim::experiment::runner::model_fitted_json(&spec.fitted_fields()),
-    );
     for (def, data) in probe.experiments() {
         let model = fitted.clone().with_time_step(def.dt_s)?;
         let t0 = std::time::Instant::now();
@@ -1577,6 +1577,9 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
             &output,
             t0.elapsed().as_secs_f64(),
             &annotations,
+            // (the runs are of the fitted model, not the experiment's own: their metrics
+            // and tables name it, with its FITTED fields)
+            Some(&model_path),
         )?;
     }
     write_atomic(

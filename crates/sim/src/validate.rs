@@ -14,6 +14,31 @@ use crate::model::Model;
 use crate::spec::ModelSpec;
 use crate::table::Table;
 
+/// Adds the line that says a model is fitted, with the fields and what they were fitted
+/// against, if a fit set any of its fields (the rest of a summary reads as the base
+/// model's).
+fn fitted_line(s: &mut String, spec: &ModelSpec) {
+    let fitted = spec.fitted_fields();
+    if fitted.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "FITTED model: {} field(s) set by a fit ({}); {}",
+        fitted.len(),
+        fitted
+            .iter()
+            .map(|(f, _)| f.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+        if fitted.iter().any(|(_, src)| src.contains("MODELLED")) {
+            "fitted against MODELLED data: its values show the machinery, not eyes"
+        } else {
+            "see each field's source for the fit and its data"
+        }
+    );
+}
+
 /// Summary of a model file, after compiling it as a run does (its curves file read, the
 /// named curves built, the geometry checked), so that a broken curves file or a curve
 /// name the file lacks fails here rather than in `sim simulate` or `sim run`.
@@ -35,26 +60,7 @@ pub fn model_summary(spec: &ModelSpec) -> Result<String> {
         spec.force_model.passive_curve,
         status.join("/")
     );
-    // a fitted model says so, with the fields and what they were fitted against (the
-    // summary was the base model's)
-    let fitted = spec.fitted_fields();
-    if !fitted.is_empty() {
-        let _ = writeln!(
-            s,
-            "FITTED model: {} field(s) set by a fit ({}); {}",
-            fitted.len(),
-            fitted
-                .iter()
-                .map(|(f, _)| f.as_str())
-                .collect::<Vec<_>>()
-                .join(", "),
-            if fitted.iter().any(|(_, src)| src.contains("MODELLED")) {
-                "fitted against MODELLED data: its values show the machinery, not eyes"
-            } else {
-                "see each field's source for the fit and its data"
-            }
-        );
-    }
+    fitted_line(&mut s, spec);
     if let Some(angle) = spec.so_reflection_angle_deg() {
         let q = &spec.so_trochlea.reflection_angle_deg;
         let flag = match (q.min, q.max) {
@@ -100,6 +106,8 @@ pub fn experiment_summary(def: &ExperimentDef, model: &ModelSpec) -> Result<Stri
         model.meta.name,
         def.dt_s * 1e3
     );
+    // (an experiment on a model a fit wrote says so, as the model's own summary does)
+    fitted_line(&mut s, model);
     if let Some(o) = &def.model_overrides {
         let text = toml::to_string(o).unwrap_or_default();
         let _ = writeln!(

@@ -512,7 +512,7 @@ fn run_experiment(path: &Path, out: &Path, threads: usize) -> Result<()> {
     let wall = t0.elapsed().as_secs_f64();
     let mut extra = serde_json::Map::new();
     extra.insert("threads".into(), serde_json::json!(threads));
-    runner::write_annotated(out, &def, &output, wall, &extra)?;
+    runner::write_annotated(out, &def, &output, wall, &extra, None)?;
     // a grid with points that are not `ok` says so here too, not only in its files
     let not_ok = output.metrics.get("failed_points").and_then(|v| v.as_u64());
     println!(

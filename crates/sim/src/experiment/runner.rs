@@ -337,12 +337,15 @@ fn no_point_held<'a>(
 /// # Errors
 /// [`SimError::Io`] naming the file.
 pub fn write(out: &Path, def: &ExperimentDef, output: &RunOutput, wall_time_s: f64) -> Result<()> {
-    write_annotated(out, def, output, wall_time_s, &Map::new())
+    write_annotated(out, def, output, wall_time_s, &Map::new(), None)
 }
 
 /// [`write()`], with `annotations` added to `metrics.json` (replacing keys of the same
-/// name): how the simulated model differs from the experiment's own, when a caller ran
-/// the experiment on another model (the fitter's predicted curves record the fitted
+/// name), and `model_file`, when a caller ran the experiment on another model than its
+/// own: the file of the model simulated, which `model`, `model_fitted`, `file_hashes`
+/// and the tables' inputs line then name (the fitter's predicted curves name the run's
+/// fitted `model.toml`). The annotations say how the simulated model differs from the
+/// experiment's own (the fitter's predicted curves record the fitted
 /// parameters and its config's model overrides).
 ///
 /// # Errors
@@ -353,7 +356,9 @@ pub fn write_annotated(
     output: &RunOutput,
     wall_time_s: f64,
     annotations: &Map<String, Value>,
+    model_file: Option<&Path>,
 ) -> Result<()> {
+    let model_path = model_file.map_or_else(|| def.model_path(), Path::to_path_buf);
     // (the inputs by absolute path, here and in `file_hashes`: a report started in
     // another folder read a relative one from its own)
     let name = |p: &Path| crate::provenance::absolute(p).display().to_string();
@@ -367,14 +372,20 @@ pub fn write_annotated(
     if let Some(c) = &def.compare {
         m.insert("compare_metrics".into(), json!(c.metrics));
     }
-    m.insert("model".into(), json!(name(&def.model_path())));
+    m.insert("model".into(), json!(name(&model_path)));
     // a model a fit wrote says so downstream: its fitted fields with their sources
     // (which name the fit and the status of its data; a run on a model fitted to the
     // MODELLED stand-in said only that its curves were MODELLED)
-    let fitted =
-        ModelSpec::load_with_overrides(&def.model_path(), def.model_overrides.as_ref(), &def.path)
-            .map(|spec| spec.fitted_fields())
-            .unwrap_or_default();
+    let fitted = match model_file {
+        Some(p) => ModelSpec::load(p),
+        None => ModelSpec::load_with_overrides(
+            &def.model_path(),
+            def.model_overrides.as_ref(),
+            &def.path,
+        ),
+    }
+    .map(|spec| spec.fitted_fields())
+    .unwrap_or_default();
     m.insert("model_fitted".into(), model_fitted_json(&fitted));
     if let Some(o) = &def.model_overrides {
         m.insert(
@@ -405,7 +416,7 @@ pub fn write_annotated(
     let mut hashes = Map::new();
     for p in [
         Some(def.path.clone()),
-        Some(def.model_path()),
+        Some(model_path.clone()),
         output.curves.as_ref().map(|c| c.path.clone()),
         def.data_path(),
     ]
