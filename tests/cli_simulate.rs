@@ -198,10 +198,15 @@ fn a_bad_activation_file_is_named_and_nothing_is_written() {
 /// `sim simulate` of the shipped model from its primary activations into `out`, with
 /// `args` (the run length) after them: (success, stderr).
 fn simulate_primary(out: &Path, args: &[&str]) -> (bool, String) {
+    simulate_model_primary(Path::new("datasets/orbit/human_right.toml"), out, args)
+}
+
+/// [`simulate_primary`] of the model file `model`.
+fn simulate_model_primary(model: &Path, out: &Path, args: &[&str]) -> (bool, String) {
     let mut a = vec![
         "simulate",
         "--model",
-        "datasets/orbit/human_right.toml",
+        model.to_str().unwrap(),
         "--activations",
         "primary",
         "--out",
@@ -504,25 +509,12 @@ fn a_fitted_model_is_said_to_be_fitted() {
             "mass_g = { value = 7.5, min = 6.5, max = 8.5, source = \"FITTED; a test fixture; base: ",
             1,
         )
-        .replacen("[sources]
-", "[sources]
-FITTED = \"a test fixture\"
-", 1);
+        .replacen("[sources]\n", "[sources]\nFITTED = \"a test fixture\"\n", 1);
     assert_ne!(marked, text);
     let model = dir.join("fitted.toml");
     std::fs::write(&model, marked).unwrap();
     let out = dir.join("out");
-    let (ok, _, err) = run_sim(&[
-        "simulate",
-        "--model",
-        model.to_str().unwrap(),
-        "--activations",
-        "primary",
-        "--duration",
-        "0.002",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (ok, err) = simulate_model_primary(&model, &out, &["--duration", "0.002"]);
     assert!(ok, "{err}");
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
