@@ -444,6 +444,13 @@ fn thread_count_and_resume_do_not_change_the_result() {
     let resumed = result(&killed);
     assert_eq!(thetas(&resumed), thetas(&one));
     assert_eq!(resumed["evaluations"], one["evaluations"]);
+    // its summary line gives the whole run's counts beside this session's time, and
+    // says so (the time read as the run's)
+    assert!(
+        log.contains(&format!("{} evaluations", one["evaluations"]))
+            && log.contains(" s this session (the counts are the whole run's); "),
+        "{log}"
+    );
     // the manifest keeps the command line that started the run, and the resume's
     // follows it (the resume's had replaced it)
     let manifest: serde_json::Value =

@@ -266,7 +266,7 @@ fn main() -> ExitCode {
                 })
                 .unwrap_or_default();
             println!(
-                "fit --target {}: cost {:.4e} -> {:.4e} in {} iterations, {} evaluations ({} failed), {:.1} s; {}",
+                "fit --target {}: cost {:.4e} -> {:.4e} in {} iterations, {} evaluations ({} failed), {:.1} s{}; {}",
                 target.as_str(),
                 o.best.cost_start,
                 o.best.cost,
@@ -274,6 +274,12 @@ fn main() -> ExitCode {
                 o.best.evaluations,
                 o.best.failures,
                 t0.elapsed().as_secs_f64(),
+                // (the counts are the whole run's, the time this command's)
+                if cli.resume.is_some() {
+                    " this session (the counts are the whole run's)"
+                } else {
+                    ""
+                },
                 o.best.termination
             );
             for n in names {
