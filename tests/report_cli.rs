@@ -589,12 +589,12 @@ fn a_run_on_a_fitted_model_says_so() {
     );
     let svg = std::fs::read_to_string(out.join("report/fitted_maps.svg")).unwrap();
     assert!(svg.contains("model FITTED"), "{svg}");
+    // (what sim validate says of the fitted model, and of an experiment on it)
+    const FITTED_SAID: &str =
+        "FITTED model: 1 field(s) set by a fit (ir_io_coupling.stiffness_gf_per_mm)";
     let said =
         sim::validate::model_summary(&sim::spec::ModelSpec::load(&fitted_model).unwrap()).unwrap();
-    assert!(
-        said.contains("FITTED model: 1 field(s) set by a fit (ir_io_coupling.stiffness_gf_per_mm)"),
-        "{said}"
-    );
+    assert!(said.contains(FITTED_SAID), "{said}");
     // and so does `sim validate` of an experiment on it (it said only the model's path)
     let mut def =
         ExperimentDef::load(&root().join("datasets/experiments/innervation_maps.toml")).unwrap();
@@ -604,10 +604,7 @@ fn a_run_on_a_fitted_model_says_so() {
         &sim::spec::ModelSpec::load(&fitted_model).unwrap(),
     )
     .unwrap();
-    assert!(
-        said.contains("FITTED model: 1 field(s) set by a fit (ir_io_coupling.stiffness_gf_per_mm)"),
-        "{said}"
-    );
+    assert!(said.contains(FITTED_SAID), "{said}");
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -243,8 +243,8 @@ pub struct FitConfig {
     /// iteration that reaches it, so it may end a little past it: by an LM iteration's
     /// trial point and Jacobian (up to 2n + 1 runs for n parameters; the start point and
     /// its Jacobian come before the first iteration), or a Nelder–Mead shrink (n runs).
-    /// The stop says how many ran ("evaluation budget 1 reached after 20 evaluations" on the shipped pursuit
-    /// config).
+    /// The stop says how many ran ("evaluation budget 1 reached after 20 evaluations"
+    /// on the shipped pursuit config).
     #[serde(default = "default_max_evals")]
     pub max_evals: usize,
     /// Maximum optimiser iterations per start.

@@ -20,7 +20,8 @@
 //!   failures, wall time, per start (Nelder–Mead and the swarm: the best cost and point
 //!   after each iteration, step norm and μ NaN);
 //! - `result.json`: per parameter name, unit, value, bounds, standard error and 95 %
-//!   interval (clipped to the bounds, flagged "interval reaches a bound" when it was), the correlation matrix, cost at start and end, evaluations, iterations,
+//!   interval (clipped to the bounds, flagged "interval reaches a bound" when it was),
+//!   the correlation matrix, cost at start and end, evaluations, iterations,
 //!   termination reason, identifiability (JᵀJ eigenvalues, poorly determined directions,
 //!   flags), per-start results (with each LM iteration's trace row, including what its
 //!   failed simulations said, `failed`), and `predicted_experiments`, the folders of
@@ -1036,12 +1037,8 @@ fn fitted_model_header(probe: &Objective, x: &[f64], target: &str) -> String {
         env!("CARGO_PKG_VERSION"),
         sim::provenance::absolute(&probe.base.path).display(),
         fitted_against(probe),
-        {
-            // (absolute: relative to where the fit was started, it named the wrong file)
-            sim::provenance::absolute(&probe.base.curves_path())
-                .display()
-                .to_string()
-        }
+        // (absolute: relative to where the fit was started, it named the wrong file)
+        sim::provenance::absolute(&probe.base.curves_path()).display()
     );
     for (p, v) in probe.params.iter().zip(probe.theta(x)) {
         text.push_str(&format!(

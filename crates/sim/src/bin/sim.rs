@@ -425,6 +425,7 @@ fn simulate(
         }
     };
     let traj = sim::simulate::simulate(&m, &schedule, duration, every)?;
+    let implausible = traj.implausible_forces(&m);
     // the table says what it rests on, as sim run's tables do
     let fitted = spec.fitted_fields();
     let csv = sim::table::with_comment_line(
@@ -455,8 +456,7 @@ fn simulate(
             .zip(&traj.max_force)
             .map(|(n, f)| (n.to_string(), serde_json::json!(sim::units::GF.from_si(*f))))
             .collect::<serde_json::Map<_, _>>(),
-        "implausible_forces": traj
-            .implausible_forces(&m)
+        "implausible_forces": implausible
             .iter()
             .map(|(n, ..)| n.to_string())
             .collect::<Vec<_>>(),
@@ -481,7 +481,7 @@ fn simulate(
     if let Some(w) = traj.pulley_travel.warning(&out.join("summary.json")) {
         eprintln!("{w}");
     }
-    for (muscle, f, f_max) in traj.implausible_forces(&m) {
+    for (muscle, f, f_max) in implausible {
         eprintln!(
             "warning: the {muscle}'s force reached {:.0} gf, {:.0} times its F_max ({:.0} gf; \
              implausible_forces in {}): activations that jump between 0 and 1 every step or two \

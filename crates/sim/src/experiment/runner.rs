@@ -441,18 +441,12 @@ pub fn write_annotated(
     m.insert("table_rows".into(), Value::Object(rows));
     m.extend(output.metrics.clone());
     m.extend(annotations.clone());
-    // every table says what its numbers rest on, as metrics.json does: a table read on
-    // its own (sop.csv, maps.csv have no data file) said nothing of the MODELLED curves.
-    // Whether the model was fitted is the merged metrics' word: a caller that ran the
-    // experiment on another model (the fitter's predicted curves) annotates it
-    let n_fitted = m
-        .get("model_fitted")
-        .and_then(Value::as_array)
-        .map_or(0, Vec::len);
     let text = serde_json::to_string_pretty(&Value::Object(m)).map_err(|e| {
         SimError::model("metrics.json", format!("cannot serialise the metrics: {e}"))
     })?;
-    let inputs = crate::provenance::inputs_line(output.curves.as_ref(), n_fitted);
+    // every table says what its numbers rest on, as metrics.json does: a table read on
+    // its own (sop.csv, maps.csv have no data file) said nothing of the MODELLED curves
+    let inputs = crate::provenance::inputs_line(output.curves.as_ref(), fitted.len());
     let tables: Vec<(&str, String)> = output
         .tables
         .iter()
@@ -470,9 +464,8 @@ pub fn write_annotated(
     write_run_files(out, &tables, ("metrics.json", text.as_bytes()))
 }
 
-/// `model_fitted` of a `metrics.json`: the fields a fit set, each `{field, source}`
-/// ([`ModelSpec::fitted_fields`]); the fitter annotates its predicted runs with the
-/// fitted model's.
+/// `model_fitted` of a `metrics.json` (and of `sim simulate`'s `summary.json`): the
+/// fields a fit set, each `{field, source}` ([`ModelSpec::fitted_fields`]).
 pub fn model_fitted_json(fitted: &[(String, String)]) -> Value {
     Value::Array(
         fitted
