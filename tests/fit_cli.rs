@@ -555,14 +555,87 @@ fn thread_count_and_resume_do_not_change_the_result() {
     let budget =
         |m: &str| serde_json::from_str::<serde_json::Value>(m).unwrap()["max_evals"].clone();
     assert_eq!(budget(&manifest_after), budget(&manifest_before));
-    // a config path recorded relative to another directory is explained (it said only
-    // "cannot read: No such file")
-    let mut moved: serde_json::Value = serde_json::from_str(&manifest_after).unwrap();
+    // the manifest names every file by its absolute path, so a resume from any working
+    // directory finds the config and compares the files
+    let recorded: serde_json::Value = serde_json::from_str(&manifest_after).unwrap();
+    let keys: Vec<String> = recorded["file_hashes"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .cloned()
+        .collect();
+    assert!(
+        keys.len() == 5 && keys.iter().all(|k| Path::new(k).is_absolute()),
+        "{keys:?}"
+    );
+    // a manifest of a run before 2026-12-25, started from `dir` with `--config fit.toml`,
+    // named the config and the files under it as given there; resumed from another
+    // working directory (the source tree's), without --config, it goes on with the
+    // config its absolute path names (this was "fit.toml: no such config file here"),
+    // and compares the files the relative names meant
+    let dir_abs = dir.canonicalize().unwrap();
+    let mut older = recorded.clone();
+    older["config"] = serde_json::json!("fit.toml");
+    older["file_hashes"] = recorded["file_hashes"]
+        .as_object()
+        .unwrap()
+        .iter()
+        .map(|(k, h)| {
+            let rel = Path::new(k)
+                .strip_prefix(&dir_abs)
+                .map_or_else(|_| k.clone(), |r| r.display().to_string());
+            (rel, h.clone())
+        })
+        .collect();
+    assert!(older["file_hashes"]["pursuit.toml"].is_string(), "{older}");
+    std::fs::write(killed.join("manifest.json"), older.to_string()).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(ok, "{log}");
+    assert_eq!(thetas(&result(&killed)), thetas(&one));
+    // (the resumed manifest keeps the config as given and names the files absolutely)
+    let rewritten: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(killed.join("manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(rewritten["config"], "fit.toml");
+    assert_eq!(rewritten["file_hashes"], recorded["file_hashes"]);
+    // the experiment file its relative name meant, edited since, is refused as changed
+    std::fs::write(killed.join("manifest.json"), older.to_string()).unwrap();
+    let experiment = dir.join("pursuit.toml");
+    let experiment_text = std::fs::read_to_string(&experiment).unwrap();
+    std::fs::write(&experiment, format!("{experiment_text}# edited\n")).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(
+        !ok && log.contains("pursuit.toml") && log.contains("changed since the run started"),
+        "{log}"
+    );
+    std::fs::write(&experiment, &experiment_text).unwrap();
+    // a file the run did not start with (here: its data file unlisted) is refused (a
+    // key the manifest did not have was not compared)
+    let mut unlisted = recorded.clone();
+    let data_key = dir_abs.join("twin_stretch.csv").display().to_string();
+    assert!(
+        unlisted["file_hashes"]
+            .as_object_mut()
+            .unwrap()
+            .remove(&data_key)
+            .is_some()
+    );
+    std::fs::write(killed.join("manifest.json"), unlisted.to_string()).unwrap();
+    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+    assert!(
+        !ok && log.contains("twin_stretch.csv") && log.contains("not a file the run started with"),
+        "{log}"
+    );
+    // a config that is neither where the run started nor at its absolute path is
+    // explained (it said only "cannot read: No such file")
+    let mut moved = recorded.clone();
     moved["config"] = serde_json::json!("elsewhere/fit.toml");
+    moved["config_absolute"] = serde_json::json!(dir_abs.join("elsewhere/fit.toml"));
     std::fs::write(killed.join("manifest.json"), moved.to_string()).unwrap();
     let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
     assert!(
         !ok && log.contains("elsewhere/fit.toml: no such config file here")
+            && log.contains("not there either")
             && log.contains("give --config"),
         "{log}"
     );

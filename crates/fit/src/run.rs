@@ -8,7 +8,10 @@
 //!   `config_absolute`, which says which `datasets/` a default config came from) and
 //!   text, content hashes
 //!   (FNV-1a 64, enough to notice a changed file) of the config, model, curves,
-//!   experiment and data files, data status, code version, threads, starts, seed, and
+//!   experiment and data files and their data status, each by its absolute path (so
+//!   that `--resume` from any working directory finds the config and compares the
+//!   files; runs before 2026-12-25 recorded them as given), code version, threads,
+//!   starts, seed, and
 //!   `settings_not_used`: the config's settings of its own solver that a `--solver`
 //!   given instead does not use ([`crate::config`]). The
 //!   text and the hashes are of what the fit read (`sim::provenance::file_hash`), not of
@@ -1281,6 +1284,66 @@ fn resume_as_started(
     Ok(())
 }
 
+/// The absolute path an older manifest's file key names. Runs since 2026-12-25 record
+/// absolute keys; earlier ones recorded each file as given where the run started, that
+/// is the config's folder as given (`config`) joined with the file's path from it, which
+/// the config's absolute path (`config_absolute`) places; a key without either is read
+/// from the working directory, as before.
+fn recorded_file(key: &str, old: &Value) -> PathBuf {
+    let path = Path::new(key);
+    if path.is_absolute() {
+        return sim::provenance::absolute(path);
+    }
+    let placed = old["config"]
+        .as_str()
+        .zip(old["config_absolute"].as_str())
+        .and_then(|(given, absolute)| {
+            let (given, absolute) = (Path::new(given), Path::new(absolute));
+            if path == given {
+                return Some(absolute.to_path_buf());
+            }
+            let rest = path.strip_prefix(given.parent()?).ok()?;
+            Some(absolute.parent()?.join(rest))
+        });
+    sim::provenance::absolute(&placed.unwrap_or_else(|| path.to_path_buf()))
+}
+
+/// A resumed fit goes on against the files it started with: a model, curves, experiment
+/// or data file that changed since, or one it did not read (another config's data), would
+/// be fitted from the middle of another fit. `hashes` are this session's, by absolute
+/// path; the old manifest's keys are placed by [`recorded_file`]. A file found under
+/// another path with the hash the run recorded is the same file moved. The curves file
+/// (`curves_key`) is not compared with a manifest from before 2026-12-22, which did not
+/// list it (nor record `curves_status`).
+fn check_same_files(
+    old: &Value,
+    hashes: &serde_json::Map<String, Value>,
+    curves_key: &str,
+) -> Result<()> {
+    let recorded: Vec<(PathBuf, &Value)> = old["file_hashes"]
+        .as_object()
+        .into_iter()
+        .flatten()
+        .map(|(k, h)| (recorded_file(k, old), h))
+        .collect();
+    for (path, hash) in hashes {
+        let problem = match recorded.iter().find(|(p, _)| p == Path::new(path)) {
+            Some((_, was)) if *was != hash => {
+                "changed since the run started (its hash in manifest.json differs)"
+            }
+            Some(_) => continue,
+            None if recorded.iter().any(|(_, was)| *was == hash) => continue,
+            None if path == curves_key && old.get("curves_status").is_none() => continue,
+            None => "not a file the run started with (manifest.json does not list it)",
+        };
+        return Err(FitError::file(
+            Path::new(path),
+            format!("{problem}; start a new run"),
+        ));
+    }
+    Ok(())
+}
+
 /// Runs the fit; `fitting` is set once the manifest is written and the starts begin
 /// (from then on the checkpoints in the run directory are this run's).
 fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
@@ -1368,44 +1431,26 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
     sim::provenance::prepare_out_dir(&opts.out)?;
     let probe = Objective::new(&config)?;
     check_fd_step(&config, &probe).map_err(|e| e.in_config(&opts.config))?;
+    // (every file by its absolute path, so that the record names the same files
+    // wherever it is read and a resume from another working directory compares them)
+    let key = |p: &Path| sim::provenance::absolute(p).display().to_string();
     let mut hashes = serde_json::Map::new();
-    hashes.insert(
-        opts.config.display().to_string(),
-        json!(config_hash.clone()),
-    );
+    hashes.insert(key(&opts.config), json!(config_hash.clone()));
     let model_path = config.resolve(&config.model);
-    hashes.insert(
-        model_path.display().to_string(),
-        json!(file_hash(&model_path)?),
-    );
+    hashes.insert(key(&model_path), json!(file_hash(&model_path)?));
     // the force-length curves file the model names (read once, by the probe)
     let curves_path = probe.base.curves_path();
-    hashes.insert(
-        curves_path.display().to_string(),
-        json!(file_hash(&curves_path)?),
-    );
+    let curves_key = key(&curves_path);
+    hashes.insert(curves_key.clone(), json!(file_hash(&curves_path)?));
     let mut status = serde_json::Map::new();
     for (p, s) in data_files(&probe) {
-        hashes.insert(p.display().to_string(), json!(file_hash(&p)?));
+        hashes.insert(key(&p), json!(file_hash(&p)?));
         if let Some(s) = s {
-            status.insert(p.display().to_string(), json!(s));
+            status.insert(key(&p), json!(s));
         }
     }
-    // a resumed fit goes on against the files it started with: a model, curves, experiment
-    // or data file that changed since would be fitted from the middle of another fit
-    // (a file the old manifest does not list, as the curves file before 2026-12-22, is
-    // not compared)
     if let Some(old) = &old_manifest {
-        for (path, hash) in &hashes {
-            let was = &old["file_hashes"][path];
-            if !was.is_null() && was != hash {
-                return Err(FitError::file(
-                    Path::new(path),
-                    "changed since the run started (its hash in manifest.json differs); \
-                     start a new run",
-                ));
-            }
-        }
+        check_same_files(old, &hashes, &curves_key)?;
     }
     // a resumed run keeps the command line that started it and adds its own to the
     // resumes' (it replaced the first, so the record of how the run started was lost)
@@ -1420,7 +1465,11 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
     let manifest = json!({
         "command_line": command_line,
         "resumes": resumes,
-        "config": opts.config.display().to_string(),
+        // (as given when the run started: a resume keeps it, whatever --config said)
+        "config": old_manifest.as_ref().map_or_else(
+            || json!(opts.config.display().to_string()),
+            |old| old["config"].clone()
+        ),
         // (absolute: where the config and so the default datasets/ were, wherever the
         // run was started; `config` is as given, which --resume reads)
         "config_absolute": opts

@@ -51,7 +51,9 @@ struct Cli {
     #[arg(long)]
     seed: Option<u64>,
     /// Continue the run in this directory from its checkpoints, with the config, starts,
-    /// seed, solver and budget its manifest records (given, they must be the same).
+    /// seed, solver and budget its manifest records (given, they must be the same), from
+    /// any working directory (the manifest names the config and the files by absolute
+    /// path).
     #[arg(long)]
     resume: Option<PathBuf>,
     /// No per-iteration log lines.
@@ -121,6 +123,31 @@ fn count_or(
     }
 }
 
+/// The config a resumed run goes on with when `--config` is not given: the file the
+/// manifest names by its absolute path (`config_absolute`), so that a run resumes from
+/// any working directory, or, for a manifest without one or whose file is gone, its
+/// `config` as given where the run started (then relative to the working directory).
+fn resumed_config(dir: &std::path::Path) -> Result<PathBuf, String> {
+    let given = from_manifest(dir, "config")?;
+    let absolute = manifest_field(dir, "config_absolute")
+        .ok()
+        .and_then(|v| v.as_str().map(PathBuf::from));
+    let candidates = absolute.iter().cloned().chain([PathBuf::from(&given)]);
+    for c in candidates {
+        if c.is_file() {
+            return Ok(c);
+        }
+    }
+    let absolute = absolute.map_or_else(String::new, |a| {
+        format!(" (absolute: {}, not there either)", a.display())
+    });
+    Err(format!(
+        "{given}: no such config file here{absolute}; it is the path {} records, as given \
+         where the run was started: resume from that directory, or give --config",
+        dir.join("manifest.json").display()
+    ))
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // a resumed run goes on with the target and the config it started with, unless
@@ -146,17 +173,8 @@ fn main() -> ExitCode {
     };
     let config = match (&cli.config, &cli.resume) {
         (Some(c), _) => c.clone(),
-        (None, Some(dir)) => match from_manifest(dir, "config") {
-            // (recorded as given when the run started: relative to where it started)
-            Ok(c) if !std::path::Path::new(&c).is_file() => {
-                eprintln!(
-                    "error: {c}: no such config file here; it is the path {} records, as given \
-                     where the run was started: resume from that directory, or give --config",
-                    dir.join("manifest.json").display()
-                );
-                return ExitCode::FAILURE;
-            }
-            Ok(c) => PathBuf::from(c),
+        (None, Some(dir)) => match resumed_config(dir) {
+            Ok(c) => c,
             Err(e) => {
                 eprintln!("error: {e}");
                 return ExitCode::FAILURE;
