@@ -1544,7 +1544,7 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
 pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
     // (every metric an experiment's `compare.metrics` may name is one of these, so that
     // the list selects among the scores and cannot name one this comparison drops)
-    const ERRORS: [&str; 8] = [
+    const ERRORS: [&str; 10] = [
         "position_rmse_deg",
         "velocity_rmse_deg_s",
         "peak_velocity_diff_deg_s",
@@ -1553,6 +1553,8 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
         "max_fixation_error_deg",
         "vertical_rmse_deg",
         "max_tracking_error_deg",
+        "max_vertical_error_deg",
+        "max_listing_torsion_deg",
     ];
     let mut out = Vec::new();
     // (a score that is there but not a number is damage, not a score left out: it was

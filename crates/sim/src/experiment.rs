@@ -230,8 +230,13 @@ pub const OCULOMOTOR_RANGE_DEG: f64 = 45.0;
 
 /// The metrics a pursuit's `compare.metrics` may name
 /// ([`ExperimentKind::compared_metrics`]).
-pub const PURSUIT_COMPARED_METRICS: [&str; 3] =
-    ["mpd_percent", "rms_sd_residual", "max_tracking_error_deg"];
+pub const PURSUIT_COMPARED_METRICS: [&str; 5] = [
+    "mpd_percent",
+    "rms_sd_residual",
+    "max_tracking_error_deg",
+    "max_vertical_error_deg",
+    "max_listing_torsion_deg",
+];
 
 /// The metrics a saccade's `compare.metrics` may name
 /// ([`ExperimentKind::compared_metrics`]).
