@@ -1,6 +1,7 @@
 //! The shipped data name their sources (issue #2's data rules): every source id a file in
 //! `datasets/` cites is a row of the registry `datasets/sources.csv`, and every key of the
-//! model file's own `[sources]` table maps to one (`datasets/README.md`).
+//! model file's own `[sources]` table maps to one (`datasets/README.md`); `CITATION.cff`
+//! cites the built version and the method's paper.
 
 mod common;
 use common::root;
@@ -135,4 +136,27 @@ fn model_file_source_keys_map_to_the_registry() {
             "model source key {k} maps to `{id}`, which is not in datasets/sources.csv"
         );
     }
+}
+
+/// `CITATION.cff` names the version the workspace builds (the `code_version` every run
+/// records) and the method's paper by the DOI the registry gives it.
+#[test]
+fn the_citation_file_names_the_built_version_and_the_paper() {
+    let path = root().join("CITATION.cff");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let version = text
+        .lines()
+        .find_map(|l| l.strip_prefix("version: "))
+        .unwrap_or_else(|| panic!("{}: no top-level version", path.display()));
+    assert_eq!(version.trim(), env!("CARGO_PKG_VERSION"));
+    let registry = std::fs::read_to_string(root().join("datasets/sources.csv")).unwrap();
+    let wei = registry
+        .lines()
+        .find(|l| l.starts_with("WEI2010,"))
+        .unwrap();
+    let doi = "10.1016/j.pbiomolbio.2010.09.002";
+    assert!(
+        wei.contains(doi) && text.contains(&format!("doi: {doi}")),
+        "{wei}"
+    );
 }
