@@ -1313,8 +1313,8 @@ fn recorded_file(key: &str, old: &Value) -> PathBuf {
 /// be fitted from the middle of another fit. `hashes` are this session's, by absolute
 /// path; the old manifest's keys are placed by [`recorded_file`]. A file found under
 /// another path with the hash the run recorded is the same file moved. The curves file
-/// (`curves_key`) is not compared with a manifest from before 2026-12-22, which did not
-/// list it (nor record `curves_status`).
+/// (`curves_key`) is not required to be listed by a manifest without `curves_status`
+/// (written before 2026-12-24; those before 2026-12-22 did not list the curves file).
 fn check_same_files(
     old: &Value,
     hashes: &serde_json::Map<String, Value>,
