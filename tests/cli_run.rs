@@ -155,6 +155,99 @@ fn maps_runner_writes_its_table_and_metrics() {
         serde_json::json!(["LR"]),
         "{m_narrow}"
     );
+    // `--set` changes the same field as the experiment file's model_overrides do, with
+    // the same numbers, and the run records it (metrics.json, every table, the line)
+    let out_set = dir.join("out-set");
+    let (ok, said, err) = run_sim(&[
+        "run",
+        exp.to_str().unwrap(),
+        "--out",
+        out_set.to_str().unwrap(),
+        "--set",
+        "muscle.LR.pulley_travel_mm=[-0.1, 0.1]",
+    ]);
+    assert!(
+        ok && said.contains("model changed by --set muscle.LR.pulley_travel_mm=[-0.1, 0.1]"),
+        "{said}{err}"
+    );
+    let m_set: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_set.join("metrics.json")).unwrap())
+            .unwrap();
+    assert_eq!(m_set["model_overrides"], m_narrow["model_overrides"]);
+    assert_eq!(m_set["pulleys_beyond_travel"], serde_json::json!(["LR"]));
+    assert_eq!(
+        m_set["model_set"],
+        serde_json::json!(["muscle.LR.pulley_travel_mm=[-0.1, 0.1]"])
+    );
+    let rows = |dir: &std::path::Path| -> Vec<String> {
+        let text = std::fs::read_to_string(dir.join("maps.csv")).unwrap();
+        text.lines().skip(2).map(str::to_string).collect()
+    };
+    assert_eq!(rows(&out_set), rows(&out_narrow));
+    let set_text = std::fs::read_to_string(out_set.join("maps.csv")).unwrap();
+    assert!(
+        set_text
+            .lines()
+            .nth(1)
+            .unwrap()
+            .ends_with("; model changed by --set muscle.LR.pulley_travel_mm=[-0.1, 0.1]"),
+        "{set_text}"
+    );
+    // a sourced physical field: without the orbital tissue's cubic stiffness the LR
+    // holds 25 deg of abduction with less activation (datasets/experiments/README.md)
+    let out_cubic = dir.join("out-cubic");
+    let (ok, err) = sim(&[
+        "run",
+        exp.to_str().unwrap(),
+        "--out",
+        out_cubic.to_str().unwrap(),
+        "--set",
+        "orbital_tissue.k_cubic_gf_mm_per_deg3=0",
+    ]);
+    assert!(ok, "{err}");
+    let lr_25 = |dir: &std::path::Path| {
+        let t = Table::read(&dir.join("maps.csv"), &cols, &[]).unwrap();
+        t.f64(1, "LR").unwrap()
+    };
+    assert!(
+        lr_25(&out_cubic) < 0.8 * lr_25(&out),
+        "{} against {}",
+        lr_25(&out_cubic),
+        lr_25(&out)
+    );
+    // a value outside the field's range, a whole table and a malformed assignment are
+    // refused by name before anything runs (no output folder)
+    let out_bad = dir.join("out-bad");
+    for (set, needle) in [
+        (
+            "orbital_tissue.k_cubic_gf_mm_per_deg3=-1",
+            "field `orbital_tissue.k_cubic_gf_mm_per_deg3.value`: -1.0: must be >= 0 (set \
+             with --set orbital_tissue.k_cubic_gf_mm_per_deg3=-1)",
+        ),
+        (
+            "orbital_tissue=0",
+            "--set orbital_tissue=0: `orbital_tissue` is a table of the model file",
+        ),
+        (
+            "orbital_tissue.k_cubic_gf_mm_per_deg3",
+            "expected FIELD=VALUE",
+        ),
+        (
+            "layers.orbital_layer_fraction=half",
+            "`half` is not a TOML value",
+        ),
+    ] {
+        let (ok, err) = sim(&[
+            "run",
+            exp.to_str().unwrap(),
+            "--out",
+            out_bad.to_str().unwrap(),
+            "--set",
+            set,
+        ]);
+        assert!(!ok && err.contains(needle), "{set}: {err}");
+        assert!(!out_bad.exists(), "{set}");
+    }
     // the gazes ran side by side on the default 2 threads; one thread writes the same
     // table, and 0 threads is refused by name
     assert_eq!(m["threads"], 2, "{m}");

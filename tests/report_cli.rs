@@ -469,6 +469,23 @@ fn damaged_tables_and_empty_comparisons_are_said() {
         "{}",
         c.line
     );
+    // nor is a run of another model (`sim run --set`, or an experiment's own
+    // model_overrides): a sensitivity run was a regression of the shipped one
+    let mut m = metrics.clone();
+    m["model_overrides"] =
+        serde_json::json!({"orbital_tissue": {"k_cubic_gf_mm_per_deg3": {"value": 0.0}}});
+    m["max_fixation_error_deg"] = serde_json::json!(now / 10.0);
+    std::fs::write(previous.join("metrics.json"), m.to_string()).unwrap();
+    let c = report::compare(&maps, Some(&previous), 0.05).unwrap();
+    assert!(
+        c.regressions.is_empty()
+            && c.line.contains(
+                "nothing compared: the two innervation_maps runs ran other models \
+                 (model_overrides none against {\"orbital_tissue\""
+            ),
+        "{}",
+        c.line
+    );
     std::fs::write(previous.join("metrics.json"), metrics.to_string()).unwrap();
     let c = report::compare(&maps, Some(&previous), 0.001).unwrap();
     assert!(c.line.contains("no regression beyond 0.1 %"), "{}", c.line);

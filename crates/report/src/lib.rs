@@ -1434,6 +1434,10 @@ struct RunKind {
     /// A `sim run`'s experiment `name` (none for a fit): runs of other experiments of one
     /// kind (saccade_30 against saccade_10) do not compare.
     experiment: Option<String>,
+    /// The `model_overrides` of a `sim run`'s metrics (the experiment file's and `sim run
+    /// --set`'s) or of a fit's manifest (its config's), as JSON text, none without: runs
+    /// of other models (a sensitivity run against the shipped one) do not compare.
+    overrides: Option<String>,
 }
 
 /// The experiment folders under a fit's `predicted/`, in name order (none without one).
@@ -1517,11 +1521,15 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
                     paths.push(format!("{name}: {p}"));
                 }
             }
+            // (a manifest that cannot be read leaves the overrides unknown, compared as
+            // none: the scores come from result.json, which must read)
+            let manifest = read_json(&run_dir.join("manifest.json")).unwrap_or_default();
             Ok(RunKind {
                 one: format!("fit of target {t}"),
                 many: format!("fits of target {t}"),
                 segment_path: (!paths.is_empty()).then(|| paths.join(", ")),
                 experiment: None,
+                overrides: overrides_of(&manifest),
             })
         }
         _ => {
@@ -1534,9 +1542,19 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
                 many: format!("{k} runs"),
                 segment_path,
                 experiment: record["name"].as_str().map(str::to_string),
+                overrides: overrides_of(&record),
             })
         }
     }
+}
+
+/// A record's `model_overrides` as JSON text (keys in order, so equal tables give equal
+/// text), none when it has none.
+fn overrides_of(record: &Value) -> Option<String> {
+    record
+        .get("model_overrides")
+        .filter(|v| !v.is_null())
+        .map(Value::to_string)
 }
 
 /// Lower-is-better numbers of a run directory, by name: a fit's `cost`, and every error
@@ -1710,8 +1728,9 @@ pub struct Comparison {
 /// `target` and `cost`, and every score a number. Only then are the kinds compared: runs
 /// of another kind or target are not compared (the line says "nothing compared: a sop
 /// run against an innervation_maps run"), nor are pursuits whose segments split other
-/// paths (`segment_path`; a record without one split the belly alone), nor runs without
-/// a score in common (the line says why). A run whose record has no score the comparison reads (a SOP run
+/// paths (`segment_path`; a record without one split the belly alone), nor runs of
+/// other models (other `model_overrides`: an experiment file's, `sim run --set`'s, a fit
+/// config's), nor runs without a score in common (the line says why). A run whose record has no score the comparison reads (a SOP run
 /// records deviations, not errors) says "no scores".
 ///
 /// # Errors
@@ -1782,6 +1801,21 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
                 kind_now.many,
                 name(&kind_now),
                 name(&kind_before)
+            ),
+            regressions: Vec::new(),
+        });
+    }
+    // runs of other models (other model_overrides: an experiment file's, `sim run --set`'s,
+    // a fit config's) share score names without simulating the same plant
+    if kind_now.one == kind_before.one && kind_now.overrides != kind_before.overrides {
+        let o = |k: &RunKind| k.overrides.clone().unwrap_or_else(|| "none".into());
+        return Ok(Comparison {
+            line: format!(
+                "{pair}: nothing compared: the two {} ran other models (model_overrides {} \
+                 against {})",
+                kind_now.many,
+                o(&kind_now),
+                o(&kind_before)
             ),
             regressions: Vec::new(),
         });

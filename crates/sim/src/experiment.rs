@@ -302,6 +302,12 @@ pub struct ExperimentDef {
     /// Where the definition was read from (not part of the file).
     #[serde(skip)]
     pub path: PathBuf,
+    /// The model fields changed from the command line (`sim run --set FIELD=VALUE`, see
+    /// [`ExperimentDef::set_model_fields`]), as given; already merged into
+    /// [`model_overrides`](Self::model_overrides). Not part of the file, so the runs
+    /// record them (`metrics.json` `model_set`, and every table's inputs line).
+    #[serde(skip)]
+    pub model_set: Vec<String>,
 }
 
 impl ExperimentDef {
@@ -326,6 +332,71 @@ impl ExperimentDef {
         def.path = path.to_path_buf();
         def.validate()?;
         Ok(def)
+    }
+
+    /// Changes model fields for this run, `FIELD=VALUE` each
+    /// ([`crate::spec::add_assignment`]: a dotted path of the model file's keys and a
+    /// TOML value, which replaces a sourced field's `value` and keeps its range): merged
+    /// into [`model_overrides`](Self::model_overrides) after the file's own, and kept as
+    /// given in [`model_set`](Self::model_set). The changed model is validated here, so a
+    /// value outside its field's range is refused before anything runs.
+    ///
+    /// # Errors
+    /// As [`crate::spec::add_assignment`]; the model file's read and parse errors; and
+    /// the changed model's validation error, which names the field and says it came with
+    /// `--set`.
+    pub fn set_model_fields(&mut self, assignments: &[String]) -> Result<()> {
+        if assignments.is_empty() {
+            return Ok(());
+        }
+        let model_path = self.model_path();
+        let text = crate::table::read_text(&model_path).map_err(SimError::io(&model_path))?;
+        let mut model: toml::Table = toml::from_str(&text).map_err(|e| SimError::Parse {
+            path: model_path.clone(),
+            message: e.to_string(),
+        })?;
+        if let Some(o) = &self.model_overrides {
+            crate::spec::merge_tables(&mut model, o);
+        }
+        let mut set = toml::Table::new();
+        for a in assignments {
+            crate::spec::add_assignment(&mut set, &model, a)?;
+        }
+        // (an error then says the values came with --set, and names the experiment's
+        // model_overrides only if it has its own)
+        let own = if self.model_overrides.is_some() {
+            String::new()
+        } else {
+            format!(
+                " (with the model_overrides of {} applied)",
+                self.path.display()
+            )
+        };
+        crate::spec::merge_tables(self.model_overrides.get_or_insert_default(), &set);
+        self.model_set.extend(assignments.iter().cloned());
+        let said = |message: String| {
+            format!(
+                "{} (set with --set {})",
+                message.replace(&own, "").trim_end(),
+                self.model_set.join(" ")
+            )
+        };
+        self.model_spec().map(|_| ()).map_err(|e| match e {
+            SimError::Invalid {
+                path,
+                field,
+                message,
+            } => SimError::Invalid {
+                path,
+                field,
+                message: said(message),
+            },
+            SimError::Parse { path, message } => SimError::Parse {
+                path,
+                message: said(message),
+            },
+            e => e,
+        })
     }
 
     /// Path of the model file.

@@ -48,9 +48,14 @@ pub fn absolute(p: &Path) -> PathBuf {
 
 /// The comment line every table `sim run` and `sim simulate` write carries: the
 /// force–length curves (by absolute path, so that a table read elsewhere still names
-/// the file) with the status of their rows, and whether a fit set `fitted` of the
-/// model's fields.
-pub fn inputs_line(curves: Option<&crate::curves::CurvesSource>, fitted: usize) -> String {
+/// the file) with the status of their rows, whether a fit set `fitted` of the model's
+/// fields, and the fields the command line changed (`sim run --set`, `set`), which the
+/// experiment file does not hold.
+pub fn inputs_line(
+    curves: Option<&crate::curves::CurvesSource>,
+    fitted: usize,
+    set: &[String],
+) -> String {
     let curves = curves.map_or_else(
         || "force-length curves built in code".to_string(),
         |c| {
@@ -69,7 +74,12 @@ pub fn inputs_line(curves: Option<&crate::curves::CurvesSource>, fitted: usize) 
              say against what data)"
         )
     };
-    format!("inputs: {curves}{model}")
+    let set = if set.is_empty() {
+        String::new()
+    } else {
+        format!("; model changed by --set {}", set.join(" "))
+    };
+    format!("inputs: {curves}{model}{set}")
 }
 
 /// The distinct `items` in the order they first appear, joined by `/`: the one spelling

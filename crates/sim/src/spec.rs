@@ -1556,8 +1556,83 @@ impl ModelSpec {
     }
 }
 
+/// Adds one `FIELD=VALUE` assignment (`sim run --set`) to `overrides`, a table of model
+/// overrides in the form of an experiment's `model_overrides`. FIELD is a dotted path of
+/// the model file's keys (`orbital_tissue.k_cubic_gf_mm_per_deg3`,
+/// `muscle.SO.tendon_length_mm`, `layers.orbital_layer_inserts_on_pulley`) and VALUE a
+/// TOML value (`0`, `1.5`, `true`, `[1.0, 2.0, 3.0]`, `"text"`). Where `model` (the model
+/// file's table) holds a sourced field there, a table with a `value`, VALUE replaces that
+/// `value`: the field keeps its range and source, so the range check applies as to the
+/// file. A key the model file does not have is passed on for the model's own schema to
+/// accept or refuse.
+///
+/// # Errors
+/// [`SimError::Model`] naming the assignment: no `=`, an empty key, a VALUE that is not
+/// a TOML value, or a FIELD that is a whole table of the model file (its fields are
+/// listed).
+pub fn add_assignment(
+    overrides: &mut toml::Table,
+    model: &toml::Table,
+    assignment: &str,
+) -> Result<()> {
+    let bad = |message: String| SimError::model(format!("--set {assignment}"), message);
+    let (field, value) = assignment
+        .split_once('=')
+        .ok_or_else(|| bad("expected FIELD=VALUE".into()))?;
+    let mut keys: Vec<String> = field.trim().split('.').map(str::to_string).collect();
+    if keys.iter().any(|k| k.trim().is_empty() || k.trim() != k) {
+        return Err(bad(format!(
+            "`{}`: expected a dotted path of the model file's keys, e.g. \
+             orbital_tissue.k_cubic_gf_mm_per_deg3",
+            field.trim()
+        )));
+    }
+    let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {}", value.trim()))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .ok_or_else(|| {
+            bad(format!(
+                "`{}` is not a TOML value (a number, true/false, an array, or text in \
+                 double quotes)",
+                value.trim()
+            ))
+        })?;
+    // where the model file has the field: a sourced one takes the value into `value`,
+    // a whole table is refused
+    let mut node = Some(model);
+    for k in &keys {
+        node = node.and_then(|t| t.get(k)).and_then(toml::Value::as_table);
+    }
+    if let Some(t) = node {
+        if t.contains_key("value") {
+            keys.push("value".into());
+        } else {
+            let fields: Vec<&str> = t.keys().map(String::as_str).collect();
+            return Err(bad(format!(
+                "`{}` is a table of the model file; set one of its fields: {}",
+                field.trim(),
+                fields.join(", ")
+            )));
+        }
+    }
+    let (last, path) = keys.split_last().expect("a field has at least one key");
+    let mut table = overrides;
+    for k in path {
+        let entry = table
+            .entry(k.clone())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if !entry.is_table() {
+            // (an earlier --set gave this key a value: this one goes below it)
+            *entry = toml::Value::Table(toml::Table::new());
+        }
+        table = entry.as_table_mut().expect("made a table above");
+    }
+    table.insert(last.clone(), value);
+    Ok(())
+}
+
 /// Merges `over` into `base`: tables recursively, every other value replaced.
-fn merge_tables(base: &mut toml::Table, over: &toml::Table) {
+pub(crate) fn merge_tables(base: &mut toml::Table, over: &toml::Table) {
     for (k, v) in over {
         match (base.get_mut(k), v) {
             (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),

@@ -49,6 +49,13 @@ enum Command {
         /// simulation runs on one thread and the results do not depend on it.
         #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
         threads: u16,
+        /// Change a model field for this run, FIELD=VALUE (repeatable): a dotted path of
+        /// the model file's keys and a TOML value, e.g.
+        /// `--set orbital_tissue.k_cubic_gf_mm_per_deg3=0`. A sourced field keeps its
+        /// range, which the value must respect; merged after the experiment's own
+        /// model_overrides; recorded in metrics.json (`model_set`) and every table.
+        #[arg(long = "set", value_name = "FIELD=VALUE")]
+        set: Vec<String>,
     },
     /// Simulate the plant with prescribed activations; writes trajectory.csv and summary.json.
     Simulate {
@@ -193,8 +200,9 @@ fn main() -> ExitCode {
             experiment,
             out,
             threads,
+            set,
         } => into_out_dir(&out, || {
-            run_experiment(&experiment, &out, usize::from(threads))
+            run_experiment(&experiment, &out, usize::from(threads), &set)
         }),
         Command::Simulate {
             model,
@@ -430,7 +438,7 @@ fn simulate(
     let fitted = spec.fitted_fields();
     let csv = sim::table::with_comment_line(
         &traj.csv,
-        &sim::provenance::inputs_line(m.curves_source(), fitted.len()),
+        &sim::provenance::inputs_line(m.curves_source(), fitted.len(), &[]),
     );
     let summary = serde_json::json!({
         "model": sim::provenance::absolute(model).display().to_string(),
@@ -495,9 +503,10 @@ fn simulate(
     Ok(())
 }
 
-fn run_experiment(path: &Path, out: &Path, threads: usize) -> Result<()> {
+fn run_experiment(path: &Path, out: &Path, threads: usize, set: &[String]) -> Result<()> {
     use sim::experiment::runner;
-    let def = load_kind(path, FileKind::Experiment, "sim run", ExperimentDef::load)?;
+    let mut def = load_kind(path, FileKind::Experiment, "sim run", ExperimentDef::load)?;
+    def.set_model_fields(set)?;
     sim::provenance::check_out_dir(
         out,
         |held| matches!(held, RunDir::Experiment { name, .. } if *name == def.name),
@@ -516,11 +525,16 @@ fn run_experiment(path: &Path, out: &Path, threads: usize) -> Result<()> {
     // a grid with points that are not `ok` says so here too, not only in its files
     let not_ok = output.metrics.get("failed_points").and_then(|v| v.as_u64());
     println!(
-        "wrote {} ({} tables, data status {}, curves {}{}) in {wall:.1} s",
+        "wrote {} ({} tables, data status {}, curves {}{}{}) in {wall:.1} s",
         out.display(),
         output.tables.len(),
         output.data_status,
         output.curves.as_ref().map_or("none", |c| c.status.as_str()),
+        if set.is_empty() {
+            String::new()
+        } else {
+            format!(", model changed by --set {}", set.join(" "))
+        },
         match not_ok {
             Some(n) if n > 0 => format!("; {n} grid points not ok: see their status"),
             _ => String::new(),

@@ -11,10 +11,15 @@
 //! table's data rows, by which a reader tells a cut table) (`sim run` adds the
 //! `threads` it ran the grid gazes on), `model_fitted` (the model's fields a fit set,
 //! [`ModelSpec::fitted_fields`], each `{field, source}`: empty for a model no fit wrote;
-//! a fit's `predicted/` runs carry the fitted model's), then the kind's own keys (issue
+//! a fit's `predicted/` runs carry the fitted model's), `model_overrides` when the
+//! experiment file or `sim run --set` changes the model, and `model_set`, the `--set`
+//! assignments as given, when there are any
+//! ([`ExperimentDef::set_model_fields`](crate::experiment::ExperimentDef::set_model_fields)),
+//! then the kind's own keys (issue
 //! #5; every table written also carries a comment line after its banner, `# inputs:
 //! force-length curves <absolute path> (<status>)`, with `; model FITTED (<n> field(s)
-//! ...)` when `model_fitted` is not empty, [`crate::provenance::inputs_line`]):
+//! ...)` when `model_fitted` is not empty and `; model changed by --set ...` with
+//! `model_set`, [`crate::provenance::inputs_line`]):
 //! - pursuit: `mpd_percent` {muscle: {segment: %}}, `rms_sd_residual`,
 //!   `max_tracking_error_deg` (horizontal), `max_vertical_error_deg` and
 //!   `max_listing_torsion_deg` (the largest departures from the target's 0 elevation and
@@ -398,6 +403,11 @@ pub fn write_annotated(
             })?,
         );
     }
+    // the fields `sim run --set` changed (merged into `model_overrides` above): the
+    // experiment file does not hold them, so re-running from the record needs them
+    if !def.model_set.is_empty() {
+        m.insert("model_set".into(), json!(def.model_set));
+    }
     m.insert("data".into(), json!(def.data_path().map(|p| name(&p))));
     m.insert("data_status".into(), json!(output.data_status));
     // the curves are an input of every run, MODELLED as shipped: said here as the data's
@@ -446,7 +456,8 @@ pub fn write_annotated(
     })?;
     // every table says what its numbers rest on, as metrics.json does: a table read on
     // its own (sop.csv, maps.csv have no data file) said nothing of the MODELLED curves
-    let inputs = crate::provenance::inputs_line(output.curves.as_ref(), fitted.len());
+    let inputs =
+        crate::provenance::inputs_line(output.curves.as_ref(), fitted.len(), &def.model_set);
     let tables: Vec<(&str, String)> = output
         .tables
         .iter()
