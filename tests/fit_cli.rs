@@ -576,6 +576,7 @@ fn thread_count_and_resume_do_not_change_the_result() {
     let dir_abs = dir.canonicalize().unwrap();
     let mut older = recorded.clone();
     older["config"] = serde_json::json!("fit.toml");
+    older.as_object_mut().unwrap().remove("config_path");
     older["file_hashes"] = recorded["file_hashes"]
         .as_object()
         .unwrap()
@@ -623,7 +624,7 @@ fn thread_count_and_resume_do_not_change_the_result() {
     std::fs::write(killed.join("manifest.json"), unlisted.to_string()).unwrap();
     let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
     assert!(
-        !ok && log.contains("twin_stretch.csv") && log.contains("not a file the run started with"),
+        !ok && log.contains("twin_stretch.csv") && log.contains("not a file it started with"),
         "{log}"
     );
     // a config that is neither where the run started nor at its absolute path is
@@ -631,6 +632,7 @@ fn thread_count_and_resume_do_not_change_the_result() {
     let mut moved = recorded.clone();
     moved["config"] = serde_json::json!("elsewhere/fit.toml");
     moved["config_absolute"] = serde_json::json!(dir_abs.join("elsewhere/fit.toml"));
+    moved["config_path"] = moved["config_absolute"].clone();
     std::fs::write(killed.join("manifest.json"), moved.to_string()).unwrap();
     let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
     assert!(
@@ -706,6 +708,28 @@ fn thread_count_and_resume_do_not_change_the_result() {
         !ok && log.contains("twin_stretch.csv") && log.contains("changed since the run started"),
         "{log}"
     );
+    // a config reached through a link names its files from the link's folder: resumed
+    // without --config, the run goes on with the link (it took the link's target, beside
+    // which there is no pursuit.toml)
+    #[cfg(unix)]
+    {
+        let (real, here) = (dir.join("real"), dir.join("here"));
+        std::fs::create_dir_all(&real).unwrap();
+        std::fs::create_dir_all(&here).unwrap();
+        std::fs::copy(&config, real.join("fit.toml")).unwrap();
+        std::os::unix::fs::symlink(real.join("fit.toml"), here.join("fit.toml")).unwrap();
+        std::fs::copy(dir.join("pursuit.toml"), here.join("pursuit.toml")).unwrap();
+        let linked = dir.join("linked");
+        let (ok, log) = fit_pursuit(
+            &here.join("fit.toml"),
+            "--out",
+            &linked,
+            &["--max-evals", "1", "--quiet"],
+        );
+        assert!(ok, "{log}");
+        let (ok, log) = fit(&["--resume", linked.to_str().unwrap(), "--quiet"]);
+        assert!(ok, "{log}");
+    }
     std::fs::remove_dir_all(dir).unwrap();
 }
 
@@ -1534,6 +1558,13 @@ fn the_datasets_used_and_settings_not_used_are_said() {
     assert_eq!(
         manifest["settings_not_used"],
         serde_json::json!(["ftol", "xtol"])
+    );
+    // the coupling part's fixation experiment is hashed with the other inputs (it was
+    // not, so a resume did not notice it changed)
+    let maps = datasets.join("experiments/innervation_maps.toml");
+    assert!(
+        manifest["file_hashes"][maps.to_str().unwrap()].is_string(),
+        "{manifest}"
     );
     // resumed, the solver is the run's, not a --solver's (the note said "--solver")
     let o = Command::new(env!("CARGO_BIN_EXE_fit"))

@@ -331,6 +331,13 @@ impl Objective {
         }
     }
 
+    /// Every experiment file the objective simulates, the coupling part's fixation
+    /// experiment included (for the run's record: [`experiments`](Self::experiments)
+    /// leaves it out).
+    pub fn experiment_defs(&self) -> Vec<&ExperimentDef> {
+        self.parts.iter().map(|(p, _, _)| p.def()).collect()
+    }
+
     /// The experiments of the objective, with the data it fits them to (for the
     /// predicted curves).
     pub fn experiments(&self) -> Vec<(&ExperimentDef, &ExperimentData)> {

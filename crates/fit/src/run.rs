@@ -4,7 +4,8 @@
 //! Run directory (`--out`, default `runs/<target>-<UTC timestamp>/`, with `runs/latest`
 //! pointing at it):
 //! - `manifest.json`: command line (of the run's start; each `--resume`'s follows in
-//!   `resumes`), config path (as given, and absolute:
+//!   `resumes`), config path (as given at the start; absolute with its links kept,
+//!   `config_path`, which a resume without `--config` reads; and canonical,
 //!   `config_absolute`, which says which `datasets/` a default config came from) and
 //!   text, content hashes
 //!   (FNV-1a 64, enough to notice a changed file) of the config, model, curves,
@@ -946,17 +947,17 @@ fn trace_csv(obj: &Objective, starts: &[StartResult]) -> String {
 /// The files each fitted experiment read (its own file, and its data file with the
 /// status of the data the objective holds; the experiment file has none).
 fn data_files(obj: &Objective) -> Vec<(PathBuf, Option<String>)> {
-    obj.experiments()
+    // every experiment file, the coupling part's included (it was not hashed, so a
+    // resume did not notice it changed), then each fitted experiment's data file
+    let experiments = obj
+        .experiment_defs()
         .into_iter()
-        .flat_map(|(d, data)| {
-            let mut v = vec![(d.path.clone(), None)];
-            v.extend(
-                d.data_path()
-                    .map(|p| (p, data.status().map(str::to_string))),
-            );
-            v
-        })
-        .collect()
+        .map(|d| (d.path.clone(), None));
+    let data = obj.experiments().into_iter().filter_map(|(d, data)| {
+        d.data_path()
+            .map(|p| (p, data.status().map(str::to_string)))
+    });
+    experiments.chain(data).collect()
 }
 
 fn write_json(path: &Path, v: &Value) -> Result<()> {
@@ -1285,56 +1286,71 @@ fn resume_as_started(
 }
 
 /// The absolute path an older manifest's file key names. Runs since 2026-12-25 record
-/// absolute keys; earlier ones recorded each file as given where the run started, that
-/// is the config's folder as given (`config`) joined with the file's path from it, which
-/// the config's absolute path (`config_absolute`) places; a key without either is read
-/// from the working directory, as before.
-fn recorded_file(key: &str, old: &Value) -> PathBuf {
+/// absolute keys; earlier ones recorded each file as given where the run started: the
+/// config as given (`config`), and the files it names as its folder as given joined with
+/// their paths from it. Those are placed beside `config`, the config this resume reads
+/// (the same text, checked), as the config places them now; a key under no such folder
+/// is read from the working directory, as before.
+fn recorded_file(key: &str, old: &Value, config: &Path) -> PathBuf {
     let path = Path::new(key);
     if path.is_absolute() {
         return sim::provenance::absolute(path);
     }
-    let placed = old["config"]
-        .as_str()
-        .zip(old["config_absolute"].as_str())
-        .and_then(|(given, absolute)| {
-            let (given, absolute) = (Path::new(given), Path::new(absolute));
-            if path == given {
-                return Some(absolute.to_path_buf());
-            }
-            let rest = path.strip_prefix(given.parent()?).ok()?;
-            Some(absolute.parent()?.join(rest))
-        });
+    let placed = old["config"].as_str().and_then(|given| {
+        let given = Path::new(given);
+        if path == given {
+            return Some(config.to_path_buf());
+        }
+        let rest = path.strip_prefix(given.parent()?).ok()?;
+        Some(config.parent()?.join(rest))
+    });
     sim::provenance::absolute(&placed.unwrap_or_else(|| path.to_path_buf()))
 }
 
 /// A resumed fit goes on against the files it started with: a model, curves, experiment
 /// or data file that changed since, or one it did not read (another config's data), would
 /// be fitted from the middle of another fit. `hashes` are this session's, by absolute
-/// path; the old manifest's keys are placed by [`recorded_file`]. A file found under
-/// another path with the hash the run recorded is the same file moved. The curves file
-/// (`curves_key`) is not required to be listed by a manifest without `curves_status`
-/// (written before 2026-12-24; those before 2026-12-22 did not list the curves file).
+/// path; the old manifest's keys are placed by [`recorded_file`] beside `config`, the
+/// config this resume reads. A recorded file that no path of this session's matches is
+/// one moved if a file of this session's has its hash (each recorded file vouches for
+/// one). The curves file (`curves_key`) is not required to be listed by a manifest
+/// without `curves_status` (written before 2026-12-24; those before 2026-12-22 did not
+/// list the curves file).
 fn check_same_files(
     old: &Value,
     hashes: &serde_json::Map<String, Value>,
     curves_key: &str,
+    config: &Path,
 ) -> Result<()> {
     let recorded: Vec<(PathBuf, &Value)> = old["file_hashes"]
         .as_object()
         .into_iter()
         .flatten()
-        .map(|(k, h)| (recorded_file(k, old), h))
+        .map(|(k, h)| (recorded_file(k, old, config), h))
+        .collect();
+    let listed = |path: &str| recorded.iter().position(|(p, _)| p == Path::new(path));
+    // the recorded files no path of this session's names: moved ones, by their hash
+    let mut unmatched: Vec<usize> = (0..recorded.len())
+        .filter(|&i| !hashes.keys().any(|k| listed(k) == Some(i)))
         .collect();
     for (path, hash) in hashes {
-        let problem = match recorded.iter().find(|(p, _)| p == Path::new(path)) {
-            Some((_, was)) if *was != hash => {
+        let problem = match listed(path) {
+            Some(i) if recorded[i].1 != hash => {
                 "changed since the run started (its hash in manifest.json differs)"
             }
             Some(_) => continue,
-            None if recorded.iter().any(|(_, was)| *was == hash) => continue,
-            None if path == curves_key && old.get("curves_status").is_none() => continue,
-            None => "not a file the run started with (manifest.json does not list it)",
+            None => match unmatched.iter().position(|&i| recorded[i].1 == hash) {
+                Some(j) => {
+                    unmatched.remove(j);
+                    continue;
+                }
+                None if path == curves_key && old.get("curves_status").is_none() => continue,
+                None => {
+                    "changed since the run started, or not a file it started with \
+                     (manifest.json lists no file at this path, nor one of this content \
+                     elsewhere)"
+                }
+            },
         };
         return Err(FitError::file(
             Path::new(path),
@@ -1450,7 +1466,7 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
         }
     }
     if let Some(old) = &old_manifest {
-        check_same_files(old, &hashes, &curves_key)?;
+        check_same_files(old, &hashes, &curves_key, &opts.config)?;
     }
     // a resumed run keeps the command line that started it and adds its own to the
     // resumes' (it replaced the first, so the record of how the run started was lost)
@@ -1470,8 +1486,15 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
             || json!(opts.config.display().to_string()),
             |old| old["config"].clone()
         ),
-        // (absolute: where the config and so the default datasets/ were, wherever the
-        // run was started; `config` is as given, which --resume reads)
+        // (the config by absolute path with its links kept, which a resume without
+        // --config reads from any working directory: the files the config names are
+        // beside it as given, not beside a link's target)
+        "config_path": std::path::absolute(&opts.config)
+            .unwrap_or_else(|_| opts.config.clone())
+            .display()
+            .to_string(),
+        // (canonical: where the config and so the default datasets/ were, links
+        // resolved, wherever the run was started; `config` is as given at the start)
         "config_absolute": opts
             .config
             .canonicalize()

@@ -1574,6 +1574,8 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
         "max_vertical_error_deg",
         "max_listing_torsion_deg",
     ];
+    // (scores compared only when the experiment lists them)
+    const LISTED_ONLY: [&str; 2] = ["max_vertical_error_deg", "max_listing_torsion_deg"];
     let mut out = Vec::new();
     // (a score that is there but not a number is damage, not a score left out: it was
     // dropped, and the comparison went on without it; null is a metric not measured)
@@ -1657,6 +1659,16 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
                 let metric = k[prefix.len()..].split('.').next().unwrap_or_default();
                 listed.contains(&metric)
             }));
+        } else {
+            // a record without the list is compared by every score but the pursuit's
+            // departures from the horizontal plane and Listing's law: about 1e-4 deg,
+            // rounding-level numbers whose relative changes would read as regressions
+            let scores = out.split_off(first);
+            out.extend(
+                scores
+                    .into_iter()
+                    .filter(|(k, _)| !LISTED_ONLY.contains(&&k[prefix.len()..])),
+            );
         }
         Ok(())
     };
@@ -1935,6 +1947,8 @@ mod tests {
                 "kind": "pursuit",
                 "rms_sd_residual": 1.5,
                 "mpd_percent": {"LR": {"anterior": 2.0, "middle": 3.0}},
+                "max_vertical_error_deg": 7e-5,
+                "max_listing_torsion_deg": 1e-4,
             });
             if let Some(x) = extra {
                 m["compare_metrics"] = x;
@@ -1954,6 +1968,12 @@ mod tests {
         assert_eq!(
             names(scores_with(Some(json!(["rms_sd_residual"]))).unwrap()),
             ["rms_sd_residual"]
+        );
+        // the departures from the horizontal plane and Listing's law (about 1e-4 deg)
+        // only when listed: without a list they were compared as scores
+        assert_eq!(
+            names(scores_with(Some(json!(["max_listing_torsion_deg"]))).unwrap()),
+            ["max_listing_torsion_deg"]
         );
         assert_eq!(
             names(scores_with(Some(json!(["mpd_percent"]))).unwrap()),

@@ -22,7 +22,8 @@ struct Cli {
     target: Option<String>,
     /// Fit config (default: datasets/fit/<target>.toml, where datasets/ is ./datasets or,
     /// without one, the source tree's fit was built from: said on stderr, and the config's
-    /// absolute path is in the run's manifest.json).
+    /// absolute path is in the run's manifest.json; or with --resume the run's config, by
+    /// the absolute path its manifest records).
     #[arg(long)]
     config: Option<PathBuf>,
     /// Run directory (default: runs/<target>-<UTC timestamp>, and runs/latest points to it;
@@ -123,22 +124,32 @@ fn count_or(
     }
 }
 
-/// The config a resumed run goes on with when `--config` is not given: the file the
-/// manifest names by its absolute path (`config_absolute`), so that a run resumes from
-/// any working directory, or, for a manifest without one or whose file is gone, its
-/// `config` as given where the run started (then relative to the working directory).
+/// The config a resumed run goes on with when `--config` is not given, the first that is
+/// there of: the manifest's `config_path` (absolute, links kept: a run since 2026-12-25
+/// resumes from any working directory), its `config` as given where the run started
+/// (relative to the working directory, as before), and its canonical `config_absolute`
+/// (an older run resumed from another directory; a config reached through a link then
+/// names its files from the link's target, and a resume that finds them elsewhere is
+/// refused by their hashes).
 fn resumed_config(dir: &std::path::Path) -> Result<PathBuf, String> {
     let given = from_manifest(dir, "config")?;
-    let absolute = manifest_field(dir, "config_absolute")
-        .ok()
-        .and_then(|v| v.as_str().map(PathBuf::from));
-    let candidates = absolute.iter().cloned().chain([PathBuf::from(&given)]);
+    let recorded = |key: &str| {
+        manifest_field(dir, key)
+            .ok()
+            .and_then(|v| v.as_str().map(PathBuf::from))
+    };
+    let (path, absolute) = (recorded("config_path"), recorded("config_absolute"));
+    let candidates = path
+        .iter()
+        .cloned()
+        .chain([PathBuf::from(&given)])
+        .chain(absolute.iter().cloned());
     for c in candidates {
         if c.is_file() {
             return Ok(c);
         }
     }
-    let absolute = absolute.map_or_else(String::new, |a| {
+    let absolute = path.or(absolute).map_or_else(String::new, |a| {
         format!(" (absolute: {}, not there either)", a.display())
     });
     Err(format!(
