@@ -534,3 +534,54 @@ fn a_fitted_model_is_said_to_be_fitted() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// `--set` changes the simulated model (a stronger LR, at its activation floor a0 in
+/// primary position, is balanced by more MR activation) and the run records it: summary.json `model_set` and the table's inputs
+/// line; the shipped value set again changes nothing but the record.
+#[test]
+fn simulate_with_set_records_the_changed_model() {
+    let dir = scratch("simulate-set");
+    let summary = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+    };
+    let rows = |d: &Path| -> Vec<String> {
+        let t = std::fs::read_to_string(d.join("trajectory.csv")).unwrap();
+        t.lines().skip(2).map(str::to_string).collect()
+    };
+    let run = |name: &str, set: &[&str]| {
+        let out = dir.join(name);
+        let mut args = vec!["--duration", "0.002"];
+        for s in set {
+            args.extend(["--set", s]);
+        }
+        let (ok, err) = simulate_primary(&out, &args);
+        assert!(ok, "{err}");
+        out
+    };
+    let plain = run("plain", &[]);
+    assert_eq!(summary(&plain)["model_set"], serde_json::json!([]));
+    let stronger = "muscle.LR.max_isometric_force_gf=200";
+    let changed = run("stronger", &[stronger]);
+    let mr = |d: &Path| summary(d)["primary_activation"][1].as_f64().unwrap();
+    assert!(
+        mr(&changed) > 1.2 * mr(&plain),
+        "{} against {}",
+        mr(&changed),
+        mr(&plain)
+    );
+    assert_eq!(
+        summary(&changed)["model_set"],
+        serde_json::json!([stronger])
+    );
+    let text = std::fs::read_to_string(changed.join("trajectory.csv")).unwrap();
+    assert!(
+        text.lines()
+            .nth(1)
+            .unwrap()
+            .ends_with(&format!("; model changed by --set {stronger}")),
+        "{text}"
+    );
+    let same = run("same", &["muscle.LR.max_isometric_force_gf=150.0"]);
+    assert_eq!(rows(&same), rows(&plain));
+    std::fs::remove_dir_all(dir).unwrap();
+}

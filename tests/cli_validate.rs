@@ -845,3 +845,45 @@ fn without_lines(text: &str, prefixes: &[&str]) -> String {
         .map(|l| format!("{l}\n"))
         .collect()
 }
+
+/// `--set` changes a model field for the summary (a 1 mm recession of the MR's
+/// insertion, back along the globe, turns its pulling direction), says so, and refuses
+/// a value outside the field's range, naming it and the `--set`; on an experiment file
+/// it changes the experiment's model.
+#[test]
+fn validate_with_set_summarises_the_changed_model() {
+    let row = |out: &str, m: &str| out.lines().find(|l| l.starts_with(m)).unwrap().to_string();
+    let (ok, shipped, err) = sim(&["validate", "datasets/orbit/human_right.toml"]);
+    assert!(ok, "{err}");
+    let set = "muscle.MR.insertion_mm=[-8.2, 8.6, 0.0]";
+    let (ok, changed, err) = sim(&["validate", "datasets/orbit/human_right.toml", "--set", set]);
+    assert!(ok, "{err}");
+    assert_ne!(row(&changed, "MR"), row(&shipped, "MR"));
+    assert_eq!(row(&changed, "LR"), row(&shipped, "LR"));
+    assert!(
+        changed.contains(&format!("model changed by --set {set}")),
+        "{changed}"
+    );
+    let (ok, _, err) = sim(&[
+        "validate",
+        "datasets/orbit/human_right.toml",
+        "--set",
+        "muscle.MR.insertion_mm=[0.0, 8.6, 0.0]",
+    ]);
+    assert!(
+        !ok && err.contains("field `muscle.MR.insertion_mm.value`: component 0 = 0.0 is above max")
+            && err.contains("(set with --set muscle.MR.insertion_mm=[0.0, 8.6, 0.0])")
+            && !err.contains("model_overrides"),
+        "{err}"
+    );
+    let (ok, out, err) = sim(&[
+        "validate",
+        "datasets/experiments/sop.toml",
+        "--set",
+        "orbital_tissue.k_cubic_gf_mm_per_deg3=0",
+    ]);
+    assert!(
+        ok && out.contains("model changed by --set orbital_tissue.k_cubic_gf_mm_per_deg3=0"),
+        "{out}{err}"
+    );
+}

@@ -349,54 +349,22 @@ impl ExperimentDef {
         if assignments.is_empty() {
             return Ok(());
         }
-        let model_path = self.model_path();
-        let text = crate::table::read_text(&model_path).map_err(SimError::io(&model_path))?;
-        let mut model: toml::Table = toml::from_str(&text).map_err(|e| SimError::Parse {
-            path: model_path.clone(),
-            message: e.to_string(),
-        })?;
-        if let Some(o) = &self.model_overrides {
-            crate::spec::merge_tables(&mut model, o);
-        }
-        let mut set = toml::Table::new();
-        for a in assignments {
-            crate::spec::add_assignment(&mut set, &model, a)?;
-        }
+        let set = crate::spec::assignments_table(
+            &self.model_path(),
+            self.model_overrides.as_ref(),
+            assignments,
+        )?;
         // (an error then says the values came with --set, and names the experiment's
         // model_overrides only if it has its own)
-        let own = if self.model_overrides.is_some() {
-            String::new()
-        } else {
-            format!(
-                " (with the model_overrides of {} applied)",
-                self.path.display()
-            )
-        };
+        let own = self
+            .model_overrides
+            .is_none()
+            .then(|| crate::spec::overrides_note(&self.path));
         crate::spec::merge_tables(self.model_overrides.get_or_insert_default(), &set);
         self.model_set.extend(assignments.iter().cloned());
-        let said = |message: String| {
-            format!(
-                "{} (set with --set {})",
-                message.replace(&own, "").trim_end(),
-                self.model_set.join(" ")
-            )
-        };
-        self.model_spec().map(|_| ()).map_err(|e| match e {
-            SimError::Invalid {
-                path,
-                field,
-                message,
-            } => SimError::Invalid {
-                path,
-                field,
-                message: said(message),
-            },
-            SimError::Parse { path, message } => SimError::Parse {
-                path,
-                message: said(message),
-            },
-            e => e,
-        })
+        self.model_spec()
+            .map(|_| ())
+            .map_err(|e| crate::spec::with_set_said(e, own.as_deref(), &self.model_set))
     }
 
     /// Path of the model file.

@@ -49,8 +49,8 @@ pub fn absolute(p: &Path) -> PathBuf {
 /// The comment line every table `sim run` and `sim simulate` write carries: the
 /// force–length curves (by absolute path, so that a table read elsewhere still names
 /// the file) with the status of their rows, whether a fit set `fitted` of the model's
-/// fields, and the fields the command line changed (`sim run --set`, `set`), which the
-/// experiment file does not hold.
+/// fields, and the fields the command line changed (`--set` of `sim run` and `sim
+/// simulate`, `set`), which neither the experiment nor the model file holds.
 pub fn inputs_line(
     curves: Option<&crate::curves::CurvesSource>,
     fitted: usize,

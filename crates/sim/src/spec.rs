@@ -691,6 +691,21 @@ impl ModelSpec {
         Self::parse(path, &text)
     }
 
+    /// The model file at `path` with the `--set` `assignments` applied (`sim validate`,
+    /// `sim simulate`; [`add_assignment`]); the plain file without any.
+    ///
+    /// # Errors
+    /// As [`assignments_table`] and [`load_with_overrides`](Self::load_with_overrides),
+    /// an error of the changed model saying the values came with `--set`.
+    pub fn load_with_set(path: &Path, assignments: &[String]) -> Result<ModelSpec> {
+        if assignments.is_empty() {
+            return Self::load(path);
+        }
+        let set = assignments_table(path, None, assignments)?;
+        Self::load_with_overrides(path, Some(&set), path)
+            .map_err(|e| with_set_said(e, Some(&overrides_note(path)), assignments))
+    }
+
     /// Reads a model file, merges `overrides` into it (tables key by key, other values
     /// replaced), then parses and validates the result; without overrides, [`load`](Self::load).
     /// `from` is the file the overrides come from (an experiment or a fit config), named
@@ -710,7 +725,7 @@ impl ModelSpec {
             return Self::load(path);
         };
         let text = crate::table::read_text(path).map_err(SimError::io(path))?;
-        let applied = format!("(with the model_overrides of {} applied)", from.display());
+        let applied = overrides_note(from);
         // the merged table has no source spans, so this path cannot share `parse`'s
         // line-numbered messages; it names the overrides instead
         let parse_err = |message: String| SimError::Parse {
@@ -1629,6 +1644,71 @@ pub fn add_assignment(
     }
     table.insert(last.clone(), value);
     Ok(())
+}
+
+/// What an error of a model loaded with overrides from `from` says of them.
+pub(crate) fn overrides_note(from: &Path) -> String {
+    format!("(with the model_overrides of {} applied)", from.display())
+}
+
+/// The table of model overrides the `--set` `assignments` make on the model file at
+/// `model_path` as `overrides` (an experiment's `model_overrides`, if any) change it
+/// ([`add_assignment`] for each: they are looked up in that changed model).
+///
+/// # Errors
+/// The model file's read and parse errors, and [`add_assignment`]'s.
+pub fn assignments_table(
+    model_path: &Path,
+    overrides: Option<&toml::Table>,
+    assignments: &[String],
+) -> Result<toml::Table> {
+    let text = crate::table::read_text(model_path).map_err(SimError::io(model_path))?;
+    let mut model: toml::Table = toml::from_str(&text).map_err(|e| SimError::Parse {
+        path: model_path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    if let Some(o) = overrides {
+        merge_tables(&mut model, o);
+    }
+    let mut set = toml::Table::new();
+    for a in assignments {
+        add_assignment(&mut set, &model, a)?;
+    }
+    Ok(set)
+}
+
+/// `e`, an error of a model loaded with overrides that include `assignments`, saying the
+/// values came with `--set`; `said` is the overrides' own note
+/// ([`ModelSpec::load_with_overrides`]'s "(with the model_overrides of ... applied)"),
+/// dropped when the overrides are the assignments' alone.
+pub fn with_set_said(e: SimError, said: Option<&str>, assignments: &[String]) -> SimError {
+    let say = |message: String| {
+        let message = match said {
+            Some(s) => message.replace(s, ""),
+            None => message,
+        };
+        format!(
+            "{} (set with --set {})",
+            message.trim_end(),
+            assignments.join(" ")
+        )
+    };
+    match e {
+        SimError::Invalid {
+            path,
+            field,
+            message,
+        } => SimError::Invalid {
+            path,
+            field,
+            message: say(message),
+        },
+        SimError::Parse { path, message } => SimError::Parse {
+            path,
+            message: say(message),
+        },
+        e => e,
+    }
 }
 
 /// Merges `over` into `base`: tables recursively, every other value replaced.

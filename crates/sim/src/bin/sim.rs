@@ -26,12 +26,26 @@ struct Cli {
     command: Command,
 }
 
+/// `--set`, shared by the commands that read a model.
+#[derive(clap::Args, Debug)]
+struct ModelSet {
+    /// Change a model field, FIELD=VALUE (repeatable): a dotted path of the model file's
+    /// keys and a TOML value, e.g. `--set orbital_tissue.k_cubic_gf_mm_per_deg3=0`. A
+    /// sourced field keeps its range and source, and the value must lie in the range;
+    /// merged after an experiment's own model_overrides; recorded in what the command
+    /// writes (metrics.json or summary.json `model_set`, and every table).
+    #[arg(long = "set", value_name = "FIELD=VALUE")]
+    set: Vec<String>,
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Validate a model or experiment file and print a summary.
     Validate {
         /// A model file (datasets/orbit/*.toml) or an experiment file (datasets/experiments/*.toml).
         file: PathBuf,
+        #[command(flatten)]
+        set: ModelSet,
     },
     /// Write the MODELLED stand-in data files (datasets/piccirelli2007, datasets/sylvestre_cullen1999).
     Generate {
@@ -49,13 +63,8 @@ enum Command {
         /// simulation runs on one thread and the results do not depend on it.
         #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u16).range(1..=256))]
         threads: u16,
-        /// Change a model field for this run, FIELD=VALUE (repeatable): a dotted path of
-        /// the model file's keys and a TOML value, e.g.
-        /// `--set orbital_tissue.k_cubic_gf_mm_per_deg3=0`. A sourced field keeps its
-        /// range, which the value must respect; merged after the experiment's own
-        /// model_overrides; recorded in metrics.json (`model_set`) and every table.
-        #[arg(long = "set", value_name = "FIELD=VALUE")]
-        set: Vec<String>,
+        #[command(flatten)]
+        set: ModelSet,
     },
     /// Simulate the plant with prescribed activations; writes trajectory.csv and summary.json.
     Simulate {
@@ -80,6 +89,8 @@ enum Command {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+        #[command(flatten)]
+        set: ModelSet,
     },
     /// Build a DIGITISED stretch.csv from WebPlotDigitizer CSV exports listed in a manifest.
     ImportDigitised {
@@ -193,7 +204,7 @@ fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Validate { file } => validate(&file),
+        Command::Validate { file, set } => validate(&file, &set.set),
         Command::Generate { what } => generate(what),
         Command::ImportDigitised { manifest, out } => import_digitised(&manifest, &out),
         Command::Run {
@@ -202,7 +213,7 @@ fn main() -> ExitCode {
             threads,
             set,
         } => into_out_dir(&out, || {
-            run_experiment(&experiment, &out, usize::from(threads), &set)
+            run_experiment(&experiment, &out, usize::from(threads), &set.set)
         }),
         Command::Simulate {
             model,
@@ -211,8 +222,9 @@ fn main() -> ExitCode {
             dt,
             every,
             out,
+            set,
         } => into_out_dir(&out, || {
-            simulate(&model, &activations, duration, dt, every, &out)
+            simulate(&model, &activations, duration, dt, every, &out, &set.set)
         }),
     };
     match result {
@@ -280,24 +292,32 @@ fn load_kind<T>(
 }
 
 /// What kind of file this is, from its top-level keys.
-fn validate(path: &Path) -> Result<()> {
+fn validate(path: &Path, set: &[String]) -> Result<()> {
     let text =
         sim::table::read_text(path).with_context(|| format!("cannot read {}", path.display()))?;
     let table: toml::Table =
         toml::from_str(&text).with_context(|| format!("{} is not valid TOML", path.display()))?;
     let kind = FileKind::of(&table);
     if kind == Some(FileKind::Experiment) {
-        let def = ExperimentDef::parse(path, &text)?;
+        let mut def = ExperimentDef::parse(path, &text)?;
+        def.set_model_fields(set)?;
         let model = def.model_spec()?;
         print!("{}", sim::validate::experiment_summary(&def, &model)?);
     } else if kind == Some(FileKind::Model) {
-        let spec = ModelSpec::parse(path, &text)?;
+        let spec = if set.is_empty() {
+            ModelSpec::parse(path, &text)?
+        } else {
+            ModelSpec::load_with_set(path, set)?
+        };
         print!("{}", sim::validate::model_summary(&spec)?);
     } else {
         bail!(
             "{}: neither a model file ([meta] and [muscle.*]) nor an experiment file ([experiment])",
             path.display()
         );
+    }
+    if !set.is_empty() {
+        println!("model changed by --set {}", set.join(" "));
     }
     println!("ok");
     Ok(())
@@ -408,9 +428,12 @@ fn simulate(
     dt: f64,
     every: usize,
     out: &Path,
+    set: &[String],
 ) -> Result<()> {
     sim::provenance::check_out_dir(out, |held| *held == RunDir::Simulate)?;
-    let spec = load_kind(model, FileKind::Model, "--model", ModelSpec::load)?;
+    let spec = load_kind(model, FileKind::Model, "--model", |p| {
+        ModelSpec::load_with_set(p, set)
+    })?;
     let m = sim::model::Model::compile(&spec)?
         .with_time_step(dt)
         .with_context(|| format!("--dt {dt}"))?;
@@ -438,7 +461,7 @@ fn simulate(
     let fitted = spec.fitted_fields();
     let csv = sim::table::with_comment_line(
         &traj.csv,
-        &sim::provenance::inputs_line(m.curves_source(), fitted.len(), &[]),
+        &sim::provenance::inputs_line(m.curves_source(), fitted.len(), set),
     );
     let summary = serde_json::json!({
         "model": sim::provenance::absolute(model).display().to_string(),
@@ -459,6 +482,8 @@ fn simulate(
             .map(|c| sim::provenance::absolute(&c.path).display().to_string()),
         "curves_status": m.curves_source().map_or("none", |c| c.status.as_str()),
         "model_fitted": sim::experiment::runner::model_fitted_json(&fitted),
+        // (the fields --set changed: the model file does not hold them)
+        "model_set": set,
         "max_force_gf": sim::spec::MuscleName::ALL
             .iter()
             .zip(&traj.max_force)
