@@ -35,8 +35,14 @@ fn maps_runner_writes_its_table_and_metrics() {
         .join("\n");
     let exp = dir.join("maps.toml");
     std::fs::write(&exp, small).unwrap();
+    // `sim run` of this experiment into `out`, with `extra` options: (success, stderr)
+    let run_maps = |out: &std::path::Path, extra: &[&str]| {
+        let mut args = vec!["run", exp.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        args.extend(extra);
+        sim(&args)
+    };
     let out = dir.join("out");
-    let (ok, err) = sim(&["run", exp.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let (ok, err) = run_maps(&out, &[]);
     assert!(ok, "{err}");
     let cols = [
         "h_deg",
@@ -196,14 +202,10 @@ fn maps_runner_writes_its_table_and_metrics() {
     // a sourced physical field: without the orbital tissue's cubic stiffness the LR
     // holds 25 deg of abduction with less activation (datasets/experiments/README.md)
     let out_cubic = dir.join("out-cubic");
-    let (ok, err) = sim(&[
-        "run",
-        exp.to_str().unwrap(),
-        "--out",
-        out_cubic.to_str().unwrap(),
-        "--set",
-        "orbital_tissue.k_cubic_gf_mm_per_deg3=0",
-    ]);
+    let (ok, err) = run_maps(
+        &out_cubic,
+        &["--set", "orbital_tissue.k_cubic_gf_mm_per_deg3=0"],
+    );
     assert!(ok, "{err}");
     let lr_25 = |dir: &std::path::Path| {
         let t = Table::read(&dir.join("maps.csv"), &cols, &[]).unwrap();
@@ -237,14 +239,7 @@ fn maps_runner_writes_its_table_and_metrics() {
             "`half` is not a TOML value",
         ),
     ] {
-        let (ok, err) = sim(&[
-            "run",
-            exp.to_str().unwrap(),
-            "--out",
-            out_bad.to_str().unwrap(),
-            "--set",
-            set,
-        ]);
+        let (ok, err) = run_maps(&out_bad, &["--set", set]);
         assert!(!ok && err.contains(needle), "{set}: {err}");
         assert!(!out_bad.exists(), "{set}");
     }
@@ -252,14 +247,7 @@ fn maps_runner_writes_its_table_and_metrics() {
     // table, and 0 threads is refused by name
     assert_eq!(m["threads"], 2, "{m}");
     let out1 = dir.join("out-1-thread");
-    let (ok, err) = sim(&[
-        "run",
-        exp.to_str().unwrap(),
-        "--out",
-        out1.to_str().unwrap(),
-        "--threads",
-        "1",
-    ]);
+    let (ok, err) = run_maps(&out1, &["--threads", "1"]);
     assert!(ok, "{err}");
     assert_eq!(
         std::fs::read(out1.join("maps.csv")).unwrap(),

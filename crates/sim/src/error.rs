@@ -105,6 +105,28 @@ impl SimError {
             message: message.into(),
         }
     }
+
+    /// The error with `f` applied to the message of a parse or validation error
+    /// ([`SimError::Parse`], [`SimError::Invalid`]), to say what the file was read
+    /// with (overrides, `--set`); any other error as it is.
+    pub fn with_message(self, f: impl FnOnce(String) -> String) -> Self {
+        match self {
+            SimError::Invalid {
+                path,
+                field,
+                message,
+            } => SimError::Invalid {
+                path,
+                field,
+                message: f(message),
+            },
+            SimError::Parse { path, message } => SimError::Parse {
+                path,
+                message: f(message),
+            },
+            e => e,
+        }
+    }
 }
 
 /// Result alias used throughout the crate.

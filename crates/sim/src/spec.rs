@@ -738,18 +738,8 @@ impl ModelSpec {
             .try_into()
             .map_err(|e: toml::de::Error| parse_err(e.to_string()))?;
         spec.path = path.to_path_buf();
-        spec.validate().map_err(|e| match e {
-            SimError::Invalid {
-                path,
-                field,
-                message,
-            } => SimError::Invalid {
-                path,
-                field,
-                message: format!("{message} {applied}"),
-            },
-            other => other,
-        })?;
+        spec.validate()
+            .map_err(|e| e.with_message(|message| format!("{message} {applied}")))?;
         // the curves file is read when the model is compiled, whose message cannot say
         // that an override named it: an overridden path is taken from the model file's
         // folder, not from the folder of the file with the overrides
@@ -1682,7 +1672,7 @@ pub fn assignments_table(
 /// ([`ModelSpec::load_with_overrides`]'s "(with the model_overrides of ... applied)"),
 /// dropped when the overrides are the assignments' alone.
 pub fn with_set_said(e: SimError, said: Option<&str>, assignments: &[String]) -> SimError {
-    let say = |message: String| {
+    e.with_message(|message| {
         let message = match said {
             Some(s) => message.replace(s, ""),
             None => message,
@@ -1692,23 +1682,7 @@ pub fn with_set_said(e: SimError, said: Option<&str>, assignments: &[String]) ->
             message.trim_end(),
             assignments.join(" ")
         )
-    };
-    match e {
-        SimError::Invalid {
-            path,
-            field,
-            message,
-        } => SimError::Invalid {
-            path,
-            field,
-            message: say(message),
-        },
-        SimError::Parse { path, message } => SimError::Parse {
-            path,
-            message: say(message),
-        },
-        e => e,
-    }
+    })
 }
 
 /// Merges `over` into `base`: tables recursively, every other value replaced.
