@@ -234,6 +234,21 @@ fn maps_runner_writes_its_table_and_metrics() {
             "orbital_tissue.k_cubic_gf_mm_per_deg3",
             "expected FIELD=VALUE",
         ),
+        // (a sourced field's range and source are the model file's: a max raised, or an
+        // inline table, let any value through the range check)
+        (
+            "orbital_tissue.k_cubic_gf_mm_per_deg3.max=1",
+            "is a sourced field: --set changes its value",
+        ),
+        (
+            "orbital_tissue.k_cubic_gf_mm_per_deg3={value = 1, max = 2}",
+            "a table is not a value",
+        ),
+        // (a second line was parsed as another key and dropped)
+        (
+            "orbital_tissue.k_cubic_gf_mm_per_deg3=0\njunk = 1",
+            "is not a TOML value",
+        ),
         (
             "layers.orbital_layer_fraction=half",
             "`half` is not a TOML value",

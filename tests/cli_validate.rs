@@ -876,6 +876,18 @@ fn validate_with_set_summarises_the_changed_model() {
             && !err.contains("model_overrides"),
         "{err}"
     );
+    // an error of building the changed model, which names no field, says it was changed
+    let (ok, _, err) = sim(&[
+        "validate",
+        "datasets/orbit/human_right.toml",
+        "--set",
+        "muscle.LR.factors.fl_active_force=50",
+    ]);
+    assert!(
+        !ok && err.contains("the model changed by --set muscle.LR.factors.fl_active_force=50: ")
+            && err.contains("cannot carry the primary tension"),
+        "{err}"
+    );
     let (ok, out, err) = sim(&[
         "validate",
         "datasets/experiments/sop.toml",

@@ -489,6 +489,36 @@ fn damaged_tables_and_empty_comparisons_are_said() {
     std::fs::write(previous.join("metrics.json"), metrics.to_string()).unwrap();
     let c = report::compare(&maps, Some(&previous), 0.001).unwrap();
     assert!(c.line.contains("no regression beyond 0.1 %"), "{}", c.line);
+    // the same model set as an integer and as a float is the same model: compared
+    let overrides = |x: serde_json::Value| {
+        let mut m = metrics.clone();
+        m["model_overrides"] =
+            serde_json::json!({"orbital_tissue": {"k_cubic_gf_mm_per_deg3": {"value": x}}});
+        m["model_set"] = serde_json::json!([format!("orbital_tissue.k_cubic_gf_mm_per_deg3={x}")]);
+        m.to_string()
+    };
+    let now_text = std::fs::read_to_string(maps.join("metrics.json")).unwrap();
+    std::fs::write(maps.join("metrics.json"), overrides(serde_json::json!(0))).unwrap();
+    std::fs::write(
+        previous.join("metrics.json"),
+        overrides(serde_json::json!(0.0)),
+    )
+    .unwrap();
+    let c = report::compare(&maps, Some(&previous), 0.001).unwrap();
+    assert!(c.line.contains("no regression beyond 0.1 %"), "{}", c.line);
+    // and the report of a run whose model --set changed says so
+    let _ = std::fs::remove_dir_all(maps.join("report"));
+    let (ok, log) = report(&maps);
+    assert!(ok, "{log}");
+    let html = std::fs::read_to_string(maps.join("report/index.html")).unwrap();
+    assert!(
+        html.contains(
+            "<th>model changed on the command line</th><td>--set \
+             orbital_tissue.k_cubic_gf_mm_per_deg3=0</td>"
+        ),
+        "{html}"
+    );
+    std::fs::write(maps.join("metrics.json"), now_text).unwrap();
     std::fs::remove_dir_all(dir).unwrap();
 }
 

@@ -538,6 +538,7 @@ impl Page {
                     },
                 ),
                 overrides_row(&metrics),
+                set_row(&metrics),
                 ("data", metrics["data"].as_str().unwrap_or("none").into()),
                 ("data status", status.clone()),
                 (
@@ -1548,13 +1549,24 @@ fn run_kind(run_dir: &Path) -> Result<RunKind> {
     }
 }
 
-/// A record's `model_overrides` as JSON text (keys in order, so equal tables give equal
-/// text), none when it has none.
+/// A record's `model_overrides` as JSON text (keys in order, and every number as a
+/// float, so that equal tables give equal text: `--set x=4` and `x=4.0` set the same
+/// model), none when it has none.
 fn overrides_of(record: &Value) -> Option<String> {
+    fn floats(v: &Value) -> Value {
+        match v {
+            Value::Number(n) => n.as_f64().map_or(Value::Null, |x| serde_json::json!(x)),
+            Value::Array(a) => Value::Array(a.iter().map(floats).collect()),
+            Value::Object(o) => {
+                Value::Object(o.iter().map(|(k, v)| (k.clone(), floats(v))).collect())
+            }
+            v => v.clone(),
+        }
+    }
     record
         .get("model_overrides")
         .filter(|v| !v.is_null())
-        .map(Value::to_string)
+        .map(|v| floats(v).to_string())
 }
 
 /// Lower-is-better numbers of a run directory, by name: a fit's `cost`, and every error
@@ -1916,6 +1928,21 @@ pub fn compare(run_dir: &Path, previous: Option<&Path>, tolerance: f64) -> Resul
 /// `1 score`, `7 scores`.
 fn scores_count(n: usize) -> String {
     format!("{n} score{}", if n == 1 { "" } else { "s" })
+}
+
+/// The provenance row of the model fields the command line changed (`--set`, the
+/// metrics' `model_set`, which the experiment file does not hold): "none" without.
+fn set_row(record: &Value) -> (&'static str, String) {
+    let set: Vec<&str> = record["model_set"]
+        .as_array()
+        .map(|a| a.iter().filter_map(Value::as_str).collect())
+        .unwrap_or_default();
+    let text = if set.is_empty() {
+        "none".to_string()
+    } else {
+        format!("--set {}", set.join(" "))
+    };
+    ("model changed on the command line", text)
 }
 
 /// The provenance row of a run's model hypothesis: the `model_overrides` its metrics or

@@ -1592,21 +1592,48 @@ pub fn add_assignment(
             field.trim()
         )));
     }
+    // one value on one line (a second line was parsed as another key and dropped), not
+    // a table (an inline table rewrote a sourced field's range and source)
+    let not_a_value = || {
+        bad(format!(
+            "`{}` is not a TOML value (a number, true/false, an array, or text in double \
+             quotes)",
+            value.trim()
+        ))
+    };
+    if value.contains(['\n', '\r']) {
+        return Err(not_a_value());
+    }
     let value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {}", value.trim()))
         .ok()
+        .filter(|t| t.len() == 1)
         .and_then(|mut t| t.remove("v"))
-        .ok_or_else(|| {
-            bad(format!(
-                "`{}` is not a TOML value (a number, true/false, an array, or text in \
-                 double quotes)",
-                value.trim()
-            ))
-        })?;
-    // where the model file has the field: a sourced one takes the value into `value`,
-    // a whole table is refused
+        .ok_or_else(not_a_value)?;
+    if value.is_table() {
+        return Err(bad(
+            "a table is not a value (a sourced field's range and source stay the model \
+             file's; the plain fields of a table are set one by one)"
+                .into(),
+        ));
+    }
+    // where the model file has the field: a sourced one takes the value into `value`
+    // (its range and source are not for the command line to change: the range is what
+    // the value is checked against), a whole table is refused
     let mut node = Some(model);
-    for k in &keys {
+    for (i, k) in keys.iter().enumerate() {
         node = node.and_then(|t| t.get(k)).and_then(toml::Value::as_table);
+        if let Some(t) = node
+            && t.contains_key("value")
+            && i + 1 < keys.len()
+            && !(i + 2 == keys.len() && keys[i + 1] == "value")
+        {
+            return Err(bad(format!(
+                "`{}` is a sourced field: --set changes its value ({}), not its {}",
+                keys[..=i].join("."),
+                keys[..=i].join("."),
+                keys[i + 1]
+            )));
+        }
     }
     if let Some(t) = node {
         if t.contains_key("value") {

@@ -236,6 +236,22 @@ fn main() -> ExitCode {
     }
 }
 
+/// `r`, saying that the model was changed by `set` if it was: an error of building the
+/// changed model (a strand that cannot carry its tension, say) names no field of it.
+fn with_set<T, E>(r: std::result::Result<T, E>, set: &[String]) -> Result<T>
+where
+    anyhow::Error: From<E>,
+{
+    r.map_err(|e| {
+        let e = anyhow::Error::from(e);
+        if set.is_empty() {
+            e
+        } else {
+            e.context(format!("the model changed by --set {}", set.join(" ")))
+        }
+    })
+}
+
 /// The kinds of TOML file the commands read, told apart by their top-level keys.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum FileKind {
@@ -302,14 +318,17 @@ fn validate(path: &Path, set: &[String]) -> Result<()> {
         let mut def = ExperimentDef::parse(path, &text)?;
         def.set_model_fields(set)?;
         let model = def.model_spec()?;
-        print!("{}", sim::validate::experiment_summary(&def, &model)?);
+        print!(
+            "{}",
+            with_set(sim::validate::experiment_summary(&def, &model), set)?
+        );
     } else if kind == Some(FileKind::Model) {
         let spec = if set.is_empty() {
             ModelSpec::parse(path, &text)?
         } else {
             ModelSpec::load_with_set(path, set)?
         };
-        print!("{}", sim::validate::model_summary(&spec)?);
+        print!("{}", with_set(sim::validate::model_summary(&spec), set)?);
     } else {
         bail!(
             "{}: neither a model file ([meta] and [muscle.*]) nor an experiment file ([experiment])",
@@ -434,7 +453,7 @@ fn simulate(
     let spec = load_kind(model, FileKind::Model, "--model", |p| {
         ModelSpec::load_with_set(p, set)
     })?;
-    let m = sim::model::Model::compile(&spec)?
+    let m = with_set(sim::model::Model::compile(&spec), set)?
         .with_time_step(dt)
         .with_context(|| format!("--dt {dt}"))?;
     if every == 0 {
@@ -536,7 +555,7 @@ fn run_experiment(path: &Path, out: &Path, threads: usize, set: &[String]) -> Re
         out,
         |held| matches!(held, RunDir::Experiment { name, .. } if *name == def.name),
     )?;
-    let model = runner::compile_model(&def)?;
+    let model = with_set(runner::compile_model(&def), set)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()

@@ -13,7 +13,7 @@
 //! [`ModelSpec::fitted_fields`], each `{field, source}`: empty for a model no fit wrote;
 //! a fit's `predicted/` runs carry the fitted model's), `model_overrides` when the
 //! experiment file or `sim run --set` changes the model, and `model_set`, the `--set`
-//! assignments as given, when there are any
+//! assignments as given (empty without)
 //! ([`ExperimentDef::set_model_fields`](crate::experiment::ExperimentDef::set_model_fields)),
 //! then the kind's own keys (issue
 //! #5; every table written also carries a comment line after its banner, `# inputs:
@@ -405,9 +405,8 @@ pub fn write_annotated(
     }
     // the fields `sim run --set` changed (merged into `model_overrides` above): the
     // experiment file does not hold them, so re-running from the record needs them
-    if !def.model_set.is_empty() {
-        m.insert("model_set".into(), json!(def.model_set));
-    }
+    // (empty without, as in `sim simulate`'s summary.json)
+    m.insert("model_set".into(), json!(def.model_set));
     m.insert("data".into(), json!(def.data_path().map(|p| name(&p))));
     m.insert("data_status".into(), json!(output.data_status));
     // the curves are an input of every run, MODELLED as shipped: said here as the data's
