@@ -40,7 +40,9 @@
 //!   [`experiment::saccade`], [`experiment::sop`], [`experiment::maps`]. Every
 //!   simulation runs on one thread; the grid experiments run their gazes side by side
 //!   on the rayon pool ([`fixation::per_gaze`]; `sim run --threads`, default 2), with
-//!   the same numbers for any thread count.
+//!   the same numbers for any thread count. `--set FIELD=VALUE` changes a model field
+//!   for one command ([`experiment::ExperimentDef::set_model_fields`],
+//!   [`spec::ModelSpec::load_with_set`]; a sourced field keeps its range).
 //! - Run directories: [`provenance`] (file hashes and UTC stamps shared with `fit` and
 //!   `report`).
 //! - Errors: [`error::SimError`], one enum for the crate.
