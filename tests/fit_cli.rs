@@ -574,20 +574,25 @@ fn thread_count_and_resume_do_not_change_the_result() {
     // config its absolute path names (this was "fit.toml: no such config file here"),
     // and compares the files the relative names meant
     let dir_abs = dir.canonicalize().unwrap();
-    let mut older = recorded.clone();
-    older["config"] = serde_json::json!("fit.toml");
-    older.as_object_mut().unwrap().remove("config_path");
-    older["file_hashes"] = recorded["file_hashes"]
-        .as_object()
-        .unwrap()
-        .iter()
-        .map(|(k, h)| {
-            let rel = Path::new(k)
-                .strip_prefix(&dir_abs)
-                .map_or_else(|_| k.clone(), |r| r.display().to_string());
-            (rel, h.clone())
-        })
-        .collect();
+    // (`under`: the folder the run was started from, as the config's path from it)
+    let older_form = |under: &Path| {
+        let mut older = recorded.clone();
+        older["config"] = serde_json::json!(under.join("fit.toml"));
+        older.as_object_mut().unwrap().remove("config_path");
+        older["file_hashes"] = recorded["file_hashes"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .map(|(k, h)| {
+                let rel = Path::new(k)
+                    .strip_prefix(&dir_abs)
+                    .map_or_else(|_| k.clone(), |r| under.join(r).display().to_string());
+                (rel, h.clone())
+            })
+            .collect();
+        older
+    };
+    let older = older_form(Path::new(""));
     assert!(older["file_hashes"]["pursuit.toml"].is_string(), "{older}");
     std::fs::write(killed.join("manifest.json"), older.to_string()).unwrap();
     let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
@@ -600,16 +605,24 @@ fn thread_count_and_resume_do_not_change_the_result() {
     assert_eq!(rewritten["config"], "fit.toml");
     assert_eq!(rewritten["file_hashes"], recorded["file_hashes"]);
     // the experiment file its relative name meant, edited since, is refused as changed
-    std::fs::write(killed.join("manifest.json"), older.to_string()).unwrap();
+    // (by its hash at that path, not as a file it could not place), whether the run was
+    // started from the config's folder or from the one above it
     let experiment = dir.join("pursuit.toml");
     let experiment_text = std::fs::read_to_string(&experiment).unwrap();
-    std::fs::write(&experiment, format!("{experiment_text}# edited\n")).unwrap();
-    let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
-    assert!(
-        !ok && log.contains("pursuit.toml") && log.contains("changed since the run started"),
-        "{log}"
-    );
-    std::fs::write(&experiment, &experiment_text).unwrap();
+    let above = older_form(Path::new(dir.file_name().unwrap()));
+    for form in [&older, &above] {
+        std::fs::write(killed.join("manifest.json"), form.to_string()).unwrap();
+        std::fs::write(&experiment, format!("{experiment_text}# edited\n")).unwrap();
+        let (ok, log) = fit(&["--resume", killed.to_str().unwrap(), "--quiet"]);
+        assert!(
+            !ok && log.contains("pursuit.toml")
+                && log
+                    .contains("changed since the run started (its hash in manifest.json differs)"),
+            "{}: {log}",
+            form["config"]
+        );
+        std::fs::write(&experiment, &experiment_text).unwrap();
+    }
     // a file the run did not start with (here: its data file unlisted) is refused (a
     // key the manifest did not have was not compared)
     let mut unlisted = recorded.clone();
