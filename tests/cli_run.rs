@@ -219,7 +219,8 @@ fn maps_runner_writes_its_table_and_metrics() {
     );
     // a value outside the field's range, a whole table and a malformed assignment are
     // refused by name before anything runs (no output folder)
-    let out_bad = dir.join("out-bad");
+    // (into new parents too: a refusal removed only the leaf it made)
+    let out_bad = dir.join("bad-parent/deeper/out-bad");
     for (set, needle) in [
         (
             "orbital_tissue.k_cubic_gf_mm_per_deg3=-1",
@@ -256,7 +257,7 @@ fn maps_runner_writes_its_table_and_metrics() {
     ] {
         let (ok, err) = run_maps(&out_bad, &["--set", set]);
         assert!(!ok && err.contains(needle), "{set}: {err}");
-        assert!(!out_bad.exists(), "{set}");
+        assert!(!dir.join("bad-parent").exists(), "{set}");
     }
     // the gazes ran side by side on the default 2 threads; one thread writes the same
     // table, and 0 threads is refused by name

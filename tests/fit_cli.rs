@@ -791,12 +791,17 @@ fn failed_trial_points_do_not_abort_the_run() {
         .replace("default = 0.16", "default = 0.1");
     let bad = dir.join("start-fails.toml");
     std::fs::write(&bad, start_fails).unwrap();
-    let failed = dir.join("failed-run");
+    // (into new parents too, which it removes with it: it left them)
+    let failed = dir.join("failed-parent/deeper/failed-run");
     let (ok, log) = fit_pursuit(&bad, "--out", &failed, &[]);
     assert!(!ok && log.contains(failure), "{log}");
     // (no checkpoint was written: nothing to resume)
     assert!(!log.contains("--resume"), "{log}");
-    assert!(!failed.exists(), "the failed run left {}", failed.display());
+    assert!(
+        !dir.join("failed-parent").exists(),
+        "the failed run left {}",
+        failed.display()
+    );
     // into an empty directory that was there before, it removes what it added and
     // leaves the directory
     let existing = dir.join("existing");

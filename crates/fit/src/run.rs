@@ -1071,6 +1071,8 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
     // run removes only what it added (a resumed run's manifest and checkpoints were
     // there, and stay)
     let before = opts.out.is_dir().then(|| tree(&opts.out));
+    // (the folders making the run directory creates, its new parents too)
+    let made = sim::provenance::first_missing(&opts.out);
     // the manifest a resume found: a resume that fails with nothing to resume from puts
     // it back (its own, written when the starts began, said it had resumed)
     let manifest_path = opts.out.join("manifest.json");
@@ -1102,9 +1104,10 @@ pub fn run(opts: &RunOptions) -> Result<FitOutcome> {
     // (a resumed run that failed at its final writes left the model, trace and predicted
     // curves it had written: a directory holds a whole run's results or none)
     match &before {
-        // a directory this run made, with nothing to resume: removed whole
+        // a directory this run made, with nothing to resume: removed whole, with the
+        // parents it made (`--out new/deeper/run` left `new/deeper`)
         None if !resumable && !opts.resume => {
-            let _ = std::fs::remove_dir_all(&opts.out);
+            let _ = std::fs::remove_dir_all(made.as_deref().unwrap_or(&opts.out));
         }
         None => remove_added(&opts.out, &Default::default(), keep),
         Some(before) => remove_added(&opts.out, before, keep),

@@ -256,6 +256,21 @@ pub fn datasets_fallback() -> Option<std::path::PathBuf> {
     Some(built.canonicalize().unwrap_or(built))
 }
 
+/// The highest of `dir` and its ancestors that does not exist, none if `dir` exists: the
+/// folder that making `dir` creates, which a failed run removes again (removing `dir`
+/// alone left the parents it had made, `--out new/deeper/run`). The working directory,
+/// the empty path's, counts as existing.
+pub fn first_missing(dir: &Path) -> Option<PathBuf> {
+    let mut top = None;
+    for a in dir.ancestors() {
+        if a.as_os_str().is_empty() || std::fs::symlink_metadata(a).is_ok() {
+            break;
+        }
+        top = Some(a.to_path_buf());
+    }
+    top
+}
+
 /// Makes the output directory `dir` (`--out`) before a run starts, so that a path that
 /// cannot hold one (an existing file, an unwritable place) is refused before the run
 /// rather than after it. Returns whether it was created here (so that the caller can

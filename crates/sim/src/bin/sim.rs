@@ -147,11 +147,15 @@ enum Generate {
 /// index.html and figures.json), which no longer describes the directory, and says so;
 /// if it cannot, it says that instead, and the run still succeeds.
 fn into_out_dir(out: &Path, run: impl FnOnce() -> Result<()>) -> Result<()> {
+    // (the folders making `out` creates, its new parents too, go again on a failure)
+    let made = sim::provenance::first_missing(out);
     let created = sim::provenance::prepare_out_dir(out)?;
     let held = (!created).then(|| sim::provenance::run_dir(out)).flatten();
     let result = run();
-    if result.is_err() && created {
-        let _ = std::fs::remove_dir_all(out);
+    if result.is_err()
+        && let Some(top) = &made
+    {
+        let _ = std::fs::remove_dir_all(top);
     }
     // (not when the error is `--out` refusing the directory: it says what it holds)
     let refused = |e: &anyhow::Error| matches!(e.downcast_ref::<sim::error::SimError>(), Some(sim::error::SimError::Invalid { field, .. }) if field == "--out");
