@@ -1498,12 +1498,7 @@ fn run_in(opts: &RunOptions, fitting: &mut bool) -> Result<FitOutcome> {
             .to_string(),
         // (canonical: where the config and so the default datasets/ were, links
         // resolved, wherever the run was started; `config` is as given at the start)
-        "config_absolute": opts
-            .config
-            .canonicalize()
-            .unwrap_or_else(|_| opts.config.clone())
-            .display()
-            .to_string(),
+        "config_absolute": sim::provenance::absolute(&opts.config).display().to_string(),
         "config_hash": config_hash,
         "config_text": config.text,
         "model_overrides": config.model_overrides,

@@ -1615,7 +1615,14 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
                 m["kind"].as_str().unwrap_or_default()
             ));
         }
+        // (a record without the list is compared by every score but the pursuit's
+        // departures from the horizontal plane and Listing's law: about 1e-4 deg,
+        // rounding-level numbers whose relative changes would read as regressions)
+        let unlisted = m.get("compare_metrics").is_none();
         for k in ERRORS {
+            if unlisted && LISTED_ONLY.contains(&k) {
+                continue;
+            }
             match &m[k] {
                 Value::Null => {}
                 v => out.push((
@@ -1671,16 +1678,6 @@ pub fn scores(run_dir: &Path) -> Result<Vec<(String, f64)>> {
                 let metric = k[prefix.len()..].split('.').next().unwrap_or_default();
                 listed.contains(&metric)
             }));
-        } else {
-            // a record without the list is compared by every score but the pursuit's
-            // departures from the horizontal plane and Listing's law: about 1e-4 deg,
-            // rounding-level numbers whose relative changes would read as regressions
-            let scores = out.split_off(first);
-            out.extend(
-                scores
-                    .into_iter()
-                    .filter(|(k, _)| !LISTED_ONLY.contains(&&k[prefix.len()..])),
-            );
         }
         Ok(())
     };

@@ -349,22 +349,23 @@ impl ExperimentDef {
         if assignments.is_empty() {
             return Ok(());
         }
+        let model_path = self.model_path();
         let set = crate::spec::assignments_table(
-            &self.model_path(),
+            &model_path,
             self.model_overrides.as_ref(),
             assignments,
         )?;
+        self.model_set.extend(assignments.iter().cloned());
         // (an error then says the values came with --set, and names the experiment's
         // model_overrides only if it has its own)
-        let own = self
-            .model_overrides
-            .is_none()
-            .then(|| crate::spec::overrides_note(&self.path));
-        crate::spec::merge_tables(self.model_overrides.get_or_insert_default(), &set);
-        self.model_set.extend(assignments.iter().cloned());
-        self.model_spec()
-            .map(|_| ())
-            .map_err(|e| crate::spec::with_set_said(e, own.as_deref(), &self.model_set))
+        let set_note = crate::spec::set_note(&self.model_set);
+        let applied = match &self.model_overrides {
+            Some(_) => format!("{} {set_note}", crate::spec::overrides_note(&self.path)),
+            None => set_note,
+        };
+        let overrides = self.model_overrides.get_or_insert_default();
+        crate::spec::merge_tables(overrides, &set);
+        crate::spec::ModelSpec::load_merged(&model_path, overrides, &applied).map(|_| ())
     }
 
     /// Path of the model file.

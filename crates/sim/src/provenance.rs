@@ -74,12 +74,14 @@ pub fn inputs_line(
              say against what data)"
         )
     };
-    let set = if set.is_empty() {
-        String::new()
-    } else {
-        format!("; model changed by --set {}", set.join(" "))
-    };
+    let set = set_said(set).map_or_else(String::new, |s| format!("; {s}"));
     format!("inputs: {curves}{model}{set}")
+}
+
+/// "model changed by --set ...", what every output of a command given `--set` says of
+/// it (tables, console lines, errors); none without.
+pub fn set_said(set: &[String]) -> Option<String> {
+    (!set.is_empty()).then(|| format!("model changed by --set {}", set.join(" ")))
 }
 
 /// The distinct `items` in the order they first appear, joined by `/`: the one spelling

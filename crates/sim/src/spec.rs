@@ -702,8 +702,7 @@ impl ModelSpec {
             return Self::load(path);
         }
         let set = assignments_table(path, None, assignments)?;
-        Self::load_with_overrides(path, Some(&set), path)
-            .map_err(|e| with_set_said(e, Some(&overrides_note(path)), assignments))
+        Self::load_merged(path, &set, &set_note(assignments))
     }
 
     /// Reads a model file, merges `overrides` into it (tables key by key, other values
@@ -721,11 +720,21 @@ impl ModelSpec {
         overrides: Option<&toml::Table>,
         from: &Path,
     ) -> Result<ModelSpec> {
-        let Some(overrides) = overrides else {
-            return Self::load(path);
-        };
+        match overrides {
+            Some(o) => Self::load_merged(path, o, &overrides_note(from)),
+            None => Self::load(path),
+        }
+    }
+
+    /// [`load_with_overrides`](Self::load_with_overrides) with `overrides`, every message
+    /// about the merged model ending with `applied`, which says where the overrides came
+    /// from ([`overrides_note`], [`set_note`], or both).
+    pub(crate) fn load_merged(
+        path: &Path,
+        overrides: &toml::Table,
+        applied: &str,
+    ) -> Result<ModelSpec> {
         let text = crate::table::read_text(path).map_err(SimError::io(path))?;
-        let applied = overrides_note(from);
         // the merged table has no source spans, so this path cannot share `parse`'s
         // line-numbered messages; it names the overrides instead
         let parse_err = |message: String| SimError::Parse {
@@ -1694,22 +1703,9 @@ pub fn assignments_table(
     Ok(set)
 }
 
-/// `e`, an error of a model loaded with overrides that include `assignments`, saying the
-/// values came with `--set`; `said` is the overrides' own note
-/// ([`ModelSpec::load_with_overrides`]'s "(with the model_overrides of ... applied)"),
-/// dropped when the overrides are the assignments' alone.
-pub fn with_set_said(e: SimError, said: Option<&str>, assignments: &[String]) -> SimError {
-    e.with_message(|message| {
-        let message = match said {
-            Some(s) => message.replace(s, ""),
-            None => message,
-        };
-        format!(
-            "{} (set with --set {})",
-            message.trim_end(),
-            assignments.join(" ")
-        )
-    })
+/// What an error of a model changed by the `--set` `assignments` says of them.
+pub(crate) fn set_note(assignments: &[String]) -> String {
+    format!("(set with --set {})", assignments.join(" "))
 }
 
 /// Merges `over` into `base`: tables recursively, every other value replaced.

@@ -248,10 +248,9 @@ where
 {
     r.map_err(|e| {
         let e = anyhow::Error::from(e);
-        if set.is_empty() {
-            e
-        } else {
-            e.context(format!("the model changed by --set {}", set.join(" ")))
+        match sim::provenance::set_said(set) {
+            Some(said) => e.context(format!("the {said}")),
+            None => e,
         }
     })
 }
@@ -327,11 +326,7 @@ fn validate(path: &Path, set: &[String]) -> Result<()> {
             with_set(sim::validate::experiment_summary(&def, &model), set)?
         );
     } else if kind == Some(FileKind::Model) {
-        let spec = if set.is_empty() {
-            ModelSpec::parse(path, &text)?
-        } else {
-            ModelSpec::load_with_set(path, set)?
-        };
+        let spec = ModelSpec::load_with_set(path, set)?;
         print!("{}", with_set(sim::validate::model_summary(&spec), set)?);
     } else {
         bail!(
@@ -339,8 +334,8 @@ fn validate(path: &Path, set: &[String]) -> Result<()> {
             path.display()
         );
     }
-    if !set.is_empty() {
-        println!("model changed by --set {}", set.join(" "));
+    if let Some(said) = sim::provenance::set_said(set) {
+        println!("{said}");
     }
     println!("ok");
     Ok(())
@@ -578,11 +573,7 @@ fn run_experiment(path: &Path, out: &Path, threads: usize, set: &[String]) -> Re
         output.tables.len(),
         output.data_status,
         output.curves.as_ref().map_or("none", |c| c.status.as_str()),
-        if set.is_empty() {
-            String::new()
-        } else {
-            format!(", model changed by --set {}", set.join(" "))
-        },
+        sim::provenance::set_said(set).map_or_else(String::new, |s| format!(", {s}")),
         match not_ok {
             Some(n) if n > 0 => format!("; {n} grid points not ok: see their status"),
             _ => String::new(),
