@@ -1,7 +1,7 @@
 //! End-to-end: `sim run` (issue #5): each runner writes its tables and metrics.json.
 
 mod common;
-use common::{root, run_sim, sim};
+use common::{metrics, root, run_sim, sim};
 
 use sim::table::Table;
 
@@ -63,8 +63,7 @@ fn maps_runner_writes_its_table_and_metrics() {
         t.f64(1, "LR").unwrap() > t.f64(0, "LR").unwrap(),
         "LR must rise with abduction"
     );
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let m = metrics(&out);
     for key in [
         "experiment",
         "model",
@@ -153,9 +152,7 @@ fn maps_runner_writes_its_table_and_metrics() {
         ok && err.contains("warning: the LR pulley went beyond the model's pulley_travel_mm"),
         "{err}"
     );
-    let m_narrow: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_narrow.join("metrics.json")).unwrap())
-            .unwrap();
+    let m_narrow = metrics(&out_narrow);
     assert_eq!(
         m_narrow["pulleys_beyond_travel"],
         serde_json::json!(["LR"]),
@@ -176,9 +173,7 @@ fn maps_runner_writes_its_table_and_metrics() {
         ok && said.contains("model changed by --set muscle.LR.pulley_travel_mm=[-0.1, 0.1]"),
         "{said}{err}"
     );
-    let m_set: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out_set.join("metrics.json")).unwrap())
-            .unwrap();
+    let m_set = metrics(&out_set);
     assert_eq!(m_set["model_overrides"], m_narrow["model_overrides"]);
     assert_eq!(m_set["pulleys_beyond_travel"], serde_json::json!(["LR"]));
     assert_eq!(
@@ -303,8 +298,7 @@ fn maps_runner_writes_its_table_and_metrics() {
     assert!(ok && said.contains("grid points not ok"), "{said}{err}");
     let t = Table::read(&out2.join("maps.csv"), &cols, &[]).unwrap();
     assert!(t.str(1, "status").unwrap().starts_with("off gaze"));
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out2.join("metrics.json")).unwrap()).unwrap();
+    let m = metrics(&out2);
     assert!(m["off_gaze_points"].as_u64().unwrap() >= 1, "{m}");
     // the same run may go to its own directory again, and the earlier run's report is
     // removed (it described the other run); another kind of run may not (it left its

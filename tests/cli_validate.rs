@@ -856,7 +856,10 @@ fn validate_with_set_summarises_the_changed_model() {
     let (ok, shipped, err) = sim(&["validate", "datasets/orbit/human_right.toml"]);
     assert!(ok, "{err}");
     let set = "muscle.MR.insertion_mm=[-8.2, 8.6, 0.0]";
-    let (ok, changed, err) = sim(&["validate", "datasets/orbit/human_right.toml", "--set", set]);
+    // `sim validate <file> --set <set>`
+    let validate_set = |file: &str, set: &str| sim(&["validate", file, "--set", set]);
+    let model = "datasets/orbit/human_right.toml";
+    let (ok, changed, err) = validate_set(model, set);
     assert!(ok, "{err}");
     assert_ne!(row(&changed, "MR"), row(&shipped, "MR"));
     assert_eq!(row(&changed, "LR"), row(&shipped, "LR"));
@@ -864,12 +867,7 @@ fn validate_with_set_summarises_the_changed_model() {
         changed.contains(&format!("model changed by --set {set}")),
         "{changed}"
     );
-    let (ok, _, err) = sim(&[
-        "validate",
-        "datasets/orbit/human_right.toml",
-        "--set",
-        "muscle.MR.insertion_mm=[0.0, 8.6, 0.0]",
-    ]);
+    let (ok, _, err) = validate_set(model, "muscle.MR.insertion_mm=[0.0, 8.6, 0.0]");
     assert!(
         !ok && err.contains("field `muscle.MR.insertion_mm.value`: component 0 = 0.0 is above max")
             && err.contains("(set with --set muscle.MR.insertion_mm=[0.0, 8.6, 0.0])")
@@ -877,23 +875,16 @@ fn validate_with_set_summarises_the_changed_model() {
         "{err}"
     );
     // an error of building the changed model, which names no field, says it was changed
-    let (ok, _, err) = sim(&[
-        "validate",
-        "datasets/orbit/human_right.toml",
-        "--set",
-        "muscle.LR.factors.fl_active_force=50",
-    ]);
+    let (ok, _, err) = validate_set(model, "muscle.LR.factors.fl_active_force=50");
     assert!(
         !ok && err.contains("the model changed by --set muscle.LR.factors.fl_active_force=50: ")
             && err.contains("cannot carry the primary tension"),
         "{err}"
     );
-    let (ok, out, err) = sim(&[
-        "validate",
+    let (ok, out, err) = validate_set(
         "datasets/experiments/sop.toml",
-        "--set",
         "orbital_tissue.k_cubic_gf_mm_per_deg3=0",
-    ]);
+    );
     assert!(
         ok && out.contains("model changed by --set orbital_tissue.k_cubic_gf_mm_per_deg3=0"),
         "{out}{err}"

@@ -35,3 +35,8 @@ pub fn sim(args: &[&str]) -> (bool, String) {
     let (ok, _, err) = run_sim(args);
     (ok, err)
 }
+
+/// A run directory's `metrics.json`, parsed.
+pub fn metrics(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap()
+}
