@@ -115,6 +115,24 @@
 //! moving experiment would lose. The velocities would also depend on the history of
 //! refactorisations, and the fit's finite differences would see that.
 //!
+//! Measured and not built (2026-12-25): a proximal warm start, as OSQP's σ·x_prev term.
+//! The regularised factor would solve (K + P) x = b + P·x_prev, x_prev the previous
+//! step's solution, so that its first residual is P·(x − x_prev) instead of P·x. A
+//! throwaway probe measured both, relative to ‖b‖∞, for every velocity solve of the
+//! shipped runs:
+//! - pursuit (1500 solves): P·x is at least 1e-9 in 1485; P·(x − x_prev) lies between
+//!   1e-15 and 1e-10, 942 of them between 1e-12 and 1e-11;
+//! - saccade_20 (2000): P·x 1e-10 to 1e-9 in 1944; P·(x − x_prev) mostly 1e-14 to 1e-12;
+//! - sop (43.5k): P·x at least 1e-9 in all but 64; P·(x − x_prev) spread from 1e-16 to
+//!   1e-11, 7 above 1e-9.
+//!
+//! So the first solve would mostly meet [`REFINE_TOL_REL`] (1e-10), the tolerance at
+//! which an accepted first solve let the 30° saccade corner diverge (above), but only
+//! 15 to 40 % would meet a safer 1e-13. And the velocities would depend on the previous
+//! step's solution, which `State` would have to carry to keep runs reproducible. With
+//! the innervation rows from forward solves (above), it could have saved the refinement
+//! solve, about 3.6 µs of the step, in the runs where it held.
+//!
 //! Reads: nothing of `Model`/`State` directly; the caller (`step.rs`) fills the values.
 //! Writes: only its own buffers (it is the KKT part of the `Workspace`, STYLE §6.2).
 //! Everything runs with `Par::Seq` (one simulation is single-threaded).

@@ -709,7 +709,11 @@ fn evaluate_constraints(
             ConstraintKind::GlobeLock => input.lock_globe,
             _ => true,
         };
-        ws.row_active[r0..r0 + c.n_rows()].fill(active);
+        // (the rows of a constraint share its flag; written only when it changes, since
+        // a fill of one to three flags is a call to memset, 139 per step)
+        if ws.row_active[r0] != active {
+            ws.row_active[r0..r0 + c.n_rows()].fill(active);
+        }
         if write_kkt {
             let values = ws.kkt.values_mut();
             let row = &ws.row_values[ci];

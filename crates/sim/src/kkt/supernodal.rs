@@ -89,6 +89,14 @@
 //!   rows (supernode 41 of 49; what it skips is products with zeros): the same 654.8k
 //!   instructions, since the four lanes are one AVX2 vector and cost what one lane does.
 //!
+//! Measured and not kept (2026-12-25): the dot products of the rows below a supernode
+//! (the factorisation's [`Block::row`] and the single-lane forward sweep) as four
+//! partial sums, terms u mod 4, added pairwise at the end, so that they could run four
+//! products to a vector instead of one dependent chain. The compiler did not make
+//! vectors of them: 644.4k instead of 639.8k instructions per innervation step
+//! (callgrind, the bench's hold), and the sums' order, hence the last bits, would have
+//! changed.
+//!
 //! Measured and not kept (2026-12-24, evening): fused multiply–adds (`f64::mul_add`) in
 //! the factorisation's and both sweeps' kernels, the residual product (`symv.rs`) and the
 //! strands' tangent sums. In the x86-64-v3 build they took the innervation step from
