@@ -87,11 +87,11 @@ pub struct CurveSpline {
     inv_width: f64,
     /// per knot span, the same cubic in power form: y = c₀ + c₁t + c₂t² + c₃t³ with t
     /// the spline parameter from the span's start (evaluated by Horner: no basis
-    /// recursion per call, which the time step makes millions of)
-    poly: Vec<[f64; 4]>,
-    /// where each span starts in the spline parameter (the knot values, stored: no
-    /// division per call)
-    span_start: Vec<f64>,
+    /// recursion per call, which the time step makes millions of), stored as
+    /// \[c₀, c₁, c₂, c₃, 2·c₂, 3·c₃, start\]: the slope's coefficients (the same products
+    /// as formed per call before) and where the span starts in the spline parameter
+    /// (the knot value, stored: no division per call), one lookup per point
+    poly: Vec<[f64; 7]>,
 }
 
 /// End condition of an interpolating spline.
@@ -176,7 +176,6 @@ impl CurveSpline {
             end_slopes: [0.0; 2],
             inv_width: 1.0 / (x_last - x_first),
             poly: Vec::new(),
-            span_start: Vec::new(),
         };
         s.poly = (0..s.knots.spans())
             .map(|span| {
@@ -187,11 +186,9 @@ impl CurveSpline {
                 let d = b0.combine(&b0.dn, &s.ctrl);
                 let dd0 = b0.combine(&b0.ddn, &s.ctrl);
                 let dd1 = b1.combine(&b1.ddn, &s.ctrl);
-                [v, d, 0.5 * dd0, (dd1 - dd0) / (6.0 * (u1 - u0))]
+                let [c0, c1, c2, c3] = [v, d, 0.5 * dd0, (dd1 - dd0) / (6.0 * (u1 - u0))];
+                [c0, c1, c2, c3, 2.0 * c2, 3.0 * c3, u0]
             })
-            .collect();
-        s.span_start = (0..s.knots.spans())
-            .map(|span| s.knots.span_range(span).0)
             .collect();
         let (v0, d0) = s.eval_inside(x_first);
         let (v1, d1) = s.eval_inside(x_last);
@@ -208,17 +205,31 @@ impl CurveSpline {
     }
 
     /// [`eval_inside`](Self::eval_inside) at `N` points at once, side by side.
+    ///
+    /// The span of each lane is [`UniformKnots::find_span`]'s, truncated through `i32`
+    /// instead of `usize`: the clamped u·m lies in \[0, m\] (m a few dozen spans at
+    /// most) or is NaN (0 either way), so the two conversions agree, and the signed one
+    /// saturates in about half the instructions (x86-64 has no unsigned conversion from
+    /// f64 before AVX-512). Measured (2026-12-25, callgrind on the probe's hold): the
+    /// strand forces 102.1k instead of 102.5k instructions per innervation step; with the
+    /// coefficients stored by span as one row and Horner over the lanes side by side,
+    /// 98.5k; with [`eval_lanes`](Self::eval_lanes)'s test of all lanes at once, 97.0k.
+    /// The same numbers bit for bit.
     #[inline(always)]
     fn inside_lanes<const N: usize>(&self, x: &[f64; N]) -> ([f64; N], [f64; N]) {
         let u: [f64; N] = from_fn(|l| (x[l] - self.x_first) * self.inv_width);
-        let span: [usize; N] = from_fn(|l| self.knots.find_span(u[l]));
-        let c: [[f64; 4]; N] = from_fn(|l| self.poly[span[l]]);
-        let t: [f64; N] = from_fn(|l| u[l] - self.span_start[span[l]]);
+        let m = self.knots.spans();
+        let span: [usize; N] =
+            from_fn(|l| ((u[l].clamp(0.0, 1.0) * m as f64) as i32 as usize).min(m - 1));
+        debug_assert!((0..N).all(|l| span[l] == self.knots.find_span(u[l])));
+        // (the coefficients by coefficient, so that Horner runs over the lanes side by side)
+        let row: [&[f64; 7]; N] = from_fn(|l| &self.poly[span[l]]);
+        let c: [[f64; N]; 7] = from_fn(|k| from_fn(|l| row[l][k]));
+        let t: [f64; N] = from_fn(|l| u[l] - c[6][l]);
         let v: [f64; N] =
-            from_fn(|l| c[l][0] + t[l] * (c[l][1] + t[l] * (c[l][2] + t[l] * c[l][3])));
-        let d: [f64; N] = from_fn(|l| {
-            (c[l][1] + t[l] * (2.0 * c[l][2] + t[l] * (3.0 * c[l][3]))) * self.inv_width
-        });
+            from_fn(|l| c[0][l] + t[l] * (c[1][l] + t[l] * (c[2][l] + t[l] * c[3][l])));
+        let d: [f64; N] =
+            from_fn(|l| (c[1][l] + t[l] * (c[4][l] + t[l] * c[5][l])) * self.inv_width);
         (v, d)
     }
 
@@ -258,12 +269,19 @@ impl CurveSpline {
     /// [`eval`](Self::eval) at `N` points at once (the points of one strand span): the
     /// spline part for every lane side by side, then the end rules and the clamp at zero
     /// point by point where they apply. The same numbers as `N` calls of `eval`.
+    ///
+    /// (Which lanes need the rules is tested for all of them at once, without
+    /// short-circuiting, so that the common case of none is one vector comparison.)
     #[inline(always)]
     pub fn eval_lanes<const N: usize>(&self, x: &[f64; N]) -> ([f64; N], [f64; N]) {
         let (mut v, mut d) = self.inside_lanes(x);
-        for l in 0..N {
-            if !(x[l] >= self.x_first && x[l] <= self.x_last && v[l] > 0.0) {
-                (v[l], d[l]) = self.eval(x[l]);
+        let inside: [bool; N] =
+            from_fn(|l| (x[l] >= self.x_first) & (x[l] <= self.x_last) & (v[l] > 0.0));
+        if !inside.iter().fold(true, |all, &i| all & i) {
+            for l in 0..N {
+                if !inside[l] {
+                    (v[l], d[l]) = self.eval(x[l]);
+                }
             }
         }
         (v, d)

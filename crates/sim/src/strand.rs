@@ -403,6 +403,67 @@ pub struct Strand {
     rest_len: Vec<f64>,
     area: Vec<f64>,
     mass: BandedScalar,
+    lanes: SpanTable,
+}
+
+/// The quadrature data of one knot span laid out by lane (one lane per point), as
+/// [`Strand::forces_of_spans`] reads it: built once from the quadrature table, so that an
+/// evaluation neither gathers the weights and basis derivatives out of the points nor
+/// forms the products of [`subtract_band`] again (they depend on the table only).
+///
+/// Measured (2026-12-25, callgrind on the probe's hold, with the span loop walking the
+/// per-point vectors by chunks instead of by checked index): 616.3k instead of 642.2k
+/// instructions per innervation step, the strand forces 106.5k instead of 131.6k;
+/// the same numbers bit for bit (the same products in the same order).
+#[derive(Debug, Clone, PartialEq)]
+struct SpanLanes<const N: usize> {
+    /// Weights w.
+    w: [f64; N],
+    /// Basis derivatives N'_a of the span's four control points.
+    dn: [[f64; N]; 4],
+    /// (w·N'_a)·N'_b for the ten pairs b ≥ a, row by row ((0,0), (0,1), … (3,3)): the
+    /// coefficients of each band block, the same products in the same order as formed
+    /// per evaluation before.
+    wdd: [[f64; N]; 10],
+}
+
+impl<const N: usize> SpanLanes<N> {
+    /// The spans of `quad`, whose rule has `N` points per span.
+    fn of(quad: &QuadratureTable) -> Vec<Self> {
+        debug_assert_eq!(quad.rule().points(), N);
+        quad.points()
+            .chunks_exact(N)
+            .enumerate()
+            .map(|(span, pts)| {
+                debug_assert!(pts.iter().all(|p| p.span == span));
+                let w: [f64; N] = from_fn(|l| pts[l].weight);
+                let dn: [[f64; N]; 4] = from_fn(|a| from_fn(|l| pts[l].dn[a]));
+                let wdn: [[f64; N]; 4] = from_fn(|a| from_fn(|l| w[l] * dn[a][l]));
+                let mut wdd = [[0.0; N]; 10];
+                let pairs = (0..4).flat_map(|a| (a..4).map(move |b| (a, b)));
+                for (c, (a, b)) in wdd.iter_mut().zip(pairs) {
+                    *c = from_fn(|l| wdn[a][l] * dn[b][l]);
+                }
+                SpanLanes { w, dn, wdd }
+            })
+            .collect()
+    }
+}
+
+/// [`SpanLanes`] of every span, for the strand's rule.
+#[derive(Debug, Clone, PartialEq)]
+enum SpanTable {
+    Four(Vec<SpanLanes<4>>),
+    Five(Vec<SpanLanes<5>>),
+}
+
+impl SpanTable {
+    fn of(quad: &QuadratureTable) -> Self {
+        match quad.rule() {
+            GaussRule::Four => SpanTable::Four(SpanLanes::of(quad)),
+            GaussRule::Five => SpanTable::Five(SpanLanes::of(quad)),
+        }
+    }
 }
 
 /// The sum of one span's lanes, pairwise for four (the default rule), in order otherwise.
@@ -436,6 +497,14 @@ fn lane_sum<const N: usize>(v: [f64; N]) -> f64 {
 /// the same, so are the results, bit for bit. (Only `add_along_tangent` out of line:
 /// 60.6 µs against 62.0 µs in the same kind of runs of the probe loop; `tension_terms`
 /// out of line as well: slower again.)
+///
+/// (Measured and not kept, 2026-12-25: a span's two or three terms along the tangent
+/// — the passive force with the active one and the damping force, or with the
+/// rest-length derivative — in one call over an array of (vectors, c) pairs, which
+/// loads and arranges t and N' once for all; bit for bit the same, but the strand
+/// forces executed as many instructions as before, 98.49k against 98.46k per
+/// innervation step (callgrind, the probe's hold): the calls saved went into a
+/// longer body.)
 // (lanes and control points indexed by position on purpose: the loops unroll)
 #[allow(clippy::needless_range_loop)]
 #[inline(never)]
@@ -449,17 +518,31 @@ fn add_along_tangent<const N: usize>(
     if c.iter().all(|&x| x == 0.0) {
         return;
     }
+    // (one bounds check for the four control points)
+    let out = &mut out[span..span + 4];
     let tc: [[f64; N]; 3] = from_fn(|i| from_fn(|l| t[i][l] * c[l]));
     for a in 0..4 {
         let f: [f64; 3] = from_fn(|i| lane_sum::<N>(from_fn(|l| tc[i][l] * dn[a][l])));
-        out[span + a] += Vector3::from(f);
+        out[a] += Vector3::from(f);
     }
 }
 
 /// Subtracts Σ_points w·N'_a·N'_b·D from the blocks (a, b ≥ a) of the span from `span`,
-/// D = α·t tᵀ + β·I per point (`along` α, `iso` β, by lane): the shape every
-/// linearisation term (−∫ N'_i N'_j D du) shares. D is symmetric, and so is each block.
+/// D = α·t tᵀ + β·I per point (`along` α, `iso` β, by lane; `wdd` the span's
+/// [`SpanLanes::wdd`]): the shape every linearisation term (−∫ N'_i N'_j D du) shares.
+/// D is symmetric, and so is each block.
 /// Out of line for the reason given at [`add_along_tangent`].
+///
+/// With `SETS_LAST` the blocks of the pairs (a, 3) are set to minus their sums instead
+/// (0 − x, the number a cleared block holds after the subtraction): spans taken in
+/// order, span s is the first to reach K_{s+a, s+3}, so a band filled this way needs
+/// clearing only in its first three rows (the first span's other pairs), not
+/// throughout; the padding past the last row is never written.
+///
+/// (The β·I part costs nothing of its own per pair: D is formed once per span, β added
+/// to its three diagonal entries, and each pair takes the lane sums of D's six
+/// entries, which it needs anyway. Summing β's part apart would add a seventh lane sum
+/// per pair, and round the diagonal differently.)
 ///
 /// (Measured and not kept, 2026-12-24: the sums of one row a of blocks taken over the
 /// four columns b side by side, one vector per entry, from the basis derivatives laid
@@ -470,11 +553,10 @@ fn add_along_tangent<const N: usize>(
 // (lanes and control points indexed by position on purpose: the loops unroll)
 #[allow(clippy::needless_range_loop)]
 #[inline(never)]
-fn subtract_band<const N: usize>(
+fn subtract_band<const N: usize, const SETS_LAST: bool>(
     blocks: &mut BandedBlocks,
     span: usize,
-    w: &[f64; N],
-    dn: &[[f64; N]; 4],
+    wdd: &[[f64; N]; 10],
     t: &[[f64; N]; 3],
     along: &[f64; N],
     iso: &[f64; N],
@@ -492,15 +574,22 @@ fn subtract_band<const N: usize>(
         entry(0, 2),
         entry(1, 2),
     ];
-    let wdn: [[f64; N]; 4] = from_fn(|a| from_fn(|l| w[l] * dn[a][l]));
+    // (one bounds check for the span's four block rows)
+    let rows = &mut blocks.blocks[span..span + 4];
+    let mut pair = 0;
     for a in 0..4 {
         for b in a..4 {
-            let c: [f64; N] = from_fn(|l| wdn[a][l] * dn[b][l]);
+            let c = &wdd[pair];
+            pair += 1;
             let [xx, yy, zz, xy, xz, yz]: [f64; 6] =
                 from_fn(|e| lane_sum::<N>(from_fn(|l| dm[e][l] * c[l])));
-            let blk = &mut blocks.blocks[span + a][b - a];
-            for (v, x) in blk.iter_mut().zip([xx, yy, zz, xy, xz, yz]) {
-                *v -= x;
+            for (v, x) in rows[a][b - a].iter_mut().zip([xx, yy, zz, xy, xz, yz]) {
+                if SETS_LAST && b == 3 {
+                    // (the number a zeroed block would hold after the subtraction)
+                    *v = 0.0 - x;
+                } else {
+                    *v -= x;
+                }
             }
         }
     }
@@ -578,6 +667,7 @@ impl Strand {
                 }
             }
         }
+        let lanes = SpanTable::of(&quad);
         Ok(Strand {
             name: name.to_string(),
             kind,
@@ -588,6 +678,7 @@ impl Strand {
             rest_len,
             area,
             mass,
+            lanes,
         })
     }
 
@@ -813,7 +904,16 @@ impl Strand {
         out.active_per_unit_a
             .iter_mut()
             .for_each(|f| *f = Vector3::zeros());
-        out.stiffness.fill_zero();
+        // the stiffness only where its first span adds instead of setting (rows 0 to 2,
+        // `subtract_band`'s `SETS_LAST`), and the padding past its last row, which no
+        // span writes (but a caller may have). Measured (2026-12-25, callgrind on the
+        // probe's hold): 3.9k fewer instructions per innervation step than clearing
+        // the whole band (a memset of 1.3 kB per strand), bit for bit the same band
+        let rows = &mut out.stiffness.blocks;
+        rows.iter_mut().take(3).for_each(|r| *r = [[0.0; 6]; 4]);
+        for (r, row) in rows.iter_mut().enumerate().skip(n.saturating_sub(3)) {
+            row[n - r..].fill([0.0; 6]);
+        }
         if out.per_unit_a_written {
             out.active_damping_per_unit_a.fill_zero();
             out.active_stiffness_per_unit_a.fill_zero();
@@ -831,9 +931,22 @@ impl Strand {
         out.force_dc.iter_mut().for_each(|f| *f = Vector3::zeros());
         // the points of one knot span share its four control points: they are taken
         // together, one lane per point (`forces_of_spans`)
-        match self.quad.rule() {
-            GaussRule::Four => self.forces_of_spans::<4>(q, q_dot, activation, law, out)?,
-            GaussRule::Five => self.forces_of_spans::<5>(q, q_dot, activation, law, out)?,
+        // (one instantiation per rule and material: an elastic strand's has no active or
+        // viscous terms at all)
+        let contractile = matches!(self.kind, StrandKind::Contractile { .. });
+        match (&self.lanes, contractile) {
+            (SpanTable::Four(spans), true) => {
+                self.forces_of_spans::<4, true>(spans, q, q_dot, activation, law, out)?
+            }
+            (SpanTable::Four(spans), false) => {
+                self.forces_of_spans::<4, false>(spans, q, q_dot, activation, law, out)?
+            }
+            (SpanTable::Five(spans), true) => {
+                self.forces_of_spans::<5, true>(spans, q, q_dot, activation, law, out)?
+            }
+            (SpanTable::Five(spans), false) => {
+                self.forces_of_spans::<5, false>(spans, q, q_dot, activation, law, out)?
+            }
         }
 
         // total at the given activation
@@ -854,9 +967,21 @@ impl Strand {
     /// points runs side by side (the curves' end rules alone go point by point). A span's
     /// terms of each control point's force and of each band block are summed over its
     /// points first ([`lane_sum`]) and then added to the outputs.
+    ///
+    /// `CONTRACTILE` is whether the strand is: an elastic strand's active tension, its
+    /// derivatives and its viscosity are zero, and its instantiation has them as constants,
+    /// so that it neither forms nor adds the terms they multiply (the active force, the
+    /// damping, the active stiffness; zero for any finite activation, folded or not).
+    /// Measured (2026-12-25, callgrind on the probe's hold): the strand forces 102.5k
+    /// instead of 106.5k instructions per innervation step, bit for bit the same.
+    ///
+    /// The per-point inputs and outputs are walked span by span as arrays of `N`
+    /// (`as_chunks`), and the control points of a span as one slice of four, so that
+    /// the loop body indexes nothing it has to check.
     #[allow(clippy::needless_range_loop)]
-    fn forces_of_spans<const N: usize>(
+    fn forces_of_spans<const N: usize, const CONTRACTILE: bool>(
         &self,
+        spans: &[SpanLanes<N>],
         q: &[Vector3<f64>],
         q_dot: &[Vector3<f64>],
         activation: f64,
@@ -867,16 +992,26 @@ impl Strand {
         let inv_c = 1.0 / c_rest;
         let clamp = out.clamp_compression;
         let zero = [0.0; N];
-        for (span, pts) in self.quad.points().chunks_exact(N).enumerate() {
-            let (s, k0) = (pts[0].span, span * N);
-            let w: [f64; N] = from_fn(|l| pts[l].weight);
-            let dn: [[f64; N]; 4] = from_fn(|a| from_fn(|l| pts[l].dn[a]));
+        let per_point = self
+            .rest_len
+            .as_chunks::<N>()
+            .0
+            .iter()
+            .zip(self.area.as_chunks::<N>().0)
+            .zip(out.strain.as_chunks_mut::<N>().0)
+            .zip(out.strain_rate.as_chunks_mut::<N>().0)
+            .zip(out.tension.as_chunks_mut::<N>().0);
+        for (s, (sp, ((((rest_len, area), strain), strain_rate), tension))) in
+            spans.iter().zip(per_point).enumerate()
+        {
+            let (w, dn) = (&sp.w, &sp.dn);
+            let (qs, vs) = (&q[s..s + 4], &q_dot[s..s + 4]);
 
             // tangent p', its rate, strain and strain rate
             let mut d = [[0.0; N]; 3];
             let mut d_dot = [[0.0; N]; 3];
             for a in 0..4 {
-                let (qa, va) = (q[s + a], q_dot[s + a]);
+                let (qa, va) = (qs[a], vs[a]);
                 for c in 0..3 {
                     for l in 0..N {
                         d[c][l] += qa[c] * dn[a][l];
@@ -889,13 +1024,16 @@ impl Strand {
             if let Some(l) = (0..N).find(|&l| len[l].is_nan() || len[l] <= 0.0) {
                 return Err(SimError::model(
                     format!("strand `{}`", self.name),
-                    format!("zero-length tangent at u = {:.6}", pts[l].u),
+                    format!(
+                        "zero-length tangent at u = {:.6}",
+                        self.quad.points()[s * N + l].u
+                    ),
                 ));
             }
             // (the reciprocals serve every term below, the divider being the slowest unit
             // these loops use; the strain keeps its division: ε is a small difference
             // whose rounding a correctly rounded quotient keeps smallest)
-            let rest: [f64; N] = from_fn(|l| self.rest_len[k0 + l] * c_rest);
+            let rest: [f64; N] = from_fn(|l| rest_len[l] * c_rest);
             let inv_len: [f64; N] = from_fn(|l| 1.0 / len[l]);
             let inv_l: [f64; N] = from_fn(|l| 1.0 / rest[l]);
             let t: [[f64; N]; 3] = from_fn(|c| from_fn(|l| d[c][l] * inv_len[l]));
@@ -903,40 +1041,42 @@ impl Strand {
                 from_fn(|l| t[0][l] * d_dot[0][l] + t[1][l] * d_dot[1][l] + t[2][l] * d_dot[2][l]);
             let eps: [f64; N] = from_fn(|l| len[l] / rest[l] - 1.0);
             let eps_dot: [f64; N] = from_fn(|l| td[l] * inv_l[l]);
-            out.strain[k0..k0 + N].copy_from_slice(&eps);
-            out.strain_rate[k0..k0 + N].copy_from_slice(&eps_dot);
+            *strain = eps;
+            *strain_rate = eps_dot;
 
             // tension: passive part with its strain derivative, active part per unit a
-            let area: [f64; N] = from_fn(|l| self.area[k0 + l]);
             let [tp, dtp, ta, dta_dv, dta_de, dtp_dv] =
-                self.tension_terms(&eps, &eps_dot, &area, law);
-            for l in 0..N {
-                out.tension[k0 + l] = tp[l] + activation * ta[l];
-            }
+                match self.tension_terms(&eps, &eps_dot, area, law) {
+                    terms if CONTRACTILE => terms,
+                    [tp, dtp, ..] => [tp, dtp, zero, zero, zero, zero],
+                };
+            *tension = from_fn(|l| tp[l] + activation * ta[l]);
 
             // elastic strands: derivatives with respect to the rest-length factor c
             // (∂ε/∂c = −(1+ε)/c; W = ½·EA·ε² in tension, ·c_f in compression)
-            if let StrandKind::Elastic { .. } = self.kind {
+            if !CONTRACTILE {
                 for l in 0..N {
                     let w_energy = 0.5 * dtp[l] * eps[l] * eps[l];
-                    let l0 = self.rest_len[k0 + l];
+                    let l0 = rest_len[l];
                     out.rest_force += w[l] * l0 * (tp[l] * (1.0 + eps[l]) - w_energy);
                     out.rest_force_dc -=
                         w[l] * l0 * dtp[l] * (1.0 + eps[l]) * (1.0 + eps[l]) * inv_c;
                 }
                 let g: [f64; N] = from_fn(|l| w[l] * dtp[l] * (1.0 + eps[l]) * inv_c);
-                add_along_tangent(&mut out.force_dc, s, &g, &dn, &t);
+                add_along_tangent(&mut out.force_dc, s, &g, dn, &t);
             }
 
             // generalised forces f_i = −∫ T t N_i' du
-            add_along_tangent(&mut out.passive, s, &from_fn(|l| -w[l] * tp[l]), &dn, &t);
-            add_along_tangent(
-                &mut out.active_per_unit_a,
-                s,
-                &from_fn(|l| -w[l] * ta[l]),
-                &dn,
-                &t,
-            );
+            add_along_tangent(&mut out.passive, s, &from_fn(|l| -w[l] * tp[l]), dn, &t);
+            if CONTRACTILE {
+                add_along_tangent(
+                    &mut out.active_per_unit_a,
+                    s,
+                    &from_fn(|l| -w[l] * ta[l]),
+                    dn,
+                    &t,
+                );
+            }
 
             // passive stiffness: D = (dT/dε)/L · t tᵀ + T/|p'| · (I − t tᵀ), kept as its
             // coefficients α (along t tᵀ) and β (of I). The geometric term of a
@@ -959,11 +1099,10 @@ impl Strand {
                             iso[l] += geo_a[l] * a_fold;
                         }
                     }
-                    None => subtract_band(
+                    None => subtract_band::<N, false>(
                         &mut out.active_stiffness_per_unit_a,
                         s,
-                        &w,
-                        &dn,
+                        &sp.wdd,
                         &t,
                         &along_a,
                         &geo_a,
@@ -973,27 +1112,35 @@ impl Strand {
             // passive damping from the viscosity, and the active damping per unit a:
             // ∂T_a/∂ṗ' = (dT_a/dε̇)/L · tᵀ along t
             let (c_passive, c_active): ([f64; N], [f64; N]) = match out.folded_activation {
+                _ if !CONTRACTILE => (zero, zero),
                 Some(a_fold) => (from_fn(|l| dtp_dv[l] + a_fold * dta_dv[l]), zero),
                 None => (dtp_dv, dta_dv),
             };
             let c_along = |c: &[f64; N]| -> [f64; N] { from_fn(|l| c[l] * inv_l[l]) };
             match out.implicit_weights {
-                Some((w_k, w_c)) => {
+                Some((w_k, w_c)) if CONTRACTILE => {
                     // one band update for w_k·K + w_c·C; C·q̇ = −∫ N_i' (c/L) t (t·ṗ') du
                     for l in 0..N {
                         along[l] = along[l] * w_k + w_c * c_passive[l] * inv_l[l];
                         iso[l] *= w_k;
                     }
                     let g: [f64; N] = from_fn(|l| -w[l] * c_passive[l] * inv_l[l] * td[l]);
-                    add_along_tangent(&mut out.damping_force, s, &g, &dn, &t);
+                    add_along_tangent(&mut out.damping_force, s, &g, dn, &t);
+                }
+                Some((w_k, _)) => {
+                    // (an elastic strand has no damping: its term w_c·0 added nothing
+                    // but, to a −0, its sign, which the band's subtraction drops again)
+                    for l in 0..N {
+                        along[l] *= w_k;
+                        iso[l] *= w_k;
+                    }
                 }
                 None => {
                     if c_passive.iter().any(|&c| c != 0.0) {
-                        subtract_band(
+                        subtract_band::<N, false>(
                             &mut out.damping,
                             s,
-                            &w,
-                            &dn,
+                            &sp.wdd,
                             &t,
                             &c_along(&c_passive),
                             &zero,
@@ -1001,13 +1148,13 @@ impl Strand {
                     }
                 }
             }
-            subtract_band(&mut out.stiffness, s, &w, &dn, &t, &along, &iso);
+            // (every span reaches the stiffness, in order: it sets its last column)
+            subtract_band::<N, true>(&mut out.stiffness, s, &sp.wdd, &t, &along, &iso);
             if c_active.iter().any(|&c| c != 0.0) {
-                subtract_band(
+                subtract_band::<N, false>(
                     &mut out.active_damping_per_unit_a,
                     s,
-                    &w,
-                    &dn,
+                    &sp.wdd,
                     &t,
                     &c_along(&c_active),
                     &zero,
