@@ -179,6 +179,14 @@ pub fn step_driven(
     set_arms(model, state, ws);
 
     // assemble_mass: M̃ = M − h ∂f/∂v − h² ∂f/∂q into the fixed pattern
+    // (measured and not kept, 2026-12-25: clearing only the slots the assembly adds
+    // into, the blocks first to reach their slots setting them to 0 + x instead, and
+    // the same for the right-hand sides' rows, planned in the workspace by replaying
+    // the writes' order. Bit for bit the same; callgrind counted 577.6k instead of
+    // 603.4k instructions per innervation step, but it counts a memset's `rep stos` by
+    // the byte, and the clear of these 28 kB is a few hundred cycles: the probe's hold
+    // took 55.1–58.6 µs against 55.6–57.9 µs at its fastest in five alternating runs.
+    // Not kept for a plan of about 100 lines that must mirror this function's order)
     ws.kkt.set_zero();
     let inertia = model.globe.inertia;
     let k_rot = 0.5 * (tissue.d_rotation + tissue.d_rotation.transpose());

@@ -67,19 +67,28 @@ pub(crate) fn regularised(dk: f64, sign: f64, static_delta: f64, eps: f64, delta
 /// original row `perm[k]` (resized to the dimension, allocating only the first time;
 /// every entry is then overwritten, so it is not cleared).
 pub(crate) fn gather<const M: usize>(perm: &[usize], xs: &[Vec<f64>; M], work: &mut Vec<[f64; M]>) {
-    work.resize(perm.len(), [0.0; M]);
+    let n = perm.len();
+    work.resize(n, [0.0; M]);
+    // every right-hand side cut to the same length n once, so that one test of `old`
+    // against n serves all M reads (not one per vector, each with its length reloaded
+    // from the Vec): for the four-lane pass 6.9k → 4.9k instructions, and 7.3k → 4.9k
+    // for `scatter` (callgrind, the probe's hold, 2026-12-25)
+    let xs: [&[f64]; M] = std::array::from_fn(|c| &xs[c][..n]);
     for (w, &old) in work.iter_mut().zip(perm) {
-        for (c, x) in xs.iter().enumerate() {
-            w[c] = x[old];
+        for (wc, x) in w.iter_mut().zip(&xs) {
+            *wc = x[old];
         }
     }
 }
 
 /// The inverse of [`gather`]: `work` back into `xs`, original order.
 pub(crate) fn scatter<const M: usize>(perm: &[usize], work: &[[f64; M]], xs: &mut [Vec<f64>; M]) {
+    let n = perm.len();
+    // (as in `gather`: one bounds test per row for all M vectors)
+    let mut xs = xs.each_mut().map(|x| &mut x[..n]);
     for (w, &old) in work.iter().zip(perm) {
-        for (c, x) in xs.iter_mut().enumerate() {
-            x[old] = w[c];
+        for (x, &wc) in xs.iter_mut().zip(w) {
+            x[old] = wc;
         }
     }
 }

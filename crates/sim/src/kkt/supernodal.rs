@@ -113,6 +113,22 @@
 //! the scatter of A and the rows-below loop of [`Block::row`] took the factorisation
 //! from 12.7–13.1 µs to 12.7–13.0 µs: the bounds checks the plan's indices keep are
 //! predicted branches, not what bounds the factorisation.
+//!
+//! Measured and not kept (2026-12-25, callgrind instructions per innervation step of
+//! the probe's hold, 603.4k with the code here; both bit for bit the same states):
+//! - The D scaling of the sweeps done by each supernode's forward kernel as it stores
+//!   its rows (y(f..f + w) ← D⁻¹z) instead of a pass of its own: the separate pass runs
+//!   as vectors over all rows, the per-supernode stores do not; the four-lane pass took
+//!   0.6k and each single solve about 0.6k more instructions.
+//! - The refinement's correction added to x as the single solve scatters its result
+//!   back (x[perm[k]] += y_k), instead of a copy in the residual's place and a pass
+//!   x += c: the read–modify–write scatter cost what the vector pass did (−0.06k).
+//! - The dot products of the rows below a supernode ([`Block::row`], both forward
+//!   kernels) started from their first product instead of from 0.0: 596.2k → 593.5k
+//!   (factorisation 186.2k → 184.2k). Not the same operations: 0.0 + p is p except
+//!   for p = −0.0, so a sum of zeros can change the sign of an exact zero of y (every
+//!   nonzero value stays the same, and the four shipped runs above wrote identical
+//!   tables), which then depends on the zeros the joined supernodes store.
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll

@@ -21,6 +21,10 @@
 //! the product reads neither column pointers nor the row indices inside a group: 2.78 →
 //! 2.42 µs (min of 10 alternating runs, two binaries).
 //!
+//! With x cut to y's length once per group, one bounds test of each shared row serves
+//! both x_i and y_i (2026-12-25): 33.4k → 31.5k instructions per product (callgrind,
+//! the probe's hold), the same numbers.
+//!
 //! Every sum is formed in the plain product's order, so the two agree bit for bit
 //! (tested): a shared row's y_i still receives its columns' terms in column order, each
 //! column's running sum still adds its rows in row order, and the rows a column has
@@ -126,6 +130,8 @@ impl Symv {
 /// The product's terms of the `W` columns of group `g`.
 fn group<const W: usize>(g: &Group, row_idx: &[usize], val: &[f64], x: &[f64], y: &mut [f64]) {
     let (j, shared) = (g.first as usize, g.shared as usize);
+    // x cut to y's length, so that one bounds test of a shared row serves x_i and y_i
+    let x = &x[..y.len()];
     let start: [usize; W] = std::array::from_fn(|c| g.start[c] as usize);
     // the rows inside the group each column has (none, or all c before it)
     let inside: [usize; W] = std::array::from_fn(|c| if g.dense & 1 << c != 0 { c } else { 0 });
