@@ -206,22 +206,17 @@ impl CurveSpline {
 
     /// [`eval_inside`](Self::eval_inside) at `N` points at once, side by side.
     ///
-    /// The span of each lane is [`UniformKnots::find_span`]'s, truncated through `i32`
-    /// instead of `usize`: the clamped u·m lies in \[0, m\] (m a few dozen spans at
-    /// most) or is NaN (0 either way), so the two conversions agree, and the signed one
-    /// saturates in about half the instructions (x86-64 has no unsigned conversion from
-    /// f64 before AVX-512). Measured (2026-12-25, callgrind on the probe's hold): the
-    /// strand forces 102.1k instead of 102.5k instructions per innervation step; with the
+    /// Measured (2026-12-25, callgrind on the probe's hold), with
+    /// [`UniformKnots::find_span`] converting through `i32` instead of straight to
+    /// `usize`: the strand forces 102.1k instead of 102.5k instructions per innervation
+    /// step; with the
     /// coefficients stored by span as one row and Horner over the lanes side by side,
     /// 98.5k; with [`eval_lanes`](Self::eval_lanes)'s test of all lanes at once, 97.0k.
     /// The same numbers bit for bit.
     #[inline(always)]
     fn inside_lanes<const N: usize>(&self, x: &[f64; N]) -> ([f64; N], [f64; N]) {
         let u: [f64; N] = from_fn(|l| (x[l] - self.x_first) * self.inv_width);
-        let m = self.knots.spans();
-        let span: [usize; N] =
-            from_fn(|l| ((u[l].clamp(0.0, 1.0) * m as f64) as i32 as usize).min(m - 1));
-        debug_assert!((0..N).all(|l| span[l] == self.knots.find_span(u[l])));
+        let span: [usize; N] = from_fn(|l| self.knots.find_span(u[l]));
         // (the coefficients by coefficient, so that Horner runs over the lanes side by side)
         let row: [&[f64; 7]; N] = from_fn(|l| &self.poly[span[l]]);
         let c: [[f64; N]; 7] = from_fn(|k| from_fn(|l| row[l][k]));

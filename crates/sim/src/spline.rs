@@ -112,9 +112,13 @@ impl UniformKnots {
     #[inline]
     pub fn find_span(&self, u: f64) -> usize {
         let m = self.spans();
-        // `as usize` truncates, which is floor for the clamped u ≥ 0 (and saturates, NaN
-        // → 0, so this never panics); no libm call
-        ((u.clamp(0.0, 1.0) * m as f64) as usize).min(m - 1)
+        // the truncation is floor for the clamped u ≥ 0, and it saturates (NaN → 0), so
+        // this never panics; no libm call. Through `i32`, not straight to `usize`: the
+        // clamped u·m lies in [0, m], m far below 2³¹ spans, so the two agree, and the
+        // signed conversion saturates in about half the instructions (x86-64 has no
+        // unsigned one from f64 before AVX-512; measured 2026-12-25 in the force–length
+        // curves' lanes, `curves.rs`)
+        ((u.clamp(0.0, 1.0) * m as f64) as i32 as usize).min(m - 1)
     }
 
     /// The nonzero basis functions and their derivatives at u.
