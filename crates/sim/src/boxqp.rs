@@ -11,6 +11,15 @@
 //! leave a 1e-5-level wobble at active bounds (rust-stack.md §4.1). Used for the
 //! primary-position activations and by the innervation solver; clarabel is its test
 //! oracle there.
+//!
+//! The work is generic over the number of variables ([`solve_fixed`]; [`solve`] takes
+//! nalgebra's dynamic types and picks the instance of its size). With the size a
+//! constant and P in fixed arrays, the innervation QP took 6.8k instead of 15.3k
+//! instructions per step of the bench's 10° hold (callgrind, 2026-12-25; the same
+//! operations in the same order, so the same numbers bit for bit: the shipped runs'
+//! tables compared).
+
+use std::array::from_fn;
 
 use nalgebra::{DMatrix, DVector};
 
@@ -30,7 +39,9 @@ pub struct BoxQpReport {
 pub const MAX_VARIABLES: usize = 16;
 
 /// Solves the QP, warm-started from `x` (clamped into the box first); the solution is
-/// written to `x`. Allocates nothing: the work arrays are on the stack.
+/// written to `x`. Allocates nothing: the work arrays are on the stack. The sizes are
+/// checked here; the work is [`solve_fixed`]'s, with the size a constant (every size
+/// up to [`MAX_VARIABLES`] has its instance), so that its loops unroll.
 ///
 /// # Errors
 /// [`SimError::Model`] for mismatched sizes, more than [`MAX_VARIABLES`] variables,
@@ -47,13 +58,53 @@ pub fn solve(
     if p.nrows() != n || p.ncols() != n || l.len() != n || u.len() != n || x.len() != n {
         return Err(err("size mismatch".into()));
     }
-    if n > MAX_VARIABLES {
-        return Err(err(format!("{n} variables, at most {MAX_VARIABLES}")));
+    fn sized<const N: usize>(
+        p: &DMatrix<f64>,
+        q: &DVector<f64>,
+        l: &DVector<f64>,
+        u: &DVector<f64>,
+        x: &mut DVector<f64>,
+    ) -> Result<BoxQpReport> {
+        let cols: [[f64; N]; N] = from_fn(|j| from_fn(|i| p[(i, j)]));
+        let mut xs: [f64; N] = from_fn(|i| x[i]);
+        let rep = solve_fixed(
+            &cols,
+            &from_fn(|i| q[i]),
+            &from_fn(|i| l[i]),
+            &from_fn(|i| u[i]),
+            &mut xs,
+        )?;
+        x.as_mut_slice().copy_from_slice(&xs);
+        Ok(rep)
     }
-    if !(p.iter().chain(q.iter()).all(|v| v.is_finite())) {
+    macro_rules! by_size {
+        ($($n:literal)*) => {
+            match n {
+                $($n => sized::<$n>(p, q, l, u, x),)*
+                _ => Err(err(format!("{n} variables, at most {MAX_VARIABLES}"))),
+            }
+        };
+    }
+    by_size!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+}
+
+/// [`solve`] for N variables, P given by columns (`p[j][i]` = P_ij): the same
+/// arithmetic, with no size to check.
+///
+/// # Errors
+/// As [`solve`], except the sizes.
+pub fn solve_fixed<const N: usize>(
+    p: &[[f64; N]; N],
+    q: &[f64; N],
+    l: &[f64; N],
+    u: &[f64; N],
+    x: &mut [f64; N],
+) -> Result<BoxQpReport> {
+    let err = |m: String| SimError::model("box QP", m);
+    if !(p.iter().flatten().chain(q).all(|v| v.is_finite())) {
         return Err(err("non-finite P or q".into()));
     }
-    for i in 0..n {
+    for i in 0..N {
         if l[i].is_nan() || u[i].is_nan() || l[i] > u[i] {
             return Err(err(format!("bounds of variable {i}: {} > {}", l[i], u[i])));
         }
@@ -63,34 +114,34 @@ pub fn solve(
             l[i]
         };
     }
-    let all: [usize; MAX_VARIABLES] = std::array::from_fn(|i| i);
-    let mut chol = [[0.0; MAX_VARIABLES]; MAX_VARIABLES];
-    if !cholesky(p, &all[..n], &mut chol) {
+    let all: [usize; N] = from_fn(|i| i);
+    let mut chol = [[0.0; N]; N];
+    if !cholesky(p, &all, &mut chol) {
         return Err(err("P is not symmetric positive definite".into()));
     }
     // the objective: Σ_j x_j (½ (P x)_j + q_j)
-    let f = |x: &[f64]| -> f64 {
-        (0..n)
+    let f = |x: &[f64; N]| -> f64 {
+        (0..N)
             .map(|j| {
-                let pj: f64 = (0..n).map(|i| p[(i, j)] * x[i]).sum();
+                let pj: f64 = (0..N).map(|i| p[j][i] * x[i]).sum();
                 x[j] * (0.5 * pj + q[j])
             })
             .sum()
     };
+    let amax = |v: &mut dyn Iterator<Item = &f64>| v.fold(0.0, |m: f64, x| m.max(x.abs()));
     let mut chol_is_full = true;
-    let tol = 1e-13 * (1.0 + p.amax()) * (1.0 + q.amax());
+    let tol = 1e-13 * (1.0 + amax(&mut p.iter().flatten())) * (1.0 + amax(&mut q.iter()));
     let mut iterations = 0;
-    let mut xs = [0.0; MAX_VARIABLES];
-    xs[..n].copy_from_slice(x.as_slice());
-    let (mut g, mut d) = ([0.0; MAX_VARIABLES], [0.0; MAX_VARIABLES]);
-    let mut free = [0usize; MAX_VARIABLES];
+    let mut xs = *x;
+    let (mut g, mut d) = ([0.0; N], [0.0; N]);
+    let mut free = [0usize; N];
     loop {
-        for (i, gi) in g[..n].iter_mut().enumerate() {
-            *gi = q[i] + (0..n).map(|j| p[(i, j)] * xs[j]).sum::<f64>();
+        for (i, gi) in g.iter_mut().enumerate() {
+            *gi = q[i] + (0..N).map(|j| p[j][i] * xs[j]).sum::<f64>();
         }
         // free set: not held at a bound by an outward gradient
         let mut m = 0;
-        for i in 0..n {
+        for i in 0..N {
             if !((xs[i] <= l[i] && g[i] > 0.0) || (xs[i] >= u[i] && g[i] < 0.0)) {
                 free[m] = i;
                 m += 1;
@@ -99,7 +150,7 @@ pub fn solve(
         let free = &free[..m];
         let kkt = free.iter().map(|&i| g[i].abs()).fold(0.0, f64::max);
         if kkt <= tol || iterations >= 100 {
-            x.as_mut_slice().copy_from_slice(&xs[..n]);
+            *x = xs;
             return Ok(BoxQpReport {
                 iterations,
                 kkt_residual: kkt,
@@ -108,11 +159,11 @@ pub fn solve(
         iterations += 1;
         // newton step on the free variables: P_FF d = −g_F (a free set of every variable
         // reuses the factor already held for it: the check above leaves P's)
-        if m < n || !chol_is_full {
+        if m < N || !chol_is_full {
             if !cholesky(p, free, &mut chol) {
                 return Err(err("P is not positive definite on the free set".into()));
             }
-            chol_is_full = m == n;
+            chol_is_full = m == N;
         }
         for (a, &i) in free.iter().enumerate() {
             d[a] = -g[i];
@@ -132,15 +183,15 @@ pub fn solve(
             continue;
         }
         // otherwise a projected backtracking line search
-        let f0 = f(&xs[..n]);
+        let f0 = f(&xs);
         let mut t = 1.0;
         loop {
             let mut trial = xs;
             for (a, &i) in free.iter().enumerate() {
                 trial[i] = (xs[i] + t * d[a]).clamp(l[i], u[i]);
             }
-            let decrease: f64 = (0..n).map(|i| g[i] * (xs[i] - trial[i])).sum();
-            if f(&trial[..n]) <= f0 - 1e-4 * decrease || t < 1e-12 {
+            let decrease: f64 = (0..N).map(|i| g[i] * (xs[i] - trial[i])).sum();
+            if f(&trial) <= f0 - 1e-4 * decrease || t < 1e-12 {
                 xs = trial;
                 break;
             }
@@ -149,16 +200,12 @@ pub fn solve(
     }
 }
 
-/// Cholesky factor L (lower, row-major in `c`) of P restricted to the variables `idx`;
-/// `false` if that submatrix is not positive definite.
-fn cholesky(
-    p: &DMatrix<f64>,
-    idx: &[usize],
-    c: &mut [[f64; MAX_VARIABLES]; MAX_VARIABLES],
-) -> bool {
+/// Cholesky factor L (lower, row-major in `c`) of P (by columns) restricted to the
+/// variables `idx`; `false` if that submatrix is not positive definite.
+fn cholesky<const N: usize>(p: &[[f64; N]; N], idx: &[usize], c: &mut [[f64; N]; N]) -> bool {
     for (a, &i) in idx.iter().enumerate() {
         for b in 0..=a {
-            let s = p[(i, idx[b])] - (0..b).map(|k| c[a][k] * c[b][k]).sum::<f64>();
+            let s = p[idx[b]][i] - (0..b).map(|k| c[a][k] * c[b][k]).sum::<f64>();
             if a == b {
                 if s.is_nan() || s <= 0.0 {
                     return false;
@@ -173,7 +220,7 @@ fn cholesky(
 }
 
 /// Solves L Lᵀ z = r in place for the factor of [`cholesky`].
-fn cholesky_solve(c: &[[f64; MAX_VARIABLES]; MAX_VARIABLES], r: &mut [f64]) {
+fn cholesky_solve<const N: usize>(c: &[[f64; N]; N], r: &mut [f64]) {
     let m = r.len();
     for a in 0..m {
         r[a] = (r[a] - (0..a).map(|k| c[a][k] * r[k]).sum::<f64>()) / c[a][a];

@@ -28,7 +28,7 @@
 //!
 //! [`MuscleName::ALL`]: crate::spec::MuscleName::ALL
 
-use nalgebra::{DMatrix, DVector, Matrix3x6, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3x6, UnitQuaternion, Vector3};
 
 use crate::boxqp;
 use crate::error::{Result, SimError};
@@ -56,16 +56,16 @@ pub struct InnervationQp {
     w_velocity: f64,
     /// Weight of the activation term w_a \[1\].
     w_activation: f64,
-    /// Hessian P = 2 (w_x H_xᵀH_x + w_a I).
-    p: DMatrix<f64>,
+    /// Hessian P = 2 (w_x H_xᵀH_x + w_a I), by columns (`p[j][i]` = P_ij).
+    p: [[f64; 6]; 6],
     /// Linear term q = 2 w_x H_xᵀ (v_f − v_x).
-    q: DVector<f64>,
+    q: [f64; 6],
     /// Lower bounds.
-    l: DVector<f64>,
+    l: [f64; 6],
     /// Upper bounds.
-    u: DVector<f64>,
+    u: [f64; 6],
     /// Iterate, warm start in and solution out.
-    x: DVector<f64>,
+    x: [f64; 6],
 }
 
 impl InnervationQp {
@@ -85,11 +85,11 @@ impl InnervationQp {
         Ok(InnervationQp {
             w_velocity: wx,
             w_activation: wa,
-            p: DMatrix::zeros(6, 6),
-            q: DVector::zeros(6),
-            l: DVector::zeros(6),
-            u: DVector::from_element(6, 1.0),
-            x: DVector::zeros(6),
+            p: [[0.0; 6]; 6],
+            q: [0.0; 6],
+            l: [0.0; 6],
+            u: [1.0; 6],
+            x: [0.0; 6],
         })
     }
 
@@ -135,9 +135,9 @@ impl InnervationQp {
         let htr = h_x.transpose() * r;
         for j in 0..6 {
             for i in 0..6 {
-                self.p[(i, j)] = 2.0 * wx * hth[(i, j)];
+                self.p[j][i] = 2.0 * wx * hth[(i, j)];
             }
-            self.p[(j, j)] += 2.0 * wa;
+            self.p[j][j] += 2.0 * wa;
             self.q[j] = 2.0 * wx * htr[j];
         }
 
@@ -167,8 +167,8 @@ impl InnervationQp {
         }
 
         // exact box QP, warm-started
-        let rep = boxqp::solve(&self.p, &self.q, &self.l, &self.u, &mut self.x)?;
-        warm.copy_from_slice(self.x.as_slice());
+        let rep = boxqp::solve_fixed(&self.p, &self.q, &self.l, &self.u, &mut self.x)?;
+        *warm = self.x;
         let active = (0..6)
             .filter(|&i| self.x[i] <= self.l[i] || self.x[i] >= self.u[i])
             .count();
@@ -306,6 +306,7 @@ mod tests {
     use clarabel::solver::{
         DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
     };
+    use nalgebra::{DMatrix, DVector};
     use std::time::{Duration, Instant};
 
     fn rad(deg: f64) -> f64 {
