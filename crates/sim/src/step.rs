@@ -34,7 +34,7 @@ use crate::spec::MuscleName;
 use crate::spline;
 use crate::state::State;
 use crate::strand::sym3_matrix;
-use crate::workspace::{NO_SLOT, Workspace};
+use crate::workspace::{NO_SLOT, WINDOW, Workspace};
 
 /// What drives one step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -204,15 +204,35 @@ pub fn step_driven(
         let mass = info.strand.mass().bands();
         // the strand forces hold h²·∂f/∂q + h·∂f/∂q̇ in `stiffness` (implicit_weights)
         let k = ws.forces[s].stiffness.blocks();
+        // (block (a, a + k) at 4a + k of the flattened bands; the mass cut to the
+        // stiffness' length, so that one bounds check covers both)
+        let k_flat = k.as_flattened();
+        let mass_flat = &mass.as_flattened()[..k_flat.len()];
         for blk in &ws.strand_slots[s] {
             // B = m·I − K, symmetric: its six distinct values straight to the slots,
             // unless a point is on the globe (q̇ = J·ω, J = −[p]×, dofs.rs): then it goes
             // in as Jᵀ·B for its row point, B·J for its column point
             if blk.plain {
-                let (kk, m, sl) = (&k[blk.a][blk.k], mass[blk.a][blk.k], &blk.slots);
+                let band = 4 * blk.a + blk.k;
+                let (kk, m, sl) = (&k_flat[band], mass_flat[band], &blk.slots);
                 // (0 − x, not −x: the same values as the general path below)
                 let [xx, yy, zz] = [m - kk[0], m - kk[1], m - kk[2]];
                 let [xy, xz, yz] = [0.0 - kk[3], 0.0 - kk[4], 0.0 - kk[5]];
+                // (its columns in consecutive slots of one window: a slice per column,
+                // without bounds checks, instead of one check per slot)
+                if let Some((base, [c0, c1, c2])) = blk.columns
+                    && let Some(w) = values[base..].first_chunk_mut::<WINDOW>()
+                {
+                    if blk.k > 0 {
+                        add_column(w, c0, [xx, xy, xz]);
+                        add_column(w, c1, [xy, yy, yz]);
+                    } else {
+                        add_column(w, c0, [xx]);
+                        add_column(w, c1, [xy, yy]);
+                    }
+                    add_column(w, c2, [xz, yz, zz]);
+                    continue;
+                }
                 values[sl[0]] += xx;
                 values[sl[1]] += xy;
                 values[sl[2]] += xz;
@@ -505,6 +525,14 @@ fn with_activation(
                 *x += ai * d;
             }
         }
+    }
+}
+
+/// w\[o..o + N\] += col: a column of a plain strand block into its window (a u8 offset
+/// and N ≤ 3 stay within it, so the slice needs no bounds check).
+fn add_column<const N: usize>(w: &mut [f64; WINDOW], o: u8, col: [f64; N]) {
+    for (d, s) in w[usize::from(o)..][..N].iter_mut().zip(col) {
+        *d += s;
     }
 }
 

@@ -37,7 +37,17 @@ pub struct BlockSlots {
     /// six on it. The step then writes the six distinct values
     /// ([`Sym3`](crate::strand::Sym3)) straight to their slots.
     pub plain: bool,
+    /// For a plain block whose every column is stored in consecutive slots (rows
+    /// ascending: (0..3, j), or (0..=j, j) in a diagonal block; or, off the diagonal,
+    /// every row), all within a window of [`WINDOW`] values that fits in the values: the
+    /// window's first slot, and the first slot of each column (row) as an offset in it. The step adds a column as one slice of a
+    /// `[f64; WINDOW]` at a u8 offset, which needs no bounds check.
+    pub columns: Option<(usize, [u8; 3])>,
 }
+
+/// The length of a [`BlockSlots::columns`] window: a column of up to three values at
+/// any u8 offset.
+pub const WINDOW: usize = u8::MAX as usize + 3;
 
 /// One constraint row entry written into the KKT values: row value `entry` (the
 /// constraint's entries in pattern order) into `slot`. `first` marks the first entry of
@@ -193,6 +203,7 @@ impl Workspace {
                         slots: [NO_SLOT; 9],
                         globe: [model.ctrl(s, a).globe(), model.ctrl(s, b).globe()],
                         plain: false,
+                        columns: None,
                     };
                     // a fixed control point has no rows or columns; a diagonal block is
                     // stored as its upper triangle
@@ -273,6 +284,7 @@ impl Workspace {
             for e in blk.slots.iter_mut().filter(|e| **e != NO_SLOT) {
                 *e = slot(*e);
             }
+            blk.columns = block_columns(blk, kkt.n_slots());
         }
         let slide_slots = slide_slots.map(|(diag, cpl)| {
             let cpl = cpl.into_iter().map(|(s, k, e)| (s, k, slot(e))).collect();
@@ -354,6 +366,32 @@ impl Workspace {
             arms: vec![nalgebra::Vector3::zeros(); model.exact_groups.globe_points().len()],
         })
     }
+}
+
+/// The [`BlockSlots::columns`] of a block among `n_slots` values, if it has them: the
+/// window starts at the block's first slot, or earlier where it would run past the end.
+fn block_columns(blk: &BlockSlots, n_slots: usize) -> Option<(usize, [u8; 3])> {
+    if !blk.plain {
+        return None;
+    }
+    let rows = |j: usize| if blk.k > 0 { 3 } else { j + 1 };
+    let by_columns = (0..3).all(|j| (0..rows(j)).all(|i| blk.slots[3 * i + j] == blk.slots[j] + i));
+    // (a block off the diagonal stored as its transpose has its rows in consecutive
+    // slots; it is symmetric, so row j holds column j's values)
+    let by_rows =
+        blk.k > 0 && (0..3).all(|i| (0..3).all(|j| blk.slots[3 * i + j] == blk.slots[3 * i] + j));
+    let starts: [usize; 3] = match (by_columns, by_rows) {
+        (true, _) => std::array::from_fn(|j| blk.slots[j]),
+        (false, true) => std::array::from_fn(|j| blk.slots[3 * j]),
+        (false, false) => return None,
+    };
+    let first = *starts.iter().min()?;
+    let base = first.min(n_slots.checked_sub(WINDOW)?);
+    let mut offsets = [0; 3];
+    for (o, start) in offsets.iter_mut().zip(starts) {
+        *o = u8::try_from(start - base).ok()?;
+    }
+    Some((base, offsets))
 }
 
 /// The columns of the free control point that carries each strand point of `c` most: a
