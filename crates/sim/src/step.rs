@@ -753,16 +753,21 @@ fn evaluate_constraints(
         if write_kkt {
             let values = ws.kkt.values_mut();
             let row = &ws.row_values[ci];
+            let scale = model.opt.row_scale;
             // entries that share a slot (two strand points of a row on a joined control
             // point) add up: the first sets it, the others add (0 + c, then + c', as a
-            // cleared slot that every entry adds into)
-            for w in &ws.g_writes[ci] {
-                let c = if active {
-                    row[w.entry] * model.opt.row_scale
-                } else {
-                    0.0
-                };
-                values[w.slot] = if w.first { 0.0 } else { values[w.slot] } + c;
+            // cleared slot that every entry adds into); the first ones go in runs of
+            // consecutive slots (one bounds check a run), the others after them
+            let (runs, adds) = &ws.g_runs[ci];
+            for r in runs {
+                let dst = &mut values[r.slot..r.slot + r.len];
+                let src = &row[r.entry..r.entry + r.len];
+                for (v, c) in dst.iter_mut().zip(src) {
+                    *v = 0.0 + if active { c * scale } else { 0.0 };
+                }
+            }
+            for w in adds {
+                values[w.slot] += if active { row[w.entry] * scale } else { 0.0 };
             }
         }
     }

@@ -62,6 +62,19 @@ pub struct RowWrite {
     pub first: bool,
 }
 
+/// Consecutive entries of a constraint's row values that set consecutive KKT value
+/// slots: entries `entry..entry + len` into slots `slot..slot + len`, each the first
+/// entry of its slot ([`RowWrite::first`]). The step writes a run as one pair of slices.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RowRun {
+    /// First KKT value slot.
+    pub slot: usize,
+    /// First index into the constraint's row values.
+    pub entry: usize,
+    /// Number of entries.
+    pub len: usize,
+}
+
 /// Marks an entry of [`BlockSlots`] without a slot of its own.
 pub const NO_SLOT: usize = usize::MAX;
 
@@ -84,6 +97,10 @@ pub struct Workspace {
     /// pattern order, without the entries of fixed control points (which have no slot);
     /// entries of strand points sharing an unknown share a slot and are summed.
     pub g_writes: Vec<Vec<RowWrite>>,
+    /// The same writes as the step makes them, per constraint: the entries that set
+    /// their slots as runs of consecutive slots, then those that add (in `g_writes`
+    /// order; each adds after its slot's first entry, as there).
+    pub g_runs: Vec<(Vec<RowRun>, Vec<RowWrite>)>,
     /// Slot of each dual row's diagonal.
     pub dual_diag_slots: Vec<usize>,
     /// Row coefficient values, per constraint, in pattern order (reused by the next
@@ -293,7 +310,7 @@ impl Workspace {
         for e in dual_diag_slots.iter_mut() {
             *e = slot(*e);
         }
-        let g_writes = g_slots
+        let g_writes: Vec<Vec<RowWrite>> = g_slots
             .iter()
             .map(|entries| {
                 let mut seen = Vec::new();
@@ -317,6 +334,7 @@ impl Workspace {
             strand_slots,
             slide_slots,
             patterns,
+            g_runs: g_writes.iter().map(|w| row_runs(w)).collect(),
             g_writes,
             dual_diag_slots,
             row_values,
@@ -366,6 +384,23 @@ impl Workspace {
             arms: vec![nalgebra::Vector3::zeros(); model.exact_groups.globe_points().len()],
         })
     }
+}
+
+/// A constraint's [`Workspace::g_runs`] from its writes.
+fn row_runs(writes: &[RowWrite]) -> (Vec<RowRun>, Vec<RowWrite>) {
+    let mut runs: Vec<RowRun> = Vec::new();
+    for w in writes.iter().filter(|w| w.first) {
+        match runs.last_mut() {
+            Some(r) if r.slot + r.len == w.slot && r.entry + r.len == w.entry => r.len += 1,
+            _ => runs.push(RowRun {
+                slot: w.slot,
+                entry: w.entry,
+                len: 1,
+            }),
+        }
+    }
+    let adds = writes.iter().filter(|w| !w.first).copied().collect();
+    (runs, adds)
 }
 
 /// The [`BlockSlots::columns`] of a block among `n_slots` values, if it has them: the
