@@ -270,31 +270,51 @@ impl Constraint {
     /// Writes row coefficients (pattern order) and position errors.
     pub fn eval_into(&self, ctx: &ConstraintContext<'_>, out: RowsOut<'_>) {
         let RowsOut { values, g } = out;
+        self.eval(ctx, Some(values), g);
+    }
+
+    /// Writes the position errors alone, the values [`Constraint::eval_into`] writes
+    /// into `out.g` (the measurement of the constraints met by the numbering, whose
+    /// coefficients nothing reads).
+    pub fn errors_into(&self, ctx: &ConstraintContext<'_>, g: &mut [f64]) {
+        self.eval(ctx, None, g);
+    }
+
+    /// The row coefficients into `values` when given, and the position errors.
+    fn eval(&self, ctx: &ConstraintContext<'_>, values: Option<&mut [f64]>, g: &mut [f64]) {
         match &self.kind {
             ConstraintKind::Fixed { at, point } => {
                 let (p, w) = strand_point(ctx, at);
-                let mut k = 0;
-                for axis in 0..3 {
-                    for wi in w.iter() {
-                        values[k] = *wi;
-                        k += 1;
+                if let Some(values) = values {
+                    let mut k = 0;
+                    for _ in 0..3 {
+                        for wi in w.iter() {
+                            values[k] = *wi;
+                            k += 1;
+                        }
                     }
+                }
+                for axis in 0..3 {
                     g[axis] = p[axis] - point[axis];
                 }
             }
             ConstraintKind::Joint { a, b } => {
                 let (pa, wa) = strand_point(ctx, a);
                 let (pb, wb) = strand_point(ctx, b);
-                let mut k = 0;
+                if let Some(values) = values {
+                    let mut k = 0;
+                    for _ in 0..3 {
+                        for wi in wa.iter() {
+                            values[k] = *wi;
+                            k += 1;
+                        }
+                        for wi in wb.iter() {
+                            values[k] = -*wi;
+                            k += 1;
+                        }
+                    }
+                }
                 for axis in 0..3 {
-                    for wi in wa.iter() {
-                        values[k] = *wi;
-                        k += 1;
-                    }
-                    for wi in wb.iter() {
-                        values[k] = -*wi;
-                        k += 1;
-                    }
                     g[axis] = pa[axis] - pb[axis];
                 }
             }
@@ -302,17 +322,21 @@ impl Constraint {
                 // d/dt (p − R r) = ṗ − ω × (R r) = ṗ + [R r]× ω
                 let (p, w) = strand_point(ctx, at);
                 let r = crate::dofs::globe_point(&ctx.globe_q, r_body);
-                let rx = r.cross_matrix();
-                let mut k = 0;
+                if let Some(values) = values {
+                    let rx = r.cross_matrix();
+                    let mut k = 0;
+                    for axis in 0..3 {
+                        for j in 0..3 {
+                            values[k] = rx[(axis, j)];
+                            k += 1;
+                        }
+                        for wi in w.iter() {
+                            values[k] = *wi;
+                            k += 1;
+                        }
+                    }
+                }
                 for axis in 0..3 {
-                    for j in 0..3 {
-                        values[k] = rx[(axis, j)];
-                        k += 1;
-                    }
-                    for wi in w.iter() {
-                        values[k] = *wi;
-                        k += 1;
-                    }
                     g[axis] = p[axis] - r[axis];
                 }
             }
@@ -320,16 +344,22 @@ impl Constraint {
                 // outward normal of the sphere at the point; the sphere turns in place
                 let (p, w) = strand_point(ctx, at);
                 let len = p.norm();
-                write_projected(values, &w, &(p / len));
+                if let Some(values) = values {
+                    write_projected(values, &w, &(p / len));
+                }
                 g[0] = len - ctx.radius;
             }
             ConstraintKind::Pulley {
                 at, point, normals, ..
             } => {
                 let (p, w) = strand_point(ctx, at);
-                let half = values.len() / 2;
+                if let Some(values) = values {
+                    let half = values.len() / 2;
+                    for (i, e) in normals.iter().enumerate() {
+                        write_projected(&mut values[i * half..(i + 1) * half], &w, e);
+                    }
+                }
                 for (i, e) in normals.iter().enumerate() {
-                    write_projected(&mut values[i * half..(i + 1) * half], &w, e);
                     g[i] = e.dot(&(p - point));
                 }
             }
@@ -344,20 +374,26 @@ impl Constraint {
                 let p = b.combine(&b.n, q);
                 let t = b.combine(&b.dn, q).normalize();
                 let (e1, e2) = perpendiculars(&t);
-                let n = q.len();
-                for (i, e) in [e1, e2].iter().enumerate() {
-                    let row = &mut values[i * 3 * n..(i + 1) * 3 * n];
-                    row.iter_mut().for_each(|v| *v = 0.0);
-                    for k in 0..4 {
-                        for axis in 0..3 {
-                            row[3 * (b.first + k) + axis] = e[axis] * b.n[k];
+                if let Some(values) = values {
+                    let n = q.len();
+                    for (i, e) in [e1, e2].iter().enumerate() {
+                        let row = &mut values[i * 3 * n..(i + 1) * 3 * n];
+                        row.iter_mut().for_each(|v| *v = 0.0);
+                        for k in 0..4 {
+                            for axis in 0..3 {
+                                row[3 * (b.first + k) + axis] = e[axis] * b.n[k];
+                            }
                         }
                     }
+                }
+                for (i, e) in [e1, e2].iter().enumerate() {
                     g[i] = e.dot(&(p - point));
                 }
             }
             ConstraintKind::GlobeLock => {
-                values[..3].iter_mut().for_each(|v| *v = 1.0);
+                if let Some(values) = values {
+                    values[..3].iter_mut().for_each(|v| *v = 1.0);
+                }
                 g.iter_mut().for_each(|x| *x = 0.0);
             }
         }

@@ -717,17 +717,11 @@ fn evaluate_constraints(
             }
         }
         // the constraints met by the numbering: exact in the step's own states, measured
-        // so that a state made elsewhere that breaks them is reported, not hidden (each
-        // is at control points: at most 4 coefficients per row, an insertion's)
+        // so that a state made elsewhere that breaks them is reported, not hidden (their
+        // errors alone: nothing reads their coefficients)
         for (e, c) in ws.g_exact.iter_mut().zip(&model.exact) {
-            let (mut values, mut g) = ([0.0; 12], [0.0; 3]);
-            c.eval_into(
-                &ctx,
-                RowsOut {
-                    values: &mut values,
-                    g: &mut g,
-                },
-            );
+            let mut g = [0.0; 3];
+            c.errors_into(&ctx, &mut g[..c.n_rows()]);
             *e = g.iter().map(|x| x.abs()).fold(0.0, f64::max);
         }
         ws.constraints_at.record(state);
