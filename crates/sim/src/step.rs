@@ -307,23 +307,24 @@ pub fn step_driven(
         for (m, cv) in mv.iter_mut().zip(&f.damping_force) {
             *m -= cv * h;
         }
-        let muscle = model.strand_activation_index(s);
-        for (a, (m, fp)) in mv.iter().zip(&f.passive).enumerate() {
-            let (v, va) = (m + fp * h, f.active_per_unit_a[a] * h);
-            let (r, v, va) = match model.ctrl_dof[info.ctrl_offset + a] {
+        // (the muscle's column looked up once a strand, a point's three rows as one slice)
+        let mut active_col = model
+            .strand_activation_index(s)
+            .map(|mi| ws.rhs_active[mi].as_mut_slice());
+        let dofs = &model.ctrl_dof[info.ctrl_offset..info.ctrl_offset + n];
+        let points = mv.iter().zip(&f.passive).zip(&f.active_per_unit_a);
+        for (((m, fp), fa), dof) in points.zip(dofs) {
+            let (v, va) = (m + fp * h, fa * h);
+            let (r, v, va) = match *dof {
                 // a fixed control point has no rows
                 CtrlDof::Fixed => continue,
                 CtrlDof::Free(r) => (r, v, va),
                 // a point on the globe acts on ω's rows through Jᵀ = [p]×: p × f
                 CtrlDof::Globe(g) => (0, ws.arms[g].cross(&v), ws.arms[g].cross(&va)),
             };
-            for (i, v) in v.iter().enumerate() {
-                ws.rhs[r + i] += *v;
-            }
-            if let Some(mi) = muscle {
-                for (i, v) in va.iter().enumerate() {
-                    ws.rhs_active[mi][r + i] += *v;
-                }
+            add_into(&mut ws.rhs[r..r + 3], v.as_slice());
+            if let Some(col) = active_col.as_deref_mut() {
+                add_into(&mut col[r..r + 3], va.as_slice());
             }
         }
     }
@@ -337,11 +338,12 @@ pub fn step_driven(
     loop {
         let t1 = Instant::now();
         assemble_constraints(model, state, ws, input);
-        for (r, active) in ws.row_active.iter().enumerate() {
-            let slot = ws.dual_diag_slots[r];
-            ws.kkt.values_mut()[slot] = if *active { 0.0 } else { -1.0 };
-            ws.rhs[n_p + r] = if *active {
-                -(model.opt.beta / h) * ws.g[r] * model.opt.row_scale
+        let values = ws.kkt.values_mut();
+        let rows = ws.row_active.iter().zip(&ws.dual_diag_slots).zip(&ws.g);
+        for (((active, &slot), g), rhs) in rows.zip(ws.rhs[n_p..].iter_mut()) {
+            values[slot] = if *active { 0.0 } else { -1.0 };
+            *rhs = if *active {
+                -(model.opt.beta / h) * g * model.opt.row_scale
             } else {
                 0.0
             };
@@ -453,17 +455,18 @@ pub fn step_driven(
     // so they stay together bit for bit; a point on the globe moves with it, ω⁺ × p, and
     // is placed at R⁺·r by the formula its constraint measures)
     let globe_points = model.exact_groups.globe_points();
-    for (i, d) in model.ctrl_dof.iter().enumerate() {
+    let points = state.q.iter_mut().zip(state.q_dot.iter_mut());
+    for ((q, q_dot), d) in points.zip(&model.ctrl_dof) {
         match *d {
-            CtrlDof::Fixed => state.q_dot[i] = Vector3::zeros(),
+            CtrlDof::Fixed => *q_dot = Vector3::zeros(),
             CtrlDof::Free(d) => {
-                let v = Vector3::new(ws.x[d], ws.x[d + 1], ws.x[d + 2]);
-                state.q_dot[i] = v;
-                state.q[i] += v * h;
+                let v = Vector3::from_column_slice(&ws.x[d..d + 3]);
+                *q_dot = v;
+                *q += v * h;
             }
             CtrlDof::Globe(g) => {
-                state.q_dot[i] = state.omega.cross(&ws.arms[g]);
-                state.q[i] = globe_point(&state.globe_q, &globe_points[g]);
+                *q_dot = state.omega.cross(&ws.arms[g]);
+                *q = globe_point(&state.globe_q, &globe_points[g]);
             }
         }
     }
@@ -525,6 +528,13 @@ fn with_activation(
                 *x += ai * d;
             }
         }
+    }
+}
+
+/// dst += src, element by element.
+fn add_into(dst: &mut [f64], src: &[f64]) {
+    for (d, s) in dst.iter_mut().zip(src) {
+        *d += s;
     }
 }
 
