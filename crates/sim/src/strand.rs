@@ -178,13 +178,27 @@ impl BandedScalar {
     pub fn mul_vec3_into(&self, v: &[Vector3<f64>], out: &mut [Vector3<f64>]) {
         debug_assert_eq!(v.len(), self.n());
         debug_assert_eq!(out.len(), self.n());
+        let n = self.n();
+        let (v, out) = (&v[..n], &mut out[..n]);
         out.iter_mut().for_each(|o| *o = Vector3::zeros());
-        self.for_each_upper(|i, j, m| {
-            out[i] += v[j] * m;
-            if i != j {
-                out[j] += v[i] * m;
+        // every stored entry (i, j ≥ i), row by row: out_i += m·v_j, and off the diagonal
+        // out_j += m·v_i. The rows whose band lies inside (i + 3 < n) written out, so
+        // that their indices need no bounds checks; then the last three rows' entries
+        let full = n.saturating_sub(3);
+        for (i, m) in self.bands[..full].iter().enumerate() {
+            out[i] += v[i] * m[0];
+            for k in 1..4 {
+                out[i] += v[i + k] * m[k];
+                out[i + k] += v[i] * m[k];
             }
-        });
+        }
+        for (i, m) in self.bands.iter().enumerate().skip(full) {
+            out[i] += v[i] * m[0];
+            for k in 1..n - i {
+                out[i] += v[i + k] * m[k];
+                out[i + k] += v[i] * m[k];
+            }
+        }
     }
 
     /// Adds scale·(M ⊗ I₃) into a dense matrix at row/column `offset` (dof 3i + c).
