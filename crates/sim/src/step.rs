@@ -254,9 +254,10 @@ pub fn step_driven(
             if let Some(g) = blk.globe[1] {
                 b = -(b * ws.arms[g].cross_matrix());
             }
-            for (e, &slot) in blk.slots.iter().enumerate() {
+            // (bᵀ column-major is b row-major, the order of the slots)
+            for (&slot, x) in blk.slots.iter().zip(b.transpose().iter()) {
                 if slot != NO_SLOT {
-                    values[slot] += b[(e / 3, e % 3)];
+                    values[slot] += x;
                 }
             }
         }
@@ -270,15 +271,18 @@ pub fn step_driven(
         slide_force = dp * fp.rest_force + dd * fd.rest_force;
         let k_ss = dp * dp * fp.rest_force_dc + dd * dd * fd.rest_force_dc;
         ws.kkt.add_value(*diag, t.mass - h * h * k_ss);
-        for &(s, k, slot) in cpl {
+        let values = ws.kkt.values_mut();
+        for &(s, a, slots) in cpl {
             let dc = if s == t.proximal { dp } else { dd };
-            let f_dc = &ws.forces[s].force_dc[k / 3];
+            let f_dc = &ws.forces[s].force_dc[a];
             // (a point on the globe couples through Jᵀ: p × ∂f/∂c)
-            let col = match model.ctrl(s, k / 3) {
+            let col = match model.ctrl(s, a) {
                 CtrlDof::Globe(g) => ws.arms[g].cross(f_dc),
                 _ => *f_dc,
             };
-            ws.kkt.add_value(slot, -h * h * dc * col[k % 3]);
+            for (slot, c) in slots.into_iter().zip(col.iter()) {
+                values[slot] += -h * h * dc * c;
+            }
         }
     }
 

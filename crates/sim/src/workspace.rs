@@ -12,9 +12,9 @@ use crate::model::Model;
 use crate::state::State;
 use crate::strand::StrandForces;
 
-/// A coupling slot of the SO slide coordinate: (strand, scalar index within the strand,
-/// KKT value slot).
-pub type SlideCoupling = (usize, usize, usize);
+/// The coupling slots of the SO slide coordinate to one control point: (strand, control
+/// point within the strand, the KKT value slots of its x, y and z unknowns).
+pub type SlideCoupling = (usize, usize, [usize; 3]);
 
 /// The KKT value slots of one stored 3×3 block (a, a + k) of a strand's band: entry
 /// (i, j) of the block at `slots[3·i + j]`, [`NO_SLOT`] for the lower triangle of a
@@ -88,8 +88,8 @@ pub struct Workspace {
     pub globe_slots: Vec<(usize, usize, usize)>,
     /// Value slots of each strand's block band, block by block (upper triangle).
     pub strand_slots: Vec<Vec<BlockSlots>>,
-    /// The SO slide coordinate's slots: its diagonal, and its coupling to every scalar
-    /// unknown of the two SO tendon strands: (strand, local scalar index, slot).
+    /// The SO slide coordinate's slots: its diagonal, and its coupling to the unknowns
+    /// of every control point of the two SO tendon strands that has them.
     pub slide_slots: Option<(usize, Vec<SlideCoupling>)>,
     /// Scalar columns of each constraint's rows (`None` for a fixed control point).
     pub patterns: Vec<Vec<Vec<Option<usize>>>>,
@@ -253,9 +253,10 @@ impl Workspace {
             let diag = pat.add(t.dof, t.dof);
             let mut cpl = Vec::new();
             for s in [t.proximal, t.distal] {
-                for k in 0..3 * model.strands[s].strand.n_ctrl() {
-                    if let Some(d) = model.dof(s, k / 3) {
-                        cpl.push((s, k, pat.add(d + k % 3, t.dof)));
+                for a in 0..model.strands[s].strand.n_ctrl() {
+                    if let Some(d) = model.dof(s, a) {
+                        let slots = [0, 1, 2].map(|axis| pat.add(d + axis, t.dof));
+                        cpl.push((s, a, slots));
                     }
                 }
             }
@@ -304,7 +305,10 @@ impl Workspace {
             blk.columns = block_columns(blk, kkt.n_slots());
         }
         let slide_slots = slide_slots.map(|(diag, cpl)| {
-            let cpl = cpl.into_iter().map(|(s, k, e)| (s, k, slot(e))).collect();
+            let cpl = cpl
+                .into_iter()
+                .map(|(s, a, e)| (s, a, e.map(slot)))
+                .collect();
             (slot(diag), cpl)
         });
         for e in dual_diag_slots.iter_mut() {
