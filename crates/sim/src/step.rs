@@ -740,8 +740,9 @@ fn evaluate_constraints(
         }
         ws.constraints_at.record(state);
     }
-    for (ci, c) in model.constraints.iter().enumerate() {
-        let r0 = model.row_offset[ci];
+    let plans = ws.g_runs.iter().zip(&ws.row_values);
+    let constraints = model.constraints.iter().zip(&model.row_offset);
+    for (ci, ((c, &r0), ((runs, adds), row))) in constraints.zip(plans).enumerate() {
         let active = match c.kind {
             ConstraintKind::Contact { .. } => {
                 // a candidate that comes within the margin turns on (its activity
@@ -760,13 +761,11 @@ fn evaluate_constraints(
         }
         if write_kkt {
             let values = ws.kkt.values_mut();
-            let row = &ws.row_values[ci];
             let scale = model.opt.row_scale;
             // entries that share a slot (two strand points of a row on a joined control
             // point) add up: the first sets it, the others add (0 + c, then + c', as a
             // cleared slot that every entry adds into); the first ones go in runs of
             // consecutive slots (one bounds check a run), the others after them
-            let (runs, adds) = &ws.g_runs[ci];
             for r in runs {
                 let dst = &mut values[r.slot..r.slot + r.len];
                 let src = &row[r.entry..r.entry + r.len];
@@ -784,23 +783,27 @@ fn evaluate_constraints(
 /// The error of constraint `ci` from the evaluated rows in `ws.g` \[m\]: the largest
 /// row for a bilateral constraint, the penetration for a contact candidate, 0 for the lock.
 fn constraint_error(model: &Model, ws: &Workspace, ci: usize) -> f64 {
-    let c = &model.constraints[ci];
-    let r0 = model.row_offset[ci];
+    let (c, r0) = (&model.constraints[ci], model.row_offset[ci]);
+    error_of(c, &ws.g[r0..r0 + c.n_rows()])
+}
+
+/// The error of constraint `c` from its rows `g` (as [`constraint_error`]).
+fn error_of(c: &crate::constraint::Constraint, g: &[f64]) -> f64 {
     match c.kind {
         ConstraintKind::GlobeLock => 0.0,
-        ConstraintKind::Contact { .. } => (-ws.g[r0]).max(0.0),
-        _ => ws.g[r0..r0 + c.n_rows()]
-            .iter()
-            .map(|g| g.abs())
-            .fold(0.0, f64::max),
+        ConstraintKind::Contact { .. } => (-g[0]).max(0.0),
+        _ => g.iter().map(|g| g.abs()).fold(0.0, f64::max),
     }
 }
 
 /// The constraint with the largest error (active bilateral rows, penetrating contacts
 /// and the constraints met by the numbering).
 fn worst_violation(model: &Model, ws: &Workspace) -> (String, f64) {
-    let errors = (0..model.constraints.len())
-        .map(|ci| constraint_error(model, ws, ci))
+    let errors = model
+        .constraints
+        .iter()
+        .zip(&model.row_offset)
+        .map(|(c, &r0)| error_of(c, &ws.g[r0..r0 + c.n_rows()]))
         .chain(ws.g_exact.iter().copied());
     let mut worst = (None, 0.0);
     for (k, e) in errors.enumerate() {
