@@ -436,10 +436,11 @@ impl std::ops::Deref for Weights {
 /// Coefficients of eᵀ·ṗ for a strand point, in the pattern order of
 /// [`Constraint::pattern`] (control point major, axis minor).
 fn write_projected(values: &mut [f64], w: &[f64], e: &Vector3<f64>) {
-    // the pattern is (ctrl0: x, y, z), (ctrl1: x, y, z), ...
-    for (k, wk) in w.iter().enumerate() {
+    // the pattern is (ctrl0: x, y, z), (ctrl1: x, y, z), ... (one chunk of three a
+    // control point: no bounds check per value)
+    for (v, wk) in values.chunks_exact_mut(3).zip(w) {
         for axis in 0..3 {
-            values[3 * k + axis] = wk * e[axis];
+            v[axis] = wk * e[axis];
         }
     }
 }
