@@ -401,6 +401,9 @@ impl Constraint {
 }
 
 /// Position of a strand point and its weights on the control points it depends on.
+// (always inlined: left to itself the compiler called it, returning the point and the
+// weights through memory, 2.1k instructions per innervation step)
+#[inline(always)]
 fn strand_point(ctx: &ConstraintContext<'_>, at: &StrandPoint) -> (Vector3<f64>, Weights) {
     match *at {
         StrandPoint::Ctrl { strand, ctrl } => (
