@@ -308,17 +308,15 @@ pub fn step_driven(
         // (M − h·C)·q̇, C the damping with the folded active part (C·q̇ = damping_force)
         let mv = &mut ws.band_product[..n];
         info.strand.mass().mul_vec3_into(qd, mv);
-        for (m, cv) in mv.iter_mut().zip(&f.damping_force) {
-            *m -= cv * h;
-        }
         // (the muscle's column looked up once a strand, a point's three rows as one slice)
         let mut active_col = model
             .strand_activation_index(s)
             .map(|mi| ws.rhs_active[mi].as_mut_slice());
         let dofs = &model.ctrl_dof[info.ctrl_offset..info.ctrl_offset + n];
-        let points = mv.iter().zip(&f.passive).zip(&f.active_per_unit_a);
-        for (((m, fp), fa), dof) in points.zip(dofs) {
-            let (v, va) = (m + fp * h, fa * h);
+        let forces = f.damping_force.iter().zip(&f.passive);
+        let points = mv.iter().zip(forces).zip(&f.active_per_unit_a);
+        for (((m, (cv, fp)), fa), dof) in points.zip(dofs) {
+            let (v, va) = ((m - cv * h) + fp * h, fa * h);
             let (r, v, va) = match *dof {
                 // a fixed control point has no rows
                 CtrlDof::Fixed => continue,
