@@ -132,14 +132,19 @@ impl SimError {
 /// Result alias used throughout the crate.
 pub type Result<T, E = SimError> = std::result::Result<T, E>;
 
-/// Whether any of `values` is non-finite. One pass over the exponent bits without an
-/// early exit (a NaN or an infinity has every exponent bit set), which the compiler
-/// vectorises: the checks on every step's vectors cost little when all is well.
+/// Whether any of `values` is non-finite. One pass without an early exit, which the
+/// compiler vectorises: x · 0 is ±0.0 (at most the sign bit set) for every finite x and
+/// a NaN (its exponent bits set) for an infinity or a NaN, so the bits of x · 0 or-ed
+/// over all values have an exponent bit set exactly when one is not finite. That is a
+/// multiplication (reading the value itself) and an or per four values, where masking
+/// and comparing the exponents of the values took two instructions more. The checks on
+/// every step's vectors cost little when all is well.
 pub(crate) fn any_non_finite(values: impl IntoIterator<Item = f64>) -> bool {
     const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
-    values.into_iter().fold(0u64, |acc, x| {
-        acc | u64::from(x.to_bits() & EXPONENT == EXPONENT)
-    }) != 0
+    let bits = values
+        .into_iter()
+        .fold(0u64, |acc, x| acc | (x * 0.0).to_bits());
+    bits & EXPONENT != 0
 }
 
 /// The position of the first non-finite value of `v`, if any (the fast
