@@ -133,6 +133,14 @@
 //! the innervation rows from forward solves (above), it could have saved the refinement
 //! solve, about 3.6 µs of the step, in the runs where it held.
 //!
+//! Measured and not kept (2026-12-25, callgrind instructions per innervation step of
+//! the probe's hold, 591.9k with the code here): the planned factorisations' values
+//! checked for non-finite ones only once the factorisation fails, which a non-finite
+//! value makes it do (it reaches the pivot of its row; the same error for every slot,
+//! tested). It saved the 2.3k of the pass, but the four-lane sweep and the
+//! factorisation, whose code it does not touch, compiled to 1.8k and 0.5k more
+//! (three variants of the change alike): 591.9k either way.
+//!
 //! Reads: nothing of `Model`/`State` directly; the caller (`step.rs`) fills the values.
 //! Writes: only its own buffers (it is the KKT part of the `Workspace`, STYLE §6.2).
 //! Everything runs with `Par::Seq` (one simulation is single-threaded).

@@ -129,6 +129,24 @@
 //!   for p = −0.0, so a sum of zeros can change the sign of an exact zero of y (every
 //!   nonzero value stays the same, and the four shipped runs above wrote identical
 //!   tables), which then depends on the zeros the joined supernodes store.
+//!
+//! Measured and not kept (2026-12-25, later; callgrind instructions per innervation
+//! step of the probe's hold, 591.9k with the code here; all bit for bit the same):
+//! - The four-lane sweep's block copies (z and x in and out of y) of the supernodes
+//!   wider than 8: each is a call to memcpy (more than 256 bytes), about 52 calls of
+//!   64 instructions per step. Split once at row 8 (two inlined copies): sweeps 88.0k
+//!   → 87.4k, but the factorisation, which it does not touch, compiled to 0.45k more
+//!   (591.9k → 591.7k). Copied row by row inside the substitutions, or in copies of
+//!   at most 8 rows (`chunks`), they took as much or 0.8k more.
+//! - One kernel number per item, chosen in [`Supernodal::new`], so that the row loop
+//!   takes one jump table instead of the width test and two: the factorisation took
+//!   198.9k instead of 186.6k.
+//! - Slots numbered in the order the factorisation reads A (its row k's entries one
+//!   after another), so that the scatter of A reads the values in sequence: the
+//!   scatter is about 11 instructions per entry (two of them the position and its
+//!   bounds test), at most 9k saved; but the residual product must keep its sums in
+//!   the caller's column order (`symv.rs`), so it would then read each value through a
+//!   position, about 3 instructions more per entry and product (13k). Not built.
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll

@@ -25,6 +25,14 @@
 //! both x_i and y_i (2026-12-25): 33.4k → 31.5k instructions per product (callgrind,
 //! the probe's hold), the same numbers.
 //!
+//! Measured and not kept (2026-12-25): no clearing of y, each y_j set by its own
+//! column's sum (its first write, the groups being in column order) as 0.0 + sum, the
+//! same bits. Callgrind counted 41.1k → 39.7k instructions per innervation step, but
+//! all of that is the memset of y, which it counts by the byte (2.8k); the product
+//! itself took 1.4k more, y's pointer reloaded from the stack in the shared-row loops
+//! (also with the 0.0 added to the first term instead, the same value, and with x cut
+//! once per product).
+//!
 //! Every sum is formed in the plain product's order, so the two agree bit for bit
 //! (tested): a shared row's y_i still receives its columns' terms in column order, each
 //! column's running sum still adds its rows in row order, and the rows a column has
