@@ -1037,6 +1037,68 @@ impl KktSolver {
         Ok(())
     }
 
+    /// [`solve_unrefined_many`](Self::solve_unrefined_many) with the first `U` right-hand
+    /// sides the unit vectors e_{units\[c\]} (the innervation step's globe rows): the
+    /// supernodal factorisation sets them straight into its work rows, so the caller
+    /// neither fills those vectors nor has them read; each is resized to
+    /// [`dim`](Self::dim) and overwritten with its solution. The same numbers as
+    /// [`solve_unrefined_many`](Self::solve_unrefined_many) of the unit vectors.
+    ///
+    /// # Errors
+    /// As [`solve_unrefined_many`](Self::solve_unrefined_many), and [`SimError::Model`]
+    /// for `U > M` or a unit row outside the system.
+    pub fn solve_unrefined_many_units<const M: usize, const U: usize>(
+        &mut self,
+        units: [usize; U],
+        xs: &mut [Vec<f64>; M],
+        work: &mut Vec<[f64; M]>,
+    ) -> Result<()> {
+        let n = self.dim();
+        if U > M {
+            return Err(SimError::model(
+                "KKT solve",
+                format!("{U} unit right-hand sides for {M} solves"),
+            ));
+        }
+        if let Some(k) = units.iter().find(|&&k| k >= n) {
+            return Err(SimError::model(
+                "KKT solve",
+                format!("unit right-hand side e_{k} of a system with {n} rows"),
+            ));
+        }
+        let Factor::Supernodal { plan } = &self.factor else {
+            // the other factorisations solve the unit vectors themselves
+            for (x, &k) in xs.iter_mut().zip(&units) {
+                x.clear();
+                x.resize(n, 0.0);
+                x[k] = 1.0;
+            }
+            return self.solve_unrefined_many(xs, work);
+        };
+        if !self.factored {
+            return Err(SimError::model(
+                "KKT solve",
+                "solve called without a successful factor() since the values last changed",
+            ));
+        }
+        for x in &xs[U..] {
+            self.check_rhs(x)?;
+        }
+        for x in &mut xs[..U] {
+            x.resize(n, 0.0);
+        }
+        plan.solve_units_many_in_place(units, xs, work);
+        for x in xs.iter() {
+            if let Some(i) = first_non_finite(x) {
+                return Err(self.numerical(
+                    i,
+                    format!("non-finite KKT solution {} (singular matrix?)", x[i]),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// The checks every solve starts with: factored, right length, finite.
     fn check_rhs(&self, rhs_and_x: &[f64]) -> Result<()> {
         if !self.factored {

@@ -81,6 +81,22 @@ pub(crate) fn gather<const M: usize>(perm: &[usize], xs: &[Vec<f64>; M], work: &
     }
 }
 
+/// [`gather`] with lanes `0..U` set to zero instead of read (`xs[..U]` are not read).
+pub(crate) fn gather_after<const M: usize, const U: usize>(
+    perm: &[usize],
+    xs: &[Vec<f64>; M],
+    work: &mut Vec<[f64; M]>,
+) {
+    let n = perm.len();
+    work.resize(n, [0.0; M]);
+    let xs: [&[f64]; M] = std::array::from_fn(|c| if c < U { &[][..] } else { &xs[c][..n] });
+    for (w, &old) in work.iter_mut().zip(perm) {
+        for (c, (wc, x)) in w.iter_mut().zip(&xs).enumerate() {
+            *wc = if c < U { 0.0 } else { x[old] };
+        }
+    }
+}
+
 /// The inverse of [`gather`]: `work` back into `xs`, original order.
 pub(crate) fn scatter<const M: usize>(perm: &[usize], work: &[[f64; M]], xs: &mut [Vec<f64>; M]) {
     let n = perm.len();

@@ -152,7 +152,7 @@
 // const bounds and unroll
 #![allow(clippy::needless_range_loop)]
 
-use super::scheduled::{Elimination, PivotFailure, gather, regularised, scatter};
+use super::scheduled::{Elimination, PivotFailure, gather, gather_after, regularised, scatter};
 
 /// Where row k of L meets one supernode (first column `f`, width `w`, block at `base`):
 /// its `cols` leading columns (all of them unless k lies inside the supernode), the
@@ -175,6 +175,8 @@ pub(crate) struct Supernodal {
     n: usize,
     /// new index -> original index
     perm: Vec<usize>,
+    /// original index -> new index (the inverse of `perm`)
+    pos: Vec<usize>,
     /// upper part of A by new column, as in [`Elimination`]
     a_ptr: Vec<usize>,
     a_entries: Vec<(usize, usize)>,
@@ -288,6 +290,7 @@ impl Supernodal {
             y: vec![0.0; n],
             y1: vec![[0.0]; n],
             pert: vec![0.0; n],
+            pos: super::positions(&e.perm),
             perm: e.perm,
             a_ptr: e.a_ptr,
             a_entries: e.a_entries,
@@ -402,6 +405,23 @@ impl Supernodal {
         work: &mut Vec<[f64; M]>,
     ) {
         gather(&self.perm, xs, work);
+        self.sweep(work);
+        scatter(&self.perm, work, xs);
+    }
+
+    /// [`solve_many_in_place`](Self::solve_many_in_place) with the first `U` right-hand
+    /// sides the unit vectors e_{units[c]}, set straight into the work rows: those `U`
+    /// vectors are not read (each must have n entries; they get their solutions).
+    pub(crate) fn solve_units_many_in_place<const M: usize, const U: usize>(
+        &self,
+        units: [usize; U],
+        xs: &mut [Vec<f64>; M],
+        work: &mut Vec<[f64; M]>,
+    ) {
+        gather_after::<M, U>(&self.perm, xs, work);
+        for (c, &k) in units.iter().enumerate() {
+            work[self.pos[k]][c] = 1.0;
+        }
         self.sweep(work);
         scatter(&self.perm, work, xs);
     }
