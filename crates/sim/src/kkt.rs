@@ -1581,6 +1581,44 @@ mod tests {
         }
     }
 
+    /// Unit right-hand sides given by index solve to exactly what the same unit vectors
+    /// give through `solve_unrefined_many`, with every method, whatever the unit lanes
+    /// held before (they are not read) and with the other lanes alongside.
+    #[test]
+    fn unit_right_hand_sides_by_index_match_the_unit_vectors_exactly() {
+        let sys = RandomKkt::new(120, 50, 13);
+        for method in METHODS {
+            let (mut solver, slots) = sys.build(method).unwrap();
+            RandomKkt::load(&mut solver, &slots, &sys.values());
+            solver.factor().unwrap();
+            let n = solver.dim();
+            let units = [0, 7, n - 1];
+            let dense: Vec<f64> = (0..n).map(|i| ((i * 7) % 11) as f64 - 5.0).collect();
+            let mut want: [Vec<f64>; 4] = std::array::from_fn(|c| match units.get(c) {
+                Some(&k) => (0..n).map(|i| if i == k { 1.0 } else { 0.0 }).collect(),
+                None => dense.clone(),
+            });
+            let mut work = Vec::new();
+            solver.solve_unrefined_many(&mut want, &mut work).unwrap();
+            // stale contents and wrong lengths in the unit lanes
+            let mut got: [Vec<f64>; 4] = [vec![f64::NAN; 3], vec![2.0; n], vec![], dense.clone()];
+            solver
+                .solve_unrefined_many_units(units, &mut got, &mut work)
+                .unwrap();
+            for (c, (a, b)) in got.iter().zip(&want).enumerate() {
+                let same =
+                    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+                assert!(same, "{method:?}: lane {c} differs");
+            }
+            let mut bad: [Vec<f64>; 4] = std::array::from_fn(|_| dense.clone());
+            assert!(
+                solver
+                    .solve_unrefined_many_units([n], &mut bad, &mut work)
+                    .is_err()
+            );
+        }
+    }
+
     /// The supernodal multi-RHS solve gives each lane exactly what a single solve gives
     /// (the same operations per lane, side by side), for lanes that start late, early,
     /// together or never, in every position: the innervation solver's sensitivities
