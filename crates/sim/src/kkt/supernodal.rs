@@ -183,13 +183,12 @@ pub(crate) struct Supernodal {
     a_diag: Vec<usize>,
     /// pivot sign of each new row: +1 primal, −1 dual
     sign: Vec<f64>,
-    /// supernode s holds the columns `first[s]..first[s + 1]`
-    first: Vec<usize>,
-    /// rows below supernode s, increasing: `below[b_ptr[s]..b_ptr[s + 1]]`
-    b_ptr: Vec<usize>,
+    /// the supernodes in elimination order, each with where its rows below and its
+    /// block are (one record per supernode, so that the sweeps read no pointer arrays)
+    sns: Vec<Sn>,
+    /// the rows below each supernode, increasing (at [`Sn::below`])
     below: Vec<usize>,
-    /// supernode s's block starts at `v_ptr[s]` in `val`: (w + b) rows of w values
-    v_ptr: Vec<usize>,
+    /// each supernode's block (at [`Sn::blk`]): (w + b) rows of w values
     val: Vec<f64>,
     /// row k of L meets the supernodes `items[row_ptr[k]..row_ptr[k + 1]]`, in order
     row_ptr: Vec<usize>,
@@ -296,10 +295,15 @@ impl Supernodal {
             a_entries: e.a_entries,
             a_diag: e.a_diag,
             sign: e.sign,
-            first,
-            b_ptr,
+            sns: (0..n_sn)
+                .map(|s| Sn {
+                    f: first[s],
+                    w: first[s + 1] - first[s],
+                    below: b_ptr[s]..b_ptr[s + 1],
+                    blk: v_ptr[s]..v_ptr[s + 1],
+                })
+                .collect(),
             below,
-            v_ptr,
             row_ptr,
             items,
             nnz,
@@ -325,7 +329,7 @@ impl Supernodal {
     /// The width of each supernode, in elimination order.
     #[cfg(test)]
     pub(crate) fn widths(&self) -> Vec<usize> {
-        self.first.windows(2).map(|w| w[1] - w[0]).collect()
+        self.sns.iter().map(|s| s.w).collect()
     }
 
     /// Factors the matrix whose upper-CSC values are `values`, with `static_delta`
@@ -428,17 +432,15 @@ impl Supernodal {
 
     /// Supernode `sn`: its first column, width, rows below and block.
     #[inline(always)]
-    fn supernode(&self, sn: usize) -> (usize, usize, &[usize], &[f64]) {
-        let (f, w) = (self.first[sn], self.first[sn + 1] - self.first[sn]);
-        let below = &self.below[self.b_ptr[sn]..self.b_ptr[sn + 1]];
-        (f, w, below, &self.val[self.v_ptr[sn]..self.v_ptr[sn + 1]])
+    fn supernode<'a>(&'a self, sn: &Sn) -> (usize, usize, &'a [usize], &'a [f64]) {
+        let below = &self.below[sn.below.clone()];
+        (sn.f, sn.w, below, &self.val[sn.blk.clone()])
     }
 
     /// L D Lᵀ X = B on the permuted right-hand sides, `M` per row, in place.
     fn sweep<const M: usize>(&self, y: &mut [[f64; M]]) {
-        let n_sn = self.first.len() - 1;
         // L Z = B, one supernode at a time, then D W = Z
-        for sn in 0..n_sn {
+        for sn in &self.sns {
             let (f, w, below, blk) = self.supernode(sn);
             with_const!(w, W => forward::<W, M>(f, below, blk, y),
                 _ => forward_any::<M>(w, f, below, blk, y);
@@ -450,7 +452,7 @@ impl Supernodal {
             }
         }
         // Lᵀ X = W, supernodes in reverse
-        for sn in (0..n_sn).rev() {
+        for sn in self.sns.iter().rev() {
             let (f, w, below, blk) = self.supernode(sn);
             with_const!(w, W => backward::<W, M>(f, below, blk, y),
                 _ => backward_any::<M>(w, f, below, blk, y);
@@ -594,6 +596,16 @@ macro_rules! with_const {
     };
 }
 use with_const;
+
+/// A supernode: its first column `f` and width `w`, and where its rows below and its
+/// block are in [`Supernodal`]'s `below` and `val`.
+#[derive(Clone, Debug)]
+struct Sn {
+    f: usize,
+    w: usize,
+    below: std::ops::Range<usize>,
+    blk: std::ops::Range<usize>,
+}
 
 /// One supernode's part in one row k of L: its first column `f`, its block up to row
 /// k's own storage (`blk`, the unit lower triangle first, then the rows below), the rows
