@@ -172,17 +172,15 @@ struct Item {
 /// The planned supernodal factorisation and its numeric storage.
 #[derive(Clone, Debug)]
 pub(crate) struct Supernodal {
-    n: usize,
     /// new index -> original index
     perm: Vec<usize>,
     /// original index -> new index (the inverse of `perm`)
     pos: Vec<usize>,
-    /// upper part of A by new column, as in [`Elimination`]
-    a_ptr: Vec<usize>,
+    /// upper part of A by new column, as in [`Elimination`] (at [`Row::a`])
     a_entries: Vec<(usize, usize)>,
-    a_diag: Vec<usize>,
-    /// pivot sign of each new row: +1 primal, −1 dual
-    sign: Vec<f64>,
+    /// what the factorisation reads per row of L, in elimination order (one record per
+    /// row, so that it reads no pointer arrays indexed by the row)
+    rows: Vec<Row>,
     /// the supernodes in elimination order, each with where its rows below and its
     /// block are (one record per supernode, so that the sweeps read no pointer arrays)
     sns: Vec<Sn>,
@@ -190,8 +188,7 @@ pub(crate) struct Supernodal {
     below: Vec<usize>,
     /// each supernode's block (at [`Sn::blk`]): (w + b) rows of w values
     val: Vec<f64>,
-    /// row k of L meets the supernodes `items[row_ptr[k]..row_ptr[k + 1]]`, in order
-    row_ptr: Vec<usize>,
+    /// the supernodes each row of L meets, in order (at [`Row::items`])
     items: Vec<Item>,
     /// entries of L below the diagonal (the structural count, as for `Scheduled`)
     nnz: usize,
@@ -282,8 +279,16 @@ impl Supernodal {
             row_ptr[k + 1] = items.len();
         }
         let nnz = e.len();
+        let rows = (0..n)
+            .map(|k| Row {
+                a: e.a_ptr[k]..e.a_ptr[k + 1],
+                items: row_ptr[k]..row_ptr[k + 1],
+                diag: e.a_diag[k],
+                orig: e.perm[k],
+                sign: e.sign[k],
+            })
+            .collect();
         Supernodal {
-            n,
             val: vec![0.0; v_ptr[n_sn]],
             dinv: vec![0.0; n],
             y: vec![0.0; n],
@@ -291,10 +296,8 @@ impl Supernodal {
             pert: vec![0.0; n],
             pos: super::positions(&e.perm),
             perm: e.perm,
-            a_ptr: e.a_ptr,
+            rows,
             a_entries: e.a_entries,
-            a_diag: e.a_diag,
-            sign: e.sign,
             sns: (0..n_sn)
                 .map(|s| Sn {
                     f: first[s],
@@ -304,7 +307,6 @@ impl Supernodal {
                 })
                 .collect(),
             below,
-            row_ptr,
             items,
             nnz,
         }
@@ -343,12 +345,12 @@ impl Supernodal {
         delta: f64,
     ) -> Result<(), PivotFailure> {
         let (y, val, dinv) = (&mut self.y, &mut self.val, &mut self.dinv);
-        for k in 0..self.n {
-            for &(i, p) in &self.a_entries[self.a_ptr[k]..self.a_ptr[k + 1]] {
+        for (k, row) in self.rows.iter().enumerate() {
+            for &(i, p) in &self.a_entries[row.a.clone()] {
                 y[i] = values[p];
             }
-            let mut dk = values[self.a_diag[k]];
-            for it in &self.items[self.row_ptr[k]..self.row_ptr[k + 1]] {
+            let mut dk = values[row.diag];
+            for it in &self.items[row.items.clone()] {
                 let (f, w, c) = (it.f as usize, usize::from(it.w), usize::from(it.cols));
                 let below_at = it.below_at as usize;
                 // the rows read (before k) all lie before row k's own storage
@@ -373,10 +375,10 @@ impl Supernodal {
             if !dk.is_finite() {
                 // leave the work vector clean for the next factorisation
                 y.fill(0.0);
-                return Err(PivotFailure { row: self.perm[k] });
+                return Err(PivotFailure { row: row.orig });
             }
-            let dk_reg = regularised(dk, self.sign[k], static_delta, eps, delta);
-            self.pert[self.perm[k]] = dk_reg - dk;
+            let dk_reg = regularised(dk, row.sign, static_delta, eps, delta);
+            self.pert[row.orig] = dk_reg - dk;
             dinv[k] = 1.0 / dk_reg;
         }
         Ok(())
@@ -596,6 +598,18 @@ macro_rules! with_const {
     };
 }
 use with_const;
+
+/// Row k of L as the factorisation reads it: where its entries of A are in
+/// `a_entries`, its supernode items in `items`, its diagonal's slot, its original row
+/// and its pivot sign (+1 primal, −1 dual).
+#[derive(Clone, Debug)]
+struct Row {
+    a: std::ops::Range<usize>,
+    items: std::ops::Range<usize>,
+    diag: usize,
+    orig: usize,
+    sign: f64,
+}
 
 /// A supernode: its first column `f` and width `w`, and where its rows below and its
 /// block are in [`Supernodal`]'s `below` and `val`.
