@@ -472,17 +472,20 @@ fn forward<const W: usize, const M: usize>(
     blk: &[f64],
     y: &mut [[f64; M]],
 ) {
+    // (the triangle cut to its W·W values first, so that its constant indices need no
+    // bounds test each)
+    let (tri, rows) = blk.split_at(W * W);
     let mut z = [[0.0; M]; W];
     z.copy_from_slice(&y[f..f + W]);
     for t in 1..W {
         for u in 0..t {
             for c in 0..M {
-                z[t][c] -= blk[t * W + u] * z[u][c];
+                z[t][c] -= tri[t * W + u] * z[u][c];
             }
         }
     }
     y[f..f + W].copy_from_slice(&z);
-    for (&r, l) in below.iter().zip(blk[W * W..].chunks_exact(W)) {
+    for (&r, l) in below.iter().zip(rows.chunks_exact(W)) {
         let mut s = [0.0; M];
         for u in 0..W {
             for c in 0..M {
@@ -533,9 +536,11 @@ fn backward<const W: usize, const M: usize>(
     blk: &[f64],
     y: &mut [[f64; M]],
 ) {
+    // (the triangle cut first, as in `forward`)
+    let (tri, rows) = blk.split_at(W * W);
     let mut x = [[0.0; M]; W];
     x.copy_from_slice(&y[f..f + W]);
-    for (&r, l) in below.iter().zip(blk[W * W..].chunks_exact(W)) {
+    for (&r, l) in below.iter().zip(rows.chunks_exact(W)) {
         let yr = y[r];
         for u in 0..W {
             for c in 0..M {
@@ -546,7 +551,7 @@ fn backward<const W: usize, const M: usize>(
     for t in (0..W).rev() {
         for u in t + 1..W {
             for c in 0..M {
-                x[t][c] -= blk[u * W + t] * x[u][c];
+                x[t][c] -= tri[u * W + t] * x[u][c];
             }
         }
     }
