@@ -147,6 +147,12 @@
 //!   bounds test), at most 9k saved; but the residual product must keep its sums in
 //!   the caller's column order (`symv.rs`), so it would then read each value through a
 //!   position, about 3 instructions more per entry and product (13k). Not built.
+//!
+//! Measured and not built (2026-12-25, later): the scatter of A as copies of runs of
+//! entries consecutive in both the work vector and the slots. The plant's 3015 entries
+//! of A above the diagonal (345 rows) form 1583 such runs, 1146 of them single entries
+//! (153 of two, 66 of three, 106 of six): a run's dispatch would cost about what the
+//! entries it saves do.
 
 // the fixed-width kernels index small arrays by position on purpose: the loops are over
 // const bounds and unroll
