@@ -366,11 +366,7 @@ pub fn step_driven(
                 v_f: Vector3::zeros(),
                 h_x: Matrix3x6::zeros(),
             };
-            let [e_0, e_1, e_2, guess] = &mut ws.adjoint;
-            for (k, y) in [e_0, e_1, e_2].into_iter().enumerate() {
-                y.fill(0.0);
-                y[k] = 1.0;
-            }
+            let guess = &mut ws.adjoint[3];
             with_activation(
                 &mut ws.guess_rhs,
                 &ws.rhs,
@@ -382,7 +378,7 @@ pub fn step_driven(
             // the rows only steer the QP's choice: unrefined, in one pass over the
             // factor (the velocity solve below is refined and checked)
             ws.kkt
-                .solve_unrefined_many(&mut ws.adjoint, &mut ws.adjoint_work)
+                .solve_unrefined_many_units([0, 1, 2], &mut ws.adjoint, &mut ws.adjoint_work)
                 .map_err(|e| renamed(e, model, state))?;
             for (k, y) in ws.adjoint[..3].iter().enumerate() {
                 sens.v_f[k] = dot(y, &ws.rhs);
