@@ -27,7 +27,7 @@ use nalgebra::{Matrix3, Matrix3x6, Vector3};
 
 use crate::constraint::{ConstraintContext, ConstraintKind, RowsOut};
 use crate::dofs::{CtrlDof, globe_point};
-use crate::error::{Result, SimError, first_non_finite};
+use crate::error::{Result, SimError, any_non_finite, first_non_finite};
 use crate::globe::integrate_orientation;
 use crate::model::Model;
 use crate::spec::MuscleName;
@@ -154,6 +154,10 @@ pub fn step_driven(
     // sleeping worker for about 7 µs of work each step costs what it saves. A second
     // core would need a worker that spins between steps)
     let t0 = Instant::now();
+    // every strand's state checked finite in one pass; the strands' own checks, which
+    // name the strand and point, only if it finds something
+    let finite =
+        !any_non_finite((state.q.iter().chain(&state.q_dot)).flat_map(|x| [x.x, x.y, x.z]));
     for (s, info) in model.strands.iter().enumerate() {
         let range = info.ctrl_offset..info.ctrl_offset + info.strand.n_ctrl();
         let a = model
@@ -165,15 +169,14 @@ pub fn step_driven(
         ws.forces[s].folded_activation = Some(a);
         // one band for h²·∂f/∂q + h·∂f/∂q̇, and ∂f/∂q̇·q̇ for the right-hand side
         ws.forces[s].implicit_weights = Some((h * h, h));
-        info.strand
-            .forces_into(
-                &state.q[range.clone()],
-                &state.q_dot[range],
-                a,
-                model.strand_law(s),
-                &mut ws.forces[s],
-            )
-            .map_err(|e| numerical(info.strand.name().to_string(), e.to_string()))?;
+        let (q, q_dot) = (&state.q[range.clone()], &state.q_dot[range]);
+        let (law, out) = (model.strand_law(s), &mut ws.forces[s]);
+        if finite {
+            info.strand.forces_into_finite(q, q_dot, a, law, out)
+        } else {
+            info.strand.forces_into(q, q_dot, a, law, out)
+        }
+        .map_err(|e| numerical(info.strand.name().to_string(), e.to_string()))?;
     }
     let tissue = model.globe.tissue_torque(&state.globe_q, &state.omega);
     set_arms(model, state, ws);
@@ -288,7 +291,8 @@ pub fn step_driven(
 
     // assemble_rhs: (M − h ∂f/∂v)Φ + h f without activation, and per muscle ∂/∂a_i
     let n_p = model.n_dof;
-    ws.rhs.iter_mut().for_each(|v| *v = 0.0);
+    // (the globe's three rows and the constraint rows are set below, not added into)
+    ws.rhs[3..n_p].fill(0.0);
     // rhs_active is cleared on its `active_ranges` only: the loop below adds into them
     // (a joined control point takes the terms of every strand it ends) and nothing else,
     // so the entries outside them stay zero from the workspace's start

@@ -885,6 +885,27 @@ impl Strand {
         out: &mut StrandForces,
     ) -> Result<()> {
         self.check_state(q, Some(q_dot))?;
+        self.forces_into_finite(q, q_dot, activation, law, out)
+    }
+
+    /// [`Strand::forces_into`] for a state the caller has found finite (the time step
+    /// checks every strand's in one pass): the same, without the finiteness scan of `q`
+    /// and `q_dot` (their lengths are still checked).
+    ///
+    /// # Errors
+    /// As [`Strand::forces_into`]; a non-finite `q` or `q_dot` is not named as such.
+    pub(crate) fn forces_into_finite(
+        &self,
+        q: &[Vector3<f64>],
+        q_dot: &[Vector3<f64>],
+        activation: f64,
+        law: &MuscleLaw,
+        out: &mut StrandForces,
+    ) -> Result<()> {
+        let n = self.n_ctrl();
+        if q.len() != n || q_dot.len() != n {
+            return self.check_state(q, Some(q_dot));
+        }
         if !(0.0..=1.0).contains(&activation) {
             return Err(SimError::model(
                 format!("strand `{}`", self.name),
@@ -892,7 +913,6 @@ impl Strand {
             ));
         }
         // buffers must come from StrandForces::new(self)
-        let n = self.n_ctrl();
         let sized = |v: usize, want: usize| v == want;
         if !(sized(out.passive.len(), n)
             && sized(out.active_per_unit_a.len(), n)
