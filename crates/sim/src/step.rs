@@ -189,7 +189,11 @@ pub fn step_driven(
     // 603.4k instructions per innervation step, but it counts a memset's `rep stos` by
     // the byte, and the clear of these 28 kB is a few hundred cycles: the probe's hold
     // took 55.1–58.6 µs against 55.6–57.9 µs at its fastest in five alternating runs.
-    // Not kept for a plan of about 100 lines that must mirror this function's order)
+    // Not kept for a plan of about 100 lines that must mirror this function's order.
+    // Measured again later that day, with the constraint rows' first entries and the
+    // dual diagonal also left uncleared (they are set): 3360 → 223 slots cleared,
+    // 554.6k → 537.2k instructions by callgrind, and the probe's hold in six
+    // alternating runs at a median of 49.95–53.16 µs against 50.35–53.18 µs without)
     ws.kkt.set_zero();
     let inertia = model.globe.inertia;
     let k_rot = 0.5 * (tissue.d_rotation + tissue.d_rotation.transpose());
