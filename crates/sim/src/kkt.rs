@@ -1014,27 +1014,7 @@ impl KktSolver {
         xs: &mut [Vec<f64>; M],
         work: &mut Vec<[f64; M]>,
     ) -> Result<()> {
-        for x in xs.iter() {
-            self.check_rhs(x)?;
-        }
-        match &self.factor {
-            Factor::Scheduled { plan } => plan.solve_many_in_place(xs, work),
-            Factor::Supernodal { plan } => plan.solve_many_in_place(xs, work),
-            _ => {
-                for x in xs.iter_mut() {
-                    self.apply_inverse(x, false);
-                }
-            }
-        }
-        for x in xs.iter() {
-            if let Some(i) = first_non_finite(x) {
-                return Err(self.numerical(
-                    i,
-                    format!("non-finite KKT solution {} (singular matrix?)", x[i]),
-                ));
-            }
-        }
-        Ok(())
+        self.solve_unrefined_many_units::<M, 0>([], xs, work)
     }
 
     /// [`solve_unrefined_many`](Self::solve_unrefined_many) with the first `U` right-hand
@@ -1066,28 +1046,31 @@ impl KktSolver {
                 format!("unit right-hand side e_{k} of a system with {n} rows"),
             ));
         }
-        let Factor::Supernodal { plan } = &self.factor else {
-            // the other factorisations solve the unit vectors themselves
-            for (x, &k) in xs.iter_mut().zip(&units) {
+        // the supernodal factorisation sets the unit lanes itself; the others solve the
+        // unit vectors, filled here
+        let sets_units = matches!(self.factor, Factor::Supernodal { .. });
+        for (x, &k) in xs.iter_mut().zip(&units) {
+            if !sets_units {
                 x.clear();
-                x.resize(n, 0.0);
+            }
+            x.resize(n, 0.0);
+            if !sets_units {
                 x[k] = 1.0;
             }
-            return self.solve_unrefined_many(xs, work);
-        };
-        if !self.factored {
-            return Err(SimError::model(
-                "KKT solve",
-                "solve called without a successful factor() since the values last changed",
-            ));
         }
-        for x in &xs[U..] {
-            self.check_rhs(x)?;
+        self.check_factored()?;
+        for x in &xs[if sets_units { U } else { 0 }..] {
+            self.check_vector(x, "right-hand side")?;
         }
-        for x in &mut xs[..U] {
-            x.resize(n, 0.0);
+        match &self.factor {
+            Factor::Scheduled { plan } => plan.solve_many_in_place(xs, work),
+            Factor::Supernodal { plan } => plan.solve_many_in_place(units, xs, work),
+            _ => {
+                for x in xs.iter_mut() {
+                    self.apply_inverse(x, false);
+                }
+            }
         }
-        plan.solve_units_many_in_place(units, xs, work);
         for x in xs.iter() {
             if let Some(i) = first_non_finite(x) {
                 return Err(self.numerical(
@@ -1101,13 +1084,19 @@ impl KktSolver {
 
     /// The checks every solve starts with: factored, right length, finite.
     fn check_rhs(&self, rhs_and_x: &[f64]) -> Result<()> {
+        self.check_factored()?;
+        self.check_vector(rhs_and_x, "right-hand side")
+    }
+
+    /// A solve needs a factorisation of the present values.
+    fn check_factored(&self) -> Result<()> {
         if !self.factored {
             return Err(SimError::model(
                 "KKT solve",
                 "solve called without a successful factor() since the values last changed",
             ));
         }
-        self.check_vector(rhs_and_x, "right-hand side")
+        Ok(())
     }
 
     /// A vector a solve reads, named `what` in the error: right length, finite.

@@ -547,9 +547,7 @@ fn add_into(dst: &mut [f64], src: &[f64]) {
 /// w\[o..o + N\] += col: a column of a plain strand block into its window (a u8 offset
 /// and N ≤ 3 stay within it, so the slice needs no bounds check).
 fn add_column<const N: usize>(w: &mut [f64; WINDOW], o: u8, col: [f64; N]) {
-    for (d, s) in w[usize::from(o)..][..N].iter_mut().zip(col) {
-        *d += s;
-    }
+    add_into(&mut w[usize::from(o)..][..N], &col);
 }
 
 /// Moves the control points to satisfy every bilateral constraint (globe held still):

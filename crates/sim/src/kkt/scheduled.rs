@@ -65,30 +65,19 @@ pub(crate) fn regularised(dk: f64, sign: f64, static_delta: f64, eps: f64, delta
 
 /// The `M` right-hand sides `xs` (original order) side by side in `work`, row `k` holding
 /// original row `perm[k]` (resized to the dimension, allocating only the first time;
-/// every entry is then overwritten, so it is not cleared).
-pub(crate) fn gather<const M: usize>(perm: &[usize], xs: &[Vec<f64>; M], work: &mut Vec<[f64; M]>) {
-    let n = perm.len();
-    work.resize(n, [0.0; M]);
-    // every right-hand side cut to the same length n once, so that one test of `old`
-    // against n serves all M reads (not one per vector, each with its length reloaded
-    // from the Vec): for the four-lane pass 6.9k → 4.9k instructions, and 7.3k → 4.9k
-    // for `scatter` (callgrind, the probe's hold, 2026-12-25)
-    let xs: [&[f64]; M] = std::array::from_fn(|c| &xs[c][..n]);
-    for (w, &old) in work.iter_mut().zip(perm) {
-        for (wc, x) in w.iter_mut().zip(&xs) {
-            *wc = x[old];
-        }
-    }
-}
-
-/// [`gather`] with lanes `0..U` set to zero instead of read (`xs[..U]` are not read).
-pub(crate) fn gather_after<const M: usize, const U: usize>(
+/// every entry is then overwritten, so it is not cleared). Lanes `0..U` are set to zero
+/// instead (`xs[..U]` are not read): the supernodal solve's unit right-hand sides.
+pub(crate) fn gather<const M: usize, const U: usize>(
     perm: &[usize],
     xs: &[Vec<f64>; M],
     work: &mut Vec<[f64; M]>,
 ) {
     let n = perm.len();
     work.resize(n, [0.0; M]);
+    // every right-hand side cut to the same length n once, so that one test of `old`
+    // against n serves all M reads (not one per vector, each with its length reloaded
+    // from the Vec): for the four-lane pass 6.9k → 4.9k instructions, and 7.3k → 4.9k
+    // for `scatter` (callgrind, the probe's hold, 2026-12-25)
     let xs: [&[f64]; M] = std::array::from_fn(|c| if c < U { &[][..] } else { &xs[c][..n] });
     for (w, &old) in work.iter_mut().zip(perm) {
         for (c, (wc, x)) in w.iter_mut().zip(&xs).enumerate() {
@@ -368,7 +357,7 @@ impl Scheduled {
         xs: &mut [Vec<f64>; M],
         work: &mut Vec<[f64; M]>,
     ) {
-        gather(&self.perm, xs, work);
+        gather::<M, 0>(&self.perm, xs, work);
         // L Z = B, by columns
         for j in 0..self.n {
             let yj = work[j];

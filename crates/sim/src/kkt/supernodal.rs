@@ -158,7 +158,7 @@
 // const bounds and unroll
 #![allow(clippy::needless_range_loop)]
 
-use super::scheduled::{Elimination, PivotFailure, gather, gather_after, regularised, scatter};
+use super::scheduled::{Elimination, PivotFailure, gather, regularised, scatter};
 
 /// Where row k of L meets one supernode (first column `f`, width `w`, block at `base`):
 /// its `cols` leading columns (all of them unless k lies inside the supernode), the
@@ -410,27 +410,16 @@ impl Supernodal {
 
     /// Solves L D Lᵀ X = B in place for `M` right-hand sides at once (original
     /// ordering), one pass over L for all of them, the `M` values of each row side by
-    /// side in `work` (resized to n, allocating only the first time).
-    pub(crate) fn solve_many_in_place<const M: usize>(
-        &self,
-        xs: &mut [Vec<f64>; M],
-        work: &mut Vec<[f64; M]>,
-    ) {
-        gather(&self.perm, xs, work);
-        self.sweep(work);
-        scatter(&self.perm, work, xs);
-    }
-
-    /// [`solve_many_in_place`](Self::solve_many_in_place) with the first `U` right-hand
-    /// sides the unit vectors e_{units[c]}, set straight into the work rows: those `U`
-    /// vectors are not read (each must have n entries; they get their solutions).
-    pub(crate) fn solve_units_many_in_place<const M: usize, const U: usize>(
+    /// side in `work` (resized to n, allocating only the first time). The first `U` are
+    /// the unit vectors e_{units[c]}, set straight into the work rows: those vectors are
+    /// not read (each must have n entries; they get their solutions).
+    pub(crate) fn solve_many_in_place<const M: usize, const U: usize>(
         &self,
         units: [usize; U],
         xs: &mut [Vec<f64>; M],
         work: &mut Vec<[f64; M]>,
     ) {
-        gather_after::<M, U>(&self.perm, xs, work);
+        gather::<M, U>(&self.perm, xs, work);
         for (c, &k) in units.iter().enumerate() {
             work[self.pos[k]][c] = 1.0;
         }
